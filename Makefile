@@ -1,0 +1,34 @@
+# Two entry points: `make demo` (main job on the built-in data) and `make test`.
+# Each creates .venv when it is missing.
+PYTHON ?= python3.11
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: demo test bench clean-venv
+
+$(STAMP): pyproject.toml constraints.txt
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	# torch first: the pinned CPU build, never a multi-GB CUDA build
+	$(BIN)/pip install --quiet torch==2.13.0
+	$(BIN)/pip install --quiet -c constraints.txt -e '.[test]'
+	touch $(STAMP)
+
+REALDATA ?= ../shared/realdata
+
+demo: $(STAMP)
+	test -f build/real-static/dataset.json || \
+	  $(BIN)/compare import $(REALDATA)/tactileGestureDetection_configuration1 --out build/real-static
+	$(BIN)/compare score franka-threshold --data build/real-static --leave-one-out \
+	  --json reports/demo/franka-threshold.json --force
+	@echo "figures: reports/demo/franka-threshold.json"
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+bench: $(STAMP)
+	$(BIN)/python -m pytest -q --benchmark-only
+
+clean-venv:
+	rm -rf $(VENV)

@@ -1,0 +1,1 @@
+"""The comparison harness: detector registry, metrics, evaluation, reports and the CLI."""

@@ -1,0 +1,207 @@
+"""The ``compare`` command line: thin commands over library functions.
+
+Heavy modules (torch, Pinocchio, matplotlib, pandas) are imported inside the
+commands that need them, so ``compare --help`` stays instant. A user mistake ends
+in one line on stderr naming the file and what is wrong, and exit status 2.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Annotated, Any, Optional
+
+import typer
+
+from data.errors import ContactbenchError
+
+app = typer.Typer(
+    name="compare",
+    help="Compare model-based and learned touch detectors on identical robot recordings.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+def _user_errors(command):
+    """Turn a ContactbenchError into one clear line and exit status 2."""
+
+    @functools.wraps(command)
+    def wrapper(*args, **kwargs):
+        try:
+            return command(*args, **kwargs)
+        except ContactbenchError as exc:
+            typer.echo(f"compare: error: {exc}", err=True)
+            raise typer.Exit(2) from None
+        except KeyboardInterrupt:
+            typer.echo("compare: interrupted", err=True)
+            raise typer.Exit(130) from None
+
+    return wrapper
+
+
+def _progress(items, description: str):
+    """Iterate with a rich progress bar on stderr."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    items = list(items)
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+    with Progress(*columns, transient=True, console=_stderr_console()) as progress:
+        yield from progress.track(items, description=description)
+
+
+@functools.lru_cache(maxsize=1)
+def _stderr_console():
+    from rich.console import Console
+
+    return Console(stderr=True)
+
+
+def _parse_params(pairs: list[str] | None) -> dict[str, Any]:
+    params: dict[str, Any] = {}
+    for pair in pairs or []:
+        key, sep, raw = pair.partition("=")
+        if not sep or not key:
+            raise ContactbenchError(f"--param {pair!r}: expected NAME=VALUE")
+        try:
+            params[key] = json.loads(raw)
+        except json.JSONDecodeError:
+            params[key] = raw
+    return params
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, float):
+        return "-" if math.isnan(value) else f"{value:.2f}"
+    return str(value)
+
+
+# ------------------------------------------------------------------- commands
+@app.command("import")
+@_user_errors
+def import_(
+    sources: Annotated[list[Path], typer.Argument(help="paper CSV files, Gaz log folders, MCAP files, or folders of them")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="dataset folder to write (MCAP files + dataset.json)")],
+    force: Annotated[bool, typer.Option("--force", help="replace recordings that already exist")] = False,
+) -> None:
+    """Convert real robot logs into MCAP recordings plus a dataset.json index."""
+    from data.dataset import import_sources
+
+    dataset = import_sources(sources, out, force=force, progress=lambda items: _progress(items, "importing"))
+    size = sum(dataset.path(e).stat().st_size for e in dataset.entries)
+    typer.echo(f"{out}: {len(dataset)} recordings, {size / 1e6:.2f} MB, index {out / 'dataset.json'}")
+
+
+@app.command()
+@_user_errors
+def inspect(file: Annotated[Path, typer.Argument(help="an MCAP recording (or a paper CSV / Gaz log folder)")]) -> None:
+    """Print duration, rate, joints, topics, label counts and contact events of a recording."""
+    from data.describe import describe
+
+    typer.echo(describe(file))
+
+
+@app.command("list")
+def list_() -> None:
+    """List every registered detector."""
+    from compare import registry
+
+    width = max(len(name) for name in registry.names())
+    for name in registry.names():
+        typer.echo(f"{name:<{width}}  {registry.entry(name).summary}")
+
+
+@app.command()
+@_user_errors
+def score(
+    detector: Annotated[str, typer.Argument(help="registered detector name (see `compare list`)")],
+    data: Annotated[list[Path], typer.Option("--data", "-d", help="test recordings: dataset folder(s) or .mcap files")],
+    train: Annotated[Optional[list[Path]], typer.Option("--train", "-t", help="training recordings (never scored)")] = None,
+    leave_one_out: Annotated[bool, typer.Option("--leave-one-out", help="score each --data recording by a fit on the others")] = False,
+    param: Annotated[Optional[list[str]], typer.Option("--param", "-p", help="detector parameter NAME=VALUE (JSON value)")] = None,
+    config: Annotated[Optional[Path], typer.Option("--config", help="TOML file with [params] for the detector")] = None,
+    allowable_delay: Annotated[float, typer.Option("--allowable-delay", help="A in seconds")] = 0.150,
+    json_out: Annotated[Optional[Path], typer.Option("--json", help="also write the figures to this JSON file")] = None,
+    force: Annotated[bool, typer.Option("--force", help="overwrite --json if it exists")] = False,
+) -> None:
+    """Fit a detector on --train (or leave-one-out over --data) and print its contact metrics."""
+    from compare import registry
+    from compare.evaluate import evaluate, leave_one_out as loo, summarize
+    from data.atomic import write_json
+    from data.dataset import load_recordings
+    from data.errors import OutputExistsError
+
+    if json_out is not None and json_out.exists() and not force:
+        raise OutputExistsError(f"{json_out}: already exists (use --force to overwrite)")
+    if leave_one_out and train:
+        raise ContactbenchError("--leave-one-out and --train exclude each other")
+    params = {**_load_config(config, detector), **_parse_params(param)}
+    model = registry.make(detector, **params)
+    test = load_recordings(data)
+    if leave_one_out:
+        results = loo(model, test, allowable_delay=allowable_delay)
+    else:
+        results = evaluate(model, test, train=load_recordings(train or []), allowable_delay=allowable_delay)
+    summary = summarize(results)
+    _print_contact_table(detector, results, summary)
+    if json_out is not None:
+        write_json(json_out, {
+            "detector": detector, "params": model.get_params(), "summary": summary,
+            "recordings": {r.name: {"trained_on": list(r.trained_on), **r.contact.summary()} for r in results},
+        })
+
+
+def _load_config(path: Path | None, detector: str) -> dict[str, Any]:
+    if path is None:
+        return {}
+    import tomllib
+
+    try:
+        content = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ContactbenchError(f"{path}: file not found") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ContactbenchError(f"{path}: not valid TOML ({exc})") from None
+    named = content.get("detector")
+    if named is not None and named != detector:
+        raise ContactbenchError(f"{path}: configures detector {named!r}, not {detector!r}")
+    params = content.get("params", {})
+    if not isinstance(params, dict):
+        raise ContactbenchError(f"{path}: [params] must be a table")
+    return params
+
+
+CONTACT_COLUMNS = {
+    "acc_pct": "ACC %", "dfr_pct": "DFR %", "far_pct": "FAR %", "dd_ms": "DD ms", "rd_ms": "RD ms",
+    "missed_onsets": "missed", "onsets": "onsets", "false_alarms_per_min": "FA/min",
+}
+
+
+def _print_contact_table(detector: str, results, summary) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"{detector}: contact metrics, A = {summary['allowable_delay_s'] * 1000:.0f} ms")
+    table.add_column("recording")
+    for title in CONTACT_COLUMNS.values():
+        table.add_column(title, justify="right")
+    for result in results:
+        row = result.contact.summary()
+        table.add_row(result.name, *(_fmt(row[c]) for c in CONTACT_COLUMNS))
+    for label in ("macro", "pooled"):
+        row = summary["contact"][label]
+        table.add_row(f"[bold]{label}[/bold]", *(_fmt(row[c]) for c in CONTACT_COLUMNS))
+    Console(width=max(100, _stderr_console().width)).print(table)
+
+
+def main() -> None:
+    """Console-script entry point."""
+    app(prog_name="compare")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,98 @@
+"""Fit a detector on training recordings, score it on test recordings.
+
+The detector is cloned for every fit, so one configured detector can be scored
+under several splits without state leaking between them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from compare.metrics import (
+    DEFAULT_ALLOWABLE_DELAY,
+    ContactCounts,
+    GestureCounts,
+    contact_metrics,
+    gesture_metrics,
+    macro_average,
+    pool,
+)
+from data.detector import Decisions, Detector
+from data.errors import DetectorError
+from data.recording import Recording
+
+
+@dataclass(frozen=True)
+class RecordingResult:
+    """Scores of one detector on one test recording."""
+
+    name: str
+    pose: str | None
+    contact: ContactCounts
+    gesture: GestureCounts | None
+    trained_on: tuple[str, ...]
+
+
+def score_recording(
+    recording: Recording, decisions: Decisions, *, allowable_delay: float = DEFAULT_ALLOWABLE_DELAY,
+    trained_on: Sequence[str] = (),
+) -> RecordingResult:
+    """Contact (and, where both sides have gestures, gesture) counts of one recording."""
+    if recording.contact is None:
+        raise DetectorError(f"recording {recording.name!r}: has no contact labels to score against")
+    contact = contact_metrics(recording.contact, decisions.contact, recording.t, allowable_delay=allowable_delay)
+    gesture = None
+    if recording.gesture is not None and (decisions.gesture >= 0).any():
+        gesture = gesture_metrics(
+            recording.contact, recording.gesture, decisions.contact, decisions.gesture, recording.t,
+            allowable_delay=allowable_delay,
+        )
+    return RecordingResult(recording.name, recording.meta.pose, contact, gesture, tuple(trained_on))
+
+
+def evaluate(
+    detector: Detector, test: Sequence[Recording], *, train: Sequence[Recording] = (),
+    allowable_delay: float = DEFAULT_ALLOWABLE_DELAY,
+) -> list[RecordingResult]:
+    """Fit a clone of ``detector`` on ``train`` (if any), then score every test recording."""
+    model = detector.clone()
+    if train:
+        overlap = {r.name for r in train} & {r.name for r in test}
+        if overlap:
+            raise DetectorError(f"recordings {', '.join(sorted(overlap))} are in both the training and the test set")
+        model.fit(train)
+    elif not model.is_fitted:
+        raise DetectorError(f"{type(model).__name__} needs training recordings (--train) before scoring")
+    names = tuple(r.name for r in train)
+    return [
+        score_recording(r, model.process(r), allowable_delay=allowable_delay, trained_on=names) for r in test
+    ]
+
+
+def leave_one_out(
+    detector: Detector, recordings: Sequence[Recording], *, allowable_delay: float = DEFAULT_ALLOWABLE_DELAY,
+) -> list[RecordingResult]:
+    """Score each recording by a clone fitted on all the others."""
+    if len(recordings) < 2:
+        raise DetectorError("leave-one-out needs at least two recordings")
+    results = []
+    for k, held_out in enumerate(recordings):
+        others = [r for j, r in enumerate(recordings) if j != k]
+        results.extend(evaluate(detector, [held_out], train=others, allowable_delay=allowable_delay))
+    return results
+
+
+def summarize(results: Sequence[RecordingResult]) -> dict[str, Any]:
+    """Macro average over recordings (the paper's) and pooled counts, for contact and gesture."""
+    contact = [r.contact for r in results]
+    out: dict[str, Any] = {
+        "contact": {"macro": macro_average(contact), "pooled": pool(contact).summary()},
+        "allowable_delay_s": contact[0].allowable_delay,
+        "recordings": len(results),
+    }
+    gestures = [r.gesture for r in results if r.gesture is not None]
+    if gestures:
+        out["gesture"] = {"macro": macro_average(gestures), "pooled": pool(gestures).summary()}
+    return out

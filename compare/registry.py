@@ -1,0 +1,71 @@
+"""The registry of detectors: name -> class, imported only when used.
+
+``compare run --detectors all`` means every name here. Entries name their class
+as ``"module:Class"`` so that listing detectors imports neither torch nor Pinocchio.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass, field
+from typing import Any
+
+from data.detector import Detector
+from data.errors import DetectorError
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One registered detector: its class path, fixed parameters and a one-line summary."""
+
+    name: str
+    target: str
+    summary: str
+    params: dict[str, Any] = field(default_factory=dict)
+
+    def load(self) -> type[Detector]:
+        """Import and return the detector class."""
+        module, _, attr = self.target.partition(":")
+        return getattr(importlib.import_module(module), attr)
+
+
+_REGISTRY: dict[str, Entry] = {}
+
+
+def register(name: str, target: str, summary: str, **params: Any) -> None:
+    """Add a detector under ``name``; ``params`` are fixed defaults of that name."""
+    if name in _REGISTRY:
+        raise DetectorError(f"detector {name!r} is registered twice")
+    _REGISTRY[name] = Entry(name=name, target=target, summary=summary, params=params)
+
+
+def names() -> list[str]:
+    """Every registered name, in registration order."""
+    return list(_REGISTRY)
+
+
+def entry(name: str) -> Entry:
+    """The entry of a name; a clear error lists the valid names."""
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        raise DetectorError(f"unknown detector {name!r} (known: {', '.join(_REGISTRY)})") from None
+
+
+def make(name: str, **params: Any) -> Detector:
+    """A new detector of a registered name, with ``params`` over the name's defaults."""
+    item = entry(name)
+    cls = item.load()
+    merged = {**item.params, **params}
+    valid = set(cls._param_names())
+    unknown = sorted(set(merged) - valid)
+    if unknown:
+        raise DetectorError(f"detector {name!r}: unknown parameter(s) {', '.join(unknown)} (valid: {', '.join(sorted(valid))})")
+    return cls(**merged)
+
+
+# --------------------------------------------------------------------- built-ins
+register(
+    "franka-threshold", "observers.franka_threshold:FrankaThreshold",
+    "vendor baseline: per-joint threshold on the robot's own bias-removed tau_ext",
+)

@@ -1,0 +1,1 @@
+"""Recordings, their MCAP format, importers, datasets, the simulator and the Detector contract."""

@@ -1,0 +1,49 @@
+"""Atomic, non-clobbering file output: write a temporary file, then rename it."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from data.errors import OutputExistsError
+
+
+@contextmanager
+def atomic_output(path: str | os.PathLike, *, force: bool = True) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; rename it over ``path`` if the block succeeds.
+
+    Parameters
+    ----------
+    path : path-like
+        The final file.
+    force : bool
+        Replace an existing file; when False an existing file raises `OutputExistsError`.
+    """
+    path = Path(path)
+    if path.exists() and not force:
+        raise OutputExistsError(f"{path}: already exists (use --force to overwrite)")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    tmp = Path(name)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def write_json(path: str | os.PathLike, content: Any, *, force: bool = True) -> Path:
+    """Write JSON atomically (indented, trailing newline)."""
+    with atomic_output(path, force=force) as tmp:
+        tmp.write_text(json.dumps(content, indent=2) + "\n")
+    return Path(path)

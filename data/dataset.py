@@ -1,0 +1,186 @@
+"""Datasets: a folder of MCAP recordings plus a ``dataset.json`` index.
+
+The index holds one entry per recording (file, robot, pose, trial, source, label
+summary) so that protocols can split by pose or trial without decoding files.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from data.atomic import write_json
+from data.errors import FormatError, OutputExistsError
+from data.recording import Recording
+
+INDEX_NAME = "dataset.json"
+INDEX_FORMAT = "contactbench-dataset"
+INDEX_VERSION = 1
+
+
+@dataclass(frozen=True)
+class DatasetEntry:
+    """One recording of a dataset index."""
+
+    file: str
+    name: str
+    robot: str
+    pose: str | None
+    trial: str | None
+    source: str
+    n_samples: int
+    duration_s: float
+    fs: float
+    labels: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def describe(cls, recording: Recording, file: str) -> DatasetEntry:
+        """The index entry of a recording stored as ``file`` (relative to the dataset root)."""
+        return cls(
+            file=file, name=recording.name, robot=recording.meta.robot, pose=recording.meta.pose,
+            trial=recording.meta.trial, source=recording.meta.source, n_samples=recording.n_samples,
+            duration_s=round(recording.duration, 6), fs=round(recording.fs, 6), labels=recording.label_summary(),
+        )
+
+
+@dataclass
+class Dataset:
+    """A dataset folder and its index.
+
+    Use `Dataset.open` on an existing folder; `load` decodes one recording.
+    """
+
+    root: Path
+    entries: list[DatasetEntry]
+
+    @classmethod
+    def open(cls, root: str | os.PathLike) -> Dataset:
+        """Read ``root/dataset.json``; raise `FormatError` naming the file if it is bad."""
+        root = Path(root)
+        index = root / INDEX_NAME
+        if not index.is_file():
+            raise FormatError(f"{root}: not a dataset folder (no {INDEX_NAME})")
+        try:
+            content = json.loads(index.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise FormatError(f"{index}: not valid JSON ({exc})") from None
+        if not isinstance(content, dict) or content.get("format") != INDEX_FORMAT:
+            raise FormatError(f"{index}: not a contactbench dataset index (field 'format' is not {INDEX_FORMAT!r})")
+        try:
+            entries = [DatasetEntry(**entry) for entry in content["recordings"]]
+        except (KeyError, TypeError) as exc:
+            raise FormatError(f"{index}: malformed 'recordings' list ({exc})") from None
+        for entry in entries:
+            if not (root / entry.file).is_file():
+                raise FormatError(f"{index}: recording {entry.name!r} names missing file {entry.file}")
+        return cls(root=root, entries=entries)
+
+    def __len__(self) -> int:
+        return len(self.entries)
+
+    def path(self, entry: DatasetEntry) -> Path:
+        """Absolute path of an entry's MCAP file."""
+        return self.root / entry.file
+
+    def load(self, entry: DatasetEntry | str) -> Recording:
+        """Decode one recording (by entry or name)."""
+        from data.mcap_io import read_mcap
+
+        if isinstance(entry, str):
+            entry = self.entry(entry)
+        return read_mcap(self.path(entry))
+
+    def entry(self, name: str) -> DatasetEntry:
+        """The entry of a recording name."""
+        for entry in self.entries:
+            if entry.name == name:
+                return entry
+        raise FormatError(f"{self.root / INDEX_NAME}: no recording named {name!r}")
+
+    def select(self, predicate: Callable[[DatasetEntry], bool]) -> list[DatasetEntry]:
+        """Entries for which ``predicate(entry)`` is true."""
+        return [entry for entry in self.entries if predicate(entry)]
+
+    def recordings(self, entries: Iterable[DatasetEntry] | None = None) -> list[Recording]:
+        """Decode the given entries (all by default), in index order."""
+        return [self.load(entry) for entry in (self.entries if entries is None else entries)]
+
+    def save_index(self) -> Path:
+        """Write ``dataset.json`` atomically."""
+        index = self.root / INDEX_NAME
+        write_json(index, {
+            "format": INDEX_FORMAT, "version": INDEX_VERSION,
+            "recordings": [asdict(entry) for entry in self.entries],
+        })
+        return index
+
+
+def import_sources(
+    sources: Sequence[str | os.PathLike],
+    out: str | os.PathLike,
+    *,
+    force: bool = False,
+    progress: Callable[[Iterable], Iterable] | None = None,
+) -> Dataset:
+    """Convert real logs (paper CSV, Gaz log folders, MCAP) into a dataset folder.
+
+    New recordings are added to an existing index; a name already in it, or an
+    existing MCAP file, is only replaced with ``force=True``.
+
+    Returns
+    -------
+    Dataset
+        The dataset with its updated index.
+    """
+    from data.importers import find_sources
+    from data.mcap_io import write_mcap
+
+    root = Path(out)
+    found = find_sources(sources)
+    dataset = Dataset.open(root) if (root / INDEX_NAME).exists() else Dataset(root=root, entries=[])
+    by_name = {entry.name: entry for entry in dataset.entries}
+    items = progress(found) if progress else found
+    # Read and check everything first, so a bad source leaves the dataset untouched.
+    recordings: list[Recording] = []
+    seen: dict[str, Path] = {}
+    for source, reader in items:
+        recording = reader(source)
+        if recording.name in seen:
+            raise FormatError(f"{source}: recording name {recording.name!r} also comes from {seen[recording.name]}")
+        if recording.name in by_name and not force:
+            raise OutputExistsError(
+                f"{root / INDEX_NAME}: already holds a recording named {recording.name!r} (use --force to replace it)"
+            )
+        if (root / f"{recording.name}.mcap").exists() and not force:
+            raise OutputExistsError(f"{root / recording.name}.mcap: already exists (use --force to overwrite)")
+        seen[recording.name] = source
+        recordings.append(recording)
+    for recording in recordings:
+        file = f"{recording.name}.mcap"
+        write_mcap(recording, root / file, force=force)
+        by_name[recording.name] = DatasetEntry.describe(recording, file)
+        dataset.entries = list(by_name.values())
+        dataset.save_index()  # after every file, so an interrupted import keeps a true index
+    return dataset
+
+
+def load_recordings(paths: Sequence[str | os.PathLike]) -> list[Recording]:
+    """Recordings from dataset folders and/or single MCAP files, in the order given."""
+    from data.mcap_io import read_mcap
+
+    recordings: list[Recording] = []
+    for raw in paths:
+        path = Path(raw)
+        if path.is_dir():
+            recordings.extend(Dataset.open(path).recordings())
+        elif path.suffix == ".mcap":
+            recordings.append(read_mcap(path))
+        elif not path.exists():
+            raise FormatError(f"{path}: no such file or folder")
+        else:
+            raise FormatError(f"{path}: neither a dataset folder nor an .mcap file")
+    return recordings

@@ -1,0 +1,80 @@
+"""A human-readable description of one recording file (``compare inspect``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from data.errors import FormatError
+from data.recording import GESTURES, Recording
+
+
+def _topic_counts(path: Path) -> dict[str, int]:
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as stream:
+        summary = make_reader(stream).get_summary()
+    if summary is None or summary.statistics is None:
+        return {}
+    counts = summary.statistics.channel_message_counts
+    return {channel.topic: counts.get(cid, 0) for cid, channel in sorted(summary.channels.items())}
+
+
+def load_any(path: Path) -> Recording:
+    """An MCAP recording, a paper CSV or a Gaz log folder."""
+    from data.importers import find_sources
+
+    [(source, reader)] = find_sources([path]) if not path.is_dir() or _single(path) else [(None, None)]
+    if reader is None:
+        raise FormatError(f"{path}: a folder of several recordings; inspect one file")
+    return reader(source)
+
+
+def _single(path: Path) -> bool:
+    from data.importers import is_gaz_folder
+
+    return is_gaz_folder(path)
+
+
+def describe(path: str | Path) -> str:
+    """Duration, rate, joints, signals, topics, label counts and contact events of a recording."""
+    path = Path(path)
+    recording = load_any(path)
+    dt = np.diff(recording.t)
+    lines = [
+        f"{path}",
+        f"  recording   {recording.name}  (robot {recording.meta.robot}, pose {recording.meta.pose}, "
+        f"trial {recording.meta.trial}, source {recording.meta.source or '-'})",
+        f"  duration    {recording.duration:.3f} s, {recording.n_samples} samples",
+        f"  rate        {recording.fs:.1f} Hz nominal; dt median {np.median(dt) * 1e3:.3f} ms, "
+        f"max {dt.max() * 1e3:.3f} ms",
+        f"  joints      {recording.n_joints}",
+        "  signals     " + ", ".join(
+            name for name in ("q", "dq", "q_d", "dq_d", "tau_J", "tau_J_d", "tau_ext") if getattr(recording, name) is not None
+        ) + (", truth" if recording.truth is not None else ""),
+    ]
+    if path.suffix == ".mcap":
+        lines.append("  topics")
+        lines.extend(f"    {topic}  {count} messages" for topic, count in _topic_counts(path).items())
+    summary = recording.label_summary()
+    if not summary["labelled"]:
+        lines.append("  labels      none")
+    else:
+        events = recording.contact_events()
+        lengths = [recording.t[min(e, recording.n_samples - 1)] - recording.t[s] for s, e in events]
+        lines.append(
+            f"  labels      contact {summary['contact_samples']} samples ({100 * summary['contact_fraction']:.1f} %), "
+            f"no contact {recording.n_samples - summary['contact_samples']}"
+        )
+        lines.append(
+            f"  contact events  {len(events)}"
+            + (f", length median {np.median(lengths):.3f} s (min {min(lengths):.3f}, max {max(lengths):.3f})" if events else "")
+        )
+        if recording.gesture is not None:
+            per_sample = np.bincount(recording.gesture.astype(int), minlength=len(GESTURES))
+            lines.append("  gestures    " + ", ".join(
+                f"{GESTURES[g]} {per_sample[g]} samples / {summary['gesture_events'].get(GESTURES[g], 0)} events"
+                for g in GESTURES if per_sample[g] or g == 0
+            ))
+    return "\n".join(lines)

@@ -1,0 +1,275 @@
+"""The `Detector` contract every contact detector implements.
+
+It lives beside `Recording` because both detector packages (``observers`` and
+``learned``) implement it and neither may import ``compare``.
+
+The shape borrows from three libraries:
+
+- scikit-learn: keyword-only hyper-parameters stored verbatim by ``__init__``,
+  `get_params` read from the signature, `clone`, fitted state ending in ``_``;
+- aeon: public methods validate and then call private ``_fit`` / ``_reset`` /
+  ``_update`` / ``_process``; capabilities are declared as class tags;
+- river: ``update(sample)`` per step, the latest result read from properties.
+
+Subclass checklist: keyword-only ``__init__`` that only stores its arguments,
+``_update`` (causal, one sample), optionally ``_fit``, ``_reset`` and a vectorised
+``_process`` that must equal streaming, and ``_test_params`` for the contract tests.
+"""
+
+from __future__ import annotations
+
+import copy
+import inspect
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+from data.errors import DetectorError, NotFittedError
+from data.recording import Recording, RecordingMeta, Sample
+
+
+@dataclass(frozen=True)
+class Decision:
+    """A detector's output at one sample.
+
+    Attributes
+    ----------
+    t : float
+        Time of the newest sample the decision used (s).
+    contact : bool
+    gesture : int
+        Gesture id (`data.recording.GESTURES`), or -1 when the detector does not classify.
+    score : float
+        Detector-specific evidence (residual over threshold, class probability...),
+        larger means more contact.
+    """
+
+    t: float
+    contact: bool
+    gesture: int = -1
+    score: float = 0.0
+
+
+@dataclass(frozen=True)
+class Decisions:
+    """Per-sample decisions over a whole recording, aligned to ``recording.t``.
+
+    A sample before the detector's first decision (window not yet full) reads
+    no contact, gesture -1 and score 0. Between decisions (hop > 1) the latest
+    decision holds.
+    """
+
+    contact: np.ndarray
+    gesture: np.ndarray
+    score: np.ndarray
+    diagnostics: dict[str, np.ndarray] = field(default_factory=dict)
+
+    @classmethod
+    def empty(cls, n_samples: int) -> Decisions:
+        """No contact anywhere (the state before any decision)."""
+        return cls(
+            contact=np.zeros(n_samples, bool),
+            gesture=np.full(n_samples, -1, np.int8),
+            score=np.zeros(n_samples),
+        )
+
+    def __len__(self) -> int:
+        return int(self.contact.size)
+
+    def equals(self, other: Decisions, *, atol: float = 0.0) -> bool:
+        """Same contact and gesture everywhere and scores within ``atol``."""
+        return (
+            np.array_equal(self.contact, other.contact)
+            and np.array_equal(self.gesture, other.gesture)
+            and np.allclose(self.score, other.score, rtol=0.0, atol=atol, equal_nan=True)
+        )
+
+
+class Detector(ABC):
+    """Base class of every contact detector.
+
+    Class tags (read with `get_tag`):
+
+    ``requires_fit``
+        `fit` must run before `reset`/`update`/`process`.
+    ``classifies_gestures``
+        ``gesture`` holds class ids rather than -1.
+    ``window``, ``hop``
+        Samples per decision window and between decisions (1, 1 for observers).
+    ``needs_model``
+        Uses a robot model (URDF) for dynamics.
+    ``family``
+        ``"model-based"``, ``"learned"`` or ``"baseline"``.
+    """
+
+    _tags: ClassVar[dict[str, Any]] = {
+        "requires_fit": False,
+        "classifies_gestures": False,
+        "window": 1,
+        "hop": 1,
+        "needs_model": False,
+        "family": "model-based",
+    }
+
+    _ready: bool = False
+
+    # ------------------------------------------------------------- parameters
+    @classmethod
+    def _param_names(cls) -> list[str]:
+        signature = inspect.signature(cls.__init__)
+        names = []
+        for name, parameter in signature.parameters.items():
+            if name == "self":
+                continue
+            if parameter.kind is not inspect.Parameter.KEYWORD_ONLY:
+                raise TypeError(f"{cls.__name__}.__init__ must take keyword-only parameters, {name!r} is not")
+            names.append(name)
+        return sorted(names)
+
+    def get_params(self) -> dict[str, Any]:
+        """Hyper-parameters as given to ``__init__``."""
+        return {name: getattr(self, name) for name in self._param_names()}
+
+    def set_params(self, **params: Any) -> Detector:
+        """Change hyper-parameters; drops fitted state. Returns self."""
+        valid = set(self._param_names())
+        for name, value in params.items():
+            if name not in valid:
+                raise DetectorError(
+                    f"{type(self).__name__}: unknown parameter {name!r} (valid: {', '.join(sorted(valid))})"
+                )
+            setattr(self, name, value)
+        self._forget()
+        return self
+
+    def clone(self) -> Detector:
+        """An unfitted copy with the same (deep-copied) hyper-parameters."""
+        return type(self)(**copy.deepcopy(self.get_params()))
+
+    @classmethod
+    def get_tag(cls, name: str) -> Any:
+        """A class tag, merged along the MRO (subclass values win)."""
+        for klass in cls.__mro__:
+            tags = klass.__dict__.get("_tags", {})
+            if name in tags:
+                return tags[name]
+        raise KeyError(name)
+
+    @classmethod
+    def tags(cls) -> dict[str, Any]:
+        """All class tags."""
+        merged: dict[str, Any] = {}
+        for klass in reversed(cls.__mro__):
+            merged.update(klass.__dict__.get("_tags", {}))
+        return merged
+
+    @classmethod
+    def _test_params(cls) -> dict[str, Any]:
+        """Small, fast parameters for the generic contract tests."""
+        return {}
+
+    def __repr__(self) -> str:
+        defaults = {
+            name: p.default for name, p in inspect.signature(type(self).__init__).parameters.items() if name != "self"
+        }
+        shown = [f"{k}={v!r}" for k, v in self.get_params().items() if not _same(v, defaults.get(k))]
+        return f"{type(self).__name__}({', '.join(shown)})"
+
+    # ------------------------------------------------------------------ fitting
+    @property
+    def is_fitted(self) -> bool:
+        """Whether `fit` has run (always true for detectors that need no fit)."""
+        return not self.get_tag("requires_fit") or getattr(self, "fitted_", False)
+
+    def fit(self, recordings: Sequence[Recording]) -> Detector:
+        """Calibrate or train on recordings (never the test recordings). Returns self."""
+        recordings = list(recordings)
+        if not recordings or not all(isinstance(r, Recording) for r in recordings):
+            raise DetectorError(f"{type(self).__name__}.fit needs a non-empty list of Recording objects")
+        self._forget()
+        self._fit(recordings)
+        self.fitted_ = True
+        return self
+
+    def _fit(self, recordings: list[Recording]) -> None:
+        """Override to calibrate; the default does nothing."""
+
+    def _forget(self) -> None:
+        for name in [n for n in vars(self) if n.endswith("_") and not n.startswith("_")]:
+            delattr(self, name)
+        self._ready = False
+
+    # ---------------------------------------------------------------- streaming
+    def reset(self, meta: RecordingMeta | None = None) -> Detector:
+        """Start a new recording (clears buffers and integrators). Returns self."""
+        if not self.is_fitted:
+            raise NotFittedError(f"{type(self).__name__} needs fit() before use")
+        self._reset(meta)
+        self._ready = True
+        self._last: Decision | None = None
+        return self
+
+    def _reset(self, meta: RecordingMeta | None) -> None:
+        """Override to clear per-recording state."""
+
+    def update(self, sample: Sample) -> Decision | None:
+        """Feed one sample; return the decision it completes, or None (window not ready)."""
+        if not self._ready:
+            raise DetectorError(f"{type(self).__name__}: call reset() before update()")
+        decision = self._update(sample)
+        if decision is not None:
+            self._last = decision
+        return decision
+
+    @abstractmethod
+    def _update(self, sample: Sample) -> Decision | None:
+        """One causal step."""
+
+    @property
+    def last_decision(self) -> Decision | None:
+        """The latest decision since `reset` (river-style result property)."""
+        return getattr(self, "_last", None)
+
+    @property
+    def contact_detected(self) -> bool:
+        """Whether the latest decision says contact."""
+        last = self.last_decision
+        return bool(last is not None and last.contact)
+
+    # -------------------------------------------------------------------- batch
+    def process(self, recording: Recording) -> Decisions:
+        """All decisions over a recording; equals streaming it sample by sample."""
+        self.reset(recording.meta)
+        decisions = self._process(recording)
+        if len(decisions) != recording.n_samples:
+            raise DetectorError(f"{type(self).__name__}: produced {len(decisions)} decisions for {recording.n_samples} samples")
+        return decisions
+
+    def _process(self, recording: Recording) -> Decisions:
+        """Default batch path: stream every sample. Override with a vectorised equivalent."""
+        return stream(self, recording)
+
+
+def stream(detector: Detector, recording: Recording) -> Decisions:
+    """Feed a recording sample by sample (after the caller's `reset`) and collect decisions."""
+    out = Decisions.empty(recording.n_samples)
+    current: Decision | None = None
+    for k, sample in enumerate(recording.samples()):
+        decision = detector.update(sample)
+        if decision is not None:
+            current = decision
+        if current is not None:
+            out.contact[k] = current.contact
+            out.gesture[k] = current.gesture
+            out.score[k] = current.score
+    return out
+
+
+def _same(a: Any, b: Any) -> bool:
+    try:
+        return bool(np.all(a == b)) if not (isinstance(a, np.ndarray) or isinstance(b, np.ndarray)) else np.array_equal(a, b)
+    except Exception:
+        return False

@@ -1,0 +1,36 @@
+"""The one exception family of contactbench.
+
+Every error a user can cause (bad file, bad value, wrong joint count) is a
+``ContactbenchError``. The CLI prints its message as one line and exits non-zero;
+the message always names the file or recording and what is wrong with it.
+"""
+
+from __future__ import annotations
+
+
+class ContactbenchError(Exception):
+    """Base class of every error contactbench raises on bad input."""
+
+
+class RecordingError(ContactbenchError, ValueError):
+    """A recording's arrays are inconsistent (shape, time, finite values, joints)."""
+
+
+class UnknownRobotError(ContactbenchError, ValueError):
+    """A robot name that contactbench has no model or joint count for."""
+
+
+class FormatError(ContactbenchError, ValueError):
+    """A file cannot be read: truncated, wrong columns, missing topic, bad index."""
+
+
+class OutputExistsError(ContactbenchError, FileExistsError):
+    """An output already exists and ``--force`` was not given."""
+
+
+class NotFittedError(ContactbenchError, RuntimeError):
+    """A detector that needs ``fit`` was used before it."""
+
+
+class DetectorError(ContactbenchError, ValueError):
+    """A detector name, parameter or call order that is not valid."""

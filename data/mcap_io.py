@@ -1,0 +1,290 @@
+"""Recordings as MCAP files that ROS 2 tools read as they are.
+
+Layout (DESIGN.md, "File format"): profile ``ros2``, CDR messages with their
+``ros2msg`` schema embedded, one message per sample per topic, franka_ros2 topic
+names:
+
+====================================================  ===============================  =========================
+topic                                                 type                             fields
+====================================================  ===============================  =========================
+``/franka_robot_state_broadcaster/measured_joint_states``  sensor_msgs/JointState       position q, velocity dq, effort tau_J
+``/franka_robot_state_broadcaster/desired_joint_states``   sensor_msgs/JointState       q_d, dq_d, tau_J_d (optional)
+``/franka_robot_state_broadcaster/external_joint_torques`` sensor_msgs/JointState       effort tau_ext (optional)
+``/contactbench/labels``                              contactbench_msgs/ContactLabel   contact, gesture (optional)
+``/contactbench/sim_truth``                           contactbench_msgs/SimTruth       true tau_ext, link, force (sim)
+====================================================  ===============================  =========================
+
+Labels live on their own topic so that re-labelling never touches sensor data.
+The `RecordingMeta` goes into an MCAP metadata record named ``contactbench``.
+Reading decodes with rosbags (numpy out) from the schemas embedded in the file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from data.atomic import atomic_output
+from data.errors import FormatError
+from data.recording import GESTURES, Recording, RecordingMeta, Truth
+
+MEASURED_TOPIC = "/franka_robot_state_broadcaster/measured_joint_states"
+DESIRED_TOPIC = "/franka_robot_state_broadcaster/desired_joint_states"
+EXTERNAL_TOPIC = "/franka_robot_state_broadcaster/external_joint_torques"
+LABEL_TOPIC = "/contactbench/labels"
+TRUTH_TOPIC = "/contactbench/sim_truth"
+METADATA_NAME = "contactbench"
+FORMAT_VERSION = "1"
+
+JOINT_STATE = "sensor_msgs/msg/JointState"
+CONTACT_LABEL = "contactbench_msgs/msg/ContactLabel"
+SIM_TRUTH = "contactbench_msgs/msg/SimTruth"
+
+_CONTACT_LABEL_MSG = """\
+# Ground-truth contact label of one sample.
+std_msgs/Header header
+uint8 contact   # 1 while a human touches the robot
+int8 gesture    # 0 NC, 1 ST, 2 P, 3 G, 4 DT
+"""
+
+_SIM_TRUTH_MSG = """\
+# Simulator ground truth of one sample.
+std_msgs/Header header
+float64[] tau_ext   # true external joint torque, Nm, torque applied to the robot
+int16 link          # contacted link (1..7, 8 = hand), 0 when free
+float64[3] force    # applied net force in the base frame, N
+"""
+
+
+@lru_cache(maxsize=1)
+def typestore():
+    """The rosbags type store with ROS 2 Humble types plus contactbench's two messages."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    types = {}
+    types.update(get_types_from_msg(_CONTACT_LABEL_MSG, CONTACT_LABEL))
+    types.update(get_types_from_msg(_SIM_TRUTH_MSG, SIM_TRUTH))
+    store.register(types)
+    return store
+
+
+def _time_ns(recording: Recording) -> np.ndarray:
+    start = int(recording.meta.extra.get("start_time_ns", 0))
+    return np.round(recording.t * 1e9).astype(np.int64) + start
+
+
+def write_mcap(recording: Recording, path: str | os.PathLike, *, force: bool = False) -> Path:
+    """Write a recording as a ROS 2 MCAP file, atomically.
+
+    Parameters
+    ----------
+    recording : Recording
+    path : path-like
+        Target file; an existing file is only replaced with ``force=True``.
+
+    Returns
+    -------
+    Path
+        The written file.
+    """
+    from mcap.writer import CompressionType, Writer
+
+    path = Path(path)
+    store = typestore()
+    stamps = _time_ns(recording)
+    Header = store.types["std_msgs/msg/Header"]
+    Time = store.types["builtin_interfaces/msg/Time"]
+
+    def header(stamp: int):
+        return Header(stamp=Time(sec=int(stamp // 1_000_000_000), nanosec=int(stamp % 1_000_000_000)), frame_id="")
+
+    JointState = store.types[JOINT_STATE]
+    names = [f"{recording.meta.robot}_joint{j + 1}" for j in range(recording.n_joints)]
+    empty = np.zeros(0)
+
+    def joint_states(position, velocity, effort):
+        for k, stamp in enumerate(stamps):
+            yield stamp, JointState(
+                header=header(stamp),
+                name=names,
+                position=empty if position is None else position[k],
+                velocity=empty if velocity is None else velocity[k],
+                effort=empty if effort is None else effort[k],
+            )
+
+    streams: list[tuple[str, str, Any]] = [
+        (MEASURED_TOPIC, JOINT_STATE, joint_states(recording.q, recording.dq, recording.tau_J)),
+    ]
+    if recording.q_d is not None:
+        streams.append((DESIRED_TOPIC, JOINT_STATE, joint_states(recording.q_d, recording.dq_d, recording.tau_J_d)))
+    if recording.tau_ext is not None:
+        streams.append((EXTERNAL_TOPIC, JOINT_STATE, joint_states(None, None, recording.tau_ext)))
+    if recording.contact is not None:
+        Label = store.types[CONTACT_LABEL]
+        gesture = recording.gesture if recording.gesture is not None else np.zeros(recording.n_samples, np.int8)
+
+        def labels():
+            for k, stamp in enumerate(stamps):
+                yield stamp, Label(header=header(stamp), contact=int(recording.contact[k]), gesture=int(gesture[k]))
+
+        streams.append((LABEL_TOPIC, CONTACT_LABEL, labels()))
+    if recording.truth is not None:
+        SimTruthMsg = store.types[SIM_TRUTH]
+        truth = recording.truth
+
+        def truths():
+            for k, stamp in enumerate(stamps):
+                yield stamp, SimTruthMsg(header=header(stamp), tau_ext=truth.tau_ext[k], link=int(truth.link[k]), force=truth.force[k])
+
+        streams.append((TRUTH_TOPIC, SIM_TRUTH, truths()))
+
+    with atomic_output(path, force=force) as tmp, open(tmp, "wb") as stream:
+        writer = Writer(stream, compression=CompressionType.ZSTD)
+        writer.start(profile="ros2", library="contactbench")
+        schema_ids: dict[str, int] = {}
+        channels = []
+        for topic, msgtype, messages in streams:
+            if msgtype not in schema_ids:
+                text, _ = store.generate_msgdef(msgtype, ros_version=2)
+                schema_ids[msgtype] = writer.register_schema(
+                    name=msgtype, encoding="ros2msg", data=text.encode()
+                )
+            metadata = {"gesture_map": json.dumps(GESTURES)} if topic == LABEL_TOPIC else {}
+            channel_id = writer.register_channel(
+                topic=topic, message_encoding="cdr", schema_id=schema_ids[msgtype], metadata=metadata
+            )
+            channels.append((channel_id, msgtype, messages))
+        # Interleave the topics sample by sample, as a recorder would write them.
+        for rows in zip(*(messages for _, _, messages in channels)):
+            for (channel_id, msgtype, _), (stamp, message) in zip(channels, rows):
+                data = bytes(store.serialize_cdr(message, msgtype))
+                writer.add_message(channel_id=channel_id, log_time=int(stamp), publish_time=int(stamp), data=data)
+        writer.add_metadata(
+            METADATA_NAME, {
+                "format_version": FORMAT_VERSION,
+                "meta": recording.meta.to_json(),
+                "gesture_labels": "true" if recording.gesture is not None else "false",
+            }
+        )
+        writer.finish()
+    return path
+
+
+def read_metadata(path: str | os.PathLike) -> dict[str, str]:
+    """The ``contactbench`` metadata record of an MCAP file (empty when absent)."""
+    from mcap.reader import make_reader
+
+    path = Path(path)
+    try:
+        with open(path, "rb") as stream:
+            reader = make_reader(stream)
+            for record in reader.iter_metadata():
+                if record.name == METADATA_NAME:
+                    return dict(record.metadata)
+    except FileNotFoundError:
+        raise FormatError(f"{path}: file not found") from None
+    except Exception as exc:  # mcap raises several types for damaged files
+        raise FormatError(f"{path}: not a readable MCAP file ({exc})") from None
+    return {}
+
+
+def _decode_topics(path: Path) -> dict[str, dict[str, list]]:
+    """Decode every known topic with rosbags, from the schemas embedded in the file."""
+    from rosbags.highlevel import AnyReader
+
+    wanted = {MEASURED_TOPIC, DESIRED_TOPIC, EXTERNAL_TOPIC, LABEL_TOPIC, TRUTH_TOPIC}
+    columns: dict[str, dict[str, list]] = {}
+    with AnyReader([path], default_typestore=typestore()) as reader:
+        connections = [c for c in reader.connections if c.topic in wanted]
+        for connection, _, raw in reader.messages(connections=connections):
+            message = reader.deserialize(raw, connection.msgtype)
+            topic = columns.setdefault(connection.topic, {})
+            stamp = message.header.stamp
+            topic.setdefault("stamp", []).append(stamp.sec * 1_000_000_000 + stamp.nanosec)
+            if connection.topic == LABEL_TOPIC:
+                fields = ("contact", "gesture")
+            elif connection.topic == TRUTH_TOPIC:
+                fields = ("tau_ext", "link", "force")
+            else:
+                fields = ("position", "velocity", "effort")
+            for name in fields:
+                topic.setdefault(name, []).append(getattr(message, name))
+    return columns
+
+
+def _stack(path: Path, topic: str, field: str, values: list, n_joints: int | None = None) -> np.ndarray | None:
+    lengths = {len(v) for v in values}
+    if lengths == {0}:
+        return None
+    if len(lengths) != 1 or (n_joints is not None and lengths != {n_joints}):
+        raise FormatError(f"{path}: topic {topic} field {field!r} has varying lengths {sorted(lengths)}")
+    return np.asarray(np.stack(values), dtype=np.float64)
+
+
+def read_mcap(path: str | os.PathLike) -> Recording:
+    """Read a recording written by `write_mcap`, or a franka_ros2 bag with the same topics.
+
+    Raises
+    ------
+    FormatError
+        The file is missing, damaged or truncated, or lacks the measured joint states.
+    RecordingError
+        The decoded arrays are inconsistent (NaN, non-monotonic time, joint count).
+    """
+    path = Path(path)
+    stored = read_metadata(path)
+    try:
+        columns = _decode_topics(path)
+    except FormatError:
+        raise
+    except Exception as exc:
+        raise FormatError(f"{path}: cannot decode ({type(exc).__name__}: {exc})") from None
+    if MEASURED_TOPIC not in columns:
+        raise FormatError(f"{path}: missing topic {MEASURED_TOPIC} (the measured joint states)")
+
+    if "meta" in stored:
+        meta = RecordingMeta.from_dict(json.loads(stored["meta"]))
+    else:
+        meta = RecordingMeta(name=path.stem, source=str(path))
+    measured = columns[MEASURED_TOPIC]
+    stamps = np.asarray(measured["stamp"], dtype=np.int64)
+    for topic, values in columns.items():
+        if not np.array_equal(np.asarray(values["stamp"], dtype=np.int64), stamps):
+            raise FormatError(f"{path}: topic {topic} is not sample-aligned with {MEASURED_TOPIC}")
+    start = int(meta.extra.get("start_time_ns", stamps[0] if "meta" not in stored else 0))
+    if "meta" not in stored:
+        meta = RecordingMeta.from_dict({**meta.to_dict(), "extra": {**meta.extra, "start_time_ns": start}})
+    t = (stamps - start) / 1e9
+
+    signals: dict[str, Any] = {
+        "q": _stack(path, MEASURED_TOPIC, "position", measured["position"]),
+        "dq": _stack(path, MEASURED_TOPIC, "velocity", measured["velocity"]),
+        "tau_J": _stack(path, MEASURED_TOPIC, "effort", measured["effort"]),
+    }
+    for name in ("q", "dq", "tau_J"):
+        if signals[name] is None:
+            raise FormatError(f"{path}: topic {MEASURED_TOPIC} carries no {name} values")
+    if DESIRED_TOPIC in columns:
+        desired = columns[DESIRED_TOPIC]
+        signals["q_d"] = _stack(path, DESIRED_TOPIC, "position", desired["position"])
+        signals["dq_d"] = _stack(path, DESIRED_TOPIC, "velocity", desired["velocity"])
+        signals["tau_J_d"] = _stack(path, DESIRED_TOPIC, "effort", desired["effort"])
+    if EXTERNAL_TOPIC in columns:
+        signals["tau_ext"] = _stack(path, EXTERNAL_TOPIC, "effort", columns[EXTERNAL_TOPIC]["effort"])
+    if LABEL_TOPIC in columns:
+        labels = columns[LABEL_TOPIC]
+        signals["contact"] = np.asarray(labels["contact"], dtype=np.uint8)
+        gesture = np.asarray(labels["gesture"], dtype=np.int8)
+        signals["gesture"] = gesture if stored.get("gesture_labels", "false") == "true" else None
+    if TRUTH_TOPIC in columns:
+        truth = columns[TRUTH_TOPIC]
+        signals["truth"] = Truth(
+            tau_ext=np.stack(truth["tau_ext"]), link=np.asarray(truth["link"]), force=np.stack(truth["force"])
+        )
+    return Recording(t=t, meta=meta, **signals)

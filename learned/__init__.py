@@ -1,0 +1,1 @@
+"""Learned detectors: torch models, KNN, training loop, checkpoints."""

@@ -1,0 +1,1 @@
+"""Model-based detectors: dynamics, observers and threshold rules."""

@@ -1,0 +1,64 @@
+"""Shared fixtures: the real Franka recordings in ../shared/realdata, read once per session."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = Path(os.environ.get("CONTACTBENCH_SHARED", REPO.parent / "shared"))
+REALDATA = SHARED / "realdata"
+STATIC = REALDATA / "tactileGestureDetection_configuration1"
+STATIC_CSV = STATIC / "labeled_data"
+FREE_MOTION = REALDATA / "gaz2019_exciting_trajectory"
+TRIALS = ("a4", "a5", "b6", "b8", "c12", "c2", "c3", "d3", "f2", "f3")
+
+
+def trial_csv(name: str) -> Path:
+    """Path of one real static trial's labelled CSV."""
+    return STATIC_CSV / f"{name}_labeled_data.csv.gz"
+
+
+@pytest.fixture(scope="session")
+def real_trials():
+    """All ten real static trials as Recordings, keyed by trial name."""
+    from data.importers import read_paper_csv
+
+    if not STATIC_CSV.is_dir():
+        pytest.fail(f"real data not found at {STATIC_CSV} (set CONTACTBENCH_SHARED)")
+    return {name: read_paper_csv(trial_csv(name)) for name in TRIALS}
+
+
+@pytest.fixture(scope="session")
+def free_motion():
+    """The real Gaz et al. free-motion log."""
+    from data.importers import read_gaz_log
+
+    return read_gaz_log(FREE_MOTION)
+
+
+@pytest.fixture(scope="session")
+def contract_data(real_trials):
+    """Small training and test recordings for the generic detector contract."""
+    train = [real_trials["a4"].slice(0, 900), real_trials["b6"].slice(0, 900)]
+    test = real_trials["c2"].slice(0, 700)
+    return train, test
+
+
+def make_recording(n=50, joints=7, fs=100.0, **overrides):
+    """A small synthetic recording for validation and format tests."""
+    from data.recording import Recording, RecordingMeta
+
+    rng = np.random.default_rng(0)
+    values = dict(
+        t=np.arange(n) / fs,
+        q=rng.normal(size=(n, joints)),
+        dq=rng.normal(size=(n, joints)),
+        tau_J=rng.normal(size=(n, joints)),
+        meta=RecordingMeta(name="synthetic", fs=fs),
+    )
+    values.update(overrides)
+    return Recording(**values)

@@ -1,0 +1,141 @@
+"""Metrics on hand-made sequences whose figures are worked out by hand.
+
+Rate 100 Hz and A = 30 ms, so the allowance is 3 samples. Ground truth in most
+cases: 10 no-contact samples, 10 contact samples [10, 20), 10 no-contact samples.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from compare.metrics import (
+    ContactCounts,
+    contact_metrics,
+    gesture_metrics,
+    macro_average,
+    pool,
+)
+
+T = np.arange(30) / 100.0
+A = 0.030
+TRUTH = np.r_[np.zeros(10), np.ones(10), np.zeros(10)].astype(int)
+
+
+def predicted(*runs, n=30):
+    p = np.zeros(n, int)
+    for start, stop in runs:
+        p[start:stop] = 1
+    return p
+
+
+def score(p, y=TRUTH):
+    return contact_metrics(y, p, T[: y.size], allowable_delay=A)
+
+
+def test_late_onset_inside_allowance_is_forgiven():
+    c = score(predicted((12, 20)))
+    # samples 10, 11 unscored; 8 TP; 10 + 10 TN
+    assert (c.tp, c.tn, c.fp, c.fn) == (8, 20, 0, 0)
+    assert c.acc == 100.0 and c.dfr == 0.0 and c.far == 0.0
+    assert c.dd == pytest.approx(20.0) and c.rd == pytest.approx(0.0)
+    assert c.missed_onsets == 0 and c.n_onsets == 1 and c.n_releases == 1
+
+
+def test_late_onset_beyond_allowance_counts_the_rest_as_error():
+    c = score(predicted((15, 20)))
+    # no match in [10, 13): missed; scoring from 13: 13, 14 FN, 15..19 TP
+    assert (c.tp, c.fn, c.tn, c.fp) == (5, 2, 20, 0)
+    assert c.dfr == pytest.approx(100 * 2 / 7)
+    assert c.acc == pytest.approx(100 * 25 / 27)
+    assert c.missed_onsets == 1 and math.isnan(c.dd)
+    # the event is still found, 50 ms late
+    assert c.event_recall == 100.0
+    assert c.summary()["delay_median_ms"] == pytest.approx(50.0)
+
+
+def test_missed_contact():
+    c = score(predicted())
+    # onset missed: scored from 13; the tail lets 17..19 go unscored (prediction already 0)
+    assert (c.tp, c.fn, c.tn, c.fp) == (0, 4, 20, 0)
+    assert c.dfr == 100.0 and c.acc == pytest.approx(100 * 20 / 24)
+    assert c.event_recall == 0.0 and c.events_detected == 0
+
+
+def test_early_release_within_allowance_is_forgiven():
+    c = score(predicted((10, 17)))
+    assert (c.tp, c.fn) == (7, 0) and c.dd == 0.0 and c.rd == 0.0
+
+
+def test_early_release_beyond_allowance():
+    c = score(predicted((10, 16)))
+    # 17..19 unscored, 16 is a false negative
+    assert (c.tp, c.fn) == (6, 1) and c.dfr == pytest.approx(100 / 7)
+
+
+def test_late_release():
+    inside = score(predicted((10, 22)))
+    assert inside.rd == pytest.approx(20.0) and (inside.tn, inside.fp) == (18, 0)
+    beyond = score(predicted((10, 25)))
+    # release missed within 3 samples: scored from 23, so 23, 24 are FP
+    assert beyond.missed_releases == 1 and math.isnan(beyond.rd)
+    assert (beyond.fp, beyond.tn) == (2, 15)
+    assert beyond.far == pytest.approx(100 * 2 / 17)
+
+
+def test_false_alarm_without_any_contact():
+    y = np.zeros(30, int)
+    c = score(predicted((5, 8)), y=y)
+    # a single segment with no label change: every sample scored
+    assert (c.fp, c.tn) == (3, 27) and c.far == 10.0
+    assert math.isnan(c.dfr) and c.false_alarms == 1
+    assert c.false_alarms_per_min == pytest.approx(1 / (0.30 / 60))
+
+
+def test_early_onset_is_forgiven_up_to_the_allowance():
+    # prediction rises 5 samples early: 7, 8, 9 unscored (changed before the label), 5, 6 FP
+    c = score(predicted((5, 20)))
+    assert (c.fp, c.tn, c.tp) == (2, 15, 10)
+    # as an event it touches the contact, so it is no false alarm
+    assert c.false_alarms == 0
+
+
+def test_gesture_confusion_and_per_gesture_figures():
+    gesture = TRUTH * 2  # a push
+    p = predicted((10, 20))
+    g_pred = np.where(p == 1, 2, 0)
+    g_pred[15:20] = 3  # second half called a grab
+    g = gesture_metrics(TRUTH, gesture, p, g_pred, T, allowable_delay=A)
+    assert g.confusion[2, 2] == 5 and g.confusion[2, 3] == 5 and g.confusion.sum() == 10
+    assert g.acc == 50.0
+    assert g.per_gesture_error() == {"P": 50.0}
+    assert g.per_gesture_contact_dfr() == {"P": 0.0}
+
+
+def test_gesture_scored_only_where_both_say_contact():
+    gesture = TRUTH * 1  # single tap
+    p = predicted((5, 15))  # early false alarm, half the contact
+    g_pred = np.where(p == 1, 1, 0)
+    g = gesture_metrics(TRUTH, gesture, p, g_pred, T, allowable_delay=A)
+    assert g.confusion.sum() == 5 and g.acc == 100.0
+    # contact scored [10, 17): 5 TP, 2 FN for ST
+    assert g.per_gesture_contact_dfr() == {"ST": pytest.approx(100 * 2 / 7)}
+
+
+def test_macro_average_and_pooled_differ_as_defined():
+    found = score(predicted((10, 20)))  # 10 TP
+    missed = score(predicted())  # 4 FN
+    assert macro_average([found, missed])["dfr_pct"] == pytest.approx(50.0)
+    pooled = pool([found, missed])
+    assert isinstance(pooled, ContactCounts)
+    assert pooled.dfr == pytest.approx(100 * 4 / 14)
+    assert pooled.n_onsets == 2 and pooled.missed_onsets == 1
+
+
+def test_default_allowance_is_150_ms_at_200_hz():
+    t = np.arange(100) / 200.0
+    y = np.r_[np.zeros(40), np.ones(60)].astype(int)
+    late29 = contact_metrics(y, np.r_[np.zeros(69), np.ones(31)].astype(int), t)
+    late30 = contact_metrics(y, np.r_[np.zeros(70), np.ones(30)].astype(int), t)
+    assert late29.missed_onsets == 0 and late29.dd == pytest.approx(145.0)
+    assert late30.missed_onsets == 1
