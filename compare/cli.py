@@ -46,12 +46,8 @@ def _user_errors(command):
 
 def _progress(items, description: str):
     """Iterate with a rich progress bar on stderr."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
     items = list(items)
-    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
-    with Progress(*columns, transient=True, console=_stderr_console()) as progress:
-        yield from progress.track(items, description=description)
+    yield from _progress_n(items, len(items), description)
 
 
 @functools.lru_cache(maxsize=1)
@@ -105,6 +101,84 @@ def inspect(file: Annotated[Path, typer.Argument(help="an MCAP recording (or a p
     typer.echo(describe(file))
 
 
+def _csv(value: str | None) -> tuple[str, ...] | None:
+    return None if value is None else tuple(v.strip() for v in value.split(",") if v.strip())
+
+
+@app.command()
+@_user_errors
+def simulate(
+    out: Annotated[Optional[Path], typer.Option("--out", "-o", help="dataset folder (default: the built-in dataset's cache folder)")] = None,
+    seed: Annotated[int, typer.Option(help="seeds the plant and every recording")] = 0,
+    poses: Annotated[Optional[str], typer.Option(help="comma-separated pose ids (default 1,2,3,4)")] = None,
+    gestures: Annotated[Optional[str], typer.Option(help="comma-separated gestures among ST,DT,P,G (default ST,P,G)")] = None,
+    recordings_per_gesture: Annotated[int, typer.Option(help="recordings per gesture and pose")] = 5,
+    touches_per_recording: Annotated[int, typer.Option(help="touches in each recording")] = 10,
+    free_motion: Annotated[int, typer.Option(help="free-motion recordings per pose")] = 1,
+    links: Annotated[Optional[str], typer.Option(help="touched bodies, comma-separated: 7, 8 (hand), 2..6")] = None,
+    fs: Annotated[float, typer.Option(help="recording rate in Hz: 200 (default) or 1000")] = 200.0,
+    jobs: Annotated[int, typer.Option("--jobs", "-j", help="parallel processes")] = 2,
+    force: Annotated[bool, typer.Option("--force", help="replace an existing dataset folder")] = False,
+) -> None:
+    """Simulate labelled recordings (the defaults build the built-in dataset)."""
+    import time
+
+    from data.builtin import DatasetSpec, default_dataset_path, generate_dataset
+    from data.simulate import SimulationConfig
+
+    if fs not in (200.0, 1000.0):
+        raise ContactbenchError(f"--fs {fs:g}: the simulator records at 200 or 1000 Hz")
+    spec_args: dict[str, Any] = dict(
+        seed=seed, recordings_per_gesture=recordings_per_gesture, touches_per_recording=touches_per_recording,
+        free_motion_recordings=free_motion, config=SimulationConfig(fs_record=fs),
+    )
+    if poses:
+        spec_args["poses"] = _csv(poses)
+    if gestures:
+        spec_args["gestures"] = _csv(gestures)
+    if links:
+        try:
+            spec_args["links"] = tuple(int(v) for v in _csv(links))
+        except ValueError:
+            raise ContactbenchError(f"--links {links!r}: expected comma-separated link numbers") from None
+    spec = DatasetSpec(**spec_args)
+    target = out or default_dataset_path(spec)
+    if out is None and (target / "dataset.json").is_file() and not force:
+        typer.echo(f"{target}: already generated (use --force to regenerate)")
+        return
+    start = time.perf_counter()
+    dataset = generate_dataset(
+        target, spec, n_jobs=jobs, force=force or (out is None and target.exists()),
+        progress=lambda items: _progress_n(items, len(spec.jobs()), "simulating"),
+    )
+    size = sum(dataset.path(e).stat().st_size for e in dataset.entries)
+    samples = sum(e.n_samples for e in dataset.entries)
+    typer.echo(
+        f"{target}: {len(dataset)} recordings, {samples} samples, {size / 1e6:.1f} MB "
+        f"in {time.perf_counter() - start:.1f} s"
+    )
+
+
+def _progress_n(items, total: int, description: str):
+    """A progress bar over an iterator of known length."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+    with Progress(*columns, transient=True, console=_stderr_console()) as progress:
+        yield from progress.track(items, total=total, description=description)
+
+
+def _resolve_data(paths: list[Path] | None) -> list[Path]:
+    """The given data paths, or the built-in dataset (generated once when missing)."""
+    if paths:
+        return paths
+    from data.builtin import DatasetSpec, default_dataset
+
+    spec = DatasetSpec()
+    dataset = default_dataset(spec, progress=lambda items: _progress_n(items, len(spec.jobs()), "simulating the built-in dataset"))
+    return [dataset.root]
+
+
 @app.command("list")
 def list_() -> None:
     """List every registered detector."""
@@ -119,7 +193,7 @@ def list_() -> None:
 @_user_errors
 def score(
     detector: Annotated[str, typer.Argument(help="registered detector name (see `compare list`)")],
-    data: Annotated[list[Path], typer.Option("--data", "-d", help="test recordings: dataset folder(s) or .mcap files")],
+    data: Annotated[Optional[list[Path]], typer.Option("--data", "-d", help="test recordings: dataset folder(s) or .mcap files (default: the built-in dataset)")] = None,
     train: Annotated[Optional[list[Path]], typer.Option("--train", "-t", help="training recordings (never scored)")] = None,
     leave_one_out: Annotated[bool, typer.Option("--leave-one-out", help="score each --data recording by a fit on the others")] = False,
     param: Annotated[Optional[list[str]], typer.Option("--param", "-p", help="detector parameter NAME=VALUE (JSON value)")] = None,
@@ -141,7 +215,7 @@ def score(
         raise ContactbenchError("--leave-one-out and --train exclude each other")
     params = {**_load_config(config, detector), **_parse_params(param)}
     model = registry.make(detector, **params)
-    test = load_recordings(data)
+    test = load_recordings(_resolve_data(data))
     if leave_one_out:
         results = loo(model, test, allowable_delay=allowable_delay)
     else:

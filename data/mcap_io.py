@@ -98,6 +98,11 @@ def write_mcap(recording: Recording, path: str | os.PathLike, *, force: bool = F
     path = Path(path)
     store = typestore()
     stamps = _time_ns(recording)
+    if stamps[0] < 0:
+        raise FormatError(
+            f"{path}: recording {recording.name!r} starts at {recording.t[0]} s; MCAP stamps cannot be negative "
+            "(shift t or set meta.extra['start_time_ns'])"
+        )
     Header = store.types["std_msgs/msg/Header"]
     Time = store.types["builtin_interfaces/msg/Time"]
 

@@ -1,0 +1,210 @@
+"""The built-in simulated dataset every command falls back to.
+
+`DatasetSpec` says what a simulated dataset holds; `generate_dataset` writes it
+(MCAP files plus ``dataset.json``) deterministically from its seed, and
+`default_dataset` returns the cached default one, generating it once.
+
+Default contents, per pose (4 poses, `data.simulate.POSES`): for each gesture ST,
+P and G, 5 recordings of 10 touches each, so that the 50 touches of a gesture cover
+every one of the 10 sites x 5 directions once, in a seeded random order; plus one
+free-motion recording (no contact). All recordings of a dataset share one "true"
+plant: the same robot, perturbed once from the nominal model by the seed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from data.dataset import Dataset, DatasetEntry
+from data.errors import ContactbenchError, OutputExistsError
+from data.simulate import (
+    DIRECTIONS,
+    HAND_LINK,
+    POSES,
+    SIMULATOR_VERSION,
+    GestureRanges,
+    SimulationConfig,
+    free_motion_scenario,
+    gesture_scenario,
+    simulate,
+    touch_sites,
+)
+
+CACHE_ENV = "CONTACTBENCH_CACHE"
+
+
+@dataclass(frozen=True)
+class DatasetSpec:
+    """What a simulated dataset holds.
+
+    Parameters
+    ----------
+    seed : int
+        Seeds the plant and every recording.
+    poses : tuple of str
+        Keys of `data.simulate.POSES`.
+    gestures : tuple of str
+        Gesture types (ST, DT, P, G); one type per recording, as in Song et al. 2025.
+    recordings_per_gesture : int
+        Recordings per gesture type and pose.
+    touches_per_recording : int
+    free_motion_recordings : int
+        Free-motion (no contact) recordings per pose.
+    links : tuple of int
+        Touched bodies (7 = link 7, 8 = hand; 2..6 for location studies).
+    config : SimulationConfig
+    ranges : GestureRanges
+    """
+
+    seed: int = 0
+    poses: tuple[str, ...] = ("1", "2", "3", "4")
+    gestures: tuple[str, ...] = ("ST", "P", "G")
+    recordings_per_gesture: int = 5
+    touches_per_recording: int = 10
+    free_motion_recordings: int = 1
+    links: tuple[int, ...] = (7, HAND_LINK)
+    config: SimulationConfig = field(default_factory=SimulationConfig)
+    ranges: GestureRanges = field(default_factory=GestureRanges)
+
+    def __post_init__(self) -> None:
+        unknown = [p for p in self.poses if p not in POSES]
+        if unknown:
+            raise ContactbenchError(f"unknown pose(s) {', '.join(unknown)} (known: {', '.join(POSES)})")
+        bad = [g for g in self.gestures if g not in ("ST", "DT", "P", "G")]
+        if bad:
+            raise ContactbenchError(f"unknown gesture(s) {', '.join(bad)} (ST, DT, P, G)")
+
+    def key(self) -> str:
+        """A short hash of everything that shapes the data (spec and simulator version)."""
+        text = json.dumps({"spec": asdict(self), "version": SIMULATOR_VERSION}, sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+    def jobs(self) -> list[dict[str, Any]]:
+        """One job per recording, each with its own seed (order-independent)."""
+        sites = touch_sites(self.links)
+        combos = [(site, direction) for site in sites for direction in DIRECTIONS]
+        jobs = []
+        for p_index, pose in enumerate(self.poses):
+            for g_index, gesture in enumerate(self.gestures):
+                order = np.random.default_rng([self.seed, p_index, g_index, 1]).permutation(len(combos))
+                per = self.touches_per_recording
+                for r in range(self.recordings_per_gesture):
+                    picks = [combos[order[(r * per + i) % len(combos)]] for i in range(per)]
+                    jobs.append({
+                        "name": f"pose{pose}-{gesture}-{r + 1:02d}", "pose": pose, "kind": "gestures",
+                        "plan": [(gesture, site, direction) for site, direction in picks],
+                        "seed": [self.seed, p_index, g_index, r, 2],
+                    })
+            for r in range(self.free_motion_recordings):
+                jobs.append({
+                    "name": f"pose{pose}-free-{r + 1:02d}", "pose": pose, "kind": "free",
+                    "seed": [self.seed, p_index, 99, r, 3],
+                })
+        return jobs
+
+
+def _models(spec: DatasetSpec):
+    """Nominal model (the robot's own) and the dataset's true plant."""
+    from observers.dynamics import RobotModel
+
+    nominal = RobotModel.panda(hand=True)
+    base = RobotModel.panda(hand=True, payload_kg=spec.config.payload_error_kg) if spec.config.payload_error_kg else nominal
+    config = spec.config
+    plant = base.perturbed(
+        np.random.default_rng([spec.seed, 7]), mass=config.mass_spread, com=config.com_spread,
+        inertia=config.inertia_spread, friction=config.friction_spread,
+    )
+    return nominal, plant
+
+
+def simulate_job(spec: DatasetSpec, job: dict[str, Any], models=None):
+    """Simulate one recording of a dataset spec."""
+    nominal, plant = models or _models(spec)
+    rng = np.random.default_rng(job["seed"])
+    if job["kind"] == "free":
+        scenario = free_motion_scenario(job["name"], job["pose"], rng)
+    else:
+        scenario = gesture_scenario(job["name"], job["pose"], rng, job["plan"], spec.ranges)
+    scenario.trial = job["name"]
+    scenario.seed = spec.seed
+    return simulate(scenario, nominal, plant, spec.config, rng)
+
+
+def _write_job(spec: DatasetSpec, job: dict[str, Any], folder: str) -> dict[str, Any]:
+    from data.mcap_io import write_mcap
+
+    recording = simulate_job(spec, job)
+    file = f"{job['name']}.mcap"
+    write_mcap(recording, Path(folder) / file, force=True)
+    return asdict(DatasetEntry.describe(recording, file))
+
+
+def generate_dataset(
+    out: str | os.PathLike, spec: DatasetSpec = DatasetSpec(), *, n_jobs: int = 1, force: bool = False,
+    progress: Callable[[Iterable], Iterable] | None = None,
+) -> Dataset:
+    """Simulate a whole dataset into ``out`` (built in a temporary folder, then renamed).
+
+    Parameters
+    ----------
+    out : path-like
+        Target folder; an existing one is only replaced with ``force=True``.
+    n_jobs : int
+        Parallel worker processes (joblib); results do not depend on it.
+    progress : callable, optional
+        Wraps the iterable of finished recordings (e.g. a progress bar).
+    """
+    from joblib import Parallel, delayed
+
+    out = Path(out)
+    if out.exists() and not force:
+        raise OutputExistsError(f"{out}: already exists (use --force to replace it)")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        jobs = spec.jobs()
+        runner = Parallel(n_jobs=n_jobs, return_as="generator")
+        results = runner(delayed(_write_job)(spec, job, str(staging)) for job in jobs)
+        entries = [DatasetEntry(**entry) for entry in (progress(results) if progress else results)]
+        dataset = Dataset(root=staging, entries=entries)
+        dataset.save_index()
+        (staging / "simulation.json").write_text(json.dumps({
+            "spec": asdict(spec), "key": spec.key(), "simulator_version": SIMULATOR_VERSION,
+        }, indent=2) + "\n")
+        if out.exists():
+            shutil.rmtree(out)
+        os.replace(staging, out)
+    finally:
+        if staging.exists():
+            shutil.rmtree(staging)
+    return Dataset.open(out)
+
+
+def cache_root() -> Path:
+    """Where built-in datasets are cached: ``$CONTACTBENCH_CACHE`` or ``~/.cache/contactbench``."""
+    return Path(os.environ.get(CACHE_ENV) or Path.home() / ".cache" / "contactbench")
+
+
+def default_dataset_path(spec: DatasetSpec = DatasetSpec()) -> Path:
+    """Cache folder of a spec's dataset (named by its key, so a changed simulator regenerates)."""
+    return cache_root() / f"sim-{spec.key()}"
+
+
+def default_dataset(
+    spec: DatasetSpec = DatasetSpec(), *, n_jobs: int = 2, progress: Callable[[Iterable], Iterable] | None = None,
+) -> Dataset:
+    """The built-in dataset, generated once into the cache when missing."""
+    path = default_dataset_path(spec)
+    if not (path / "dataset.json").is_file():
+        generate_dataset(path, spec, n_jobs=n_jobs, force=path.exists(), progress=progress)
+    return Dataset.open(path)

@@ -1,0 +1,191 @@
+"""The simulator: determinism, labels and truth, and realism against the real Franka data."""
+
+import numpy as np
+import pytest
+
+from data.builtin import DatasetSpec, default_dataset, generate_dataset, simulate_job
+from data.recording import GESTURE_IDS
+from data.simulate import (
+    DIRECTIONS,
+    POSES,
+    GestureRanges,
+    SimulationConfig,
+    Touch,
+    TouchSite,
+    force_profile,
+    gesture_scenario,
+    simulate,
+    touch_sites,
+)
+from observers.dynamics import RobotModel
+from observers.momentum import first_order_residual, momentum_terms
+
+DEFAULT = DatasetSpec()
+
+
+@pytest.fixture(scope="module")
+def pose1():
+    """The first two recordings of each gesture at pose 1, and pose 1's free motion, of the built-in dataset."""
+    spec = DatasetSpec(poses=("1",))
+    jobs = spec.jobs()
+    assert [j["name"] for j in jobs] == [j["name"] for j in DEFAULT.jobs() if j["pose"] == "1"]
+    picked = [j for j in jobs if j["kind"] == "free" or j["name"].endswith(("-01", "-02"))]
+    recordings = {j["name"]: simulate_job(spec, j) for j in picked}
+    return recordings
+
+
+def gesture_recordings(pose1):
+    return [r for name, r in pose1.items() if "free" not in name]
+
+
+def tau_ext_noise(recordings):
+    return np.mean([r.tau_ext[r.contact == 0].std(axis=0) for r in recordings], axis=0)
+
+
+def tau_J_step_noise(recordings):
+    steps = []
+    for r in recordings:
+        free = r.contact == 0
+        steps.append(np.diff(r.tau_J, axis=0)[free[1:] & free[:-1]])
+    return np.concatenate(steps).std(axis=0) / np.sqrt(2)
+
+
+def push_peaks(recordings, gesture=None):
+    peaks = []
+    for r in recordings:
+        for s, e in r.contact_events():
+            if gesture is None or r.gesture[s] == gesture:
+                base = r.tau_ext[max(0, s - 10):s].mean(axis=0)
+                peaks.append(np.abs(r.tau_ext[s:e] - base).max(axis=0))
+    return np.array(peaks)
+
+
+def test_default_dataset_plan():
+    jobs = DEFAULT.jobs()
+    assert {j["pose"] for j in jobs} == set(POSES)
+    for pose in POSES:
+        touches = [t for j in jobs if j["pose"] == pose and j["kind"] == "gestures" for t in j["plan"]]
+        assert len(touches) >= 150
+        for gesture in ("ST", "P", "G"):
+            spots = {(site.name, direction) for g, site, direction in touches if g == gesture}
+            assert len(spots) == 10 * 5  # every site x direction once
+        assert sum(j["kind"] == "free" for j in jobs if j["pose"] == pose) >= 1
+    assert len({j["name"] for j in jobs}) == len(jobs)
+
+
+def test_same_seed_same_recording_bit_for_bit():
+    spec = DatasetSpec(poses=("2",), touches_per_recording=2, recordings_per_gesture=1)
+    job = spec.jobs()[1]
+    a, b = simulate_job(spec, job), simulate_job(spec, job)
+    for name in ("t", "q", "tau_J", "tau_ext", "contact", "gesture"):
+        assert getattr(a, name).tobytes() == getattr(b, name).tobytes()
+    other = simulate_job(DatasetSpec(seed=1, poses=("2",), touches_per_recording=2, recordings_per_gesture=1), job)
+    assert not np.array_equal(other.tau_J, a.tau_J)
+
+
+def test_labels_and_truth_are_consistent(pose1):
+    for name, rec in pose1.items():
+        assert rec.fs == 200.0 and rec.meta.pose == "1" and rec.meta.source == "sim"
+        if "free" in name:
+            assert not rec.contact.any() and not rec.truth.tau_ext.any()
+            continue
+        gesture = name.split("-")[1]
+        assert set(np.unique(rec.gesture)) == {0, GESTURE_IDS[gesture]}
+        assert len(rec.contact_events()) == 10
+        force = np.linalg.norm(rec.truth.force, axis=1)
+        touched = np.abs(rec.truth.tau_ext).max(axis=1) > 0
+        assert np.all(touched[rec.contact == 1])  # labelled contact always has a true external torque
+        assert set(np.unique(rec.truth.link[touched])) <= {7, 8}
+        if gesture != "G":
+            assert force[rec.contact == 1].min() > 0.9  # glove threshold 1 N, sampled at 200 Hz
+
+
+def test_contact_on_link_4_leaves_the_wrist_free():
+    nominal = RobotModel.panda()
+    site = [s for s in touch_sites((4,))][0]
+    rng = np.random.default_rng(0)
+    scenario = gesture_scenario("link4", "1", rng, [("P", site, "left")])
+    rec = simulate(scenario, nominal, nominal, SimulationConfig.ideal(), rng)
+    peak = np.abs(rec.truth.tau_ext).max(axis=0)
+    assert peak[:4].max() > 0.5 and np.all(peak[4:] == 0.0)  # tau_ext = J^T F has no entries beyond link 4
+    assert set(np.unique(rec.truth.link)) == {0, 4}
+
+
+def test_ideal_plant_holds_still_without_touch():
+    nominal = RobotModel.panda()
+    rng = np.random.default_rng(0)
+    scenario = gesture_scenario("quiet", "3", rng, [])
+    rec = simulate(scenario, nominal, nominal, SimulationConfig.ideal(), rng)
+    np.testing.assert_allclose(rec.q, np.broadcast_to(POSES["3"], rec.q.shape), atol=1e-12)
+    np.testing.assert_allclose(rec.tau_ext, 0.0, atol=1e-9)
+    np.testing.assert_allclose(rec.tau_J, np.broadcast_to(nominal.gravity(np.array(POSES["3"])), rec.q.shape), atol=1e-9)
+
+
+def test_gesture_profiles():
+    site = TouchSite("s", 7, 0.0, 0.04)
+    t = np.arange(0, 3, 1e-3)
+    tap = Touch(0.5, "ST", site, "left", {"duration": 0.1, "peak": 10.0, "tangent": 0.0})
+    profile = force_profile(tap, t)
+    assert profile.max() == pytest.approx(10.0, rel=1e-3)
+    assert np.count_nonzero(profile) == pytest.approx(100, abs=1)
+    double = Touch(0.5, "DT", site, "left", {"duration": 0.05, "peak": 5.0, "peak2": 6.0, "gap": 0.2, "tangent": 0.0})
+    runs = np.flatnonzero(np.diff((force_profile(double, t) > 0).astype(int)) == 1)
+    assert runs.size == 2 and (runs[1] - runs[0]) * 1e-3 == pytest.approx(0.25, abs=2e-3)
+
+
+def test_recording_at_1khz():
+    spec = DatasetSpec(poses=("1",), touches_per_recording=1, recordings_per_gesture=1,
+                       config=SimulationConfig(fs_record=1000.0))
+    rec = simulate_job(spec, spec.jobs()[0])
+    assert rec.fs == 1000.0 and abs(np.median(np.diff(rec.t)) - 1e-3) < 1e-6
+    assert (np.diff(rec.tau_J, axis=0) == 0).mean() < 0.01  # no stale samples at the native rate
+
+
+def test_generate_and_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("CONTACTBENCH_CACHE", str(tmp_path / "cache"))
+    spec = DatasetSpec(poses=("4",), gestures=("ST", "DT"), recordings_per_gesture=1, touches_per_recording=2,
+                       free_motion_recordings=0)
+    first = default_dataset(spec, n_jobs=1)
+    names = sorted(e.name for e in first.entries)
+    assert names == ["pose4-DT-01", "pose4-ST-01"]
+    stamp = (first.root / "dataset.json").stat().st_mtime_ns
+    again = default_dataset(spec, n_jobs=1)
+    assert (again.root / "dataset.json").stat().st_mtime_ns == stamp  # generated once
+    dt = again.load("pose4-DT-01")
+    assert len(dt.contact_events()) == 4 and set(np.unique(dt.gesture)) == {0, 4}
+    parallel = generate_dataset(tmp_path / "parallel", spec, n_jobs=2)
+    assert parallel.load("pose4-ST-01").tau_J.tobytes() == again.load("pose4-ST-01").tau_J.tobytes()
+
+
+# ----------------------------------------------------------------------------- realism
+def test_noise_levels_match_the_real_trials(pose1, real_trials):
+    real = list(real_trials.values())
+    sim = gesture_recordings(pose1)
+    for figure in (tau_ext_noise, tau_J_step_noise):
+        ratio = figure(sim)[:4] / figure(real)[:4]
+        assert np.all((ratio > 0.5) & (ratio < 2.0)), (figure.__name__, ratio)
+
+
+def test_push_peaks_fall_in_the_real_range(pose1, real_trials):
+    real = push_peaks(real_trials.values())
+    low, high = np.percentile(real, 10, axis=0), np.percentile(real, 90, axis=0)
+    pushes = push_peaks(gesture_recordings(pose1), gesture=GESTURE_IDS["P"])
+    assert len(pushes) >= 20
+    inside = ((pushes[:, :2] >= low[:2]) & (pushes[:, :2] <= high[:2])).any(axis=1)
+    assert inside.mean() >= 0.5
+
+
+def test_free_motion_residual_matches_the_real_log(pose1, free_motion):
+    """A K = 25 1/s momentum observer sees residuals of the same size on simulated and real free motion."""
+    def p99(recording, model):
+        p, u = momentum_terms(model, recording.q, recording.dq, recording.tau_J)
+        r = first_order_residual(recording.t, p, u, 25.0)
+        start = int(recording.fs)  # skip the first second
+        return np.percentile(np.abs(r[start:]), 99, axis=0)
+
+    sim = pose1["pose1-free-01"]
+    assert np.abs(sim.dq).max() > 0.8 and not sim.contact.any()
+    real = p99(free_motion, RobotModel.panda(hand=False))  # the Gaz log has no hand
+    simulated = p99(sim, RobotModel.panda(hand=True))
+    ratio = simulated[:4] / real[:4]
+    assert np.all((ratio > 1 / 3) & (ratio < 3)), ratio
