@@ -18,11 +18,14 @@ $(STAMP): pyproject.toml constraints.txt
 REALDATA ?= ../shared/realdata
 
 demo: $(STAMP)
+	$(BIN)/compare simulate
+	$(BIN)/compare score franka-threshold --train-poses 1,2,3 --test-poses 4 \
+	  --json reports/demo/franka-threshold-sim-exp2.json --force
 	test -f build/real-static/dataset.json || \
 	  $(BIN)/compare import $(REALDATA)/tactileGestureDetection_configuration1 --out build/real-static
 	$(BIN)/compare score franka-threshold --data build/real-static --leave-one-out \
-	  --json reports/demo/franka-threshold.json --force
-	@echo "figures: reports/demo/franka-threshold.json"
+	  --json reports/demo/franka-threshold-real-loto.json --force
+	@echo "figures: reports/demo/"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -196,6 +196,8 @@ def score(
     data: Annotated[Optional[list[Path]], typer.Option("--data", "-d", help="test recordings: dataset folder(s) or .mcap files (default: the built-in dataset)")] = None,
     train: Annotated[Optional[list[Path]], typer.Option("--train", "-t", help="training recordings (never scored)")] = None,
     leave_one_out: Annotated[bool, typer.Option("--leave-one-out", help="score each --data recording by a fit on the others")] = False,
+    train_poses: Annotated[Optional[str], typer.Option(help="split --data by pose: fit on these poses (comma-separated)")] = None,
+    test_poses: Annotated[Optional[str], typer.Option(help="split --data by pose: score these poses")] = None,
     param: Annotated[Optional[list[str]], typer.Option("--param", "-p", help="detector parameter NAME=VALUE (JSON value)")] = None,
     config: Annotated[Optional[Path], typer.Option("--config", help="TOML file with [params] for the detector")] = None,
     allowable_delay: Annotated[float, typer.Option("--allowable-delay", help="A in seconds")] = 0.150,
@@ -211,15 +213,21 @@ def score(
 
     if json_out is not None and json_out.exists() and not force:
         raise OutputExistsError(f"{json_out}: already exists (use --force to overwrite)")
-    if leave_one_out and train:
-        raise ContactbenchError("--leave-one-out and --train exclude each other")
+    split = train_poses is not None or test_poses is not None
+    if sum((leave_one_out, bool(train), split)) > 1:
+        raise ContactbenchError("--leave-one-out, --train and --train-poses/--test-poses exclude each other")
+    if split and (train_poses is None or test_poses is None):
+        raise ContactbenchError("--train-poses and --test-poses go together")
     params = {**_load_config(config, detector), **_parse_params(param)}
     model = registry.make(detector, **params)
     test = load_recordings(_resolve_data(data))
+    training = load_recordings(train or [])
+    if split:
+        training, test = _split_by_pose(test, _csv(train_poses), _csv(test_poses))
     if leave_one_out:
         results = loo(model, test, allowable_delay=allowable_delay)
     else:
-        results = evaluate(model, test, train=load_recordings(train or []), allowable_delay=allowable_delay)
+        results = evaluate(model, test, train=training, allowable_delay=allowable_delay)
     summary = summarize(results)
     _print_contact_table(detector, results, summary)
     if json_out is not None:
@@ -227,6 +235,19 @@ def score(
             "detector": detector, "params": model.get_params(), "summary": summary,
             "recordings": {r.name: {"trained_on": list(r.trained_on), **r.contact.summary()} for r in results},
         })
+
+
+def _split_by_pose(recordings, train_poses, test_poses):
+    overlap = set(train_poses) & set(test_poses)
+    if overlap:
+        raise ContactbenchError(f"pose(s) {', '.join(sorted(overlap))} in both --train-poses and --test-poses")
+    train = [r for r in recordings if r.meta.pose in train_poses]
+    test = [r for r in recordings if r.meta.pose in test_poses and r.has_labels]
+    for label, chosen, wanted in (("--train-poses", train, train_poses), ("--test-poses", test, test_poses)):
+        if not chosen:
+            found = sorted({str(r.meta.pose) for r in recordings})
+            raise ContactbenchError(f"{label} {','.join(wanted)}: no such recordings (poses present: {', '.join(found)})")
+    return train, test
 
 
 def _load_config(path: Path | None, detector: str) -> dict[str, Any]:

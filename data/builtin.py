@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from data.cache import cache_root
 from data.dataset import Dataset, DatasetEntry
 from data.errors import ContactbenchError, OutputExistsError
 from data.simulate import (
@@ -39,9 +40,6 @@ from data.simulate import (
     simulate,
     touch_sites,
 )
-
-CACHE_ENV = "CONTACTBENCH_CACHE"
-
 
 @dataclass(frozen=True)
 class DatasetSpec:
@@ -188,11 +186,6 @@ def generate_dataset(
         if staging.exists():
             shutil.rmtree(staging)
     return Dataset.open(out)
-
-
-def cache_root() -> Path:
-    """Where built-in datasets are cached: ``$CONTACTBENCH_CACHE`` or ``~/.cache/contactbench``."""
-    return Path(os.environ.get(CACHE_ENV) or Path.home() / ".cache" / "contactbench")
 
 
 def default_dataset_path(spec: DatasetSpec = DatasetSpec()) -> Path:

@@ -232,8 +232,11 @@ def _stack(path: Path, topic: str, field: str, values: list, n_joints: int | Non
     return np.asarray(np.stack(values), dtype=np.float64)
 
 
-def read_mcap(path: str | os.PathLike) -> Recording:
+def read_mcap(path: str | os.PathLike, *, cache: bool = True) -> Recording:
     """Read a recording written by `write_mcap`, or a franka_ros2 bag with the same topics.
+
+    With ``cache=True`` the decoded arrays are reused from `data.cache` when the
+    file's bytes are unchanged (bit-exact; the MCAP file stays the source of truth).
 
     Raises
     ------
@@ -242,7 +245,16 @@ def read_mcap(path: str | os.PathLike) -> Recording:
     RecordingError
         The decoded arrays are inconsistent (NaN, non-monotonic time, joint count).
     """
+    from data.cache import decoded_path, load_decoded, store_decoded
+
     path = Path(path)
+    if cache and path.is_file():
+        cached = decoded_path(path)
+        recording = load_decoded(cached)
+        if recording is None:
+            recording = read_mcap(path, cache=False)
+            store_decoded(recording, cached)
+        return recording
     stored = read_metadata(path)
     try:
         columns = _decode_topics(path)

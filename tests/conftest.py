@@ -17,6 +17,18 @@ FREE_MOTION = REALDATA / "gaz2019_exciting_trajectory"
 TRIALS = ("a4", "a5", "b6", "b8", "c12", "c2", "c3", "d3", "f2", "f3")
 
 
+@pytest.fixture(scope="session", autouse=True)
+def private_cache(tmp_path_factory):
+    """Tests never read or write the user's cache (decoded recordings, built-in datasets)."""
+    previous = os.environ.get("CONTACTBENCH_CACHE")
+    os.environ["CONTACTBENCH_CACHE"] = str(tmp_path_factory.mktemp("cache"))
+    yield
+    if previous is None:
+        os.environ.pop("CONTACTBENCH_CACHE", None)
+    else:
+        os.environ["CONTACTBENCH_CACHE"] = previous
+
+
 def trial_csv(name: str) -> Path:
     """Path of one real static trial's labelled CSV."""
     return STATIC_CSV / f"{name}_labeled_data.csv.gz"

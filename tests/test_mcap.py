@@ -44,13 +44,22 @@ def sim_like():
     )
 
 
-def test_round_trip_is_bit_exact(sim_like, tmp_path):
+@pytest.mark.parametrize("cache", [False, True])
+def test_round_trip_is_bit_exact(sim_like, tmp_path, cache):
     path = write_mcap(sim_like, tmp_path / "sim.mcap")
-    back = read_mcap(path)
-    assert_bit_equal(sim_like, back)
-    assert back.meta == sim_like.meta
-    for key in ("tau_ext", "link", "force"):
-        assert getattr(back.truth, key).tobytes() == getattr(sim_like.truth, key).tobytes()
+    for _ in range(2):  # with the cache: a miss that decodes, then a hit
+        back = read_mcap(path, cache=cache)
+        assert_bit_equal(sim_like, back)
+        assert back.meta == sim_like.meta
+        for key in ("tau_ext", "link", "force"):
+            assert getattr(back.truth, key).tobytes() == getattr(sim_like.truth, key).tobytes()
+
+
+def test_cache_follows_the_file_content(sim_like, tmp_path):
+    path = write_mcap(sim_like, tmp_path / "sim.mcap")
+    assert read_mcap(path).n_samples == sim_like.n_samples
+    write_mcap(sim_like.slice(0, 20), path, force=True)  # same name, new bytes
+    assert read_mcap(path).n_samples == 20
 
 
 def test_round_trip_of_a_real_trial(real_trials, tmp_path):
@@ -91,7 +100,7 @@ def test_rosbags_and_mcap_ros2_read_the_same_arrays(sim_like, tmp_path):
     from mcap_ros2.decoder import DecoderFactory
 
     path = write_mcap(sim_like, tmp_path / "sim.mcap")
-    ours = read_mcap(path)  # rosbags
+    ours = read_mcap(path, cache=False)  # rosbags
     decoded: dict[str, list] = {}
     with open(path, "rb") as stream:
         for item in make_reader(stream, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
@@ -171,6 +180,6 @@ def test_decode_speed(benchmark, real_trials, tmp_path):
     """Samples per second decoded by `read_mcap` (rosbags), on a real 200 Hz trial."""
     rec = real_trials["a4"]
     path = write_mcap(rec, tmp_path / "a4.mcap")
-    back = benchmark(read_mcap, path)
+    back = benchmark(read_mcap, path, cache=False)
     assert back.n_samples == rec.n_samples
     benchmark.extra_info["samples_per_second"] = rec.n_samples / benchmark.stats.stats.median

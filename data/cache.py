@@ -1,0 +1,71 @@
+"""Where contactbench caches things, and the decoded-recording cache.
+
+Decoding an MCAP file with rosbags costs about 50 us per sample (four messages);
+the decoded arrays are kept as ``.npz`` under the cache root, keyed by the
+SHA-256 of the file's bytes, so a changed file is decoded again. The MCAP file
+stays the source of truth: the cache can be deleted at any time.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from data.atomic import atomic_output
+from data.recording import JOINT_SIGNALS, Recording, RecordingMeta, Truth
+
+CACHE_ENV = "CONTACTBENCH_CACHE"
+DECODED_VERSION = "1"
+_ARRAYS = ("t", *JOINT_SIGNALS, "contact", "gesture")
+
+
+def cache_root() -> Path:
+    """``$CONTACTBENCH_CACHE``, else ``~/.cache/contactbench``."""
+    return Path(os.environ.get(CACHE_ENV) or Path.home() / ".cache" / "contactbench")
+
+
+def file_digest(path: Path) -> str:
+    """SHA-256 of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as stream:
+        for block in iter(lambda: stream.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def decoded_path(path: Path) -> Path:
+    """The cache file of an MCAP file's decoded arrays."""
+    return cache_root() / "decoded" / f"{file_digest(path)}-v{DECODED_VERSION}.npz"
+
+
+def load_decoded(cache: Path) -> Recording | None:
+    """A recording from its cache file, or None when there is none (or it is unreadable)."""
+    if not cache.is_file():
+        return None
+    try:
+        with np.load(cache, allow_pickle=False) as stored:
+            arrays = {name: stored[name] for name in _ARRAYS if name in stored.files}
+            truth = None
+            if "truth_tau_ext" in stored.files:
+                truth = Truth(tau_ext=stored["truth_tau_ext"], link=stored["truth_link"], force=stored["truth_force"])
+            meta = RecordingMeta.from_dict(json.loads(str(stored["meta"])))
+    except (OSError, ValueError, KeyError):
+        return None
+    return Recording(**arrays, truth=truth, meta=meta)
+
+
+def store_decoded(recording: Recording, cache: Path) -> None:
+    """Write a recording's arrays to its cache file (atomically; failures are ignored)."""
+    arrays = {name: getattr(recording, name) for name in _ARRAYS if getattr(recording, name) is not None}
+    if recording.truth is not None:
+        arrays.update(truth_tau_ext=recording.truth.tau_ext, truth_link=recording.truth.link,
+                      truth_force=recording.truth.force)
+    try:
+        with atomic_output(cache) as tmp, open(tmp, "wb") as stream:
+            np.savez(stream, meta=np.array(recording.meta.to_json()), **arrays)
+    except OSError:
+        pass
