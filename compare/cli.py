@@ -237,6 +237,50 @@ def score(
         })
 
 
+@app.command()
+@_user_errors
+def tune(
+    detector: Annotated[str, typer.Argument(help="a detector with a threshold scale (model-based ones)")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="TOML file to write the chosen parameters to")],
+    data: Annotated[Optional[list[Path]], typer.Option("--data", "-d", help="training recordings (default: the built-in dataset)")] = None,
+    train_poses: Annotated[Optional[str], typer.Option(help="use only these poses of --data (comma-separated)")] = None,
+    target_far: Annotated[float, typer.Option(help="false-alarm target in %: lowest DFR with FAR at most this")] = 1.0,
+    maximize: Annotated[Optional[str], typer.Option(help="'acc': pick the best accuracy instead of a FAR target")] = None,
+    param: Annotated[Optional[list[str]], typer.Option("--param", "-p", help="detector parameter NAME=VALUE (JSON value)")] = None,
+    config: Annotated[Optional[Path], typer.Option("--config", help="TOML file with [params] to start from")] = None,
+    plot: Annotated[Optional[Path], typer.Option(help="PNG of the sweep (default: next to --out)")] = None,
+    allowable_delay: Annotated[float, typer.Option("--allowable-delay", help="A in seconds")] = 0.150,
+    force: Annotated[bool, typer.Option("--force", help="overwrite --out and --plot")] = False,
+) -> None:
+    """Sweep a detector's threshold scale on training recordings and write the chosen operating point."""
+    from compare import registry
+    from compare.tuning import plot_sweep, tune as run_tune, write_config
+    from data.dataset import load_recordings
+    from data.errors import OutputExistsError
+
+    plot = plot or out.with_suffix(".png")
+    for target in (out, plot):
+        if target.exists() and not force:
+            raise OutputExistsError(f"{target}: already exists (use --force to overwrite)")
+    model = registry.make(detector, **{**_load_config(config, detector), **_parse_params(param)})
+    recordings = load_recordings(_resolve_data(data))
+    if train_poses:
+        poses = _csv(train_poses)
+        recordings = [r for r in recordings if r.meta.pose in poses]
+        if not recordings:
+            raise ContactbenchError(f"--train-poses {train_poses}: no such recordings")
+    result = run_tune(detector, model, recordings, target_far=None if maximize else target_far, maximize=maximize,
+                      allowable_delay=allowable_delay)
+    write_config(result, out, force=force, allowable_delay=allowable_delay)
+    plot_sweep(result, plot, force=force)
+    chosen = result.chosen
+    typer.echo(
+        f"{detector}: threshold_scale {chosen.scale:g} ({result.criterion}) on {len(recordings)} training recordings: "
+        f"ACC {_fmt(chosen.acc)} %, DFR {_fmt(chosen.dfr)} %, FAR {_fmt(chosen.far)} %, DD {_fmt(chosen.dd)} ms"
+    )
+    typer.echo(f"wrote {out} and {plot}")
+
+
 def _split_by_pose(recordings, train_poses, test_poses):
     overlap = set(train_poses) & set(test_poses)
     if overlap:
@@ -290,7 +334,13 @@ def _print_contact_table(detector: str, results, summary) -> None:
     for label in ("macro", "pooled"):
         row = summary["contact"][label]
         table.add_row(f"[bold]{label}[/bold]", *(_fmt(row[c]) for c in CONTACT_COLUMNS))
-    Console(width=max(100, _stderr_console().width)).print(table)
+    console = Console(width=max(100, _stderr_console().width))
+    console.print(table)
+    if "gesture" in summary:
+        for label in ("macro", "pooled"):
+            row = summary["gesture"][label]
+            parts = ", ".join(f"{k.removeprefix('gesture_').removesuffix('_pct')} {_fmt(v)} %" for k, v in row.items())
+            console.print(f"gesture ({label}): {parts}")
 
 
 def main() -> None:

@@ -69,3 +69,21 @@ register(
     "franka-threshold", "observers.franka_threshold:FrankaThreshold",
     "vendor baseline: per-joint threshold on the robot's own bias-removed tau_ext",
 )
+
+_OBSERVER = "observers.detector:ObserverDetector"
+register("momentum", _OBSERVER, "first-order momentum observer (K = 25/s, Euler) + k-sigma thresholds")
+register("momentum-exact", _OBSERVER, "first-order momentum observer, exact discretisation + k-sigma thresholds",
+         estimator_params={"discretization": "exact"})
+register("momentum2", _OBSERVER, "second-order (PI) momentum observer (w = 25 rad/s) + k-sigma thresholds",
+         estimator="momentum2")
+register("momentum-velocity", _OBSERVER, "momentum observer + thresholds that grow with |dq|", rule="velocity")
+register("momentum-band", _OBSERVER, "momentum observer + band rule around a slow tracker (high-pass)", rule="band")
+register("momentum-cusum", _OBSERVER, "momentum observer + two-sided CUSUM", rule="cusum")
+register("kalman", _OBSERVER, "Kalman disturbance observer on [p; tau_ext] (filterpy) + k-sigma thresholds",
+         estimator="kalman")
+register("sliding-mode", _OBSERVER, "super-twisting sliding-mode momentum observer + k-sigma thresholds",
+         estimator="sliding-mode")
+register("energy", _OBSERVER, "scalar energy observer (blind at rest) + k-sigma threshold", estimator="energy")
+register("direct", _OBSERVER, "quasi-static residual tau_J - g(q) - friction + k-sigma thresholds", estimator="direct")
+register("momentum-gestures", "observers.gestures:GestureRuleDetector",
+         "momentum-observer contact + a decision tree on event features (ST/P/G rules)")

@@ -36,6 +36,8 @@ class FrankaThreshold(Detector):
     bias_window : float
         Seconds at the start of each recording used to estimate the bias; no
         contact is reported during it.
+    threshold_scale : float
+        Multiplies the thresholds (what `compare tune` sweeps).
 
     Attributes
     ----------
@@ -51,11 +53,13 @@ class FrankaThreshold(Detector):
 
     _tags = {"requires_fit": True, "family": "baseline"}
 
-    def __init__(self, *, thresholds: Any = None, k: float = 5.0, floor: float = 0.05, bias_window: float = 0.1):
+    def __init__(self, *, thresholds: Any = None, k: float = 5.0, floor: float = 0.05, bias_window: float = 0.1,
+                 threshold_scale: float = 1.0):
         self.thresholds = thresholds
         self.k = k
         self.floor = floor
         self.bias_window = bias_window
+        self.threshold_scale = threshold_scale
 
     @classmethod
     def _test_params(cls) -> dict[str, Any]:
@@ -100,9 +104,9 @@ class FrankaThreshold(Detector):
             values = np.broadcast_to(np.asarray(self.thresholds, dtype=np.float64), (n_joints,)).copy()
         else:
             values = self.thresholds_
-        if values.shape != (n_joints,) or np.any(values <= 0):
+        if values.shape != (n_joints,) or np.any(values <= 0) or not self.threshold_scale > 0:
             raise DetectorError(f"franka-threshold: thresholds must be {n_joints} positive values, got {values}")
-        return values
+        return values * self.threshold_scale
 
     # ---------------------------------------------------------------- streaming
     def _reset(self, meta: RecordingMeta | None) -> None:

@@ -1,34 +1,36 @@
-"""Decision rules that turn a per-joint residual (Nm) into contact decisions.
+"""Decision rules: from a bias-free residual (Nm, one row per sample) to contact.
 
-A residual is any estimate of the external joint torque, shape (N, n). The rules
-here are stateless and vectorised; streaming detectors call them on one row.
+Every rule is a small stateful object: `fit` learns noise statistics from
+no-contact residuals of training recordings, `reset` starts a recording and
+`step` returns ``(contact, score)`` for one sample; ``score > 1`` means the rule
+fires before hysteresis and dwell. ``scale`` multiplies every threshold, which
+is what `compare tune` sweeps. Any residual estimator combines with any rule.
+
+Rules (observers_background.md §2.7):
+
+- ``threshold``: |r_j| > theta_j, theta given (Nm) or k x the no-contact std.
+- ``velocity``: theta_j grows with |dq_j| (Sotoudehnejad et al., ICRA 2012):
+  theta_j = k (sigma_j + b_j |dq_j|), b_j fitted on the no-contact |r_j| vs |dq_j|.
+- ``band``: a slow tracker follows the residual (first-order low-pass at
+  ``cutoff`` Hz, frozen while in contact) and the rule thresholds r minus the
+  tracker: a high-pass that removes slow bias and drift (mc_energy_residual's
+  LpfThreshold).
+- ``cusum``: two-sided CUSUM per joint (Page 1954) on x = r / sigma:
+  g+ = max(0, g+ + x - nu), g- = max(0, g- - x - nu), fires when either exceeds h;
+  both are capped at 2 h so a release is seen within about 2 h / nu samples.
 """
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
 
-def noise_thresholds(
-    residuals: Sequence[np.ndarray], *, k: float, floor: float = 0.0
-) -> np.ndarray:
-    """Per-joint thresholds ``max(k * std, floor)`` from no-contact residuals.
-
-    Parameters
-    ----------
-    residuals : sequence of ndarray, each (N_i, n)
-        No-contact residual samples (Nm), pooled over recordings.
-    k : float
-        Multiple of the per-joint standard deviation.
-    floor : float
-        Smallest threshold in Nm (keeps near-silent joints from alarming on drift).
-
-    Returns
-    -------
-    ndarray, shape (n,)
-    """
+def noise_thresholds(residuals: Sequence[np.ndarray], *, k: float, floor: float = 0.0) -> np.ndarray:
+    """Per-joint thresholds ``max(k * std, floor)`` from no-contact residual samples (pooled)."""
     pooled = np.concatenate([np.asarray(r, dtype=np.float64) for r in residuals], axis=0)
     if pooled.shape[0] < 2:
         raise ValueError("need at least two no-contact samples to estimate noise")
@@ -36,8 +38,151 @@ def noise_thresholds(
 
 
 def threshold_score(residual: np.ndarray, thresholds: np.ndarray) -> np.ndarray:
-    """Largest per-joint ratio ``|r_j| / theta_j``; contact where it exceeds 1.
-
-    Works on one sample (n,) or many (N, n).
-    """
+    """Largest per-joint ratio ``|r_j| / theta_j``; one sample (n,) or many (N, n)."""
     return np.max(np.abs(residual) / thresholds, axis=-1)
+
+
+class DecisionRule(ABC):
+    """Base rule. ``fit(residuals, velocities)`` takes lists of (N_i, c) no-contact arrays."""
+
+    def __init__(self, *, k: float = 5.0, floor: float = 0.02, thresholds: Any = None):
+        self.k = k
+        self.floor = floor
+        self.thresholds = thresholds
+        self.scale = 1.0
+
+    def fit(self, residuals: Sequence[np.ndarray], velocities: Sequence[np.ndarray]) -> DecisionRule:
+        """Learn noise statistics; given ``thresholds`` are kept as they are."""
+        pooled = np.concatenate(residuals, axis=0)
+        self.noise_std_ = np.maximum(pooled.std(axis=0), 1e-9)
+        if self.thresholds is None:
+            self.thresholds_ = np.maximum(self.k * self.noise_std_, self.floor)
+        else:
+            self.thresholds_ = np.broadcast_to(np.asarray(self.thresholds, float), self.noise_std_.shape).copy()
+        self._fit_more(residuals, velocities)
+        return self
+
+    def _fit_more(self, residuals, velocities) -> None:
+        """Rule-specific statistics beyond the std."""
+
+    def reset(self, dt: float) -> None:
+        """Start a recording sampled every ``dt`` seconds (nominal)."""
+        self.dt = dt
+
+    @abstractmethod
+    def step(self, residual: np.ndarray, dq: np.ndarray) -> float:
+        """Score of one sample; > 1 means contact."""
+
+
+class ThresholdRule(DecisionRule):
+    """Constant per-joint thresholds: score = max_j |r_j| / (scale theta_j)."""
+
+    def step(self, residual, dq) -> float:
+        return float(np.max(np.abs(residual) / (self.scale * self.thresholds_)))
+
+
+class VelocityRule(DecisionRule):
+    """Thresholds that grow with joint speed: theta_j = scale k (sigma_j + b_j |dq_j|)."""
+
+    def _fit_more(self, residuals, velocities) -> None:
+        r = np.abs(np.concatenate(residuals, axis=0))
+        v = np.abs(np.concatenate(velocities, axis=0))
+        if r.shape[1] != v.shape[1]:  # a scalar residual: use the fastest joint
+            v = v.max(axis=1, keepdims=True)
+        slow = v < 0.05
+        rest = np.where(slow.sum(axis=0) > 10, np.sqrt((np.where(slow, r, 0) ** 2).sum(0) / np.maximum(slow.sum(0), 1)),
+                        self.noise_std_)
+        self.rest_std_ = np.maximum(rest, 1e-9)
+        # least squares of the excess |r| over the rest level on |dq|, through the origin
+        excess = np.maximum(r - self.rest_std_, 0.0)
+        self.slope_ = np.maximum((excess * v).sum(0) / np.maximum((v * v).sum(0), 1e-12), 0.0)
+
+    def step(self, residual, dq) -> float:
+        speed = np.abs(dq) if residual.size == dq.size else np.full(residual.size, np.abs(dq).max())
+        theta = self.scale * np.maximum(self.k * (self.rest_std_ + self.slope_ * speed), self.floor)
+        return float(np.max(np.abs(residual) / theta))
+
+
+class BandRule(DecisionRule):
+    """High-pass by a slow tracker frozen during contact: score on r minus the tracker."""
+
+    def __init__(self, *, k: float = 5.0, floor: float = 0.02, thresholds: Any = None, cutoff: float = 0.2):
+        super().__init__(k=k, floor=floor, thresholds=thresholds)
+        self.cutoff = cutoff
+
+    def reset(self, dt: float) -> None:
+        super().reset(dt)
+        self.track_ = None
+
+    def step(self, residual, dq) -> float:
+        if self.track_ is None:
+            self.track_ = residual.copy()
+        score = float(np.max(np.abs(residual - self.track_) / (self.scale * self.thresholds_)))
+        if score <= 1.0:  # follow slow drift only while no contact
+            alpha = 1.0 - np.exp(-2 * np.pi * self.cutoff * self.dt)
+            self.track_ = self.track_ + alpha * (residual - self.track_)
+        return score
+
+
+class CusumRule(DecisionRule):
+    """Two-sided CUSUM per channel on r / sigma, with drift nu and alarm level h."""
+
+    def __init__(self, *, k: float = 5.0, floor: float = 0.02, thresholds: Any = None, drift: float = 2.0,
+                 level: float = 8.0):
+        super().__init__(k=k, floor=floor, thresholds=thresholds)
+        self.drift = drift
+        self.level = level
+
+    def reset(self, dt: float) -> None:
+        super().reset(dt)
+        self.up_ = None
+        self.down_ = None
+
+    def step(self, residual, dq) -> float:
+        x = residual / np.maximum(self.noise_std_, self.floor / max(self.k, 1e-9))
+        if self.up_ is None:
+            self.up_ = np.zeros_like(x)
+            self.down_ = np.zeros_like(x)
+        h = self.scale * self.level
+        self.up_ = np.minimum(np.maximum(0.0, self.up_ + x - self.drift), 2 * h)
+        self.down_ = np.minimum(np.maximum(0.0, self.down_ - x - self.drift), 2 * h)
+        return float(max(self.up_.max(), self.down_.max()) / h)
+
+
+RULES: dict[str, type[DecisionRule]] = {
+    "threshold": ThresholdRule,
+    "velocity": VelocityRule,
+    "band": BandRule,
+    "cusum": CusumRule,
+}
+
+
+class Hysteresis:
+    """Hysteresis and minimum dwell on a rule's score, causal.
+
+    Contact starts once the score has exceeded 1 for ``dwell`` consecutive samples
+    and ends once it has fallen below ``release`` (a fraction of the threshold).
+    """
+
+    def __init__(self, *, release: float = 1.0, dwell: int = 1):
+        if not 0 < release <= 1.0:
+            raise ValueError(f"release must lie in (0, 1], got {release}")
+        if dwell < 1:
+            raise ValueError(f"dwell must be >= 1 sample, got {dwell}")
+        self.release = release
+        self.dwell = dwell
+        self.reset()
+
+    def reset(self) -> None:
+        self.active = False
+        self.run = 0
+
+    def step(self, score: float) -> bool:
+        if self.active:
+            self.active = score >= self.release
+            self.run = 0
+        else:
+            self.run = self.run + 1 if score > 1.0 else 0
+            if self.run >= self.dwell:
+                self.active = True
+        return self.active

@@ -53,11 +53,23 @@ def free_motion():
 
 
 @pytest.fixture(scope="session")
-def contract_data(real_trials):
-    """Small training and test recordings for the generic detector contract."""
+def real_contract_data(real_trials):
+    """Small real training and test recordings for the generic detector contract."""
     train = [real_trials["a4"].slice(0, 900), real_trials["b6"].slice(0, 900)]
     test = real_trials["c2"].slice(0, 700)
     return train, test
+
+
+@pytest.fixture(scope="session")
+def gesture_contract_data():
+    """Small simulated recordings with gesture labels (pose 1, seed 5), for detectors that classify."""
+    from data.builtin import DatasetSpec, simulate_job
+
+    spec = DatasetSpec(seed=5, poses=("1",), recordings_per_gesture=2, touches_per_recording=4, free_motion_recordings=0)
+    recordings = [simulate_job(spec, job) for job in spec.jobs()]
+    test = [r for r in recordings if r.name.endswith("-02")]
+    train = [r for r in recordings if r.name.endswith("-01")]
+    return train, test[1]
 
 
 def make_recording(n=50, joints=7, fs=100.0, **overrides):

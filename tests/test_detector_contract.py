@@ -24,6 +24,14 @@ def name(request):
     return request.param
 
 
+@pytest.fixture()
+def contract_data(name, request):
+    """Real recordings, or simulated ones with gesture labels for detectors that classify."""
+    cls = registry.entry(name).load()
+    fixture = "gesture_contract_data" if cls.get_tag("classifies_gestures") else "real_contract_data"
+    return request.getfixturevalue(fixture)
+
+
 def test_registry_builds_a_detector(name):
     detector = registry.make(name)
     assert isinstance(detector, Detector)

@@ -18,7 +18,7 @@ from data.simulate import (
     touch_sites,
 )
 from observers.dynamics import RobotModel
-from observers.momentum import first_order_residual, momentum_terms
+from observers.residuals import MomentumObserver
 
 DEFAULT = DatasetSpec()
 
@@ -178,8 +178,7 @@ def test_push_peaks_fall_in_the_real_range(pose1, real_trials):
 def test_free_motion_residual_matches_the_real_log(pose1, free_motion):
     """A K = 25 1/s momentum observer sees residuals of the same size on simulated and real free motion."""
     def p99(recording, model):
-        p, u = momentum_terms(model, recording.q, recording.dq, recording.tau_J)
-        r = first_order_residual(recording.t, p, u, 25.0)
+        r = MomentumObserver(model, gain=25.0).run(recording)
         start = int(recording.fs)  # skip the first second
         return np.percentile(np.abs(r[start:]), 99, axis=0)
 

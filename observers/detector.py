@@ -1,0 +1,219 @@
+"""`ObserverDetector`: any residual estimator combined with any decision rule.
+
+Per recording: the nominal model is built from the recording's metadata (robot,
+hand, payload) unless the detector overrides it; the estimator runs from the
+first sample; its mean over the second half of the first ``bias_window``
+seconds (the observer has settled, the robot must be free) is the static bias
+of model error and sensor offset, removed from then on. No contact is reported
+during the bias window. The rule turns the bias-free residual into a score,
+and hysteresis with a minimum dwell turns the score into contact.
+"""
+
+from __future__ import annotations
+
+import copy
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+
+from data.detector import Decision, Decisions, Detector
+from data.errors import DetectorError
+from data.recording import Recording, RecordingMeta, Sample
+from observers.residuals import ESTIMATORS, ResidualEstimator
+from observers.thresholds import RULES, DecisionRule, Hysteresis
+
+
+@lru_cache(maxsize=16)
+def _nominal_model(robot: str, urdf: str | None, hand: bool, payload_kg: float, friction: bool):
+    from observers.dynamics import RobotModel
+
+    meta = RecordingMeta(name="model", robot=robot, urdf=urdf, hand=hand, payload_kg=payload_kg)
+    return RobotModel.for_recording(meta, friction=friction)
+
+
+def _nominal_dt(meta: RecordingMeta) -> float:
+    """The nominal sample period of a recording (200 Hz when its metadata does not say)."""
+    return 1.0 / meta.fs if meta.fs else 0.005
+
+
+class ObserverDetector(Detector):
+    """A model-based contact detector: residual estimator + decision rule.
+
+    Parameters
+    ----------
+    estimator : str
+        One of `observers.residuals.ESTIMATORS`: ``momentum``, ``momentum2``,
+        ``kalman``, ``sliding-mode``, ``energy``, ``direct``.
+    estimator_params : dict, optional
+        Keyword arguments of the estimator (e.g. ``{"gain": 25.0}``).
+    rule : str
+        One of `observers.thresholds.RULES`: ``threshold``, ``velocity``, ``band``, ``cusum``.
+    rule_params : dict, optional
+        Keyword arguments of the rule (e.g. ``{"k": 5.0}``).
+    friction : bool
+        Compensate the Gaz et al. link-side friction.
+    hand : bool, optional
+        Model the Franka hand; None takes it from each recording's metadata.
+    payload_kg : float, optional
+        Payload in the model; None takes it from the metadata.
+    bias_window : float
+        Seconds at the start of a recording, free of contact, used to settle and take the bias.
+    threshold_scale : float
+        Multiplies every threshold (what `compare tune` sweeps).
+    release : float
+        Hysteresis: contact ends when the score drops below this fraction of the threshold.
+    dwell : int
+        Samples the score must stay above threshold before contact is declared.
+
+    Attributes
+    ----------
+    rule_ : DecisionRule
+        The fitted rule (noise statistics, thresholds).
+    residual_ : ndarray
+        The latest bias-free residual (Nm, Franka sign) while streaming.
+    """
+
+    _tags = {"requires_fit": True, "needs_model": True, "family": "model-based"}
+
+    def __init__(
+        self, *, estimator: str = "momentum", estimator_params: dict | None = None, rule: str = "threshold",
+        rule_params: dict | None = None, friction: bool = True, hand: bool | None = None,
+        payload_kg: float | None = None, bias_window: float = 0.3, threshold_scale: float = 1.0,
+        release: float = 1.0, dwell: int = 1,
+    ):
+        self.estimator = estimator
+        self.estimator_params = estimator_params
+        self.rule = rule
+        self.rule_params = rule_params
+        self.friction = friction
+        self.hand = hand
+        self.payload_kg = payload_kg
+        self.bias_window = bias_window
+        self.threshold_scale = threshold_scale
+        self.release = release
+        self.dwell = dwell
+
+    @classmethod
+    def _test_params(cls) -> dict[str, Any]:
+        return {"bias_window": 0.2}
+
+    # ---------------------------------------------------------------- building
+    def _check(self) -> None:
+        if self.estimator not in ESTIMATORS:
+            raise DetectorError(f"unknown estimator {self.estimator!r} (known: {', '.join(ESTIMATORS)})")
+        if self.rule not in RULES:
+            raise DetectorError(f"unknown rule {self.rule!r} (known: {', '.join(RULES)})")
+        if not self.bias_window > 0 or not self.threshold_scale > 0:
+            raise DetectorError("bias_window and threshold_scale must be > 0")
+
+    def make_estimator(self, meta: RecordingMeta) -> ResidualEstimator:
+        """A fresh estimator on the nominal model of a recording."""
+        self._check()
+        hand = meta.hand is not False if self.hand is None else bool(self.hand)
+        payload = meta.payload_kg if self.payload_kg is None else float(self.payload_kg)
+        model = _nominal_model(meta.robot, meta.urdf, hand, payload, bool(self.friction))
+        try:
+            return ESTIMATORS[self.estimator](model, friction=self.friction, **(self.estimator_params or {}))
+        except TypeError as exc:
+            raise DetectorError(f"estimator {self.estimator!r}: bad estimator_params ({exc})") from None
+
+    def _make_rule(self) -> DecisionRule:
+        try:
+            return RULES[self.rule](**(self.rule_params or {}))
+        except TypeError as exc:
+            raise DetectorError(f"rule {self.rule!r}: bad rule_params ({exc})") from None
+
+    # ----------------------------------------------------------------- fitting
+    def estimate(self, recording: Recording) -> np.ndarray:
+        """Raw estimates of a whole recording, (N, channels), bias not removed."""
+        return self.make_estimator(recording.meta).run(recording)
+
+    def bias_slices(self, t: np.ndarray) -> tuple[int, int]:
+        """Sample indices (start, stop) of the bias average; stop ends the silent window."""
+        elapsed = t - t[0]
+        start = int(np.searchsorted(elapsed, self.bias_window / 2, side="left"))
+        stop = int(np.searchsorted(elapsed, self.bias_window, side="left"))
+        return start, stop
+
+    def _unbiased(self, recording: Recording, estimate: np.ndarray) -> tuple[np.ndarray, int]:
+        start, stop = self.bias_slices(recording.t)
+        if stop >= recording.n_samples or stop <= start:
+            raise DetectorError(
+                f"recording {recording.name!r}: bias_window {self.bias_window} s does not fit its {recording.duration:.3f} s"
+            )
+        bias = np.zeros(estimate.shape[1])
+        for row in estimate[start:stop]:  # same summation order as streaming
+            bias = bias + row
+        return estimate - bias / (stop - start), stop
+
+    def _fit(self, recordings: list[Recording]) -> None:
+        self._check()
+        residuals, velocities = [], []
+        for recording in recordings:
+            residual, stop = self._unbiased(recording, self.estimate(recording))
+            free = np.ones(recording.n_samples, bool) if recording.contact is None else recording.contact == 0
+            free[:stop] = False
+            residuals.append(residual[free])
+            velocities.append(recording.dq[free])
+        self.rule_ = self._make_rule().fit(residuals, velocities)
+
+    # --------------------------------------------------------------- streaming
+    def _fresh_rule(self, dt: float) -> DecisionRule:
+        rule = copy.deepcopy(self.rule_)
+        rule.scale = self.threshold_scale
+        rule.reset(dt)
+        return rule
+
+    def _reset(self, meta: RecordingMeta | None) -> None:
+        if meta is None:
+            raise DetectorError(f"{type(self).__name__}.reset needs the recording's metadata (robot model)")
+        self._estimator = self.make_estimator(meta)
+        self._rule = self._fresh_rule(_nominal_dt(meta))
+        self._hysteresis = Hysteresis(release=self.release, dwell=self.dwell)
+        self._t0 = None
+        self._bias_sum = None
+        self._bias_count = 0
+        self.__dict__.pop("bias_", None)
+        self.__dict__.pop("residual_", None)
+
+    def _update(self, sample: Sample) -> Decision:
+        if self._t0 is None:
+            self._t0 = sample.t
+            raw = self._estimator.reset(sample.t, sample.q, sample.dq, sample.tau_J)
+            self._bias_sum = np.zeros_like(raw)
+        else:
+            raw = self._estimator.update(sample.t, sample.q, sample.dq, sample.tau_J)
+        elapsed = sample.t - self._t0
+        if elapsed < self.bias_window:
+            if elapsed >= self.bias_window / 2:
+                self._bias_sum = self._bias_sum + raw
+                self._bias_count += 1
+            return Decision(t=sample.t, contact=False)
+        if not hasattr(self, "bias_"):
+            if self._bias_count == 0:
+                raise DetectorError(f"bias_window {self.bias_window} s holds no samples")
+            self.bias_ = self._bias_sum / self._bias_count
+        self.residual_ = raw - self.bias_
+        score = self._rule.step(self.residual_, sample.dq)
+        return Decision(t=sample.t, contact=self._hysteresis.step(score), score=score)
+
+    # ------------------------------------------------------------------- batch
+    def decide(self, recording: Recording, estimate: np.ndarray, threshold_scale: float | None = None) -> Decisions:
+        """Decisions from precomputed raw estimates (lets tuning reuse one estimate per recording)."""
+        residual, stop = self._unbiased(recording, estimate)
+        rule = self._fresh_rule(_nominal_dt(recording.meta))
+        if threshold_scale is not None:
+            rule.scale = threshold_scale
+        hysteresis = Hysteresis(release=self.release, dwell=self.dwell)
+        out = Decisions.empty(recording.n_samples)
+        for k in range(stop, recording.n_samples):
+            score = rule.step(residual[k], recording.dq[k])
+            out.score[k] = score
+            out.contact[k] = hysteresis.step(score)
+        residual[:stop] = 0.0
+        out.diagnostics["residual"] = residual
+        return out
+
+    def _process(self, recording: Recording) -> Decisions:
+        return self.decide(recording, self.estimate(recording))

@@ -1,0 +1,353 @@
+"""Residual estimators: external joint torque from q, dq, tau_J and the robot model.
+
+**Sign convention (the only one in contactbench).** Every estimate here has the
+sign of the robot's own ``tau_ext`` (Franka): it moves *with* tau_J, about tau_J
+minus the model torque. That is minus De Luca's residual r (the torque applied
+*to* the robot, which `Recording.truth.tau_ext` holds), so a push that the
+simulator records as truth ``+x`` is estimated as about ``-x``.
+
+Each estimator is a small numerical filter in the filterpy mould: built on an
+immutable `RobotModel`, started with `reset` on a recording's first sample (an
+arm already moving is fine: integrals start at p(0)), advanced with `update`
+using the recording's actual time steps, and keeps its state inspectable
+(``residual`` after every step, plus filter-specific diagnostics). `run` is the
+batch path; it calls the same step code, so streaming and batch agree exactly.
+
+Equations: observers_background.md §2.1-2.5 (De Luca and Mattone 2005;
+Haddadin, De Luca and Albu-Schaeffer, T-RO 2017; Garofalo et al., ICRA 2019;
+Hu and Xiong, TIE 2018).
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from typing import Any, ClassVar
+
+import numpy as np
+
+
+class ResidualEstimator(ABC):
+    """Base class: per-run state over an immutable robot model.
+
+    Parameters
+    ----------
+    model : observers.dynamics.RobotModel
+        The detector's (nominal) model.
+    friction : bool
+        Subtract the model's link-side friction tau_f(dq) from tau_J.
+    """
+
+    #: Number of output channels: None = one per joint, 1 for scalar observers.
+    channels: ClassVar[int | None] = None
+
+    def __init__(self, model, *, friction: bool = True):
+        self.model = model
+        self.friction = friction
+        self._data = model.create_data()
+        self.residual = np.zeros(self.n_channels)
+        self.t = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state.pop("_data", None)  # a Pinocchio workspace is rebuilt, not pickled
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._data = self.model.create_data()
+
+    @property
+    def n_channels(self) -> int:
+        """Output channels (joints, or 1 for a scalar observer)."""
+        return self.channels or self.model.n_joints
+
+    # shared model terms, computed with Pinocchio directly (this is the hot path)
+    def _terms(self, q: np.ndarray, dq: np.ndarray, tau_J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Momentum p = M dq and observer input u = tau_J - tau_f + C^T dq - g."""
+        import pinocchio as pin
+
+        model, data = self.model.model, self._data
+        M = pin.crba(model, data, q)
+        C = pin.computeCoriolisMatrix(model, data, q, dq)
+        g = pin.computeGeneralizedGravity(model, data, q)
+        u = tau_J + C.T @ dq - g
+        if self.friction:
+            u = u - self.model.friction_torque(dq)
+        return M @ dq, u
+
+    def reset(self, t: float, q: np.ndarray, dq: np.ndarray, tau_J: np.ndarray) -> np.ndarray:
+        """Start on a recording's first sample; the residual starts at zero."""
+        self.t = t
+        self.residual = np.zeros(self.n_channels)
+        self._reset(q, dq, tau_J)
+        return self.residual
+
+    def update(self, t: float, q: np.ndarray, dq: np.ndarray, tau_J: np.ndarray) -> np.ndarray:
+        """Advance to time ``t`` (s); returns the estimate (Franka sign, Nm)."""
+        dt = t - self.t
+        if not dt > 0:
+            raise ValueError(f"time must increase: {self.t} s then {t} s")
+        self.t = t
+        self.residual = self._update(dt, q, dq, tau_J)
+        return self.residual
+
+    def run(self, recording) -> np.ndarray:
+        """Estimates over a whole recording, shape (N, channels); equals streaming."""
+        out = np.empty((recording.n_samples, self.n_channels))
+        out[0] = self.reset(recording.t[0], recording.q[0], recording.dq[0], recording.tau_J[0])
+        for k in range(1, recording.n_samples):
+            out[k] = self.update(recording.t[k], recording.q[k], recording.dq[k], recording.tau_J[k])
+        return out
+
+    @abstractmethod
+    def _reset(self, q, dq, tau_J) -> None:
+        """Initialise the filter state."""
+
+    @abstractmethod
+    def _update(self, dt, q, dq, tau_J) -> np.ndarray:
+        """One step; return the estimate in the Franka sign."""
+
+
+def _per_joint(value: Any, n: int, name: str) -> np.ndarray:
+    array = np.broadcast_to(np.asarray(value, dtype=np.float64), (n,)).copy()
+    if np.any(array <= 0):
+        raise ValueError(f"{name} must be positive, got {value}")
+    return array
+
+
+class MomentumObserver(ResidualEstimator):
+    """First-order generalized momentum observer, r = K/(s + K) tau_ext per joint.
+
+    Parameters
+    ----------
+    gain : float or sequence
+        K in 1/s, per joint or one for all (typical 10-100; §2.1).
+    discretization : {"euler", "exact"}
+        ``"euler"``: r_k = K (p_k - I_k), I_k = I_{k-1} + dt (u_k + r_{k-1}), I_0 = p_0.
+        ``"exact"``: the zero-order-hold filter r_k = g r_{k-1} + (1 - g)((p_k - p_{k-1})/dt - u_k),
+        g = exp(-K dt), exact for any step (Euler needs K dt < 1 to stay monotone).
+    """
+
+    def __init__(self, model, *, gain: Any = 25.0, discretization: str = "euler", friction: bool = True):
+        super().__init__(model, friction=friction)
+        if discretization not in ("euler", "exact"):
+            raise ValueError(f"discretization must be 'euler' or 'exact', got {discretization!r}")
+        self.gain = _per_joint(gain, model.n_joints, "gain")
+        self.discretization = discretization
+
+    def _reset(self, q, dq, tau_J) -> None:
+        p, _ = self._terms(q, dq, tau_J)
+        self.integral = p.copy()  # Euler: I_0 = p_0, so r_0 = 0 at any initial velocity
+        self.p_previous = p
+        self.r = np.zeros(self.model.n_joints)  # De Luca sign
+
+    def _update(self, dt, q, dq, tau_J) -> np.ndarray:
+        p, u = self._terms(q, dq, tau_J)
+        if self.discretization == "euler":
+            self.integral = self.integral + dt * (u + self.r)
+            self.r = self.gain * (p - self.integral)
+        else:
+            decay = np.exp(-self.gain * dt)
+            self.r = decay * self.r + (1.0 - decay) * ((p - self.p_previous) / dt - u)
+            self.p_previous = p
+        return -self.r
+
+
+class SecondOrderMomentumObserver(ResidualEstimator):
+    """Second-order (PI) momentum observer: r = (2 zeta w s + w^2) / (s^2 + 2 zeta w s + w^2) tau_ext.
+
+    With s = p - p_0 - integral(u + r) the momentum error, r = K1 s + K2 integral(s),
+    K1 = 2 zeta w, K2 = w^2: steeper noise roll-off than the first-order observer.
+
+    Parameters
+    ----------
+    bandwidth : float
+        w in rad/s.
+    damping : float
+        zeta.
+    """
+
+    def __init__(self, model, *, bandwidth: Any = 25.0, damping: float = 1.0, friction: bool = True):
+        super().__init__(model, friction=friction)
+        w = _per_joint(bandwidth, model.n_joints, "bandwidth")
+        self.k1, self.k2 = 2.0 * damping * w, w**2
+
+    def _reset(self, q, dq, tau_J) -> None:
+        p, _ = self._terms(q, dq, tau_J)
+        self.integral = p.copy()
+        self.error_integral = np.zeros_like(p)
+        self.r = np.zeros_like(p)
+
+    def _update(self, dt, q, dq, tau_J) -> np.ndarray:
+        p, u = self._terms(q, dq, tau_J)
+        self.integral = self.integral + dt * (u + self.r)
+        error = p - self.integral
+        self.error_integral = self.error_integral + dt * error
+        self.r = self.k1 * error + self.k2 * self.error_integral
+        return -self.r
+
+
+class KalmanObserver(ResidualEstimator):
+    """Kalman filter on x = [p; tau_d] with a random-walk disturbance (Hu and Xiong 2018), on filterpy.
+
+    dp/dt = u + tau_d, d tau_d/dt = w; the measurement is p = M(q) dq. With a fixed
+    gain this is the first-order momentum observer; Q/R set its bandwidth.
+
+    Parameters
+    ----------
+    q_momentum : float
+        Process noise density of p, (N m s)^2 / s.
+    q_disturbance : float
+        Random-walk density of tau_d, Nm^2 / s (larger: faster, noisier).
+    r_momentum : float
+        Measurement variance of p, (N m s)^2.
+
+    Attributes
+    ----------
+    kf : filterpy.kalman.KalmanFilter
+        Its ``y`` (innovation), ``K`` (gain) and ``P`` stay inspectable after each step.
+    """
+
+    def __init__(self, model, *, q_momentum: float = 1e-3, q_disturbance: float = 300.0, r_momentum: float = 1e-4,
+                 friction: bool = True):
+        super().__init__(model, friction=friction)
+        self.q_momentum, self.q_disturbance, self.r_momentum = q_momentum, q_disturbance, r_momentum
+
+    def _reset(self, q, dq, tau_J) -> None:
+        from filterpy.kalman import KalmanFilter
+
+        n = self.model.n_joints
+        p, _ = self._terms(q, dq, tau_J)
+        kf = KalmanFilter(dim_x=2 * n, dim_z=n, dim_u=n)
+        kf.x = np.concatenate([p, np.zeros(n)])
+        kf.P = np.diag(np.r_[np.full(n, self.r_momentum), np.full(n, 1e-6)])
+        kf.H = np.hstack([np.eye(n), np.zeros((n, n))])
+        kf.R = np.eye(n) * self.r_momentum
+        self.kf = kf
+        self._eye = np.eye(n)
+
+    def _update(self, dt, q, dq, tau_J) -> np.ndarray:
+        n = self.model.n_joints
+        p, u = self._terms(q, dq, tau_J)
+        F = np.eye(2 * n)
+        F[:n, n:] = self._eye * dt
+        B = np.vstack([self._eye * dt, np.zeros((n, n))])
+        Q = np.diag(np.r_[np.full(n, self.q_momentum * dt), np.full(n, self.q_disturbance * dt)])
+        self.kf.predict(u=u, B=B, F=F, Q=Q)
+        self.kf.update(p)
+        return -self.kf.x[n:].copy()
+
+
+class SlidingModeObserver(ResidualEstimator):
+    """Super-twisting sliding-mode momentum observer (Garofalo et al., ICRA 2019).
+
+    With e = p_hat - p and sign(e) smoothed as tanh(50 e) (mikhel1984/ext_observer):
+
+        dp_hat/dt = u + sigma - T2 e - T1 |e|^(1/2) sign(e)
+        dsigma/dt = -S1 sign(e) - S2 e,       sigma -> tau_ext
+
+    Parameters
+    ----------
+    s1, s2 : float
+        Gains of the disturbance estimate; T1 = 2 sqrt(S1), T2 = 2 sqrt(S2). S1 bounds
+        how fast sigma can move (Nm/s): a touch rises by ~10 Nm within ~0.1 s, so S1
+        must exceed ~100 (ext_observer's test values, S1 = 15-20, are for slow toys).
+    smoothing : float
+        Slope of the tanh that replaces sign(), 1/(N m s).
+    """
+
+    def __init__(self, model, *, s1: float = 200.0, s2: float = 50.0, smoothing: float = 10.0, friction: bool = True):
+        super().__init__(model, friction=friction)
+        self.s1, self.s2, self.smoothing = s1, s2, smoothing
+        self.t1, self.t2 = 2.0 * math.sqrt(s1), 2.0 * math.sqrt(s2)
+
+    def _reset(self, q, dq, tau_J) -> None:
+        p, _ = self._terms(q, dq, tau_J)
+        self.p_hat = p.copy()
+        self.sigma = np.zeros_like(p)
+
+    def _update(self, dt, q, dq, tau_J) -> np.ndarray:
+        p, u = self._terms(q, dq, tau_J)
+        error = self.p_hat - p
+        sign = np.tanh(self.smoothing * error)
+        self.p_hat = self.p_hat + dt * (u + self.sigma - self.t2 * error - self.t1 * np.sqrt(np.abs(error)) * sign)
+        self.sigma = self.sigma + dt * (-self.s1 * sign - self.s2 * error)
+        return -self.sigma.copy()
+
+
+class EnergyObserver(ResidualEstimator):
+    """Scalar energy observer: sigma -> dq^T tau_ext, with d sigma/dt = k (dq^T tau_ext - sigma).
+
+    sigma = k (T - T_0 - integral(dq^T (tau_J - tau_f - g) + sigma)), T = dq^T M dq / 2.
+    Cheap, but **blind at rest and whenever dq is orthogonal to tau_ext**: a push on
+    a robot that holds still is invisible until the arm yields (§2.3).
+
+    Parameters
+    ----------
+    gain : float
+        k in 1/s.
+    """
+
+    channels = 1
+
+    def __init__(self, model, *, gain: float = 25.0, friction: bool = True):
+        super().__init__(model, friction=friction)
+        self.gain = gain
+
+    def _energy_terms(self, q, dq, tau_J) -> tuple[float, float]:
+        import pinocchio as pin
+
+        model, data = self.model.model, self._data
+        M = pin.crba(model, data, q)
+        g = pin.computeGeneralizedGravity(model, data, q)
+        power = tau_J - g
+        if self.friction:
+            power = power - self.model.friction_torque(dq)
+        return 0.5 * float(dq @ M @ dq), float(dq @ power)
+
+    def _reset(self, q, dq, tau_J) -> None:
+        kinetic, _ = self._energy_terms(q, dq, tau_J)
+        self.integral = kinetic
+        self.sigma = 0.0
+
+    def _update(self, dt, q, dq, tau_J) -> np.ndarray:
+        kinetic, power = self._energy_terms(q, dq, tau_J)
+        self.integral += dt * (power + self.sigma)
+        self.sigma = self.gain * (kinetic - self.integral)
+        return np.array([-self.sigma])
+
+
+class DirectResidual(ResidualEstimator):
+    """Quasi-static residual tau_J - g(q) - tau_f(dq): no observer lag, no dynamics.
+
+    The simplest model baseline (libfranka examples/force_control.cpp does this);
+    it already has the Franka sign, and ignores M ddq + C dq, so it errs in motion.
+    """
+
+    def _reset(self, q, dq, tau_J) -> None:
+        pass
+
+    def _update(self, dt, q, dq, tau_J) -> np.ndarray:
+        import pinocchio as pin
+
+        estimate = tau_J - pin.computeGeneralizedGravity(self.model.model, self._data, q)
+        if self.friction:
+            estimate = estimate - self.model.friction_torque(dq)
+        return estimate
+
+    def reset(self, t, q, dq, tau_J) -> np.ndarray:
+        super().reset(t, q, dq, tau_J)
+        self.residual = self._update(1.0, q, dq, tau_J)  # instantaneous: valid from the first sample
+        return self.residual
+
+
+#: Estimator kinds by the names detectors and configs use.
+ESTIMATORS: dict[str, type[ResidualEstimator]] = {
+    "momentum": MomentumObserver,
+    "momentum2": SecondOrderMomentumObserver,
+    "kalman": KalmanObserver,
+    "sliding-mode": SlidingModeObserver,
+    "energy": EnergyObserver,
+    "direct": DirectResidual,
+}

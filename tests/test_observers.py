@@ -1,0 +1,158 @@
+"""Model-based residual estimators and decision rules, against known truth."""
+
+import math
+
+import numpy as np
+import pytest
+
+from data.builtin import DatasetSpec, simulate_job
+from data.simulate import POSES, SimulationConfig, Touch, gesture_scenario, simulate, touch_sites
+from observers.detector import ObserverDetector
+from observers.dynamics import RobotModel
+from observers.residuals import (
+    ESTIMATORS,
+    DirectResidual,
+    EnergyObserver,
+    KalmanObserver,
+    MomentumObserver,
+    SecondOrderMomentumObserver,
+    SlidingModeObserver,
+)
+from observers.thresholds import CusumRule, Hysteresis, ThresholdRule, VelocityRule
+
+NOMINAL = RobotModel.panda()
+
+
+def step_recording(fs=1000.0, level=10.0, start=0.5):
+    """A push that rises in 1 ms (a step) on an ideal plant (perfect model, no noise)."""
+    site = touch_sites((7,))[3]
+    touch = Touch(start, "P", site, "left", {"ramp": 1e-3, "hold": 1.0, "level": level, "tremor_freq": 10.0,
+                                              "tremor_amp": 0.0, "phase": 0.0, "drift": 0.0, "tangent": 0.0})
+    from data.simulate import Scenario
+
+    scenario = Scenario("step", "1", np.array(POSES["1"]), duration=start + 1.2, touches=[touch])
+    config = SimulationConfig.ideal(fs_record=fs)
+    return simulate(scenario, NOMINAL, NOMINAL, config, np.random.default_rng(0))
+
+
+@pytest.mark.parametrize("discretization", ["euler", "exact"])
+@pytest.mark.parametrize("fs", [1000.0, 200.0])
+def test_first_order_observer_is_k_over_s_plus_k(discretization, fs):
+    """Perfect model, no noise: delay to threshold theta of a step A is ln(A / (A - theta)) / K, within a sample."""
+    rec = step_recording(fs=fs)
+    gain = 25.0
+    estimate = MomentumObserver(NOMINAL, gain=gain, discretization=discretization).run(rec)
+    truth = -rec.truth.tau_ext  # estimates carry the Franka sign
+    true_onset = 0.5 + 1e-3  # the step is complete 1 ms after the touch starts (1 kHz plant)
+    settled = int(np.searchsorted(rec.t, 0.9))
+    joint = int(np.argmax(np.abs(truth[settled])))
+    amplitude = truth[settled, joint]
+    # Euler bends the curve at K dt = 0.125; beyond 0.5 A the pairing of tau_J_k with p_k - p_{k-1}
+    # (one sample of the controller's reaction) shifts the crossing by about 1.4 ms
+    fractions = (0.3, 0.5) if discretization == "exact" else (0.5,)
+    for fraction in fractions:
+        crossed = int(np.argmax(np.abs(estimate[:, joint]) >= fraction * abs(amplitude)))
+        delay = rec.t[crossed] - true_onset
+        expected = math.log(1.0 / (1.0 - fraction)) / gain
+        assert abs(delay - expected) <= 1.0 / fs + 1e-9, (fraction, delay, expected)
+    np.testing.assert_allclose(estimate[settled], truth[settled], atol=1e-3 * np.abs(truth[settled]).max())
+
+
+@pytest.mark.parametrize("name", [n for n in ESTIMATORS if n != "energy"])
+def test_every_joint_estimator_settles_on_a_step(name):
+    rec = step_recording(fs=1000.0)
+    estimator = ESTIMATORS[name](NOMINAL)
+    estimate = estimator.run(rec)
+    truth = -rec.truth.tau_ext
+    settled = int(np.searchsorted(rec.t, 1.3))
+    np.testing.assert_allclose(estimate[settled], truth[settled], atol=0.01 * np.abs(truth[settled]).max())
+    # inspectable state after the run
+    assert estimator.residual.shape == (7,) and np.array_equal(estimator.residual, estimate[-1])
+
+
+def test_starts_correctly_when_already_moving():
+    """Integrals start at p(0): no start-up transient on an arm in mid-motion."""
+    spec = DatasetSpec(poses=("2",), recordings_per_gesture=0, config=SimulationConfig.ideal())
+    rec = simulate_job(spec, spec.jobs()[0])
+    moving = int(np.argmax(np.abs(rec.dq).max(axis=1) > 0.5))
+    part = rec.slice(moving, moving + 400)
+    for cls in (MomentumObserver, SecondOrderMomentumObserver, SlidingModeObserver, KalmanObserver):
+        estimate = cls(NOMINAL).run(part)
+        assert np.abs(estimate).max() < 0.5, cls.__name__
+    naive = np.abs(NOMINAL.momentum(part.q[0], part.dq[0])).max()
+    assert naive > 0.3  # a zero-initialised integral would have started this far off
+
+
+def test_tracks_the_true_external_torque_with_default_errors():
+    spec = DatasetSpec(poses=("1",), recordings_per_gesture=1)
+    job = next(j for j in spec.jobs() if j["name"] == "pose1-P-01")
+    rec = simulate_job(spec, job)
+    detector = ObserverDetector(bias_window=0.3).fit([rec])
+    residual = detector.process(rec).diagnostics["residual"]
+    contact = rec.contact == 1
+    truth = -rec.truth.tau_ext
+    error = np.sqrt(np.mean((residual[contact] - truth[contact]) ** 2, axis=0))
+    size = np.sqrt(np.mean(truth[contact] ** 2, axis=0))
+    strong = size > 1.0
+    assert strong.any() and np.all(error[strong] < 0.35 * size[strong]), (error, size)
+
+
+def test_sign_moves_with_the_robot_tau_ext(real_trials):
+    rec = real_trials["a4"]
+    for name in ("momentum", "direct", "sliding-mode"):
+        estimate = ESTIMATORS[name](NOMINAL).run(rec)
+        for joint in range(4):
+            x = estimate[:, joint] - estimate[:100, joint].mean()
+            y = rec.tau_ext[:, joint] - rec.tau_ext[:100, joint].mean()
+            assert np.corrcoef(x, y)[0, 1] > 0.85, (name, joint)
+
+
+def test_energy_observer_is_blind_at_rest():
+    rec = step_recording(fs=1000.0)
+    energy = EnergyObserver(NOMINAL).run(rec)[:, 0]
+    momentum = MomentumObserver(NOMINAL).run(rec)
+    hold = slice(int(0.9 * 1000), int(1.4 * 1000))  # long after the step: the stiff arm holds still
+    assert np.abs(momentum[hold]).max() > 2.0
+    assert np.abs(energy[hold]).max() < 0.05 * np.abs(momentum[hold]).max()
+
+
+def test_direct_residual_lags_under_a_stiff_controller():
+    """tau_J only carries a push once the pushed link has moved the joint spring: the quasi-static residual lags."""
+    rec = step_recording(fs=1000.0)
+    direct = DirectResidual(NOMINAL).run(rec)
+    momentum = MomentumObserver(NOMINAL, gain=100.0).run(rec)
+    truth = -rec.truth.tau_ext
+    joint = int(np.argmax(np.abs(truth[900])))
+    early = int(np.searchsorted(rec.t, 0.511))  # 10 ms into the step
+    assert abs(momentum[early, joint]) > abs(direct[early, joint])
+    np.testing.assert_allclose(direct[900], truth[900], atol=0.02 * np.abs(truth[900]).max())
+
+
+def test_rules():
+    quiet = [np.random.default_rng(0).normal(0, 0.1, (2000, 3))]
+    speeds = [np.zeros((2000, 3))]
+    rule = ThresholdRule(k=5.0, floor=0.0).fit(quiet, speeds)
+    np.testing.assert_allclose(rule.thresholds_, 0.5, rtol=0.05)
+    rule.reset(0.005)
+    assert rule.step(np.array([0.0, 0.6, 0.0]), np.zeros(3)) > 1.0
+    rule.scale = 2.0
+    assert rule.step(np.array([0.0, 0.6, 0.0]), np.zeros(3)) < 1.0
+
+    rng = np.random.default_rng(1)
+    v = np.abs(rng.normal(0, 0.5, (4000, 1)))
+    r = rng.normal(0, 0.05, (4000, 1)) * (1 + 10 * v)
+    velocity = VelocityRule(k=4.0, floor=0.0).fit([r], [v])
+    velocity.reset(0.005)
+    assert velocity.slope_[0] > 0.1
+    assert velocity.step(np.array([0.5]), np.array([0.0])) > velocity.step(np.array([0.5]), np.array([1.0]))
+
+    cusum = CusumRule(drift=1.0, level=5.0).fit(quiet, speeds)
+    cusum.reset(0.005)
+    scores = [cusum.step(np.array([0.0, 0.0, 0.3]), np.zeros(3)) for _ in range(5)]  # 3 sigma a step
+    assert scores[0] < 1.0 and scores[-1] > 1.0  # accumulates: 2, 4, 6 ... over h = 5
+
+
+def test_hysteresis_and_dwell():
+    h = Hysteresis(release=0.5, dwell=2)
+    out = [h.step(s) for s in (1.5, 0.2, 1.5, 1.5, 0.8, 0.6, 0.4, 1.2)]
+    assert out == [False, False, False, True, True, True, False, False]
