@@ -55,6 +55,22 @@ class _EventFeatures:
         ])
 
 
+def _predict_one(tree, row: np.ndarray) -> int:
+    """``tree.predict`` for one row, without scikit-learn's per-call overhead (about 100 us).
+
+    Walks the fitted tree's arrays; features are compared in float32, as ``predict`` does.
+    """
+    nodes = tree.tree_
+    x = row.astype(np.float32)
+    node = 0
+    while nodes.children_left[node] != -1:
+        if x[nodes.feature[node]] <= nodes.threshold[node]:
+            node = nodes.children_left[node]
+        else:
+            node = nodes.children_right[node]
+    return int(tree.classes_[int(np.argmax(nodes.value[node][0]))])
+
+
 class GestureRuleDetector(Detector):
     """Contact from a momentum-observer detector; ST / P / G / DT from event features.
 
@@ -153,7 +169,7 @@ class GestureRuleDetector(Detector):
             self._events.step(sample.t, np.zeros(1), False)
             return Decision(t=sample.t, contact=decision.contact, gesture=0, score=decision.score)
         row = self._events.step(sample.t, residual / self.contact_.rule_.noise_std_, True)
-        gesture = int(self.tree_.predict(row[None, :])[0])
+        gesture = _predict_one(self.tree_, row)
         return Decision(t=sample.t, contact=True, gesture=gesture, score=decision.score)
 
     # ------------------------------------------------------------------- batch
