@@ -201,6 +201,7 @@ def score(
     param: Annotated[Optional[list[str]], typer.Option("--param", "-p", help="detector parameter NAME=VALUE (JSON value)")] = None,
     config: Annotated[Optional[Path], typer.Option("--config", help="TOML file with [params] for the detector")] = None,
     allowable_delay: Annotated[float, typer.Option("--allowable-delay", help="A in seconds")] = 0.150,
+    binary: Annotated[bool, typer.Option("--binary", help="learned detectors: train a 2-class contact detector")] = False,
     json_out: Annotated[Optional[Path], typer.Option("--json", help="also write the figures to this JSON file")] = None,
     force: Annotated[bool, typer.Option("--force", help="overwrite --json if it exists")] = False,
 ) -> None:
@@ -219,6 +220,8 @@ def score(
     if split and (train_poses is None or test_poses is None):
         raise ContactbenchError("--train-poses and --test-poses go together")
     params = {**_load_config(config, detector), **_parse_params(param)}
+    if binary:
+        params["binary"] = True
     model = registry.make(detector, **params)
     test = load_recordings(_resolve_data(data))
     training = load_recordings(train or [])

@@ -87,3 +87,21 @@ register("energy", _OBSERVER, "scalar energy observer (blind at rest) + k-sigma 
 register("direct", _OBSERVER, "quasi-static residual tau_J - g(q) - friction + k-sigma thresholds", estimator="direct")
 register("momentum-gestures", "observers.gestures:GestureRuleDetector",
          "momentum-observer contact + a decision tree on event features (ST/P/G rules)")
+
+_NETWORK = "learned.detector:NetworkDetector"
+for _name, _summary in (
+    ("stft2dcnn", "Song et al. 2025 STFT2DCNN: |STFT| 28x9x13, kernels (28,3,3)->(1,3,3)"),
+    ("stft3dcnn", "Song et al. 2025 STFT3DCNN (7+1, Tables I-II): |STFT| 28x9x13, kernels (7,3,3)->(1,3,3)"),
+    ("stft3dcnn-4+7", "STFT3DCNN 4+7 (the public code's, EXP3): kernels (4,3,3)->(7,3,3)"),
+    ("stt2dcnn", "Song et al. 2025 STT2DCNN: pseudo-spectrogram 28x16x13, kernels (28,3,3)->(1,3,3)"),
+    ("stt3dcnn", "Song et al. 2025 STT3DCNN 4+7: pseudo-spectrogram, kernels (4,3,3)->(7,3,3)"),
+    ("stt3dcnn-7+1", "STT3DCNN variant 7+1 (EXP3): kernels (7,3,3)->(1,3,3)"),
+    ("rt2dcnn", "Song et al. 2025 RT2DCNN: raw 28x7x4, kernel (28,3,3)"),
+    ("rt3dcnn", "Song et al. 2025 RT3DCNN: raw 28x7x4, kernels (5,3,3)->(5,1,1)"),
+    ("lstm", "Song et al. 2025 LSTM: 1 layer, hidden 50, sequence over the 7 joints (112 features)"),
+):
+    register(_name, _NETWORK, _summary, network=_name)
+register("stft2dcnn-momentum", _NETWORK, "hybrid: STFT2DCNN with tau_ext replaced by a momentum-observer residual",
+         network="stft2dcnn", tau_ext_source="momentum")
+register("knn", "learned.detector:KNNDetector", "Song et al. 2025 KNN on flattened standardised windows (k by grouped CV)")
+register("minirocket", "learned.detector:MiniRocketDetector", "peer baseline: MiniRocket (aeon) on raw windows")

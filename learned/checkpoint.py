@@ -1,0 +1,117 @@
+"""Checkpoints of trained networks: weights plus everything needed to rebuild the detector.
+
+A checkpoint is a plain dict of tensors, strings, numbers and lists, so it loads
+with ``torch.load(weights_only=True)`` (no pickled code runs). It holds the
+detector's parameters, the class map, the representation and channel layout, a
+summary of the training data and report, and the versions that produced it.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+from data.errors import DetectorError
+
+FORMAT = "contactbench-network"
+VERSION = 1
+
+
+def _versions() -> dict[str, str]:
+    import platform
+
+    import numpy
+    import torch
+
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        ours = version("contactbench")
+    except PackageNotFoundError:
+        ours = "unknown"
+    return {"contactbench": ours, "torch": str(torch.__version__), "numpy": str(numpy.__version__),
+            "python": platform.python_version()}
+
+
+def save_checkpoint(detector, path: str | os.PathLike, *, force: bool = False) -> Path:
+    """Write a fitted `NetworkDetector` to ``path`` (atomically)."""
+    import torch
+
+    from data.atomic import atomic_output
+    from representations.windows import FEATURES, WINDOW
+
+    if not getattr(detector, "fitted_", False) or not hasattr(detector, "network_"):
+        raise DetectorError("only a fitted network detector has a checkpoint")
+    report = detector.training_report_
+    content: dict[str, Any] = {
+        "format": FORMAT, "version": VERSION,
+        "params": {k: v for k, v in detector.get_params().items() if v is not None},
+        "state_dict": detector.network_.state_dict(),
+        "classes": [int(c) for c in detector.classes_],
+        "binary": bool(detector.binary_),
+        "representation": detector.representation,
+        "window": WINDOW, "features": list(FEATURES), "n_channels": 28,
+        "normalisation": "none (as the paper)",
+        "training": {
+            **{k: v for k, v in detector.training_summary_.items() if k != "class_counts"},
+            "class_counts": {str(k): v for k, v in detector.training_summary_["class_counts"].items()},
+            "epochs": report.epochs, "best_epoch": report.best_epoch, "seconds": report.seconds,
+            "validation_loss": [float(v) for v in report.validation_loss],
+        },
+        "versions": _versions(),
+    }
+    path = Path(path)
+    with atomic_output(path, force=force) as tmp:
+        torch.save(content, tmp)
+    return path
+
+
+def load_checkpoint(path: str | os.PathLike, *, representation: str | None = None, n_channels: int = 28):
+    """Rebuild a `NetworkDetector` from a checkpoint.
+
+    Raises
+    ------
+    DetectorError
+        Not a contactbench checkpoint, or it does not match the expected
+        representation or channel count, or its weights do not fit the network.
+    """
+    import numpy as np
+    import torch
+
+    from learned.detector import NetworkDetector
+    from learned.models import build_network
+
+    path = Path(path)
+    try:
+        content = torch.load(path, weights_only=True)
+    except FileNotFoundError:
+        raise DetectorError(f"{path}: checkpoint not found") from None
+    except Exception as exc:  # torch raises several types for foreign or damaged files
+        raise DetectorError(f"{path}: not a loadable checkpoint ({type(exc).__name__}: {exc})") from None
+    if not isinstance(content, dict) or content.get("format") != FORMAT:
+        raise DetectorError(f"{path}: not a contactbench network checkpoint")
+    if content.get("version") != VERSION:
+        raise DetectorError(f"{path}: checkpoint version {content.get('version')}, this contactbench reads {VERSION}")
+    if representation is not None and content["representation"] != representation:
+        raise DetectorError(f"{path}: a {content['representation']!r} model, expected {representation!r}")
+    if content["n_channels"] != n_channels:
+        raise DetectorError(
+            f"{path}: trained on {content['n_channels']} channels ({content['n_channels'] // 4} joints), "
+            f"the data has {n_channels} ({n_channels // 4} joints)"
+        )
+    detector = NetworkDetector(**content["params"])
+    if detector.representation != content["representation"]:
+        raise DetectorError(f"{path}: network {detector.network!r} does not use representation {content['representation']!r}")
+    network = build_network(detector.network, len(content["classes"]))
+    try:
+        network.load_state_dict(content["state_dict"])
+    except RuntimeError as exc:
+        raise DetectorError(f"{path}: weights do not fit network {detector.network!r} ({exc})") from None
+    network.eval()
+    detector.network_ = network
+    detector.classes_ = np.asarray(content["classes"])
+    detector.binary_ = content["binary"]
+    detector.training_summary_ = content["training"]
+    detector.fitted_ = True
+    return detector

@@ -1,0 +1,337 @@
+"""Learned detectors: a window classifier behind the streaming `Detector` contract.
+
+`WindowedDetector` keeps a ring buffer of the newest 28 samples (28 channels,
+joint-major ``[e, de, tau_J, tau_ext]``), classifies a window every ``hop``
+samples (1 as on the paper's robot, 14 for cheap offline scoring), and takes the
+majority over the last ``vote`` window predictions (ties go to the newest; the
+paper's deployed STFT code made this vote a no-op). Contact is "class is not NC";
+the gesture is the class. Decisions hold between hops; before the first full
+window there is none.
+
+Subclasses set the representation and implement ``_train`` / ``_predict_proba``:
+`NetworkDetector` (the paper's CNNs and LSTM, torch), `KNNDetector` and
+`MiniRocketDetector`.
+
+Binary mode trains a 2-class contact detector; it is chosen automatically when
+no training recording carries gesture labels (e.g. the real Franka trials).
+Network scores are computed in float32: streaming (batch 1) and batch scoring
+agree to about 1e-6 in probability.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Any
+
+import numpy as np
+
+from data.detector import Decision, Decisions, Detector
+from data.errors import DetectorError
+from data.recording import Recording, RecordingMeta, Sample
+from representations.spectral import REPRESENTATIONS
+from representations.windows import TRAIN_HOP, WINDOW, channel_matrix, window_ends, windows
+
+
+def vote(history: list[int]) -> int:
+    """Majority class of the last predictions; ties go to the newest."""
+    counts: dict[int, int] = {}
+    for label in history:
+        counts[label] = counts.get(label, 0) + 1
+    best = max(counts.values())
+    for label in reversed(history):
+        if counts[label] == best:
+            return label
+    raise ValueError("empty history")
+
+
+class WindowedDetector(Detector):
+    """Base of the window classifiers (see module docstring).
+
+    Common parameters: ``hop`` (samples between decisions), ``vote`` (windows in
+    the majority vote, 1 = none), ``binary`` (None: automatic), ``label_mode``
+    (``"paper"`` or ``"causal"`` window labels), ``tau_ext_source`` (``"robot"``,
+    or ``"momentum"`` for the hybrid representation whose tau_ext channel is a
+    contactbench momentum-observer residual), ``seed``.
+    """
+
+    _tags = {"requires_fit": True, "classifies_gestures": True, "window": WINDOW, "hop": 1, "family": "learned",
+             "score_atol": 1e-5}
+    representation: str = "flat"
+
+    # ------------------------------------------------------------ channels
+    def _observer(self, meta: RecordingMeta):
+        from observers.dynamics import RobotModel
+        from observers.residuals import MomentumObserver
+
+        return MomentumObserver(RobotModel.for_recording(meta), gain=25.0)
+
+    def _channels(self, recording: Recording) -> np.ndarray:
+        if self.tau_ext_source == "robot":
+            return channel_matrix(recording)
+        if self.tau_ext_source == "momentum":
+            return channel_matrix(recording, tau_ext=self._observer(recording.meta).run(recording))
+        raise DetectorError(f"tau_ext_source must be 'robot' or 'momentum', got {self.tau_ext_source!r}")
+
+    def _represent(self, batch: np.ndarray) -> np.ndarray:
+        return REPRESENTATIONS[self.representation](batch).astype(np.float32)
+
+    # ------------------------------------------------------------- fitting
+    def _fit(self, recordings: list[Recording]) -> None:
+        from learned.training import windows_and_labels
+
+        if self.hop < 1 or self.vote < 1:
+            raise DetectorError("hop and vote must be >= 1")
+        binary = self.binary if self.binary is not None else not any(r.has_gestures for r in recordings)
+        self.binary_ = bool(binary)
+        X, y, groups = windows_and_labels(
+            recordings, self._represent, hop=TRAIN_HOP, label_mode=self.label_mode, binary=self.binary_,
+            channels=self._channels,
+        )
+        self.classes_ = np.unique(y)
+        if self.classes_.size < 2:
+            raise DetectorError(f"{type(self).__name__}: training windows hold a single class ({self.classes_})")
+        index = np.searchsorted(self.classes_, y)
+        self.training_summary_ = {
+            "recordings": [r.name for r in recordings], "windows": int(len(y)),
+            "class_counts": {int(c): int((y == c).sum()) for c in self.classes_}, "binary": self.binary_,
+        }
+        self._train(X, index, groups)
+
+    def _train(self, X: np.ndarray, y: np.ndarray, groups: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def _predict_proba(self, X: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def _labels(self, proba: np.ndarray) -> np.ndarray:
+        return self.classes_[np.argmax(proba, axis=1)]
+
+    def _contact_score(self, proba: np.ndarray) -> np.ndarray:
+        no_contact = np.flatnonzero(self.classes_ == 0)
+        return 1.0 - (proba[:, no_contact[0]] if no_contact.size else 0.0)
+
+    def _decision(self, t: float, label: int, score: float) -> Decision:
+        gesture = -1 if self.binary_ else int(label)
+        return Decision(t=t, contact=bool(label != 0), gesture=gesture, score=float(score))
+
+    # ----------------------------------------------------------- streaming
+    def _reset(self, meta: RecordingMeta | None) -> None:
+        self._buffer: deque[np.ndarray] = deque(maxlen=WINDOW)
+        self._history: deque[int] = deque(maxlen=self.vote)
+        self._seen = 0
+        self._stream_observer = None
+        if self.tau_ext_source == "momentum":
+            if meta is None:
+                raise DetectorError("the hybrid representation needs the recording's metadata")
+            self._stream_observer = self._observer(meta)
+
+    def _update(self, sample: Sample) -> Decision | None:
+        if sample.q_d is None or sample.dq_d is None:
+            raise DetectorError("learned detectors need the desired signals (q_d, dq_d) for e/de")
+        external = sample.tau_ext
+        if self._stream_observer is not None:
+            if self._seen == 0:
+                external = self._stream_observer.reset(sample.t, sample.q, sample.dq, sample.tau_J)
+            else:
+                external = self._stream_observer.update(sample.t, sample.q, sample.dq, sample.tau_J)
+        if external is None:
+            raise DetectorError("sample has no tau_ext")
+        row = np.stack([sample.q_d - sample.q, sample.dq_d - sample.dq, sample.tau_J, external], axis=1).ravel()
+        self._buffer.append(row)
+        self._seen += 1
+        k = self._seen - 1
+        if k < WINDOW - 1 or (k - (WINDOW - 1)) % self.hop:
+            return None
+        window = np.array(self._buffer).T[None]  # (1, channels, 28)
+        proba = self._predict_proba(self._represent(window))
+        label = int(self._labels(proba)[0])
+        self._history.append(label)
+        return self._decision(sample.t, vote(list(self._history)), float(self._contact_score(proba)[0]))
+
+    # --------------------------------------------------------------- batch
+    def _process(self, recording: Recording) -> Decisions:
+        out = Decisions.empty(recording.n_samples)
+        ends = window_ends(recording.n_samples, self.hop)
+        if ends.size == 0:
+            return out
+        matrix = self._channels(recording)
+        probas = []
+        for begin in range(0, ends.size, 4096):  # bounded memory on long recordings
+            chunk = ends[begin:begin + 4096]
+            probas.append(self._predict_proba(self._represent(windows(matrix, chunk))))
+        proba = np.concatenate(probas)
+        labels = self._labels(proba)
+        scores = self._contact_score(proba)
+        history: deque[int] = deque(maxlen=self.vote)
+        stops = np.r_[ends[1:], recording.n_samples]
+        for end, stop, label, score in zip(ends, stops, labels, scores):
+            history.append(int(label))
+            decision = self._decision(float(recording.t[end]), vote(list(history)), float(score))
+            out.contact[end:stop] = decision.contact
+            out.gesture[end:stop] = decision.gesture
+            out.score[end:stop] = decision.score
+        return out
+
+
+class NetworkDetector(WindowedDetector):
+    """One of the paper's networks (`learned.models.ARCHITECTURES`), trained with `train_network`.
+
+    Parameters
+    ----------
+    network : str
+        Architecture name, e.g. ``"stft2dcnn"``, ``"stt3dcnn"``, ``"lstm"``.
+    max_epochs, patience, batch_size, learning_rate, validation_fraction
+        Training settings (defaults: the paper's).
+    class_weight : {None, "balanced"}
+        None as the paper (plain cross-entropy).
+    threads : int
+        torch threads for training and inference.
+
+    Attributes
+    ----------
+    network_ : torch.nn.Module
+    training_report_ : learned.training.TrainingReport
+    """
+
+    def __init__(
+        self, *, network: str = "stft2dcnn", hop: int = 1, vote: int = 3, binary: bool | None = None,
+        label_mode: str = "paper", tau_ext_source: str = "robot", max_epochs: int = 150, patience: int = 10,
+        batch_size: int = 64, learning_rate: float = 1e-3, validation_fraction: float = 0.2,
+        class_weight: str | None = None, threads: int = 1, seed: int = 0,
+    ):
+        self.network = network
+        self.hop = hop
+        self.vote = vote
+        self.binary = binary
+        self.label_mode = label_mode
+        self.tau_ext_source = tau_ext_source
+        self.max_epochs = max_epochs
+        self.patience = patience
+        self.batch_size = batch_size
+        self.learning_rate = learning_rate
+        self.validation_fraction = validation_fraction
+        self.class_weight = class_weight
+        self.threads = threads
+        self.seed = seed
+
+    @classmethod
+    def _test_params(cls) -> dict[str, Any]:
+        return {"max_epochs": 4, "hop": 2}
+
+    @property
+    def representation(self) -> str:  # type: ignore[override]
+        from learned.models import ARCHITECTURES
+
+        if self.network not in ARCHITECTURES:
+            raise DetectorError(f"unknown network {self.network!r} (known: {', '.join(ARCHITECTURES)})")
+        return ARCHITECTURES[self.network].representation
+
+    def _train(self, X, y, groups) -> None:
+        import torch
+
+        from learned.models import build_network
+        from learned.training import TrainingConfig, balanced_weights, train_network
+
+        torch.set_num_threads(self.threads)
+        torch.manual_seed(self.seed)
+        self.network_ = build_network(self.network, len(self.classes_))
+        config = TrainingConfig(learning_rate=self.learning_rate, batch_size=self.batch_size,
+                                max_epochs=self.max_epochs, patience=self.patience,
+                                validation_fraction=self.validation_fraction, seed=self.seed)
+        weights = balanced_weights(y, len(self.classes_)) if self.class_weight == "balanced" else None
+        self.training_report_ = train_network(self.network_, X, y, groups, config, class_weights=weights)
+
+    def _predict_proba(self, X: np.ndarray) -> np.ndarray:
+        import torch
+
+        torch.set_num_threads(self.threads)
+        with torch.no_grad():
+            logits = self.network_(torch.from_numpy(np.ascontiguousarray(X)))
+            return torch.softmax(logits, dim=1).numpy()
+
+
+class KNNDetector(WindowedDetector):
+    """k-nearest neighbours on flattened, standardised windows (the paper's KNN).
+
+    k in 1..20 and the weighting are chosen by 5-fold grid search on the training
+    windows, folds grouped by recording (the paper's random folds leak overlapping
+    windows).
+    """
+
+    representation = "flat"
+
+    def __init__(self, *, hop: int = 1, vote: int = 3, binary: bool | None = None, label_mode: str = "paper",
+                 tau_ext_source: str = "robot", max_k: int = 20, seed: int = 0):
+        self.hop = hop
+        self.vote = vote
+        self.binary = binary
+        self.label_mode = label_mode
+        self.tau_ext_source = tau_ext_source
+        self.max_k = max_k
+        self.seed = seed
+
+    @classmethod
+    def _test_params(cls) -> dict[str, Any]:
+        return {"max_k": 5, "hop": 2}
+
+    def _train(self, X, y, groups) -> None:
+        from sklearn.model_selection import GridSearchCV, GroupKFold
+        from sklearn.neighbors import KNeighborsClassifier
+        from sklearn.pipeline import make_pipeline
+        from sklearn.preprocessing import StandardScaler
+
+        pipeline = make_pipeline(StandardScaler(), KNeighborsClassifier())
+        grid = {"kneighborsclassifier__n_neighbors": list(range(1, self.max_k + 1)),
+                "kneighborsclassifier__weights": ["uniform", "distance"]}
+        folds = min(5, len(np.unique(groups)))
+        if folds >= 2:
+            search = GridSearchCV(pipeline, grid, cv=GroupKFold(n_splits=folds), n_jobs=1)
+            search.fit(X, y, groups=groups)
+            self.model_ = search.best_estimator_
+            self.best_params_ = {k.split("__")[1]: v for k, v in search.best_params_.items()}
+        else:
+            self.model_ = pipeline.fit(X, y)
+            self.best_params_ = {"n_neighbors": 5, "weights": "uniform"}
+
+    def _predict_proba(self, X: np.ndarray) -> np.ndarray:
+        proba = np.zeros((len(X), len(self.classes_)))
+        proba[:, self.model_.classes_] = self.model_.predict_proba(X.astype(np.float64))
+        return proba
+
+
+class MiniRocketDetector(WindowedDetector):
+    """MiniRocket (Dempster et al. 2021; aeon) on the raw 28-channel windows: the peer baseline.
+
+    Parameters
+    ----------
+    n_kernels : int
+        Convolution kernels (aeon default 10,000; 2,000 fits much faster, ecosystem_notes §3).
+    """
+
+    representation = "raw"
+
+    def __init__(self, *, hop: int = 1, vote: int = 3, binary: bool | None = None, label_mode: str = "paper",
+                 tau_ext_source: str = "robot", n_kernels: int = 2000, seed: int = 0):
+        self.hop = hop
+        self.vote = vote
+        self.binary = binary
+        self.label_mode = label_mode
+        self.tau_ext_source = tau_ext_source
+        self.n_kernels = n_kernels
+        self.seed = seed
+
+    @classmethod
+    def _test_params(cls) -> dict[str, Any]:
+        return {"n_kernels": 200, "hop": 2}
+
+    def _represent(self, batch: np.ndarray) -> np.ndarray:
+        return batch.astype(np.float32)  # (W, 28 channels, 28 time): aeon's (n_cases, n_channels, n_timepoints)
+
+    def _train(self, X, y, groups) -> None:
+        from aeon.classification.convolution_based import MiniRocketClassifier
+
+        self.model_ = MiniRocketClassifier(n_kernels=self.n_kernels, random_state=self.seed, n_jobs=1)
+        self.model_.fit(X.astype(np.float64), y)
+
+    def _predict_proba(self, X: np.ndarray) -> np.ndarray:
+        return self.model_.predict_proba(X.astype(np.float64))

@@ -1,0 +1,106 @@
+"""The torch modules behind `learned.models.ARCHITECTURES` (imported only when a network is built).
+
+Two exact reformulations make the paper's Conv3d stacks fast on a CPU; the
+parameters (and so checkpoints and parameter counts) are those of plain
+``nn.Conv3d`` layers:
+
+- **STT inputs are Hankel.** Column i of a pseudo-spectrogram is x[i:i+16], so
+  T[f, i] = x[f + i]. A 3x3 kernel k on a Hankel image gives a Hankel image,
+  out[a, b] = sum_s kappa[s] x[a + b + s] with kappa[s] = sum_{u+v=s} k[u, v]
+  (s = 0..4), and ReLU keeps it Hankel. So each (d, 3, 3) layer equals a
+  (d, 5) convolution over (channel, time) of the raw window with the kernel's
+  anti-diagonal sums, and the global max over (a, b) is the max over a + b.
+  STT3DCNN's second layer drops from 66 M to 7 M multiply-adds per window.
+  (It also means only 5 of every 9 kernel weights matter: an observation about
+  the paper's architecture, not a change to it.)
+- **Small batches:** a Conv3d with kernel depth d equals a Conv2d over
+  overlapping depth slices stacked as channels; at batch 1 this is 3x faster
+  than PyTorch's Conv3d on a CPU. Large batches keep Conv3d.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+SMALL_BATCH = 8
+
+
+def _conv3d_as_2d(x: torch.Tensor, conv: nn.Conv3d) -> torch.Tensor:
+    """``conv(x)`` computed as one Conv2d over depth slices (exact up to rounding)."""
+    batch, channels, depth, height, width = x.shape
+    out, _, d, kh, kw = conv.weight.shape
+    slices = depth - d + 1
+    stacked = x.unfold(2, d, 1).permute(0, 2, 1, 5, 3, 4).reshape(batch * slices, channels * d, height, width)
+    y = F.conv2d(stacked, conv.weight.reshape(out, channels * d, kh, kw), conv.bias)
+    return y.reshape(batch, slices, out, y.shape[-2], y.shape[-1]).transpose(1, 2)
+
+
+def _antidiagonal_kernel(conv: nn.Conv3d) -> torch.Tensor:
+    """(O, C, d, 5) time kernel equal to a (d, 3, 3) kernel applied to Hankel images."""
+    weight = conv.weight  # (O, C, d, 3, 3)
+    parts = [sum(weight[..., u, s - u] for u in range(max(0, s - 2), min(2, s) + 1)) for s in range(5)]
+    return torch.stack(parts, dim=-1)
+
+
+class ConvClassifier(nn.Module):
+    """Conv3d stack (ReLU, no padding) over (B, 28, H, W) as (B, 1, 28, H, W), global max pool, linear.
+
+    Parameters
+    ----------
+    kernels, filters
+        Per layer kernel (depth, h, w) and filter count.
+    n_classes : int
+    hankel : bool
+        The input is an STT pseudo-spectrogram: use the exact Hankel shortcut.
+    """
+
+    def __init__(self, *, kernels: tuple[tuple[int, int, int], ...], filters: tuple[int, ...], n_classes: int,
+                 hankel: bool = False):
+        super().__init__()
+        self.convs = nn.ModuleList()
+        channels = 1
+        for kernel, count in zip(kernels, filters):
+            self.convs.append(nn.Conv3d(channels, count, kernel_size=kernel))
+            channels = count
+        self.fc = nn.Linear(channels, n_classes)
+        self.hankel = hankel and all(k[1:] == (3, 3) for k in kernels)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.hankel:
+            return self.fc(self._hankel_features(x))
+        h = x.unsqueeze(1)
+        small = h.shape[0] <= SMALL_BATCH
+        for conv in self.convs:
+            h = torch.relu(_conv3d_as_2d(h, conv) if small else conv(h))
+        return self.fc(h.amax(dim=(2, 3, 4)))
+
+    def plain_forward(self, x: torch.Tensor) -> torch.Tensor:
+        """The textbook Conv3d path, for checking the shortcuts."""
+        h = x.unsqueeze(1)
+        for conv in self.convs:
+            h = torch.relu(conv(h))
+        return self.fc(h.amax(dim=(2, 3, 4)))
+
+    def _hankel_features(self, stt: torch.Tensor) -> torch.Tensor:
+        # recover the raw window: x[0..15] is column 0, x[16..27] the last row
+        raw = torch.cat([stt[:, :, :, 0], stt[:, :, -1, 1:]], dim=2)  # (B, 28 channels, 28 time)
+        h = raw.unsqueeze(1)  # (B, 1, depth, time)
+        for conv in self.convs:
+            kernel = _antidiagonal_kernel(conv)  # (O, C, d, 5)
+            h = torch.relu(F.conv2d(h, kernel, conv.bias))
+        return h.amax(dim=(2, 3))
+
+
+class LSTMClassifier(nn.Module):
+    """One LSTM layer over the 7 joints (112 features each); the last step feeds a linear layer."""
+
+    def __init__(self, *, hidden: int, n_classes: int):
+        super().__init__()
+        self.lstm = nn.LSTM(input_size=112, hidden_size=hidden, num_layers=1, batch_first=True)
+        self.fc = nn.Linear(hidden, n_classes)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        out, _ = self.lstm(x)
+        return self.fc(out[:, -1, :])

@@ -1,0 +1,151 @@
+"""Training of the paper's networks: Adam, cross-entropy, early stopping on validation loss.
+
+Settings of Song et al.'s code (paper_code_notes.md §3): Adam lr 1e-3, batch 64,
+shuffled, cross-entropy, early stopping on the validation loss with patience 10
+and min_delta 1e-4, best weights restored, at most 150 epochs. Unlike their code,
+the validation set is whole recordings: overlapping windows of one recording never
+sit on both sides. Seeded and deterministic on the CPU.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from data.errors import DetectorError
+
+
+MIN_RECORDINGS_FOR_VALIDATION = 5
+
+
+@dataclass(frozen=True)
+class TrainingConfig:
+    """Optimiser and stopping settings (defaults: the paper's)."""
+
+    learning_rate: float = 1e-3
+    batch_size: int = 64
+    max_epochs: int = 150
+    patience: int = 10
+    min_delta: float = 1e-4
+    validation_fraction: float = 0.2
+    seed: int = 0
+
+
+@dataclass
+class TrainingReport:
+    """What happened during training."""
+
+    epochs: int
+    best_epoch: int
+    train_loss: list[float] = field(default_factory=list)
+    validation_loss: list[float] = field(default_factory=list)
+    seconds: float = 0.0
+
+
+def split_by_recording(groups: np.ndarray, fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Boolean masks (train, validation) over windows, holding out whole recordings.
+
+    With fewer than `MIN_RECORDINGS_FOR_VALIDATION` recordings nothing is held out
+    (one held-out recording of one gesture would stop training on noise); training
+    then runs its full epoch budget and keeps the last weights.
+    """
+    names = np.unique(groups)
+    if names.size < MIN_RECORDINGS_FOR_VALIDATION:
+        return np.ones(groups.size, bool), np.zeros(groups.size, bool)
+    rng = np.random.default_rng(seed)
+    count = min(names.size - 1, max(1, int(round(fraction * names.size))))
+    held = rng.choice(names, size=count, replace=False)
+    validation = np.isin(groups, held)
+    return ~validation, validation
+
+
+def train_network(
+    network, X: np.ndarray, y: np.ndarray, groups: np.ndarray, config: TrainingConfig = TrainingConfig(),
+    class_weights: np.ndarray | None = None,
+) -> TrainingReport:
+    """Train ``network`` in place on windows ``X`` (float32) with labels ``y``; best weights restored."""
+    import time
+
+    import torch
+    from torch import nn
+
+    if len(X) == 0:
+        raise DetectorError("no training windows")
+    torch.manual_seed(config.seed)
+    generator = torch.Generator().manual_seed(config.seed)
+    train_mask, val_mask = split_by_recording(groups, config.validation_fraction, config.seed)
+    X_train = torch.as_tensor(X[train_mask], dtype=torch.float32)
+    y_train = torch.as_tensor(y[train_mask], dtype=torch.long)
+    X_val = torch.as_tensor(X[val_mask], dtype=torch.float32)
+    y_val = torch.as_tensor(y[val_mask], dtype=torch.long)
+    weight = None if class_weights is None else torch.as_tensor(class_weights, dtype=torch.float32)
+    loss_fn = nn.CrossEntropyLoss(weight=weight)
+    optimiser = torch.optim.Adam(network.parameters(), lr=config.learning_rate)
+    report = TrainingReport(epochs=0, best_epoch=0)
+    best_loss, best_state, waited = np.inf, copy.deepcopy(network.state_dict()), 0
+    start = time.perf_counter()
+    for epoch in range(config.max_epochs):
+        network.train()
+        order = torch.randperm(len(X_train), generator=generator)
+        total = 0.0
+        for begin in range(0, len(order), config.batch_size):
+            batch = order[begin:begin + config.batch_size]
+            optimiser.zero_grad()
+            loss = loss_fn(network(X_train[batch]), y_train[batch])
+            loss.backward()
+            optimiser.step()
+            total += float(loss.detach()) * len(batch)
+        report.train_loss.append(total / len(X_train))
+        if len(X_val) == 0:  # nothing held out: run the full budget, keep the last weights
+            report.validation_loss.append(float("nan"))
+            report.epochs = report.best_epoch = epoch + 1
+            best_state = copy.deepcopy(network.state_dict())
+            continue
+        else:
+            network.eval()
+            with torch.no_grad():
+                monitored = float(loss_fn(network(X_val), y_val))
+        report.validation_loss.append(monitored)
+        report.epochs = epoch + 1
+        if monitored < best_loss - config.min_delta:
+            best_loss, best_state, waited, report.best_epoch = monitored, copy.deepcopy(network.state_dict()), 0, epoch + 1
+        else:
+            waited += 1
+            if waited >= config.patience:
+                break
+    network.load_state_dict(best_state)
+    network.eval()
+    report.seconds = time.perf_counter() - start
+    return report
+
+
+def balanced_weights(y: np.ndarray, n_classes: int) -> np.ndarray:
+    """Inverse-frequency class weights (mean 1), for imbalanced window sets."""
+    counts = np.bincount(y, minlength=n_classes).astype(np.float64)
+    weights = np.where(counts > 0, counts.sum() / np.maximum(counts, 1) / n_classes, 0.0)
+    return weights / weights[counts > 0].mean()
+
+
+def windows_and_labels(recordings: Sequence, representation, *, hop: int, label_mode: str, binary: bool,
+                       channels) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Training tensors from recordings: representation of every window, its label, its recording."""
+    from representations.windows import window_ends, window_labels, windows
+
+    X, y, groups = [], [], []
+    for recording in recordings:
+        matrix = channels(recording)
+        ends = window_ends(recording.n_samples, hop)
+        if ends.size == 0:
+            continue
+        labels = recording.gesture if recording.gesture is not None and not binary else recording.contact
+        if labels is None:
+            raise DetectorError(f"recording {recording.name!r}: no labels to train on")
+        X.append(representation(windows(matrix, ends)).astype(np.float32))
+        y.append(window_labels(labels.astype(np.int64), ends, mode=label_mode))
+        groups.append(np.full(ends.size, recording.name, dtype=object))
+    if not X:
+        raise DetectorError("recordings too short for a single window")
+    return np.concatenate(X), np.concatenate(y), np.concatenate(groups)

@@ -1,0 +1,140 @@
+"""The learned school: the paper's networks, training, checkpoints, binary mode, voting."""
+
+import numpy as np
+import pytest
+import torch
+
+from compare import registry
+from compare.evaluate import evaluate, summarize
+from data.errors import DetectorError, OutputExistsError
+from learned.checkpoint import load_checkpoint, save_checkpoint
+from learned.detector import vote
+from learned.models import ARCHITECTURES, PAPER_PARAMETERS, build_network, count_parameters
+from learned.training import split_by_recording
+from representations.spectral import REPRESENTATIONS, SHAPES
+
+
+@pytest.fixture(scope="module")
+def small_sim():
+    """Pose 1, seed 3: 3 recordings of 6 touches per gesture; the -03 ones are the test side."""
+    from data.builtin import DatasetSpec, simulate_job
+
+    spec = DatasetSpec(seed=3, poses=("1",), recordings_per_gesture=3, touches_per_recording=6, free_motion_recordings=0)
+    recordings = [simulate_job(spec, job) for job in spec.jobs()]
+    return [r for r in recordings if not r.name.endswith("-03")], [r for r in recordings if r.name.endswith("-03")]
+
+
+@pytest.mark.parametrize("name", list(ARCHITECTURES))
+def test_parameter_counts_and_output_shapes(name):
+    net = build_network(name, 4)
+    if name in PAPER_PARAMETERS:
+        assert count_parameters(net) == PAPER_PARAMETERS[name]
+    x = torch.zeros((5, *SHAPES[ARCHITECTURES[name].representation]))
+    assert tuple(net(x).shape) == (5, 4)
+    assert tuple(build_network(name, 2)(x[:1]).shape) == (1, 2)
+
+
+@pytest.mark.parametrize("name", [n for n in ARCHITECTURES if n != "lstm"])
+def test_fast_paths_equal_the_plain_conv3d(name):
+    torch.manual_seed(0)
+    net = build_network(name, 4).eval()
+    windows = np.random.default_rng(1).normal(size=(16, 28, 28))
+    x = torch.from_numpy(REPRESENTATIONS[ARCHITECTURES[name].representation](windows).astype(np.float32))
+    with torch.no_grad():
+        plain = net.plain_forward(x)
+        assert torch.allclose(net(x), plain, atol=1e-5)  # batch path (Hankel for STT)
+        assert torch.allclose(torch.cat([net(x[i:i + 1]) for i in range(16)]), plain, atol=1e-5)  # batch-1 path
+
+
+def test_vote():
+    assert vote([1]) == 1 and vote([2, 2, 3]) == 2 and vote([1, 2, 2]) == 2
+    assert vote([1, 2, 3]) == 3  # three-way tie: the newest window
+    assert vote([0, 2, 0]) == 0
+
+
+def test_split_by_recording_holds_out_whole_recordings():
+    groups = np.repeat(np.array(["a", "b", "c", "d", "e", "f"], dtype=object), 10)
+    train, validation = split_by_recording(groups, 0.2, seed=0)
+    held = set(groups[validation])
+    assert len(held) == 1 and not held & set(groups[train])
+    assert not split_by_recording(groups[:30], 0.2, seed=0)[1].any()  # 3 recordings: nothing held out
+
+
+def test_networks_learn_gestures(small_sim):
+    train, test = small_sim
+    for name in ("lstm", "stft2dcnn"):
+        detector = registry.make(name, hop=2, max_epochs=40)
+        summary = summarize(evaluate(detector, test, train=train))
+        contact, gesture = summary["contact"]["pooled"], summary["gesture"]["pooled"]
+        assert contact["event_recall_pct"] > 80 and contact["far_pct"] < 20, (name, contact)
+        assert gesture["gesture_acc_pct"] > 50, (name, gesture)
+
+
+def test_knn_and_minirocket_learn(small_sim):
+    train, test = small_sim
+    for name, params in (("knn", {"max_k": 7}), ("minirocket", {"n_kernels": 500})):
+        summary = summarize(evaluate(registry.make(name, hop=2, **params), test, train=train))
+        assert summary["contact"]["pooled"]["event_recall_pct"] > 80, name
+        assert summary["gesture"]["pooled"]["gesture_acc_pct"] > 45, name
+
+
+def test_binary_mode_is_automatic_on_real_trials(real_trials):
+    train = [real_trials[n] for n in ("a4", "b6", "c2")]
+    detector = registry.make("lstm", hop=2, max_epochs=30).fit(train)
+    assert detector.binary_ and list(detector.classes_) == [0, 1]
+    out = detector.process(real_trials["a5"])
+    assert set(np.unique(out.gesture)) == {-1}  # binary: no gesture
+    pooled = summarize(evaluate(detector, [real_trials["a5"]], train=train))["contact"]["pooled"]
+    assert pooled["acc_pct"] > 85, pooled
+
+
+def test_training_is_deterministic(small_sim):
+    train, _ = small_sim
+    a = registry.make("rt3dcnn", max_epochs=3).fit(train)
+    b = registry.make("rt3dcnn", max_epochs=3).fit(train)
+    for (key, x), y in zip(a.network_.state_dict().items(), b.network_.state_dict().values()):
+        assert torch.equal(x, y), key
+
+
+def test_early_stopping_restores_the_best_epoch(small_sim):
+    train, _ = small_sim
+    detector = registry.make("lstm", max_epochs=60, patience=3).fit(train)
+    report = detector.training_report_
+    assert report.epochs < 60 and report.best_epoch == report.epochs - 3
+    assert report.validation_loss[report.best_epoch - 1] == min(report.validation_loss)
+
+
+def test_checkpoint_round_trip_and_mismatches(small_sim, tmp_path):
+    train, test = small_sim
+    detector = registry.make("stt2dcnn", hop=4, max_epochs=2).fit(train)
+    path = save_checkpoint(detector, tmp_path / "stt.pt")
+    content = torch.load(path, weights_only=True)  # plain data: loads without running pickled code
+    assert content["representation"] == "stt" and content["classes"] == [0, 1, 2, 3]
+    restored = load_checkpoint(path, representation="stt")
+    assert restored.process(test[0]).equals(detector.process(test[0]))
+    with pytest.raises(DetectorError, match="a 'stt' model, expected 'stft'"):
+        load_checkpoint(path, representation="stft")
+    with pytest.raises(DetectorError, match="6 joints"):
+        load_checkpoint(path, n_channels=24)
+    broken = tmp_path / "broken.pt"
+    broken.write_bytes(path.read_bytes()[:100])
+    with pytest.raises(DetectorError, match="broken.pt"):
+        load_checkpoint(broken)
+    with pytest.raises(OutputExistsError, match="already exists"):
+        save_checkpoint(detector, path)
+
+
+def test_hybrid_channel_is_the_momentum_residual(small_sim):
+    train, test = small_sim
+    plain = registry.make("stft2dcnn")
+    hybrid = registry.make("stft2dcnn-momentum")
+    robot, model = plain._channels(test[0]), hybrid._channels(test[0])
+    np.testing.assert_array_equal(robot[:, :3], model[:, :3])  # e, de, tau_J of joint 1 unchanged
+    assert not np.allclose(robot[:, 3], model[:, 3])  # the tau_ext channel differs
+    # and it tracks the robot's estimate (same sign, same touches)
+    assert np.corrcoef(robot[:, 3], model[:, 3])[0, 1] > 0.8
+
+
+def test_needs_desired_signals(free_motion):
+    with pytest.raises(DetectorError, match="q_d"):
+        registry.make("knn").fit([free_motion])
