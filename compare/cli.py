@@ -284,6 +284,94 @@ def tune(
     typer.echo(f"wrote {out} and {plot}")
 
 
+@app.command()
+@_user_errors
+def run(
+    detectors: Annotated[list[str], typer.Option("--detectors", "-d", help="detector names or 'all' (repeatable)")] = ["all"],
+    protocol: Annotated[str, typer.Option(help="exp1, exp2, lopo, exp3, real-contact, real-loto")] = "exp2",
+    data: Annotated[Optional[Path], typer.Option(help="dataset folder (default: the built-in dataset)")] = None,
+    out: Annotated[Optional[Path], typer.Option("--out", "-o", help="report folder (default reports/<protocol>)")] = None,
+    seed: Annotated[int, typer.Option(help="seeds every detector that takes one")] = 0,
+    jobs: Annotated[int, typer.Option("--jobs", "-j", help="parallel worker processes (joblib)")] = 1,
+    scheduler: Annotated[Optional[str], typer.Option(help="address of a Dask scheduler to run the jobs on")] = None,
+    param: Annotated[Optional[list[str]], typer.Option("--param", "-p", help="DETECTOR.NAME=VALUE (JSON value)")] = None,
+    config: Annotated[Optional[list[Path]], typer.Option("--config", help="tuned TOML files (compare tune --out)")] = None,
+) -> None:
+    """Fit and score detectors under a protocol and write the report (cached, resumable)."""
+    from compare.harness import RunConfig, expand_detectors, run as run_all
+    from compare.protocols import PROTOCOLS
+
+    if protocol not in PROTOCOLS:
+        raise ContactbenchError(f"--protocol {protocol!r}: not one of {', '.join(PROTOCOLS)}")
+    if data is None and protocol.startswith("real"):
+        raise ContactbenchError(f"--protocol {protocol} needs --data: a folder of imported real trials (compare import)")
+    root = _resolve_data([data] if data else None)[0]
+    names = expand_detectors(detectors, protocol)
+    params: dict[str, dict[str, Any]] = {}
+    for path in config or []:
+        import tomllib
+
+        try:
+            content = tomllib.loads(path.read_text())
+        except (FileNotFoundError, tomllib.TOMLDecodeError) as exc:
+            raise ContactbenchError(f"{path}: cannot read a tuned config ({exc})") from None
+        if content.get("detector") not in names:
+            raise ContactbenchError(f"{path}: configures {content.get('detector')!r}, which this run does not include")
+        params.setdefault(content["detector"], {}).update(content.get("params", {}))
+    for key, value in _parse_params(param).items():
+        name, dot, field = key.partition(".")
+        if not dot or name not in names:
+            raise ContactbenchError(f"--param {key}: expected DETECTOR.NAME=VALUE for a detector of this run")
+        params.setdefault(name, {})[field] = value
+    target = out or Path("reports") / protocol
+    config_ = RunConfig(detectors=names, protocol=protocol, data=str(root), out=str(target), seed=seed, jobs=jobs,
+                        scheduler=scheduler, params=params)
+    folder = run_all(config_, progress=lambda items, total: _progress_n(items, total, "(detector, fold) jobs"))
+    typer.echo(f"report: {folder / 'report.html'} (also report.md, metrics.json, metrics.csv)")
+
+
+@app.command()
+@_user_errors
+def report(run_dir: Annotated[Path, typer.Argument(help="a `compare run` output folder")]) -> None:
+    """Rebuild a run's report from its cached job results."""
+    from compare.harness import load_results
+    from compare.report import write_report
+
+    config_, results = load_results(run_dir)
+    write_report(run_dir, results, config_)
+    typer.echo(f"report: {run_dir / 'report.html'}")
+
+
+@app.command()
+@_user_errors
+def bench(
+    detectors: Annotated[list[str], typer.Option("--detectors", "-d", help="detector names or 'all'")] = ["all"],
+    data: Annotated[Optional[Path], typer.Option(help="dataset folder (default: the built-in dataset)")] = None,
+    json_out: Annotated[Optional[Path], typer.Option("--json", help="also write the figures to this JSON file")] = None,
+) -> None:
+    """Streaming latency (median, p99) and batch throughput of each detector on this machine."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from compare.bench import bench as run_bench
+    from compare.harness import expand_detectors
+
+    rows = run_bench(expand_detectors(detectors, "bench"), _resolve_data([data] if data else None)[0],
+                     progress=lambda items, total: _progress_n(items, total, "benchmarking"))
+    table = Table(title="compare bench: time per update() and batch throughput (this machine)")
+    for column in ("detector", "update median us", "update p99 us", "batch samples/s", "200 Hz", "1 kHz"):
+        table.add_column(column, justify="left" if column == "detector" else "right")
+    for row in rows:
+        table.add_row(row["detector"], f"{row['median_us']:.1f}", f"{row['p99_us']:.1f}",
+                      f"{row['batch_samples_per_s']:.0f}", "yes" if row["meets_200hz"] else "no",
+                      "yes" if row["meets_1khz"] else "no")
+    Console(width=max(100, _stderr_console().width)).print(table)
+    if json_out:
+        from data.atomic import write_json
+
+        write_json(json_out, rows)
+
+
 def _split_by_pose(recordings, train_poses, test_poses):
     overlap = set(train_poses) & set(test_poses)
     if overlap:

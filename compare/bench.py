@@ -1,0 +1,62 @@
+"""`compare bench`: how fast each detector runs on this machine, against real-time budgets.
+
+Each detector is fitted on a few recordings of the dataset, then timed on another:
+``update()`` per sample after warm-up (median and p99 over up to 1,000 updates) and
+``process()`` over the whole recording (samples per second). A detector meets a
+rate's budget when its p99 update time is below the sample period (5 ms at 200 Hz,
+1 ms at 1 kHz).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any
+
+import numpy as np
+
+from compare import registry
+from data.dataset import Dataset
+
+UPDATES = 1000
+
+
+def _recordings(root: str, classifies: bool):
+    dataset = Dataset.open(root)
+    gestures = [e for e in dataset.entries if e.labels.get("gesture_events")]
+    pool = gestures if classifies and gestures else [e for e in dataset.entries if e.labels.get("contact_events", 0)]
+    pool = pool or dataset.entries
+    train = [dataset.load(e) for e in pool[:-1][:6]] or [dataset.load(pool[0])]
+    return train, dataset.load(pool[-1])
+
+
+def bench_one(name: str, root: str) -> dict[str, Any]:
+    """Timings of one registered detector."""
+    detector = registry.make(name)
+    train, test = _recordings(root, bool(detector.get_tag("classifies_gestures")))
+    detector.fit(train)
+    start = time.perf_counter()
+    detector.process(test)
+    batch = test.n_samples / (time.perf_counter() - start)
+    detector.reset(test.meta)
+    warm = min(test.n_samples // 3, 300)
+    times = []
+    for k, sample in enumerate(test.samples()):
+        begin = time.perf_counter()
+        detector.update(sample)
+        if k >= warm:
+            times.append(time.perf_counter() - begin)
+        if len(times) >= UPDATES:
+            break
+    times = np.array(times)
+    p99 = float(np.percentile(times, 99))
+    return {
+        "detector": name, "median_us": float(np.median(times)) * 1e6, "p99_us": p99 * 1e6,
+        "batch_samples_per_s": batch, "meets_200hz": p99 < 5e-3, "meets_1khz": p99 < 1e-3,
+    }
+
+
+def bench(names: Sequence[str], root, *, progress: Callable[[Iterable, int], Iterable] | None = None) -> list[dict[str, Any]]:
+    """`bench_one` for every name, in order."""
+    items = (bench_one(name, str(root)) for name in names)
+    return list(progress(items, len(names)) if progress else items)

@@ -1,0 +1,177 @@
+"""compare run: protocols, caching and resume, joblib and Dask scale-out, reports in a real browser."""
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from compare.cli import app
+from compare.harness import RunConfig, execute, expand_detectors, run
+from compare.protocols import folds
+from compare.report import summarise
+from data.builtin import DatasetSpec, generate_dataset
+from data.dataset import Dataset, DatasetEntry
+
+DETECTORS = ["franka-threshold", "momentum", "momentum-gestures", "knn"]
+PARAMS = {"knn": {"max_k": 3, "hop": 4}}
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    spec = DatasetSpec(seed=2, recordings_per_gesture=1, touches_per_recording=3, free_motion_recordings=0)
+    return generate_dataset(tmp_path_factory.mktemp("tiny") / "sim", spec, n_jobs=2).root
+
+
+def config(tiny, out, **changes):
+    values = dict(detectors=DETECTORS, protocol="exp2", data=str(tiny), out=str(out), params=PARAMS)
+    values.update(changes)
+    return RunConfig(**values)
+
+
+def figures(results):
+    return {row["detector"]: row["figures"] for row in summarise(results)}
+
+
+@pytest.fixture(scope="module")
+def serial_run(tiny, tmp_path_factory):
+    out = tmp_path_factory.mktemp("run") / "exp2"
+    run(config(tiny, out))
+    return out
+
+
+def test_run_writes_every_report_file(serial_run):
+    for name in ("report.md", "report.html", "metrics.json", "metrics.csv", "run.json"):
+        assert (serial_run / name).is_file(), name
+    for name in ("tradeoff", "delays", "latency", "confusion", "timeline"):
+        assert (serial_run / "figures" / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
+    rows = (serial_run / "metrics.csv").read_text().splitlines()
+    assert rows[0] == "detector,fold,metric,value"
+    assert any(r.startswith("momentum,train123-test4,acc_pct,") for r in rows)
+    report = (serial_run / "report.md").read_text()
+    assert "| momentum-gestures | model-based |" in report and "| knn | learned |" in report
+    metrics = json.loads((serial_run / "metrics.json").read_text())
+    momentum = next(d for d in metrics["detectors"] if d["detector"] == "momentum")
+    low, high = momentum["interval95"]["acc_pct"]
+    assert low <= momentum["figures"]["acc_pct"] <= high
+
+
+def test_rerun_uses_the_cache_and_resumes(serial_run, tiny):
+    jobs = sorted((serial_run / "jobs").glob("*.json"))
+    stamps = {p.name: p.stat().st_mtime_ns for p in jobs}
+    first = execute(config(tiny, serial_run))
+    assert {p.name: p.stat().st_mtime_ns for p in jobs} == stamps  # nothing recomputed
+    victim = jobs[0]
+    victim.unlink()  # as if interrupted before this job finished
+    again = execute(config(tiny, serial_run))
+    assert victim.is_file() and sum(p.stat().st_mtime_ns != stamps[p.name] for p in jobs) == 1
+    assert figures(first) == figures(again)
+
+
+def test_adding_a_detector_computes_only_it(serial_run, tiny):
+    before = set(p.name for p in (serial_run / "jobs").glob("*.json"))
+    execute(config(tiny, serial_run, detectors=DETECTORS + ["direct"]))
+    assert len(set(p.name for p in (serial_run / "jobs").glob("*.json")) - before) == 1
+
+
+def test_parallel_jobs_give_the_serial_results(serial_run, tiny, tmp_path):
+    serial = execute(config(tiny, serial_run))
+    parallel = execute(config(tiny, tmp_path / "parallel", jobs=2))
+    assert figures(parallel) == figures(serial)
+
+
+def test_dask_cluster_gives_the_serial_results(serial_run, tiny, tmp_path):
+    from dask.distributed import LocalCluster
+
+    serial = execute(config(tiny, serial_run))
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        on_dask = execute(config(tiny, tmp_path / "dask", scheduler=cluster.scheduler_address))
+    assert figures(on_dask) == figures(serial)
+
+
+def test_report_rebuilds_from_the_run_folder(serial_run):
+    html_before = (serial_run / "report.html").read_text()
+    result = CliRunner().invoke(app, ["report", str(serial_run)])
+    assert result.exit_code == 0, result.output
+    assert (serial_run / "report.html").read_text().count("data:image/png;base64,") == html_before.count("data:image/png;base64,")
+
+
+def test_html_renders_in_headless_chromium(serial_run, tmp_path):
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    assert chromium, "Debian's chromium is installed by `make test` (apt-get install chromium)"
+    page = tmp_path / "page.html"
+    probe = ("<script>window.addEventListener('load', () => { const imgs = [...document.images];"
+             " document.body.setAttribute('data-probe', imgs.length + ':' +"
+             " imgs.filter(i => i.complete && i.naturalWidth > 100).length); });</script>")
+    page.write_text((serial_run / "report.html").read_text().replace("</body>", probe + "</body>"))
+    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+             "--disable-background-networking", "--disable-component-update", "--disable-sync",
+             f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=5000"]
+    dom = subprocess.run([chromium, *flags, "--dump-dom", page.as_uri()], capture_output=True, text=True, timeout=120)
+    probe_value = dom.stdout.split('data-probe="')[1].split('"')[0]
+    total, rendered = map(int, probe_value.split(":"))
+    assert total == 5 and rendered == total, probe_value
+    shot = tmp_path / "shot.png"
+    subprocess.run([chromium, *flags, f"--screenshot={shot}", "--window-size=1200,2000", page.as_uri()],
+                   capture_output=True, timeout=120)
+    assert shot.stat().st_size > 20_000  # a real page with figures, not a blank one
+
+
+def _fake(names_and_poses):
+    entries = [DatasetEntry(file=f"{n}.mcap", name=n, robot="panda", pose=p, trial=n, source="sim", n_samples=10,
+                            duration_s=1.0, fs=200.0, labels={"labelled": True, "contact_events": 1})
+               for n, p in names_and_poses]
+    return Dataset(root=Path("/nowhere"), entries=entries)
+
+
+def test_protocol_folds():
+    names = [(f"pose{p}-{g}-0{i}", p) for p in "1234" for g in ("ST", "P") for i in range(1, 6)]
+    dataset = _fake(names)
+    [exp1] = folds("exp1", dataset)
+    assert all(n.startswith("pose1") for n in exp1.train + exp1.test)
+    assert all(n.endswith(("-04", "-05")) for n in exp1.test) and not set(exp1.train) & set(exp1.test)
+    [exp2] = folds("exp2", dataset)
+    assert {n[4] for n in exp2.train} == {"1", "2", "3"} and {n[4] for n in exp2.test} == {"4"}
+    lopo = folds("lopo", dataset)
+    assert [f.name for f in lopo] == ["test1", "test2", "test3", "test4"]
+    assert all(not set(f.train) & set(f.test) for f in lopo)
+    real = _fake([(n, "configuration1") for n in ("a4", "a5", "b6", "b8", "c12", "c2", "c3", "d3", "f2", "f3")])
+    [fixed] = folds("real-contact", real)
+    assert set(fixed.train) == {"a4", "b6", "c2", "d3", "f2"} and len(fixed.test) == 5
+    assert len(folds("real-loto", real)) == 10
+    assert "stft3dcnn-4+7" in expand_detectors(["all"], "exp3") and "momentum" not in expand_detectors(["all"], "exp3")
+
+
+def test_real_contact_protocol_trains_learned_detectors_in_binary_mode(tmp_path):
+    from conftest import trial_csv
+    from data.dataset import import_sources
+
+    data = tmp_path / "real"
+    import_sources([trial_csv(n) for n in ("a4", "b6", "c2", "d3", "f2", "a5", "b8")], data)
+    results = execute(RunConfig(detectors=["momentum", "knn"], protocol="real-contact", data=str(data),
+                                out=str(tmp_path / "out"), params={"knn": {"max_k": 3, "hop": 4}}))
+    knn = next(r for r in results if r["detector"] == "knn")
+    assert all(rec["gesture"] is None for rec in knn["recordings"])  # binary: no gesture table
+    rows = figures(results)
+    assert rows["momentum"]["acc_pct"] > 95 and rows["knn"]["acc_pct"] > 80
+
+
+def test_cli_errors(tmp_path):
+    runner = CliRunner()
+    bad = runner.invoke(app, ["run", "--protocol", "exp9"])
+    assert bad.exit_code == 2 and "exp9" in bad.output
+    real = runner.invoke(app, ["run", "--protocol", "real-contact"])
+    assert real.exit_code == 2 and "needs --data" in real.output
+    unknown = runner.invoke(app, ["run", "-d", "nope", "--data", str(tmp_path)])
+    assert unknown.exit_code == 2
+
+
+def test_bench_reports_budgets(tiny):
+    from compare.bench import bench_one
+
+    row = bench_one("momentum", str(tiny))
+    assert 0 < row["median_us"] <= row["p99_us"] and row["batch_samples_per_s"] > 1000
+    assert row["meets_200hz"] == (row["p99_us"] < 5000)
