@@ -16,16 +16,18 @@ $(STAMP): pyproject.toml constraints.txt
 	touch $(STAMP)
 
 REALDATA ?= ../shared/realdata
+DEMO_EPOCHS ?= 15
 
-demo: $(STAMP)
+# The main job: every registered detector, paper protocol EXP2 (train poses 1-3, test pose 4) on the
+# built-in simulated dataset, then the real-contact protocol on the real Franka trials.
+demo: $(STAMP) chromium
 	$(BIN)/compare simulate
-	$(BIN)/compare score franka-threshold --train-poses 1,2,3 --test-poses 4 \
-	  --json reports/demo/franka-threshold-sim-exp2.json --force
+	$(BIN)/compare run --detectors all --protocol exp2 --jobs 2 --max-epochs $(DEMO_EPOCHS) --out reports/exp2
 	test -f build/real-static/dataset.json || \
 	  $(BIN)/compare import $(REALDATA)/tactileGestureDetection_configuration1 --out build/real-static
-	$(BIN)/compare score franka-threshold --data build/real-static --leave-one-out \
-	  --json reports/demo/franka-threshold-real-loto.json --force
-	@echo "figures: reports/demo/"
+	$(BIN)/compare run --detectors all --protocol real-contact --data build/real-static --jobs 2 \
+	  --max-epochs $(DEMO_EPOCHS) --out reports/real-contact
+	@echo "reports: reports/exp2/report.html and reports/real-contact/report.html"
 
 test: $(STAMP) chromium
 	$(BIN)/python -m pytest -q

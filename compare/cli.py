@@ -296,6 +296,9 @@ def run(
     scheduler: Annotated[Optional[str], typer.Option(help="address of a Dask scheduler to run the jobs on")] = None,
     param: Annotated[Optional[list[str]], typer.Option("--param", "-p", help="DETECTOR.NAME=VALUE (JSON value)")] = None,
     config: Annotated[Optional[list[Path]], typer.Option("--config", help="tuned TOML files (compare tune --out)")] = None,
+    max_epochs: Annotated[Optional[int], typer.Option(help="cap the training epochs of every learned detector (paper: 150)")] = None,
+    target_far: Annotated[float, typer.Option(help="tune each model-based detector's threshold scale to this FAR % on the training side")] = 1.0,
+    no_tune: Annotated[bool, typer.Option("--no-tune", help="keep the model-based detectors' default thresholds")] = False,
 ) -> None:
     """Fit and score detectors under a protocol and write the report (cached, resumable)."""
     from compare.harness import RunConfig, expand_detectors, run as run_all
@@ -323,9 +326,15 @@ def run(
         if not dot or name not in names:
             raise ContactbenchError(f"--param {key}: expected DETECTOR.NAME=VALUE for a detector of this run")
         params.setdefault(name, {})[field] = value
+    if max_epochs is not None:
+        from compare import registry
+
+        for name in names:
+            if "max_epochs" in registry.entry(name).load()._param_names():
+                params.setdefault(name, {}).setdefault("max_epochs", max_epochs)
     target = out or Path("reports") / protocol
     config_ = RunConfig(detectors=names, protocol=protocol, data=str(root), out=str(target), seed=seed, jobs=jobs,
-                        scheduler=scheduler, params=params)
+                        scheduler=scheduler, params=params, target_far=None if no_tune else target_far)
     folder = run_all(config_, progress=lambda items, total: _progress_n(items, total, "(detector, fold) jobs"))
     typer.echo(f"report: {folder / 'report.html'} (also report.md, metrics.json, metrics.csv)")
 

@@ -1,6 +1,8 @@
 """`compare run`: every (detector, fold) job of a protocol, cached, in parallel, resumable.
 
-A job fits a fresh detector on its fold's training recordings, scores every test
+A job fits a fresh detector on its fold's training recordings (a model-based
+detector first has its threshold scale tuned there to a false-alarm target, as
+`compare tune` does, unless the run fixes it), scores every test
 recording with ``process()``, and measures its cost (fit time, batch real-time
 factor, streaming latency). Its result is a JSON document cached under
 ``<out>/jobs/<key>.json``; the key hashes the detector's parameters, the fold's
@@ -57,11 +59,12 @@ class Job:
     index_digest: str
     code: str
     seed: int = 0
+    target_far: float | None = 1.0  # tune a model-based detector's threshold scale to this FAR (%) first
 
     def key(self) -> str:
         text = json.dumps({"detector": self.detector, "params": repr(sorted(self.params.items())),
                            "fold": asdict(self.fold), "index": self.index_digest, "code": self.code,
-                           "seed": self.seed}, sort_keys=True)
+                           "seed": self.seed, "target_far": self.target_far}, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
@@ -77,6 +80,7 @@ class RunConfig:
     jobs: int = 1
     scheduler: str | None = None
     params: dict[str, dict[str, Any]] = field(default_factory=dict)
+    target_far: float | None = 1.0
 
 
 def expand_detectors(names: Sequence[str], protocol: str) -> list[str]:
@@ -85,7 +89,12 @@ def expand_detectors(names: Sequence[str], protocol: str) -> list[str]:
     out: list[str] = []
     for name in names:
         if name == "all":
-            chosen = list(EXP3_DETECTORS) if protocol == "exp3" else known
+            if protocol == "exp3":
+                chosen = list(EXP3_DETECTORS)
+            elif protocol.startswith("real"):  # contact labels only: skip what must learn gestures
+                chosen = [n for n in known if not registry.entry(n).load().get_tag("needs_gesture_labels")]
+            else:
+                chosen = known
         else:
             registry.entry(name)  # a clear error for unknown names
             chosen = [name]
@@ -113,6 +122,12 @@ def run_job(job: Job) -> dict[str, Any]:
     test = [dataset.load(name) for name in job.fold.test]
     detector = registry.make(job.detector, **job.params)
     start = time.perf_counter()
+    tuned = None
+    if job.target_far is not None and "threshold_scale" in detector.get_params() and "threshold_scale" not in job.params:
+        from compare.tuning import tune
+
+        tuned = tune(job.detector, detector, train, target_far=job.target_far).chosen.scale
+        detector = registry.make(job.detector, **{**job.params, "threshold_scale": tuned})
     detector.fit(train)
     fit_seconds = time.perf_counter() - start
     recordings, samples, seconds, duration = [], 0, 0.0, 0.0
@@ -136,7 +151,7 @@ def run_job(job: Job) -> dict[str, Any]:
         "key": job.key(), "detector": job.detector, "family": detector.get_tag("family"),
         "classifies_gestures": bool(detector.get_tag("classifies_gestures")),
         "window": detector.get_tag("window"), "params": _jsonable(detector.get_params()), "fold": job.fold.name,
-        "trained_on": list(job.fold.train), "fit_seconds": fit_seconds, "process_seconds": seconds,
+        "trained_on": list(job.fold.train), "tuned_threshold_scale": tuned, "fit_seconds": fit_seconds, "process_seconds": seconds,
         "samples": samples, "recording_seconds": duration, "real_time_factor": seconds / duration if duration else None,
         "stream_latency_us": {"median": float(np.median(latencies)) * 1e6, "p99": float(np.percentile(latencies, 99)) * 1e6},
         "recordings": recordings, "timeline": timeline,
@@ -180,7 +195,7 @@ def plan(config: RunConfig) -> list[Job]:
         if "seed" in registry.entry(name).load()._param_names():
             params.setdefault("seed", config.seed)
         for fold in folds(config.protocol, dataset):
-            jobs.append(Job(name, params, fold, str(dataset.root), index_digest, code, config.seed))
+            jobs.append(Job(name, params, fold, str(dataset.root), index_digest, code, config.seed, config.target_far))
     return jobs
 
 

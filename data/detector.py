@@ -101,6 +101,8 @@ class Detector(ABC):
         Samples per decision window and between decisions (1, 1 for observers).
     ``needs_model``
         Uses a robot model (URDF) for dynamics.
+    ``needs_gesture_labels``
+        `fit` needs gesture labels (cannot train on contact-only recordings).
     ``family``
         ``"model-based"``, ``"learned"`` or ``"baseline"``.
     """
@@ -111,6 +113,7 @@ class Detector(ABC):
         "window": 1,
         "hop": 1,
         "needs_model": False,
+        "needs_gesture_labels": False,
         "family": "model-based",
     }
 

@@ -93,7 +93,8 @@ class GestureRuleDetector(Detector):
         The fitted gesture classifier over `FEATURES`.
     """
 
-    _tags = {"requires_fit": True, "classifies_gestures": True, "needs_model": True, "family": "model-based"}
+    _tags = {"requires_fit": True, "classifies_gestures": True, "needs_model": True, "needs_gesture_labels": True,
+             "family": "model-based"}
 
     def __init__(
         self, *, estimator: str = "momentum", estimator_params: dict | None = None, rule: str = "threshold",
