@@ -31,8 +31,9 @@ def _recordings(root: str, classifies: bool):
 
 
 def bench_one(name: str, root: str) -> dict[str, Any]:
-    """Timings of one registered detector."""
-    detector = registry.make(name)
+    """Timings of one registered detector (learned ones trained for 3 epochs: speed does not depend on it)."""
+    cls = registry.entry(name).load()
+    detector = registry.make(name, **({"max_epochs": 3} if "max_epochs" in cls._param_names() else {}))
     train, test = _recordings(root, bool(detector.get_tag("classifies_gestures")))
     detector.fit(train)
     start = time.perf_counter()

@@ -23,18 +23,12 @@ def _topic_counts(path: Path) -> dict[str, int]:
 
 def load_any(path: Path) -> Recording:
     """An MCAP recording, a paper CSV or a Gaz log folder."""
-    from data.importers import find_sources
+    from data.importers import find_sources, is_gaz_folder
 
-    [(source, reader)] = find_sources([path]) if not path.is_dir() or _single(path) else [(None, None)]
-    if reader is None:
+    if path.is_dir() and not is_gaz_folder(path):
         raise FormatError(f"{path}: a folder of several recordings; inspect one file")
+    [(source, reader)] = find_sources([path])
     return reader(source)
-
-
-def _single(path: Path) -> bool:
-    from data.importers import is_gaz_folder
-
-    return is_gaz_folder(path)
 
 
 def describe(path: str | Path) -> str:

@@ -45,3 +45,52 @@ def test_batch_process(benchmark, fitted_detectors, name):
     detector, recording = fitted_detectors[name]
     benchmark.pedantic(detector.process, args=(recording,), rounds=3, warmup_rounds=1)
     benchmark.extra_info["samples_per_second"] = recording.n_samples / benchmark.stats.stats.median
+
+
+@pytest.fixture(scope="module")
+def one_window(real_trials):
+    from representations.windows import channel_matrix, window_ends, windows
+
+    matrix = channel_matrix(real_trials["a4"])
+    return windows(matrix, window_ends(matrix.shape[0], 1)[400:401])
+
+
+@pytest.mark.benchmark(group="representation")
+def test_stft_one_window_vectorised(benchmark, one_window):
+    """All 28 channels of one window at once (compare with test_stft_one_window_28_scipy_calls)."""
+    from representations.spectral import stft
+
+    benchmark(stft, one_window)
+
+
+@pytest.mark.benchmark(group="representation")
+def test_stft_one_window_28_scipy_calls(benchmark, one_window):
+    import scipy.signal
+
+    def reference():
+        return [scipy.signal.stft(one_window[0, c], fs=200, nperseg=16, noverlap=15, window="hamming", boundary=None)
+                for c in range(28)]
+
+    benchmark(reference)
+
+
+@pytest.mark.benchmark(group="window latency")
+@pytest.mark.parametrize("name", ["stft2dcnn", "stft3dcnn", "stft3dcnn-4+7", "stt2dcnn", "stt3dcnn", "stt3dcnn-7+1",
+                                  "rt2dcnn", "rt3dcnn", "lstm"])
+def test_network_window_latency(benchmark, one_window, name):
+    """Representation + forward pass of one window, batch 1, one thread (untrained weights: same cost)."""
+    import numpy as np
+    import torch
+
+    from learned.models import ARCHITECTURES, build_network
+    from representations.spectral import REPRESENTATIONS
+
+    torch.set_num_threads(1)
+    network = build_network(name, 4).eval()
+    represent = REPRESENTATIONS[ARCHITECTURES[name].representation]
+
+    def one():
+        with torch.no_grad():
+            return network(torch.from_numpy(represent(one_window).astype(np.float32)))
+
+    benchmark.pedantic(one, rounds=300, warmup_rounds=20)
