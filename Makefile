@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml constraints.txt
 	touch $(STAMP)
 
 REALDATA ?= ../shared/realdata
-DEMO_EPOCHS ?= 15
+DEMO_EPOCHS ?= 10
 
 # The main job: every registered detector, paper protocol EXP2 (train poses 1-3, test pose 4) on the
 # built-in simulated dataset, then the real-contact protocol on the real Franka trials.

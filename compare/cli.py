@@ -186,7 +186,10 @@ def list_() -> None:
 
     width = max(len(name) for name in registry.names())
     for name in registry.names():
-        typer.echo(f"{name:<{width}}  {registry.entry(name).summary}")
+        item = registry.entry(name)
+        family = item.target.split(".")[0]  # the package says the school without importing it
+        school = {"observers": "model-based", "learned": "learned"}.get(family, family)
+        typer.echo(f"{name:<{width}}  {school:<11}  {item.summary}")
 
 
 @app.command()

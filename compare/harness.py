@@ -224,6 +224,8 @@ def execute(
         results[result["key"]] = result
         return result
 
+    # learned jobs first: the long ones start early and the short ones fill in (a shorter tail)
+    todo.sort(key=lambda job: registry.entry(job.detector).load().get_tag("family") != "learned")
     finished = _dispatch(todo, config)
     for _ in (progress(finished, len(todo)) if progress else finished):
         keep(_)

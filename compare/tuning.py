@@ -54,7 +54,13 @@ def sweep(
     detector: Detector, recordings: Sequence[Recording], *, scales: Sequence[float] = DEFAULT_SCALES,
     allowable_delay: float = DEFAULT_ALLOWABLE_DELAY,
 ) -> list[SweepPoint]:
-    """Pooled contact figures of ``detector`` at each threshold scale, on ``recordings``."""
+    """Pooled contact figures of ``detector`` at each threshold scale, on ``recordings``.
+
+    A detector whose contact decision comes from another one (the gesture rules) names
+    it with ``threshold_model()``; that one is swept.
+    """
+    if hasattr(detector, "threshold_model"):
+        detector = detector.threshold_model()
     if "threshold_scale" not in detector.get_params():
         raise DetectorError(f"{type(detector).__name__} has no threshold_scale to tune")
     labelled = [r for r in recordings if r.contact is not None]

@@ -117,6 +117,10 @@ class GestureRuleDetector(Detector):
     def _test_params(cls) -> dict[str, Any]:
         return {"bias_window": 0.2, "max_depth": 3}
 
+    def threshold_model(self) -> ObserverDetector:
+        """The detector whose threshold scale `compare tune` sweeps: the contact observer."""
+        return self._contact_detector()
+
     def _contact_detector(self) -> ObserverDetector:
         return ObserverDetector(
             estimator=self.estimator, estimator_params=self.estimator_params, rule=self.rule,
