@@ -32,6 +32,10 @@ from representations.spectral import REPRESENTATIONS
 from representations.windows import TRAIN_HOP, WINDOW, channel_matrix, window_ends, windows
 
 
+#: Windows per batch in `process`: small enough to stay in cache (big batches pay for page faults).
+BATCH = 256
+
+
 def vote(history: list[int]) -> int:
     """Majority class of the last predictions; ties go to the newest."""
     counts: dict[int, int] = {}
@@ -156,8 +160,8 @@ class WindowedDetector(Detector):
             return out
         matrix = self._channels(recording)
         probas = []
-        for begin in range(0, ends.size, 4096):  # bounded memory on long recordings
-            chunk = ends[begin:begin + 4096]
+        for begin in range(0, ends.size, BATCH):
+            chunk = ends[begin:begin + BATCH]
             probas.append(self._predict_proba(self._represent(windows(matrix, chunk))))
         proba = np.concatenate(probas)
         labels = self._labels(proba)
@@ -245,7 +249,7 @@ class NetworkDetector(WindowedDetector):
         import torch
 
         torch.set_num_threads(self.threads)
-        with torch.no_grad():
+        with torch.inference_mode():
             logits = self.network_(torch.from_numpy(np.ascontiguousarray(X)))
             return torch.softmax(logits, dim=1).numpy()
 

@@ -90,7 +90,7 @@ def test_network_window_latency(benchmark, one_window, name):
     represent = REPRESENTATIONS[ARCHITECTURES[name].representation]
 
     def one():
-        with torch.no_grad():
+        with torch.inference_mode():
             return network(torch.from_numpy(represent(one_window).astype(np.float32)))
 
     benchmark.pedantic(one, rounds=300, warmup_rounds=20)
