@@ -20,7 +20,7 @@ DEMO_EPOCHS ?= 10
 
 # The main job: every registered detector, paper protocol EXP2 (train poses 1-3, test pose 4) on the
 # built-in simulated dataset, then the real-contact protocol on the real Franka trials.
-demo: $(STAMP) chromium
+demo: $(STAMP)
 	$(BIN)/compare simulate
 	$(BIN)/compare run --detectors all --protocol exp2 --jobs 2 --max-epochs $(DEMO_EPOCHS) --out reports/exp2
 	test -f build/real-static/dataset.json || \
