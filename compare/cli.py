@@ -315,15 +315,10 @@ def run(
     names = expand_detectors(detectors, protocol)
     params: dict[str, dict[str, Any]] = {}
     for path in config or []:
-        import tomllib
-
-        try:
-            content = tomllib.loads(path.read_text())
-        except (FileNotFoundError, tomllib.TOMLDecodeError) as exc:
-            raise ContactbenchError(f"{path}: cannot read a tuned config ({exc})") from None
-        if content.get("detector") not in names:
-            raise ContactbenchError(f"{path}: configures {content.get('detector')!r}, which this run does not include")
-        params.setdefault(content["detector"], {}).update(content.get("params", {}))
+        named, tuned = _read_config(path)
+        if named not in names:
+            raise ContactbenchError(f"{path}: configures {named!r}, which this run does not include")
+        params.setdefault(named, {}).update(tuned)
     for key, value in _parse_params(param).items():
         name, dot, field = key.partition(".")
         if not dot or name not in names:
@@ -397,9 +392,8 @@ def _split_by_pose(recordings, train_poses, test_poses):
     return train, test
 
 
-def _load_config(path: Path | None, detector: str) -> dict[str, Any]:
-    if path is None:
-        return {}
+def _read_config(path: Path) -> tuple[str | None, dict[str, Any]]:
+    """(detector name, [params]) of a TOML config as `compare tune` writes it."""
     import tomllib
 
     try:
@@ -408,12 +402,19 @@ def _load_config(path: Path | None, detector: str) -> dict[str, Any]:
         raise ContactbenchError(f"{path}: file not found") from None
     except tomllib.TOMLDecodeError as exc:
         raise ContactbenchError(f"{path}: not valid TOML ({exc})") from None
-    named = content.get("detector")
-    if named is not None and named != detector:
-        raise ContactbenchError(f"{path}: configures detector {named!r}, not {detector!r}")
     params = content.get("params", {})
     if not isinstance(params, dict):
         raise ContactbenchError(f"{path}: [params] must be a table")
+    return content.get("detector"), params
+
+
+def _load_config(path: Path | None, detector: str) -> dict[str, Any]:
+    """The [params] of a config for ``detector`` (empty without a file)."""
+    if path is None:
+        return {}
+    named, params = _read_config(path)
+    if named is not None and named != detector:
+        raise ContactbenchError(f"{path}: configures detector {named!r}, not {detector!r}")
     return params
 
 

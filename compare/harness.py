@@ -29,7 +29,7 @@ import numpy as np
 from compare import registry
 from compare.evaluate import score_recording
 from compare.protocols import EXP3_DETECTORS, Fold, folds
-from data.atomic import write_json
+from data.atomic import plain, write_json
 from data.dataset import Dataset
 from data.errors import ContactbenchError
 
@@ -150,7 +150,7 @@ def run_job(job: Job) -> dict[str, Any]:
     return {
         "key": job.key(), "detector": job.detector, "family": detector.get_tag("family"),
         "classifies_gestures": bool(detector.get_tag("classifies_gestures")),
-        "window": detector.get_tag("window"), "params": _jsonable(detector.get_params()), "fold": job.fold.name,
+        "window": detector.get_tag("window"), "params": plain(detector.get_params()), "fold": job.fold.name,
         "trained_on": list(job.fold.train), "tuned_threshold_scale": tuned, "fit_seconds": fit_seconds, "process_seconds": seconds,
         "samples": samples, "recording_seconds": duration, "real_time_factor": seconds / duration if duration else None,
         "stream_latency_us": {"median": float(np.median(latencies)) * 1e6, "p99": float(np.percentile(latencies, 99)) * 1e6},
@@ -170,18 +170,6 @@ def _stream_latency(detector, recording) -> np.ndarray:
         if len(times) >= STREAM_SAMPLES:
             break
     return np.array(times)
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    return value
 
 
 def plan(config: RunConfig) -> list[Job]:
@@ -227,8 +215,8 @@ def execute(
     # learned jobs first: the long ones start early and the short ones fill in (a shorter tail)
     todo.sort(key=lambda job: registry.entry(job.detector).load().get_tag("family") != "learned")
     finished = _dispatch(todo, config)
-    for _ in (progress(finished, len(todo)) if progress else finished):
-        keep(_)
+    for result in (progress(finished, len(todo)) if progress else finished):
+        keep(result)
     return [results[job.key()] for job in jobs]
 
 

@@ -122,26 +122,16 @@ def tune(
     return TuningResult(name, points, chosen, criterion, params, tuple(r.name for r in recordings))
 
 
-def _toml_ready(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _toml_ready(v) for k, v in value.items() if v is not None}
-    if isinstance(value, (list, tuple, np.ndarray)):
-        return [_toml_ready(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
-
-
 def write_config(result: TuningResult, path, *, force: bool = False, allowable_delay: float = DEFAULT_ALLOWABLE_DELAY) -> None:
     """Write the chosen parameters as TOML (``detector``, ``[params]``, ``[tuning]``), atomically."""
     import tomli_w
 
-    from data.atomic import atomic_output
+    from data.atomic import atomic_output, plain
 
     chosen = result.chosen
     content = {
         "detector": result.detector,
-        "params": _toml_ready({k: v for k, v in result.params.items() if v is not None}),
+        "params": plain(result.params, drop_none=True),
         "tuning": {
             "criterion": result.criterion, "allowable_delay_s": allowable_delay,
             "threshold_scale": chosen.scale, "train_acc_pct": chosen.acc, "train_dfr_pct": chosen.dfr,

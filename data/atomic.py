@@ -42,6 +42,22 @@ def atomic_output(path: str | os.PathLike, *, force: bool = True) -> Iterator[Pa
             tmp.unlink()
 
 
+def plain(value: Any, *, drop_none: bool = False) -> Any:
+    """Numpy scalars and arrays, tuples and nested dicts as plain Python (for JSON and TOML).
+
+    With ``drop_none`` dict entries whose value is None are left out (TOML has no null).
+    """
+    import numpy as np
+
+    if isinstance(value, dict):
+        return {k: plain(v, drop_none=drop_none) for k, v in value.items() if not (drop_none and v is None)}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [plain(v, drop_none=drop_none) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
 def write_json(path: str | os.PathLike, content: Any, *, force: bool = True) -> Path:
     """Write JSON atomically (indented, trailing newline)."""
     with atomic_output(path, force=force) as tmp:

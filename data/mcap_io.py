@@ -223,11 +223,11 @@ def _decode_topics(path: Path) -> dict[str, dict[str, list]]:
     return columns
 
 
-def _stack(path: Path, topic: str, field: str, values: list, n_joints: int | None = None) -> np.ndarray | None:
+def _stack(path: Path, topic: str, field: str, values: list) -> np.ndarray | None:
     lengths = {len(v) for v in values}
     if lengths == {0}:
         return None
-    if len(lengths) != 1 or (n_joints is not None and lengths != {n_joints}):
+    if len(lengths) != 1:
         raise FormatError(f"{path}: topic {topic} field {field!r} has varying lengths {sorted(lengths)}")
     return np.asarray(np.stack(values), dtype=np.float64)
 

@@ -12,7 +12,7 @@ and hysteresis with a minimum dwell turns the score into contact.
 from __future__ import annotations
 
 import copy
-from functools import lru_cache
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -21,15 +21,7 @@ from data.detector import Decision, Decisions, Detector
 from data.errors import DetectorError
 from data.recording import Recording, RecordingMeta, Sample
 from observers.residuals import ESTIMATORS, ResidualEstimator
-from observers.thresholds import RULES, DecisionRule, Hysteresis
-
-
-@lru_cache(maxsize=16)
-def _nominal_model(robot: str, urdf: str | None, hand: bool, payload_kg: float, friction: bool):
-    from observers.dynamics import RobotModel
-
-    meta = RecordingMeta(name="model", robot=robot, urdf=urdf, hand=hand, payload_kg=payload_kg)
-    return RobotModel.for_recording(meta, friction=friction)
+from observers.thresholds import RULES, DecisionRule, Hysteresis, ordered_mean
 
 
 def _nominal_dt(meta: RecordingMeta) -> float:
@@ -110,9 +102,12 @@ class ObserverDetector(Detector):
     def make_estimator(self, meta: RecordingMeta) -> ResidualEstimator:
         """A fresh estimator on the nominal model of a recording."""
         self._check()
-        hand = meta.hand is not False if self.hand is None else bool(self.hand)
-        payload = meta.payload_kg if self.payload_kg is None else float(self.payload_kg)
-        model = _nominal_model(meta.robot, meta.urdf, hand, payload, bool(self.friction))
+        from observers.dynamics import RobotModel
+
+        overrides = {"hand": self.hand, "payload_kg": self.payload_kg}
+        model = RobotModel.for_recording(
+            dataclasses.replace(meta, **{k: v for k, v in overrides.items() if v is not None}), friction=bool(self.friction)
+        )
         try:
             return ESTIMATORS[self.estimator](model, friction=self.friction, **(self.estimator_params or {}))
         except TypeError as exc:
@@ -142,10 +137,7 @@ class ObserverDetector(Detector):
             raise DetectorError(
                 f"recording {recording.name!r}: bias_window {self.bias_window} s does not fit its {recording.duration:.3f} s"
             )
-        bias = np.zeros(estimate.shape[1])
-        for row in estimate[start:stop]:  # same summation order as streaming
-            bias = bias + row
-        return estimate - bias / (stop - start), stop
+        return estimate - ordered_mean(estimate[start:stop]), stop
 
     def _fit(self, recordings: list[Recording]) -> None:
         self._check()

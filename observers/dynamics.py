@@ -172,12 +172,14 @@ class RobotModel:
 
     @classmethod
     def for_recording(cls, meta, *, friction: bool = True) -> RobotModel:
-        """The nominal model a recording's metadata describes (robot, hand, payload, URDF)."""
-        if meta.urdf:
-            return cls.from_urdf(meta.urdf, friction=GazFriction() if friction and meta.robot == "panda" else None)
-        if meta.robot not in ("panda", "fr3"):
+        """The nominal model a recording's metadata describes (robot, hand, payload, URDF).
+
+        Models are immutable, so one instance per description is built and shared
+        (every estimator keeps its own workspace).
+        """
+        if not meta.urdf and meta.robot not in ("panda", "fr3"):
             raise ModelError(f"recording {meta.name!r}: no built-in model of robot {meta.robot!r}")
-        return cls.panda(hand=meta.hand is not False, payload_kg=meta.payload_kg, friction=friction)
+        return _described_model(meta.robot, meta.urdf, meta.hand is not False, float(meta.payload_kg), bool(friction))
 
     def perturbed(
         self, rng: np.random.Generator, *, mass: float = 0.05, com: float = 0.005, inertia: float = 0.10,
@@ -329,6 +331,13 @@ class RobotModel:
 
     def __reduce__(self):  # the model pickles; the cached workspace is rebuilt
         return (_restore, (self.model, self.friction, self.name, self.urdf))
+
+
+@lru_cache(maxsize=16)
+def _described_model(robot: str, urdf: str | None, hand: bool, payload_kg: float, friction: bool) -> RobotModel:
+    if urdf:
+        return RobotModel.from_urdf(urdf, friction=GazFriction() if friction and robot == "panda" else None)
+    return RobotModel.panda(hand=hand, payload_kg=payload_kg, friction=friction)
 
 
 def _restore(model, friction, name, urdf) -> RobotModel:

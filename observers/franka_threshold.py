@@ -17,7 +17,7 @@ import numpy as np
 from data.detector import Decision, Decisions, Detector
 from data.errors import DetectorError
 from data.recording import Recording, RecordingMeta, Sample
-from observers.thresholds import noise_thresholds, threshold_score
+from observers.thresholds import k_sigma_thresholds, ordered_mean, threshold_score
 
 
 class FrankaThreshold(Detector):
@@ -82,10 +82,7 @@ class FrankaThreshold(Detector):
             raise DetectorError(
                 f"recording {recording.name!r}: bias_window {self.bias_window} s does not fit its {recording.duration:.3f} s"
             )
-        bias = np.zeros(recording.n_joints)
-        for row in recording.tau_ext[:n_bias]:  # same summation order as streaming
-            bias = bias + row
-        return recording.tau_ext - bias / n_bias, n_bias
+        return recording.tau_ext - ordered_mean(recording.tau_ext[:n_bias]), n_bias
 
     def _fit(self, recordings: list[Recording]) -> None:
         if self.thresholds is not None:
@@ -97,7 +94,7 @@ class FrankaThreshold(Detector):
             free[:n_bias] = False
             quiet.append(residual[free])
         self.noise_std_ = np.concatenate(quiet).std(axis=0)
-        self.thresholds_ = noise_thresholds(quiet, k=self.k, floor=self.floor)
+        self.thresholds_ = k_sigma_thresholds(self.noise_std_, k=self.k, floor=self.floor)
 
     def _thresholds(self, n_joints: int) -> np.ndarray:
         if self.thresholds is not None:

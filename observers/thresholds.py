@@ -29,12 +29,21 @@ from typing import Any
 import numpy as np
 
 
-def noise_thresholds(residuals: Sequence[np.ndarray], *, k: float, floor: float = 0.0) -> np.ndarray:
-    """Per-joint thresholds ``max(k * std, floor)`` from no-contact residual samples (pooled)."""
-    pooled = np.concatenate([np.asarray(r, dtype=np.float64) for r in residuals], axis=0)
-    if pooled.shape[0] < 2:
-        raise ValueError("need at least two no-contact samples to estimate noise")
-    return np.maximum(k * pooled.std(axis=0), floor)
+def k_sigma_thresholds(noise_std: np.ndarray, *, k: float, floor: float = 0.0) -> np.ndarray:
+    """Per-joint thresholds ``max(k * std, floor)`` from the no-contact std (Nm)."""
+    return np.maximum(k * noise_std, floor)
+
+
+def ordered_mean(rows: np.ndarray) -> np.ndarray:
+    """Mean of rows summed one by one in time order, as a streaming detector sums them.
+
+    Batch and streaming bias estimates then agree bit for bit (numpy's pairwise
+    summation would not).
+    """
+    total = np.zeros(rows.shape[1:])
+    for row in rows:
+        total = total + row
+    return total / len(rows)
 
 
 def threshold_score(residual: np.ndarray, thresholds: np.ndarray) -> np.ndarray:
@@ -56,7 +65,7 @@ class DecisionRule(ABC):
         pooled = np.concatenate(residuals, axis=0)
         self.noise_std_ = np.maximum(pooled.std(axis=0), 1e-9)
         if self.thresholds is None:
-            self.thresholds_ = np.maximum(self.k * self.noise_std_, self.floor)
+            self.thresholds_ = k_sigma_thresholds(self.noise_std_, k=self.k, floor=self.floor)
         else:
             self.thresholds_ = np.broadcast_to(np.asarray(self.thresholds, float), self.noise_std_.shape).copy()
         self._fit_more(residuals, velocities)
@@ -78,7 +87,7 @@ class ThresholdRule(DecisionRule):
     """Constant per-joint thresholds: score = max_j |r_j| / (scale theta_j)."""
 
     def step(self, residual, dq) -> float:
-        return float(np.max(np.abs(residual) / (self.scale * self.thresholds_)))
+        return float(threshold_score(residual, self.scale * self.thresholds_))
 
 
 class VelocityRule(DecisionRule):

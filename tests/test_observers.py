@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from data.builtin import DatasetSpec, simulate_job
-from data.simulate import POSES, SimulationConfig, Touch, gesture_scenario, simulate, touch_sites
+from data.simulate import POSES, SimulationConfig, Touch, simulate, touch_sites
 from observers.detector import ObserverDetector
 from observers.dynamics import RobotModel
 from observers.residuals import (

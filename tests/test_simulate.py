@@ -6,9 +6,7 @@ import pytest
 from data.builtin import DatasetSpec, default_dataset, generate_dataset, simulate_job
 from data.recording import GESTURE_IDS
 from data.simulate import (
-    DIRECTIONS,
     POSES,
-    GestureRanges,
     SimulationConfig,
     Touch,
     TouchSite,

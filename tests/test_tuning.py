@@ -1,6 +1,5 @@
 import tomllib
 
-import numpy as np
 import pytest
 from typer.testing import CliRunner
 
