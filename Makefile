@@ -37,7 +37,7 @@ chromium:
 	@command -v chromium >/dev/null 2>&1 || { apt-get update -qq && apt-get install -y -qq chromium >/dev/null; }
 
 bench: $(STAMP)
-	$(BIN)/python -m pytest -q --benchmark-only
+	$(BIN)/python -m pytest -q benchmarks --benchmark-only
 
 clean-venv:
 	rm -rf $(VENV)

@@ -22,11 +22,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from compare import registry  # noqa: E402
-from compare.evaluate import evaluate, score_recording, summarize  # noqa: E402
-from data.builtin import default_dataset  # noqa: E402
-from data.importers import read_paper_csv  # noqa: E402
-from representations.windows import window_ends, windows  # noqa: E402
+from contactbench.compare import registry  # noqa: E402
+from contactbench.compare.evaluate import evaluate, score_recording, summarize  # noqa: E402
+from contactbench.data.sim.builtin import default_dataset  # noqa: E402
+from contactbench.data.importers import read_paper_csv  # noqa: E402
+from contactbench.representations.windows import window_ends, windows  # noqa: E402
 
 REAL = ROOT.parent / "shared" / "realdata" / "tactileGestureDetection_configuration1" / "labeled_data"
 LEARNED = [n for n in registry.names() if registry.entry(n).load().get_tag("family") == "learned"]

@@ -16,10 +16,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from compare import registry  # noqa: E402
-from compare.evaluate import evaluate, summarize  # noqa: E402
-from compare.tuning import tune  # noqa: E402
-from data.importers import read_gaz_log, read_paper_csv  # noqa: E402
+from contactbench.compare import registry  # noqa: E402
+from contactbench.compare.evaluate import evaluate, summarize  # noqa: E402
+from contactbench.compare.tuning import tune  # noqa: E402
+from contactbench.data.importers import read_gaz_log, read_paper_csv  # noqa: E402
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "realdata"
 TRAIN = ("a4", "b6", "c2", "d3", "f2")

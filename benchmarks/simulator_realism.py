@@ -15,15 +15,15 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
 from conftest import FREE_MOTION, TRIALS, trial_csv  # noqa: E402
-from data.builtin import default_dataset  # noqa: E402
-from data.importers import read_gaz_log, read_paper_csv  # noqa: E402
-from observers.dynamics import RobotModel  # noqa: E402
-from observers.residuals import MomentumObserver  # noqa: E402
+from contactbench.data.sim.builtin import default_dataset  # noqa: E402
+from contactbench.data.importers import read_gaz_log, read_paper_csv  # noqa: E402
+from contactbench.data.robot import RobotModel  # noqa: E402
+from contactbench.observers.residuals import MomentumObserver  # noqa: E402
 from test_simulate import push_peaks, tau_ext_noise, tau_J_step_noise  # noqa: E402
 
 
 def p99(recording, model) -> np.ndarray:
-    residual = MomentumObserver(model, gain=25.0).run(recording)
+    residual = MomentumObserver(gain=25.0).run(model, recording)
     return np.percentile(np.abs(residual[int(recording.fs):]), 99, axis=0)
 
 
@@ -39,10 +39,10 @@ def main() -> None:
     pushes = push_peaks(sim, gesture=2)
     inside = ((pushes[:, :2] >= low[:2]) & (pushes[:, :2] <= high[:2])).any(axis=1)
     print(f"pushes inside real p10-p90 on j1 or j2: {inside.mean():.0%} of {len(pushes)}")
-    print("MO K=25 p99, real free motion", p99(read_gaz_log(FREE_MOTION), RobotModel.panda(hand=False)))
+    print("MO K=25 p99, real free motion", p99(read_gaz_log(FREE_MOTION), RobotModel.for_robot("panda", hand=False)))
     for entry in dataset.entries:
         if "free" in entry.name:
-            print(f"MO K=25 p99, {entry.name:14s}  ", p99(dataset.load(entry), RobotModel.panda()))
+            print(f"MO K=25 p99, {entry.name:14s}  ", p99(dataset.load(entry), RobotModel.for_robot("panda")))
 
 
 if __name__ == "__main__":

@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from compare import registry
-from data.dataset import Dataset
+from contactbench.compare import registry
+from contactbench.data.dataset import Dataset
 
 UPDATES = 1000
 

@@ -16,7 +16,7 @@ from typing import Annotated, Any, Optional
 
 import typer
 
-from data.errors import ContactbenchError
+from contactbench.data.errors import ContactbenchError
 
 app = typer.Typer(
     name="compare",
@@ -85,7 +85,7 @@ def import_(
     force: Annotated[bool, typer.Option("--force", help="replace recordings that already exist")] = False,
 ) -> None:
     """Convert real robot logs into MCAP recordings plus a dataset.json index."""
-    from data.dataset import import_sources
+    from contactbench.data.dataset import import_sources
 
     dataset = import_sources(sources, out, force=force, progress=lambda items: _progress(items, "importing"))
     size = sum(dataset.path(e).stat().st_size for e in dataset.entries)
@@ -96,7 +96,7 @@ def import_(
 @_user_errors
 def inspect(file: Annotated[Path, typer.Argument(help="an MCAP recording (or a paper CSV / Gaz log folder)")]) -> None:
     """Print duration, rate, joints, topics, label counts and contact events of a recording."""
-    from data.describe import describe
+    from contactbench.data.describe import describe
 
     typer.echo(describe(file))
 
@@ -110,12 +110,13 @@ def _csv(value: str | None) -> tuple[str, ...] | None:
 def simulate(
     out: Annotated[Optional[Path], typer.Option("--out", "-o", help="dataset folder (default: the built-in dataset's cache folder)")] = None,
     seed: Annotated[int, typer.Option(help="seeds the plant and every recording")] = 0,
-    poses: Annotated[Optional[str], typer.Option(help="comma-separated pose ids (default 1,2,3,4)")] = None,
+    robot: Annotated[str, typer.Option(help="robot of the table: panda, fr3, kinova-jaco2")] = "panda",
+    poses: Annotated[Optional[str], typer.Option(help="comma-separated pose ids (default: all of the robot's)")] = None,
     gestures: Annotated[Optional[str], typer.Option(help="comma-separated gestures among ST,DT,P,G (default ST,P,G)")] = None,
     recordings_per_gesture: Annotated[int, typer.Option(help="recordings per gesture and pose")] = 5,
     touches_per_recording: Annotated[int, typer.Option(help="touches in each recording")] = 10,
     free_motion: Annotated[int, typer.Option(help="free-motion recordings per pose")] = 1,
-    links: Annotated[Optional[str], typer.Option(help="touched bodies, comma-separated: 7, 8 (hand), 2..6")] = None,
+    links: Annotated[Optional[str], typer.Option(help="touched bodies, comma-separated: 1..n links, n + 1 the hand (Panda: 7, 8 by default)")] = None,
     fs: Annotated[float, typer.Option(help="recording rate in Hz: 200 (default) or 1000")] = 200.0,
     jobs: Annotated[int, typer.Option("--jobs", "-j", help="parallel processes")] = 2,
     force: Annotated[bool, typer.Option("--force", help="replace an existing dataset folder")] = False,
@@ -123,13 +124,13 @@ def simulate(
     """Simulate labelled recordings (the defaults build the built-in dataset)."""
     import time
 
-    from data.builtin import DatasetSpec, default_dataset_path, generate_dataset
-    from data.simulate import SimulationConfig
+    from contactbench.data.sim.builtin import DatasetSpec, default_dataset_path, generate_dataset
+    from contactbench.data.sim.plant import SimulationConfig
 
     if fs not in (200.0, 1000.0):
         raise ContactbenchError(f"--fs {fs:g}: the simulator records at 200 or 1000 Hz")
     spec_args: dict[str, Any] = dict(
-        seed=seed, recordings_per_gesture=recordings_per_gesture, touches_per_recording=touches_per_recording,
+        seed=seed, robot=robot, recordings_per_gesture=recordings_per_gesture, touches_per_recording=touches_per_recording,
         free_motion_recordings=free_motion, config=SimulationConfig(fs_record=fs),
     )
     if poses:
@@ -172,7 +173,7 @@ def _resolve_data(paths: list[Path] | None) -> list[Path]:
     """The given data paths, or the built-in dataset (generated once when missing)."""
     if paths:
         return paths
-    from data.builtin import DatasetSpec, default_dataset
+    from contactbench.data.sim.builtin import DatasetSpec, default_dataset
 
     spec = DatasetSpec()
     dataset = default_dataset(spec, progress=lambda items: _progress_n(items, len(spec.jobs()), "simulating the built-in dataset"))
@@ -180,16 +181,27 @@ def _resolve_data(paths: list[Path] | None) -> list[Path]:
 
 
 @app.command("list")
-def list_() -> None:
-    """List every registered detector."""
-    from compare import registry
+@_user_errors
+def list_(
+    params: Annotated[Optional[str], typer.Option("--params", help="print every parameter of this detector, with its default and meaning")] = None,
+) -> None:
+    """List every registered detector (and, with --params, one detector's parameters)."""
+    from contactbench.compare import registry
 
+    if params is not None:
+        from contactbench.data.params import describe_params
+
+        detector = registry.make(params)
+        rows = describe_params(detector)
+        width = max(len(name) for name, _, _ in rows)
+        typer.echo(f"{params}: {type(detector).__name__}, set with --param NAME=VALUE (nested parts as part__name)")
+        for name, value, doc in rows:
+            typer.echo(f"  {name:<{width}}  {value!s:<14}  {doc}")
+        return
     width = max(len(name) for name in registry.names())
     for name in registry.names():
-        item = registry.entry(name)
-        family = item.target.split(".")[0]  # the package says the school without importing it
-        school = {"observers": "model-based", "learned": "learned"}.get(family, family)
-        typer.echo(f"{name:<{width}}  {school:<11}  {item.summary}")
+        school = registry.entry(name).load().get_tag("family")
+        typer.echo(f"{name:<{width}}  {school:<11}  {registry.summary(name)}")
 
 
 @app.command()
@@ -209,11 +221,11 @@ def score(
     force: Annotated[bool, typer.Option("--force", help="overwrite --json if it exists")] = False,
 ) -> None:
     """Fit a detector on --train (or leave-one-out over --data) and print its contact metrics."""
-    from compare import registry
-    from compare.evaluate import evaluate, leave_one_out as loo, summarize
-    from data.atomic import write_json
-    from data.dataset import load_recordings
-    from data.errors import OutputExistsError
+    from contactbench.compare import registry
+    from contactbench.compare.evaluate import evaluate, leave_one_out as loo, summarize
+    from contactbench.data.atomic import write_json
+    from contactbench.data.dataset import load_recordings
+    from contactbench.data.errors import OutputExistsError
 
     if json_out is not None and json_out.exists() and not force:
         raise OutputExistsError(f"{json_out}: already exists (use --force to overwrite)")
@@ -238,7 +250,7 @@ def score(
     _print_contact_table(detector, results, summary)
     if json_out is not None:
         write_json(json_out, {
-            "detector": detector, "params": model.get_params(), "summary": summary,
+            "detector": detector, "params": model.leaf_params(), "summary": summary,
             "recordings": {r.name: {"trained_on": list(r.trained_on), **r.contact.summary()} for r in results},
         })
 
@@ -259,10 +271,10 @@ def tune(
     force: Annotated[bool, typer.Option("--force", help="overwrite --out and --plot")] = False,
 ) -> None:
     """Sweep a detector's threshold scale on training recordings and write the chosen operating point."""
-    from compare import registry
-    from compare.tuning import plot_sweep, tune as run_tune, write_config
-    from data.dataset import load_recordings
-    from data.errors import OutputExistsError
+    from contactbench.compare import registry
+    from contactbench.compare.tuning import plot_sweep, tune as run_tune, write_config
+    from contactbench.data.dataset import load_recordings
+    from contactbench.data.errors import OutputExistsError
 
     plot = plot or out.with_suffix(".png")
     for target in (out, plot):
@@ -291,7 +303,7 @@ def tune(
 @_user_errors
 def run(
     detectors: Annotated[list[str], typer.Option("--detectors", "-d", help="detector names or 'all' (repeatable)")] = ["all"],
-    protocol: Annotated[str, typer.Option(help="exp1, exp2, lopo, exp3, real-contact, real-loto")] = "exp2",
+    protocol: Annotated[str, typer.Option(help="built-in exp1, exp2, lopo, exp3, real-contact, real-loto, or a protocol .toml file")] = "exp2",
     data: Annotated[Optional[Path], typer.Option(help="dataset folder (default: the built-in dataset)")] = None,
     out: Annotated[Optional[Path], typer.Option("--out", "-o", help="report folder (default reports/<protocol>)")] = None,
     seed: Annotated[int, typer.Option(help="seeds every detector that takes one")] = 0,
@@ -304,15 +316,16 @@ def run(
     no_tune: Annotated[bool, typer.Option("--no-tune", help="keep the model-based detectors' default thresholds")] = False,
 ) -> None:
     """Fit and score detectors under a protocol and write the report (cached, resumable)."""
-    from compare.harness import RunConfig, expand_detectors, run as run_all
-    from compare.protocols import PROTOCOLS
+    from contactbench.compare.harness import RunConfig, expand_detectors, run as run_all, training_has_gestures
+    from contactbench.compare.protocols import load_protocol
+    from contactbench.data.dataset import Dataset
 
-    if protocol not in PROTOCOLS:
-        raise ContactbenchError(f"--protocol {protocol!r}: not one of {', '.join(PROTOCOLS)}")
-    if data is None and protocol.startswith("real"):
-        raise ContactbenchError(f"--protocol {protocol} needs --data: a folder of imported real trials (compare import)")
+    spec = load_protocol(protocol)
+    if data is None and spec.requires_data:
+        raise ContactbenchError(f"--protocol {protocol} needs --data: {spec.requires_data}")
     root = _resolve_data([data] if data else None)[0]
-    names = expand_detectors(detectors, protocol)
+    dataset = Dataset.open(root)
+    names = expand_detectors(detectors, spec, gesture_labels=training_has_gestures(dataset, spec.folds_for(dataset)))
     params: dict[str, dict[str, Any]] = {}
     for path in config or []:
         named, tuned = _read_config(path)
@@ -325,12 +338,12 @@ def run(
             raise ContactbenchError(f"--param {key}: expected DETECTOR.NAME=VALUE for a detector of this run")
         params.setdefault(name, {})[field] = value
     if max_epochs is not None:
-        from compare import registry
+        from contactbench.compare import registry
 
         for name in names:
             if "max_epochs" in registry.entry(name).load()._param_names():
                 params.setdefault(name, {}).setdefault("max_epochs", max_epochs)
-    target = out or Path("reports") / protocol
+    target = out or Path("reports") / spec.name
     config_ = RunConfig(detectors=names, protocol=protocol, data=str(root), out=str(target), seed=seed, jobs=jobs,
                         scheduler=scheduler, params=params, target_far=None if no_tune else target_far)
     folder = run_all(config_, progress=lambda items, total: _progress_n(items, total, "(detector, fold) jobs"))
@@ -341,8 +354,8 @@ def run(
 @_user_errors
 def report(run_dir: Annotated[Path, typer.Argument(help="a `compare run` output folder")]) -> None:
     """Rebuild a run's report from its cached job results."""
-    from compare.harness import load_results
-    from compare.report import write_report
+    from contactbench.compare.harness import load_results
+    from contactbench.compare.report import write_report
 
     config_, results = load_results(run_dir)
     write_report(run_dir, results, config_)
@@ -360,10 +373,10 @@ def bench(
     from rich.console import Console
     from rich.table import Table
 
-    from compare.bench import bench as run_bench
-    from compare.harness import expand_detectors
+    from contactbench.compare.bench import bench as run_bench
+    from contactbench.compare.harness import expand_detectors
 
-    rows = run_bench(expand_detectors(detectors, "bench"), _resolve_data([data] if data else None)[0],
+    rows = run_bench(expand_detectors(detectors), _resolve_data([data] if data else None)[0],
                      progress=lambda items, total: _progress_n(items, total, "benchmarking"))
     table = Table(title="compare bench: time per update() and batch throughput (this machine)")
     for column in ("detector", "update median us", "update p99 us", "batch samples/s", "200 Hz", "1 kHz"):
@@ -374,7 +387,7 @@ def bench(
                       "yes" if row["meets_1khz"] else "no")
     Console(width=max(100, _stderr_console().width)).print(table)
     if json_out:
-        from data.atomic import write_json
+        from contactbench.data.atomic import write_json
 
         write_json(json_out, rows)
 
@@ -448,8 +461,9 @@ def _print_contact_table(detector: str, results, summary) -> None:
 
 
 def main() -> None:
-    """Console-script entry point."""
-    app(prog_name="compare")
+    """Console-script entry point (``compare``, or ``contactbench`` where ImageMagick owns ``compare``)."""
+    name = Path(sys.argv[0]).name
+    app(prog_name=name if name in ("compare", "contactbench") else "compare")
 
 
 if __name__ == "__main__":

@@ -7,38 +7,25 @@ under several splits without state leaking between them.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any
 
-from compare.metrics import (
+from contactbench.compare.metrics import (
     DEFAULT_ALLOWABLE_DELAY,
-    ContactCounts,
-    GestureCounts,
     contact_metrics,
     gesture_metrics,
     macro_average,
     pool,
 )
-from data.detector import Decisions, Detector
-from data.errors import DetectorError
-from data.recording import Recording
-
-
-@dataclass(frozen=True)
-class RecordingResult:
-    """Scores of one detector on one test recording."""
-
-    name: str
-    pose: str | None
-    contact: ContactCounts
-    gesture: GestureCounts | None
-    trained_on: tuple[str, ...]
+from contactbench.compare.results import RecordingScore
+from contactbench.data.detector import Decisions, Detector
+from contactbench.data.errors import DetectorError
+from contactbench.data.recording import Recording
 
 
 def score_recording(
     recording: Recording, decisions: Decisions, *, allowable_delay: float = DEFAULT_ALLOWABLE_DELAY,
     trained_on: Sequence[str] = (),
-) -> RecordingResult:
+) -> RecordingScore:
     """Contact (and, where both sides have gestures, gesture) counts of one recording."""
     if recording.contact is None:
         raise DetectorError(f"recording {recording.name!r}: has no contact labels to score against")
@@ -49,13 +36,13 @@ def score_recording(
             recording.contact, recording.gesture, decisions.contact, decisions.gesture, recording.t,
             allowable_delay=allowable_delay,
         )
-    return RecordingResult(recording.name, recording.meta.pose, contact, gesture, tuple(trained_on))
+    return RecordingScore(recording.name, recording.meta.pose, contact, gesture, tuple(trained_on))
 
 
 def evaluate(
     detector: Detector, test: Sequence[Recording], *, train: Sequence[Recording] = (),
     allowable_delay: float = DEFAULT_ALLOWABLE_DELAY,
-) -> list[RecordingResult]:
+) -> list[RecordingScore]:
     """Fit a clone of ``detector`` on ``train`` (if any), then score every test recording."""
     model = detector.clone()
     if train:
@@ -73,7 +60,7 @@ def evaluate(
 
 def leave_one_out(
     detector: Detector, recordings: Sequence[Recording], *, allowable_delay: float = DEFAULT_ALLOWABLE_DELAY,
-) -> list[RecordingResult]:
+) -> list[RecordingScore]:
     """Score each recording by a clone fitted on all the others."""
     if len(recordings) < 2:
         raise DetectorError("leave-one-out needs at least two recordings")
@@ -84,7 +71,7 @@ def leave_one_out(
     return results
 
 
-def summarize(results: Sequence[RecordingResult]) -> dict[str, Any]:
+def summarize(results: Sequence[RecordingScore]) -> dict[str, Any]:
     """Macro average over recordings (the paper's) and pooled counts, for contact and gesture."""
     contact = [r.contact for r in results]
     out: dict[str, Any] = {

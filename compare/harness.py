@@ -26,24 +26,30 @@ from typing import Any
 
 import numpy as np
 
-from compare import registry
-from compare.evaluate import score_recording
-from compare.protocols import EXP3_DETECTORS, Fold, folds
-from data.atomic import plain, write_json
-from data.dataset import Dataset
-from data.errors import ContactbenchError
+from contactbench.compare import registry
+from contactbench.compare.evaluate import score_recording
+from contactbench.compare.protocols import Fold, Protocol, load_protocol
+from contactbench.compare.results import JobResult, Timeline
+from contactbench.compare.tuning import threshold_path, tune
+from contactbench.data.atomic import plain, write_json
+from contactbench.data.dataset import Dataset
+from contactbench.data.errors import ContactbenchError, FormatError
 
-PACKAGES = ("data", "observers", "representations", "learned", "compare")
 STREAM_SAMPLES = 300
+#: Folders of the installed package whose files define the results (code and shipped protocols).
+SOURCE_FOLDERS = (".", "data", "data/sim", "observers", "representations", "learned", "compare",
+                  "compare/protocol_files")
 
 
 def code_version() -> str:
-    """Hash of the toolkit's source files: results are recomputed whenever the code changes."""
-    root = Path(__file__).resolve().parents[1]
+    """Hash of the toolkit's source (and protocol) files: results are recomputed whenever the code changes."""
+    import contactbench
+
+    root = Path(contactbench.__path__[0])
     digest = hashlib.sha256()
-    for package in PACKAGES:
-        for path in sorted((root / package).glob("*.py")):
-            digest.update(path.name.encode())
+    for folder in SOURCE_FOLDERS:
+        for path in sorted([*(root / folder).glob("*.py"), *(root / folder).glob("*.toml")]):
+            digest.update(str(path.relative_to(root)).encode())
             digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
 
@@ -83,18 +89,23 @@ class RunConfig:
     target_far: float | None = 1.0
 
 
-def expand_detectors(names: Sequence[str], protocol: str) -> list[str]:
-    """Detector names with ``all`` expanded (for ``exp3``: the architecture variants)."""
+def expand_detectors(
+    names: Sequence[str], protocol: Protocol | str | None = None, *, gesture_labels: bool = True,
+) -> list[str]:
+    """Detector names with ``all`` expanded: the protocol's list if it has one, else every registered detector.
+
+    Without gesture labels on the training side (``gesture_labels=False``) ``all`` leaves
+    out the detectors that must learn gestures.
+    """
+    if isinstance(protocol, str):
+        protocol = load_protocol(protocol)
     known = registry.names()
     out: list[str] = []
     for name in names:
         if name == "all":
-            if protocol == "exp3":
-                chosen = list(EXP3_DETECTORS)
-            elif protocol.startswith("real"):  # contact labels only: skip what must learn gestures
-                chosen = [n for n in known if not registry.entry(n).load().get_tag("needs_gesture_labels")]
-            else:
-                chosen = known
+            chosen = list(protocol.detectors) if protocol is not None and protocol.detectors else known
+            if not gesture_labels:
+                chosen = [n for n in chosen if not registry.entry(n).load().get_tag("needs_gesture_labels")]
         else:
             registry.entry(name)  # a clear error for unknown names
             chosen = [name]
@@ -104,14 +115,7 @@ def expand_detectors(names: Sequence[str], protocol: str) -> list[str]:
     return out
 
 
-def _serialise_gesture(counts) -> dict[str, list] | None:
-    if counts is None:
-        return None
-    return {"confusion": counts.confusion.tolist(), "contact_tp": counts.contact_tp.tolist(),
-            "contact_fn": counts.contact_fn.tolist()}
-
-
-def run_job(job: Job) -> dict[str, Any]:
+def run_job(job: Job) -> JobResult:
     """Fit on the fold's training side, score its test side; a JSON-ready result."""
     import random
 
@@ -123,11 +127,10 @@ def run_job(job: Job) -> dict[str, Any]:
     detector = registry.make(job.detector, **job.params)
     start = time.perf_counter()
     tuned = None
-    if job.target_far is not None and "threshold_scale" in detector.get_params() and "threshold_scale" not in job.params:
-        from compare.tuning import tune
-
+    path = threshold_path(detector)
+    if job.target_far is not None and path is not None and path not in job.params:
         tuned = tune(job.detector, detector, train, target_far=job.target_far).chosen.scale
-        detector = registry.make(job.detector, **{**job.params, "threshold_scale": tuned})
+        detector = registry.make(job.detector, **{**job.params, path: tuned})
     detector.fit(train)
     fit_seconds = time.perf_counter() - start
     recordings, samples, seconds, duration = [], 0, 0.0, 0.0
@@ -138,24 +141,21 @@ def run_job(job: Job) -> dict[str, Any]:
         seconds += time.perf_counter() - start
         samples += recording.n_samples
         duration += recording.duration
-        result = score_recording(recording, decisions, trained_on=job.fold.train)
-        recordings.append({
-            "name": recording.name, "pose": recording.meta.pose, "contact": asdict(result.contact),
-            "gesture": _serialise_gesture(result.gesture),
-        })
+        recordings.append(score_recording(recording, decisions, trained_on=job.fold.train))
         if timeline is None:
-            timeline = {"recording": recording.name, "contact": decisions.contact.astype(int).tolist(),
-                        "gesture": decisions.gesture.astype(int).tolist()}
+            timeline = Timeline(recording.name, tuple(decisions.contact.astype(int).tolist()),
+                                tuple(decisions.gesture.astype(int).tolist()))
     latencies = _stream_latency(detector, test[0])
-    return {
-        "key": job.key(), "detector": job.detector, "family": detector.get_tag("family"),
-        "classifies_gestures": bool(detector.get_tag("classifies_gestures")),
-        "window": detector.get_tag("window"), "params": plain(detector.get_params()), "fold": job.fold.name,
-        "trained_on": list(job.fold.train), "tuned_threshold_scale": tuned, "fit_seconds": fit_seconds, "process_seconds": seconds,
-        "samples": samples, "recording_seconds": duration, "real_time_factor": seconds / duration if duration else None,
-        "stream_latency_us": {"median": float(np.median(latencies)) * 1e6, "p99": float(np.percentile(latencies, 99)) * 1e6},
-        "recordings": recordings, "timeline": timeline,
-    }
+    return JobResult(
+        key=job.key(), detector=job.detector, family=detector.get_tag("family"),
+        classifies_gestures=bool(detector.get_tag("classifies_gestures")), window=int(detector.get_tag("window")),
+        params=plain(detector.leaf_params()), fold=job.fold.name, trained_on=tuple(job.fold.train),
+        tuned_threshold_scale=tuned, fit_seconds=fit_seconds, process_seconds=seconds, samples=samples,
+        recording_seconds=duration, real_time_factor=seconds / duration if duration else None,
+        stream_latency_median_us=float(np.median(latencies)) * 1e6,
+        stream_latency_p99_us=float(np.percentile(latencies, 99)) * 1e6,
+        recordings=tuple(recordings), timeline=timeline,
+    )
 
 
 def _stream_latency(detector, recording) -> np.ndarray:
@@ -177,39 +177,58 @@ def plan(config: RunConfig) -> list[Job]:
     dataset = Dataset.open(config.data)
     index_digest = hashlib.sha256((dataset.root / "dataset.json").read_bytes()).hexdigest()[:16]
     code = code_version()
+    protocol = load_protocol(config.protocol)
+    folds = protocol.folds_for(dataset)
     jobs = []
-    for name in expand_detectors(config.detectors, config.protocol):
+    for name in expand_detectors(config.detectors, protocol, gesture_labels=training_has_gestures(dataset, folds)):
         params = dict(config.params.get(name, {}))
         if "seed" in registry.entry(name).load()._param_names():
             params.setdefault("seed", config.seed)
-        for fold in folds(config.protocol, dataset):
+        for fold in folds:
             jobs.append(Job(name, params, fold, str(dataset.root), index_digest, code, config.seed, config.target_far))
     return jobs
 
 
+def training_has_gestures(dataset: Dataset, folds: Sequence[Fold]) -> bool:
+    """Whether every fold's training side holds gesture labels (else gesture learners cannot train)."""
+    def has(name: str) -> bool:
+        return any(g != "NC" for g in dataset.entry(name).labels.get("gesture_events", {}))
+
+    return all(any(has(name) for name in fold.train) for fold in folds)
+
+
+def read_job(path: Path) -> JobResult:
+    """A cached job result; `FormatError` naming the file if it is damaged."""
+    try:
+        content = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise FormatError(f"{path}: not a readable job result ({type(exc).__name__})") from None
+    return JobResult.from_dict(content, where=str(path))
+
+
 def execute(
     config: RunConfig, *, progress: Callable[[Iterable, int], Iterable] | None = None,
-) -> list[dict[str, Any]]:
+) -> list[JobResult]:
     """Run (or reuse from the cache) every job of a run; results in plan order."""
     out = Path(config.out)
+    jobs = plan(config)
     cache = out / "jobs"
     cache.mkdir(parents=True, exist_ok=True)
-    jobs = plan(config)
-    results: dict[str, dict[str, Any]] = {}
+    results: dict[str, JobResult] = {}
     todo = []
     for job in jobs:
         path = cache / f"{job.key()}.json"
         if path.is_file():
             try:
-                results[job.key()] = json.loads(path.read_text())
+                results[job.key()] = read_job(path)
                 continue
-            except json.JSONDecodeError:
+            except FormatError:
                 pass  # a damaged cache entry is recomputed
         todo.append(job)
 
-    def keep(result: dict[str, Any]) -> dict[str, Any]:
-        write_json(cache / f"{result['key']}.json", result)  # saved as soon as done: an interrupted run resumes
-        results[result["key"]] = result
+    def keep(result: JobResult) -> JobResult:
+        write_json(cache / f"{result.key}.json", result.to_dict())  # saved as soon as done: an interrupted run resumes
+        results[result.key] = result
         return result
 
     # learned jobs first: the long ones start early and the short ones fill in (a shorter tail)
@@ -220,7 +239,7 @@ def execute(
     return [results[job.key()] for job in jobs]
 
 
-def _dispatch(jobs: list[Job], config: RunConfig) -> Iterable[dict[str, Any]]:
+def _dispatch(jobs: list[Job], config: RunConfig) -> Iterable[JobResult]:
     if not jobs:
         return iter(())
     if config.scheduler:
@@ -232,7 +251,7 @@ def _dispatch(jobs: list[Job], config: RunConfig) -> Iterable[dict[str, Any]]:
     return (run_job(job) for job in jobs)
 
 
-def _on_dask(jobs: list[Job], address: str) -> Iterable[dict[str, Any]]:
+def _on_dask(jobs: list[Job], address: str) -> Iterable[JobResult]:
     try:
         from dask.distributed import Client, as_completed
     except ImportError:  # pragma: no cover - dask is a declared dependency
@@ -251,18 +270,18 @@ def _on_dask(jobs: list[Job], address: str) -> Iterable[dict[str, Any]]:
 
 def run(config: RunConfig, *, progress=None) -> Path:
     """Execute a run and write its report folder; returns the folder."""
-    from compare.report import write_report
+    from contactbench.compare.report import write_report
 
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
     results = execute(config, progress=progress)
     write_json(out / "run.json", {**asdict(config), "code_version": code_version(),
-                                  "jobs": [r["key"] for r in results]})
+                                  "jobs": [r.key for r in results]})
     write_report(out, results, config)
     return out
 
 
-def load_results(out: str | os.PathLike) -> tuple[RunConfig, list[dict[str, Any]]]:
+def load_results(out: str | os.PathLike) -> tuple[RunConfig, list[JobResult]]:
     """A finished run's config and job results, from its folder (for `compare report`)."""
     out = Path(out)
     try:
@@ -278,5 +297,5 @@ def load_results(out: str | os.PathLike) -> tuple[RunConfig, list[dict[str, Any]
         path = out / "jobs" / f"{key}.json"
         if not path.is_file():
             raise ContactbenchError(f"{out}: job result {path.name} is missing; rerun `compare run`")
-        results.append(json.loads(path.read_text()))
+        results.append(read_job(path))
     return RunConfig(**meta), results

@@ -40,7 +40,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from data.recording import GESTURES, label_runs
+from contactbench.data.recording import GESTURES, label_runs
 
 DEFAULT_ALLOWABLE_DELAY = 0.150  # s, Song et al. 2025, Sec. IV-A
 GESTURE_CLASSES = tuple(GESTURES)  # 0 NC, 1 ST, 2 P, 3 G, 4 DT

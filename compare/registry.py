@@ -1,107 +1,201 @@
-"""The registry of detectors: name -> class, imported only when used.
+"""The registry of detectors: name -> a preset, built only when used.
 
-``compare run --detectors all`` means every name here. Entries name their class
-as ``"module:Class"`` so that listing detectors imports neither torch nor Pinocchio.
+``compare run --detectors all`` means every name here. A preset is a small
+factory that composes a detector from its parts (estimator, rule, network) with
+the parameters that define the name; `make` then applies a user's parameters on
+top (``contact__threshold_scale=1.2`` reaches into nested parts). Factories import
+their modules lazily, so listing detectors imports neither torch nor Pinocchio.
+
+Detectors of other packages join through the ``contactbench.detectors`` entry-point
+group: each entry point names a `Detector` subclass (built with its defaults) or a
+function returning a detector; they appear in `names` after the built-in ones.
 """
 
 from __future__ import annotations
 
-import importlib
-from dataclasses import dataclass, field
+import inspect
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
-from data.detector import Detector
-from data.errors import DetectorError
+from contactbench.data.detector import Detector
+from contactbench.data.errors import DetectorError
+
+ENTRY_POINT_GROUP = "contactbench.detectors"
 
 
 @dataclass(frozen=True)
 class Entry:
-    """One registered detector: its class path, fixed parameters and a one-line summary."""
+    """One registered detector: its factory and a one-line summary."""
 
     name: str
-    target: str
+    factory: Callable[[], Detector]
     summary: str
-    params: dict[str, Any] = field(default_factory=dict)
+    source: str = "contactbench"
+
+    def build(self) -> Detector:
+        """A new detector of this preset."""
+        detector = self.factory()
+        if not isinstance(detector, Detector):
+            raise DetectorError(f"detector {self.name!r} ({self.source}): its factory did not return a Detector")
+        return detector
 
     def load(self) -> type[Detector]:
-        """Import and return the detector class."""
-        module, _, attr = self.target.partition(":")
-        return getattr(importlib.import_module(module), attr)
+        """The preset's detector class (for its tags and parameter names)."""
+        return type(self.build())
 
 
 _REGISTRY: dict[str, Entry] = {}
 
 
-def register(name: str, target: str, summary: str, **params: Any) -> None:
-    """Add a detector under ``name``; ``params`` are fixed defaults of that name."""
+def register(name: str, factory: Callable[[], Detector], summary: str, *, source: str = "contactbench") -> None:
+    """Add a detector preset under ``name``."""
     if name in _REGISTRY:
         raise DetectorError(f"detector {name!r} is registered twice")
-    _REGISTRY[name] = Entry(name=name, target=target, summary=summary, params=params)
+    _REGISTRY[name] = Entry(name=name, factory=factory, summary=summary, source=source)
+
+
+def _registry() -> dict[str, Entry]:
+    _load_plugins()
+    return _REGISTRY
+
+
+@lru_cache(maxsize=1)
+def _load_plugins() -> None:
+    """Register the detectors of installed packages (entry-point group ``contactbench.detectors``)."""
+    from importlib.metadata import entry_points
+
+    for point in entry_points(group=ENTRY_POINT_GROUP):
+        source = f"{point.dist.name if point.dist else 'plugin'} ({point.value})"
+        if point.name in _REGISTRY:
+            raise DetectorError(f"plugin detector {point.name!r} from {source} clashes with a registered name")
+
+        def factory(point=point):
+            try:
+                target = point.load()
+            except Exception as exc:  # a broken plugin must say which one
+                raise DetectorError(f"plugin detector {point.name!r} ({point.value}) cannot be loaded: {exc}") from None
+            return target()
+
+        register(point.name, factory, _plugin_summary(point), source=source)
+
+
+def _plugin_summary(point) -> str:
+    module, _, attr = point.value.partition(":")
+    return f"plugin: {attr or module} from {point.dist.name if point.dist else module}"
 
 
 def names() -> list[str]:
-    """Every registered name, in registration order."""
-    return list(_REGISTRY)
+    """Every registered name: the built-in ones in registration order, then plugins."""
+    return list(_registry())
 
 
 def entry(name: str) -> Entry:
     """The entry of a name; a clear error lists the valid names."""
     try:
-        return _REGISTRY[name]
+        return _registry()[name]
     except KeyError:
-        raise DetectorError(f"unknown detector {name!r} (known: {', '.join(_REGISTRY)})") from None
+        raise DetectorError(f"unknown detector {name!r} (known: {', '.join(_registry())})") from None
 
 
 def make(name: str, **params: Any) -> Detector:
-    """A new detector of a registered name, with ``params`` over the name's defaults."""
+    """A new detector of a registered name, with ``params`` (``part__name`` for nested ones) over the preset."""
+    detector = entry(name).build()
+    if params:
+        try:
+            detector.set_params(**params)
+        except DetectorError as exc:
+            raise DetectorError(f"detector {name!r}: {exc}") from None
+    return detector
+
+
+def summary(name: str) -> str:
+    """The one-line summary of a name (a plugin's class docstring where it has one)."""
     item = entry(name)
-    cls = item.load()
-    merged = {**item.params, **params}
-    valid = set(cls._param_names())
-    unknown = sorted(set(merged) - valid)
-    if unknown:
-        raise DetectorError(f"detector {name!r}: unknown parameter(s) {', '.join(unknown)} (valid: {', '.join(sorted(valid))})")
-    return cls(**merged)
+    if item.source == "contactbench":
+        return item.summary
+    doc = inspect.getdoc(item.load()) or ""
+    return doc.splitlines()[0] if doc else item.summary
 
 
 # --------------------------------------------------------------------- built-ins
-register(
-    "franka-threshold", "observers.franka_threshold:FrankaThreshold",
-    "vendor baseline: per-joint threshold on the robot's own bias-removed tau_ext",
-)
+def _franka_threshold() -> Detector:
+    from contactbench.observers import FrankaThreshold
 
-_OBSERVER = "observers.detector:ObserverDetector"
-register("momentum", _OBSERVER, "first-order momentum observer (K = 25/s, Euler) + k-sigma thresholds")
-register("momentum-exact", _OBSERVER, "first-order momentum observer, exact discretisation + k-sigma thresholds",
-         estimator_params={"discretization": "exact"})
-register("momentum2", _OBSERVER, "second-order (PI) momentum observer (w = 25 rad/s) + k-sigma thresholds",
-         estimator="momentum2")
-register("momentum-velocity", _OBSERVER, "momentum observer + thresholds that grow with |dq|", rule="velocity")
-register("momentum-band", _OBSERVER, "momentum observer + band rule around a slow tracker (high-pass)", rule="band")
-register("momentum-cusum", _OBSERVER, "momentum observer + two-sided CUSUM", rule="cusum")
-register("kalman", _OBSERVER, "Kalman disturbance observer on [p; tau_ext] (filterpy) + k-sigma thresholds",
-         estimator="kalman")
-register("sliding-mode", _OBSERVER, "super-twisting sliding-mode momentum observer + k-sigma thresholds",
-         estimator="sliding-mode")
-register("energy", _OBSERVER, "scalar energy observer (blind at rest) + k-sigma threshold", estimator="energy")
-register("direct", _OBSERVER, "quasi-static residual tau_J - g(q) - friction + k-sigma thresholds", estimator="direct")
-register("momentum-gestures", "observers.gestures:GestureRuleDetector",
+    return FrankaThreshold()
+
+
+def _observer(estimator: str, rule: str = "KSigma", **estimator_params: Any) -> Callable[[], Detector]:
+    """A preset ObserverDetector(estimator=<estimator>(**estimator_params), rule=<rule>())."""
+    def build() -> Detector:
+        from contactbench import observers
+
+        return observers.ObserverDetector(estimator=getattr(observers, estimator)(**estimator_params),
+                                          rule=getattr(observers, rule)())
+    return build
+
+
+def _gesture_rules() -> Detector:
+    from contactbench.observers import GestureRuleDetector, KSigma, MomentumObserver, ObserverDetector
+
+    return GestureRuleDetector(contact=ObserverDetector(estimator=MomentumObserver(), rule=KSigma()))
+
+
+def _network(network: str, **params: Any) -> Callable[[], Detector]:
+    def build() -> Detector:
+        from contactbench.learned import NetworkDetector
+
+        return NetworkDetector(network=network, **params)
+    return build
+
+
+def _knn() -> Detector:
+    from contactbench.learned import KNNDetector
+
+    return KNNDetector()
+
+
+def _minirocket() -> Detector:
+    from contactbench.learned import MiniRocketDetector
+
+    return MiniRocketDetector()
+
+
+register("franka-threshold", _franka_threshold,
+         "vendor baseline: per-joint threshold on the robot's own bias-removed tau_ext")
+register("momentum", _observer("MomentumObserver"), "first-order momentum observer (K = 25/s, Euler) + k-sigma thresholds")
+register("momentum-exact", _observer("MomentumObserver", discretization="exact"),
+         "first-order momentum observer, exact discretisation + k-sigma thresholds")
+register("momentum2", _observer("SecondOrderMomentumObserver"),
+         "second-order (PI) momentum observer (w = 25 rad/s) + k-sigma thresholds")
+register("momentum-velocity", _observer("MomentumObserver", "VelocityRule"),
+         "momentum observer + thresholds that grow with |dq|")
+register("momentum-band", _observer("MomentumObserver", "BandRule"),
+         "momentum observer + band rule around a slow tracker (high-pass)")
+register("momentum-cusum", _observer("MomentumObserver", "CusumRule"), "momentum observer + two-sided CUSUM")
+register("kalman", _observer("KalmanObserver"),
+         "Kalman disturbance observer on [p; tau_ext] (filterpy) + k-sigma thresholds")
+register("sliding-mode", _observer("SlidingModeObserver"),
+         "super-twisting sliding-mode momentum observer + k-sigma thresholds")
+register("energy", _observer("EnergyObserver"), "scalar energy observer (blind at rest) + k-sigma threshold")
+register("direct", _observer("DirectResidual"), "quasi-static residual tau_J - g(q) - friction + k-sigma thresholds")
+register("momentum-gestures", _gesture_rules,
          "momentum-observer contact + a decision tree on event features (ST/P/G rules)")
 
-_NETWORK = "learned.detector:NetworkDetector"
 for _name, _summary in (
-    ("stft2dcnn", "Song et al. 2025 STFT2DCNN: |STFT| 28x9x13, kernels (28,3,3)->(1,3,3)"),
-    ("stft3dcnn", "Song et al. 2025 STFT3DCNN (7+1, Tables I-II): |STFT| 28x9x13, kernels (7,3,3)->(1,3,3)"),
+    ("stft2dcnn", "Song et al. 2025 STFT2DCNN: |STFT| 4n x 9 x 13, kernels (4n,3,3)->(1,3,3)"),
+    ("stft3dcnn", "Song et al. 2025 STFT3DCNN (7+1, Tables I-II): |STFT| 4n x 9 x 13, kernels (7,3,3)->(1,3,3)"),
     ("stft3dcnn-4+7", "STFT3DCNN 4+7 (the public code's, EXP3): kernels (4,3,3)->(7,3,3)"),
-    ("stt2dcnn", "Song et al. 2025 STT2DCNN: pseudo-spectrogram 28x16x13, kernels (28,3,3)->(1,3,3)"),
+    ("stt2dcnn", "Song et al. 2025 STT2DCNN: pseudo-spectrogram 4n x 16 x 13, kernels (4n,3,3)->(1,3,3)"),
     ("stt3dcnn", "Song et al. 2025 STT3DCNN 4+7: pseudo-spectrogram, kernels (4,3,3)->(7,3,3)"),
     ("stt3dcnn-7+1", "STT3DCNN variant 7+1 (EXP3): kernels (7,3,3)->(1,3,3)"),
-    ("rt2dcnn", "Song et al. 2025 RT2DCNN: raw 28x7x4, kernel (28,3,3)"),
-    ("rt3dcnn", "Song et al. 2025 RT3DCNN: raw 28x7x4, kernels (5,3,3)->(5,1,1)"),
-    ("lstm", "Song et al. 2025 LSTM: 1 layer, hidden 50, sequence over the 7 joints (112 features)"),
+    ("rt2dcnn", "Song et al. 2025 RT2DCNN: raw 28 x n x 4, kernel (28,3,3)"),
+    ("rt3dcnn", "Song et al. 2025 RT3DCNN: raw 28 x n x 4, kernels (5,3,3)->(5,1,1)"),
+    ("lstm", "Song et al. 2025 LSTM: 1 layer, hidden 50, sequence over the n joints (112 features each)"),
 ):
-    register(_name, _NETWORK, _summary, network=_name)
-register("stft2dcnn-momentum", _NETWORK, "hybrid: STFT2DCNN with tau_ext replaced by a momentum-observer residual",
-         network="stft2dcnn", tau_ext_source="momentum")
-register("knn", "learned.detector:KNNDetector", "Song et al. 2025 KNN on flattened standardised windows (k by grouped CV)")
-register("minirocket", "learned.detector:MiniRocketDetector", "peer baseline: MiniRocket (aeon) on raw windows")
+    register(_name, _network(_name), _summary)
+register("stft2dcnn-momentum", _network("stft2dcnn", tau_ext_source="momentum"),
+         "hybrid: STFT2DCNN with tau_ext replaced by a momentum-observer residual")
+register("knn", _knn, "Song et al. 2025 KNN on flattened standardised windows (k by grouped CV)")
+register("minirocket", _minirocket, "peer baseline: MiniRocket (aeon) on raw windows")

@@ -20,9 +20,10 @@ from typing import Any
 
 import numpy as np
 
-from compare.metrics import ContactCounts, GestureCounts, pool
-from data.atomic import atomic_output, write_json
-from data.recording import GESTURES
+from contactbench.compare.metrics import ContactCounts, GestureCounts, pool
+from contactbench.compare.results import JobResult
+from contactbench.data.atomic import atomic_output, write_json
+from contactbench.data.recording import GESTURES
 
 TABLE_COLUMNS = (
     ("acc_pct", "ACC %", max), ("dfr_pct", "DFR %", min), ("far_pct", "FAR %", min), ("dd_ms", "DD ms", min),
@@ -31,17 +32,6 @@ TABLE_COLUMNS = (
     ("gesture_error_P_pct", "P err %", min), ("gesture_error_G_pct", "G err %", min),
 )
 BOOTSTRAP = 1000
-
-
-def _contact(d: dict[str, Any]) -> ContactCounts:
-    return ContactCounts(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
-
-
-def _gesture(d: dict[str, Any] | None) -> GestureCounts | None:
-    if d is None:
-        return None
-    return GestureCounts(confusion=np.asarray(d["confusion"]), contact_tp=np.asarray(d["contact_tp"]),
-                         contact_fn=np.asarray(d["contact_fn"]))
 
 
 def _figures(contact: list[ContactCounts], gesture: list[GestureCounts]) -> dict[str, float]:
@@ -70,31 +60,31 @@ def _bootstrap(contact: list[ContactCounts], gesture: list[GestureCounts | None]
     return out
 
 
-def summarise(results: Sequence[dict[str, Any]], seed: int = 0) -> list[dict[str, Any]]:
+def summarise(results: Sequence[JobResult], seed: int = 0) -> list[dict[str, Any]]:
     """One row per detector: pooled figures, 95 % intervals, per-fold figures and cost."""
     rows = []
-    for name in dict.fromkeys(r["detector"] for r in results):
-        jobs = [r for r in results if r["detector"] == name]
-        recordings = [rec for job in jobs for rec in job["recordings"]]
-        contact = [_contact(rec["contact"]) for rec in recordings]
-        gesture = [_gesture(rec["gesture"]) for rec in recordings]
+    for name in dict.fromkeys(r.detector for r in results):
+        jobs = [r for r in results if r.detector == name]
+        recordings = [rec for job in jobs for rec in job.recordings]
+        contact = [rec.contact for rec in recordings]
+        gesture = [rec.gesture for rec in recordings]
         present = [g for g in gesture if g is not None]
         folds = {}
         for job in jobs:
-            folds[job["fold"]] = _figures([_contact(r["contact"]) for r in job["recordings"]],
-                                          [g for g in (_gesture(r["gesture"]) for r in job["recordings"]) if g is not None])
-        total_seconds = sum(j["recording_seconds"] for j in jobs)
+            folds[job.fold] = _figures([r.contact for r in job.recordings],
+                                       [r.gesture for r in job.recordings if r.gesture is not None])
+        total_seconds = sum(j.recording_seconds for j in jobs)
         rows.append({
-            "detector": name, "family": jobs[0]["family"], "figures": _figures(contact, present),
+            "detector": name, "family": jobs[0].family, "figures": _figures(contact, present),
             "interval95": _bootstrap(contact, gesture, seed), "folds": folds,
             "confusion": pool(present).confusion.tolist() if present else None,
             "onset_delays_ms": [1000 * d for c in contact for d in c.event_delays],
             "cost": {
-                "fit_seconds": sum(j["fit_seconds"] for j in jobs),
-                "real_time_factor": sum(j["process_seconds"] for j in jobs) / total_seconds if total_seconds else None,
-                "stream_latency_median_us": float(np.median([j["stream_latency_us"]["median"] for j in jobs])),
-                "stream_latency_p99_us": float(np.max([j["stream_latency_us"]["p99"] for j in jobs])),
-                "window": jobs[0]["window"],
+                "fit_seconds": sum(j.fit_seconds for j in jobs),
+                "real_time_factor": sum(j.process_seconds for j in jobs) / total_seconds if total_seconds else None,
+                "stream_latency_median_us": float(np.median([j.stream_latency_median_us for j in jobs])),
+                "stream_latency_p99_us": float(np.max([j.stream_latency_p99_us for j in jobs])),
+                "window": jobs[0].window,
             },
             "allowable_delay_s": contact[0].allowable_delay,
         })
@@ -201,13 +191,13 @@ def figure_confusions(rows) -> bytes | None:
 
 def figure_timeline(results, data_root: str) -> bytes | None:
     """One test recording: joint torques, true contact and gesture, every detector's decisions."""
-    from data.dataset import Dataset
+    from contactbench.data.dataset import Dataset
 
-    lines = [r for r in results if r.get("timeline")]
+    lines = [r for r in results if r.timeline is not None]
     if not lines:
         return None
-    name = lines[0]["timeline"]["recording"]
-    lines = [r for r in lines if r["timeline"]["recording"] == name]
+    name = lines[0].timeline.recording
+    lines = [r for r in lines if r.timeline.recording == name]
     recording = Dataset.open(data_root).load(name)
     plt = _pyplot()
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(10, 3 + 0.22 * len(lines)), sharex=True,
@@ -221,7 +211,7 @@ def figure_timeline(results, data_root: str) -> bytes | None:
     top.set_title(f"{name}: true contact (shaded) and each detector's decisions (gesture colour)")
     cmap = plt.get_cmap("tab10")
     rows = [("truth", recording.contact, recording.gesture if recording.gesture is not None else recording.contact)]
-    rows += [(r["detector"], np.asarray(r["timeline"]["contact"]), np.asarray(r["timeline"]["gesture"])) for r in lines]
+    rows += [(r.detector, np.asarray(r.timeline.contact), np.asarray(r.timeline.gesture)) for r in lines]
     for i, (label, contact, gesture) in enumerate(rows):
         level = len(rows) - i
         for g in np.unique(gesture[contact == 1]):
@@ -264,7 +254,7 @@ def table_markdown(rows) -> str:
 def write_metrics(out: Path, rows, results) -> None:
     """``metrics.json`` (everything) and ``metrics.csv`` (detector, fold, metric, value)."""
     write_json(out / "metrics.json", {"detectors": rows, "jobs": [
-        {k: v for k, v in r.items() if k != "timeline"} for r in results]})
+        {k: v for k, v in r.to_dict().items() if k != "timeline"} for r in results]})
     with atomic_output(out / "metrics.csv") as tmp, open(tmp, "w", newline="") as stream:
         writer = csv.writer(stream)
         writer.writerow(["detector", "fold", "metric", "value"])
@@ -294,7 +284,7 @@ def write_report(out: Path, results, config) -> None:
                 tmp.write_bytes(png)
     allowance = rows[0]["allowable_delay_s"] * 1000
     intro = (f"Protocol `{config.protocol}` on `{config.data}`; {len(rows)} detectors, "
-             f"{len({r['fold'] for r in results})} fold(s); A = {allowance:.0f} ms; figures pooled over all test "
+             f"{len({r.fold for r in results})} fold(s); A = {allowance:.0f} ms; figures pooled over all test "
              "recordings (gesture figures over samples in true and predicted contact).")
     cost = "\n".join(
         f"| {r['detector']} | {r['cost']['fit_seconds']:.1f} | {_fmt(r['cost']['real_time_factor'] or math.nan)} | "

@@ -17,10 +17,10 @@ from typing import Any
 
 import numpy as np
 
-from compare.metrics import DEFAULT_ALLOWABLE_DELAY, contact_metrics, pool
-from data.detector import Detector
-from data.errors import DetectorError
-from data.recording import Recording
+from contactbench.compare.metrics import DEFAULT_ALLOWABLE_DELAY, contact_metrics, pool
+from contactbench.data.detector import Detector
+from contactbench.data.errors import DetectorError
+from contactbench.data.recording import Recording
 
 DEFAULT_SCALES = tuple(float(s) for s in np.round(np.geomspace(0.3, 6.0, 25), 4))
 
@@ -50,19 +50,26 @@ class TuningResult:
     trained_on: tuple[str, ...] = field(default_factory=tuple)
 
 
+def threshold_path(detector: Detector) -> str | None:
+    """The detector's threshold-scale parameter: ``threshold_scale``, a nested ``part__threshold_scale``, or None."""
+    paths = [k for k in detector.get_params(deep=True) if k == "threshold_scale" or k.endswith("__threshold_scale")]
+    return min(paths, key=len) if paths else None
+
+
 def sweep(
     detector: Detector, recordings: Sequence[Recording], *, scales: Sequence[float] = DEFAULT_SCALES,
     allowable_delay: float = DEFAULT_ALLOWABLE_DELAY,
 ) -> list[SweepPoint]:
     """Pooled contact figures of ``detector`` at each threshold scale, on ``recordings``.
 
-    A detector whose contact decision comes from another one (the gesture rules) names
-    it with ``threshold_model()``; that one is swept.
+    A detector whose contact decision comes from a nested one (the gesture rules'
+    ``contact``) has that one swept: the part that owns the threshold scale.
     """
-    if hasattr(detector, "threshold_model"):
-        detector = detector.threshold_model()
-    if "threshold_scale" not in detector.get_params():
+    path = threshold_path(detector)
+    if path is None:
         raise DetectorError(f"{type(detector).__name__} has no threshold_scale to tune")
+    if path != "threshold_scale":
+        detector = detector.get_params(deep=True)[path.rsplit("__", 1)[0]]
     labelled = [r for r in recordings if r.contact is not None]
     if not labelled:
         raise DetectorError("tuning needs labelled recordings")
@@ -115,10 +122,10 @@ def tune(
     maximize: str | None = None, scales: Sequence[float] = DEFAULT_SCALES,
     allowable_delay: float = DEFAULT_ALLOWABLE_DELAY,
 ) -> TuningResult:
-    """Sweep and choose; the result's ``params`` are the detector's with the chosen scale."""
+    """Sweep and choose; the result's ``params`` are the detector's plain parameters with the chosen scale."""
     points = sweep(detector, recordings, scales=scales, allowable_delay=allowable_delay)
     chosen, criterion = choose(points, target_far=target_far, maximize=maximize)
-    params = {**detector.get_params(), "threshold_scale": chosen.scale}
+    params = {**detector.leaf_params(), threshold_path(detector): chosen.scale}
     return TuningResult(name, points, chosen, criterion, params, tuple(r.name for r in recordings))
 
 
@@ -126,7 +133,7 @@ def write_config(result: TuningResult, path, *, force: bool = False, allowable_d
     """Write the chosen parameters as TOML (``detector``, ``[params]``, ``[tuning]``), atomically."""
     import tomli_w
 
-    from data.atomic import atomic_output, plain
+    from contactbench.data.atomic import atomic_output, plain
 
     chosen = result.chosen
     content = {
@@ -150,7 +157,7 @@ def plot_sweep(result: TuningResult, path, *, force: bool = False) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from data.atomic import atomic_output
+    from contactbench.data.atomic import atomic_output
 
     far = [p.far for p in result.points]
     fig, (left, right) = plt.subplots(1, 2, figsize=(9, 3.6), constrained_layout=True)

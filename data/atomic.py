@@ -10,7 +10,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from data.errors import OutputExistsError
+from contactbench.data.errors import OutputExistsError
 
 
 @contextmanager

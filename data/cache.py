@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from data.atomic import atomic_output
-from data.recording import JOINT_SIGNALS, Recording, RecordingMeta, Truth
+from contactbench.data.atomic import atomic_output
+from contactbench.data.recording import JOINT_SIGNALS, Recording, RecordingMeta, Truth
 
 CACHE_ENV = "CONTACTBENCH_CACHE"
 DECODED_VERSION = "1"

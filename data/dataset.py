@@ -13,9 +13,9 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from data.atomic import write_json
-from data.errors import FormatError, OutputExistsError
-from data.recording import Recording
+from contactbench.data.atomic import write_json
+from contactbench.data.errors import FormatError, OutputExistsError
+from contactbench.data.recording import Recording
 
 INDEX_NAME = "dataset.json"
 INDEX_FORMAT = "contactbench-dataset"
@@ -36,6 +36,7 @@ class DatasetEntry:
     duration_s: float
     fs: float
     labels: dict[str, Any] = field(default_factory=dict)
+    link: int | None = None  # the touched link, where a whole recording touches one (real trials)
 
     @classmethod
     def describe(cls, recording: Recording, file: str) -> DatasetEntry:
@@ -44,6 +45,7 @@ class DatasetEntry:
             file=file, name=recording.name, robot=recording.meta.robot, pose=recording.meta.pose,
             trial=recording.meta.trial, source=recording.meta.source, n_samples=recording.n_samples,
             duration_s=round(recording.duration, 6), fs=round(recording.fs, 6), labels=recording.label_summary(),
+            link=recording.meta.extra.get("touched_link"),
         )
 
 
@@ -88,7 +90,7 @@ class Dataset:
 
     def load(self, entry: DatasetEntry | str) -> Recording:
         """Decode one recording (by entry or name)."""
-        from data.mcap_io import read_mcap
+        from contactbench.data.mcap_io import read_mcap
 
         if isinstance(entry, str):
             entry = self.entry(entry)
@@ -136,8 +138,8 @@ def import_sources(
     Dataset
         The dataset with its updated index.
     """
-    from data.importers import find_sources
-    from data.mcap_io import write_mcap
+    from contactbench.data.importers import find_sources
+    from contactbench.data.mcap_io import write_mcap
 
     root = Path(out)
     found = find_sources(sources)
@@ -170,7 +172,7 @@ def import_sources(
 
 def load_recordings(paths: Sequence[str | os.PathLike]) -> list[Recording]:
     """Recordings from dataset folders and/or single MCAP files, in the order given."""
-    from data.mcap_io import read_mcap
+    from contactbench.data.mcap_io import read_mcap
 
     recordings: list[Recording] = []
     for raw in paths:

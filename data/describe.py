@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from data.errors import FormatError
-from data.recording import GESTURES, Recording
+from contactbench.data.errors import FormatError
+from contactbench.data.recording import GESTURES, Recording
 
 
 def _topic_counts(path: Path) -> dict[str, int]:
@@ -23,7 +23,7 @@ def _topic_counts(path: Path) -> dict[str, int]:
 
 def load_any(path: Path) -> Recording:
     """An MCAP recording, a paper CSV or a Gaz log folder."""
-    from data.importers import find_sources, is_gaz_folder
+    from contactbench.data.importers import find_sources, is_gaz_folder
 
     if path.is_dir() and not is_gaz_folder(path):
         raise FormatError(f"{path}: a folder of several recordings; inspect one file")

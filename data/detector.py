@@ -6,7 +6,8 @@ It lives beside `Recording` because both detector packages (``observers`` and
 The shape borrows from three libraries:
 
 - scikit-learn: keyword-only hyper-parameters stored verbatim by ``__init__``,
-  `get_params` read from the signature, `clone`, fitted state ending in ``_``;
+  `get_params` read from the signature (nested parts as ``part__name``), `clone`,
+  fitted state ending in ``_`` (`contactbench.data.params.Params`);
 - aeon: public methods validate and then call private ``_fit`` / ``_reset`` /
   ``_update`` / ``_process``; capabilities are declared as class tags;
 - river: ``update(sample)`` per step, the latest result read from properties.
@@ -18,8 +19,6 @@ Subclass checklist: keyword-only ``__init__`` that only stores its arguments,
 
 from __future__ import annotations
 
-import copy
-import inspect
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -27,8 +26,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from data.errors import DetectorError, NotFittedError
-from data.recording import Recording, RecordingMeta, Sample
+from contactbench.data.errors import DetectorError, NotFittedError
+from contactbench.data.params import Params
+from contactbench.data.recording import Recording, RecordingMeta, Sample
 
 
 @dataclass(frozen=True)
@@ -88,7 +88,7 @@ class Decisions:
         )
 
 
-class Detector(ABC):
+class Detector(Params, ABC):
     """Base class of every contact detector.
 
     Class tags (read with `get_tag`):
@@ -120,37 +120,14 @@ class Detector(ABC):
     _ready: bool = False
 
     # ------------------------------------------------------------- parameters
-    @classmethod
-    def _param_names(cls) -> list[str]:
-        signature = inspect.signature(cls.__init__)
-        names = []
-        for name, parameter in signature.parameters.items():
-            if name == "self":
-                continue
-            if parameter.kind is not inspect.Parameter.KEYWORD_ONLY:
-                raise TypeError(f"{cls.__name__}.__init__ must take keyword-only parameters, {name!r} is not")
-            names.append(name)
-        return sorted(names)
-
-    def get_params(self) -> dict[str, Any]:
-        """Hyper-parameters as given to ``__init__``."""
-        return {name: getattr(self, name) for name in self._param_names()}
-
     def set_params(self, **params: Any) -> Detector:
-        """Change hyper-parameters; drops fitted state. Returns self."""
-        valid = set(self._param_names())
-        for name, value in params.items():
-            if name not in valid:
-                raise DetectorError(
-                    f"{type(self).__name__}: unknown parameter {name!r} (valid: {', '.join(sorted(valid))})"
-                )
-            setattr(self, name, value)
-        self._forget()
+        """Change hyper-parameters (nested ones as ``part__name``); drops fitted state. Returns self."""
+        super().set_params(**params)
         return self
 
     def clone(self) -> Detector:
-        """An unfitted copy with the same (deep-copied) hyper-parameters."""
-        return type(self)(**copy.deepcopy(self.get_params()))
+        """An unfitted copy with the same hyper-parameters (nested parts cloned)."""
+        return super().clone()
 
     @classmethod
     def get_tag(cls, name: str) -> Any:
@@ -174,13 +151,6 @@ class Detector(ABC):
         """Small, fast parameters for the generic contract tests."""
         return {}
 
-    def __repr__(self) -> str:
-        defaults = {
-            name: p.default for name, p in inspect.signature(type(self).__init__).parameters.items() if name != "self"
-        }
-        shown = [f"{k}={v!r}" for k, v in self.get_params().items() if not _same(v, defaults.get(k))]
-        return f"{type(self).__name__}({', '.join(shown)})"
-
     # ------------------------------------------------------------------ fitting
     @property
     def is_fitted(self) -> bool:
@@ -201,8 +171,7 @@ class Detector(ABC):
         """Override to calibrate; the default does nothing."""
 
     def _forget(self) -> None:
-        for name in [n for n in vars(self) if n.endswith("_") and not n.startswith("_")]:
-            delattr(self, name)
+        super()._forget()
         self._ready = False
 
     # ---------------------------------------------------------------- streaming
@@ -269,10 +238,3 @@ def stream(detector: Detector, recording: Recording) -> Decisions:
             out.gesture[k] = current.gesture
             out.score[k] = current.score
     return out
-
-
-def _same(a: Any, b: Any) -> bool:
-    try:
-        return bool(np.all(a == b)) if not (isinstance(a, np.ndarray) or isinstance(b, np.ndarray)) else np.array_equal(a, b)
-    except Exception:
-        return False

@@ -17,10 +17,12 @@ from pathlib import Path
 
 import numpy as np
 
-from data.errors import FormatError
-from data.recording import Recording, RecordingMeta
+from contactbench.data.errors import FormatError
+from contactbench.data.recording import Recording, RecordingMeta
+from contactbench.data.robots import DEFAULT_ROBOT, ROBOTS
 
-N_JOINTS = 7
+#: The paper's CSV and the Gaz et al. logs come from a Panda.
+N_JOINTS = ROBOTS[DEFAULT_ROBOT].n_joints
 PAPER_FIELDS = ("tau_J", "tau_J_d", "tau_ext", "q", "q_d", "dq", "dq_d", "e", "de", "etau_J")
 PAPER_COLUMNS = ("index", "time", *(f"{f}{j}" for f in PAPER_FIELDS for j in range(N_JOINTS)), "label")
 
@@ -113,7 +115,7 @@ def read_paper_csv(path: str | Path) -> Recording:
     if pose is not None:
         pose = re.search(r"configuration\d+", pose).group(0)
     meta = RecordingMeta(
-        name=trial, robot="panda", hand=True, pose=pose, source=str(path), trial=trial, fs=200.0, extra=extra
+        name=trial, robot=DEFAULT_ROBOT, hand=True, pose=pose, source=str(path), trial=trial, fs=200.0, extra=extra
     )
     label = numeric["label"].to_numpy()
     if not np.all(np.isin(label, (0, 1))):
@@ -168,7 +170,7 @@ def read_gaz_log(folder: str | Path) -> Recording:
             )
         arrays[key] = values.reshape(n, N_JOINTS)
     meta = RecordingMeta(
-        name=folder.name, robot="panda", hand=False, pose="free-motion", source=str(folder), trial=folder.name,
+        name=folder.name, robot=DEFAULT_ROBOT, hand=False, pose="free-motion", source=str(folder), trial=folder.name,
         fs=1000.0, extra={"format": "gaz2019-text-log", "motion": "free"},
     )
     return Recording(
@@ -184,7 +186,7 @@ def find_sources(paths: Iterable[str | Path]) -> list[tuple[Path, Callable[[Path
     (``labeled_data.csv`` or ``<trial>_labeled_data.csv``, gzip or not) and MCAP
     files are taken, recursively. A file named explicitly is taken by its type.
     """
-    from data.mcap_io import read_mcap
+    from contactbench.data.mcap_io import read_mcap
 
     found: list[tuple[Path, Callable[[Path], Recording]]] = []
     for raw in paths:

@@ -29,9 +29,10 @@ from typing import Any
 
 import numpy as np
 
-from data.atomic import atomic_output
-from data.errors import FormatError
-from data.recording import GESTURES, Recording, RecordingMeta, Truth
+from contactbench.data.atomic import atomic_output
+from contactbench.data.errors import FormatError
+from contactbench.data.recording import GESTURES, Recording, RecordingMeta, Truth
+from contactbench.data.robots import ROBOTS
 
 MEASURED_TOPIC = "/franka_robot_state_broadcaster/measured_joint_states"
 DESIRED_TOPIC = "/franka_robot_state_broadcaster/desired_joint_states"
@@ -79,6 +80,14 @@ def _time_ns(recording: Recording) -> np.ndarray:
     return np.round(recording.t * 1e9).astype(np.int64) + start
 
 
+def joint_names(recording: Recording) -> list[str]:
+    """The joint names a recording's messages carry: the robot table's, else ``<robot>_joint<k>``."""
+    spec = ROBOTS.get(recording.meta.robot)
+    if spec is not None and spec.n_joints == recording.n_joints:
+        return list(spec.joints)
+    return [f"{recording.meta.robot}_joint{j + 1}" for j in range(recording.n_joints)]
+
+
 def write_mcap(recording: Recording, path: str | os.PathLike, *, force: bool = False) -> Path:
     """Write a recording as a ROS 2 MCAP file, atomically.
 
@@ -110,7 +119,7 @@ def write_mcap(recording: Recording, path: str | os.PathLike, *, force: bool = F
         return Header(stamp=Time(sec=int(stamp // 1_000_000_000), nanosec=int(stamp % 1_000_000_000)), frame_id="")
 
     JointState = store.types[JOINT_STATE]
-    names = [f"{recording.meta.robot}_joint{j + 1}" for j in range(recording.n_joints)]
+    names = joint_names(recording)
     empty = np.zeros(0)
 
     def joint_states(position, velocity, effort):
@@ -245,7 +254,7 @@ def read_mcap(path: str | os.PathLike, *, cache: bool = True) -> Recording:
     RecordingError
         The decoded arrays are inconsistent (NaN, non-monotonic time, joint count).
     """
-    from data.cache import decoded_path, load_decoded, store_decoded
+    from contactbench.data.cache import decoded_path, load_decoded, store_decoded
 
     path = Path(path)
     if cache and path.is_file():

@@ -23,15 +23,12 @@ from typing import Any
 
 import numpy as np
 
-from data.errors import RecordingError, UnknownRobotError
+from contactbench.data.errors import RecordingError, UnknownRobotError
+from contactbench.data.robots import DEFAULT_ROBOT, ROBOTS
 
 #: Gesture class ids, fixed across the toolkit (Song et al. 2025 use NC, ST, P, G; DT is extra).
 GESTURES: dict[int, str] = {0: "NC", 1: "ST", 2: "P", 3: "G", 4: "DT"}
 GESTURE_IDS: dict[str, int] = {name: gid for gid, name in GESTURES.items()}
-
-#: Joint counts of the robots contactbench knows by name. A recording of another
-#: robot must name its URDF in ``meta.urdf``.
-ROBOT_JOINTS: dict[str, int] = {"panda": 7, "fr3": 7}
 
 JOINT_SIGNALS = ("q", "dq", "q_d", "dq_d", "tau_J", "tau_J_d", "tau_ext")
 REQUIRED_SIGNALS = ("q", "dq", "tau_J")
@@ -46,7 +43,7 @@ class RecordingMeta:
     name : str
         Short identifier, unique within a dataset (e.g. ``"a4"``, ``"pose2-gestures-003"``).
     robot : str
-        Robot name; one of `ROBOT_JOINTS` unless ``urdf`` is given.
+        Robot name; a key of the robot table (`contactbench.data.robots.ROBOTS`) unless ``urdf`` is given.
     urdf : str or None
         Path of the robot's URDF when it is not a built-in robot.
     hand : bool or None
@@ -68,7 +65,7 @@ class RecordingMeta:
     """
 
     name: str
-    robot: str = "panda"
+    robot: str = DEFAULT_ROBOT
     urdf: str | None = None
     hand: bool | None = None
     payload_kg: float = 0.0
@@ -183,10 +180,10 @@ class Recording:
 
     def __post_init__(self) -> None:
         name = self.meta.name
-        if self.meta.robot not in ROBOT_JOINTS and not self.meta.urdf:
+        if self.meta.robot not in ROBOTS and not self.meta.urdf:
             raise UnknownRobotError(
                 f"recording {name!r}: unknown robot {self.meta.robot!r} "
-                f"(known: {', '.join(sorted(ROBOT_JOINTS))}; otherwise give meta.urdf)"
+                f"(known: {', '.join(sorted(ROBOTS))}; otherwise give meta.urdf)"
             )
         t = np.asarray(self.t, dtype=np.float64)
         if t.ndim != 1 or t.size < 2:
@@ -203,7 +200,7 @@ class Recording:
             )
         object.__setattr__(self, "t", _frozen(t, np.float64))
         n_samples = t.size
-        expected_joints = ROBOT_JOINTS.get(self.meta.robot)
+        expected_joints = ROBOTS[self.meta.robot].n_joints if self.meta.robot in ROBOTS else None
         n_joints = None
         for signal in JOINT_SIGNALS:
             values = getattr(self, signal)

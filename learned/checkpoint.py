@@ -12,7 +12,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from data.errors import DetectorError
+from contactbench.data.errors import DetectorError
 
 FORMAT = "contactbench-network"
 VERSION = 1
@@ -38,8 +38,8 @@ def save_checkpoint(detector, path: str | os.PathLike, *, force: bool = False) -
     """Write a fitted `NetworkDetector` to ``path`` (atomically)."""
     import torch
 
-    from data.atomic import atomic_output
-    from representations.windows import FEATURES, WINDOW
+    from contactbench.data.atomic import atomic_output
+    from contactbench.representations.windows import FEATURES, WINDOW
 
     if not getattr(detector, "fitted_", False) or not hasattr(detector, "network_"):
         raise DetectorError("only a fitted network detector has a checkpoint")
@@ -51,7 +51,7 @@ def save_checkpoint(detector, path: str | os.PathLike, *, force: bool = False) -
         "classes": [int(c) for c in detector.classes_],
         "binary": bool(detector.binary_),
         "representation": detector.representation,
-        "window": WINDOW, "features": list(FEATURES), "n_channels": 28,
+        "window": WINDOW, "features": list(FEATURES), "n_channels": len(FEATURES) * detector.n_joints_,
         "normalisation": "none (as the paper)",
         "training": {
             **{k: v for k, v in detector.training_summary_.items() if k != "class_counts"},
@@ -67,7 +67,7 @@ def save_checkpoint(detector, path: str | os.PathLike, *, force: bool = False) -
     return path
 
 
-def load_checkpoint(path: str | os.PathLike, *, representation: str | None = None, n_channels: int = 28):
+def load_checkpoint(path: str | os.PathLike, *, representation: str | None = None, n_channels: int | None = None):
     """Rebuild a `NetworkDetector` from a checkpoint.
 
     Raises
@@ -79,8 +79,8 @@ def load_checkpoint(path: str | os.PathLike, *, representation: str | None = Non
     import numpy as np
     import torch
 
-    from learned.detector import NetworkDetector
-    from learned.models import build_network
+    from contactbench.learned.detector import NetworkDetector
+    from contactbench.learned.models import build_network
 
     path = Path(path)
     try:
@@ -95,7 +95,7 @@ def load_checkpoint(path: str | os.PathLike, *, representation: str | None = Non
         raise DetectorError(f"{path}: checkpoint version {content.get('version')}, this contactbench reads {VERSION}")
     if representation is not None and content["representation"] != representation:
         raise DetectorError(f"{path}: a {content['representation']!r} model, expected {representation!r}")
-    if content["n_channels"] != n_channels:
+    if n_channels is not None and content["n_channels"] != n_channels:
         raise DetectorError(
             f"{path}: trained on {content['n_channels']} channels ({content['n_channels'] // 4} joints), "
             f"the data has {n_channels} ({n_channels // 4} joints)"
@@ -103,7 +103,8 @@ def load_checkpoint(path: str | os.PathLike, *, representation: str | None = Non
     detector = NetworkDetector(**content["params"])
     if detector.representation != content["representation"]:
         raise DetectorError(f"{path}: network {detector.network!r} does not use representation {content['representation']!r}")
-    network = build_network(detector.network, len(content["classes"]))
+    n_joints = int(content["n_channels"]) // 4
+    network = build_network(detector.network, len(content["classes"]), n_joints)
     try:
         network.load_state_dict(content["state_dict"])
     except RuntimeError as exc:
@@ -112,6 +113,7 @@ def load_checkpoint(path: str | os.PathLike, *, representation: str | None = Non
     detector.network_ = network
     detector.classes_ = np.asarray(content["classes"])
     detector.binary_ = content["binary"]
+    detector.n_joints_ = n_joints
     detector.training_summary_ = content["training"]
     detector.fitted_ = True
     return detector

@@ -1,7 +1,7 @@
 """Learned detectors: a window classifier behind the streaming `Detector` contract.
 
-`WindowedDetector` keeps a ring buffer of the newest 28 samples (28 channels,
-joint-major ``[e, de, tau_J, tau_ext]``), classifies a window every ``hop``
+`WindowedDetector` keeps a ring buffer of the newest 28 samples (4 n channels for
+n joints, joint-major ``[e, de, tau_J, tau_ext]``), classifies a window every ``hop``
 samples (1 as on the paper's robot, 14 for cheap offline scoring), and takes the
 majority over the last ``vote`` window predictions (ties go to the newest; the
 paper's deployed STFT code made this vote a no-op). Contact is "class is not NC";
@@ -25,11 +25,11 @@ from typing import Any
 
 import numpy as np
 
-from data.detector import Decision, Decisions, Detector
-from data.errors import DetectorError
-from data.recording import Recording, RecordingMeta, Sample
-from representations.spectral import REPRESENTATIONS
-from representations.windows import TRAIN_HOP, WINDOW, channel_matrix, window_ends, windows
+from contactbench.data.detector import Decision, Decisions, Detector
+from contactbench.data.errors import DetectorError
+from contactbench.data.recording import Recording, RecordingMeta, Sample
+from contactbench.representations.spectral import REPRESENTATIONS
+from contactbench.representations.windows import TRAIN_HOP, WINDOW, channel_matrix, window_ends, windows
 
 
 #: Windows per batch in `process`: small enough to stay in cache (big batches pay for page faults).
@@ -63,17 +63,25 @@ class WindowedDetector(Detector):
     representation: str = "flat"
 
     # ------------------------------------------------------------ channels
-    def _observer(self, meta: RecordingMeta):
-        from observers.dynamics import RobotModel
-        from observers.residuals import MomentumObserver
+    @staticmethod
+    def _observer():
+        from contactbench.observers.residuals import MomentumObserver
 
-        return MomentumObserver(RobotModel.for_recording(meta), gain=25.0)
+        return MomentumObserver(gain=25.0)
 
     def _channels(self, recording: Recording) -> np.ndarray:
+        fitted = getattr(self, "n_joints_", None)
+        if fitted is not None and recording.n_joints != fitted:
+            raise DetectorError(
+                f"recording {recording.name!r}: {recording.n_joints} joints, {type(self).__name__} was trained on {fitted}"
+            )
         if self.tau_ext_source == "robot":
             return channel_matrix(recording)
         if self.tau_ext_source == "momentum":
-            return channel_matrix(recording, tau_ext=self._observer(recording.meta).run(recording))
+            from contactbench.data.robot import RobotModel
+
+            model = RobotModel.for_recording(recording.meta)
+            return channel_matrix(recording, tau_ext=self._observer().run(model, recording))
         raise DetectorError(f"tau_ext_source must be 'robot' or 'momentum', got {self.tau_ext_source!r}")
 
     def _represent(self, batch: np.ndarray) -> np.ndarray:
@@ -81,10 +89,14 @@ class WindowedDetector(Detector):
 
     # ------------------------------------------------------------- fitting
     def _fit(self, recordings: list[Recording]) -> None:
-        from learned.training import windows_and_labels
+        from contactbench.learned.training import windows_and_labels
 
         if self.hop < 1 or self.vote < 1:
             raise DetectorError("hop and vote must be >= 1")
+        joints = sorted({r.n_joints for r in recordings})
+        if len(joints) > 1:
+            raise DetectorError(f"{type(self).__name__}: training recordings mix robots of {joints} joints")
+        self.n_joints_ = joints[0]
         binary = self.binary if self.binary is not None else not any(r.has_gestures for r in recordings)
         self.binary_ = bool(binary)
         X, y, groups = windows_and_labels(
@@ -127,7 +139,10 @@ class WindowedDetector(Detector):
         if self.tau_ext_source == "momentum":
             if meta is None:
                 raise DetectorError("the hybrid representation needs the recording's metadata")
-            self._stream_observer = self._observer(meta)
+            from contactbench.data.robot import RobotModel
+
+            self._stream_model = RobotModel.for_recording(meta)
+            self._stream_observer = self._observer()
 
     def _update(self, sample: Sample) -> Decision | None:
         if sample.q_d is None or sample.dq_d is None:
@@ -135,7 +150,7 @@ class WindowedDetector(Detector):
         external = sample.tau_ext
         if self._stream_observer is not None:
             if self._seen == 0:
-                external = self._stream_observer.reset(sample.t, sample.q, sample.dq, sample.tau_J)
+                external = self._stream_observer.reset(self._stream_model, sample.t, sample.q, sample.dq, sample.tau_J)
             else:
                 external = self._stream_observer.update(sample.t, sample.q, sample.dq, sample.tau_J)
         if external is None:
@@ -146,6 +161,8 @@ class WindowedDetector(Detector):
         k = self._seen - 1
         if k < WINDOW - 1 or (k - (WINDOW - 1)) % self.hop:
             return None
+        if self._seen == 1 and sample.q.size != self.n_joints_:
+            raise DetectorError(f"sample has {sample.q.size} joints, {type(self).__name__} was trained on {self.n_joints_}")
         window = np.array(self._buffer).T[None]  # (1, channels, 28)
         proba = self._predict_proba(self._represent(window))
         label = int(self._labels(proba)[0])
@@ -224,7 +241,7 @@ class NetworkDetector(WindowedDetector):
 
     @property
     def representation(self) -> str:  # type: ignore[override]
-        from learned.models import ARCHITECTURES
+        from contactbench.learned.models import ARCHITECTURES
 
         if self.network not in ARCHITECTURES:
             raise DetectorError(f"unknown network {self.network!r} (known: {', '.join(ARCHITECTURES)})")
@@ -233,12 +250,12 @@ class NetworkDetector(WindowedDetector):
     def _train(self, X, y, groups) -> None:
         import torch
 
-        from learned.models import build_network
-        from learned.training import TrainingConfig, balanced_weights, train_network
+        from contactbench.learned.models import build_network
+        from contactbench.learned.training import TrainingConfig, balanced_weights, train_network
 
         torch.set_num_threads(self.threads)
         torch.manual_seed(self.seed)
-        self.network_ = build_network(self.network, len(self.classes_))
+        self.network_ = build_network(self.network, len(self.classes_), self.n_joints_)
         config = TrainingConfig(learning_rate=self.learning_rate, batch_size=self.batch_size,
                                 max_epochs=self.max_epochs, patience=self.patience,
                                 validation_fraction=self.validation_fraction, seed=self.seed)
@@ -304,7 +321,7 @@ class KNNDetector(WindowedDetector):
 
 
 class MiniRocketDetector(WindowedDetector):
-    """MiniRocket (Dempster et al. 2021; aeon) on the raw 28-channel windows: the peer baseline.
+    """MiniRocket (Dempster et al. 2021; aeon) on the raw 4n-channel windows: the peer baseline.
 
     Parameters
     ----------
@@ -329,7 +346,7 @@ class MiniRocketDetector(WindowedDetector):
         return {"n_kernels": 200, "hop": 2}
 
     def _represent(self, batch: np.ndarray) -> np.ndarray:
-        return batch.astype(np.float32)  # (W, 28 channels, 28 time): aeon's (n_cases, n_channels, n_timepoints)
+        return batch.astype(np.float32)  # (W, 4n channels, 28 time): aeon's (n_cases, n_channels, n_timepoints)
 
     def _train(self, X, y, groups) -> None:
         from aeon.classification.convolution_based import MiniRocketClassifier

@@ -1,12 +1,14 @@
 """The networks of Song et al. 2025, as their public code builds them (paper_code_notes.md §3).
 
-Every CNN is a Conv3d stack over (1, channels, H, W) inputs — a depth-28 kernel
-spans all 28 channels, so the "2D" models are true 2D convolutions with the
-channels as input — with ReLU, no padding, no BatchNorm or dropout, a global max
-pool and one linear layer. The LSTM runs over the 7 joints (112 features each).
+Every CNN is a Conv3d stack over (1, channels, H, W) inputs — a kernel as deep as
+the input spans all of it (28 channels on the Panda), so the "2D" models are true
+2D convolutions with the channels as input — with ReLU, no padding, no BatchNorm or
+dropout, a global max pool and one linear layer. The LSTM runs over the joints (112
+features each). Shapes below are the Panda's (n = 7); a kernel depth of 28 there
+means "the whole depth" (``FULL``), so the same architecture fits any joint count.
 
 ==============  ============  ===========================  ==================  ==========
-name            input         kernels                      code name           params (4 classes)
+name            input         kernels                      code name           params (4 classes, n = 7)
 ==============  ============  ===========================  ==================  ==========
 stft2dcnn       (28, 9, 13)   (28,3,3) -> (1,3,3)          2L3DCNN, BoundNone  8,820
 stft3dcnn       (28, 9, 13)   (7,3,3) -> (1,3,3)  "7+1"    (paper's Table II)  5,796
@@ -30,12 +32,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from data.errors import DetectorError
+from contactbench.data.errors import DetectorError
+
+#: Kernel depth that spans the whole input depth (all 4 n channels, or all 28 samples of an RT window).
+FULL = 0
 
 
 @dataclass(frozen=True)
 class Architecture:
-    """How to build one network: representation, conv kernels (depth, h, w) and filters."""
+    """How to build one network: representation, conv kernels (depth, h, w; depth `FULL` = all) and filters."""
 
     representation: str
     kernels: tuple[tuple[int, int, int], ...] = ()
@@ -48,13 +53,13 @@ class Architecture:
 
 
 ARCHITECTURES: dict[str, Architecture] = {
-    "stft2dcnn": Architecture("stft", ((28, 3, 3), (1, 3, 3)), (16, 32)),
+    "stft2dcnn": Architecture("stft", ((FULL, 3, 3), (1, 3, 3)), (16, 32)),
     "stft3dcnn": Architecture("stft", ((7, 3, 3), (1, 3, 3)), (16, 32)),
     "stft3dcnn-4+7": Architecture("stft", ((4, 3, 3), (7, 3, 3)), (16, 32)),
-    "stt2dcnn": Architecture("stt", ((28, 3, 3), (1, 3, 3)), (16, 32)),
+    "stt2dcnn": Architecture("stt", ((FULL, 3, 3), (1, 3, 3)), (16, 32)),
     "stt3dcnn": Architecture("stt", ((4, 3, 3), (7, 3, 3)), (16, 32)),
     "stt3dcnn-7+1": Architecture("stt", ((7, 3, 3), (1, 3, 3)), (16, 32)),
-    "rt2dcnn": Architecture("rt", ((28, 3, 3),), (32,)),
+    "rt2dcnn": Architecture("rt", ((FULL, 3, 3),), (32,)),
     "rt3dcnn": Architecture("rt", ((5, 3, 3), (5, 1, 1)), (16, 32)),
     "lstm": Architecture("lstm", hidden=50),
 }
@@ -67,16 +72,26 @@ PAPER_PARAMETERS = {
 }
 
 
-def build_network(name: str, n_classes: int):
-    """A fresh torch module for an architecture name (seed torch before calling for reproducible weights)."""
-    from learned.networks import ConvClassifier, LSTMClassifier
+def build_network(name: str, n_classes: int, n_joints: int):
+    """A fresh torch module for an architecture on an ``n_joints`` robot (seed torch first for reproducible weights)."""
+    from contactbench.learned.networks import ConvClassifier, LSTMClassifier
+    from contactbench.representations.spectral import shapes
 
     if name not in ARCHITECTURES:
         raise DetectorError(f"unknown network {name!r} (known: {', '.join(ARCHITECTURES)})")
     arch = ARCHITECTURES[name]
+    shape = shapes(n_joints)[arch.representation]
     if arch.is_lstm:
-        return LSTMClassifier(hidden=arch.hidden, n_classes=n_classes)
-    return ConvClassifier(kernels=arch.kernels, filters=arch.filters, n_classes=n_classes,
+        return LSTMClassifier(input_size=shape[1], hidden=arch.hidden, n_classes=n_classes)
+    depth = shape[0]
+    kernels = []
+    for d, h, w in arch.kernels:
+        d = depth if d == FULL else d
+        if d > depth:
+            raise DetectorError(f"network {name!r}: a kernel of depth {d} does not fit {depth} channels ({n_joints} joints)")
+        kernels.append((d, h, w))
+        depth = depth - d + 1
+    return ConvClassifier(kernels=tuple(kernels), filters=arch.filters, n_classes=n_classes,
                           hankel=arch.representation == "stt")
 
 

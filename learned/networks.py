@@ -45,7 +45,7 @@ def _antidiagonal_kernel(conv: nn.Conv3d) -> torch.Tensor:
 
 
 class ConvClassifier(nn.Module):
-    """Conv3d stack (ReLU, no padding) over (B, 28, H, W) as (B, 1, 28, H, W), global max pool, linear.
+    """Conv3d stack (ReLU, no padding) over (B, D, H, W) as (B, 1, D, H, W), global max pool, linear.
 
     Parameters
     ----------
@@ -85,7 +85,7 @@ class ConvClassifier(nn.Module):
 
     def _hankel_features(self, stt: torch.Tensor) -> torch.Tensor:
         # recover the raw window: x[0..15] is column 0, x[16..27] the last row
-        raw = torch.cat([stt[:, :, :, 0], stt[:, :, -1, 1:]], dim=2)  # (B, 28 channels, 28 time)
+        raw = torch.cat([stt[:, :, :, 0], stt[:, :, -1, 1:]], dim=2)  # (B, channels, 28 time)
         h = raw.unsqueeze(1)  # (B, 1, depth, time)
         for conv in self.convs:
             kernel = _antidiagonal_kernel(conv)  # (O, C, d, 5)
@@ -94,11 +94,11 @@ class ConvClassifier(nn.Module):
 
 
 class LSTMClassifier(nn.Module):
-    """One LSTM layer over the 7 joints (112 features each); the last step feeds a linear layer."""
+    """One LSTM layer over the joints (``input_size`` = 112 features each); the last step feeds a linear layer."""
 
-    def __init__(self, *, hidden: int, n_classes: int):
+    def __init__(self, *, input_size: int, hidden: int, n_classes: int):
         super().__init__()
-        self.lstm = nn.LSTM(input_size=112, hidden_size=hidden, num_layers=1, batch_first=True)
+        self.lstm = nn.LSTM(input_size=input_size, hidden_size=hidden, num_layers=1, batch_first=True)
         self.fc = nn.Linear(hidden, n_classes)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:

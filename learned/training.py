@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from data.errors import DetectorError
+from contactbench.data.errors import DetectorError
 
 
 MIN_RECORDINGS_FOR_VALIDATION = 5
@@ -132,7 +132,7 @@ def balanced_weights(y: np.ndarray, n_classes: int) -> np.ndarray:
 def windows_and_labels(recordings: Sequence, representation, *, hop: int, label_mode: str, binary: bool,
                        channels) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Training tensors from recordings: representation of every window, its label, its recording."""
-    from representations.windows import window_ends, window_labels, windows
+    from contactbench.representations.windows import window_ends, window_labels, windows
 
     X, y, groups = [], [], []
     for recording in recordings:

@@ -13,15 +13,16 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import math
 from typing import Any
 
 import numpy as np
 
-from data.detector import Decision, Decisions, Detector
-from data.errors import DetectorError
-from data.recording import Recording, RecordingMeta, Sample
-from observers.residuals import ESTIMATORS, ResidualEstimator
-from observers.thresholds import RULES, DecisionRule, Hysteresis, ordered_mean
+from contactbench.data.detector import Decision, Decisions, Detector
+from contactbench.data.errors import DetectorError
+from contactbench.data.recording import Recording, RecordingMeta, Sample
+from contactbench.observers.residuals import MomentumObserver, ResidualEstimator
+from contactbench.observers.thresholds import DecisionRule, Hysteresis, KSigma, ordered_mean
 
 
 def _nominal_dt(meta: RecordingMeta) -> float:
@@ -29,24 +30,22 @@ def _nominal_dt(meta: RecordingMeta) -> float:
     return 1.0 / meta.fs if meta.fs else 0.005
 
 
+def _check_positive(value: Any, name: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) or not math.isfinite(value) or value <= 0:
+        raise DetectorError(f"{name} must be a positive, finite number, got {value!r}")
+
+
 class ObserverDetector(Detector):
     """A model-based contact detector: residual estimator + decision rule.
 
     Parameters
     ----------
-    estimator : str
-        One of `observers.residuals.ESTIMATORS`: ``momentum``, ``momentum2``,
-        ``kalman``, ``sliding-mode``, ``energy``, ``direct``.
-    estimator_params : dict, optional
-        Keyword arguments of the estimator (e.g. ``{"gain": 25.0}``).
-    rule : str
-        One of `observers.thresholds.RULES`: ``threshold``, ``velocity``, ``band``, ``cusum``.
-    rule_params : dict, optional
-        Keyword arguments of the rule (e.g. ``{"k": 5.0}``).
-    friction : bool
-        Compensate the Gaz et al. link-side friction.
+    estimator : ResidualEstimator, optional
+        The residual estimator (default ``MomentumObserver()``), e.g. ``MomentumObserver(gain=25)``.
+    rule : DecisionRule, optional
+        The decision rule (default ``KSigma()``), e.g. ``KSigma(k=5)`` or ``VelocityRule()``.
     hand : bool, optional
-        Model the Franka hand; None takes it from each recording's metadata.
+        Model the robot's hand; None takes it from each recording's metadata.
     payload_kg : float, optional
         Payload in the model; None takes it from the metadata.
     bias_window : float
@@ -69,16 +68,12 @@ class ObserverDetector(Detector):
     _tags = {"requires_fit": True, "needs_model": True, "family": "model-based"}
 
     def __init__(
-        self, *, estimator: str = "momentum", estimator_params: dict | None = None, rule: str = "threshold",
-        rule_params: dict | None = None, friction: bool = True, hand: bool | None = None,
-        payload_kg: float | None = None, bias_window: float = 0.3, threshold_scale: float = 1.0,
-        release: float = 1.0, dwell: int = 1,
+        self, *, estimator: ResidualEstimator | None = None, rule: DecisionRule | None = None,
+        hand: bool | None = None, payload_kg: float | None = None, bias_window: float = 0.3,
+        threshold_scale: float = 1.0, release: float = 1.0, dwell: int = 1,
     ):
         self.estimator = estimator
-        self.estimator_params = estimator_params
         self.rule = rule
-        self.rule_params = rule_params
-        self.friction = friction
         self.hand = hand
         self.payload_kg = payload_kg
         self.bias_window = bias_window
@@ -92,37 +87,40 @@ class ObserverDetector(Detector):
 
     # ---------------------------------------------------------------- building
     def _check(self) -> None:
-        if self.estimator not in ESTIMATORS:
-            raise DetectorError(f"unknown estimator {self.estimator!r} (known: {', '.join(ESTIMATORS)})")
-        if self.rule not in RULES:
-            raise DetectorError(f"unknown rule {self.rule!r} (known: {', '.join(RULES)})")
-        if not self.bias_window > 0 or not self.threshold_scale > 0:
-            raise DetectorError("bias_window and threshold_scale must be > 0")
+        if self.estimator is not None and not isinstance(self.estimator, ResidualEstimator):
+            raise DetectorError(f"estimator must be a ResidualEstimator (e.g. MomentumObserver()), got {self.estimator!r}")
+        if self.rule is not None and not isinstance(self.rule, DecisionRule):
+            raise DetectorError(f"rule must be a DecisionRule (e.g. KSigma()), got {self.rule!r}")
+        _check_positive(self.bias_window, "bias_window")
+        _check_positive(self.threshold_scale, "threshold_scale")
+        if self.payload_kg is not None and (
+            isinstance(self.payload_kg, bool) or not isinstance(self.payload_kg, (int, float, np.number))
+            or not math.isfinite(self.payload_kg) or self.payload_kg < 0
+        ):
+            raise DetectorError(f"payload_kg must be a finite number >= 0 (kg), got {self.payload_kg!r}")
+        if self.hand not in (None, True, False):
+            raise DetectorError(f"hand must be true, false or unset, got {self.hand!r}")
+        Hysteresis(release=self.release, dwell=self.dwell)  # validates both
 
-    def make_estimator(self, meta: RecordingMeta) -> ResidualEstimator:
-        """A fresh estimator on the nominal model of a recording."""
-        self._check()
-        from observers.dynamics import RobotModel
+    def model_for(self, meta: RecordingMeta):
+        """The nominal robot model of a recording (its metadata, with this detector's hand/payload overrides)."""
+        from contactbench.data.robot import RobotModel
 
         overrides = {"hand": self.hand, "payload_kg": self.payload_kg}
-        model = RobotModel.for_recording(
-            dataclasses.replace(meta, **{k: v for k, v in overrides.items() if v is not None}), friction=bool(self.friction)
-        )
-        try:
-            return ESTIMATORS[self.estimator](model, friction=self.friction, **(self.estimator_params or {}))
-        except TypeError as exc:
-            raise DetectorError(f"estimator {self.estimator!r}: bad estimator_params ({exc})") from None
+        return RobotModel.for_recording(dataclasses.replace(meta, **{k: v for k, v in overrides.items() if v is not None}))
+
+    def make_estimator(self) -> ResidualEstimator:
+        """A fresh, unstarted copy of the estimator (started on a model by its `reset`)."""
+        self._check()
+        return MomentumObserver() if self.estimator is None else self.estimator.clone()
 
     def _make_rule(self) -> DecisionRule:
-        try:
-            return RULES[self.rule](**(self.rule_params or {}))
-        except TypeError as exc:
-            raise DetectorError(f"rule {self.rule!r}: bad rule_params ({exc})") from None
+        return KSigma() if self.rule is None else self.rule.clone()
 
     # ----------------------------------------------------------------- fitting
     def estimate(self, recording: Recording) -> np.ndarray:
         """Raw estimates of a whole recording, (N, channels), bias not removed."""
-        return self.make_estimator(recording.meta).run(recording)
+        return self.make_estimator().run(self.model_for(recording.meta), recording)
 
     def bias_slices(self, t: np.ndarray) -> tuple[int, int]:
         """Sample indices (start, stop) of the bias average; stop ends the silent window."""
@@ -151,16 +149,16 @@ class ObserverDetector(Detector):
         self.rule_ = self._make_rule().fit(residuals, velocities)
 
     # --------------------------------------------------------------- streaming
-    def _fresh_rule(self, dt: float) -> DecisionRule:
+    def _fresh_rule(self, dt: float, scale: float | None = None) -> DecisionRule:
         rule = copy.deepcopy(self.rule_)
-        rule.scale = self.threshold_scale
-        rule.reset(dt)
+        rule.reset(dt, scale=self.threshold_scale if scale is None else scale)
         return rule
 
     def _reset(self, meta: RecordingMeta | None) -> None:
         if meta is None:
             raise DetectorError(f"{type(self).__name__}.reset needs the recording's metadata (robot model)")
-        self._estimator = self.make_estimator(meta)
+        self._model = self.model_for(meta)
+        self._estimator = self.make_estimator()
         self._rule = self._fresh_rule(_nominal_dt(meta))
         self._hysteresis = Hysteresis(release=self.release, dwell=self.dwell)
         self._t0 = None
@@ -172,7 +170,7 @@ class ObserverDetector(Detector):
     def _update(self, sample: Sample) -> Decision:
         if self._t0 is None:
             self._t0 = sample.t
-            raw = self._estimator.reset(sample.t, sample.q, sample.dq, sample.tau_J)
+            raw = self._estimator.reset(self._model, sample.t, sample.q, sample.dq, sample.tau_J)
             self._bias_sum = np.zeros_like(raw)
         else:
             raw = self._estimator.update(sample.t, sample.q, sample.dq, sample.tau_J)
@@ -194,9 +192,7 @@ class ObserverDetector(Detector):
     def decide(self, recording: Recording, estimate: np.ndarray, threshold_scale: float | None = None) -> Decisions:
         """Decisions from precomputed raw estimates (lets tuning reuse one estimate per recording)."""
         residual, stop = self._unbiased(recording, estimate)
-        rule = self._fresh_rule(_nominal_dt(recording.meta))
-        if threshold_scale is not None:
-            rule.scale = threshold_scale
+        rule = self._fresh_rule(_nominal_dt(recording.meta), threshold_scale)
         hysteresis = Hysteresis(release=self.release, dwell=self.dwell)
         out = Decisions.empty(recording.n_samples)
         for k in range(stop, recording.n_samples):

@@ -14,10 +14,10 @@ from typing import Any
 
 import numpy as np
 
-from data.detector import Decision, Decisions, Detector
-from data.errors import DetectorError
-from data.recording import Recording, RecordingMeta, Sample
-from observers.thresholds import k_sigma_thresholds, ordered_mean, threshold_score
+from contactbench.data.detector import Decision, Decisions, Detector
+from contactbench.data.errors import DetectorError
+from contactbench.data.recording import Recording, RecordingMeta, Sample
+from contactbench.observers.thresholds import k_sigma_thresholds, ordered_mean, threshold_score
 
 
 class FrankaThreshold(Detector):

@@ -24,10 +24,10 @@ from typing import Any
 
 import numpy as np
 
-from data.detector import Decision, Decisions, Detector
-from data.errors import DetectorError
-from data.recording import Recording, RecordingMeta, Sample
-from observers.detector import ObserverDetector
+from contactbench.data.detector import Decision, Decisions, Detector
+from contactbench.data.errors import DetectorError
+from contactbench.data.recording import Recording, RecordingMeta, Sample
+from contactbench.observers.detector import ObserverDetector
 
 FEATURES = ("elapsed", "peak", "current", "ratio", "rise", "consistency", "spread")
 
@@ -72,12 +72,13 @@ def _predict_one(tree, row: np.ndarray) -> int:
 
 
 class GestureRuleDetector(Detector):
-    """Contact from a momentum-observer detector; ST / P / G / DT from event features.
+    """Contact from an observer detector; ST / P / G / DT from event features.
 
     Parameters
     ----------
-    estimator, estimator_params, rule, rule_params, bias_window, threshold_scale, release, dwell
-        Passed to the contact `ObserverDetector`.
+    contact : ObserverDetector, optional
+        The contact detector (default ``ObserverDetector()``: momentum observer, k-sigma
+        thresholds); its parameters read as ``contact__...``.
     max_depth : int
         Depth of the decision tree.
     min_samples_leaf : int
@@ -96,37 +97,23 @@ class GestureRuleDetector(Detector):
     _tags = {"requires_fit": True, "classifies_gestures": True, "needs_model": True, "needs_gesture_labels": True,
              "family": "model-based"}
 
-    def __init__(
-        self, *, estimator: str = "momentum", estimator_params: dict | None = None, rule: str = "threshold",
-        rule_params: dict | None = None, bias_window: float = 0.3, threshold_scale: float = 1.0,
-        release: float = 1.0, dwell: int = 1, max_depth: int = 4, min_samples_leaf: int = 20, random_state: int = 0,
-    ):
-        self.estimator = estimator
-        self.estimator_params = estimator_params
-        self.rule = rule
-        self.rule_params = rule_params
-        self.bias_window = bias_window
-        self.threshold_scale = threshold_scale
-        self.release = release
-        self.dwell = dwell
+    def __init__(self, *, contact: ObserverDetector | None = None, max_depth: int = 4, min_samples_leaf: int = 20,
+                 random_state: int = 0):
+        self.contact = contact
         self.max_depth = max_depth
         self.min_samples_leaf = min_samples_leaf
         self.random_state = random_state
 
     @classmethod
     def _test_params(cls) -> dict[str, Any]:
-        return {"bias_window": 0.2, "max_depth": 3}
-
-    def threshold_model(self) -> ObserverDetector:
-        """The detector whose threshold scale `compare tune` sweeps: the contact observer."""
-        return self._contact_detector()
+        return {"contact__bias_window": 0.2, "max_depth": 3}
 
     def _contact_detector(self) -> ObserverDetector:
-        return ObserverDetector(
-            estimator=self.estimator, estimator_params=self.estimator_params, rule=self.rule,
-            rule_params=self.rule_params, bias_window=self.bias_window, threshold_scale=self.threshold_scale,
-            release=self.release, dwell=self.dwell,
-        )
+        if self.contact is None:
+            return ObserverDetector()
+        if not isinstance(self.contact, ObserverDetector):
+            raise DetectorError(f"contact must be an ObserverDetector, got {self.contact!r}")
+        return self.contact.clone()
 
     def _features(self, recording: Recording, contact: Decisions) -> tuple[np.ndarray, np.ndarray]:
         """Feature rows and their sample indices for every sample inside a detected event."""

@@ -6,12 +6,14 @@ minus the model torque. That is minus De Luca's residual r (the torque applied
 *to* the robot, which `Recording.truth.tau_ext` holds), so a push that the
 simulator records as truth ``+x`` is estimated as about ``-x``.
 
-Each estimator is a small numerical filter in the filterpy mould: built on an
-immutable `RobotModel`, started with `reset` on a recording's first sample (an
-arm already moving is fine: integrals start at p(0)), advanced with `update`
-using the recording's actual time steps, and keeps its state inspectable
-(``residual`` after every step, plus filter-specific diagnostics). `run` is the
-batch path; it calls the same step code, so streaming and batch agree exactly.
+Each estimator is a small numerical filter in the filterpy mould. Its ``__init__``
+holds hyper-parameters only (scikit-learn style, `contactbench.data.params.Params`);
+the robot arrives with `reset` (the Pinocchio split: an immutable `RobotModel`, a
+per-run workspace), which starts it on a recording's first sample (an arm already
+moving is fine: integrals start at p(0)). `update` advances it with the recording's
+actual time steps, and its state stays inspectable (``residual`` after every step,
+plus filter-specific diagnostics). `run` is the batch path; it calls the same step
+code, so streaming and batch agree exactly.
 
 Equations: observers_background.md §2.1-2.5 (De Luca and Mattone 2005;
 Haddadin, De Luca and Albu-Schaeffer, T-RO 2017; Garofalo et al., ICRA 2019;
@@ -26,27 +28,30 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from contactbench.data.params import Params
 
-class ResidualEstimator(ABC):
-    """Base class: per-run state over an immutable robot model.
+
+class ResidualEstimator(Params, ABC):
+    """Base class: hyper-parameters in ``__init__``; per-run state over an immutable robot model.
 
     Parameters
     ----------
-    model : observers.dynamics.RobotModel
-        The detector's (nominal) model.
     friction : bool
         Subtract the model's link-side friction tau_f(dq) from tau_J.
+
+    Attributes
+    ----------
+    model : contactbench.data.robot.RobotModel
+        The (nominal) model of the current run, set by `reset`.
+    residual : ndarray
+        The latest estimate (Franka sign, Nm).
     """
 
     #: Number of output channels: None = one per joint, 1 for scalar observers.
     channels: ClassVar[int | None] = None
 
-    def __init__(self, model, *, friction: bool = True):
-        self.model = model
+    def __init__(self, *, friction: bool = True):
         self.friction = friction
-        self._data = model.create_data()
-        self.residual = np.zeros(self.n_channels)
-        self.t = None
 
     def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)
@@ -55,12 +60,12 @@ class ResidualEstimator(ABC):
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
-        self._data = self.model.create_data()
+        if "model" in state:
+            self._data = self.model.create_data()
 
-    @property
-    def n_channels(self) -> int:
-        """Output channels (joints, or 1 for a scalar observer)."""
-        return self.channels or self.model.n_joints
+    def n_channels(self, model) -> int:
+        """Output channels on a model (its joints, or 1 for a scalar observer)."""
+        return self.channels or model.n_joints
 
     # shared model terms, computed with Pinocchio directly (this is the hot path)
     def _terms(self, q: np.ndarray, dq: np.ndarray, tau_J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -76,10 +81,12 @@ class ResidualEstimator(ABC):
             u = u - self.model.friction_torque(dq)
         return M @ dq, u
 
-    def reset(self, t: float, q: np.ndarray, dq: np.ndarray, tau_J: np.ndarray) -> np.ndarray:
-        """Start on a recording's first sample; the residual starts at zero."""
+    def reset(self, model, t: float, q: np.ndarray, dq: np.ndarray, tau_J: np.ndarray) -> np.ndarray:
+        """Start a run on ``model`` at a recording's first sample; the residual starts at zero."""
+        self.model = model
+        self._data = model.create_data()
         self.t = t
-        self.residual = np.zeros(self.n_channels)
+        self.residual = np.zeros(self.n_channels(model))
         self._reset(q, dq, tau_J)
         return self.residual
 
@@ -92,10 +99,10 @@ class ResidualEstimator(ABC):
         self.residual = self._update(dt, q, dq, tau_J)
         return self.residual
 
-    def run(self, recording) -> np.ndarray:
-        """Estimates over a whole recording, shape (N, channels); equals streaming."""
-        out = np.empty((recording.n_samples, self.n_channels))
-        out[0] = self.reset(recording.t[0], recording.q[0], recording.dq[0], recording.tau_J[0])
+    def run(self, model, recording) -> np.ndarray:
+        """Estimates over a whole recording on ``model``, shape (N, channels); equals streaming."""
+        out = np.empty((recording.n_samples, self.n_channels(model)))
+        out[0] = self.reset(model, recording.t[0], recording.q[0], recording.dq[0], recording.tau_J[0])
         for k in range(1, recording.n_samples):
             out[k] = self.update(recording.t[k], recording.q[k], recording.dq[k], recording.tau_J[k])
         return out
@@ -110,9 +117,15 @@ class ResidualEstimator(ABC):
 
 
 def _per_joint(value: Any, n: int, name: str) -> np.ndarray:
-    array = np.broadcast_to(np.asarray(value, dtype=np.float64), (n,)).copy()
-    if np.any(array <= 0):
-        raise ValueError(f"{name} must be positive, got {value}")
+    """A positive, finite scalar or n-vector parameter as an (n,) array."""
+    from contactbench.data.errors import DetectorError
+
+    try:
+        array = np.broadcast_to(np.asarray(value, dtype=np.float64), (n,)).copy()
+    except (TypeError, ValueError):
+        raise DetectorError(f"{name} must be a positive number or {n} of them, got {value!r}") from None
+    if not np.all(np.isfinite(array) & (array > 0)):
+        raise DetectorError(f"{name} must be positive and finite, got {value!r}")
     return array
 
 
@@ -129,14 +142,17 @@ class MomentumObserver(ResidualEstimator):
         g = exp(-K dt), exact for any step (Euler needs K dt < 1 to stay monotone).
     """
 
-    def __init__(self, model, *, gain: Any = 25.0, discretization: str = "euler", friction: bool = True):
-        super().__init__(model, friction=friction)
-        if discretization not in ("euler", "exact"):
-            raise ValueError(f"discretization must be 'euler' or 'exact', got {discretization!r}")
-        self.gain = _per_joint(gain, model.n_joints, "gain")
+    def __init__(self, *, gain: Any = 25.0, discretization: str = "euler", friction: bool = True):
+        self.gain = gain
         self.discretization = discretization
+        self.friction = friction
 
     def _reset(self, q, dq, tau_J) -> None:
+        from contactbench.data.errors import DetectorError
+
+        if self.discretization not in ("euler", "exact"):
+            raise DetectorError(f"discretization must be 'euler' or 'exact', got {self.discretization!r}")
+        self._gain = _per_joint(self.gain, self.model.n_joints, "gain")
         p, _ = self._terms(q, dq, tau_J)
         self.integral = p.copy()  # Euler: I_0 = p_0, so r_0 = 0 at any initial velocity
         self.p_previous = p
@@ -146,9 +162,9 @@ class MomentumObserver(ResidualEstimator):
         p, u = self._terms(q, dq, tau_J)
         if self.discretization == "euler":
             self.integral = self.integral + dt * (u + self.r)
-            self.r = self.gain * (p - self.integral)
+            self.r = self._gain * (p - self.integral)
         else:
-            decay = np.exp(-self.gain * dt)
+            decay = np.exp(-self._gain * dt)
             self.r = decay * self.r + (1.0 - decay) * ((p - self.p_previous) / dt - u)
             self.p_previous = p
         return -self.r
@@ -168,12 +184,15 @@ class SecondOrderMomentumObserver(ResidualEstimator):
         zeta.
     """
 
-    def __init__(self, model, *, bandwidth: Any = 25.0, damping: float = 1.0, friction: bool = True):
-        super().__init__(model, friction=friction)
-        w = _per_joint(bandwidth, model.n_joints, "bandwidth")
-        self.k1, self.k2 = 2.0 * damping * w, w**2
+    def __init__(self, *, bandwidth: Any = 25.0, damping: float = 1.0, friction: bool = True):
+        self.bandwidth = bandwidth
+        self.damping = damping
+        self.friction = friction
 
     def _reset(self, q, dq, tau_J) -> None:
+        w = _per_joint(self.bandwidth, self.model.n_joints, "bandwidth")
+        zeta = _per_joint(self.damping, 1, "damping")[0]
+        self.k1, self.k2 = 2.0 * zeta * w, w**2
         p, _ = self._terms(q, dq, tau_J)
         self.integral = p.copy()
         self.error_integral = np.zeros_like(p)
@@ -209,14 +228,18 @@ class KalmanObserver(ResidualEstimator):
         Its ``y`` (innovation), ``K`` (gain) and ``P`` stay inspectable after each step.
     """
 
-    def __init__(self, model, *, q_momentum: float = 1e-3, q_disturbance: float = 300.0, r_momentum: float = 1e-4,
+    def __init__(self, *, q_momentum: float = 1e-3, q_disturbance: float = 300.0, r_momentum: float = 1e-4,
                  friction: bool = True):
-        super().__init__(model, friction=friction)
-        self.q_momentum, self.q_disturbance, self.r_momentum = q_momentum, q_disturbance, r_momentum
+        self.q_momentum = q_momentum
+        self.q_disturbance = q_disturbance
+        self.r_momentum = r_momentum
+        self.friction = friction
 
     def _reset(self, q, dq, tau_J) -> None:
         from filterpy.kalman import KalmanFilter
 
+        for name in ("q_momentum", "q_disturbance", "r_momentum"):
+            _per_joint(getattr(self, name), 1, name)
         n = self.model.n_joints
         p, _ = self._terms(q, dq, tau_J)
         kf = KalmanFilter(dim_x=2 * n, dim_z=n, dim_u=n)
@@ -257,12 +280,16 @@ class SlidingModeObserver(ResidualEstimator):
         Slope of the tanh that replaces sign(), 1/(N m s).
     """
 
-    def __init__(self, model, *, s1: float = 200.0, s2: float = 50.0, smoothing: float = 10.0, friction: bool = True):
-        super().__init__(model, friction=friction)
-        self.s1, self.s2, self.smoothing = s1, s2, smoothing
-        self.t1, self.t2 = 2.0 * math.sqrt(s1), 2.0 * math.sqrt(s2)
+    def __init__(self, *, s1: float = 200.0, s2: float = 50.0, smoothing: float = 10.0, friction: bool = True):
+        self.s1 = s1
+        self.s2 = s2
+        self.smoothing = smoothing
+        self.friction = friction
 
     def _reset(self, q, dq, tau_J) -> None:
+        for name in ("s1", "s2", "smoothing"):
+            _per_joint(getattr(self, name), 1, name)
+        self.t1, self.t2 = 2.0 * math.sqrt(self.s1), 2.0 * math.sqrt(self.s2)
         p, _ = self._terms(q, dq, tau_J)
         self.p_hat = p.copy()
         self.sigma = np.zeros_like(p)
@@ -291,9 +318,9 @@ class EnergyObserver(ResidualEstimator):
 
     channels = 1
 
-    def __init__(self, model, *, gain: float = 25.0, friction: bool = True):
-        super().__init__(model, friction=friction)
+    def __init__(self, *, gain: float = 25.0, friction: bool = True):
         self.gain = gain
+        self.friction = friction
 
     def _energy_terms(self, q, dq, tau_J) -> tuple[float, float]:
         import pinocchio as pin
@@ -307,6 +334,7 @@ class EnergyObserver(ResidualEstimator):
         return 0.5 * float(dq @ M @ dq), float(dq @ power)
 
     def _reset(self, q, dq, tau_J) -> None:
+        _per_joint(self.gain, 1, "gain")
         kinetic, _ = self._energy_terms(q, dq, tau_J)
         self.integral = kinetic
         self.sigma = 0.0
@@ -336,18 +364,7 @@ class DirectResidual(ResidualEstimator):
             estimate = estimate - self.model.friction_torque(dq)
         return estimate
 
-    def reset(self, t, q, dq, tau_J) -> np.ndarray:
-        super().reset(t, q, dq, tau_J)
+    def reset(self, model, t, q, dq, tau_J) -> np.ndarray:
+        super().reset(model, t, q, dq, tau_J)
         self.residual = self._update(1.0, q, dq, tau_J)  # instantaneous: valid from the first sample
         return self.residual
-
-
-#: Estimator kinds by the names detectors and configs use.
-ESTIMATORS: dict[str, type[ResidualEstimator]] = {
-    "momentum": MomentumObserver,
-    "momentum2": SecondOrderMomentumObserver,
-    "kalman": KalmanObserver,
-    "sliding-mode": SlidingModeObserver,
-    "energy": EnergyObserver,
-    "direct": DirectResidual,
-}

@@ -1,21 +1,22 @@
 """Decision rules: from a bias-free residual (Nm, one row per sample) to contact.
 
-Every rule is a small stateful object: `fit` learns noise statistics from
-no-contact residuals of training recordings, `reset` starts a recording and
-`step` returns ``(contact, score)`` for one sample; ``score > 1`` means the rule
-fires before hysteresis and dwell. ``scale`` multiplies every threshold, which
-is what `compare tune` sweeps. Any residual estimator combines with any rule.
+Every rule is a small stateful object whose ``__init__`` holds hyper-parameters
+only: `fit` learns noise statistics from no-contact residuals of training
+recordings (state ending in ``_``), `reset` starts a recording with a threshold
+``scale`` (what `compare tune` sweeps) and `step` returns the score of one
+sample; ``score > 1`` means the rule fires before hysteresis and dwell. Any
+residual estimator combines with any rule.
 
 Rules (observers_background.md §2.7):
 
-- ``threshold``: |r_j| > theta_j, theta given (Nm) or k x the no-contact std.
-- ``velocity``: theta_j grows with |dq_j| (Sotoudehnejad et al., ICRA 2012):
+- `KSigma`: |r_j| > theta_j, theta given (Nm) or k x the no-contact std.
+- `VelocityRule`: theta_j grows with |dq_j| (Sotoudehnejad et al., ICRA 2012):
   theta_j = k (sigma_j + b_j |dq_j|), b_j fitted on the no-contact |r_j| vs |dq_j|.
-- ``band``: a slow tracker follows the residual (first-order low-pass at
+- `BandRule`: a slow tracker follows the residual (first-order low-pass at
   ``cutoff`` Hz, frozen while in contact) and the rule thresholds r minus the
   tracker: a high-pass that removes slow bias and drift (mc_energy_residual's
   LpfThreshold).
-- ``cusum``: two-sided CUSUM per joint (Page 1954) on x = r / sigma:
+- `CusumRule`: two-sided CUSUM per joint (Page 1954) on x = r / sigma:
   g+ = max(0, g+ + x - nu), g- = max(0, g- - x - nu), fires when either exceeds h;
   both are capped at 2 h so a release is seen within about 2 h / nu samples.
 """
@@ -27,6 +28,9 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+
+from contactbench.data.errors import DetectorError
+from contactbench.data.params import Params
 
 
 def k_sigma_thresholds(noise_std: np.ndarray, *, k: float, floor: float = 0.0) -> np.ndarray:
@@ -51,40 +55,70 @@ def threshold_score(residual: np.ndarray, thresholds: np.ndarray) -> np.ndarray:
     return np.max(np.abs(residual) / thresholds, axis=-1)
 
 
-class DecisionRule(ABC):
-    """Base rule. ``fit(residuals, velocities)`` takes lists of (N_i, c) no-contact arrays."""
+def _positive(value: Any, name: str) -> float:
+    """A positive, finite number, else a `DetectorError` naming the parameter."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise DetectorError(f"{name} must be a number, got {value!r}")
+    if not (np.isfinite(value) and value > 0):
+        raise DetectorError(f"{name} must be positive and finite, got {value!r}")
+    return float(value)
+
+
+class DecisionRule(Params, ABC):
+    """Base rule. ``fit(residuals, velocities)`` takes lists of (N_i, c) no-contact arrays.
+
+    Parameters
+    ----------
+    k : float
+        Threshold as a multiple of the no-contact std.
+    floor : float
+        Smallest threshold, Nm.
+    thresholds : float or sequence, optional
+        Fixed per-channel thresholds in Nm instead of k sigma.
+    """
 
     def __init__(self, *, k: float = 5.0, floor: float = 0.02, thresholds: Any = None):
         self.k = k
         self.floor = floor
         self.thresholds = thresholds
-        self.scale = 1.0
 
     def fit(self, residuals: Sequence[np.ndarray], velocities: Sequence[np.ndarray]) -> DecisionRule:
         """Learn noise statistics; given ``thresholds`` are kept as they are."""
+        _positive(self.k, "k")
+        if not (isinstance(self.floor, (int, float, np.number)) and np.isfinite(self.floor) and self.floor >= 0):
+            raise DetectorError(f"floor must be a finite number >= 0, got {self.floor!r}")
         pooled = np.concatenate(residuals, axis=0)
         self.noise_std_ = np.maximum(pooled.std(axis=0), 1e-9)
         if self.thresholds is None:
             self.thresholds_ = k_sigma_thresholds(self.noise_std_, k=self.k, floor=self.floor)
         else:
-            self.thresholds_ = np.broadcast_to(np.asarray(self.thresholds, float), self.noise_std_.shape).copy()
+            try:
+                given = np.broadcast_to(np.asarray(self.thresholds, float), self.noise_std_.shape).copy()
+            except (TypeError, ValueError):
+                raise DetectorError(
+                    f"thresholds must be one number or {self.noise_std_.size} of them, got {self.thresholds!r}"
+                ) from None
+            if not np.all(np.isfinite(given) & (given > 0)):
+                raise DetectorError(f"thresholds must be positive and finite, got {self.thresholds!r}")
+            self.thresholds_ = given
         self._fit_more(residuals, velocities)
         return self
 
     def _fit_more(self, residuals, velocities) -> None:
         """Rule-specific statistics beyond the std."""
 
-    def reset(self, dt: float) -> None:
-        """Start a recording sampled every ``dt`` seconds (nominal)."""
+    def reset(self, dt: float, *, scale: float = 1.0) -> None:
+        """Start a recording sampled every ``dt`` seconds (nominal), every threshold times ``scale``."""
         self.dt = dt
+        self.scale = scale
 
     @abstractmethod
     def step(self, residual: np.ndarray, dq: np.ndarray) -> float:
         """Score of one sample; > 1 means contact."""
 
 
-class ThresholdRule(DecisionRule):
-    """Constant per-joint thresholds: score = max_j |r_j| / (scale theta_j)."""
+class KSigma(DecisionRule):
+    """Constant per-joint thresholds: score = max_j |r_j| / (scale theta_j), theta_j = k sigma_j or given."""
 
     def step(self, residual, dq) -> float:
         return float(threshold_score(residual, self.scale * self.thresholds_))
@@ -113,28 +147,43 @@ class VelocityRule(DecisionRule):
 
 
 class BandRule(DecisionRule):
-    """High-pass by a slow tracker frozen during contact: score on r minus the tracker."""
+    """High-pass by a slow tracker frozen during contact: score on r minus the tracker.
+
+    Parameters
+    ----------
+    cutoff : float
+        Corner frequency of the tracker, Hz.
+    """
 
     def __init__(self, *, k: float = 5.0, floor: float = 0.02, thresholds: Any = None, cutoff: float = 0.2):
         super().__init__(k=k, floor=floor, thresholds=thresholds)
         self.cutoff = cutoff
 
-    def reset(self, dt: float) -> None:
-        super().reset(dt)
-        self.track_ = None
+    def reset(self, dt: float, *, scale: float = 1.0) -> None:
+        super().reset(dt, scale=scale)
+        _positive(self.cutoff, "cutoff")
+        self.track = None
 
     def step(self, residual, dq) -> float:
-        if self.track_ is None:
-            self.track_ = residual.copy()
-        score = float(np.max(np.abs(residual - self.track_) / (self.scale * self.thresholds_)))
+        if self.track is None:
+            self.track = residual.copy()
+        score = float(np.max(np.abs(residual - self.track) / (self.scale * self.thresholds_)))
         if score <= 1.0:  # follow slow drift only while no contact
             alpha = 1.0 - np.exp(-2 * np.pi * self.cutoff * self.dt)
-            self.track_ = self.track_ + alpha * (residual - self.track_)
+            self.track = self.track + alpha * (residual - self.track)
         return score
 
 
 class CusumRule(DecisionRule):
-    """Two-sided CUSUM per channel on r / sigma, with drift nu and alarm level h."""
+    """Two-sided CUSUM per channel on r / sigma, with drift nu and alarm level h.
+
+    Parameters
+    ----------
+    drift : float
+        nu, in units of sigma per sample.
+    level : float
+        h, the alarm level (scaled by the threshold scale).
+    """
 
     def __init__(self, *, k: float = 5.0, floor: float = 0.02, thresholds: Any = None, drift: float = 2.0,
                  level: float = 8.0):
@@ -142,28 +191,22 @@ class CusumRule(DecisionRule):
         self.drift = drift
         self.level = level
 
-    def reset(self, dt: float) -> None:
-        super().reset(dt)
-        self.up_ = None
-        self.down_ = None
+    def reset(self, dt: float, *, scale: float = 1.0) -> None:
+        super().reset(dt, scale=scale)
+        _positive(self.drift, "drift")
+        _positive(self.level, "level")
+        self.up = None
+        self.down = None
 
     def step(self, residual, dq) -> float:
         x = residual / np.maximum(self.noise_std_, self.floor / max(self.k, 1e-9))
-        if self.up_ is None:
-            self.up_ = np.zeros_like(x)
-            self.down_ = np.zeros_like(x)
+        if self.up is None:
+            self.up = np.zeros_like(x)
+            self.down = np.zeros_like(x)
         h = self.scale * self.level
-        self.up_ = np.minimum(np.maximum(0.0, self.up_ + x - self.drift), 2 * h)
-        self.down_ = np.minimum(np.maximum(0.0, self.down_ - x - self.drift), 2 * h)
-        return float(max(self.up_.max(), self.down_.max()) / h)
-
-
-RULES: dict[str, type[DecisionRule]] = {
-    "threshold": ThresholdRule,
-    "velocity": VelocityRule,
-    "band": BandRule,
-    "cusum": CusumRule,
-}
+        self.up = np.minimum(np.maximum(0.0, self.up + x - self.drift), 2 * h)
+        self.down = np.minimum(np.maximum(0.0, self.down - x - self.drift), 2 * h)
+        return float(max(self.up.max(), self.down.max()) / h)
 
 
 class Hysteresis:
@@ -174,10 +217,10 @@ class Hysteresis:
     """
 
     def __init__(self, *, release: float = 1.0, dwell: int = 1):
-        if not 0 < release <= 1.0:
-            raise ValueError(f"release must lie in (0, 1], got {release}")
-        if dwell < 1:
-            raise ValueError(f"dwell must be >= 1 sample, got {dwell}")
+        if isinstance(release, bool) or not isinstance(release, (int, float, np.number)) or not 0 < release <= 1.0:
+            raise DetectorError(f"release must lie in (0, 1], got {release!r}")
+        if isinstance(dwell, bool) or not isinstance(dwell, (int, np.integer)) or dwell < 1:
+            raise DetectorError(f"dwell must be a whole number of samples >= 1, got {dwell!r}")
         self.release = release
         self.dwell = dwell
         self.reset()

@@ -1,7 +1,8 @@
 """Windows of joint signals, as Song et al. 2025 feed their models.
 
 Channels are joint-major, ``[e, de, tau_J, tau_ext]`` per joint (paper_code_notes.md
-§2): channel 4 j + f for joint j and feature f, 28 channels for 7 joints. A window
+§2): channel 4 j + f for joint j and feature f, 4 n channels for n joints (28 on the
+paper's Panda). A window
 holds the 28 newest samples (140 ms at 200 Hz); the paper trains on windows every
 14 samples and deploys one every sample.
 """
@@ -10,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from data.errors import DetectorError
-from data.recording import Recording
+from contactbench.data.errors import DetectorError
+from contactbench.data.recording import Recording
 
 WINDOW = 28  # samples, 140 ms at 200 Hz
 TRAIN_HOP = 14

@@ -37,7 +37,7 @@ def trial_csv(name: str) -> Path:
 @pytest.fixture(scope="session")
 def real_trials():
     """All ten real static trials as Recordings, keyed by trial name."""
-    from data.importers import read_paper_csv
+    from contactbench.data.importers import read_paper_csv
 
     if not STATIC_CSV.is_dir():
         pytest.fail(f"real data not found at {STATIC_CSV} (set CONTACTBENCH_SHARED)")
@@ -47,7 +47,7 @@ def real_trials():
 @pytest.fixture(scope="session")
 def free_motion():
     """The real Gaz et al. free-motion log."""
-    from data.importers import read_gaz_log
+    from contactbench.data.importers import read_gaz_log
 
     return read_gaz_log(FREE_MOTION)
 
@@ -63,7 +63,7 @@ def real_contract_data(real_trials):
 @pytest.fixture(scope="session")
 def gesture_contract_data():
     """Small simulated recordings with gesture labels (pose 1, seed 5), for detectors that classify."""
-    from data.builtin import DatasetSpec, simulate_job
+    from contactbench.data.sim.builtin import DatasetSpec, simulate_job
 
     spec = DatasetSpec(seed=5, poses=("1",), recordings_per_gesture=2, touches_per_recording=4, free_motion_recordings=0)
     recordings = [simulate_job(spec, job) for job in spec.jobs()]
@@ -74,7 +74,7 @@ def gesture_contract_data():
 
 def make_recording(n=50, joints=7, fs=100.0, **overrides):
     """A small synthetic recording for validation and format tests."""
-    from data.recording import Recording, RecordingMeta
+    from contactbench.data.recording import Recording, RecordingMeta
 
     rng = np.random.default_rng(0)
     values = dict(

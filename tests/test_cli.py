@@ -1,10 +1,11 @@
 import json
+import re
 import subprocess
 import sys
 
 from typer.testing import CliRunner
 
-from compare.cli import app
+from contactbench.compare.cli import app
 from conftest import REPO, trial_csv
 
 runner = CliRunner()
@@ -13,7 +14,7 @@ runner = CliRunner()
 def test_help_is_light():
     """`compare --help` must not import torch, Pinocchio, matplotlib or pandas."""
     code = (
-        "import sys; from compare.cli import app\n"
+        "import sys; from contactbench.compare.cli import app\n"
         "try:\n    app(['--help'])\nexcept SystemExit:\n    pass\n"
         "heavy = [m for m in ('torch', 'pinocchio', 'matplotlib', 'pandas', 'scipy') if m in sys.modules]\n"
         "assert not heavy, heavy"
@@ -44,6 +45,29 @@ def test_import_inspect_score(tmp_path):
 def test_list_shows_the_baseline():
     result = runner.invoke(app, ["list"])
     assert result.exit_code == 0 and "franka-threshold" in result.output
+    assert re.search(r"momentum-gestures +model-based", result.output) and re.search(r"stft2dcnn +learned", result.output)
+
+
+def test_list_params_shows_nested_parameters_with_their_meaning():
+    result = runner.invoke(app, ["list", "--params", "momentum-gestures"])
+    assert result.exit_code == 0, result.output
+    lines = result.output.splitlines()
+    gain = next(line for line in lines if line.split()[0] == "contact__estimator__gain")
+    assert "25.0" in gain and "K in 1/s" in gain
+    assert any(line.split()[0] == "contact__threshold_scale" and "Multiplies every threshold" in line for line in lines)
+    assert any(line.split()[0] == "max_depth" and "Depth of the decision tree" in line for line in lines)
+    bad = runner.invoke(app, ["list", "--params", "nope"])
+    assert bad.exit_code == 2 and "unknown detector" in bad.output
+
+
+def test_nested_parameters_reach_the_parts():
+    from contactbench.compare import registry
+
+    detector = registry.make("momentum-gestures", contact__estimator__gain=40.0, contact__threshold_scale=1.5)
+    assert detector.contact.estimator.gain == 40.0 and detector.contact.threshold_scale == 1.5
+    assert registry.make("momentum-gestures").contact.estimator.gain == 25.0  # presets are not shared objects
+    clone = detector.clone()
+    assert clone.contact is not detector.contact and clone.get_params()["contact__estimator__gain"] == 40.0
 
 
 def test_user_errors_are_one_line_with_exit_2(tmp_path):

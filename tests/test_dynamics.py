@@ -4,14 +4,14 @@ import numpy as np
 import pytest
 
 from conftest import TRIALS
-from observers.dynamics import GazFriction, ModelError, RobotModel
+from contactbench.data.robot import GazFriction, ModelError, RobotModel
 
 POSE1 = np.array([0.062, 0.688, -0.079, -1.621, 0.028, 2.288, 0.847])
 
 
 @pytest.fixture(scope="module")
 def panda():
-    return RobotModel.panda()
+    return RobotModel.for_robot("panda")
 
 
 def states(n=5, seed=0):
@@ -57,8 +57,8 @@ def test_real_static_trials_match_gravity(real_trials, panda):
 
 
 def test_hand_and_payload_change_gravity(panda):
-    bare = RobotModel.panda(hand=False)
-    loaded = RobotModel.panda(payload_kg=1.0)
+    bare = RobotModel.for_robot("panda", hand=False)
+    loaded = RobotModel.for_robot("panda", payload_kg=1.0)
     g, g_bare, g_loaded = panda.gravity(POSE1), bare.gravity(POSE1), loaded.gravity(POSE1)
     # the 0.76 kg hand and fingers hang ~0.7 m from joint 2's axis at pose 1
     assert 3.0 < abs(g[1] - g_bare[1]) < 8.0 and abs(g_loaded[1] - g[1]) > 5.0

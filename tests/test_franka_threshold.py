@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from compare.evaluate import evaluate, leave_one_out, summarize
-from data.errors import DetectorError
-from observers.franka_threshold import FrankaThreshold
+from contactbench.compare.evaluate import evaluate, leave_one_out, summarize
+from contactbench.data.errors import DetectorError
+from contactbench.observers.franka_threshold import FrankaThreshold
 
 
 def test_fitted_thresholds_are_k_times_no_contact_std(real_trials):

@@ -1,15 +1,15 @@
 import numpy as np
 import pytest
 
-from compare import registry
-from compare.evaluate import evaluate, summarize
-from data.errors import DetectorError
-from observers.gestures import FEATURES, _predict_one
+from contactbench.compare import registry
+from contactbench.compare.evaluate import evaluate, summarize
+from contactbench.data.errors import DetectorError
+from contactbench.observers.gestures import FEATURES, _predict_one
 
 
 def test_gesture_rules_beat_chance(gesture_contract_data):
     train, _ = gesture_contract_data
-    from data.builtin import DatasetSpec, simulate_job
+    from contactbench.data.sim.builtin import DatasetSpec, simulate_job
 
     spec = DatasetSpec(seed=5, poses=("1",), recordings_per_gesture=2, touches_per_recording=4, free_motion_recordings=0)
     test = [simulate_job(spec, job) for job in spec.jobs() if job["name"].endswith("-02")]

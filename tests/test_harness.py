@@ -8,12 +8,12 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from compare.cli import app
-from compare.harness import RunConfig, execute, expand_detectors, run
-from compare.protocols import folds
-from compare.report import summarise
-from data.builtin import DatasetSpec, generate_dataset
-from data.dataset import Dataset, DatasetEntry
+from contactbench.compare.cli import app
+from contactbench.compare.harness import RunConfig, execute, expand_detectors, run
+from contactbench.compare.protocols import ProtocolError, builtin_protocols, folds, load_protocol
+from contactbench.compare.report import summarise
+from contactbench.data.sim.builtin import DatasetSpec, generate_dataset
+from contactbench.data.dataset import Dataset, DatasetEntry
 
 DETECTORS = ["franka-threshold", "momentum", "momentum-gestures", "knn"]
 PARAMS = {"knn": {"max_k": 3, "hop": 4}}
@@ -144,16 +144,66 @@ def test_protocol_folds():
     assert "stft3dcnn-4+7" in expand_detectors(["all"], "exp3") and "momentum" not in expand_detectors(["all"], "exp3")
 
 
+def test_builtin_protocols_are_shipped_files():
+    assert set(builtin_protocols()) == {"exp1", "exp2", "exp3", "lopo", "real-contact", "real-loto"}
+    for name in builtin_protocols():
+        assert load_protocol(name).name == name
+
+
+def test_user_protocol_file_selects_by_metadata(tmp_path):
+    names = [(f"pose{p}-{g}-0{i}", p) for p in "1234" for g in ("ST", "P") for i in range(1, 6)]
+    dataset = _fake(names)
+    split = tmp_path / "my_split.toml"
+    split.write_text('name = "mine"\n[[fold]]\nname = "st-only"\n'
+                     'train = { pose = ["1", "2"], name = ["*-ST-*"] }\ntest = { pose = ["3"], not = { name = ["*-05"] } }\n')
+    [fold] = folds(str(split), dataset)
+    assert fold.name == "st-only" and len(fold.train) == 10 and all("-ST-" in n for n in fold.train)
+    assert len(fold.test) == 8 and not any(n.endswith("-05") for n in fold.test)
+
+
+@pytest.mark.parametrize("text, message", [
+    ('[[fold]]\ntrain = { pose = ["1"] }\ntest = { pose = ["1"] }\n', "a leak"),
+    ('[[fold]]\ntrain = { posture = ["1"] }\ntest = { pose = ["2"] }\n', "unknown key"),
+    ('[[fold]]\ntrain = { pose = "1" }\ntest = { pose = ["2"] }\n', "must be a list"),
+    ('[[fold]]\ntrain = { pose = ["9"] }\ntest = { pose = ["2"] }\n', "no training recordings"),
+    ('name = "x"\n', "needs .*fold"),
+    ('[[fold]\n', "not a readable TOML"),
+])
+def test_bad_protocol_files_name_the_file_and_the_problem(tmp_path, text, message):
+    dataset = _fake([(f"pose{p}-ST-01", p) for p in "12"])
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ProtocolError, match=message) as caught:
+        folds(str(path), dataset)
+    assert "\n" not in str(caught.value)
+    assert str(path) in str(caught.value) or str(dataset.root) in str(caught.value)
+
+
+def test_contact_only_training_side_leaves_out_gesture_learners():
+    import dataclasses
+
+    from contactbench.compare.harness import training_has_gestures
+
+    plain = _fake([(f"pose{p}-ST-01", p) for p in "1234"])
+    [fold] = folds("exp2", plain)
+    assert not training_has_gestures(plain, [fold])
+    labelled = Dataset(root=plain.root, entries=[
+        dataclasses.replace(e, labels={**e.labels, "gesture_events": {"ST": 1}}) for e in plain.entries])
+    assert training_has_gestures(labelled, [fold])
+    assert "momentum-gestures" not in expand_detectors(["all"], "exp2", gesture_labels=False)
+    assert "momentum-gestures" in expand_detectors(["all"], "exp2", gesture_labels=True)
+
+
 def test_real_contact_protocol_trains_learned_detectors_in_binary_mode(tmp_path):
     from conftest import trial_csv
-    from data.dataset import import_sources
+    from contactbench.data.dataset import import_sources
 
     data = tmp_path / "real"
     import_sources([trial_csv(n) for n in ("a4", "b6", "c2", "d3", "f2", "a5", "b8")], data)
     results = execute(RunConfig(detectors=["momentum", "knn"], protocol="real-contact", data=str(data),
                                 out=str(tmp_path / "out"), params={"knn": {"max_k": 3, "hop": 4}}))
-    knn = next(r for r in results if r["detector"] == "knn")
-    assert all(rec["gesture"] is None for rec in knn["recordings"])  # binary: no gesture table
+    knn = next(r for r in results if r.detector == "knn")
+    assert all(rec.gesture is None for rec in knn.recordings)  # binary: no gesture table
     rows = figures(results)
     assert rows["momentum"]["acc_pct"] > 95 and rows["knn"]["acc_pct"] > 80
 
@@ -169,7 +219,7 @@ def test_cli_errors(tmp_path):
 
 
 def test_bench_reports_budgets(tiny):
-    from compare.bench import bench_one
+    from contactbench.compare.bench import bench_one
 
     row = bench_one("momentum", str(tiny))
     assert 0 < row["median_us"] <= row["p99_us"] and row["batch_samples_per_s"] > 1000

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from conftest import FREE_MOTION, STATIC, TRIALS, trial_csv
-from data.dataset import Dataset, import_sources
-from data.errors import FormatError, OutputExistsError
-from data.importers import TRIAL_LINK, read_paper_csv
+from contactbench.data.dataset import Dataset, import_sources
+from contactbench.data.errors import FormatError, OutputExistsError
+from contactbench.data.importers import TRIAL_LINK, read_paper_csv
 
 
 def test_all_real_trials_import(real_trials):

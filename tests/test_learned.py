@@ -4,20 +4,20 @@ import numpy as np
 import pytest
 import torch
 
-from compare import registry
-from compare.evaluate import evaluate, summarize
-from data.errors import DetectorError, OutputExistsError
-from learned.checkpoint import load_checkpoint, save_checkpoint
-from learned.detector import vote
-from learned.models import ARCHITECTURES, PAPER_PARAMETERS, build_network, count_parameters
-from learned.training import split_by_recording
-from representations.spectral import REPRESENTATIONS, SHAPES
+from contactbench.compare import registry
+from contactbench.compare.evaluate import evaluate, summarize
+from contactbench.data.errors import DetectorError, OutputExistsError
+from contactbench.learned.checkpoint import load_checkpoint, save_checkpoint
+from contactbench.learned.detector import vote
+from contactbench.learned.models import ARCHITECTURES, PAPER_PARAMETERS, build_network, count_parameters
+from contactbench.learned.training import split_by_recording
+from contactbench.representations.spectral import REPRESENTATIONS, shapes
 
 
 @pytest.fixture(scope="module")
 def small_sim():
     """Pose 1, seed 3: 3 recordings of 6 touches per gesture; the -03 ones are the test side."""
-    from data.builtin import DatasetSpec, simulate_job
+    from contactbench.data.sim.builtin import DatasetSpec, simulate_job
 
     spec = DatasetSpec(seed=3, poses=("1",), recordings_per_gesture=3, touches_per_recording=6, free_motion_recordings=0)
     recordings = [simulate_job(spec, job) for job in spec.jobs()]
@@ -26,18 +26,18 @@ def small_sim():
 
 @pytest.mark.parametrize("name", list(ARCHITECTURES))
 def test_parameter_counts_and_output_shapes(name):
-    net = build_network(name, 4)
+    net = build_network(name, 4, 7)
     if name in PAPER_PARAMETERS:
         assert count_parameters(net) == PAPER_PARAMETERS[name]
-    x = torch.zeros((5, *SHAPES[ARCHITECTURES[name].representation]))
+    x = torch.zeros((5, *shapes(7)[ARCHITECTURES[name].representation]))
     assert tuple(net(x).shape) == (5, 4)
-    assert tuple(build_network(name, 2)(x[:1]).shape) == (1, 2)
+    assert tuple(build_network(name, 2, 7)(x[:1]).shape) == (1, 2)
 
 
 @pytest.mark.parametrize("name", [n for n in ARCHITECTURES if n != "lstm"])
 def test_fast_paths_equal_the_plain_conv3d(name):
     torch.manual_seed(0)
-    net = build_network(name, 4).eval()
+    net = build_network(name, 4, 7).eval()
     windows = np.random.default_rng(1).normal(size=(16, 28, 28))
     x = torch.from_numpy(REPRESENTATIONS[ARCHITECTURES[name].representation](windows).astype(np.float32))
     with torch.no_grad():

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from conftest import make_recording
-from data.errors import FormatError, OutputExistsError
-from data.mcap_io import (
+from contactbench.data.errors import FormatError, OutputExistsError
+from contactbench.data.mcap_io import (
     DESIRED_TOPIC,
     EXTERNAL_TOPIC,
     LABEL_TOPIC,
@@ -12,7 +12,7 @@ from data.mcap_io import (
     read_mcap,
     write_mcap,
 )
-from data.recording import JOINT_SIGNALS, RecordingMeta, Truth
+from contactbench.data.recording import JOINT_SIGNALS, RecordingMeta, Truth
 
 SIGNALS = ("t", *JOINT_SIGNALS, "contact", "gesture")
 
@@ -153,7 +153,7 @@ def test_not_an_mcap_and_missing_file(tmp_path):
 
 
 def test_missing_measured_topic(tmp_path):
-    from data.mcap_io import typestore
+    from contactbench.data.mcap_io import typestore
     from mcap.writer import Writer
 
     store = typestore()
@@ -173,13 +173,3 @@ def test_missing_measured_topic(tmp_path):
         writer.finish()
     with pytest.raises(FormatError, match="missing topic /franka_robot_state_broadcaster/measured_joint_states"):
         read_mcap(path)
-
-
-@pytest.mark.benchmark(group="mcap")
-def test_decode_speed(benchmark, real_trials, tmp_path):
-    """Samples per second decoded by `read_mcap` (rosbags), on a real 200 Hz trial."""
-    rec = real_trials["a4"]
-    path = write_mcap(rec, tmp_path / "a4.mcap")
-    back = benchmark(read_mcap, path, cache=False)
-    assert back.n_samples == rec.n_samples
-    benchmark.extra_info["samples_per_second"] = rec.n_samples / benchmark.stats.stats.median

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from compare.metrics import (
+from contactbench.compare.metrics import (
     ContactCounts,
     contact_metrics,
     gesture_metrics,

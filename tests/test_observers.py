@@ -5,12 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from data.builtin import DatasetSpec, simulate_job
-from data.simulate import POSES, SimulationConfig, Touch, simulate, touch_sites
-from observers.detector import ObserverDetector
-from observers.dynamics import RobotModel
-from observers.residuals import (
-    ESTIMATORS,
+from contactbench.data.robot import RobotModel
+from contactbench.data.robots import PANDA
+from contactbench.data.sim import DatasetSpec, SimulationConfig, Touch, simulate, simulate_job, touch_sites
+from contactbench.observers.detector import ObserverDetector
+from contactbench.observers.residuals import (
     DirectResidual,
     EnergyObserver,
     KalmanObserver,
@@ -18,21 +17,25 @@ from observers.residuals import (
     SecondOrderMomentumObserver,
     SlidingModeObserver,
 )
-from observers.thresholds import CusumRule, Hysteresis, ThresholdRule, VelocityRule
+from contactbench.observers.thresholds import CusumRule, Hysteresis, KSigma, VelocityRule
 
-NOMINAL = RobotModel.panda()
+NOMINAL = RobotModel.for_robot("panda")
+ESTIMATORS = {
+    "momentum": MomentumObserver, "momentum2": SecondOrderMomentumObserver, "kalman": KalmanObserver,
+    "sliding-mode": SlidingModeObserver, "energy": EnergyObserver, "direct": DirectResidual,
+}
 
 
 def step_recording(fs=1000.0, level=10.0, start=0.5):
     """A push that rises in 1 ms (a step) on an ideal plant (perfect model, no noise)."""
-    site = touch_sites((7,))[3]
+    site = touch_sites(PANDA, (7,))[3]
     touch = Touch(start, "P", site, "left", {"ramp": 1e-3, "hold": 1.0, "level": level, "tremor_freq": 10.0,
                                               "tremor_amp": 0.0, "phase": 0.0, "drift": 0.0, "tangent": 0.0})
-    from data.simulate import Scenario
+    from contactbench.data.sim import Scenario
 
-    scenario = Scenario("step", "1", np.array(POSES["1"]), duration=start + 1.2, touches=[touch])
+    scenario = Scenario("step", "1", np.array(PANDA.poses["1"]), duration=start + 1.2, touches=[touch])
     config = SimulationConfig.ideal(fs_record=fs)
-    return simulate(scenario, NOMINAL, NOMINAL, config, np.random.default_rng(0))
+    return simulate(scenario, PANDA, NOMINAL, NOMINAL, config, np.random.default_rng(0))
 
 
 @pytest.mark.parametrize("discretization", ["euler", "exact"])
@@ -41,7 +44,7 @@ def test_first_order_observer_is_k_over_s_plus_k(discretization, fs):
     """Perfect model, no noise: delay to threshold theta of a step A is ln(A / (A - theta)) / K, within a sample."""
     rec = step_recording(fs=fs)
     gain = 25.0
-    estimate = MomentumObserver(NOMINAL, gain=gain, discretization=discretization).run(rec)
+    estimate = MomentumObserver(gain=gain, discretization=discretization).run(NOMINAL, rec)
     truth = -rec.truth.tau_ext  # estimates carry the Franka sign
     true_onset = 0.5 + 1e-3  # the step is complete 1 ms after the touch starts (1 kHz plant)
     settled = int(np.searchsorted(rec.t, 0.9))
@@ -61,8 +64,8 @@ def test_first_order_observer_is_k_over_s_plus_k(discretization, fs):
 @pytest.mark.parametrize("name", [n for n in ESTIMATORS if n != "energy"])
 def test_every_joint_estimator_settles_on_a_step(name):
     rec = step_recording(fs=1000.0)
-    estimator = ESTIMATORS[name](NOMINAL)
-    estimate = estimator.run(rec)
+    estimator = ESTIMATORS[name]()
+    estimate = estimator.run(NOMINAL, rec)
     truth = -rec.truth.tau_ext
     settled = int(np.searchsorted(rec.t, 1.3))
     np.testing.assert_allclose(estimate[settled], truth[settled], atol=0.01 * np.abs(truth[settled]).max())
@@ -77,7 +80,7 @@ def test_starts_correctly_when_already_moving():
     moving = int(np.argmax(np.abs(rec.dq).max(axis=1) > 0.5))
     part = rec.slice(moving, moving + 400)
     for cls in (MomentumObserver, SecondOrderMomentumObserver, SlidingModeObserver, KalmanObserver):
-        estimate = cls(NOMINAL).run(part)
+        estimate = cls().run(NOMINAL, part)
         assert np.abs(estimate).max() < 0.5, cls.__name__
     naive = np.abs(NOMINAL.momentum(part.q[0], part.dq[0])).max()
     assert naive > 0.3  # a zero-initialised integral would have started this far off
@@ -100,7 +103,7 @@ def test_tracks_the_true_external_torque_with_default_errors():
 def test_sign_moves_with_the_robot_tau_ext(real_trials):
     rec = real_trials["a4"]
     for name in ("momentum", "direct", "sliding-mode"):
-        estimate = ESTIMATORS[name](NOMINAL).run(rec)
+        estimate = ESTIMATORS[name]().run(NOMINAL, rec)
         for joint in range(4):
             x = estimate[:, joint] - estimate[:100, joint].mean()
             y = rec.tau_ext[:, joint] - rec.tau_ext[:100, joint].mean()
@@ -109,8 +112,8 @@ def test_sign_moves_with_the_robot_tau_ext(real_trials):
 
 def test_energy_observer_is_blind_at_rest():
     rec = step_recording(fs=1000.0)
-    energy = EnergyObserver(NOMINAL).run(rec)[:, 0]
-    momentum = MomentumObserver(NOMINAL).run(rec)
+    energy = EnergyObserver().run(NOMINAL, rec)[:, 0]
+    momentum = MomentumObserver().run(NOMINAL, rec)
     hold = slice(int(0.9 * 1000), int(1.4 * 1000))  # long after the step: the stiff arm holds still
     assert np.abs(momentum[hold]).max() > 2.0
     assert np.abs(energy[hold]).max() < 0.05 * np.abs(momentum[hold]).max()
@@ -119,8 +122,8 @@ def test_energy_observer_is_blind_at_rest():
 def test_direct_residual_lags_under_a_stiff_controller():
     """tau_J only carries a push once the pushed link has moved the joint spring: the quasi-static residual lags."""
     rec = step_recording(fs=1000.0)
-    direct = DirectResidual(NOMINAL).run(rec)
-    momentum = MomentumObserver(NOMINAL, gain=100.0).run(rec)
+    direct = DirectResidual().run(NOMINAL, rec)
+    momentum = MomentumObserver(gain=100.0).run(NOMINAL, rec)
     truth = -rec.truth.tau_ext
     joint = int(np.argmax(np.abs(truth[900])))
     early = int(np.searchsorted(rec.t, 0.511))  # 10 ms into the step
@@ -131,7 +134,7 @@ def test_direct_residual_lags_under_a_stiff_controller():
 def test_rules():
     quiet = [np.random.default_rng(0).normal(0, 0.1, (2000, 3))]
     speeds = [np.zeros((2000, 3))]
-    rule = ThresholdRule(k=5.0, floor=0.0).fit(quiet, speeds)
+    rule = KSigma(k=5.0, floor=0.0).fit(quiet, speeds)
     np.testing.assert_allclose(rule.thresholds_, 0.5, rtol=0.05)
     rule.reset(0.005)
     assert rule.step(np.array([0.0, 0.6, 0.0]), np.zeros(3)) > 1.0

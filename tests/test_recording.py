@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from conftest import make_recording
-from data.errors import ContactbenchError, RecordingError, UnknownRobotError
-from data.recording import Recording, RecordingMeta, Truth, label_runs, quantize_time
+from contactbench.data.errors import ContactbenchError, RecordingError, UnknownRobotError
+from contactbench.data.recording import Recording, RecordingMeta, Truth, label_runs, quantize_time
 
 
 def test_valid_recording_is_immutable_and_derives_errors():

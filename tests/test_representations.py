@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from representations.spectral import REPRESENTATIONS, SHAPES, flat, lstm, rt, stft, stt
-from representations.windows import channel_matrix, window_ends, window_labels, windows
+from contactbench.representations.spectral import REPRESENTATIONS, shapes, flat, lstm, rt, stft, stt
+from contactbench.representations.windows import channel_matrix, window_ends, window_labels, windows
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +43,7 @@ def test_stft_equals_28_scipy_calls(real_windows):
 def test_shapes_and_layouts(real_windows):
     _, _, w = real_windows
     for name, function in REPRESENTATIONS.items():
-        assert function(w).shape == (w.shape[0], *SHAPES[name]), name
+        assert function(w).shape == (w.shape[0], *shapes(7)[name]), name
     x = w[0]
     np.testing.assert_array_equal(stt(w)[0, 5, :, 3], x[5, 3:19])  # column i = x[i:i+16]
     np.testing.assert_array_equal(rt(w)[0, 10, 2, 1], x[4 * 2 + 1, 10])  # (time, joint, feature)

@@ -3,20 +3,23 @@
 import numpy as np
 import pytest
 
-from data.builtin import DatasetSpec, default_dataset, generate_dataset, simulate_job
-from data.recording import GESTURE_IDS
-from data.simulate import (
-    POSES,
+from contactbench.data.recording import GESTURE_IDS
+from contactbench.data.robot import RobotModel
+from contactbench.data.robots import PANDA
+from contactbench.data.sim import (
+    DatasetSpec,
     SimulationConfig,
     Touch,
     TouchSite,
-    force_profile,
+    default_dataset,
+    generate_dataset,
     gesture_scenario,
     simulate,
+    simulate_job,
     touch_sites,
 )
-from observers.dynamics import RobotModel
-from observers.residuals import MomentumObserver
+from contactbench.data.sim.touches import force_profile
+from contactbench.observers.residuals import MomentumObserver
 
 DEFAULT = DatasetSpec()
 
@@ -60,8 +63,8 @@ def push_peaks(recordings, gesture=None):
 
 def test_default_dataset_plan():
     jobs = DEFAULT.jobs()
-    assert {j["pose"] for j in jobs} == set(POSES)
-    for pose in POSES:
+    assert {j["pose"] for j in jobs} == set(PANDA.poses)
+    for pose in PANDA.poses:
         touches = [t for j in jobs if j["pose"] == pose and j["kind"] == "gestures" for t in j["plan"]]
         assert len(touches) >= 150
         for gesture in ("ST", "P", "G"):
@@ -99,28 +102,28 @@ def test_labels_and_truth_are_consistent(pose1):
 
 
 def test_contact_on_link_4_leaves_the_wrist_free():
-    nominal = RobotModel.panda()
-    site = [s for s in touch_sites((4,))][0]
+    nominal = RobotModel.for_robot("panda")
+    site = touch_sites(PANDA, (4,))[0]
     rng = np.random.default_rng(0)
-    scenario = gesture_scenario("link4", "1", rng, [("P", site, "left")])
-    rec = simulate(scenario, nominal, nominal, SimulationConfig.ideal(), rng)
+    scenario = gesture_scenario("link4", PANDA, "1", rng, [("P", site, "left")])
+    rec = simulate(scenario, PANDA, nominal, nominal, SimulationConfig.ideal(), rng)
     peak = np.abs(rec.truth.tau_ext).max(axis=0)
     assert peak[:4].max() > 0.5 and np.all(peak[4:] == 0.0)  # tau_ext = J^T F has no entries beyond link 4
     assert set(np.unique(rec.truth.link)) == {0, 4}
 
 
 def test_ideal_plant_holds_still_without_touch():
-    nominal = RobotModel.panda()
+    nominal = RobotModel.for_robot("panda")
     rng = np.random.default_rng(0)
-    scenario = gesture_scenario("quiet", "3", rng, [])
-    rec = simulate(scenario, nominal, nominal, SimulationConfig.ideal(), rng)
-    np.testing.assert_allclose(rec.q, np.broadcast_to(POSES["3"], rec.q.shape), atol=1e-12)
+    scenario = gesture_scenario("quiet", PANDA, "3", rng, [])
+    rec = simulate(scenario, PANDA, nominal, nominal, SimulationConfig.ideal(), rng)
+    np.testing.assert_allclose(rec.q, np.broadcast_to(PANDA.poses["3"], rec.q.shape), atol=1e-12)
     np.testing.assert_allclose(rec.tau_ext, 0.0, atol=1e-9)
-    np.testing.assert_allclose(rec.tau_J, np.broadcast_to(nominal.gravity(np.array(POSES["3"])), rec.q.shape), atol=1e-9)
+    np.testing.assert_allclose(rec.tau_J, np.broadcast_to(nominal.gravity(np.array(PANDA.poses["3"])), rec.q.shape), atol=1e-9)
 
 
 def test_gesture_profiles():
-    site = TouchSite("s", 7, 0.0, 0.04)
+    site = TouchSite("s", 7, 0.0, 0.04, 7)
     t = np.arange(0, 3, 1e-3)
     tap = Touch(0.5, "ST", site, "left", {"duration": 0.1, "peak": 10.0, "tangent": 0.0})
     profile = force_profile(tap, t)
@@ -176,13 +179,13 @@ def test_push_peaks_fall_in_the_real_range(pose1, real_trials):
 def test_free_motion_residual_matches_the_real_log(pose1, free_motion):
     """A K = 25 1/s momentum observer sees residuals of the same size on simulated and real free motion."""
     def p99(recording, model):
-        r = MomentumObserver(model, gain=25.0).run(recording)
+        r = MomentumObserver(gain=25.0).run(model, recording)
         start = int(recording.fs)  # skip the first second
         return np.percentile(np.abs(r[start:]), 99, axis=0)
 
     sim = pose1["pose1-free-01"]
     assert np.abs(sim.dq).max() > 0.8 and not sim.contact.any()
-    real = p99(free_motion, RobotModel.panda(hand=False))  # the Gaz log has no hand
-    simulated = p99(sim, RobotModel.panda(hand=True))
+    real = p99(free_motion, RobotModel.for_robot("panda", hand=False))  # the Gaz log has no hand
+    simulated = p99(sim, RobotModel.for_robot("panda", hand=True))
     ratio = simulated[:4] / real[:4]
     assert np.all((ratio > 1 / 3) & (ratio < 3)), ratio

@@ -3,10 +3,10 @@ import tomllib
 import pytest
 from typer.testing import CliRunner
 
-from compare import registry
-from compare.cli import app
-from compare.evaluate import evaluate, summarize
-from compare.tuning import SweepPoint, choose, sweep, tune, write_config
+from contactbench.compare import registry
+from contactbench.compare.cli import app
+from contactbench.compare.evaluate import evaluate, summarize
+from contactbench.compare.tuning import SweepPoint, choose, sweep, tune, write_config
 from conftest import trial_csv
 
 TRAIN = ("a4", "b6", "c2", "d3", "f2")
@@ -66,10 +66,10 @@ def test_tune_and_score_from_the_command_line(tmp_path):
 
 
 def test_detectors_without_a_scale_cannot_be_tuned(real_trials):
-    from data.errors import DetectorError
+    from contactbench.data.errors import DetectorError
 
     class Fixed:
-        def get_params(self):
+        def get_params(self, deep=True):
             return {}
 
     with pytest.raises(DetectorError, match="no threshold_scale"):

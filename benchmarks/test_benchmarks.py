@@ -1,12 +1,12 @@
 """Speed of every detector: streaming latency per sample and batch throughput.
 
-Skipped by ``make test``; run with ``make bench``. Figures are medians over rounds
-(pytest-benchmark), reported per sample in ``extra_info``.
+Run with ``make bench`` (``make test`` collects tests/ only). Figures are medians over
+rounds (pytest-benchmark), reported per sample in ``extra_info``.
 """
 
 import pytest
 
-from compare import registry
+from contactbench.compare import registry
 
 NAMES = registry.names()
 
@@ -49,7 +49,7 @@ def test_batch_process(benchmark, fitted_detectors, name):
 
 @pytest.fixture(scope="module")
 def one_window(real_trials):
-    from representations.windows import channel_matrix, window_ends, windows
+    from contactbench.representations.windows import channel_matrix, window_ends, windows
 
     matrix = channel_matrix(real_trials["a4"])
     return windows(matrix, window_ends(matrix.shape[0], 1)[400:401])
@@ -58,7 +58,7 @@ def one_window(real_trials):
 @pytest.mark.benchmark(group="representation")
 def test_stft_one_window_vectorised(benchmark, one_window):
     """All 28 channels of one window at once (compare with test_stft_one_window_28_scipy_calls)."""
-    from representations.spectral import stft
+    from contactbench.representations.spectral import stft
 
     benchmark(stft, one_window)
 
@@ -82,11 +82,11 @@ def test_network_window_latency(benchmark, one_window, name):
     import numpy as np
     import torch
 
-    from learned.models import ARCHITECTURES, build_network
-    from representations.spectral import REPRESENTATIONS
+    from contactbench.learned.models import ARCHITECTURES, build_network
+    from contactbench.representations.spectral import REPRESENTATIONS
 
     torch.set_num_threads(1)
-    network = build_network(name, 4).eval()
+    network = build_network(name, 4, 7).eval()
     represent = REPRESENTATIONS[ARCHITECTURES[name].representation]
 
     def one():
@@ -94,3 +94,15 @@ def test_network_window_latency(benchmark, one_window, name):
             return network(torch.from_numpy(represent(one_window).astype(np.float32)))
 
     benchmark.pedantic(one, rounds=300, warmup_rounds=20)
+
+
+@pytest.mark.benchmark(group="mcap")
+def test_decode_speed(benchmark, real_trials, tmp_path):
+    from contactbench.data.mcap_io import read_mcap, write_mcap
+
+    """Samples per second decoded by `read_mcap` (rosbags), on a real 200 Hz trial."""
+    rec = real_trials["a4"]
+    path = write_mcap(rec, tmp_path / "a4.mcap")
+    back = benchmark(read_mcap, path, cache=False)
+    assert back.n_samples == rec.n_samples
+    benchmark.extra_info["samples_per_second"] = rec.n_samples / benchmark.stats.stats.median

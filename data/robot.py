@@ -11,14 +11,14 @@ dM/dt = C + C^T, which the momentum observer needs.
 
 Shape follows Pinocchio: a `RobotModel` is immutable once built (nominal or
 perturbed), and each run keeps its own workspace from `RobotModel.create_data`.
-This module depends on numpy and Pinocchio only, so the simulator (``data``) can
-use it without an import cycle.
+Robots come from the robot table (`contactbench.data.robots`) or any URDF. This
+module sits in ``data`` below both the observers and the simulator.
 """
 
 from __future__ import annotations
 
 import copy
-import sysconfig
+import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from functools import lru_cache
@@ -26,32 +26,12 @@ from pathlib import Path
 
 import numpy as np
 
-from data.errors import ContactbenchError
-
-#: Gaz et al. 2019, RA-L 4(4), supplementary Table I: link-side friction of the Panda,
-#: tau_f = p1 / (1 + exp(-p2 (dq + p3))) - p1 / (1 + exp(-p2 p3)).
-GAZ_P1 = (0.54615, 0.87224, 0.64068, 1.2794, 0.83904, 0.30301, 0.56489)
-GAZ_P2 = (5.1181, 9.0657, 10.136, 5.5903, 8.3469, 17.133, 10.336)
-GAZ_P3 = (0.039533, 0.025882, -0.04607, 0.036194, 0.026226, -0.021047, 0.0035526)
-
-PANDA_ARM_JOINTS = tuple(f"panda_joint{j}" for j in range(1, 8))
-PANDA_FINGERS = ("panda_finger_joint1", "panda_finger_joint2")
-#: Flange (panda_link8) offset along joint 7's z axis, m (example-robot-data URDF).
-PANDA_FLANGE_Z = 0.107
+from contactbench.data.errors import ContactbenchError
+from contactbench.data.robots import GAZ_PANDA_FRICTION, ROBOTS, RobotSpec, robot_spec
 
 
 class ModelError(ContactbenchError, ValueError):
     """A URDF that cannot be found or built, or a bad model option."""
-
-
-def panda_urdf() -> Path:
-    """The Panda URDF shipped by the PyPI ``example-robot-data`` package (data only, no loader)."""
-    roots = {Path(sysconfig.get_paths()[key]) for key in ("purelib", "platlib")}
-    for root in roots:
-        path = root / "cmeel.prefix/share/example-robot-data/robots/panda_description/urdf/panda.urdf"
-        if path.is_file():
-            return path
-    raise ModelError("example-robot-data is not installed: no panda_description/urdf/panda.urdf in site-packages")
 
 
 @dataclass(frozen=True)
@@ -61,9 +41,9 @@ class GazFriction:
     ``tau_f(0) = 0`` and it saturates at 0.12-0.70 Nm by about 0.2-0.5 rad/s.
     """
 
-    p1: tuple[float, ...] = GAZ_P1
-    p2: tuple[float, ...] = GAZ_P2
-    p3: tuple[float, ...] = GAZ_P3
+    p1: tuple[float, ...] = GAZ_PANDA_FRICTION[0]
+    p2: tuple[float, ...] = GAZ_PANDA_FRICTION[1]
+    p3: tuple[float, ...] = GAZ_PANDA_FRICTION[2]
 
     def __post_init__(self) -> None:
         for name in ("p1", "p2", "p3"):
@@ -98,11 +78,20 @@ def _link_inertia(urdf: Path, link: str):
 
 @lru_cache(maxsize=8)
 def _build(urdf: str, lock: tuple[str, ...]):
+    """A Pinocchio model of a URDF with ``lock`` joints fixed; continuous joints become revolute.
+
+    Pinocchio gives a continuous joint two configuration coordinates (cos, sin); contactbench
+    holds one angle per joint, so such joints are built as revolute over their stated limits.
+    """
     import pinocchio as pin
 
     try:
-        full = pin.buildModelFromUrdf(urdf)
-    except (RuntimeError, ValueError) as exc:
+        text = Path(urdf).read_text()
+        if 'type="continuous"' in text:
+            full = pin.buildModelFromXML(re.sub(r'type="continuous"', 'type="revolute"', text))
+        else:
+            full = pin.buildModelFromUrdf(urdf)
+    except (OSError, RuntimeError, ValueError) as exc:
         raise ModelError(f"{urdf}: cannot build a model ({exc})") from None
     ids = [full.getJointId(name) for name in lock if full.existJointName(name)]
     return pin.buildReducedModel(full, ids, pin.neutral(full)) if ids else full
@@ -111,7 +100,7 @@ def _build(urdf: str, lock: tuple[str, ...]):
 class RobotModel:
     """A Pinocchio model of the arm, plus its friction model; immutable once built.
 
-    Build with `RobotModel.panda` or `RobotModel.from_urdf`; derive a mismatched
+    Build with `RobotModel.for_robot` (the robot table) or `RobotModel.from_urdf`; derive a mismatched
     "true plant" with `perturbed`. Every dynamics call takes an optional
     workspace ``data`` from `create_data` (one per run or thread).
 
@@ -131,36 +120,43 @@ class RobotModel:
 
     # ------------------------------------------------------------ construction
     @classmethod
-    def panda(
-        cls, *, hand: bool = True, payload_kg: float = 0.0, payload_com: tuple[float, float, float] = (0.0, 0.0, 0.05),
-        friction: bool = True,
+    def for_robot(
+        cls, robot: str | RobotSpec, *, hand: bool | None = None, payload_kg: float = 0.0,
+        payload_com: tuple[float, float, float] = (0.0, 0.0, 0.05), friction: bool = True,
     ) -> RobotModel:
-        """The example-robot-data Panda with its fingers locked.
+        """The model of a robot of the table (`contactbench.data.robots`), locked joints fixed.
 
         Parameters
         ----------
-        hand : bool
-            Keep the 0.73 kg Franka hand (and fingers) on link 7, as on a real Franka with its hand.
-            Without it, link 7 carries its own inertia only (Gaz et al. identified links 1-7 so).
+        robot : str or RobotSpec
+        hand : bool, optional
+            Keep the hand on the last link (the table's default when None). Without it, the
+            last body carries its own inertia only (``bare_link``; Gaz et al. identified
+            the Panda's links 1-7 so).
         payload_kg : float
-            Extra point-like payload at ``payload_com`` (m, in the flange frame).
+            Extra point-like payload at ``payload_com`` (m, from the flange, in the last joint's frame).
         friction : bool
-            Attach the Gaz et al. link-side friction model.
+            Attach the robot's link-side friction model, where the table has one.
         """
         import pinocchio as pin
 
-        urdf = panda_urdf()
-        model = copy.deepcopy(_build(str(urdf), PANDA_FINGERS))
-        j7 = model.getJointId("panda_joint7")
-        if not hand:
-            model.inertias[j7] = _link_inertia(urdf, "panda_link7")
+        spec = robot if isinstance(robot, RobotSpec) else robot_spec(robot)
+        hand = spec.hand if hand is None else bool(hand)
+        urdf = spec.urdf_path()
+        model = copy.deepcopy(_build(str(urdf), spec.locked_joints))
+        if model.nv != spec.n_joints:
+            raise ModelError(f"{urdf}: {model.nv} joints after locking, robot {spec.name!r} has {spec.n_joints}")
+        last = model.njoints - 1
+        if not hand and spec.bare_link:
+            model.inertias[last] = _link_inertia(urdf, spec.bare_link)
         if payload_kg:
-            if payload_kg < 0:
+            if not payload_kg > 0:
                 raise ModelError(f"payload_kg must be >= 0, got {payload_kg}")
-            com = np.asarray(payload_com, dtype=np.float64) + [0.0, 0.0, PANDA_FLANGE_Z]
-            model.inertias[j7] = model.inertias[j7] + pin.Inertia(payload_kg, com, np.eye(3) * 1e-5)
-        name = "panda" + ("" if hand else "-nohand") + (f"+{payload_kg:g}kg" if payload_kg else "")
-        return cls(model, friction=GazFriction() if friction else None, name=name, urdf=urdf)
+            com = np.asarray(payload_com, dtype=np.float64) + [0.0, 0.0, spec.flange]
+            model.inertias[last] = model.inertias[last] + pin.Inertia(payload_kg, com, np.eye(3) * 1e-5)
+        name = spec.name + ("" if hand else "-nohand") + (f"+{payload_kg:g}kg" if payload_kg else "")
+        model_friction = GazFriction(*spec.friction) if friction and spec.friction is not None else None
+        return cls(model, friction=model_friction, name=name, urdf=urdf)
 
     @classmethod
     def from_urdf(cls, path: str | Path, *, lock: tuple[str, ...] = (), friction: GazFriction | None = None) -> RobotModel:
@@ -177,9 +173,9 @@ class RobotModel:
         Models are immutable, so one instance per description is built and shared
         (every estimator keeps its own workspace).
         """
-        if not meta.urdf and meta.robot not in ("panda", "fr3"):
-            raise ModelError(f"recording {meta.name!r}: no built-in model of robot {meta.robot!r}")
-        return _described_model(meta.robot, meta.urdf, meta.hand is not False, float(meta.payload_kg), bool(friction))
+        if not meta.urdf:
+            robot_spec(meta.robot)  # a clear error for a robot the table does not know
+        return _described_model(meta.robot, meta.urdf, meta.hand, float(meta.payload_kg), bool(friction))
 
     def perturbed(
         self, rng: np.random.Generator, *, mass: float = 0.05, com: float = 0.005, inertia: float = 0.10,
@@ -293,7 +289,7 @@ class RobotModel:
         Parameters
         ----------
         joint : str or int
-            The body's parent joint (name or 1-based index; the Panda hand rides on joint 7).
+            The body's parent joint (name or 1-based index; a hand rides on the last joint).
         point : ndarray, shape (3,)
             The point in that joint's frame, m.
 
@@ -334,10 +330,14 @@ class RobotModel:
 
 
 @lru_cache(maxsize=16)
-def _described_model(robot: str, urdf: str | None, hand: bool, payload_kg: float, friction: bool) -> RobotModel:
+def _described_model(robot: str, urdf: str | None, hand: bool | None, payload_kg: float, friction: bool) -> RobotModel:
     if urdf:
-        return RobotModel.from_urdf(urdf, friction=GazFriction() if friction and robot == "panda" else None)
-    return RobotModel.panda(hand=hand, payload_kg=payload_kg, friction=friction)
+        known = ROBOTS.get(robot)
+        table_friction = known.friction if known is not None and friction else None
+        return RobotModel.from_urdf(urdf, friction=GazFriction(*table_friction) if table_friction else None)
+    spec = robot_spec(robot)
+    # a recording that does not say keeps the hand on, as the robots of the table have it
+    return RobotModel.for_robot(spec, hand=True if hand is None else hand, payload_kg=payload_kg, friction=friction)
 
 
 def _restore(model, friction, name, urdf) -> RobotModel:

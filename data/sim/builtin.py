@@ -4,7 +4,7 @@
 (MCAP files plus ``dataset.json``) deterministically from its seed, and
 `default_dataset` returns the cached default one, generating it once.
 
-Default contents, per pose (4 poses, `data.simulate.POSES`): for each gesture ST,
+Default contents, per pose (the Panda's 4 poses of the robot table): for each gesture ST,
 P and G, 5 recordings of 10 touches each, so that the 50 touches of a gesture cover
 every one of the 10 sites x 5 directions once, in a seeded random order; plus one
 free-motion recording (no contact). All recordings of a dataset share one "true"
@@ -25,21 +25,14 @@ from typing import Any
 
 import numpy as np
 
-from data.cache import cache_root
-from data.dataset import Dataset, DatasetEntry
-from data.errors import ContactbenchError, OutputExistsError
-from data.simulate import (
-    DIRECTIONS,
-    HAND_LINK,
-    POSES,
-    SIMULATOR_VERSION,
-    GestureRanges,
-    SimulationConfig,
-    free_motion_scenario,
-    gesture_scenario,
-    simulate,
-    touch_sites,
-)
+from contactbench.data.cache import cache_root
+from contactbench.data.dataset import Dataset, DatasetEntry
+from contactbench.data.errors import ContactbenchError, OutputExistsError
+from contactbench.data.robots import ROBOTS, RobotSpec
+from contactbench.data.sim.plant import SimulationConfig, simulate
+from contactbench.data.sim.scenarios import free_motion_scenario, gesture_scenario
+from contactbench.data.sim.sensors import SIMULATOR_VERSION
+from contactbench.data.sim.touches import DIRECTIONS, GestureRanges, touch_sites
 
 @dataclass(frozen=True)
 class DatasetSpec:
@@ -49,8 +42,10 @@ class DatasetSpec:
     ----------
     seed : int
         Seeds the plant and every recording.
-    poses : tuple of str
-        Keys of `data.simulate.POSES`.
+    robot : str
+        Robot table name (`contactbench.data.robots.ROBOTS`).
+    poses : tuple of str, optional
+        Keys of the robot's poses (default: all of them).
     gestures : tuple of str
         Gesture types (ST, DT, P, G); one type per recording, as in Song et al. 2025.
     recordings_per_gesture : int
@@ -58,29 +53,47 @@ class DatasetSpec:
     touches_per_recording : int
     free_motion_recordings : int
         Free-motion (no contact) recordings per pose.
-    links : tuple of int
-        Touched bodies (7 = link 7, 8 = hand; 2..6 for location studies).
+    links : tuple of int, optional
+        Touched bodies, 1..n and n + 1 for the hand (default: the robot table's touch sites,
+        the Panda's link 7 and hand).
     config : SimulationConfig
     ranges : GestureRanges
     """
 
     seed: int = 0
-    poses: tuple[str, ...] = ("1", "2", "3", "4")
+    robot: str = "panda"
+    poses: tuple[str, ...] | None = None
     gestures: tuple[str, ...] = ("ST", "P", "G")
     recordings_per_gesture: int = 5
     touches_per_recording: int = 10
     free_motion_recordings: int = 1
-    links: tuple[int, ...] = (7, HAND_LINK)
+    links: tuple[int, ...] | None = None
     config: SimulationConfig = field(default_factory=SimulationConfig)
     ranges: GestureRanges = field(default_factory=GestureRanges)
 
     def __post_init__(self) -> None:
-        unknown = [p for p in self.poses if p not in POSES]
+        if self.robot not in ROBOTS or ROBOTS[self.robot].sim is None:
+            known = [name for name, spec in ROBOTS.items() if spec.sim is not None]
+            raise ContactbenchError(f"robot {self.robot!r}: the simulator knows {', '.join(known)}")
+        poses = self.robot_spec.poses
+        if self.poses is None:
+            object.__setattr__(self, "poses", tuple(poses))
+        unknown = [p for p in self.poses if p not in poses]
         if unknown:
-            raise ContactbenchError(f"unknown pose(s) {', '.join(unknown)} (known: {', '.join(POSES)})")
+            raise ContactbenchError(f"unknown pose(s) {', '.join(unknown)} of {self.robot} (known: {', '.join(poses)})")
+        if self.links is not None:
+            hand = self.robot_spec.hand_link
+            bad = [link for link in self.links if not 1 <= link <= hand]
+            if bad:
+                raise ContactbenchError(f"no body {bad[0]} on {self.robot} (1..{hand - 1} links, {hand} the hand)")
         bad = [g for g in self.gestures if g not in ("ST", "DT", "P", "G")]
         if bad:
             raise ContactbenchError(f"unknown gesture(s) {', '.join(bad)} (ST, DT, P, G)")
+
+    @property
+    def robot_spec(self) -> RobotSpec:
+        """The robot table entry of this dataset's robot."""
+        return ROBOTS[self.robot]
 
     def key(self) -> str:
         """A short hash of everything that shapes the data (spec and simulator version)."""
@@ -89,7 +102,7 @@ class DatasetSpec:
 
     def jobs(self) -> list[dict[str, Any]]:
         """One job per recording, each with its own seed (order-independent)."""
-        sites = touch_sites(self.links)
+        sites = touch_sites(self.robot_spec, self.links)
         combos = [(site, direction) for site in sites for direction in DIRECTIONS]
         jobs = []
         for p_index, pose in enumerate(self.poses):
@@ -113,10 +126,11 @@ class DatasetSpec:
 
 def _models(spec: DatasetSpec):
     """Nominal model (the robot's own) and the dataset's true plant."""
-    from observers.dynamics import RobotModel
+    from contactbench.data.robot import RobotModel
 
-    nominal = RobotModel.panda(hand=True)
-    base = RobotModel.panda(hand=True, payload_kg=spec.config.payload_error_kg) if spec.config.payload_error_kg else nominal
+    nominal = RobotModel.for_robot(spec.robot, hand=True)
+    payload = spec.config.payload_error_kg
+    base = RobotModel.for_robot(spec.robot, hand=True, payload_kg=payload) if payload else nominal
     config = spec.config
     plant = base.perturbed(
         np.random.default_rng([spec.seed, 7]), mass=config.mass_spread, com=config.com_spread,
@@ -129,17 +143,18 @@ def simulate_job(spec: DatasetSpec, job: dict[str, Any], models=None):
     """Simulate one recording of a dataset spec."""
     nominal, plant = models or _models(spec)
     rng = np.random.default_rng(job["seed"])
+    robot = spec.robot_spec
     if job["kind"] == "free":
-        scenario = free_motion_scenario(job["name"], job["pose"], rng)
+        scenario = free_motion_scenario(job["name"], robot, job["pose"], rng)
     else:
-        scenario = gesture_scenario(job["name"], job["pose"], rng, job["plan"], spec.ranges)
+        scenario = gesture_scenario(job["name"], robot, job["pose"], rng, job["plan"], spec.ranges)
     scenario.trial = job["name"]
     scenario.seed = spec.seed
-    return simulate(scenario, nominal, plant, spec.config, rng)
+    return simulate(scenario, robot, nominal, plant, spec.config, rng)
 
 
 def _write_job(spec: DatasetSpec, job: dict[str, Any], folder: str) -> dict[str, Any]:
-    from data.mcap_io import write_mcap
+    from contactbench.data.mcap_io import write_mcap
 
     recording = simulate_job(spec, job)
     file = f"{job['name']}.mcap"

@@ -1,0 +1,144 @@
+"""The installed package: one namespace, a wheel that survives a hostile working directory, one-way imports,
+third-party detectors through entry points, and the README's Python API as written."""
+
+import ast
+import os
+import re
+import shutil
+import subprocess
+import sys
+import sysconfig
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+PIP = [sys.executable, "-m", "pip", "--disable-pip-version-check", "-q"]
+
+#: Layers of the architecture (DESIGN.md): a package may import its own layer's package or lower layers only.
+LAYERS = {"data": 0, "observers": 1, "representations": 1, "learned": 2, "compare": 3, "testing": 4}
+
+
+def _imports(path: Path) -> set[str]:
+    """Every ``contactbench.<package>`` a module imports, at module level or inside functions."""
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        names = []
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names = [node.module]
+        found |= {n.split(".")[1] for n in names if n.startswith("contactbench.") and n.count(".") >= 1}
+    return found
+
+
+def test_dependencies_point_one_way():
+    upward = []
+    for package, layer in LAYERS.items():
+        files = [REPO / "testing.py"] if package == "testing" else sorted((REPO / package).rglob("*.py"))
+        for path in files:
+            for target in _imports(path):
+                if target == package:
+                    continue
+                if LAYERS.get(target, 99) >= layer:
+                    upward.append(f"{path.relative_to(REPO)} imports contactbench.{target}")
+    assert not upward, "imports against the layering: " + "; ".join(upward)
+
+
+def test_the_import_walk_sees_an_upward_import(tmp_path):
+    """The check above can fail: a module of `data` importing `compare` is reported."""
+    bad = tmp_path / "bad.py"
+    bad.write_text("def f():\n    from contactbench.compare.registry import make\n")
+    assert _imports(bad) == {"compare"}
+
+
+def _source_copy(source: Path, target: Path) -> Path:
+    """A copy of a source tree without build outputs, so that building never writes into the repository."""
+    skip = shutil.ignore_patterns(".venv", ".git", "build", "dist", "reports", "*.egg-info", "__pycache__", ".pytest_cache")
+    shutil.copytree(source, target, ignore=skip)
+    return target
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory):
+    out = tmp_path_factory.mktemp("dist")
+    source = _source_copy(REPO, tmp_path_factory.mktemp("src") / "contactbench")
+    subprocess.run([*PIP, "wheel", "--no-deps", "--no-build-isolation", "-w", str(out), str(source)], check=True,
+                   capture_output=True, text=True)
+    [path] = out.glob("contactbench-*.whl")
+    return path
+
+
+def test_wheel_installs_beside_a_hostile_data_package(wheel, tmp_path):
+    import zipfile
+
+    names = zipfile.ZipFile(wheel).namelist()
+    assert "contactbench/data/recording.py" in names and "contactbench/compare/protocol_files/exp2.toml" in names
+    assert not any(n.startswith(("data/", "compare/", "tests/")) for n in names), "top-level packages leaked"
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
+    site = Path(subprocess.run([str(venv / "bin" / "python"), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                               check=True, capture_output=True, text=True).stdout.strip())
+    subprocess.run([*PIP, "install", "--no-deps", "--no-index", "--target", str(site), str(wheel)], check=True)
+    # the dependencies (numpy, ...) come from this venv's site-packages, appended after the wheel's
+    ours = sysconfig.get_paths()["purelib"]
+    (site / "zz_dependencies.pth").write_text(ours + "\n")
+    work = tmp_path / "work"
+    (work / "data").mkdir(parents=True)
+    (work / "data" / "__init__.py").write_text("raise ImportError('the user data package was imported')\n")
+    code = ("import contactbench.data.recording as r, contactbench.compare.protocols as p, data; "
+            "print(r.__file__); print(sorted(p.builtin_protocols()))")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    result = subprocess.run([str(venv / "bin" / "python"), "-c", code], cwd=work, capture_output=True, text=True, env=env)
+    assert "the user data package was imported" in result.stderr  # the user's `data` is theirs ...
+    code = "import contactbench.data.recording as r, contactbench.compare.protocols as p; print(r.__file__); print(sorted(p.builtin_protocols()))"
+    result = subprocess.run([str(venv / "bin" / "python"), "-c", code], cwd=work, capture_output=True, text=True, env=env)
+    assert result.returncode == 0, result.stderr
+    location, protocols = result.stdout.splitlines()
+    assert location.startswith(str(site)) and "exp2" in protocols  # ... and ours is the wheel's
+
+
+def test_plugin_detector_joins_list_and_run(tmp_path):
+    from contactbench.data.sim import DatasetSpec, generate_dataset
+
+    target = tmp_path / "plugins"
+    source = _source_copy(REPO / "tests" / "plugin_example", tmp_path / "plugin_src")
+    subprocess.run([*PIP, "install", "--no-deps", "--no-build-isolation", "--target", str(target), str(source)],
+                   check=True, capture_output=True, text=True)
+    env = {**os.environ, "PYTHONPATH": str(target)}
+    compare = [sys.executable, "-m", "contactbench.compare.cli"]
+    listed = subprocess.run([*compare, "list"], capture_output=True, text=True, env=env)
+    assert listed.returncode == 0 and "tauj-step" in listed.stdout, listed.stderr
+    spec = DatasetSpec(seed=3, recordings_per_gesture=1, touches_per_recording=3, free_motion_recordings=0)
+    data = generate_dataset(tmp_path / "sim", spec, n_jobs=1).root
+    out = tmp_path / "run"
+    ran = subprocess.run([*compare, "run", "-d", "tauj-step", "-d", "momentum", "--protocol", "exp2", "--data", str(data),
+                          "--out", str(out), "--no-tune"], capture_output=True, text=True, env=env)
+    assert ran.returncode == 0, ran.stderr
+    assert "| tauj-step | baseline |" in (out / "report.md").read_text()
+
+
+def test_plugin_class_passes_the_contract(tmp_path):
+    sys.path.insert(0, str(REPO / "tests" / "plugin_example"))
+    try:
+        from cb_example_plugin import TauJStep
+        from contactbench.testing import check_detector
+
+        assert "check_stream_equals_batch" in check_detector(TauJStep)
+    finally:
+        sys.path.remove(str(REPO / "tests" / "plugin_example"))
+
+
+def test_readme_python_api_runs_as_written():
+    readme = (REPO / "README.md").read_text()
+    section = readme.split("## Python API", 1)[1].split("\n## ", 1)[0]
+    [code] = re.findall(r"```python\n(.*?)```", section, flags=re.S)
+    result = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr
+    assert "ACC" in result.stdout
+
+
+def test_both_console_scripts_run():
+    for script in ("compare", "contactbench"):
+        result = subprocess.run([str(Path(sys.executable).parent / script), "--help"], capture_output=True, text=True)
+        assert result.returncode == 0 and "Compare model-based and learned" in result.stdout
