@@ -80,16 +80,46 @@ def _fmt(value: Any) -> str:
 @app.command("import")
 @_user_errors
 def import_(
-    sources: Annotated[list[Path], typer.Argument(help="paper CSV files, Gaz log folders, MCAP files, or folders of them")],
+    sources: Annotated[list[Path], typer.Argument(help="paper CSVs, Gaz log folders, MCAP files, ROS 2 bag folders, .db3 or ROS 1 .bag files, or folders of them")],
     out: Annotated[Path, typer.Option("--out", "-o", help="dataset folder to write (MCAP files + dataset.json)")],
+    namespace: Annotated[Optional[str], typer.Option(help="bags: the robot's topic namespace when a bag holds several (e.g. /fr3)")] = None,
+    robot: Annotated[Optional[str], typer.Option(help="bags: robot of the table (panda, fr3, kinova-jaco2); default from the joint names")] = None,
+    urdf: Annotated[Optional[Path], typer.Option(help="bags: the URDF of a robot the table does not know")] = None,
+    hand: Annotated[Optional[bool], typer.Option("--hand/--no-hand", help="bags: whether a hand is mounted (default: the robot's)")] = None,
+    payload: Annotated[float, typer.Option(help="bags: payload beyond the hand, kg")] = 0.0,
+    pose: Annotated[Optional[str], typer.Option(help="bags: pose id of the recordings")] = None,
+    trial: Annotated[Optional[str], typer.Option(help="bags: trial id of the recordings")] = None,
+    max_gap: Annotated[float, typer.Option(help="bags: a gap longer than this many seconds splits a recording")] = 0.05,
+    rate: Annotated[Optional[float], typer.Option(help="resample every recording to this many Hz (anti-aliased)")] = None,
     force: Annotated[bool, typer.Option("--force", help="replace recordings that already exist")] = False,
 ) -> None:
     """Convert real robot logs into MCAP recordings plus a dataset.json index."""
+    from contactbench.data.bags import BagOptions
     from contactbench.data.dataset import import_sources
 
-    dataset = import_sources(sources, out, force=force, progress=lambda items: _progress(items, "importing"))
+    _check_number("--payload", payload, minimum=0.0)
+    _check_number("--max-gap", max_gap, minimum=0.0, strict=True)
+    if rate is not None:
+        _check_number("--rate", rate, minimum=0.0, strict=True)
+    if urdf is not None and not urdf.is_file():
+        raise ContactbenchError(f"--urdf {urdf}: no such file")
+    options = BagOptions(namespace=namespace, robot=robot, urdf=str(urdf) if urdf else None, hand=hand,
+                         payload_kg=payload, pose=pose, trial=trial, max_gap=max_gap)
+    dataset = import_sources(sources, out, force=force, progress=lambda items: _progress(items, "importing"),
+                             bag_options=options, rate=rate)
     size = sum(dataset.path(e).stat().st_size for e in dataset.entries)
     typer.echo(f"{out}: {len(dataset)} recordings, {size / 1e6:.2f} MB, index {out / 'dataset.json'}")
+
+
+def _check_number(option: str, value: float, *, minimum: float | None = None, maximum: float | None = None,
+                  strict: bool = False) -> None:
+    """One clear error for a number option that is not finite or out of range."""
+    if not math.isfinite(value):
+        raise ContactbenchError(f"{option} {value}: must be a finite number")
+    if minimum is not None and (value < minimum or (strict and value == minimum)):
+        raise ContactbenchError(f"{option} {value:g}: must be {'>' if strict else '>='} {minimum:g}")
+    if maximum is not None and value > maximum:
+        raise ContactbenchError(f"{option} {value:g}: must be <= {maximum:g}")
 
 
 @app.command()

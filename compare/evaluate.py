@@ -22,6 +22,29 @@ from contactbench.data.errors import DetectorError
 from contactbench.data.recording import Recording
 
 
+def conform_rate(detector: Detector, recordings: Sequence[Recording], *, resample: bool = False) -> list[Recording]:
+    """The recordings at the rate the detector expects (its ``sample_rate`` tag).
+
+    A recording more than 1 % off is converted when ``resample`` is true, and refused
+    otherwise, with an error that names it and says how to convert.
+    """
+    from contactbench.data.resample import rate_matches, resample as convert
+
+    expected = detector.get_tag("sample_rate")
+    out = []
+    for recording in recordings:
+        if rate_matches(recording.fs, expected):
+            out.append(recording)
+        elif resample:
+            out.append(convert(recording, expected))
+        else:
+            raise DetectorError(
+                f"recording {recording.name!r} ({recording.meta.source or 'no source'}) is at {recording.fs:.1f} Hz, "
+                f"{type(detector).__name__} expects {expected:g} Hz: add --resample (or import with --rate {expected:g})"
+            )
+    return out
+
+
 def score_recording(
     recording: Recording, decisions: Decisions, *, allowable_delay: float = DEFAULT_ALLOWABLE_DELAY,
     trained_on: Sequence[str] = (),

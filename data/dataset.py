@@ -6,6 +6,7 @@ summary) so that protocols can split by pose or trial without decoding files.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from collections.abc import Callable, Iterable, Sequence
@@ -15,7 +16,7 @@ from typing import Any
 
 from contactbench.data.atomic import write_json
 from contactbench.data.errors import FormatError, OutputExistsError
-from contactbench.data.recording import Recording
+from contactbench.data.recording import Recording, safe_name
 
 INDEX_NAME = "dataset.json"
 INDEX_FORMAT = "contactbench-dataset"
@@ -127,11 +128,16 @@ def import_sources(
     *,
     force: bool = False,
     progress: Callable[[Iterable], Iterable] | None = None,
+    bag_options=None,
+    rate: float | None = None,
 ) -> Dataset:
-    """Convert real logs (paper CSV, Gaz log folders, MCAP) into a dataset folder.
+    """Convert real logs (paper CSV, Gaz log folders, MCAP, ROS 1/2 bags) into a dataset folder.
 
     New recordings are added to an existing index; a name already in it, or an
-    existing MCAP file, is only replaced with ``force=True``.
+    existing MCAP file, is only replaced with ``force=True``. Recording names become
+    file names only as one safe path component (`data.recording.safe_name`).
+    ``bag_options`` (`data.bags.BagOptions`) say how to read bags; ``rate`` resamples
+    every recording to that many Hz (`data.resample.resample`).
 
     Returns
     -------
@@ -140,17 +146,23 @@ def import_sources(
     """
     from contactbench.data.importers import find_sources
     from contactbench.data.mcap_io import write_mcap
+    from contactbench.data.resample import resample
 
     root = Path(out)
-    found = find_sources(sources)
+    found = find_sources(sources, bag_options)
     dataset = Dataset.open(root) if (root / INDEX_NAME).exists() else Dataset(root=root, entries=[])
     by_name = {entry.name: entry for entry in dataset.entries}
     items = progress(found) if progress else found
     # Read and check everything first, so a bad source leaves the dataset untouched.
     recordings: list[Recording] = []
     seen: dict[str, Path] = {}
-    for source, reader in items:
-        recording = reader(source)
+    read = ((source, recording) for source, reader in items for recording in reader(source))
+    for source, recording in read:
+        name = safe_name(recording.name)
+        if name != recording.name:
+            recording = recording.replace(meta=dataclasses.replace(recording.meta, name=name))
+        if rate is not None:
+            recording = resample(recording, rate)
         if recording.name in seen:
             raise FormatError(f"{source}: recording name {recording.name!r} also comes from {seen[recording.name]}")
         if recording.name in by_name and not force:

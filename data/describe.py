@@ -21,21 +21,29 @@ def _topic_counts(path: Path) -> dict[str, int]:
     return {channel.topic: counts.get(cid, 0) for cid, channel in sorted(summary.channels.items())}
 
 
-def load_any(path: Path) -> Recording:
-    """An MCAP recording, a paper CSV or a Gaz log folder."""
+def load_any(path: Path) -> list[Recording]:
+    """The recordings of one source: an MCAP recording, a paper CSV, a Gaz log folder or a bag."""
+    from contactbench.data.bags import is_bag
     from contactbench.data.importers import find_sources, is_gaz_folder
 
-    if path.is_dir() and not is_gaz_folder(path):
+    if path.is_dir() and not is_gaz_folder(path) and not is_bag(path):
         raise FormatError(f"{path}: a folder of several recordings; inspect one file")
     [(source, reader)] = find_sources([path])
     return reader(source)
 
 
 def describe(path: str | Path) -> str:
-    """Duration, rate, joints, signals, topics, label counts and contact events of a recording."""
+    """Duration, rate, gaps, joints, signals, topics, label counts and contact events of each recording of a file."""
     path = Path(path)
-    recording = load_any(path)
+    return "\n".join(_describe_one(path, recording) for recording in load_any(path))
+
+
+def _describe_one(path: Path, recording: Recording) -> str:
+    from contactbench.data.bags import gap_count
+
     dt = np.diff(recording.t)
+    extra = recording.meta.extra
+    names = extra.get("joint_names")
     lines = [
         f"{path}",
         f"  recording   {recording.name}  (robot {recording.meta.robot}, pose {recording.meta.pose}, "
@@ -43,12 +51,19 @@ def describe(path: str | Path) -> str:
         f"  duration    {recording.duration:.3f} s, {recording.n_samples} samples",
         f"  rate        {recording.fs:.1f} Hz nominal; dt median {np.median(dt) * 1e3:.3f} ms, "
         f"max {dt.max() * 1e3:.3f} ms",
-        f"  joints      {recording.n_joints}",
+        f"  gaps        {gap_count(recording)} steps over 1.5 periods"
+        + (f", {extra['missing_samples']} samples missing" if "missing_samples" in extra else "")
+        + (f", {extra['incomplete_samples_dropped']} incomplete samples dropped" if extra.get("incomplete_samples_dropped") else ""),
+        f"  joints      {recording.n_joints}" + (f" ({', '.join(names)})" if names else ""),
         "  signals     " + ", ".join(
             name for name in ("q", "dq", "q_d", "dq_d", "tau_J", "tau_J_d", "tau_ext") if getattr(recording, name) is not None
         ) + (", truth" if recording.truth is not None else ""),
     ]
-    if path.suffix == ".mcap":
+    if "start_time_ns" in extra and extra["start_time_ns"]:
+        lines.append(f"  starts at   {extra['start_time_ns'] / 1e9:.6f} s (epoch stamp of the first sample)")
+    if "bag_layout" in extra:
+        lines.append(f"  bag layout  {extra['bag_layout']}, namespace {extra.get('namespace', '/')}")
+    if path.suffix == ".mcap" and path.is_file():
         lines.append("  topics")
         lines.extend(f"    {topic}  {count} messages" for topic, count in _topic_counts(path).items())
     summary = recording.label_summary()

@@ -105,6 +105,9 @@ class Detector(Params, ABC):
         `fit` needs gesture labels (cannot train on contact-only recordings).
     ``family``
         ``"model-based"``, ``"learned"`` or ``"baseline"``.
+    ``sample_rate``
+        The rate (Hz) the detector's windows and settings assume, or None when any rate
+        will do (observers integrate with each recording's own time steps).
     """
 
     _tags: ClassVar[dict[str, Any]] = {
@@ -115,6 +118,7 @@ class Detector(Params, ABC):
         "needs_model": False,
         "needs_gesture_labels": False,
         "family": "model-based",
+        "sample_rate": None,
     }
 
     _ready: bool = False

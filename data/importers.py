@@ -179,39 +179,58 @@ def read_gaz_log(folder: str | Path) -> Recording:
     )
 
 
-def find_sources(paths: Iterable[str | Path]) -> list[tuple[Path, Callable[[Path], Recording]]]:
-    """Expand files and folders into (source, reader) pairs, in a stable order.
+def find_sources(paths: Iterable[str | Path], bag_options=None) -> list[tuple[Path, Callable[[Path], list[Recording]]]]:
+    """Expand files and folders into (source, reader) pairs, in a stable order; a reader returns recordings.
 
-    A folder is a Gaz log if it holds one; otherwise its labelled CSVs
-    (``labeled_data.csv`` or ``<trial>_labeled_data.csv``, gzip or not) and MCAP
-    files are taken, recursively. A file named explicitly is taken by its type.
+    A folder is a Gaz log or a ROS 2 bag (``metadata.yaml``) if it holds one; otherwise its
+    labelled CSVs (``labeled_data.csv`` or ``<trial>_labeled_data.csv``, gzip or not), MCAP
+    files, ROS 1 ``.bag`` and ``.db3`` files are taken, recursively. A file named explicitly
+    is taken by its type. An MCAP file is a contactbench recording when it carries
+    contactbench metadata, a ROS 2 bag otherwise. ``bag_options`` (`data.bags.BagOptions`)
+    say how to read bags.
     """
-    from contactbench.data.mcap_io import read_mcap
+    from contactbench.data.bags import BagOptions, is_bag
 
-    found: list[tuple[Path, Callable[[Path], Recording]]] = []
+    options = bag_options or BagOptions()
+    found: list[tuple[Path, Callable[[Path], list[Recording]]]] = []
+
+    def add(path: Path) -> bool:
+        reader = _reader(path, options)
+        if reader is not None:
+            found.append((path, reader))
+        return reader is not None
+
     for raw in paths:
         path = Path(raw)
         if not path.exists():
             raise FormatError(f"{path}: no such file or folder")
-        if is_gaz_folder(path):
-            found.append((path, read_gaz_log))
+        if is_gaz_folder(path) or is_bag(path):
+            add(path)
         elif path.is_dir():
-            children = sorted(p for p in path.rglob("*") if p.is_file() or is_gaz_folder(p))
-            gaz = [p for p in children if is_gaz_folder(p)]
-            found.extend((p, read_gaz_log) for p in gaz)
+            children = sorted(p for p in path.rglob("*") if p.is_file() or is_gaz_folder(p) or is_bag(p))
+            whole = [p for p in children if p.is_dir()]  # Gaz logs and bag folders are read whole
             for child in children:
-                if any(g in child.parents for g in gaz) or child in gaz:
-                    continue
-                if is_paper_csv(child) and _paper_trial_name(child) != child.name.split(".")[0]:
-                    found.append((child, read_paper_csv))
-                elif child.suffix == ".mcap":
-                    found.append((child, read_mcap))
-        elif is_paper_csv(path):
-            found.append((path, read_paper_csv))
-        elif path.suffix == ".mcap":
-            found.append((path, read_mcap))
-        else:
-            raise FormatError(f"{path}: not a recognised log (paper CSV, Gaz log folder or MCAP)")
+                if child.is_dir() or not any(w in child.parents for w in whole):
+                    if not (is_paper_csv(child) and _paper_trial_name(child) == child.name.split(".")[0]):
+                        add(child)
+        elif not add(path):
+            raise FormatError(f"{path}: not a recognised log (paper CSV, Gaz log folder, MCAP, ROS 1 or ROS 2 bag)")
     if not found:
         raise FormatError(f"no importable logs in {', '.join(str(p) for p in paths)}")
     return found
+
+
+def _reader(path: Path, options) -> Callable[[Path], list[Recording]] | None:
+    """The reader of one source, or None for a file that is not a log."""
+    from contactbench.data.bags import is_bag, read_bag
+    from contactbench.data.mcap_io import read_mcap, read_metadata
+
+    if is_gaz_folder(path):
+        return lambda p: [read_gaz_log(p)]
+    if is_bag(path):
+        return lambda p: read_bag(p, options)
+    if path.is_file() and is_paper_csv(path):
+        return lambda p: [read_paper_csv(p)]
+    if path.is_file() and path.suffix == ".mcap":
+        return lambda p: [read_mcap(p)] if read_metadata(p) else read_bag(p, options)
+    return None

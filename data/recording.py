@@ -127,6 +127,13 @@ class Sample:
     tau_ext: np.ndarray | None = None
 
 
+def safe_name(text: str, *, fallback: str = "recording") -> str:
+    """A name that is one printable path component: characters other than letters, digits and ``._+-``
+    become ``_``, leading dots are dropped, at most 100 characters (recording names become file names)."""
+    cleaned = "".join(c if (c.isascii() and c.isalnum()) or c in "._+-" else "_" for c in str(text)).lstrip(".")
+    return cleaned[:100] or fallback
+
+
 def quantize_time(t: np.ndarray) -> np.ndarray:
     """Round seconds to whole nanoseconds (the resolution of ROS and MCAP stamps)."""
     return np.round(np.asarray(t, dtype=np.float64) * 1e9) / 1e9
