@@ -7,7 +7,7 @@ _NAMES = {
     "evaluate": "evaluate", "leave_one_out": "evaluate", "summarize": "evaluate", "score_recording": "evaluate",
     "make": "registry", "names": "registry",
     "load_protocol": "protocols", "Protocol": "protocols",
-    "RunConfig": "harness", "run": "harness", "load_results": "harness",
+    "RunConfig": "harness", "run": "harness", "load_results": "harness", "load_run": "harness",
 }
 __all__ = sorted(_NAMES)
 __getattr__, __dir__ = lazy_exports(__name__, _NAMES)

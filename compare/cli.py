@@ -247,12 +247,13 @@ def score(
     config: Annotated[Optional[Path], typer.Option("--config", help="TOML file with [params] for the detector")] = None,
     allowable_delay: Annotated[float, typer.Option("--allowable-delay", help="A in seconds")] = 0.150,
     binary: Annotated[bool, typer.Option("--binary", help="learned detectors: train a 2-class contact detector")] = False,
+    resample: Annotated[bool, typer.Option("--resample", help="convert recordings whose rate differs from the detector's")] = False,
     json_out: Annotated[Optional[Path], typer.Option("--json", help="also write the figures to this JSON file")] = None,
     force: Annotated[bool, typer.Option("--force", help="overwrite --json if it exists")] = False,
 ) -> None:
     """Fit a detector on --train (or leave-one-out over --data) and print its contact metrics."""
     from contactbench.compare import registry
-    from contactbench.compare.evaluate import evaluate, leave_one_out as loo, summarize
+    from contactbench.compare.evaluate import conform_rate, evaluate, leave_one_out as loo, summarize
     from contactbench.data.atomic import write_json
     from contactbench.data.dataset import load_recordings
     from contactbench.data.errors import OutputExistsError
@@ -268,8 +269,8 @@ def score(
     if binary:
         params["binary"] = True
     model = registry.make(detector, **params)
-    test = load_recordings(_resolve_data(data))
-    training = load_recordings(train or [])
+    test = conform_rate(model, load_recordings(_resolve_data(data)), resample=resample)
+    training = conform_rate(model, load_recordings(train or []), resample=resample)
     if split:
         training, test = _split_by_pose(test, _csv(train_poses), _csv(test_poses))
     if leave_one_out:
@@ -344,18 +345,38 @@ def run(
     max_epochs: Annotated[Optional[int], typer.Option(help="cap the training epochs of every learned detector (paper: 150)")] = None,
     target_far: Annotated[float, typer.Option(help="tune each model-based detector's threshold scale to this FAR % on the training side")] = 1.0,
     no_tune: Annotated[bool, typer.Option("--no-tune", help="keep the model-based detectors' default thresholds")] = False,
+    train: Annotated[Optional[list[Path]], typer.Option("--train", "-t", help="a split of your own: these dataset folders train (with --test)")] = None,
+    test: Annotated[Optional[list[Path]], typer.Option("--test", help="... and these dataset folders test")] = None,
+    resample: Annotated[bool, typer.Option("--resample", help="convert recordings whose rate differs from a detector's")] = False,
+    save_models: Annotated[bool, typer.Option("--save-models", help="keep every job's fitted detector under <out>/models/")] = False,
 ) -> None:
-    """Fit and score detectors under a protocol and write the report (cached, resumable)."""
-    from contactbench.compare.harness import RunConfig, expand_detectors, run as run_all, training_has_gestures
+    """Fit and score detectors under a protocol (or --train/--test folders) and write the report (cached, resumable)."""
+    from contactbench.compare.harness import (
+        RunConfig, expand_detectors, recording_index, run as run_all, training_has_gestures, user_split,
+    )
     from contactbench.compare.protocols import load_protocol
-    from contactbench.data.dataset import Dataset
 
-    spec = load_protocol(protocol)
-    if data is None and spec.requires_data:
-        raise ContactbenchError(f"--protocol {protocol} needs --data: {spec.requires_data}")
-    root = _resolve_data([data] if data else None)[0]
-    dataset = Dataset.open(root)
-    names = expand_detectors(detectors, spec, gesture_labels=training_has_gestures(dataset, spec.folds_for(dataset)))
+    if jobs < 1:
+        raise ContactbenchError(f"--jobs {jobs}: must be at least 1")
+    if max_epochs is not None and max_epochs < 1:
+        raise ContactbenchError(f"--max-epochs {max_epochs}: must be at least 1")
+    _check_number("--target-far", target_far, minimum=0.0, maximum=100.0)
+    split = bool(train or test)
+    if split:
+        probe = RunConfig(detectors=[], protocol="user-split", data="", out="", train=[str(p) for p in train or []],
+                          test=[str(p) for p in test or []])
+        roots, fold = user_split(probe)
+        spec, root, folds = None, roots[0], [fold]
+    else:
+        spec = load_protocol(protocol)
+        if data is None and spec.requires_data:
+            raise ContactbenchError(f"--protocol {protocol} needs --data: {spec.requires_data}")
+        root = _resolve_data([data] if data else None)[0]
+        roots = [root]
+        from contactbench.data.dataset import Dataset
+
+        folds = spec.folds_for(Dataset.open(root))
+    names = expand_detectors(detectors, spec, gesture_labels=training_has_gestures(recording_index(roots), folds))
     params: dict[str, dict[str, Any]] = {}
     for path in config or []:
         named, tuned = _read_config(path)
@@ -373,9 +394,11 @@ def run(
         for name in names:
             if "max_epochs" in registry.entry(name).load()._param_names():
                 params.setdefault(name, {}).setdefault("max_epochs", max_epochs)
-    target = out or Path("reports") / spec.name
-    config_ = RunConfig(detectors=names, protocol=protocol, data=str(root), out=str(target), seed=seed, jobs=jobs,
-                        scheduler=scheduler, params=params, target_far=None if no_tune else target_far)
+    target = out or Path("reports") / (spec.name if spec else "user-split")
+    config_ = RunConfig(detectors=names, protocol="user-split" if split else protocol, data=str(root), out=str(target),
+                        seed=seed, jobs=jobs, scheduler=scheduler, params=params,
+                        target_far=None if no_tune else target_far, train=[str(p) for p in train or []],
+                        test=[str(p) for p in test or []], resample=resample, save_models=save_models)
     folder = run_all(config_, progress=lambda items, total: _progress_n(items, total, "(detector, fold) jobs"))
     typer.echo(f"report: {folder / 'report.html'} (also report.md, metrics.json, metrics.csv)")
 
@@ -420,6 +443,126 @@ def bench(
         from contactbench.data.atomic import write_json
 
         write_json(json_out, rows)
+
+
+@app.command()
+@_user_errors
+def fit(
+    detector: Annotated[str, typer.Argument(help="registered detector name (see `compare list`)")],
+    train: Annotated[list[Path], typer.Option("--train", "-t", help="training recordings: dataset folder(s) or .mcap files")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="model file: MODEL.pt for network detectors, MODEL.json otherwise")],
+    param: Annotated[Optional[list[str]], typer.Option("--param", "-p", help="detector parameter NAME=VALUE (JSON value)")] = None,
+    config: Annotated[Optional[Path], typer.Option("--config", help="TOML file with [params] for the detector")] = None,
+    binary: Annotated[bool, typer.Option("--binary", help="learned detectors: train a 2-class contact detector")] = False,
+    resample: Annotated[bool, typer.Option("--resample", help="convert recordings whose rate differs from the detector's")] = False,
+    force: Annotated[bool, typer.Option("--force", help="overwrite --out if it exists")] = False,
+) -> None:
+    """Fit a detector on training recordings and keep it (load it with `compare detect --model`)."""
+    from contactbench.compare import registry
+    from contactbench.compare.evaluate import conform_rate
+    from contactbench.compare.models import save_model
+    from contactbench.data.dataset import load_recordings
+    from contactbench.data.errors import OutputExistsError
+
+    if out.exists() and not force:
+        raise OutputExistsError(f"{out}: already exists (use --force to overwrite)")
+    params = {**_load_config(config, detector), **_parse_params(param)}
+    if binary:
+        params["binary"] = True
+    model = registry.make(detector, **params)
+    recordings = conform_rate(model, load_recordings(train), resample=resample)
+    unlabelled = [r.name for r in recordings if r.contact is None]
+    if unlabelled and model.get_tag("requires_fit"):
+        raise ContactbenchError(f"--train: recordings without labels cannot train: {', '.join(unlabelled[:5])}")
+    model.fit(recordings)
+    save_model(detector, model, out, force=force)
+    typer.echo(f"{detector}: fitted on {len(recordings)} recordings, kept in {out}")
+
+
+@app.command()
+@_user_errors
+def detect(
+    detectors: Annotated[Optional[list[str]], typer.Argument(help="registered detector names, fitted on --train")] = None,
+    data: Annotated[list[Path], typer.Option("--data", "-d", help="recordings to run on: dataset folder(s) or .mcap files (labels not needed)")] = ...,
+    out: Annotated[Path, typer.Option("--out", "-o", help="folder for one MCAP (+ Parquet and CSV) per recording")] = ...,
+    model: Annotated[Optional[list[Path]], typer.Option("--model", "-m", help="a model file from `compare fit` (repeatable)")] = None,
+    train: Annotated[Optional[list[Path]], typer.Option("--train", "-t", help="training recordings for the named detectors")] = None,
+    param: Annotated[Optional[list[str]], typer.Option("--param", "-p", help="DETECTOR.NAME=VALUE for a named detector")] = None,
+    resample: Annotated[bool, typer.Option("--resample", help="convert recordings whose rate differs from a detector's")] = False,
+    tables: Annotated[bool, typer.Option("--tables/--no-tables", help="also write <name>.parquet and <name>.csv")] = True,
+    force: Annotated[bool, typer.Option("--force", help="overwrite existing output files")] = False,
+) -> None:
+    """Run detectors on recordings and write their decisions: MCAP for Foxglove, Parquet/CSV for pandas."""
+    from contactbench.compare import registry
+    from contactbench.compare.detect import write_detections
+    from contactbench.compare.evaluate import conform_rate
+    from contactbench.compare.models import load_model
+    from contactbench.data.dataset import load_recordings
+
+    named = list(detectors or [])
+    if not named and not model:
+        raise ContactbenchError("give detector names (with --train) or --model files")
+    if named and not train:
+        raise ContactbenchError(f"--train: needed to fit {', '.join(named)} (or give --model files from `compare fit`)")
+    params: dict[str, dict[str, Any]] = {}
+    for key, value in _parse_params(param).items():
+        name, dot, field = key.partition(".")
+        if not dot or name not in named:
+            raise ContactbenchError(f"--param {key}: expected DETECTOR.NAME=VALUE for a named detector")
+        params.setdefault(name, {})[field] = value
+    fitted = {}
+    training = load_recordings(train or [])
+    for name in named:
+        detector = registry.make(name, **params.get(name, {}))
+        fitted[name] = detector.fit(conform_rate(detector, training, resample=resample))
+    for path in model or []:
+        name, detector = load_model(path)
+        if name in fitted:
+            raise ContactbenchError(f"{path}: a second {name!r}; every detector must appear once")
+        fitted[name] = detector
+    recordings = load_recordings(data)
+    written = write_detections(fitted, recordings, out, tables=tables, force=force, resample=resample,
+                               progress=lambda items: _progress(items, "detecting"))
+    typer.echo(f"{out}: {len(written)} files for {len(recordings)} recordings x {len(fitted)} detectors "
+               f"(topics /contactbench/detections/<detector>)")
+
+
+@app.command()
+@_user_errors
+def label(
+    recording: Annotated[Path, typer.Argument(help="an .mcap recording")],
+    intervals: Annotated[Path, typer.Option(help="CSV with columns start_s, end_s, gesture (ST, P, G, DT or 1..4)")],
+    out: Annotated[Optional[Path], typer.Option("--out", "-o", help="labelled copy (default: replace the recording, with --force)")] = None,
+    absolute: Annotated[bool, typer.Option("--absolute", help="stamps are absolute (epoch) seconds, not seconds from the start")] = False,
+    force: Annotated[bool, typer.Option("--force", help="overwrite the output (or the recording itself)")] = False,
+) -> None:
+    """Write contact and gesture labels into a recording from a CSV of touch intervals."""
+    from contactbench.data.labels import apply_intervals, read_intervals
+    from contactbench.data.mcap_io import read_mcap, write_mcap
+
+    target = out or recording
+    if target.exists() and not force:
+        raise ContactbenchError(f"{target}: already exists (give --out NEW.mcap, or --force to relabel in place)")
+    source = read_mcap(recording)
+    labelled = apply_intervals(source, read_intervals(intervals), absolute=absolute)
+    write_mcap(labelled, target, force=True)
+    events = labelled.label_summary()
+    typer.echo(f"{target}: {events['contact_events']} contact events, {events['contact_samples']} samples in contact")
+
+
+@app.command("foxglove-layout")
+@_user_errors
+def foxglove_layout(
+    out: Annotated[Path, typer.Option("--out", "-o", help="layout JSON file to write (import it in Foxglove)")],
+    force: Annotated[bool, typer.Option("--force", help="overwrite --out if it exists")] = False,
+) -> None:
+    """Write the Foxglove layout: tau_J, tau_ext and residuals against labels and every detector's decisions."""
+    from contactbench.compare.detect import foxglove_layout as layout
+    from contactbench.data.atomic import atomic_output
+
+    with atomic_output(out, force=force) as tmp:
+        tmp.write_text(layout())
+    typer.echo(f"wrote {out}")
 
 
 def _split_by_pose(recordings, train_poses, test_poses):

@@ -18,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import sys
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass, field
@@ -61,16 +62,19 @@ class Job:
     detector: str
     params: dict[str, Any]
     fold: Fold
-    data: str
+    data: tuple[str, ...]  # dataset folders the fold's recordings come from
     index_digest: str
     code: str
     seed: int = 0
     target_far: float | None = 1.0  # tune a model-based detector's threshold scale to this FAR (%) first
+    resample: bool = False  # convert recordings to the detector's rate
+    models: str | None = None  # folder to keep the fitted detector in (not part of the key)
 
     def key(self) -> str:
         text = json.dumps({"detector": self.detector, "params": repr(sorted(self.params.items())),
                            "fold": asdict(self.fold), "index": self.index_digest, "code": self.code,
-                           "seed": self.seed, "target_far": self.target_far}, sort_keys=True)
+                           "seed": self.seed, "target_far": self.target_far, "resample": self.resample},
+                          sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
@@ -87,6 +91,10 @@ class RunConfig:
     scheduler: str | None = None
     params: dict[str, dict[str, Any]] = field(default_factory=dict)
     target_far: float | None = 1.0
+    train: list[str] = field(default_factory=list)  # a user split: these folders train ...
+    test: list[str] = field(default_factory=list)  # ... and these test (instead of a protocol)
+    resample: bool = False
+    save_models: bool = False
 
 
 def expand_detectors(
@@ -119,12 +127,14 @@ def run_job(job: Job) -> JobResult:
     """Fit on the fold's training side, score its test side; a JSON-ready result."""
     import random
 
+    from contactbench.compare.evaluate import conform_rate
+
     random.seed(job.seed)
     np.random.seed(job.seed)
-    dataset = Dataset.open(job.data)
-    train = [dataset.load(name) for name in job.fold.train]
-    test = [dataset.load(name) for name in job.fold.test]
+    index = recording_index(job.data)
     detector = registry.make(job.detector, **job.params)
+    train = conform_rate(detector, [index[name][0].load(name) for name in job.fold.train], resample=job.resample)
+    test = conform_rate(detector, [index[name][0].load(name) for name in job.fold.test], resample=job.resample)
     start = time.perf_counter()
     tuned = None
     path = threshold_path(detector)
@@ -133,6 +143,8 @@ def run_job(job: Job) -> JobResult:
         detector = registry.make(job.detector, **{**job.params, path: tuned})
     detector.fit(train)
     fit_seconds = time.perf_counter() - start
+    if job.models is not None:
+        _keep_model(job, detector)
     recordings, samples, seconds, duration = [], 0, 0.0, 0.0
     timeline = None
     for recording in test:
@@ -172,29 +184,87 @@ def _stream_latency(detector, recording) -> np.ndarray:
     return np.array(times)
 
 
+def recording_index(roots: Sequence[str]) -> dict[str, tuple[Dataset, Any]]:
+    """{recording name: (its dataset, its index entry)} over several dataset folders; a name twice is refused."""
+    index: dict[str, tuple[Dataset, Any]] = {}
+    for root in roots:
+        dataset = Dataset.open(root)
+        for entry in dataset.entries:
+            if entry.name in index:
+                raise ContactbenchError(f"recording {entry.name!r} is in both {index[entry.name][0].root} and {root}")
+            index[entry.name] = (dataset, entry)
+    return index
+
+
+def user_split(config: RunConfig) -> tuple[list[str], Fold]:
+    """The dataset roots and the one fold of ``--train ... --test ...``."""
+    if not config.train or not config.test:
+        raise ContactbenchError("--train and --test go together: folders that train and folders that test")
+    roots = [*config.train, *config.test]
+    index = recording_index(roots)
+
+    def labelled(folders):
+        names = [n for n, (d, e) in index.items() if str(d.root) in map(str, folders) and e.labels.get("labelled")]
+        if not names:
+            raise ContactbenchError(f"{', '.join(map(str, folders))}: no labelled recordings")
+        return tuple(names)
+
+    unlabelled = [n for n, (d, e) in index.items() if not e.labels.get("labelled")]
+    if unlabelled:
+        print(f"compare: note: left out, no labels: {', '.join(unlabelled[:10])}", file=sys.stderr)
+    return roots, Fold("user-split", labelled(config.train), labelled(config.test))
+
+
 def plan(config: RunConfig) -> list[Job]:
     """The jobs of a run, in a stable order."""
-    dataset = Dataset.open(config.data)
-    index_digest = hashlib.sha256((dataset.root / "dataset.json").read_bytes()).hexdigest()[:16]
+    protocol = None
+    if config.train or config.test:
+        roots, fold = user_split(config)
+        folds = [fold]
+    else:
+        roots = [config.data]
+        protocol = load_protocol(config.protocol)
+        folds = protocol.folds_for(Dataset.open(config.data))
+    index = recording_index(roots)
+    digest = hashlib.sha256()
+    for root in roots:
+        digest.update((Path(root) / "dataset.json").read_bytes())
+    index_digest = digest.hexdigest()[:16]
     code = code_version()
-    protocol = load_protocol(config.protocol)
-    folds = protocol.folds_for(dataset)
+    models = str(Path(config.out) / "models") if config.save_models else None
     jobs = []
-    for name in expand_detectors(config.detectors, protocol, gesture_labels=training_has_gestures(dataset, folds)):
+    for name in expand_detectors(config.detectors, protocol, gesture_labels=training_has_gestures(index, folds)):
         params = dict(config.params.get(name, {}))
         if "seed" in registry.entry(name).load()._param_names():
             params.setdefault("seed", config.seed)
         for fold in folds:
-            jobs.append(Job(name, params, fold, str(dataset.root), index_digest, code, config.seed, config.target_far))
+            jobs.append(Job(name, params, fold, tuple(str(Dataset.open(r).root) for r in roots), index_digest, code,
+                            config.seed, config.target_far, config.resample, models))
     return jobs
 
 
-def training_has_gestures(dataset: Dataset, folds: Sequence[Fold]) -> bool:
+def training_has_gestures(index: Dataset | dict[str, tuple[Dataset, Any]], folds: Sequence[Fold]) -> bool:
     """Whether every fold's training side holds gesture labels (else gesture learners cannot train)."""
+    def entry(name: str):
+        return index.entry(name) if isinstance(index, Dataset) else index[name][1]
+
     def has(name: str) -> bool:
-        return any(g != "NC" for g in dataset.entry(name).labels.get("gesture_events", {}))
+        return any(g != "NC" for g in entry(name).labels.get("gesture_events", {}))
 
     return all(any(has(name) for name in fold.train) for fold in folds)
+
+
+def _keep_model(job: Job, detector) -> None:
+    """Keep a job's fitted detector under the run folder (where its kind can be kept)."""
+    from contactbench.compare.models import is_network, save_model
+
+    folder = Path(job.models)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{job.detector}--{job.fold.name}{'.pt' if is_network(detector) else '.json'}"
+    try:
+        save_model(job.detector, detector, path, force=True)
+    except ContactbenchError as exc:
+        print(f"compare: note: {job.detector} on {job.fold.name}: model not kept ({exc})", file=sys.stderr)
 
 
 def read_job(path: Path) -> JobResult:
@@ -299,3 +369,27 @@ def load_results(out: str | os.PathLike) -> tuple[RunConfig, list[JobResult]]:
             raise ContactbenchError(f"{out}: job result {path.name} is missing; rerun `compare run`")
         results.append(read_job(path))
     return RunConfig(**meta), results
+
+
+def load_run(out: str | os.PathLike):
+    """Every figure of a finished run as a pandas DataFrame: one row per (detector, fold, recording, metric).
+
+    ``recording`` is ``"all"`` for the fold's pooled figures. Columns: detector, family, fold,
+    recording, pose, metric, value.
+    """
+    import pandas as pd
+
+    from contactbench.compare.metrics import pool
+
+    _, results = load_results(out)
+    rows = []
+    for job in results:
+        scored = [(r.name, r.pose, r.contact, r.gesture) for r in job.recordings]
+        contacts = [r.contact for r in job.recordings]
+        gestures = [r.gesture for r in job.recordings if r.gesture is not None]
+        scored.append(("all", None, pool(contacts), pool(gestures) if gestures else None))
+        for name, pose, contact, gesture in scored:
+            figures = {**contact.summary(), **(gesture.summary() if gesture is not None else {})}
+            rows += [(job.detector, job.family, job.fold, name, pose, metric, float(value))
+                     for metric, value in figures.items()]
+    return pd.DataFrame(rows, columns=["detector", "family", "fold", "recording", "pose", "metric", "value"])

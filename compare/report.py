@@ -189,16 +189,17 @@ def figure_confusions(rows) -> bytes | None:
     return _png(fig)
 
 
-def figure_timeline(results, data_root: str) -> bytes | None:
+def figure_timeline(results, data_roots: Sequence[str]) -> bytes | None:
     """One test recording: joint torques, true contact and gesture, every detector's decisions."""
-    from contactbench.data.dataset import Dataset
+    from contactbench.compare.harness import recording_index
 
     lines = [r for r in results if r.timeline is not None]
     if not lines:
         return None
     name = lines[0].timeline.recording
     lines = [r for r in lines if r.timeline.recording == name]
-    recording = Dataset.open(data_root).load(name)
+    dataset, _ = recording_index(data_roots)[name]
+    recording = dataset.load(name)
     plt = _pyplot()
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(10, 3 + 0.22 * len(lines)), sharex=True,
                                       gridspec_kw={"height_ratios": [2, 1 + 0.12 * len(lines)]}, constrained_layout=True)
@@ -275,7 +276,7 @@ def write_report(out: Path, results, config) -> None:
         "delays": ("Onset delays of detected events", figure_delays(rows)),
         "latency": ("Streaming latency against real-time budgets", figure_latency(rows)),
         "confusion": ("Gesture confusion matrices", figure_confusions(rows)),
-        "timeline": ("A test recording, decision by decision", figure_timeline(results, config.data)),
+        "timeline": ("A test recording, decision by decision", figure_timeline(results, [*config.train, *config.test] or [config.data])),
     }
     (out / "figures").mkdir(exist_ok=True)
     for key, (_, png) in figures.items():

@@ -113,17 +113,10 @@ FRANKA_MSGS: dict[str, str] = {
 
 
 def bag_typestore():
-    """ROS 2 Humble types, contactbench's label messages and franka_msgs (the fallback definitions)."""
-    from rosbags.typesys import get_types_from_msg
-
+    """ROS 2 Humble types, contactbench's messages and franka_msgs (the fallback definitions)."""
     from contactbench.data.mcap_io import typestore
 
-    store = typestore()
-    types: dict[str, Any] = {}
-    for name, text in FRANKA_MSGS.items():
-        types.update(get_types_from_msg(text, name))
-    store.register(types)
-    return store
+    return typestore(tuple(FRANKA_MSGS.items()))
 
 
 @dataclass(frozen=True)

@@ -79,6 +79,21 @@ class Decisions:
     def __len__(self) -> int:
         return int(self.contact.size)
 
+    def to_pandas(self, t: np.ndarray | None = None):
+        """A pandas DataFrame: ``contact``, ``gesture``, ``score`` and each diagnostic (per channel as
+        ``<name>_<k>``), one row per sample; with ``t`` (the recording's times, s) as the first column."""
+        import pandas as pd
+
+        columns: dict[str, Any] = {} if t is None else {"t": np.asarray(t)}
+        columns.update(contact=self.contact, gesture=self.gesture, score=self.score)
+        for name, values in self.diagnostics.items():
+            values = np.asarray(values)
+            if values.ndim == 1:
+                columns[name] = values
+            else:
+                columns.update({f"{name}_{k + 1}": values[:, k] for k in range(values.shape[1])})
+        return pd.DataFrame(columns)
+
     def equals(self, other: Decisions, *, atol: float = 0.0) -> bool:
         """Same contact and gesture everywhere and scores within ``atol``."""
         return (

@@ -45,6 +45,8 @@ FORMAT_VERSION = "1"
 JOINT_STATE = "sensor_msgs/msg/JointState"
 CONTACT_LABEL = "contactbench_msgs/msg/ContactLabel"
 SIM_TRUTH = "contactbench_msgs/msg/SimTruth"
+DETECTION = "contactbench_msgs/msg/Detection"
+DETECTIONS_TOPIC = "/contactbench/detections"
 
 _CONTACT_LABEL_MSG = """\
 # Ground-truth contact label of one sample.
@@ -61,16 +63,26 @@ int16 link          # contacted link (1..7, 8 = hand), 0 when free
 float64[3] force    # applied net force in the base frame, N
 """
 
+_DETECTION_MSG = """\
+# One detector's decision at one sample.
+std_msgs/Header header
+bool contact        # the detector says a human touches the robot
+int8 gesture        # 0 NC, 1 ST, 2 P, 3 G, 4 DT; -1 when the detector does not classify
+float64 score       # detector-specific evidence, > 1 (observers) or a probability (networks) means contact
+float64[] channels  # per-joint evidence where the detector has it (bias-free residual, Nm, Franka sign)
+"""
 
-@lru_cache(maxsize=1)
-def typestore():
-    """The rosbags type store with ROS 2 Humble types plus contactbench's two messages."""
+
+@lru_cache(maxsize=4)
+def typestore(extra: tuple[tuple[str, str], ...] = ()):
+    """The rosbags type store with ROS 2 Humble types, contactbench's messages and ``extra`` (name, .msg text)."""
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     store = get_typestore(Stores.ROS2_HUMBLE)
     types = {}
-    types.update(get_types_from_msg(_CONTACT_LABEL_MSG, CONTACT_LABEL))
-    types.update(get_types_from_msg(_SIM_TRUTH_MSG, SIM_TRUTH))
+    for name, text in ((CONTACT_LABEL, _CONTACT_LABEL_MSG), (SIM_TRUTH, _SIM_TRUTH_MSG), (DETECTION, _DETECTION_MSG),
+                       *extra):
+        types.update(get_types_from_msg(text, name))
     store.register(types)
     return store
 
@@ -88,7 +100,8 @@ def joint_names(recording: Recording) -> list[str]:
     return [f"{recording.meta.robot}_joint{j + 1}" for j in range(recording.n_joints)]
 
 
-def write_mcap(recording: Recording, path: str | os.PathLike, *, force: bool = False) -> Path:
+def write_mcap(recording: Recording, path: str | os.PathLike, *, force: bool = False,
+               detections: dict[str, Any] | None = None) -> Path:
     """Write a recording as a ROS 2 MCAP file, atomically.
 
     Parameters
@@ -96,6 +109,8 @@ def write_mcap(recording: Recording, path: str | os.PathLike, *, force: bool = F
     recording : Recording
     path : path-like
         Target file; an existing file is only replaced with ``force=True``.
+    detections : dict, optional
+        {detector name: `Decisions`} to add on ``/contactbench/detections/<name>``, one message per sample.
 
     Returns
     -------
@@ -157,6 +172,18 @@ def write_mcap(recording: Recording, path: str | os.PathLike, *, force: bool = F
                 yield stamp, SimTruthMsg(header=header(stamp), tau_ext=truth.tau_ext[k], link=int(truth.link[k]), force=truth.force[k])
 
         streams.append((TRUTH_TOPIC, SIM_TRUTH, truths()))
+    Detection = store.types[DETECTION]
+    for name, decisions in (detections or {}).items():
+        residual = decisions.diagnostics.get("residual")
+        channels = np.zeros((recording.n_samples, 0)) if residual is None else np.atleast_2d(np.asarray(residual).T).T
+
+        def decided(decisions=decisions, channels=channels):
+            for k, stamp in enumerate(stamps):
+                yield stamp, Detection(header=header(stamp), contact=bool(decisions.contact[k]),
+                                       gesture=int(decisions.gesture[k]), score=float(decisions.score[k]),
+                                       channels=np.asarray(channels[k], dtype=np.float64))
+
+        streams.append((f"{DETECTIONS_TOPIC}/{name}", DETECTION, decided()))
 
     with atomic_output(path, force=force) as tmp, open(tmp, "wb") as stream:
         writer = Writer(stream, compression=CompressionType.ZSTD)

@@ -373,6 +373,49 @@ class Recording:
         arrays = {name: cut(getattr(self, name)) for name in (*JOINT_SIGNALS, "t", "contact", "gesture")}
         return Recording(**arrays, truth=truth, meta=self.meta)
 
+    def to_pandas(self):
+        """A pandas DataFrame, one row per sample: ``t`` (s), ``time_ns`` (absolute stamp), each signal per
+        joint as ``<signal>_<k>`` (k = 1..n), ``contact`` and ``gesture`` where labelled, sim truth as
+        ``truth_tau_ext_<k>``, ``truth_link``, ``truth_force_x/y/z``. `from_pandas` reads it back."""
+        import pandas as pd
+
+        columns: dict[str, Any] = {"t": self.t}
+        start = int(self.meta.extra.get("start_time_ns", 0) or 0)
+        columns["time_ns"] = np.round(self.t * 1e9).astype(np.int64) + start
+        for name in JOINT_SIGNALS:
+            values = getattr(self, name)
+            if values is not None:
+                columns.update({f"{name}_{j + 1}": values[:, j] for j in range(self.n_joints)})
+        for name in ("contact", "gesture"):
+            if getattr(self, name) is not None:
+                columns[name] = getattr(self, name)
+        if self.truth is not None:
+            columns.update({f"truth_tau_ext_{j + 1}": self.truth.tau_ext[:, j] for j in range(self.n_joints)})
+            columns["truth_link"] = self.truth.link
+            columns.update({f"truth_force_{axis}": self.truth.force[:, i] for i, axis in enumerate("xyz")})
+        return pd.DataFrame(columns)
+
+    @classmethod
+    def from_pandas(cls, frame, meta: RecordingMeta) -> Recording:
+        """A recording from a DataFrame laid out as `to_pandas` writes it (validated as any recording)."""
+        if "t" not in frame.columns:
+            raise RecordingError(f"recording {meta.name!r}: the DataFrame has no 't' column")
+
+        def block(prefix: str) -> np.ndarray | None:
+            names = [c for c in frame.columns if str(c).startswith(prefix + "_") and str(c)[len(prefix) + 1:].isdigit()]
+            if not names:
+                return None
+            names.sort(key=lambda c: int(str(c)[len(prefix) + 1:]))
+            return frame[names].to_numpy(dtype=np.float64)
+
+        signals = {name: block(name) for name in JOINT_SIGNALS}
+        labels = {name: frame[name].to_numpy() for name in ("contact", "gesture") if name in frame.columns}
+        truth = None
+        if "truth_link" in frame.columns:
+            truth = Truth(tau_ext=block("truth_tau_ext"), link=frame["truth_link"].to_numpy(),
+                          force=frame[[f"truth_force_{a}" for a in "xyz"]].to_numpy(dtype=np.float64))
+        return cls(t=frame["t"].to_numpy(dtype=np.float64), meta=meta, truth=truth, **signals, **labels)
+
     def replace(self, **changes: Any) -> Recording:
         """A copy with some fields replaced (validated again)."""
         return dataclasses.replace(self, **changes)

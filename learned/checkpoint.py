@@ -34,8 +34,8 @@ def _versions() -> dict[str, str]:
             "python": platform.python_version()}
 
 
-def save_checkpoint(detector, path: str | os.PathLike, *, force: bool = False) -> Path:
-    """Write a fitted `NetworkDetector` to ``path`` (atomically)."""
+def save_checkpoint(detector, path: str | os.PathLike, *, force: bool = False, name: str | None = None) -> Path:
+    """Write a fitted `NetworkDetector` to ``path`` (atomically); ``name`` is its registry name, if any."""
     import torch
 
     from contactbench.data.atomic import atomic_output
@@ -55,6 +55,7 @@ def save_checkpoint(detector, path: str | os.PathLike, *, force: bool = False) -
         "normalisation": "none (as the paper)",
         "training": {
             **{k: v for k, v in detector.training_summary_.items() if k != "class_counts"},
+            **({"detector": name} if name else {}),
             "class_counts": {str(k): v for k, v in detector.training_summary_["class_counts"].items()},
             "epochs": report.epochs, "best_epoch": report.best_epoch, "seconds": report.seconds,
             "validation_loss": [float(v) for v in report.validation_loss],

@@ -1,0 +1,107 @@
+"""Decisions out: every detector's decisions over a recording, as files the lab's tools open.
+
+Per recording ``<out>/<name>.mcap`` holds the recording's own topics plus one topic
+per detector, ``/contactbench/detections/<detector>`` (contact, gesture, score and
+the per-joint residual at every sample), with the source's absolute stamps, so
+Foxglove plots them over the signals (`foxglove_layout`). ``<name>.parquet`` and
+``<name>.csv`` hold the same as a table: the recording's columns
+(`Recording.to_pandas`) and ``<detector>.contact``, ``.gesture``, ``.score`` per detector.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+from contactbench.compare.evaluate import conform_rate
+from contactbench.data.detector import Detector
+from contactbench.data.errors import ContactbenchError, OutputExistsError
+from contactbench.data.recording import Recording
+
+SIGNAL_TOPICS = {
+    "tau_J (Nm)": ("/franka_robot_state_broadcaster/measured_joint_states", "effort"),
+    "tau_ext, robot's estimate (Nm)": ("/franka_robot_state_broadcaster/external_joint_torques", "effort"),
+    "q (rad)": ("/franka_robot_state_broadcaster/measured_joint_states", "position"),
+}
+
+
+def write_detections(
+    detectors: dict[str, Detector], recordings: list[Recording], out: str | os.PathLike, *, tables: bool = True,
+    force: bool = False, resample: bool = False, progress: Callable[[Iterable], Iterable] | None = None,
+) -> list[Path]:
+    """Run every fitted detector on every recording and write the files; returns the paths written."""
+    from contactbench.data.mcap_io import write_mcap
+
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ContactbenchError(f"--out {out}: exists and is not a folder")
+    rates = {d.get_tag("sample_rate") for d in detectors.values()} - {None}
+    if len(rates) > 1:
+        raise ContactbenchError(f"the detectors expect different rates ({', '.join(f'{r:g} Hz' for r in rates)}); "
+                                "run them in separate calls")
+    suffixes = (".mcap", ".parquet", ".csv") if tables else (".mcap",)
+    targets = [out / f"{r.name}{s}" for r in recordings for s in suffixes]
+    clash = [p for p in targets if p.exists()]
+    if clash and not force:
+        raise OutputExistsError(f"{clash[0]}: already exists (use --force to overwrite)")
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for recording in progress(recordings) if progress else recordings:
+        for detector in detectors.values():
+            [recording] = conform_rate(detector, [recording], resample=resample)
+        decisions = {name: detector.process(recording) for name, detector in detectors.items()}
+        written.append(write_mcap(recording, out / f"{recording.name}.mcap", force=True, detections=decisions))
+        if tables:
+            frame = recording.to_pandas()
+            for name, result in decisions.items():
+                table = result.to_pandas()
+                frame = frame.join(table.rename(columns={c: f"{name}.{c}" for c in table.columns}))
+            written += [_atomic_table(frame, out / f"{recording.name}.parquet"),
+                        _atomic_table(frame, out / f"{recording.name}.csv")]
+    return written
+
+
+def _atomic_table(frame, path: Path) -> Path:
+    from contactbench.data.atomic import atomic_output
+
+    with atomic_output(path, force=True) as tmp:
+        if path.suffix == ".parquet":
+            frame.to_parquet(tmp, index=False)
+        else:
+            frame.to_csv(tmp, index=False)
+    return path
+
+
+def foxglove_layout(detectors: Iterable[str] | None = None, n_joints: int = 7) -> str:
+    """A Foxglove layout (JSON text): tau_J, tau_ext, residuals and decisions against the labels, one plot each."""
+    from contactbench.compare import registry
+
+    names = list(detectors) if detectors is not None else registry.names()
+    plots = {}
+    for k, (title, (topic, field)) in enumerate(SIGNAL_TOPICS.items(), start=1):
+        plots[f"Plot!signals{k}"] = _plot(title, [(f"{topic}.{field}[{j}]", f"joint {j + 1}") for j in range(n_joints)])
+    plots["Plot!residual"] = _plot("observer residuals (Nm, bias-free)", [
+        (f"/contactbench/detections/{name}.channels[{j}]", f"{name} {j + 1}")
+        for name in names[:3] for j in range(n_joints)])
+    plots["Plot!decisions"] = _plot("labels and decisions (contact 0/1)", [
+        ("/contactbench/labels.contact", "label: contact"), ("/contactbench/labels.gesture", "label: gesture"),
+        *((f"/contactbench/detections/{name}.contact", name) for name in names)])
+    plots["Plot!gestures"] = _plot("gestures (0 NC, 1 ST, 2 P, 3 G, 4 DT)", [
+        ("/contactbench/labels.gesture", "label"), *((f"/contactbench/detections/{name}.gesture", name) for name in names)])
+    order = list(plots)
+    layout: dict | str = order[-1]
+    for key in reversed(order[:-1]):
+        layout = {"direction": "column", "first": key, "second": layout, "splitPercentage": 100 / (len(order) - order.index(key))}
+    return json.dumps({"configById": plots, "globalVariables": {}, "userNodes": {}, "playbackConfig": {"speed": 1.0},
+                       "layout": layout}, indent=2) + "\n"
+
+
+def _plot(title: str, series: list[tuple[str, str]]) -> dict:
+    return {
+        "title": title, "isSynced": True, "showLegend": True, "legendDisplay": "floating", "showXAxisLabels": True,
+        "showYAxisLabels": True, "xAxisVal": "timestamp",
+        "paths": [{"value": path, "label": label, "enabled": True, "timestampMethod": "headerStamp"}
+                  for path, label in series],
+    }

@@ -1,0 +1,224 @@
+"""Keep a fitted detector: `save_model` and `load_model`.
+
+Learned network detectors are stored as their weights-only torch checkpoint
+(`contactbench.learned.checkpoint`, ``.pt``). Every other detector is stored as a
+small JSON document (``.json``): its registry name, its plain parameters, and its
+fitted state (thresholds, noise sigmas, the fitted rule, a decision tree as arrays),
+with a SHA-256 of that state. Loading rebuilds the preset by name, applies the
+parameters and sets the state; nothing in the file is executed or imported, and
+a class that is not the preset's is refused.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from contactbench.compare import registry
+from contactbench.data.detector import Detector
+from contactbench.data.errors import DetectorError, FormatError
+from contactbench.data.params import Params
+
+FORMAT = "contactbench-model"
+VERSION = 1
+
+
+def is_network(detector: Detector) -> bool:
+    """Whether the detector is stored as a torch checkpoint."""
+    from contactbench.learned.detector import NetworkDetector
+
+    return isinstance(detector, NetworkDetector)
+
+
+def save_model(name: str, detector: Detector, path: str | os.PathLike, *, force: bool = False) -> Path:
+    """Write a fitted detector of registry name ``name``: ``.pt`` for networks, ``.json`` for the others."""
+    from contactbench.data.atomic import atomic_output
+
+    path = Path(path)
+    if not detector.is_fitted or not getattr(detector, "fitted_", False):
+        raise DetectorError(f"{name}: only a fitted detector can be saved")
+    if is_network(detector):
+        if path.suffix != ".pt":
+            raise DetectorError(f"{path}: a network detector is kept as a torch checkpoint: name the file *.pt")
+        from contactbench.learned.checkpoint import save_checkpoint
+
+        return save_checkpoint(detector, path, force=force, name=name)
+    if path.suffix != ".json":
+        raise DetectorError(f"{path}: {name} is kept as JSON: name the file *.json")
+    state = _encode_state(detector, name)
+    text = json.dumps(state, sort_keys=True)
+    content = {
+        "format": FORMAT, "version": VERSION, "detector": name, "class": _class_name(detector),
+        "params": _plain(detector.leaf_params()), "state": state,
+        "state_sha256": hashlib.sha256(text.encode()).hexdigest(),
+    }
+    with atomic_output(path, force=force) as tmp:
+        tmp.write_text(json.dumps(content, indent=1) + "\n")
+    return path
+
+
+def load_model(path: str | os.PathLike) -> tuple[str, Detector]:
+    """(registry name, fitted detector) from a file written by `save_model`."""
+    path = Path(path)
+    if not path.is_file():
+        raise FormatError(f"{path}: model file not found")
+    with open(path, "rb") as stream:
+        magic = stream.read(2)
+    if magic == b"PK":  # a torch zip archive
+        from contactbench.learned.checkpoint import load_checkpoint
+
+        detector = load_checkpoint(path)
+        return detector.training_summary_.get("detector") or detector.network, detector
+    try:
+        content = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise FormatError(f"{path}: not a contactbench model ({type(exc).__name__})") from None
+    if not isinstance(content, dict) or content.get("format") != FORMAT:
+        raise FormatError(f"{path}: not a contactbench model (no format {FORMAT!r})")
+    if content.get("version") != VERSION:
+        raise FormatError(f"{path}: model version {content.get('version')!r}, this contactbench reads {VERSION}")
+    name, params, state = content.get("detector"), content.get("params"), content.get("state")
+    if not isinstance(name, str) or not isinstance(params, dict) or not isinstance(state, dict):
+        raise FormatError(f"{path}: model fields 'detector', 'params' and 'state' are malformed")
+    digest = hashlib.sha256(json.dumps(state, sort_keys=True).encode()).hexdigest()
+    if digest != content.get("state_sha256"):
+        raise FormatError(f"{path}: the fitted state does not match its SHA-256 (damaged or edited)")
+    try:
+        detector = registry.make(name, **params)
+    except DetectorError as exc:
+        raise FormatError(f"{path}: {exc}") from None
+    if _class_name(detector) != content.get("class"):
+        raise FormatError(f"{path}: {name!r} is a {_class_name(detector)}, the file holds a {content.get('class')!r}")
+    _decode_state(detector, state, path)
+    return name, detector
+
+
+# ------------------------------------------------------------------ encoding
+def _class_name(obj: Any) -> str:
+    return f"{type(obj).__module__}:{type(obj).__qualname__}"
+
+
+def _plain(value: Any) -> Any:
+    from contactbench.data.atomic import plain
+
+    return plain(value)
+
+
+def _encode_state(obj: Any, where: str) -> dict[str, Any]:
+    """Fitted attributes (``name_``) of a detector or part, as JSON values."""
+    return {key: _encode(value, f"{where}.{key}") for key, value in sorted(vars(obj).items())
+            if key.endswith("_") and not key.startswith("_")}
+
+
+def _encode(value: Any, where: str) -> Any:
+    from sklearn.tree import DecisionTreeClassifier
+
+    if isinstance(value, np.ndarray):
+        return {"array": value.tolist(), "dtype": value.dtype.str}
+    if isinstance(value, (bool, int, float, str)) or value is None:
+        return value
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, (list, tuple)):
+        return [_encode(v, where) for v in value]
+    if isinstance(value, dict) and all(isinstance(k, str) for k in value):
+        return {"mapping": {k: _encode(v, where) for k, v in value.items()}}
+    if isinstance(value, Params):
+        return {"part": _class_name(value), "params": _plain(value.leaf_params()), "state": _encode_state(value, where)}
+    if isinstance(value, DecisionTreeClassifier):
+        tree = value.tree_.__getstate__()
+        nodes = tree["nodes"]
+        return {"decision_tree": {
+            "params": _plain(value.get_params()), "classes": value.classes_.tolist(),
+            "n_features": int(value.n_features_in_), "max_depth": int(tree["max_depth"]),
+            "node_count": int(tree["node_count"]), "nodes": {f: nodes[f].tolist() for f in nodes.dtype.names},
+            "node_dtype": [[f, nodes.dtype[f].str] for f in nodes.dtype.names], "values": tree["values"].tolist(),
+        }}
+    raise DetectorError(f"{where}: a {type(value).__name__} cannot be kept in a JSON model yet; refit it instead")
+
+
+def _decode_state(obj: Any, state: dict[str, Any], path: Path) -> None:
+    for key, value in state.items():
+        if not (isinstance(key, str) and key.isidentifier() and key.endswith("_") and not key.startswith("_")):
+            raise FormatError(f"{path}: fitted attribute {key!r} is not allowed")
+        setattr(obj, key, _decode(value, path, obj))
+
+
+def _decode(value: Any, path: Path, owner: Any) -> Any:
+    if isinstance(value, list):
+        return [_decode(v, path, owner) for v in value]
+    if not isinstance(value, dict):
+        return value
+    if "array" in value:
+        try:
+            return np.asarray(value["array"], dtype=np.dtype(str(value["dtype"])))
+        except (TypeError, ValueError):
+            raise FormatError(f"{path}: an array of the model is malformed") from None
+    if "mapping" in value:
+        return {k: _decode(v, path, owner) for k, v in value["mapping"].items()}
+    if "part" in value:
+        return _decode_part(value, path, owner)
+    if "decision_tree" in value:
+        return _decode_tree(value["decision_tree"], path)
+    raise FormatError(f"{path}: unknown value in the fitted state")
+
+
+def _decode_part(value: dict[str, Any], path: Path, owner: Any) -> Params:
+    """A fitted part (a rule, a nested detector): the owner's own part of that class, refitted from the state."""
+    candidates = [v for v in vars(owner).values() if isinstance(v, Params)] if isinstance(owner, Params) else []
+    for candidate in candidates:
+        if _class_name(candidate) == value["part"]:
+            part = candidate.clone()
+            break
+    else:
+        part = _allowed_part(value["part"], path)
+    try:
+        part.set_params(**value.get("params", {}))
+    except DetectorError as exc:
+        raise FormatError(f"{path}: {exc}") from None
+    _decode_state(part, value.get("state", {}), path)
+    if hasattr(part, "fitted_") or isinstance(part, Detector):
+        part.fitted_ = True
+    return part
+
+
+def _allowed_part(name: str, path: Path) -> Params:
+    """A fresh part of one of contactbench's own part classes, by its ``module:Class`` name."""
+    from contactbench.observers import detector, residuals, thresholds
+
+    module, _, qualname = name.partition(":")
+    for source in (residuals, thresholds, detector):
+        if source.__name__ == module and isinstance(getattr(source, qualname, None), type):
+            cls = getattr(source, qualname)
+            if issubclass(cls, Params):
+                return cls()
+    raise FormatError(f"{path}: part class {name!r} is not one contactbench builds")
+
+
+def _decode_tree(value: dict[str, Any], path: Path):
+    from sklearn.tree import DecisionTreeClassifier
+    from sklearn.tree._tree import Tree
+
+    try:
+        dtype = np.dtype([(f, np.dtype(s)) for f, s in value["node_dtype"]])
+        nodes = np.zeros(int(value["node_count"]), dtype=dtype)
+        for field in dtype.names:
+            nodes[field] = value["nodes"][field]
+        classes = np.asarray(value["classes"])
+        tree = DecisionTreeClassifier(**value["params"])
+        tree.classes_ = classes
+        tree.n_classes_ = int(classes.size)
+        tree.n_features_in_ = int(value["n_features"])
+        tree.n_outputs_ = 1
+        inner = Tree(tree.n_features_in_, np.array([classes.size], dtype=np.intp), 1)
+        inner.__setstate__({"max_depth": int(value["max_depth"]), "node_count": int(value["node_count"]),
+                            "nodes": nodes, "values": np.asarray(value["values"], dtype=np.float64)})
+        tree.tree_ = inner
+    except (KeyError, TypeError, ValueError) as exc:
+        raise FormatError(f"{path}: the decision tree of the model is malformed ({exc})") from None
+    return tree
