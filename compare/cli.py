@@ -27,15 +27,25 @@ app = typer.Typer(
 )
 
 
+def one_line(text: str) -> str:
+    """A message as one printable line: whitespace runs become one space, control characters are escaped."""
+    flat = " ".join(str(text).split())
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in flat)
+
+
 def _user_errors(command):
-    """Turn a ContactbenchError into one clear line and exit status 2."""
+    """Turn a user's mistake (a ContactbenchError, or a file the system refuses) into one line and exit status 2."""
 
     @functools.wraps(command)
     def wrapper(*args, **kwargs):
         try:
             return command(*args, **kwargs)
         except ContactbenchError as exc:
-            typer.echo(f"compare: error: {exc}", err=True)
+            typer.echo(f"compare: error: {one_line(exc)}", err=True)
+            raise typer.Exit(2) from None
+        except OSError as exc:  # permission denied, a folder where a file should be, a full disk ...
+            where = f"{exc.filename}: " if exc.filename else ""
+            typer.echo(f"compare: error: {one_line(where + (exc.strerror or str(exc)))}", err=True)
             raise typer.Exit(2) from None
         except KeyboardInterrupt:
             typer.echo("compare: interrupted", err=True)
@@ -111,6 +121,23 @@ def import_(
     typer.echo(f"{out}: {len(dataset)} recordings, {size / 1e6:.2f} MB, index {out / 'dataset.json'}")
 
 
+def _check_output_file(option: str, path: Path | None, force: bool) -> None:
+    """An output file: not a folder, its folder writable, not overwritten without --force."""
+    import os
+
+    from contactbench.data.errors import OutputExistsError
+
+    if path is None:
+        return
+    if path.is_dir():
+        raise ContactbenchError(f"{option} {path}: is a folder, give a file name")
+    if path.exists() and not force:
+        raise OutputExistsError(f"{path}: already exists (use --force to overwrite)")
+    parent = path.parent if str(path.parent) else Path(".")
+    if parent.exists() and not os.access(parent, os.W_OK):
+        raise ContactbenchError(f"{option} {path}: folder {parent} is not writable")
+
+
 def _check_number(option: str, value: float, *, minimum: float | None = None, maximum: float | None = None,
                   strict: bool = False) -> None:
     """One clear error for a number option that is not finite or out of range."""
@@ -159,6 +186,11 @@ def simulate(
 
     if fs not in (200.0, 1000.0):
         raise ContactbenchError(f"--fs {fs:g}: the simulator records at 200 or 1000 Hz")
+    for option, value, least in (("--recordings-per-gesture", recordings_per_gesture, 1),
+                                 ("--touches-per-recording", touches_per_recording, 1),
+                                 ("--free-motion", free_motion, 0), ("--jobs", jobs, 1)):
+        if value < least:
+            raise ContactbenchError(f"{option} {value}: must be at least {least}")
     spec_args: dict[str, Any] = dict(
         seed=seed, robot=robot, recordings_per_gesture=recordings_per_gesture, touches_per_recording=touches_per_recording,
         free_motion_recordings=free_motion, config=SimulationConfig(fs_record=fs),
@@ -256,10 +288,9 @@ def score(
     from contactbench.compare.evaluate import conform_rate, evaluate, leave_one_out as loo, summarize
     from contactbench.data.atomic import write_json
     from contactbench.data.dataset import load_recordings
-    from contactbench.data.errors import OutputExistsError
 
-    if json_out is not None and json_out.exists() and not force:
-        raise OutputExistsError(f"{json_out}: already exists (use --force to overwrite)")
+    _check_number("--allowable-delay", allowable_delay, minimum=0.0)
+    _check_output_file("--json", json_out, force)
     split = train_poses is not None or test_poses is not None
     if sum((leave_one_out, bool(train), split)) > 1:
         raise ContactbenchError("--leave-one-out, --train and --train-poses/--test-poses exclude each other")
@@ -305,12 +336,12 @@ def tune(
     from contactbench.compare import registry
     from contactbench.compare.tuning import plot_sweep, tune as run_tune, write_config
     from contactbench.data.dataset import load_recordings
-    from contactbench.data.errors import OutputExistsError
 
+    _check_number("--target-far", target_far, minimum=0.0, maximum=100.0)
+    _check_number("--allowable-delay", allowable_delay, minimum=0.0)
     plot = plot or out.with_suffix(".png")
-    for target in (out, plot):
-        if target.exists() and not force:
-            raise OutputExistsError(f"{target}: already exists (use --force to overwrite)")
+    for option, target in (("--out", out), ("--plot", plot)):
+        _check_output_file(option, target, force)
     model = registry.make(detector, **{**_load_config(config, detector), **_parse_params(param)})
     recordings = load_recordings(_resolve_data(data))
     if train_poses:
@@ -320,8 +351,15 @@ def tune(
             raise ContactbenchError(f"--train-poses {train_poses}: no such recordings")
     result = run_tune(detector, model, recordings, target_far=None if maximize else target_far, maximize=maximize,
                       allowable_delay=allowable_delay)
-    write_config(result, out, force=force, allowable_delay=allowable_delay)
-    plot_sweep(result, plot, force=force)
+    existed = {target: target.exists() for target in (out, plot)}
+    try:  # both outputs or neither
+        plot_sweep(result, plot, force=force)
+        write_config(result, out, force=force, allowable_delay=allowable_delay)
+    except BaseException:
+        for target, was in existed.items():
+            if not was:
+                target.unlink(missing_ok=True)
+        raise
     chosen = result.chosen
     typer.echo(
         f"{detector}: threshold_scale {chosen.scale:g} ({result.criterion}) on {len(recordings)} training recordings: "
@@ -349,6 +387,7 @@ def run(
     test: Annotated[Optional[list[Path]], typer.Option("--test", help="... and these dataset folders test")] = None,
     resample: Annotated[bool, typer.Option("--resample", help="convert recordings whose rate differs from a detector's")] = False,
     save_models: Annotated[bool, typer.Option("--save-models", help="keep every job's fitted detector under <out>/models/")] = False,
+    force: Annotated[bool, typer.Option("--force", help="write into --out even if it holds files of other origin")] = False,
 ) -> None:
     """Fit and score detectors under a protocol (or --train/--test folders) and write the report (cached, resumable)."""
     from contactbench.compare.harness import (
@@ -399,7 +438,8 @@ def run(
                         seed=seed, jobs=jobs, scheduler=scheduler, params=params,
                         target_far=None if no_tune else target_far, train=[str(p) for p in train or []],
                         test=[str(p) for p in test or []], resample=resample, save_models=save_models)
-    folder = run_all(config_, progress=lambda items, total: _progress_n(items, total, "(detector, fold) jobs"))
+    folder = run_all(config_, progress=lambda items, total: _progress_n(items, total, "(detector, fold) jobs"),
+                     force=force)
     typer.echo(f"report: {folder / 'report.html'} (also report.md, metrics.json, metrics.csv)")
 
 
@@ -462,10 +502,8 @@ def fit(
     from contactbench.compare.evaluate import conform_rate
     from contactbench.compare.models import save_model
     from contactbench.data.dataset import load_recordings
-    from contactbench.data.errors import OutputExistsError
 
-    if out.exists() and not force:
-        raise OutputExistsError(f"{out}: already exists (use --force to overwrite)")
+    _check_output_file("--out", out, force)
     params = {**_load_config(config, detector), **_parse_params(param)}
     if binary:
         params["binary"] = True

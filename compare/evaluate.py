@@ -67,6 +67,10 @@ def evaluate(
     allowable_delay: float = DEFAULT_ALLOWABLE_DELAY,
 ) -> list[RecordingScore]:
     """Fit a clone of ``detector`` on ``train`` (if any), then score every test recording."""
+    unlabelled = [r.name for r in test if r.contact is None]
+    if unlabelled:
+        raise DetectorError(f"recordings without labels cannot be scored: {', '.join(unlabelled[:10])} "
+                            "(label them with `compare label`, or run `compare detect` on them)")
     model = detector.clone()
     if train:
         overlap = {r.name for r in train} & {r.name for r in test}

@@ -18,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import sys
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -37,6 +38,8 @@ from contactbench.data.dataset import Dataset
 from contactbench.data.errors import ContactbenchError, FormatError
 
 STREAM_SAMPLES = 300
+LOCK = ".compare-run.lock"
+JOB_KEY = re.compile(r"[0-9a-f]{20}")
 #: Folders of the installed package whose files define the results (code and shipped protocols).
 SOURCE_FOLDERS = (".", "data", "data/sim", "observers", "representations", "learned", "compare",
                   "compare/protocol_files")
@@ -338,37 +341,121 @@ def _on_dask(jobs: list[Job], address: str) -> Iterable[JobResult]:
         client.close()
 
 
-def run(config: RunConfig, *, progress=None) -> Path:
+RUN_FILES = {"run.json", "report.md", "report.html", "metrics.json", "metrics.csv", "jobs", "figures", "models", LOCK}
+
+
+def check_run_folder(out: Path, *, force: bool = False) -> None:
+    """A run writes only into an empty folder or a folder of an earlier run (or anywhere with ``force``)."""
+    if out.exists() and not out.is_dir():
+        raise ContactbenchError(f"--out {out}: exists and is not a folder")
+    if force or not out.exists() or (out / "run.json").is_file():
+        return
+    foreign = sorted(p.name for p in out.iterdir() if p.name not in RUN_FILES or p.name in ("report.md", "metrics.json"))
+    if foreign:
+        raise ContactbenchError(f"--out {out}: holds files that are not a contactbench run ({', '.join(foreign[:4])}); "
+                                "choose another folder or use --force to write there")
+
+
+class RunLock:
+    """One run at a time per folder: a lock file made with O_EXCL, holding the owner's pid.
+
+    A second run into the same folder refuses with a clear message; a lock left by a
+    process that no longer exists (a killed run) is taken over.
+    """
+
+    def __init__(self, out: Path):
+        self.path = out / LOCK
+
+    def __enter__(self) -> RunLock:
+        for _ in range(2):
+            try:
+                descriptor = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                owner = self._owner()
+                if owner is not None and _alive(owner):
+                    raise ContactbenchError(f"{self.path.parent}: another compare run (pid {owner}) is writing "
+                                            "there; wait for it or use another --out") from None
+                self.path.unlink(missing_ok=True)  # stale: its run was killed
+                continue
+            with os.fdopen(descriptor, "w") as stream:
+                stream.write(str(os.getpid()))
+            return self
+        raise ContactbenchError(f"{self.path}: cannot take the run lock")
+
+    def _owner(self) -> int | None:
+        try:
+            return int(self.path.read_text().strip())
+        except (OSError, ValueError):
+            return None
+
+    def __exit__(self, *exc) -> None:
+        self.path.unlink(missing_ok=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def run(config: RunConfig, *, progress=None, force: bool = False) -> Path:
     """Execute a run and write its report folder; returns the folder."""
     from contactbench.compare.report import write_report
 
     out = Path(config.out)
+    check_run_folder(out, force=force)
+    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
-    results = execute(config, progress=progress)
-    write_json(out / "run.json", {**asdict(config), "code_version": code_version(),
-                                  "jobs": [r.key for r in results]})
-    write_report(out, results, config)
+    try:
+        with RunLock(out):
+            results = execute(config, progress=progress)
+            write_json(out / "run.json", {**asdict(config), "code_version": code_version(),
+                                          "jobs": [r.key for r in results]})
+            write_report(out, results, config)
+    except BaseException:
+        jobs = out / "jobs"
+        if jobs.is_dir() and not any(jobs.iterdir()):
+            jobs.rmdir()  # a failed run leaves no empty folders behind
+        if created and out.is_dir() and not any(out.iterdir()):
+            out.rmdir()
+        raise
     return out
 
 
 def load_results(out: str | os.PathLike) -> tuple[RunConfig, list[JobResult]]:
     """A finished run's config and job results, from its folder (for `compare report`)."""
     out = Path(out)
+    index = out / "run.json"
     try:
-        meta = json.loads((out / "run.json").read_text())
+        meta = json.loads(index.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ContactbenchError(f"{out}: not a run folder (no run.json)") from None
-    except json.JSONDecodeError as exc:
-        raise ContactbenchError(f"{out / 'run.json'}: not valid JSON ({exc})") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise FormatError(f"{index}: not valid JSON ({type(exc).__name__})") from None
+    if not isinstance(meta, dict) or not isinstance(meta.get("jobs"), list):
+        raise FormatError(f"{index}: not a contactbench run (no 'jobs' list)")
     keys = meta.pop("jobs")
     meta.pop("code_version", None)
+    bad = [k for k in keys if not (isinstance(k, str) and JOB_KEY.fullmatch(k))]
+    if bad:  # a key is a file name under jobs/: never a path
+        raise FormatError(f"{index}: job key {str(bad[0])[:60]!r} is not a job key")
+    try:
+        config = RunConfig(**meta)
+    except TypeError as exc:
+        raise FormatError(f"{index}: malformed run settings ({exc})") from None
+    if not isinstance(config.detectors, list) or not isinstance(config.protocol, str) or not isinstance(config.seed, int):
+        raise FormatError(f"{index}: malformed run settings")
     results = []
     for key in keys:
         path = out / "jobs" / f"{key}.json"
         if not path.is_file():
             raise ContactbenchError(f"{out}: job result {path.name} is missing; rerun `compare run`")
         results.append(read_job(path))
-    return RunConfig(**meta), results
+    return config, results
 
 
 def load_run(out: str | os.PathLike):

@@ -102,11 +102,12 @@ def entry(name: str) -> Entry:
 def make(name: str, **params: Any) -> Detector:
     """A new detector of a registered name, with ``params`` (``part__name`` for nested ones) over the preset."""
     detector = entry(name).build()
-    if params:
-        try:
+    try:
+        if params:
             detector.set_params(**params)
-        except DetectorError as exc:
-            raise DetectorError(f"detector {name!r}: {exc}") from None
+        detector.check_params()  # the boundary: a bad value is refused before any work
+    except DetectorError as exc:
+        raise DetectorError(f"detector {name!r}: {exc}") from None
     return detector
 
 

@@ -237,6 +237,11 @@ def _best(rows, key, choose):
     return choose(values) if values else None
 
 
+def _md(text: Any) -> str:
+    """Text for a Markdown table or line: no HTML, no cell breaks (names may come from files and plugins)."""
+    return html.escape(" ".join(str(text).split())).replace("|", "&#124;").replace("`", "&#96;")
+
+
 def table_markdown(rows) -> str:
     """The paper-style results table, model-based and learned side by side, best per column in bold."""
     best = {key: _best(rows, key, choose) for key, _, choose in TABLE_COLUMNS}
@@ -248,7 +253,7 @@ def table_markdown(rows) -> str:
             value = row["figures"].get(key, math.nan)
             text = _fmt(value)
             cells.append(f"**{text}**" if best[key] is not None and value == best[key] else text)
-        lines.append(f"| {row['detector']} | {row['family']} | " + " | ".join(cells) + " |")
+        lines.append(f"| {_md(row['detector'])} | {_md(row['family'])} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -284,14 +289,14 @@ def write_report(out: Path, results, config) -> None:
             with atomic_output(out / "figures" / f"{key}.png") as tmp:
                 tmp.write_bytes(png)
     allowance = rows[0]["allowable_delay_s"] * 1000
-    intro = (f"Protocol `{config.protocol}` on `{config.data}`; {len(rows)} detectors, "
+    intro = (f"Protocol {_md(config.protocol)} on {_md(config.data)}; {len(rows)} detectors, "
              f"{len({r.fold for r in results})} fold(s); A = {allowance:.0f} ms; figures pooled over all test "
              "recordings (gesture figures over samples in true and predicted contact).")
     cost = "\n".join(
-        f"| {r['detector']} | {r['cost']['fit_seconds']:.1f} | {_fmt(r['cost']['real_time_factor'] or math.nan)} | "
+        f"| {_md(r['detector'])} | {r['cost']['fit_seconds']:.1f} | {_fmt(r['cost']['real_time_factor'] or math.nan)} | "
         f"{r['cost']['stream_latency_median_us']:.0f} | {r['cost']['stream_latency_p99_us']:.0f} |" for r in rows)
     intervals = "\n".join(
-        f"| {r['detector']} | " + " | ".join(
+        f"| {_md(r['detector'])} | " + " | ".join(
             f"{v[0]:.2f}-{v[1]:.2f}" if (v := r["interval95"].get(k)) else "-"
             for k in ("acc_pct", "dfr_pct", "far_pct", "dd_ms", "gesture_acc_pct")) + " |" for r in rows)
     sections = [
@@ -301,7 +306,7 @@ def write_report(out: Path, results, config) -> None:
         ("Compute cost",
          "| detector | fit s | real-time factor | update median us | update p99 us |\n|---|---|---|---|---|\n" + cost),
     ]
-    markdown = [f"# contactbench report: {config.protocol}", "", intro, ""]
+    markdown = [f"# contactbench report: {_md(config.protocol)}", "", intro, ""]
     for title, body in sections:
         markdown += [f"## {title}", "", body, ""]
     for key, (title, png) in figures.items():
@@ -320,8 +325,8 @@ def _markdown_table_html(text: str) -> str:
     def cell(value: str, tag: str) -> str:
         value = value.strip()
         if value.startswith("**") and value.endswith("**"):
-            return f"<{tag}><b>{html.escape(value[2:-2])}</b></{tag}>"
-        return f"<{tag}>{html.escape(value)}</{tag}>"
+            return f"<{tag}><b>{html.escape(html.unescape(value[2:-2]))}</b></{tag}>"
+        return f"<{tag}>{html.escape(html.unescape(value))}</{tag}>"
 
     rows = "".join("<tr>" + "".join(cell(c, "td") for c in line) + "</tr>" for line in body)
     return "<table><thead><tr>" + "".join(cell(c, "th") for c in head) + f"</tr></thead><tbody>{rows}</tbody></table>"
@@ -334,7 +339,7 @@ def _html(config, intro, sections, figures) -> str:
         "<style>body{font-family:sans-serif;margin:2em;max-width:1200px} table{border-collapse:collapse;font-size:13px}"
         " td,th{border:1px solid #ccc;padding:3px 6px;text-align:right} th{background:#f3f3f3}"
         " td:first-child,th:first-child{text-align:left} img{max-width:100%}</style></head><body>",
-        f"<h1>contactbench report: {html.escape(config.protocol)}</h1><p>{html.escape(intro)}</p>",
+        f"<h1>contactbench report: {html.escape(config.protocol)}</h1><p>{html.escape(html.unescape(intro))}</p>",
     ]
     for title, body in sections:
         parts.append(f"<h2>{html.escape(title)}</h2>{_markdown_table_html(body)}")

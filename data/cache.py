@@ -53,9 +53,10 @@ def load_decoded(cache: Path) -> Recording | None:
             if "truth_tau_ext" in stored.files:
                 truth = Truth(tau_ext=stored["truth_tau_ext"], link=stored["truth_link"], force=stored["truth_force"])
             meta = RecordingMeta.from_dict(json.loads(str(stored["meta"])))
-    except (OSError, ValueError, KeyError):
+        return Recording(**arrays, truth=truth, meta=meta)
+    except Exception:  # a truncated or damaged cache entry is dropped and rebuilt from the MCAP file
+        cache.unlink(missing_ok=True)
         return None
-    return Recording(**arrays, truth=truth, meta=meta)
 
 
 def store_decoded(recording: Recording, cache: Path) -> None:

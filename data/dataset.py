@@ -50,6 +50,28 @@ class DatasetEntry:
         )
 
 
+def _entry(index: Path, k: int, item: Any) -> DatasetEntry:
+    """One index entry, its fields checked (an index is a file anyone can edit)."""
+    kinds = {"file": str, "name": str, "robot": str, "source": str, "n_samples": int, "duration_s": (int, float),
+             "fs": (int, float), "labels": dict}
+    optional = {"pose": str, "trial": str, "link": int}
+    if not isinstance(item, dict):
+        raise FormatError(f"{index}: recordings[{k}] must be an object")
+    unknown = sorted(set(item) - set(kinds) - set(optional))
+    missing = sorted(set(kinds) - set(item))
+    if unknown or missing:
+        raise FormatError(f"{index}: recordings[{k}] has {'unknown' if unknown else 'missing'} field(s) "
+                          f"{', '.join(unknown or missing)}")
+    for name, kind in {**kinds, **optional}.items():
+        value = item.get(name)
+        if (name in optional and value is None) or (isinstance(value, kind) and not isinstance(value, bool)):
+            continue
+        raise FormatError(f"{index}: recordings[{k}] field {name!r} has the wrong type ({type(value).__name__})")
+    if not item["name"] or item["name"] != safe_name(item["name"]):
+        raise FormatError(f"{index}: recordings[{k}] name {item['name'][:80]!r} is not a plain name")
+    return DatasetEntry(**item)
+
+
 @dataclass
 class Dataset:
     """A dataset folder and its index.
@@ -68,17 +90,25 @@ class Dataset:
         if not index.is_file():
             raise FormatError(f"{root}: not a dataset folder (no {INDEX_NAME})")
         try:
-            content = json.loads(index.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise FormatError(f"{index}: not valid JSON ({exc})") from None
+            content = json.loads(index.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+            raise FormatError(f"{index}: not valid JSON ({type(exc).__name__})") from None
         if not isinstance(content, dict) or content.get("format") != INDEX_FORMAT:
             raise FormatError(f"{index}: not a contactbench dataset index (field 'format' is not {INDEX_FORMAT!r})")
-        try:
-            entries = [DatasetEntry(**entry) for entry in content["recordings"]]
-        except (KeyError, TypeError) as exc:
-            raise FormatError(f"{index}: malformed 'recordings' list ({exc})") from None
+        recordings = content.get("recordings")
+        if not isinstance(recordings, list):
+            raise FormatError(f"{index}: field 'recordings' must be a list")
+        entries = [_entry(index, k, item) for k, item in enumerate(recordings)]
+        seen: set[str] = set()
+        inside = root.resolve()
         for entry in entries:
-            if not (root / entry.file).is_file():
+            if entry.name in seen:  # one name twice would let a fold train on its own test recording
+                raise FormatError(f"{index}: recording name {entry.name!r} appears twice")
+            seen.add(entry.name)
+            target = (root / entry.file).resolve()
+            if Path(entry.file).is_absolute() or not target.is_relative_to(inside):
+                raise FormatError(f"{index}: recording {entry.name!r} names file {entry.file!r} outside the dataset folder")
+            if not target.is_file():
                 raise FormatError(f"{index}: recording {entry.name!r} names missing file {entry.file}")
         return cls(root=root, entries=entries)
 
@@ -175,10 +205,16 @@ def import_sources(
         recordings.append(recording)
     for recording in recordings:
         file = f"{recording.name}.mcap"
+        existed = (root / file).exists()
         write_mcap(recording, root / file, force=force)
-        by_name[recording.name] = DatasetEntry.describe(recording, file)
-        dataset.entries = list(by_name.values())
-        dataset.save_index()  # after every file, so an interrupted import keeps a true index
+        try:
+            by_name[recording.name] = DatasetEntry.describe(recording, file)
+            dataset.entries = list(by_name.values())
+            dataset.save_index()  # after every file, so an interrupted import keeps a true index
+        except BaseException:
+            if not existed:  # no file the index does not name
+                (root / file).unlink(missing_ok=True)
+            raise
     return dataset
 
 

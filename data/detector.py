@@ -181,6 +181,7 @@ class Detector(Params, ABC):
         recordings = list(recordings)
         if not recordings or not all(isinstance(r, Recording) for r in recordings):
             raise DetectorError(f"{type(self).__name__}.fit needs a non-empty list of Recording objects")
+        self.check_params()
         self._forget()
         self._fit(recordings)
         self.fitted_ = True
@@ -198,6 +199,7 @@ class Detector(Params, ABC):
         """Start a new recording (clears buffers and integrators). Returns self."""
         if not self.is_fitted:
             raise NotFittedError(f"{type(self).__name__} needs fit() before use")
+        self.check_params()
         self._reset(meta)
         self._ready = True
         self._last: Decision | None = None

@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import gzip
+import zlib
 import re
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -87,7 +88,8 @@ def read_paper_csv(path: str | Path) -> Recording:
         frame = pd.read_csv(path, compression="infer")
     except FileNotFoundError:
         raise FormatError(f"{path}: file not found") from None
-    except (OSError, EOFError, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+    except (OSError, EOFError, UnicodeDecodeError, zlib.error, ValueError, pd.errors.ParserError,
+            pd.errors.EmptyDataError) as exc:
         raise FormatError(f"{path}: not a readable CSV ({exc})") from None
     missing = [c for c in PAPER_COLUMNS if c not in frame.columns]
     if missing:
@@ -102,6 +104,9 @@ def read_paper_csv(path: str | Path) -> Recording:
         raise FormatError(f"{path}: column {column!r} has a missing or non-numeric value at data row {row + 1}")
 
     numeric, dropped = _drop_repeated_rows(path, numeric)
+    times = numeric["time"].to_numpy(dtype=np.float64)
+    if times.size < 2 or not (np.all(np.isfinite(times)) and times.min() >= 0 and times.max() < 2.0**31):
+        raise FormatError(f"{path}: column 'time' must hold at least two finite seconds in [0, 2^31)")
 
     def block(name: str) -> np.ndarray:
         return numeric[[f"{name}{j}" for j in range(N_JOINTS)]].to_numpy(dtype=np.float64)
@@ -144,9 +149,12 @@ def _read_numbers(path: Path) -> np.ndarray:
     opener = gzip.open if path.suffix == ".gz" else open
     try:
         with opener(path, "rt") as stream:
-            return np.loadtxt(stream, dtype=np.float64, ndmin=1)
-    except (OSError, EOFError, ValueError) as exc:
-        raise FormatError(f"{path}: cannot read numbers ({exc})") from None
+            values = np.loadtxt(stream, dtype=np.float64, ndmin=1)
+    except (OSError, EOFError, ValueError, UnicodeDecodeError, zlib.error) as exc:
+        raise FormatError(f"{path}: cannot read numbers ({type(exc).__name__})") from None
+    if values.size == 0 or not np.all(np.isfinite(values)):
+        raise FormatError(f"{path}: holds no numbers, or non-finite ones")
+    return values
 
 
 def read_gaz_log(folder: str | Path) -> Recording:

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from contactbench.data.atomic import atomic_output
-from contactbench.data.errors import FormatError
+from contactbench.data.errors import FormatError, RecordingError
 from contactbench.data.recording import GESTURES, Recording, RecordingMeta, Truth
 from contactbench.data.robots import ROBOTS
 
@@ -122,6 +122,8 @@ def write_mcap(recording: Recording, path: str | os.PathLike, *, force: bool = F
     path = Path(path)
     store = typestore()
     stamps = _time_ns(recording)
+    if stamps[-1] >= 2**31 * 1_000_000_000:
+        raise FormatError(f"{path}: recording {recording.name!r} ends beyond 2^31 s, which ROS stamps cannot hold")
     if stamps[0] < 0:
         raise FormatError(
             f"{path}: recording {recording.name!r} starts at {recording.t[0]} s; MCAP stamps cannot be negative "
@@ -302,7 +304,10 @@ def read_mcap(path: str | os.PathLike, *, cache: bool = True) -> Recording:
         raise FormatError(f"{path}: missing topic {MEASURED_TOPIC} (the measured joint states)")
 
     if "meta" in stored:
-        meta = RecordingMeta.from_dict(json.loads(stored["meta"]))
+        try:
+            meta = RecordingMeta.from_dict(json.loads(stored["meta"]))
+        except (json.JSONDecodeError, RecursionError, RecordingError) as exc:
+            raise FormatError(f"{path}: damaged metadata record ({one_line_error(exc)})") from None
     else:
         meta = RecordingMeta(name=path.stem, source=str(path))
     measured = columns[MEASURED_TOPIC]
@@ -337,7 +342,14 @@ def read_mcap(path: str | os.PathLike, *, cache: bool = True) -> Recording:
         signals["gesture"] = gesture if stored.get("gesture_labels", "false") == "true" else None
     if TRUTH_TOPIC in columns:
         truth = columns[TRUTH_TOPIC]
-        signals["truth"] = Truth(
-            tau_ext=np.stack(truth["tau_ext"]), link=np.asarray(truth["link"]), force=np.stack(truth["force"])
-        )
-    return Recording(t=t, meta=meta, **signals)
+        signals["truth"] = Truth(tau_ext=_stack(path, TRUTH_TOPIC, "tau_ext", truth["tau_ext"]),
+                                 link=np.asarray(truth["link"]), force=_stack(path, TRUTH_TOPIC, "force", truth["force"]))
+    try:
+        return Recording(t=t, meta=meta, **signals)
+    except RecordingError as exc:
+        raise FormatError(f"{path}: {exc}") from None
+
+
+def one_line_error(exc: BaseException) -> str:
+    """An exception's message on one line (JSON and numpy messages carry newlines)."""
+    return " ".join(str(exc).split())[:200]

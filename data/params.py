@@ -12,15 +12,100 @@ from __future__ import annotations
 
 import copy
 import inspect
-from typing import Any
+import math
+from collections.abc import Callable
+from typing import Any, ClassVar
 
 import numpy as np
 
 from contactbench.data.errors import DetectorError
 
 
+# ------------------------------------------------------------------ constraints
+#: A constraint checks one parameter value; it returns what is wrong with it, or None.
+Constraint = Callable[[Any], "str | None"]
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
+def number(low: float | None = None, high: float | None = None, *, open_low: bool = False, open_high: bool = False,
+           none: bool = False, integer: bool = False) -> Constraint:
+    """A finite number (an integer with ``integer``) within [low, high] (ends open on request), or None."""
+    def check(value: Any) -> str | None:
+        if value is None:
+            return None if none else "must be set"
+        if not _is_number(value) or (integer and not isinstance(value, (int, np.integer))):
+            return f"must be {'a whole number' if integer else 'a number'}"
+        if not math.isfinite(float(value)):
+            return "must be finite"
+        if low is not None and (value < low or (open_low and value == low)):
+            return f"must be {'>' if open_low else '>='} {low:g}"
+        if high is not None and (value > high or (open_high and value == high)):
+            return f"must be {'<' if open_high else '<='} {high:g}"
+        return None
+    return check
+
+
+def positive(*, none: bool = False, sequence: bool = False) -> Constraint:
+    """A positive, finite number (or, with ``sequence``, a list of them: one per joint), or None."""
+    single = number(0.0, open_low=True, none=none)
+
+    def check(value: Any) -> str | None:
+        if sequence and isinstance(value, (list, tuple, np.ndarray)) and not isinstance(value, str):
+            if len(value) == 0:
+                return "must not be empty"
+            problems = [single(v) for v in np.asarray(value, dtype=object).ravel()]
+            return next((f"holds a value that {p}" for p in problems if p), None)
+        return single(value)
+    return check
+
+
+def one_of(*choices: Any) -> Constraint:
+    """One of the given values."""
+    def check(value: Any) -> str | None:
+        return None if any(value is c or (type(value) is type(c) and value == c) for c in choices) else \
+            f"must be one of {', '.join(repr(c) for c in choices)}"
+    return check
+
+
+def instance(kind: type, *, none: bool = True) -> Constraint:
+    """An instance of ``kind`` (a part such as an estimator), or None."""
+    def check(value: Any) -> str | None:
+        if value is None and none:
+            return None
+        return None if isinstance(value, kind) else f"must be a {kind.__name__}"
+    return check
+
+
+BOOLEAN = one_of(True, False)
+OPTIONAL_BOOLEAN = one_of(True, False, None)
+
+
 class Params:
-    """Base class: keyword-only hyper-parameters, nested ``a__b`` access, `clone`, a readable repr."""
+    """Base class: keyword-only hyper-parameters, nested ``a__b`` access, `clone`, a readable repr.
+
+    Subclasses may declare ``_constraints`` (parameter name -> `Constraint`); `check_params`
+    enforces them, nested parts included, with one error naming the parameter.
+    """
+
+    _constraints: ClassVar[dict[str, Constraint]] = {}
+
+    def check_params(self, _prefix: str = "") -> None:
+        """Raise `DetectorError` for the first parameter (nested ones too, as ``part__name``) that breaks its constraint."""
+        constraints: dict[str, Constraint] = {}
+        for klass in reversed(type(self).__mro__):  # a subclass's constraint replaces its parent's
+            constraints.update(klass.__dict__.get("_constraints", {}))
+        for name, constraint in constraints.items():
+            value = getattr(self, name)
+            problem = constraint(value)
+            if problem:
+                raise DetectorError(f"parameter {_prefix}{name} ({type(self).__name__}) {problem}, got {value!r}")
+        for name in self._param_names():
+            value = getattr(self, name)
+            if isinstance(value, Params):
+                value.check_params(f"{_prefix}{name}__")
 
     @classmethod
     def _param_names(cls) -> list[str]:

@@ -82,16 +82,61 @@ class RecordingMeta:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> RecordingMeta:
-        """Inverse of `to_dict`; unknown keys go to ``extra``."""
+        """Inverse of `to_dict`; unknown keys go to ``extra``. Every field is checked (metadata comes from files).
+
+        Raises
+        ------
+        RecordingError
+            A field of the wrong type or out of range, named.
+        """
+        if not isinstance(values, dict):
+            raise RecordingError(f"recording metadata must be a JSON object, got {type(values).__name__}")
         names = {f.name for f in dataclasses.fields(cls)}
         known = {k: v for k, v in values.items() if k in names}
-        extra = dict(known.pop("extra", None) or {})
-        extra.update({k: v for k, v in values.items() if k not in names})
+        extra = known.pop("extra", None) or {}
+        if not isinstance(extra, dict):
+            raise RecordingError(f"recording metadata field 'extra' must be an object, got {type(extra).__name__}")
+        extra = {**extra, **{k: v for k, v in values.items() if k not in names}}
+        _check_meta(known, extra)
         return cls(**known, extra=extra)
 
     def to_json(self) -> str:
         """Compact JSON text (stored in the MCAP metadata record)."""
         return json.dumps(self.to_dict(), sort_keys=True)
+
+
+def _check_meta(known: dict[str, Any], extra: dict[str, Any]) -> None:
+    """Types and ranges of metadata read from a file."""
+    import math
+
+    def bad(key: str, what: str) -> RecordingError:
+        return RecordingError(f"recording metadata key {key!r} {what}, got {known.get(key, extra.get(key))!r}"[:300])
+
+    if not isinstance(known.get("name"), str) or not known["name"].strip():
+        raise bad("name", "must be a non-empty string")
+    for key in ("robot", "source"):
+        if key in known and not isinstance(known[key], str):
+            raise bad(key, "must be a string")
+    for key in ("urdf", "pose", "trial"):
+        if known.get(key) is not None and not isinstance(known[key], str):
+            raise bad(key, "must be a string or null")
+    if known.get("hand") not in (None, True, False):
+        raise bad("hand", "must be true, false or null")
+    for key, low in (("payload_kg", 0.0), ("fs", 0.0)):
+        value = known.get(key)
+        if value is None and key == "fs":
+            continue
+        if value is None or isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+                or value < low or (key == "fs" and value == 0):
+            raise bad(key, "must be a finite number" + (" > 0" if key == "fs" else " >= 0"))
+    if known.get("seed") is not None and (isinstance(known["seed"], bool) or not isinstance(known["seed"], int)):
+        raise bad("seed", "must be a whole number or null")
+    start = extra.get("start_time_ns", 0)
+    if isinstance(start, bool) or not isinstance(start, int) or not 0 <= start < 2**63 // 2:
+        raise bad("start_time_ns", "must be a whole number of nanoseconds in [0, 2^62)")
+    names = extra.get("joint_names")
+    if names is not None and (not isinstance(names, list) or not all(isinstance(n, str) for n in names)):
+        raise bad("joint_names", "must be a list of strings")
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,22 @@ FORMAT = "contactbench-network"
 VERSION = 1
 
 
+def weights_digest(state_dict) -> str:
+    """SHA-256 over every tensor's name, shape, dtype and bytes, in name order.
+
+    torch does not check the CRC of its zip archive, so flipped bits load as silently
+    changed weights; this digest, stored beside them, catches it.
+    """
+    import hashlib
+
+    digest = hashlib.sha256()
+    for name in sorted(state_dict):
+        tensor = state_dict[name].detach().cpu().contiguous()
+        digest.update(f"{name}:{tuple(tensor.shape)}:{tensor.dtype}".encode())
+        digest.update(tensor.numpy().tobytes())
+    return digest.hexdigest()
+
+
 def _versions() -> dict[str, str]:
     import platform
 
@@ -48,6 +64,7 @@ def save_checkpoint(detector, path: str | os.PathLike, *, force: bool = False, n
         "format": FORMAT, "version": VERSION,
         "params": {k: v for k, v in detector.get_params().items() if v is not None},
         "state_dict": detector.network_.state_dict(),
+        "weights_sha256": weights_digest(detector.network_.state_dict()),
         "classes": [int(c) for c in detector.classes_],
         "binary": bool(detector.binary_),
         "representation": detector.representation,
@@ -89,9 +106,17 @@ def load_checkpoint(path: str | os.PathLike, *, representation: str | None = Non
     except FileNotFoundError:
         raise DetectorError(f"{path}: checkpoint not found") from None
     except Exception as exc:  # torch raises several types for foreign or damaged files
-        raise DetectorError(f"{path}: not a loadable checkpoint ({type(exc).__name__}: {exc})") from None
+        first = (str(exc).strip().splitlines() or [""])[0][:160]
+        raise DetectorError(f"{path}: not a loadable checkpoint ({type(exc).__name__}: {first})") from None
     if not isinstance(content, dict) or content.get("format") != FORMAT:
         raise DetectorError(f"{path}: not a contactbench network checkpoint")
+    state = content.get("state_dict")
+    if not isinstance(state, dict) or content.get("weights_sha256") != weights_digest(state):
+        raise DetectorError(f"{path}: the weights do not match their SHA-256 (damaged or edited checkpoint)")
+    required = {"params": dict, "classes": list, "binary": bool, "representation": str, "n_channels": int, "training": dict}
+    for key, kind in required.items():
+        if not isinstance(content.get(key), kind):
+            raise DetectorError(f"{path}: checkpoint field {key!r} is missing or malformed")
     if content.get("version") != VERSION:
         raise DetectorError(f"{path}: checkpoint version {content.get('version')}, this contactbench reads {VERSION}")
     if representation is not None and content["representation"] != representation:
@@ -101,7 +126,11 @@ def load_checkpoint(path: str | os.PathLike, *, representation: str | None = Non
             f"{path}: trained on {content['n_channels']} channels ({content['n_channels'] // 4} joints), "
             f"the data has {n_channels} ({n_channels // 4} joints)"
         )
-    detector = NetworkDetector(**content["params"])
+    try:
+        detector = NetworkDetector(**content["params"])
+        detector.check_params()
+    except (TypeError, DetectorError) as exc:
+        raise DetectorError(f"{path}: checkpoint parameters are not valid ({' '.join(str(exc).split())[:200]})") from None
     if detector.representation != content["representation"]:
         raise DetectorError(f"{path}: network {detector.network!r} does not use representation {content['representation']!r}")
     n_joints = int(content["n_channels"]) // 4

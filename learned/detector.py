@@ -27,6 +27,8 @@ import numpy as np
 
 from contactbench.data.detector import Decision, Decisions, Detector
 from contactbench.data.errors import DetectorError
+from contactbench.data.params import OPTIONAL_BOOLEAN, number, one_of
+from contactbench.learned.models import ARCHITECTURES
 from contactbench.data.recording import Recording, RecordingMeta, Sample
 from contactbench.representations.spectral import REPRESENTATIONS
 from contactbench.representations.windows import TRAIN_HOP, WINDOW, channel_matrix, window_ends, windows
@@ -62,6 +64,11 @@ class WindowedDetector(Detector):
     _tags = {"requires_fit": True, "classifies_gestures": True, "window": WINDOW, "hop": 1, "family": "learned",
              "score_atol": 1e-5, "sample_rate": 200.0}
     representation: str = "flat"
+    _constraints = {
+        "hop": number(1, integer=True), "vote": number(1, integer=True), "binary": OPTIONAL_BOOLEAN,
+        "label_mode": one_of("paper", "causal"), "tau_ext_source": one_of("robot", "momentum"),
+        "seed": number(0, integer=True),
+    }
 
     # ------------------------------------------------------------ channels
     @staticmethod
@@ -215,6 +222,13 @@ class NetworkDetector(WindowedDetector):
     training_report_ : learned.training.TrainingReport
     """
 
+    _constraints = {
+        "network": one_of(*ARCHITECTURES), "max_epochs": number(1, integer=True), "patience": number(1, integer=True),
+        "batch_size": number(1, integer=True), "learning_rate": number(0.0, open_low=True),
+        "validation_fraction": number(0.0, 1.0, open_high=True), "class_weight": one_of(None, "balanced"),
+        "threads": number(1, integer=True),
+    }
+
     def __init__(
         self, *, network: str = "stft2dcnn", hop: int = 1, vote: int = 3, binary: bool | None = None,
         label_mode: str = "paper", tau_ext_source: str = "robot", max_epochs: int = 150, patience: int = 10,
@@ -281,6 +295,7 @@ class KNNDetector(WindowedDetector):
     """
 
     representation = "flat"
+    _constraints = {"max_k": number(1, integer=True)}
 
     def __init__(self, *, hop: int = 1, vote: int = 3, binary: bool | None = None, label_mode: str = "paper",
                  tau_ext_source: str = "robot", max_k: int = 20, seed: int = 0):
@@ -331,6 +346,7 @@ class MiniRocketDetector(WindowedDetector):
     """
 
     representation = "raw"
+    _constraints = {"n_kernels": number(84, integer=True)}  # MiniRocket's 84 kernels at least once
 
     def __init__(self, *, hop: int = 1, vote: int = 3, binary: bool | None = None, label_mode: str = "paper",
                  tau_ext_source: str = "robot", n_kernels: int = 2000, seed: int = 0):

@@ -13,13 +13,13 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import math
 from typing import Any
 
 import numpy as np
 
 from contactbench.data.detector import Decision, Decisions, Detector
 from contactbench.data.errors import DetectorError
+from contactbench.data.params import OPTIONAL_BOOLEAN, instance, number, positive
 from contactbench.data.recording import Recording, RecordingMeta, Sample
 from contactbench.observers.residuals import MomentumObserver, ResidualEstimator
 from contactbench.observers.thresholds import DecisionRule, Hysteresis, KSigma, ordered_mean
@@ -28,11 +28,6 @@ from contactbench.observers.thresholds import DecisionRule, Hysteresis, KSigma, 
 def _nominal_dt(meta: RecordingMeta) -> float:
     """The nominal sample period of a recording (200 Hz when its metadata does not say)."""
     return 1.0 / meta.fs if meta.fs else 0.005
-
-
-def _check_positive(value: Any, name: str) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) or not math.isfinite(value) or value <= 0:
-        raise DetectorError(f"{name} must be a positive, finite number, got {value!r}")
 
 
 class ObserverDetector(Detector):
@@ -66,6 +61,11 @@ class ObserverDetector(Detector):
     """
 
     _tags = {"requires_fit": True, "needs_model": True, "family": "model-based"}
+    _constraints = {
+        "estimator": instance(ResidualEstimator), "rule": instance(DecisionRule), "hand": OPTIONAL_BOOLEAN,
+        "payload_kg": number(0.0, none=True), "bias_window": positive(), "threshold_scale": positive(),
+        "release": number(0.0, 1.0, open_low=True), "dwell": number(1, integer=True),
+    }
 
     def __init__(
         self, *, estimator: ResidualEstimator | None = None, rule: DecisionRule | None = None,
@@ -87,20 +87,7 @@ class ObserverDetector(Detector):
 
     # ---------------------------------------------------------------- building
     def _check(self) -> None:
-        if self.estimator is not None and not isinstance(self.estimator, ResidualEstimator):
-            raise DetectorError(f"estimator must be a ResidualEstimator (e.g. MomentumObserver()), got {self.estimator!r}")
-        if self.rule is not None and not isinstance(self.rule, DecisionRule):
-            raise DetectorError(f"rule must be a DecisionRule (e.g. KSigma()), got {self.rule!r}")
-        _check_positive(self.bias_window, "bias_window")
-        _check_positive(self.threshold_scale, "threshold_scale")
-        if self.payload_kg is not None and (
-            isinstance(self.payload_kg, bool) or not isinstance(self.payload_kg, (int, float, np.number))
-            or not math.isfinite(self.payload_kg) or self.payload_kg < 0
-        ):
-            raise DetectorError(f"payload_kg must be a finite number >= 0 (kg), got {self.payload_kg!r}")
-        if self.hand not in (None, True, False):
-            raise DetectorError(f"hand must be true, false or unset, got {self.hand!r}")
-        Hysteresis(release=self.release, dwell=self.dwell)  # validates both
+        self.check_params()
 
     def model_for(self, meta: RecordingMeta):
         """The nominal robot model of a recording (its metadata, with this detector's hand/payload overrides)."""

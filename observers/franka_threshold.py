@@ -16,6 +16,7 @@ import numpy as np
 
 from contactbench.data.detector import Decision, Decisions, Detector
 from contactbench.data.errors import DetectorError
+from contactbench.data.params import number, positive
 from contactbench.data.recording import Recording, RecordingMeta, Sample
 from contactbench.observers.thresholds import k_sigma_thresholds, ordered_mean, threshold_score
 
@@ -52,6 +53,8 @@ class FrankaThreshold(Detector):
     """
 
     _tags = {"requires_fit": True, "family": "baseline"}
+    _constraints = {"thresholds": positive(none=True, sequence=True), "k": positive(), "floor": number(0.0),
+                    "bias_window": positive(), "threshold_scale": positive()}
 
     def __init__(self, *, thresholds: Any = None, k: float = 5.0, floor: float = 0.05, bias_window: float = 0.1,
                  threshold_scale: float = 1.0):

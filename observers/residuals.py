@@ -28,7 +28,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from contactbench.data.params import Params
+from contactbench.data.params import BOOLEAN, Params, one_of, positive
 
 
 class ResidualEstimator(Params, ABC):
@@ -49,6 +49,7 @@ class ResidualEstimator(Params, ABC):
 
     #: Number of output channels: None = one per joint, 1 for scalar observers.
     channels: ClassVar[int | None] = None
+    _constraints = {"friction": BOOLEAN}
 
     def __init__(self, *, friction: bool = True):
         self.friction = friction
@@ -142,6 +143,8 @@ class MomentumObserver(ResidualEstimator):
         g = exp(-K dt), exact for any step (Euler needs K dt < 1 to stay monotone).
     """
 
+    _constraints = {"gain": positive(sequence=True), "discretization": one_of("euler", "exact")}
+
     def __init__(self, *, gain: Any = 25.0, discretization: str = "euler", friction: bool = True):
         self.gain = gain
         self.discretization = discretization
@@ -183,6 +186,8 @@ class SecondOrderMomentumObserver(ResidualEstimator):
     damping : float
         zeta.
     """
+
+    _constraints = {"bandwidth": positive(sequence=True), "damping": positive()}
 
     def __init__(self, *, bandwidth: Any = 25.0, damping: float = 1.0, friction: bool = True):
         self.bandwidth = bandwidth
@@ -227,6 +232,8 @@ class KalmanObserver(ResidualEstimator):
     kf : filterpy.kalman.KalmanFilter
         Its ``y`` (innovation), ``K`` (gain) and ``P`` stay inspectable after each step.
     """
+
+    _constraints = {"q_momentum": positive(), "q_disturbance": positive(), "r_momentum": positive()}
 
     def __init__(self, *, q_momentum: float = 1e-3, q_disturbance: float = 300.0, r_momentum: float = 1e-4,
                  friction: bool = True):
@@ -280,6 +287,8 @@ class SlidingModeObserver(ResidualEstimator):
         Slope of the tanh that replaces sign(), 1/(N m s).
     """
 
+    _constraints = {"s1": positive(), "s2": positive(), "smoothing": positive()}
+
     def __init__(self, *, s1: float = 200.0, s2: float = 50.0, smoothing: float = 10.0, friction: bool = True):
         self.s1 = s1
         self.s2 = s2
@@ -317,6 +326,8 @@ class EnergyObserver(ResidualEstimator):
     """
 
     channels = 1
+
+    _constraints = {"gain": positive()}
 
     def __init__(self, *, gain: float = 25.0, friction: bool = True):
         self.gain = gain

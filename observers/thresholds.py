@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from contactbench.data.errors import DetectorError
-from contactbench.data.params import Params
+from contactbench.data.params import Params, number, positive
 
 
 def k_sigma_thresholds(noise_std: np.ndarray, *, k: float, floor: float = 0.0) -> np.ndarray:
@@ -76,6 +76,8 @@ class DecisionRule(Params, ABC):
     thresholds : float or sequence, optional
         Fixed per-channel thresholds in Nm instead of k sigma.
     """
+
+    _constraints = {"k": positive(), "floor": number(0.0), "thresholds": positive(none=True, sequence=True)}
 
     def __init__(self, *, k: float = 5.0, floor: float = 0.02, thresholds: Any = None):
         self.k = k
@@ -155,6 +157,8 @@ class BandRule(DecisionRule):
         Corner frequency of the tracker, Hz.
     """
 
+    _constraints = {"cutoff": positive()}
+
     def __init__(self, *, k: float = 5.0, floor: float = 0.02, thresholds: Any = None, cutoff: float = 0.2):
         super().__init__(k=k, floor=floor, thresholds=thresholds)
         self.cutoff = cutoff
@@ -184,6 +188,8 @@ class CusumRule(DecisionRule):
     level : float
         h, the alarm level (scaled by the threshold scale).
     """
+
+    _constraints = {"drift": positive(), "level": positive()}
 
     def __init__(self, *, k: float = 5.0, floor: float = 0.02, thresholds: Any = None, drift: float = 2.0,
                  level: float = 8.0):
