@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test bench chromium clean-venv
+.PHONY: demo test bench fuzz chromium clean-venv
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -35,6 +35,14 @@ test: $(STAMP) chromium
 # Debian's Chromium renders report.html in a test (the HTML report must really display)
 chromium:
 	@command -v chromium >/dev/null 2>&1 || { apt-get update -qq && apt-get install -y -qq chromium >/dev/null; }
+
+# Property-based fuzzing of every reader and the CLI with many examples per property (CI runs 25)
+FUZZ_EXAMPLES ?= 10000
+fuzz: $(STAMP)
+	rm -f build/fuzz-outcomes.json
+	CONTACTBENCH_FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) CONTACTBENCH_FUZZ_LOG=build/fuzz-outcomes.json \
+	  $(BIN)/python -m pytest -q -p no:cacheprovider tests/test_fuzz.py
+	@cat build/fuzz-outcomes.json
 
 bench: $(STAMP)
 	$(BIN)/python -m pytest -q benchmarks --benchmark-only

@@ -348,7 +348,8 @@ def check_run_folder(out: Path, *, force: bool = False) -> None:
     """A run writes only into an empty folder or a folder of an earlier run (or anywhere with ``force``)."""
     if out.exists() and not out.is_dir():
         raise ContactbenchError(f"--out {out}: exists and is not a folder")
-    if force or not out.exists() or (out / "run.json").is_file():
+    ours = (out / "run.json").is_file() or (out / "jobs").is_dir() or (out / LOCK).exists()  # a run, finished or not
+    if force or not out.exists() or ours:
         return
     foreign = sorted(p.name for p in out.iterdir() if p.name not in RUN_FILES or p.name in ("report.md", "metrics.json"))
     if foreign:
@@ -413,9 +414,10 @@ def run(config: RunConfig, *, progress=None, force: bool = False) -> Path:
     try:
         with RunLock(out):
             results = execute(config, progress=progress)
+            write_report(out, results, config)
+            # written last: a run.json means the report beside it is complete
             write_json(out / "run.json", {**asdict(config), "code_version": code_version(),
                                           "jobs": [r.key for r in results]})
-            write_report(out, results, config)
     except BaseException:
         jobs = out / "jobs"
         if jobs.is_dir() and not any(jobs.iterdir()):

@@ -9,7 +9,13 @@ from __future__ import annotations
 
 
 class ContactbenchError(Exception):
-    """Base class of every error contactbench raises on bad input."""
+    """Base class of every error contactbench raises on bad input.
+
+    The message is kept on one line (library messages quoted in it may carry newlines).
+    """
+
+    def __init__(self, message: object = ""):
+        super().__init__(" ".join(str(message).split()))
 
 
 class RecordingError(ContactbenchError, ValueError):

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from contactbench.data.atomic import atomic_output
-from contactbench.data.errors import FormatError, RecordingError
+from contactbench.data.errors import ContactbenchError, FormatError, RecordingError
 from contactbench.data.recording import GESTURES, Recording, RecordingMeta, Truth
 from contactbench.data.robots import ROBOTS
 
@@ -346,7 +346,7 @@ def read_mcap(path: str | os.PathLike, *, cache: bool = True) -> Recording:
                                  link=np.asarray(truth["link"]), force=_stack(path, TRUTH_TOPIC, "force", truth["force"]))
     try:
         return Recording(t=t, meta=meta, **signals)
-    except RecordingError as exc:
+    except ContactbenchError as exc:  # inconsistent arrays, an unknown robot: name the file
         raise FormatError(f"{path}: {exc}") from None
 
 

@@ -1,0 +1,517 @@
+"""Bad input, proven with property-based fuzzing (Hypothesis) and one regression test per class found.
+
+Every reader, given a mutated file, returns a valid object or raises the project's error type with
+a one-line message naming the file; every command, given bad options or damaged inputs, exits 0 or 2
+without a traceback and touches nothing outside its output folder. ``make fuzz`` runs the same
+properties with ``CONTACTBENCH_FUZZ_EXAMPLES`` (10,000 by default there) examples each.
+"""
+
+from __future__ import annotations
+
+import gzip
+import json
+import os
+import shutil
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from typer.testing import CliRunner
+
+from conftest import FREE_MOTION, trial_csv
+from contactbench.compare.cli import app
+from contactbench.data.errors import ContactbenchError
+
+EXAMPLES = int(os.environ.get("CONTACTBENCH_FUZZ_EXAMPLES", "25"))
+FUZZ = settings(max_examples=EXAMPLES, deadline=None, derandomize=True,
+                suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow,
+                                       HealthCheck.data_too_large])
+runner = CliRunner()
+OUTCOMES: dict[str, dict[str, int]] = {}
+
+
+def _outcome(kind: str, outcome: str) -> None:
+    """Count what each input class led to (written by ``make fuzz`` to CONTACTBENCH_FUZZ_LOG)."""
+    counts = OUTCOMES.setdefault(kind, {})
+    counts[outcome] = counts.get(outcome, 0) + 1
+
+
+@pytest.fixture(scope="module", autouse=True)
+def outcome_log():
+    yield
+    target = os.environ.get("CONTACTBENCH_FUZZ_LOG")
+    if target:
+        Path(target).parent.mkdir(parents=True, exist_ok=True)
+        previous = json.loads(Path(target).read_text()) if Path(target).is_file() else {}
+        previous.update(OUTCOMES)
+        Path(target).write_text(json.dumps(previous, indent=1, sort_keys=True) + "\n")
+
+
+def _one_line_naming(exc: BaseException, path: Path) -> None:
+    message = str(exc)
+    assert "\n" not in message, message
+    assert str(path) in message or path.name in message, message
+
+
+# ----------------------------------------------------------------- mutations
+@st.composite
+def mutated(draw, data: bytes):
+    """The bytes of a valid file, damaged: truncated, bits flipped, a run zeroed, or bytes inserted."""
+    kind = draw(st.sampled_from(["truncate", "flip", "zero", "insert"]))
+    out = bytearray(data)
+    if kind == "truncate":
+        return bytes(out[:draw(st.integers(0, max(0, len(out) - 1)))])
+    position = draw(st.integers(0, max(0, len(out) - 1)))
+    if kind == "flip":
+        for _ in range(draw(st.integers(1, 8))):
+            index = draw(st.integers(0, len(out) - 1))
+            out[index] ^= 1 << draw(st.integers(0, 7))
+    elif kind == "zero":
+        length = draw(st.integers(1, 64))
+        out[position:position + length] = bytes(min(length, len(out) - position))
+    else:
+        out[position:position] = draw(st.binary(min_size=1, max_size=32))
+    return bytes(out)
+
+
+@pytest.fixture(scope="module")
+def samples(tmp_path_factory, real_trials):
+    """Small valid files of every kind the readers take."""
+    from contactbench.data.mcap_io import write_mcap
+
+    root = tmp_path_factory.mktemp("valid")
+    trial = real_trials["a4"].slice(0, 120)
+    write_mcap(trial, root / "a4.mcap")
+    csv_text = gzip.decompress(trial_csv("a4").read_bytes()).decode().splitlines()
+    (root / "a4_labeled_data.csv").write_text("\n".join(csv_text[:80]) + "\n")
+    (root / "a4_labeled_data.csv.gz").write_bytes(gzip.compress((root / "a4_labeled_data.csv").read_bytes()))
+    gaz = root / "gaz"
+    gaz.mkdir()
+    for source in FREE_MOTION.glob("*.txt.gz"):
+        lines = gzip.decompress(source.read_bytes()).decode().splitlines()[:50]
+        (gaz / source.name).write_bytes(gzip.compress(("\n".join(lines) + "\n").encode()))
+    return root
+
+
+def _read_recording(path: Path):
+    from contactbench.data.importers import find_sources
+
+    [(source, reader)] = find_sources([path])
+    return reader(source)
+
+
+@pytest.mark.parametrize("name", ["a4.mcap", "a4_labeled_data.csv", "a4_labeled_data.csv.gz"])
+def test_readers_survive_damaged_files(samples, tmp_path_factory, name):
+    data = (samples / name).read_bytes()
+    folder = tmp_path_factory.mktemp("damaged")
+
+    @FUZZ
+    @given(damaged=mutated(data))
+    def check(damaged):
+        path = folder / name
+        path.write_bytes(damaged)
+        try:
+            recordings = _read_recording(path)
+        except ContactbenchError as exc:
+            _one_line_naming(exc, path)
+            _outcome(name.replace("a4", "damaged "), "clean error")
+        else:
+            assert all(r.n_samples >= 2 for r in recordings)
+            _outcome(name.replace("a4", "damaged "), "read as a valid recording")
+
+    check()
+
+
+def test_gaz_reader_survives_damaged_logs(samples, tmp_path_factory):
+    files = sorted((samples / "gaz").iterdir())
+    folder = tmp_path_factory.mktemp("gaz")
+
+    @FUZZ
+    @given(which=st.integers(0, len(files) - 1), data=st.data())
+    def check(which, data):
+        target = folder / "log"
+        shutil.rmtree(target, ignore_errors=True)
+        shutil.copytree(samples / "gaz", target)
+        damaged = data.draw(mutated(files[which].read_bytes()))
+        (target / files[which].name).write_bytes(damaged)
+        try:
+            _read_recording(target)
+            _outcome("damaged Gaz log", "read as a valid recording")
+        except ContactbenchError as exc:
+            assert "\n" not in str(exc) and "log" in str(exc)
+            _outcome("damaged Gaz log", "clean error")
+
+    check()
+
+
+@st.composite
+def meta_values(draw):
+    """Recording metadata with one field of a wrong type or an extreme value."""
+    meta = {"name": "a4", "robot": "panda", "urdf": None, "hand": True, "payload_kg": 0.0, "pose": "1",
+            "source": "x", "trial": "a4", "seed": None, "fs": 200.0, "extra": {}}
+    field = draw(st.sampled_from(sorted(meta) + ["start_time_ns", "joint_names"]))
+    value = draw(st.one_of(st.none(), st.booleans(), st.integers(-2**70, 2**70), st.floats(allow_nan=True),
+                           st.text(max_size=20), st.lists(st.integers(), max_size=3),
+                           st.dictionaries(st.text(max_size=3), st.integers(), max_size=2)))
+    if field in ("start_time_ns", "joint_names"):
+        meta["extra"] = {field: value}
+    else:
+        meta[field] = value
+    return meta
+
+
+def test_mcap_metadata_of_any_shape_is_checked(samples, tmp_path_factory):
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    folder = tmp_path_factory.mktemp("meta")
+    with open(samples / "a4.mcap", "rb") as stream:
+        reader = make_reader(stream)
+        summary = reader.get_summary()
+        messages = list(reader.iter_messages())
+        stored = next(m for m in reader.iter_metadata() if m.name == "contactbench").metadata
+
+    @FUZZ
+    @given(meta=meta_values())
+    def check(meta):
+        path = folder / "x.mcap"
+        with open(path, "wb") as stream:
+            writer = Writer(stream)
+            writer.start(profile="ros2", library="fuzz")
+            for schema in summary.schemas.values():
+                writer.register_schema(name=schema.name, encoding=schema.encoding, data=schema.data)
+            ids = {}
+            for cid, channel in summary.channels.items():
+                ids[cid] = writer.register_channel(topic=channel.topic, message_encoding=channel.message_encoding,
+                                                   schema_id=channel.schema_id, metadata=channel.metadata)
+            for schema, channel, message in messages:
+                writer.add_message(ids[channel.id], message.log_time, message.data, message.publish_time)
+            writer.add_metadata("contactbench", {**stored, "meta": json.dumps(meta)})
+            writer.finish()
+        try:
+            [recording] = _read_recording(path)
+        except ContactbenchError as exc:
+            _one_line_naming(exc, path)
+            _outcome("MCAP metadata of wrong types / extreme values", "clean error")
+        else:
+            assert isinstance(recording.name, str) and (recording.meta.fs is None or recording.meta.fs > 0)
+            _outcome("MCAP metadata of wrong types / extreme values", "read as a valid recording")
+
+    check()
+
+
+@st.composite
+def index_documents(draw):
+    entry = {"file": "a4.mcap", "name": "a4", "robot": "panda", "pose": "1", "trial": "a4", "source": "x",
+             "n_samples": 120, "duration_s": 0.6, "fs": 200.0, "labels": {"labelled": True}}
+    field = draw(st.sampled_from(sorted(entry)))
+    entry[field] = draw(st.one_of(
+        st.sampled_from(["../a4.mcap", "/etc/passwd", "a4.mcap", "", "sub/../../x.mcap", "\x1b[31mred"]),
+        st.integers(), st.none(), st.floats(allow_nan=True), st.lists(st.integers(), max_size=2)))
+    recordings = [entry] * draw(st.integers(1, 2))  # twice: a duplicate name
+    return {"format": "contactbench-dataset", "version": 1, "recordings": recordings}
+
+
+def test_dataset_index_never_escapes_its_folder(samples, tmp_path_factory):
+    from contactbench.data.dataset import Dataset
+
+    folder = tmp_path_factory.mktemp("index")
+    shutil.copy(samples / "a4.mcap", folder / "a4.mcap")
+
+    @FUZZ
+    @given(document=index_documents())
+    def check(document):
+        (folder / "dataset.json").write_text(json.dumps(document))
+        try:
+            dataset = Dataset.open(folder)
+        except ContactbenchError as exc:
+            _one_line_naming(exc, folder / "dataset.json")
+            _outcome("dataset.json: path-like names, wrong types, duplicates", "clean error")
+        else:
+            _outcome("dataset.json: path-like names, wrong types, duplicates", "opened, every path inside")
+            for entry in dataset.entries:
+                assert dataset.path(entry).resolve().is_relative_to(folder.resolve())
+            assert len({e.name for e in dataset.entries}) == len(dataset.entries)
+
+    check()
+
+
+@given(text=st.text(max_size=300))
+@FUZZ
+def test_protocol_files_of_any_text(tmp_path_factory, text):
+    from contactbench.compare.protocols import load_protocol
+
+    path = tmp_path_factory.mktemp("protocol") / "p.toml"
+    path.write_bytes(text.encode("utf-8", "surrogatepass"))
+    try:
+        load_protocol(str(path))
+        _outcome("protocol TOML of any text", "read as a valid protocol")
+    except ContactbenchError as exc:
+        _one_line_naming(exc, path)
+        _outcome("protocol TOML of any text", "clean error")
+
+
+def test_checkpoint_with_flipped_bits_is_refused(tmp_path, gesture_contract_data):
+    from contactbench.compare import registry
+    from contactbench.learned.checkpoint import load_checkpoint, save_checkpoint
+
+    train, _ = gesture_contract_data
+    detector = registry.make("rt2dcnn", max_epochs=1, hop=4).fit(train)
+    path = save_checkpoint(detector, tmp_path / "m.pt")
+    original = path.read_bytes()
+    import struct
+
+    with zipfile.ZipFile(path) as archive:
+        data_entry = max((i for i in archive.infolist() if "/data/" in i.filename), key=lambda i: i.file_size)
+    name_length, extra_length = struct.unpack("<HH", original[data_entry.header_offset + 26:data_entry.header_offset + 30])
+    offset = data_entry.header_offset + 30 + name_length + extra_length  # the stored tensor bytes start here
+    damaged = bytearray(original)
+    damaged[offset + 17] ^= 0x10  # a weight changes, the zip CRC is not checked by torch
+    (tmp_path / "bad.pt").write_bytes(bytes(damaged))
+    with pytest.raises(ContactbenchError, match="SHA-256|not a loadable") as caught:
+        load_checkpoint(tmp_path / "bad.pt")
+    _one_line_naming(caught.value, tmp_path / "bad.pt")
+
+    @FUZZ
+    @given(damaged=mutated(original))
+    def check(damaged):
+        (tmp_path / "fuzz.pt").write_bytes(damaged)
+        try:
+            loaded = load_checkpoint(tmp_path / "fuzz.pt")
+        except ContactbenchError as exc:
+            _one_line_naming(exc, tmp_path / "fuzz.pt")
+            _outcome("damaged checkpoint", "clean error")
+        else:  # it loaded: then the weights are the saved ones
+            _outcome("damaged checkpoint", "loaded, weights unchanged")
+            import torch
+
+            for key, value in detector.network_.state_dict().items():
+                assert torch.equal(loaded.network_.state_dict()[key], value)
+
+    check()
+
+
+# --------------------------------------------------------------------- CLI
+BAD_OPTIONS = [
+    ["score", "momentum", "--param", "threshold_scale=abc"], ["score", "momentum", "--param", "estimator__gain=abc"],
+    ["score", "momentum", "--param", "release=2"], ["score", "momentum", "--param", "dwell=0"],
+    ["score", "momentum", "--param", "rule__thresholds=[1,2]"], ["score", "momentum", "--param", "payload_kg=abc"],
+    ["score", "momentum", "--param", "threshold_scale=Infinity"], ["score", "momentum", "--param", "estimator__gain=NaN"],
+    ["score", "momentum", "--param", "estimator__gain=-5"], ["score", "momentum", "--allowable-delay", "nan"],
+    ["score", "momentum", "--allowable-delay", "-1"], ["tune", "momentum", "--out", "{out}/t.toml", "--target-far", "-1"],
+    ["tune", "momentum", "--out", "{out}/t.toml", "--target-far", "nan"],
+    ["tune", "momentum", "--out", "{out}/t.toml", "--target-far", "101"], ["run", "--jobs", "0"], ["run", "--jobs", "-1"],
+    ["run", "--max-epochs", "-1"], ["simulate", "--recordings-per-gesture", "0", "-o", "{out}/s"],
+    ["simulate", "--touches-per-recording", "-3", "-o", "{out}/s"], ["import", "{out}/missing.csv", "--out", "{out}/d"],
+    ["inspect", "{out}"], ["report", "{out}"], ["score", "no-such-detector"], ["list", "--params", "nope"],
+    ["run", "--protocol", "nope"], ["fit", "momentum", "--train", "{out}/none", "--out", "{out}/m.json"],
+    ["import", "{data}", "--out", "{data}/a4.mcap"],
+]
+
+
+@pytest.fixture(scope="module")
+def small_data(samples, tmp_path_factory):
+    folder = tmp_path_factory.mktemp("small")
+    result = runner.invoke(app, ["import", str(samples / "a4.mcap"), "--out", str(folder / "data")])
+    assert result.exit_code == 0, result.output
+    return folder / "data"
+
+
+def _snapshot(root: Path) -> dict[str, tuple[int, int]]:
+    return {str(p): (p.stat().st_size, p.stat().st_mtime_ns) for p in root.rglob("*") if p.is_file()}
+
+
+@pytest.mark.parametrize("args", BAD_OPTIONS, ids=[" ".join(a[:3]) for a in BAD_OPTIONS])
+def test_bad_command_lines_are_one_clean_line(args, tmp_path, small_data):
+    args = [a.format(out=tmp_path, data=small_data) for a in args]
+    if args[0] in ("score", "tune") and "--data" not in args:
+        args += ["--data", str(small_data)] if args[0] == "score" else ["--data", str(small_data)]
+    before = _snapshot(small_data)
+    result = runner.invoke(app, args)
+    assert result.exit_code == 2, (args, result.exit_code, result.output)
+    assert result.exception is None or isinstance(result.exception, SystemExit), repr(result.exception)
+    lines = [line for line in result.output.splitlines() if line.strip()]
+    assert lines and lines[-1].startswith(("compare: error:", "Usage:", "Error", "╭", "│", "╰", "Try")), result.output
+    assert "Traceback" not in result.output
+    assert _snapshot(small_data) == before
+    _outcome("bad command lines", "clean error, exit 2")
+
+
+def test_recording_names_cannot_write_outside_out(tmp_path, samples):
+    """A name of ``../../victim`` in the MCAP metadata (the hole that was found) stays inside --out."""
+    from contactbench.data.mcap_io import read_mcap, write_mcap
+
+    victim = tmp_path / "victim.mcap"
+    victim.write_bytes(b"precious")
+    source = read_mcap(samples / "a4.mcap")
+    for name in ("../../victim", str(tmp_path / "victim"), "\x1b[31mred\x1b[0m", "a/b\\c"):
+        evil = source.replace(meta=source.meta.__class__(**{**source.meta.to_dict(), "name": name}))
+        write_mcap(evil, tmp_path / "evil.mcap", force=True)
+        out = tmp_path / "out" / "deep"
+        result = runner.invoke(app, ["import", str(tmp_path / "evil.mcap"), "--out", str(out), "--force"])
+        assert result.exit_code == 0, result.output
+        written = [p for p in tmp_path.rglob("*.mcap") if p.parent == out]
+        assert all(p.resolve().is_relative_to(out.resolve()) for p in written)
+        assert all(c.isprintable() for p in written for c in p.name)
+    assert victim.read_bytes() == b"precious"
+
+
+def test_run_json_job_keys_cannot_pull_files_from_outside(tmp_path):
+    (tmp_path / "outside.json").write_text("{}")
+    run_dir = tmp_path / "run"
+    (run_dir / "jobs").mkdir(parents=True)
+    (run_dir / "run.json").write_text(json.dumps({"detectors": [], "protocol": "exp2", "data": "", "out": "",
+                                                  "jobs": ["../../outside"]}))
+    result = runner.invoke(app, ["report", str(run_dir)])
+    assert result.exit_code == 2 and "not a job key" in result.output
+
+
+def test_a_truncated_decode_cache_is_rebuilt(samples, tmp_path):
+    from contactbench.data.cache import decoded_path
+    from contactbench.data.mcap_io import read_mcap
+
+    path = tmp_path / "a4.mcap"
+    shutil.copy(samples / "a4.mcap", path)
+    first = read_mcap(path)
+    cache = decoded_path(path)
+    cache.write_bytes(cache.read_bytes()[:100])
+    again = read_mcap(path)
+    np.testing.assert_array_equal(again.tau_J, first.tau_J)
+
+
+def test_run_refuses_a_folder_of_other_files_and_a_second_concurrent_run(tmp_path, small_data):
+    from contactbench.compare.harness import LOCK, RunConfig, RunLock, run
+
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "report.md").write_text("my own notes")
+    with pytest.raises(ContactbenchError, match="not a contactbench run"):
+        run(RunConfig(detectors=["momentum"], protocol="exp2", data=str(small_data), out=str(mine)))
+    assert (mine / "report.md").read_text() == "my own notes"
+    busy = tmp_path / "busy"
+    busy.mkdir()
+    config = RunConfig(detectors=["momentum"], protocol="exp2", data=str(small_data), out=str(busy))
+    with RunLock(busy):
+        with pytest.raises(ContactbenchError, match="another compare run"):
+            run(config)
+    (busy / LOCK).write_text("999999999")  # a lock left by a killed run is taken over
+    with RunLock(busy):
+        assert (busy / LOCK).read_text() == str(os.getpid())
+
+
+def test_duplicate_names_in_an_index_are_refused(tmp_path, small_data):
+    from contactbench.data.dataset import Dataset
+
+    shutil.copytree(small_data, tmp_path / "d")
+    index = json.loads((tmp_path / "d" / "dataset.json").read_text())
+    index["recordings"] = index["recordings"] * 2
+    (tmp_path / "d" / "dataset.json").write_text(json.dumps(index))
+    with pytest.raises(ContactbenchError, match="appears twice"):
+        Dataset.open(tmp_path / "d")
+
+
+def test_report_markdown_escapes_html(tmp_path):
+    from contactbench.compare.report import _md
+
+    assert _md("<script>alert(1)</script>|x") == "&lt;script&gt;alert(1)&lt;/script&gt;&#124;x"
+
+
+# ------------------------------------------------------------- kill and resume
+def _kill_after(args: list[str], delay: float) -> None:
+    """Run a command in its own process and SIGKILL it after ``delay`` seconds (if still running)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    process = subprocess.Popen([sys.executable, "-m", "contactbench.compare.cli", *args],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    time.sleep(delay)
+    if process.poll() is None:
+        process.send_signal(signal.SIGKILL)
+    process.wait()
+
+
+@pytest.mark.parametrize("delay", [0.8, 1.6, 2.4, 3.2])
+def test_sigkill_during_import_leaves_old_or_complete_state(tmp_path, delay):
+    from contactbench.data.dataset import Dataset
+    from contactbench.data.mcap_io import read_mcap
+
+    out = tmp_path / "data"
+    _kill_after(["import", *(str(trial_csv(n)) for n in ("a4", "a5", "b6", "b8", "c2")), "--out", str(out)], delay)
+    if (out / "dataset.json").is_file():
+        dataset = Dataset.open(out)  # a true index: every file it names is complete
+        for entry in dataset.entries:
+            assert read_mcap(dataset.path(entry), cache=False).n_samples == entry.n_samples
+        named = {entry.file for entry in dataset.entries}
+        assert {p.name for p in out.glob("*.mcap")} <= named | {p.name for p in out.glob("*.mcap") if p.name in named}
+    leftovers = [p.name for p in tmp_path.rglob("*") if p.is_file() and ".tmp" in p.name]
+    assert not leftovers or all(p.startswith(".") for p in leftovers)
+
+
+@pytest.mark.parametrize("delay", [1.0, 2.5, 4.0])
+def test_sigkill_during_run_then_rerun_gives_the_full_report(tmp_path, small_data, delay):
+    out = tmp_path / "run"
+    args = ["run", "-d", "momentum", "-d", "franka-threshold", "-d", "direct", "--train", str(small_data),
+            "--test", str(small_data.parent / "test"), "--out", str(out)]
+    if not (small_data.parent / "test").exists():
+        shutil.copytree(small_data, small_data.parent / "test")
+        index = json.loads((small_data.parent / "test" / "dataset.json").read_text())
+        (small_data.parent / "test" / "a4.mcap").rename(small_data.parent / "test" / "t4.mcap")
+        index["recordings"][0].update(name="t4", file="t4.mcap")
+        (small_data.parent / "test" / "dataset.json").write_text(json.dumps(index))
+    _kill_after(args, delay)
+    if (out / "run.json").is_file():  # finished before the kill: complete
+        assert (out / "report.md").is_file()
+    result = runner.invoke(app, args)  # a stale lock of the killed run is taken over; the cache resumes
+    assert result.exit_code == 0, result.output
+    report = (out / "report.md").read_text()
+    assert all(f"| {name} |" in report for name in ("momentum", "franka-threshold", "direct"))
+
+
+def _csv_with(samples: Path, tmp: Path, edit) -> Path:
+    lines = (samples / "a4_labeled_data.csv").read_text().splitlines()
+    path = tmp / "a4_labeled_data.csv"
+    path.write_text("\n".join(edit(lines)) + "\n")
+    return path
+
+
+@pytest.mark.parametrize("case", ["damaged gzip", "empty Gaz file", "CSV time beyond 2^31 s", "non-UTF-8 index",
+                                  "deeply nested index", "non-UTF-8 protocol", "deeply nested protocol"])
+def test_damaged_file_classes_found_by_the_fuzzer(samples, tmp_path, case):
+    """One small hand-made input per class of damaged file that once crashed a reader."""
+    from contactbench.compare.protocols import load_protocol
+    from contactbench.data.dataset import Dataset
+
+    if case == "damaged gzip":
+        data = bytearray((samples / "a4_labeled_data.csv.gz").read_bytes())
+        data[len(data) // 2] ^= 0xFF
+        path = tmp_path / "a4_labeled_data.csv.gz"
+        path.write_bytes(bytes(data))
+        read = lambda: _read_recording(path)  # noqa: E731
+    elif case == "empty Gaz file":
+        path = tmp_path / "gaz"
+        shutil.copytree(samples / "gaz", path)
+        (path / "exciting_traj_time.txt.gz").write_bytes(gzip.compress(b""))
+        read = lambda: _read_recording(path)  # noqa: E731
+    elif case == "CSV time beyond 2^31 s":
+        def edit(lines):
+            fields = lines[1].split(",")
+            fields[1] = "3e9"
+            return [lines[0], ",".join(fields), *lines[2:]]
+        path = _csv_with(samples, tmp_path, edit)
+        read = lambda: _read_recording(path)  # noqa: E731
+    elif case in ("non-UTF-8 index", "deeply nested index"):
+        path = tmp_path / "dataset.json"
+        path.write_bytes(b"\xff\xfe{" if case.startswith("non") else b"[" * 100_000 + b"]" * 100_000)
+        read = lambda: Dataset.open(tmp_path)  # noqa: E731
+    else:
+        path = tmp_path / "p.toml"
+        path.write_bytes(b"name = \"\xff\"" if case.startswith("non") else b"a = " + b"[" * 100_000 + b"]" * 100_000)
+        read = lambda: load_protocol(str(path))  # noqa: E731
+    with pytest.raises(ContactbenchError) as caught:
+        read()
+    _one_line_naming(caught.value, path)
