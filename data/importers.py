@@ -13,6 +13,7 @@ from __future__ import annotations
 import gzip
 import zlib
 import re
+import warnings
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
@@ -148,7 +149,8 @@ def is_gaz_folder(path: Path) -> bool:
 def _read_numbers(path: Path) -> np.ndarray:
     opener = gzip.open if path.suffix == ".gz" else open
     try:
-        with opener(path, "rt") as stream:
+        with opener(path, "rt") as stream, warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # an empty file is reported below, as an error
             values = np.loadtxt(stream, dtype=np.float64, ndmin=1)
     except (OSError, EOFError, ValueError, UnicodeDecodeError, zlib.error) as exc:
         raise FormatError(f"{path}: cannot read numbers ({type(exc).__name__})") from None
