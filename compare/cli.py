@@ -490,7 +490,7 @@ def bench(
 def fit(
     detector: Annotated[str, typer.Argument(help="registered detector name (see `compare list`)")],
     train: Annotated[list[Path], typer.Option("--train", "-t", help="training recordings: dataset folder(s) or .mcap files")],
-    out: Annotated[Path, typer.Option("--out", "-o", help="model file: MODEL.pt for network detectors, MODEL.json otherwise")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="model file: MODEL.pt for network detectors, MODEL.skops for knn and minirocket, MODEL.json otherwise")],
     param: Annotated[Optional[list[str]], typer.Option("--param", "-p", help="detector parameter NAME=VALUE (JSON value)")] = None,
     config: Annotated[Optional[Path], typer.Option("--config", help="TOML file with [params] for the detector")] = None,
     binary: Annotated[bool, typer.Option("--binary", help="learned detectors: train a 2-class contact detector")] = False,

@@ -259,11 +259,11 @@ def training_has_gestures(index: Dataset | dict[str, tuple[Dataset, Any]], folds
 
 def _keep_model(job: Job, detector) -> None:
     """Keep a job's fitted detector under the run folder (where its kind can be kept)."""
-    from contactbench.compare.models import is_network, save_model
+    from contactbench.compare.models import model_suffix, save_model
 
     folder = Path(job.models)
     folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"{job.detector}--{job.fold.name}{'.pt' if is_network(detector) else '.json'}"
+    path = folder / f"{job.detector}--{job.fold.name}{model_suffix(detector)}"
     try:
         save_model(job.detector, detector, path, force=True)
     except ContactbenchError as exc:

@@ -1,11 +1,14 @@
 """Keep a fitted detector: `save_model` and `load_model`.
 
 Learned network detectors are stored as their weights-only torch checkpoint
-(`contactbench.learned.checkpoint`, ``.pt``). Every other detector is stored as a
-small JSON document (``.json``): its registry name, its plain parameters, and its
-fitted state (thresholds, noise sigmas, the fitted rule, a decision tree as arrays),
-with a SHA-256 of that state. Loading rebuilds the preset by name, applies the
-parameters and sets the state; nothing in the file is executed or imported, and
+(`contactbench.learned.checkpoint`, ``.pt``). KNN and MiniRocket, whose fitted state
+is a scikit-learn / aeon object, are stored with skops (``.skops``), which loads only
+types on an allow list: scikit-learn's own and the two aeon MiniRocket classes
+(`TRUSTED_TYPES`); anything else in such a file is refused. Every other detector is
+stored as a small JSON document (``.json``): its registry name, its plain parameters,
+and its fitted state (thresholds, noise sigmas, the fitted rule, a decision tree as
+arrays), with a SHA-256 of that state. Loading rebuilds the preset by name, applies
+the parameters and sets the state; nothing in the file is executed or imported, and
 a class that is not the preset's is refused.
 """
 
@@ -26,6 +29,11 @@ from contactbench.data.params import Params
 
 FORMAT = "contactbench-model"
 VERSION = 1
+#: Types a .skops model may hold beyond the ones skops trusts by default (scikit-learn, numpy).
+TRUSTED_TYPES = (
+    "aeon.classification.convolution_based._minirocket.MiniRocketClassifier",
+    "aeon.transformations.collection.convolution_based._minirocket.MiniRocket",
+)
 
 
 def is_network(detector: Detector) -> bool:
@@ -35,6 +43,15 @@ def is_network(detector: Detector) -> bool:
     return isinstance(detector, NetworkDetector)
 
 
+def model_suffix(detector: Detector) -> str:
+    """The model file suffix of a detector: ``.pt`` (networks), ``.skops`` (KNN, MiniRocket) or ``.json``."""
+    from contactbench.learned.detector import KNNDetector, MiniRocketDetector
+
+    if is_network(detector):
+        return ".pt"
+    return ".skops" if isinstance(detector, (KNNDetector, MiniRocketDetector)) else ".json"
+
+
 def save_model(name: str, detector: Detector, path: str | os.PathLike, *, force: bool = False) -> Path:
     """Write a fitted detector of registry name ``name``: ``.pt`` for networks, ``.json`` for the others."""
     from contactbench.data.atomic import atomic_output
@@ -42,14 +59,23 @@ def save_model(name: str, detector: Detector, path: str | os.PathLike, *, force:
     path = Path(path)
     if not detector.is_fitted or not getattr(detector, "fitted_", False):
         raise DetectorError(f"{name}: only a fitted detector can be saved")
-    if is_network(detector):
-        if path.suffix != ".pt":
-            raise DetectorError(f"{path}: a network detector is kept as a torch checkpoint: name the file *.pt")
+    suffix = model_suffix(detector)
+    if path.suffix != suffix:
+        kind = {".pt": "a torch checkpoint", ".skops": "a skops file", ".json": "JSON"}[suffix]
+        raise DetectorError(f"{path}: {name} is kept as {kind}: name the file *{suffix}")
+    if suffix == ".pt":
         from contactbench.learned.checkpoint import save_checkpoint
 
         return save_checkpoint(detector, path, force=force, name=name)
-    if path.suffix != ".json":
-        raise DetectorError(f"{path}: {name} is kept as JSON: name the file *.json")
+    if suffix == ".skops":
+        import skops.io
+
+        state = {k: v for k, v in vars(detector).items() if k.endswith("_") and not k.startswith("_")}
+        content = {"format": FORMAT, "version": VERSION, "detector": name, "class": _class_name(detector),
+                   "params": _plain(detector.leaf_params()), "state": state}
+        with atomic_output(path, force=force) as tmp:
+            skops.io.dump(content, tmp)
+        return path
     state = _encode_state(detector, name)
     text = json.dumps(state, sort_keys=True)
     content = {
@@ -69,6 +95,8 @@ def load_model(path: str | os.PathLike) -> tuple[str, Detector]:
         raise FormatError(f"{path}: model file not found")
     with open(path, "rb") as stream:
         magic = stream.read(2)
+    if magic == b"PK" and path.suffix == ".skops":
+        return _load_skops(path)
     if magic == b"PK":  # a torch zip archive
         from contactbench.learned.checkpoint import load_checkpoint
 
@@ -95,6 +123,38 @@ def load_model(path: str | os.PathLike) -> tuple[str, Detector]:
     if _class_name(detector) != content.get("class"):
         raise FormatError(f"{path}: {name!r} is a {_class_name(detector)}, the file holds a {content.get('class')!r}")
     _decode_state(detector, state, path)
+    return name, detector
+
+
+def _load_skops(path: Path) -> tuple[str, Detector]:
+    """A KNN or MiniRocket model: only allow-listed types are loaded."""
+    import skops.io
+
+    try:
+        untrusted = skops.io.get_untrusted_types(file=path)
+        refused = sorted(set(untrusted) - set(TRUSTED_TYPES))
+        if refused:
+            raise FormatError(f"{path}: holds types contactbench does not load ({', '.join(refused[:3])})")
+        content = skops.io.load(path, trusted=untrusted)
+    except FormatError:
+        raise
+    except Exception as exc:  # skops and zipfile raise many types for damaged files
+        raise FormatError(f"{path}: not a readable skops model ({type(exc).__name__})") from None
+    if not isinstance(content, dict) or content.get("format") != FORMAT or content.get("version") != VERSION:
+        raise FormatError(f"{path}: not a contactbench model")
+    name, params, state = content.get("detector"), content.get("params"), content.get("state")
+    if not isinstance(name, str) or not isinstance(params, dict) or not isinstance(state, dict):
+        raise FormatError(f"{path}: model fields 'detector', 'params' and 'state' are malformed")
+    try:
+        detector = registry.make(name, **params)
+    except DetectorError as exc:
+        raise FormatError(f"{path}: {exc}") from None
+    if _class_name(detector) != content.get("class"):
+        raise FormatError(f"{path}: {name!r} is a {_class_name(detector)}, the file holds a {content.get('class')!r}")
+    for key, value in state.items():
+        if not (isinstance(key, str) and key.isidentifier() and key.endswith("_") and not key.startswith("_")):
+            raise FormatError(f"{path}: fitted attribute {key!r} is not allowed")
+        setattr(detector, key, value)
     return name, detector
 
 

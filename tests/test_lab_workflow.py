@@ -26,18 +26,20 @@ def real(tmp_path_factory):
 
 
 @pytest.mark.parametrize("name, suffix", [("momentum", "json"), ("franka-threshold", "json"),
-                                          ("momentum-gestures", "json"), ("stft2dcnn", "pt")])
+                                          ("momentum-gestures", "json"), ("stft2dcnn", "pt"), ("knn", "skops"),
+                                          ("minirocket", "skops")])
 def test_a_kept_model_decides_as_the_fitted_one(real, tmp_path, gesture_contract_data, name, suffix):
     from contactbench.compare import registry
     from contactbench.compare.models import load_model, save_model
 
-    if name in ("momentum-gestures", "stft2dcnn"):
+    if name in ("momentum-gestures", "stft2dcnn", "knn", "minirocket"):
         train, test = gesture_contract_data
     else:
         from contactbench.data.dataset import load_recordings
 
         train, [test] = load_recordings([real / "train"]), load_recordings([real / "test"])
-    params = {"max_epochs": 2, "hop": 2} if name == "stft2dcnn" else {}
+    params = {"stft2dcnn": {"max_epochs": 2, "hop": 2}, "knn": {"max_k": 3, "hop": 4},
+              "minirocket": {"n_kernels": 200, "hop": 4}}.get(name, {})
     fitted = registry.make(name, **params).fit(train)
     path = save_model(name, fitted, tmp_path / f"model.{suffix}")
     loaded_name, loaded = load_model(path)
@@ -173,3 +175,19 @@ def test_the_shipped_foxglove_layout_is_current(tmp_path):
     assert "/contactbench/detections/momentum.contact" in paths and "/contactbench/labels.contact" in paths
     result = runner.invoke(app, ["foxglove-layout", "--out", str(tmp_path / "layout.json")])
     assert result.exit_code == 0 and (tmp_path / "layout.json").read_text() == shipped
+
+
+class NotOurs:
+    """A type no contactbench model holds."""
+
+
+def test_a_skops_model_with_untrusted_types_is_refused(tmp_path):
+    import skops.io
+
+    from contactbench.compare.models import load_model
+    from contactbench.data.errors import FormatError
+
+    path = tmp_path / "evil.skops"
+    skops.io.dump({"format": "contactbench-model", "version": 1, "detector": "knn", "state": {"x_": NotOurs()}}, path)
+    with pytest.raises(FormatError, match="does not load"):
+        load_model(path)
