@@ -106,6 +106,16 @@ def load_model(path: str | os.PathLike) -> tuple[str, Detector]:
         content = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
         raise FormatError(f"{path}: not a contactbench model ({type(exc).__name__})") from None
+    name, detector, state = _preset(path, content)
+    digest = hashlib.sha256(json.dumps(state, sort_keys=True).encode()).hexdigest()
+    if digest != content.get("state_sha256"):
+        raise FormatError(f"{path}: the fitted state does not match its SHA-256 (damaged or edited)")
+    _decode_state(detector, state, path)
+    return name, detector
+
+
+def _preset(path: Path, content: Any) -> tuple[str, Detector, dict[str, Any]]:
+    """(name, the registry preset with the file's parameters, the raw fitted state) of a model document."""
     if not isinstance(content, dict) or content.get("format") != FORMAT:
         raise FormatError(f"{path}: not a contactbench model (no format {FORMAT!r})")
     if content.get("version") != VERSION:
@@ -113,17 +123,16 @@ def load_model(path: str | os.PathLike) -> tuple[str, Detector]:
     name, params, state = content.get("detector"), content.get("params"), content.get("state")
     if not isinstance(name, str) or not isinstance(params, dict) or not isinstance(state, dict):
         raise FormatError(f"{path}: model fields 'detector', 'params' and 'state' are malformed")
-    digest = hashlib.sha256(json.dumps(state, sort_keys=True).encode()).hexdigest()
-    if digest != content.get("state_sha256"):
-        raise FormatError(f"{path}: the fitted state does not match its SHA-256 (damaged or edited)")
     try:
         detector = registry.make(name, **params)
     except DetectorError as exc:
         raise FormatError(f"{path}: {exc}") from None
     if _class_name(detector) != content.get("class"):
         raise FormatError(f"{path}: {name!r} is a {_class_name(detector)}, the file holds a {content.get('class')!r}")
-    _decode_state(detector, state, path)
-    return name, detector
+    for key in state:
+        if not (isinstance(key, str) and key.isidentifier() and key.endswith("_") and not key.startswith("_")):
+            raise FormatError(f"{path}: fitted attribute {key!r} is not allowed")
+    return name, detector, state
 
 
 def _load_skops(path: Path) -> tuple[str, Detector]:
@@ -140,20 +149,8 @@ def _load_skops(path: Path) -> tuple[str, Detector]:
         raise
     except Exception as exc:  # skops and zipfile raise many types for damaged files
         raise FormatError(f"{path}: not a readable skops model ({type(exc).__name__})") from None
-    if not isinstance(content, dict) or content.get("format") != FORMAT or content.get("version") != VERSION:
-        raise FormatError(f"{path}: not a contactbench model")
-    name, params, state = content.get("detector"), content.get("params"), content.get("state")
-    if not isinstance(name, str) or not isinstance(params, dict) or not isinstance(state, dict):
-        raise FormatError(f"{path}: model fields 'detector', 'params' and 'state' are malformed")
-    try:
-        detector = registry.make(name, **params)
-    except DetectorError as exc:
-        raise FormatError(f"{path}: {exc}") from None
-    if _class_name(detector) != content.get("class"):
-        raise FormatError(f"{path}: {name!r} is a {_class_name(detector)}, the file holds a {content.get('class')!r}")
+    name, detector, state = _preset(path, content)
     for key, value in state.items():
-        if not (isinstance(key, str) and key.isidentifier() and key.endswith("_") and not key.startswith("_")):
-            raise FormatError(f"{path}: fitted attribute {key!r} is not allowed")
         setattr(detector, key, value)
     return name, detector
 
@@ -203,6 +200,8 @@ def _encode(value: Any, where: str) -> Any:
 
 
 def _decode_state(obj: Any, state: dict[str, Any], path: Path) -> None:
+    if not isinstance(state, dict):
+        raise FormatError(f"{path}: a fitted state of the model is malformed")
     for key, value in state.items():
         if not (isinstance(key, str) and key.isidentifier() and key.endswith("_") and not key.startswith("_")):
             raise FormatError(f"{path}: fitted attribute {key!r} is not allowed")
