@@ -3,7 +3,8 @@
 Every reader, given a mutated file, returns a valid object or raises the project's error type with
 a one-line message naming the file; every command, given bad options or damaged inputs, exits 0 or 2
 without a traceback and touches nothing outside its output folder. ``make fuzz`` runs the same
-properties with ``CONTACTBENCH_FUZZ_EXAMPLES`` (10,000 by default there) examples each.
+properties with ``CONTACTBENCH_FUZZ_EXAMPLES`` (10,000 by default there) examples each (a twentieth of
+that for the two properties that run a whole command per example).
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ EXAMPLES = int(os.environ.get("CONTACTBENCH_FUZZ_EXAMPLES", "25"))
 FUZZ = settings(max_examples=EXAMPLES, deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow,
                                        HealthCheck.data_too_large])
+#: Properties that run a whole command per example (a report rebuild takes a fraction of a second) get fewer.
+SLOW = settings(FUZZ, max_examples=max(25, EXAMPLES // 20))
 runner = CliRunner()
 OUTCOMES: dict[str, dict[str, int]] = {}
 
@@ -320,6 +323,19 @@ def small_data(samples, tmp_path_factory):
     return folder / "data"
 
 
+@pytest.fixture(scope="module")
+def test_folder(small_data):
+    """A second dataset folder: the same trial as ``t4``, so that --train and --test folders differ."""
+    folder = small_data.parent / "test"
+    if not folder.exists():
+        shutil.copytree(small_data, folder)
+        index = json.loads((folder / "dataset.json").read_text())
+        (folder / "a4.mcap").rename(folder / "t4.mcap")
+        index["recordings"][0].update(name="t4", file="t4.mcap")
+        (folder / "dataset.json").write_text(json.dumps(index))
+    return folder
+
+
 def _snapshot(root: Path) -> dict[str, tuple[int, int]]:
     return {str(p): (p.stat().st_size, p.stat().st_mtime_ns) for p in root.rglob("*") if p.is_file()}
 
@@ -453,16 +469,10 @@ def test_sigkill_during_import_leaves_old_or_complete_state(tmp_path, delay):
 
 
 @pytest.mark.parametrize("delay", [1.0, 2.5, 4.0])
-def test_sigkill_during_run_then_rerun_gives_the_full_report(tmp_path, small_data, delay):
+def test_sigkill_during_run_then_rerun_gives_the_full_report(tmp_path, small_data, test_folder, delay):
     out = tmp_path / "run"
     args = ["run", "-d", "momentum", "-d", "franka-threshold", "-d", "direct", "--train", str(small_data),
-            "--test", str(small_data.parent / "test"), "--out", str(out)]
-    if not (small_data.parent / "test").exists():
-        shutil.copytree(small_data, small_data.parent / "test")
-        index = json.loads((small_data.parent / "test" / "dataset.json").read_text())
-        (small_data.parent / "test" / "a4.mcap").rename(small_data.parent / "test" / "t4.mcap")
-        index["recordings"][0].update(name="t4", file="t4.mcap")
-        (small_data.parent / "test" / "dataset.json").write_text(json.dumps(index))
+            "--test", str(test_folder), "--out", str(out)]
     _kill_after(args, delay)
     if (out / "run.json").is_file():  # finished before the kill: complete
         assert (out / "report.md").is_file()
@@ -515,3 +525,85 @@ def test_damaged_file_classes_found_by_the_fuzzer(samples, tmp_path, case):
     with pytest.raises(ContactbenchError) as caught:
         read()
     _one_line_naming(caught.value, path)
+
+
+@st.composite
+def option_values(draw):
+    """A command and one of its numeric or path options with a hostile value."""
+    command, option = draw(st.sampled_from([
+        ("score", "--allowable-delay"), ("tune", "--target-far"), ("tune", "--allowable-delay"), ("run", "--jobs"),
+        ("run", "--max-epochs"), ("run", "--target-far"), ("simulate", "--recordings-per-gesture"),
+        ("simulate", "--touches-per-recording"), ("simulate", "--free-motion"), ("simulate", "--fs"),
+        ("import", "--max-gap"), ("import", "--rate"), ("import", "--payload"), ("score", "--param"),
+    ]))
+    value = draw(st.one_of(
+        st.sampled_from(["nan", "inf", "-inf", "-1", "0", "1e400", "abc", "", "101", "-0.0"]),
+        st.integers(-10**6, 0).map(str), st.text(alphabet="0123456789.-e+naifNA", min_size=1, max_size=8)))
+    if option == "--param":
+        value = draw(st.sampled_from(["threshold_scale", "estimator__gain", "release", "dwell", "rule__k",
+                                      "payload_kg", "bias_window"])) + "=" + value
+    return command, option, value
+
+
+def test_hostile_option_values_never_crash(tmp_path_factory, small_data):
+    folder = tmp_path_factory.mktemp("cli")
+
+    @SLOW
+    @given(case=option_values())
+    def check(case):
+        command, option, value = case
+        out = folder / "out"
+        shutil.rmtree(out, ignore_errors=True)
+        args = {"score": ["score", "momentum", "--leave-one-out", "--data", str(small_data)],
+                "tune": ["tune", "momentum", "--data", str(small_data), "--out", str(out / "t.toml")],
+                "run": ["run", "-d", "nope"],
+                "simulate": ["simulate", "-o", str(out / "sim"), "--poses", "9"],
+                "import": ["import", str(small_data / "missing.mcap"), "--out", str(out / "d")]}[command]
+        before = _snapshot(small_data)
+        result = runner.invoke(app, [*args, f"{option}={value}" if value.startswith("-") else option,
+                                     *([] if value.startswith("-") else [value])])
+        assert result.exit_code in (0, 2), (case, result.exit_code, result.output)
+        assert result.exception is None or isinstance(result.exception, SystemExit), (case, repr(result.exception))
+        assert "Traceback" not in result.output
+        assert _snapshot(small_data) == before
+        outside = [p for p in folder.rglob("*") if p.is_file() and not p.resolve().is_relative_to(out.resolve())]
+        assert not outside, outside
+        _outcome("hostile option values", "clean error, exit 2" if result.exit_code == 2 else "accepted, exit 0")
+
+    check()
+
+
+def test_damaged_job_results_are_recomputed_or_reported(tmp_path_factory, small_data, test_folder):
+    """A run folder whose cached job files are damaged: `compare report` reports, `compare run` recomputes."""
+    from contactbench.compare.harness import RunConfig, run
+
+    folder = tmp_path_factory.mktemp("runs")
+    out = folder / "run"
+    config = RunConfig(detectors=["franka-threshold"], protocol="user-split", data=str(small_data), out=str(out),
+                       train=[str(small_data)], test=[str(test_folder)])
+    run(config)
+    [job] = list((out / "jobs").glob("*.json"))
+    valid = job.read_bytes()
+
+    @SLOW
+    @given(damaged=mutated(valid))
+    def check(damaged):
+        job.write_bytes(damaged)
+        result = runner.invoke(app, ["report", str(out)])
+        assert result.exit_code in (0, 2) and "Traceback" not in result.output, result.output
+        _outcome("damaged job result in a run folder", "clean error" if result.exit_code == 2 else "report rebuilt")
+
+    check()
+    job.write_bytes(valid)
+
+
+@pytest.mark.parametrize("delay", [0.5, 1.5])
+def test_sigkill_during_simulate_and_report_leaves_old_or_complete_state(tmp_path, delay):
+    from contactbench.data.dataset import Dataset
+
+    out = tmp_path / "sim"
+    _kill_after(["simulate", "-o", str(out), "--poses", "1", "--recordings-per-gesture", "1",
+                 "--touches-per-recording", "2", "--free-motion", "0", "--jobs", "1"], delay)
+    if out.exists():  # generated in a staging folder and renamed: complete, or not there at all
+        assert len(Dataset.open(out)) == 3
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".sim.")] or not out.exists()
