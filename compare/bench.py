@@ -17,6 +17,7 @@ import numpy as np
 
 from contactbench.compare import registry
 from contactbench.data.dataset import Dataset
+from contactbench.data.errors import ContactbenchError
 
 UPDATES = 1000
 
@@ -58,6 +59,13 @@ def bench_one(name: str, root: str) -> dict[str, Any]:
 
 
 def bench(names: Sequence[str], root, *, progress: Callable[[Iterable, int], Iterable] | None = None) -> list[dict[str, Any]]:
-    """`bench_one` for every name, in order."""
-    items = (bench_one(name, str(root)) for name in names)
+    """`bench_one` for every name, in order; a detector that cannot run on the data gets a row saying why
+    (e.g. a learned detector on unlabelled recordings, which it cannot be trained on)."""
+    def one(name: str) -> dict[str, Any]:
+        try:
+            return bench_one(name, str(root))
+        except ContactbenchError as exc:
+            return {"detector": name, "skipped": str(exc)}
+
+    items = (one(name) for name in names)
     return list(progress(items, len(names)) if progress else items)

@@ -475,10 +475,16 @@ def bench(
     for column in ("detector", "update median us", "update p99 us", "batch samples/s", "200 Hz", "1 kHz"):
         table.add_column(column, justify="left" if column == "detector" else "right")
     for row in rows:
+        if "skipped" in row:
+            table.add_row(row["detector"], "-", "-", "-", "-", "-")
+            continue
         table.add_row(row["detector"], f"{row['median_us']:.1f}", f"{row['p99_us']:.1f}",
                       f"{row['batch_samples_per_s']:.0f}", "yes" if row["meets_200hz"] else "no",
                       "yes" if row["meets_1khz"] else "no")
     Console(width=max(100, _stderr_console().width)).print(table)
+    for row in rows:
+        if "skipped" in row:
+            typer.echo(f"{row['detector']}: not benchmarked ({one_line(row['skipped'])})", err=True)
     if json_out:
         from contactbench.data.atomic import write_json
 

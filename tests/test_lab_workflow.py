@@ -191,3 +191,22 @@ def test_a_skops_model_with_untrusted_types_is_refused(tmp_path):
     skops.io.dump({"format": "contactbench-model", "version": 1, "detector": "knn", "state": {"x_": NotOurs()}}, path)
     with pytest.raises(FormatError, match="does not load"):
         load_model(path)
+
+
+def test_unlabelled_recordings_work_with_inspect_detect_and_bench(real, tmp_path):
+    from contactbench.compare.bench import bench
+    from contactbench.data.dataset import import_sources
+    from contactbench.data.mcap_io import read_mcap, write_mcap
+
+    source = read_mcap(real / "test" / "c2.mcap").replace(contact=None)
+    write_mcap(source, tmp_path / "c2.mcap")
+    data = import_sources([tmp_path / "c2.mcap"], tmp_path / "unlabelled").root
+    shown = runner.invoke(app, ["inspect", str(data / "c2.mcap")])
+    assert shown.exit_code == 0 and "labels      none" in shown.output
+    scored = runner.invoke(app, ["score", "momentum", "--train", str(real / "train"), "--data", str(data)])
+    assert scored.exit_code == 2 and "without labels" in scored.output and "c2" in scored.output
+    detected = runner.invoke(app, ["detect", "momentum", "--train", str(real / "train"), "--data", str(data),
+                                   "--out", str(tmp_path / "out"), "--no-tables"])
+    assert detected.exit_code == 0, detected.output
+    rows = {row["detector"]: row for row in bench(["momentum", "lstm"], data)}
+    assert rows["momentum"]["median_us"] > 0 and "no labels" in rows["lstm"]["skipped"]
