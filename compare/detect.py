@@ -18,7 +18,7 @@ from pathlib import Path
 from contactbench.compare.evaluate import conform_rate
 from contactbench.data.detector import Detector
 from contactbench.data.errors import ContactbenchError, OutputExistsError
-from contactbench.data.recording import Recording
+from contactbench.data.recording import Recording, safe_name
 
 SIGNAL_TOPICS = {
     "tau_J (Nm)": ("/franka_robot_state_broadcaster/measured_joint_states", "effort"),
@@ -42,7 +42,8 @@ def write_detections(
         raise ContactbenchError(f"the detectors expect different rates ({', '.join(f'{r:g} Hz' for r in rates)}); "
                                 "run them in separate calls")
     suffixes = (".mcap", ".parquet", ".csv") if tables else (".mcap",)
-    targets = [out / f"{r.name}{s}" for r in recordings for s in suffixes]
+    # a recording's name comes from its file: it names an output only as one safe path component
+    targets = [out / f"{safe_name(r.name)}{s}" for r in recordings for s in suffixes]
     clash = [p for p in targets if p.exists()]
     if clash and not force:
         raise OutputExistsError(f"{clash[0]}: already exists (use --force to overwrite)")
@@ -52,14 +53,14 @@ def write_detections(
         for detector in detectors.values():
             [recording] = conform_rate(detector, [recording], resample=resample)
         decisions = {name: detector.process(recording) for name, detector in detectors.items()}
-        written.append(write_mcap(recording, out / f"{recording.name}.mcap", force=True, detections=decisions))
+        stem = safe_name(recording.name)
+        written.append(write_mcap(recording, out / f"{stem}.mcap", force=True, detections=decisions))
         if tables:
             frame = recording.to_pandas()
             for name, result in decisions.items():
                 table = result.to_pandas()
                 frame = frame.join(table.rename(columns={c: f"{name}.{c}" for c in table.columns}))
-            written += [_atomic_table(frame, out / f"{recording.name}.parquet"),
-                        _atomic_table(frame, out / f"{recording.name}.csv")]
+            written += [_atomic_table(frame, out / f"{stem}.parquet"), _atomic_table(frame, out / f"{stem}.csv")]
     return written
 
 

@@ -36,6 +36,7 @@ from contactbench.compare.tuning import threshold_path, tune
 from contactbench.data.atomic import plain, write_json
 from contactbench.data.dataset import Dataset
 from contactbench.data.errors import ContactbenchError, FormatError
+from contactbench.data.recording import safe_name
 
 STREAM_SAMPLES = 300
 LOCK = ".compare-run.lock"
@@ -263,7 +264,8 @@ def _keep_model(job: Job, detector) -> None:
 
     folder = Path(job.models)
     folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"{job.detector}--{job.fold.name}{model_suffix(detector)}"
+    # fold names come from protocol files: one safe path component each
+    path = folder / f"{safe_name(job.detector)}--{safe_name(job.fold.name)}{model_suffix(detector)}"
     try:
         save_model(job.detector, detector, path, force=True)
     except ContactbenchError as exc:

@@ -607,3 +607,29 @@ def test_sigkill_during_simulate_and_report_leaves_old_or_complete_state(tmp_pat
     if out.exists():  # generated in a staging folder and renamed: complete, or not there at all
         assert len(Dataset.open(out)) == 3
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".sim.")] or not out.exists()
+
+
+def test_names_from_files_never_name_outputs_outside_the_folder(tmp_path, samples, real_trials):
+    """A recording named ``../../x`` inside its MCAP (not through import) and a fold named ``../../y``
+    in a protocol file: `detect` and `run --save-models` still write inside their folders."""
+    from contactbench.data.mcap_io import read_mcap, write_mcap
+
+    source = read_mcap(samples / "a4.mcap")
+    evil = source.replace(meta=source.meta.__class__(**{**source.meta.to_dict(), "name": "../../x"}))
+    write_mcap(evil, tmp_path / "evil.mcap")
+    out = tmp_path / "a" / "b" / "out"
+    train = tmp_path / "train"
+    runner.invoke(app, ["import", str(trial_csv("b6")), "--out", str(train)])
+    result = runner.invoke(app, ["detect", "momentum", "--train", str(train), "--data", str(tmp_path / "evil.mcap"),
+                                 "--out", str(out), "--no-tables"])
+    assert result.exit_code == 0, result.output
+    assert not (tmp_path / "a" / "x.mcap").exists() and [p.name for p in out.iterdir()] == ["_.._x.mcap"]
+    protocol = tmp_path / "p.toml"
+    protocol.write_text('[[fold]]\nname = "../../y"\ntrain = { name = ["b6"] }\ntest = { name = ["a4"] }\n')
+    runner.invoke(app, ["import", str(trial_csv("a4")), "--out", str(train)])
+    run_dir = tmp_path / "c" / "d" / "run"
+    result = runner.invoke(app, ["run", "-d", "franka-threshold", "--protocol", str(protocol), "--data", str(train),
+                                 "--out", str(run_dir), "--save-models", "--no-tune"])
+    assert result.exit_code == 0, result.output
+    assert [p.name for p in (run_dir / "models").iterdir()] == ["franka-threshold--_.._y.json"]
+    assert not (tmp_path / "c" / "y.json").exists()
