@@ -58,6 +58,37 @@ def bench_one(name: str, root: str) -> dict[str, Any]:
     }
 
 
+REFERENCE = "pinocchio"
+
+
+def pinocchio_reference(root: str) -> dict[str, Any]:
+    """The bare Pinocchio calls one momentum-observer step needs (crba, Coriolis matrix, gravity), per sample.
+
+    The yardstick for the observers' streaming overhead: ``compare bench`` prints each
+    model-based detector's update time as a ratio of this.
+    """
+    import pinocchio as pin
+
+    from contactbench.data.robot import RobotModel
+
+    _, test = _recordings(root, False)
+    model = RobotModel.for_recording(test.meta)
+    data = model.create_data()
+    times = []
+    for k in range(min(test.n_samples, UPDATES + 100)):
+        q, dq = test.q[k], test.dq[k]
+        begin = time.perf_counter()
+        pin.crba(model.model, data, q)
+        pin.computeCoriolisMatrix(model.model, data, q, dq)
+        pin.computeGeneralizedGravity(model.model, data, q)
+        if k >= 100:
+            times.append(time.perf_counter() - begin)
+    times = np.array(times)
+    p99 = float(np.percentile(times, 99))
+    return {"detector": REFERENCE, "median_us": float(np.median(times)) * 1e6, "p99_us": p99 * 1e6,
+            "batch_samples_per_s": 1.0 / float(np.mean(times)), "meets_200hz": p99 < 5e-3, "meets_1khz": p99 < 1e-3}
+
+
 def bench(names: Sequence[str], root, *, progress: Callable[[Iterable, int], Iterable] | None = None) -> list[dict[str, Any]]:
     """`bench_one` for every name, in order; a detector that cannot run on the data gets a row saying why
     (e.g. a learned detector on unlabelled recordings, which it cannot be trained on)."""
@@ -68,4 +99,9 @@ def bench(names: Sequence[str], root, *, progress: Callable[[Iterable, int], Ite
             return {"detector": name, "skipped": str(exc)}
 
     items = (one(name) for name in names)
-    return list(progress(items, len(names)) if progress else items)
+    rows = [pinocchio_reference(str(root))] + list(progress(items, len(names)) if progress else items)
+    reference = rows[0]["median_us"]
+    for row in rows[1:]:
+        if "median_us" in row:
+            row["ratio_to_pinocchio"] = row["median_us"] / reference
+    return rows

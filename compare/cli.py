@@ -471,17 +471,19 @@ def bench(
 
     rows = run_bench(expand_detectors(detectors), _resolve_data([data] if data else None)[0],
                      progress=lambda items, total: _progress_n(items, total, "benchmarking"))
-    table = Table(title="compare bench: time per update() and batch throughput (this machine)")
-    for column in ("detector", "update median us", "update p99 us", "batch samples/s", "200 Hz", "1 kHz"):
+    table = Table(title="compare bench: time per update() and batch throughput (this machine); "
+                        "pinocchio = the bare crba, Coriolis and gravity calls of one observer step")
+    for column in ("detector", "update median us", "x pinocchio", "update p99 us", "batch samples/s", "200 Hz", "1 kHz"):
         table.add_column(column, justify="left" if column == "detector" else "right")
     for row in rows:
         if "skipped" in row:
-            table.add_row(row["detector"], "-", "-", "-", "-", "-")
+            table.add_row(row["detector"], "-", "-", "-", "-", "-", "-")
             continue
-        table.add_row(row["detector"], f"{row['median_us']:.1f}", f"{row['p99_us']:.1f}",
+        ratio = f"{row['ratio_to_pinocchio']:.1f}" if "ratio_to_pinocchio" in row else "1.0"
+        table.add_row(row["detector"], f"{row['median_us']:.1f}", ratio, f"{row['p99_us']:.1f}",
                       f"{row['batch_samples_per_s']:.0f}", "yes" if row["meets_200hz"] else "no",
                       "yes" if row["meets_1khz"] else "no")
-    Console(width=max(100, _stderr_console().width)).print(table)
+    Console(width=max(120, _stderr_console().width)).print(table)
     for row in rows:
         if "skipped" in row:
             typer.echo(f"{row['detector']}: not benchmarked ({one_line(row['skipped'])})", err=True)

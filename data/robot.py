@@ -21,7 +21,8 @@ import copy
 import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
-from functools import lru_cache
+from collections import OrderedDict
+from functools import cached_property, lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -202,6 +203,19 @@ class RobotModel:
             plant_friction = self.friction.scaled(np.clip(1.0 + rng.normal(0.0, friction, self.n_joints), 0.3, None))
         return RobotModel(model, friction=plant_friction, name=self.name + "-perturbed", urdf=self.urdf)
 
+    @cached_property
+    def key(self) -> str:
+        """A digest of everything that shapes the dynamics: every body's inertia and the friction model."""
+        import hashlib
+
+        digest = hashlib.sha1(self.name.encode())
+        for inertia in self.model.inertias:
+            digest.update(np.asarray(inertia.toDynamicParameters(), dtype=np.float64).tobytes())
+        digest.update(np.asarray(self.model.armature).tobytes())
+        if self.friction is not None:
+            digest.update(np.concatenate([self.friction.p1, self.friction.p2, self.friction.p3]).tobytes())
+        return digest.hexdigest()
+
     def without_friction(self) -> RobotModel:
         """The same rigid body with no friction model."""
         return RobotModel(self.model, friction=None, name=self.name, urdf=self.urdf)
@@ -327,6 +341,54 @@ class RobotModel:
 
     def __reduce__(self):  # the model pickles; the cached workspace is rebuilt
         return (_restore, (self.model, self.friction, self.name, self.urdf))
+
+
+@dataclass(frozen=True)
+class DynamicsTerms:
+    """A recording's rigid-body terms on one model, per sample: M (N, n, n), C^T dq, g and tau_f (N, n)."""
+
+    M: np.ndarray
+    ctdq: np.ndarray
+    g: np.ndarray
+    friction: np.ndarray
+
+
+_TERMS: OrderedDict[tuple[str, str], DynamicsTerms] = OrderedDict()
+TERMS_CACHE_SIZE = 96  # recordings; about 1.2 MB each at 3,000 samples of a 7-joint arm
+
+
+def dynamics_terms(model: RobotModel, q: np.ndarray, dq: np.ndarray) -> DynamicsTerms:
+    """The rigid-body terms of a trajectory on a model, computed once and shared in this process.
+
+    Keyed by the model's parameters and the bytes of q and dq, so every estimator and detector
+    that runs on the same recording and model (tuning, fitting, scoring, the hybrid network)
+    reuses one Pinocchio pass. The calls are those of a streaming step, so the values are equal.
+    """
+    import hashlib
+
+    import pinocchio as pin
+
+    key = (model.key, hashlib.sha1(np.ascontiguousarray(q).tobytes() + np.ascontiguousarray(dq).tobytes()).hexdigest())
+    cached = _TERMS.get(key)
+    if cached is not None:
+        _TERMS.move_to_end(key)
+        return cached
+    data = model.create_data()
+    n, joints = q.shape
+    M = np.empty((n, joints, joints))
+    ctdq = np.empty((n, joints))
+    g = np.empty((n, joints))
+    for k in range(n):
+        M[k] = pin.crba(model.model, data, q[k])
+        ctdq[k] = pin.computeCoriolisMatrix(model.model, data, q[k], dq[k]).T @ dq[k]
+        g[k] = pin.computeGeneralizedGravity(model.model, data, q[k])
+    terms = DynamicsTerms(M=M, ctdq=ctdq, g=g, friction=model.friction_torque(np.asarray(dq, dtype=np.float64)))
+    for array in (terms.M, terms.ctdq, terms.g, terms.friction):
+        array.setflags(write=False)
+    _TERMS[key] = terms
+    while len(_TERMS) > TERMS_CACHE_SIZE:
+        _TERMS.popitem(last=False)
+    return terms
 
 
 @lru_cache(maxsize=16)

@@ -50,6 +50,9 @@ class ResidualEstimator(Params, ABC):
     #: Number of output channels: None = one per joint, 1 for scalar observers.
     channels: ClassVar[int | None] = None
     _constraints = {"friction": BOOLEAN}
+    #: In `run`: the recording's rigid-body terms, computed once and shared (`data.robot.dynamics_terms`).
+    _precomputed = None
+    _cursor = 0
 
     def __init__(self, *, friction: bool = True):
         self.friction = friction
@@ -68,18 +71,31 @@ class ResidualEstimator(Params, ABC):
         """Output channels on a model (its joints, or 1 for a scalar observer)."""
         return self.channels or model.n_joints
 
-    # shared model terms, computed with Pinocchio directly (this is the hot path)
-    def _terms(self, q: np.ndarray, dq: np.ndarray, tau_J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Momentum p = M dq and observer input u = tau_J - tau_f + C^T dq - g."""
+    # shared model terms (this is the hot path)
+    def _dynamics(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """M(q), C(q, dq)^T dq, g(q) and tau_f(dq) at the current sample.
+
+        Streaming computes them with Pinocchio; `run` reads the recording's terms, computed
+        once by the same calls (so batch equals streaming bit for bit) and shared by every
+        estimator run on that recording and model.
+        """
+        if self._precomputed is not None:
+            k, terms = self._cursor, self._precomputed
+            return terms.M[k], terms.ctdq[k], terms.g[k], terms.friction[k]
         import pinocchio as pin
 
         model, data = self.model.model, self._data
         M = pin.crba(model, data, q)
         C = pin.computeCoriolisMatrix(model, data, q, dq)
         g = pin.computeGeneralizedGravity(model, data, q)
-        u = tau_J + C.T @ dq - g
+        return M, C.T @ dq, g, self.model.friction_torque(dq)
+
+    def _terms(self, q: np.ndarray, dq: np.ndarray, tau_J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Momentum p = M dq and observer input u = tau_J - tau_f + C^T dq - g."""
+        M, ctdq, g, tau_f = self._dynamics(q, dq)
+        u = tau_J + ctdq - g
         if self.friction:
-            u = u - self.model.friction_torque(dq)
+            u = u - tau_f
         return M @ dq, u
 
     def reset(self, model, t: float, q: np.ndarray, dq: np.ndarray, tau_J: np.ndarray) -> np.ndarray:
@@ -101,11 +117,23 @@ class ResidualEstimator(Params, ABC):
         return self.residual
 
     def run(self, model, recording) -> np.ndarray:
-        """Estimates over a whole recording on ``model``, shape (N, channels); equals streaming."""
+        """Estimates over a whole recording on ``model``, shape (N, channels); equals streaming.
+
+        The rigid-body terms come from `contactbench.data.robot.dynamics_terms`: one Pinocchio
+        pass per (recording, model), shared by every estimator and detector in the process.
+        """
+        from contactbench.data.robot import dynamics_terms
+
         out = np.empty((recording.n_samples, self.n_channels(model)))
-        out[0] = self.reset(model, recording.t[0], recording.q[0], recording.dq[0], recording.tau_J[0])
-        for k in range(1, recording.n_samples):
-            out[k] = self.update(recording.t[k], recording.q[k], recording.dq[k], recording.tau_J[k])
+        self._precomputed = dynamics_terms(model, recording.q, recording.dq)
+        try:
+            self._cursor = 0
+            out[0] = self.reset(model, recording.t[0], recording.q[0], recording.dq[0], recording.tau_J[0])
+            for k in range(1, recording.n_samples):
+                self._cursor = k
+                out[k] = self.update(recording.t[k], recording.q[k], recording.dq[k], recording.tau_J[k])
+        finally:
+            self._precomputed = None
         return out
 
     @abstractmethod
@@ -334,14 +362,10 @@ class EnergyObserver(ResidualEstimator):
         self.friction = friction
 
     def _energy_terms(self, q, dq, tau_J) -> tuple[float, float]:
-        import pinocchio as pin
-
-        model, data = self.model.model, self._data
-        M = pin.crba(model, data, q)
-        g = pin.computeGeneralizedGravity(model, data, q)
+        M, _, g, tau_f = self._dynamics(q, dq)
         power = tau_J - g
         if self.friction:
-            power = power - self.model.friction_torque(dq)
+            power = power - tau_f
         return 0.5 * float(dq @ M @ dq), float(dq @ power)
 
     def _reset(self, q, dq, tau_J) -> None:
@@ -368,11 +392,10 @@ class DirectResidual(ResidualEstimator):
         pass
 
     def _update(self, dt, q, dq, tau_J) -> np.ndarray:
-        import pinocchio as pin
-
-        estimate = tau_J - pin.computeGeneralizedGravity(self.model.model, self._data, q)
+        _, _, g, tau_f = self._dynamics(q, dq)
+        estimate = tau_J - g
         if self.friction:
-            estimate = estimate - self.model.friction_torque(dq)
+            estimate = estimate - tau_f
         return estimate
 
     def reset(self, model, t, q, dq, tau_J) -> np.ndarray:

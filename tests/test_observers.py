@@ -159,3 +159,19 @@ def test_hysteresis_and_dwell():
     h = Hysteresis(release=0.5, dwell=2)
     out = [h.step(s) for s in (1.5, 0.2, 1.5, 1.5, 0.8, 0.6, 0.4, 1.2)]
     assert out == [False, False, False, True, True, True, False, False]
+
+
+def test_one_dynamics_pass_per_recording_and_model(real_trials):
+    """Every estimator run on a recording and model shares one set of rigid-body terms; batch still equals streaming."""
+    from contactbench.data.robot import dynamics_terms
+
+    rec = real_trials["b6"].slice(0, 400)
+    first = dynamics_terms(NOMINAL, rec.q, rec.dq)
+    assert dynamics_terms(NOMINAL, rec.q, rec.dq) is first
+    other = RobotModel.for_robot("panda", hand=False)
+    assert other.key != NOMINAL.key and dynamics_terms(other, rec.q, rec.dq) is not first
+    for cls in (MomentumObserver, KalmanObserver, EnergyObserver, DirectResidual):
+        estimator = cls()
+        streamed = [estimator.reset(NOMINAL, rec.t[0], rec.q[0], rec.dq[0], rec.tau_J[0])]
+        streamed += [estimator.update(rec.t[k], rec.q[k], rec.dq[k], rec.tau_J[k]) for k in range(1, rec.n_samples)]
+        np.testing.assert_array_equal(cls().run(NOMINAL, rec), np.array(streamed))
