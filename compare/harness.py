@@ -272,12 +272,24 @@ def _keep_model(job: Job, detector) -> None:
         print(f"compare: note: {job.detector} on {job.fold.name}: model not kept ({exc})", file=sys.stderr)
 
 
+def _digest(content: dict[str, Any]) -> str:
+    return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()
+
+
+def write_job(path: Path, result: JobResult) -> None:
+    """A job result with a SHA-256 of its content: a changed digit is found, not reported."""
+    content = result.to_dict()
+    write_json(path, {**content, "sha256": _digest(content)})
+
+
 def read_job(path: Path) -> JobResult:
     """A cached job result; `FormatError` naming the file if it is damaged."""
     try:
         content = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
         raise FormatError(f"{path}: not a readable job result ({type(exc).__name__})") from None
+    if not isinstance(content, dict) or content.pop("sha256", None) != _digest(content):
+        raise FormatError(f"{path}: the job result does not match its SHA-256 (damaged or edited)")
     return JobResult.from_dict(content, where=str(path))
 
 
@@ -302,7 +314,7 @@ def execute(
         todo.append(job)
 
     def keep(result: JobResult) -> JobResult:
-        write_json(cache / f"{result.key}.json", result.to_dict())  # saved as soon as done: an interrupted run resumes
+        write_job(cache / f"{result.key}.json", result)  # saved as soon as done: an interrupted run resumes
         results[result.key] = result
         return result
 

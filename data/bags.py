@@ -161,9 +161,13 @@ def read_bag(path: str | Path, options: BagOptions = BagOptions()) -> list[Recor
     """The recordings of a bag (several where a gap longer than ``options.max_gap`` splits it)."""
     from rosbags.highlevel import AnyReader
 
+    from contactbench.data.mcap_io import verify_crcs
+
     path = Path(path)
     if not path.exists():
         raise FormatError(f"{path}: no such bag")
+    for part in ([path] if path.suffix == ".mcap" else sorted(path.glob("*.mcap")) if path.is_dir() else []):
+        verify_crcs(part)
     try:
         with AnyReader([path], default_typestore=bag_typestore()) as reader:
             layout, namespace, roles = _choose_layout(path, reader.connections, options.namespace)

@@ -237,6 +237,23 @@ def read_metadata(path: str | os.PathLike) -> dict[str, str]:
     return {}
 
 
+def verify_crcs(path: Path) -> None:
+    """Check every CRC an MCAP file carries (chunks, data section, summary); rosbags does not.
+
+    A flipped bit inside a chunk that still decompresses would otherwise be read as changed values.
+    """
+    from mcap.stream_reader import StreamReader
+
+    try:
+        with open(path, "rb") as stream:
+            for _ in StreamReader(stream, validate_crcs=True).records:
+                pass
+    except FileNotFoundError:
+        raise FormatError(f"{path}: file not found") from None
+    except Exception as exc:  # mcap raises several types for damaged files
+        raise FormatError(f"{path}: damaged MCAP file ({type(exc).__name__}: {one_line_error(exc)})") from None
+
+
 def _decode_topics(path: Path) -> dict[str, dict[str, list]]:
     """Decode every known topic with rosbags, from the schemas embedded in the file."""
     from rosbags.highlevel import AnyReader
@@ -294,6 +311,7 @@ def read_mcap(path: str | os.PathLike, *, cache: bool = True) -> Recording:
             store_decoded(recording, cached)
         return recording
     stored = read_metadata(path)
+    verify_crcs(path)
     try:
         columns = _decode_topics(path)
     except FormatError:
