@@ -21,6 +21,7 @@ Reading decodes with rosbags (numpy out) from the schemas embedded in the file.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from functools import lru_cache
@@ -212,6 +213,8 @@ def write_mcap(recording: Recording, path: str | os.PathLike, *, force: bool = F
             METADATA_NAME, {
                 "format_version": FORMAT_VERSION,
                 "meta": recording.meta.to_json(),
+                # the metadata record has no CRC of its own: a digest catches a flipped bit that still parses
+                "meta_sha256": hashlib.sha256(recording.meta.to_json().encode()).hexdigest(),
                 "gesture_labels": "true" if recording.gesture is not None else "false",
             }
         )
@@ -322,6 +325,9 @@ def read_mcap(path: str | os.PathLike, *, cache: bool = True) -> Recording:
         raise FormatError(f"{path}: missing topic {MEASURED_TOPIC} (the measured joint states)")
 
     if "meta" in stored:
+        digest = stored.get("meta_sha256")
+        if digest is not None and digest != hashlib.sha256(stored["meta"].encode()).hexdigest():
+            raise FormatError(f"{path}: the metadata record does not match its SHA-256 (damaged or edited)")
         try:
             meta = RecordingMeta.from_dict(json.loads(stored["meta"]))
         except (json.JSONDecodeError, RecursionError, RecordingError) as exc:

@@ -192,7 +192,9 @@ def test_mcap_metadata_of_any_shape_is_checked(samples, tmp_path_factory):
                                                    schema_id=channel.schema_id, metadata=channel.metadata)
             for schema, channel, message in messages:
                 writer.add_message(ids[channel.id], message.log_time, message.data, message.publish_time)
-            writer.add_metadata("contactbench", {**stored, "meta": json.dumps(meta)})
+            # without its digest, as another tool would write it: the fields themselves must be checked
+            kept = {k: v for k, v in stored.items() if k != "meta_sha256"}
+            writer.add_metadata("contactbench", {**kept, "meta": json.dumps(meta)})
             writer.finish()
         try:
             [recording] = _read_recording(path)
@@ -633,3 +635,15 @@ def test_names_from_files_never_name_outputs_outside_the_folder(tmp_path, sample
     assert result.exit_code == 0, result.output
     assert [p.name for p in (run_dir / "models").iterdir()] == ["franka-threshold--_.._y.json"]
     assert not (tmp_path / "c" / "y.json").exists()
+
+
+def test_a_changed_metadata_record_is_refused(samples, tmp_path):
+    """The metadata record carries no CRC: its SHA-256 catches an edit that still parses (pose 1 -> 3)."""
+    from contactbench.data.mcap_io import read_mcap
+
+    data = (samples / "a4.mcap").read_bytes()
+    assert b'"name": "a4"' in data  # the metadata record is stored as plain text
+    (tmp_path / "x.mcap").write_bytes(data.replace(b'"name": "a4"', b'"name": "a6"', 1))
+    with pytest.raises(ContactbenchError, match="SHA-256") as caught:
+        read_mcap(tmp_path / "x.mcap", cache=False)
+    _one_line_naming(caught.value, tmp_path / "x.mcap")
