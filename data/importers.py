@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from contactbench.data.errors import FormatError
+from contactbench.data.errors import ContactbenchError, FormatError
 from contactbench.data.recording import Recording, RecordingMeta
 from contactbench.data.robots import DEFAULT_ROBOT, ROBOTS
 
@@ -126,12 +126,15 @@ def read_paper_csv(path: str | Path) -> Recording:
     label = numeric["label"].to_numpy()
     if not np.all(np.isin(label, (0, 1))):
         raise FormatError(f"{path}: column 'label' must hold 0/1 contact flags")
-    return Recording(
-        t=numeric["time"].to_numpy(dtype=np.float64),
-        q=block("q"), dq=block("dq"), tau_J=block("tau_J"),
-        q_d=block("q_d"), dq_d=block("dq_d"), tau_J_d=block("tau_J_d"), tau_ext=block("tau_ext"),
-        contact=label.astype(np.uint8), meta=meta,
-    )
+    try:
+        return Recording(
+            t=numeric["time"].to_numpy(dtype=np.float64),
+            q=block("q"), dq=block("dq"), tau_J=block("tau_J"),
+            q_d=block("q_d"), dq_d=block("dq_d"), tau_J_d=block("tau_J_d"), tau_ext=block("tau_ext"),
+            contact=label.astype(np.uint8), meta=meta,
+        )
+    except ContactbenchError as exc:  # inconsistent values (infinite, time going back): name the file
+        raise FormatError(f"{path}: {exc}") from None
 
 
 def _gaz_file(folder: Path, stem: str) -> Path | None:
@@ -183,10 +186,13 @@ def read_gaz_log(folder: str | Path) -> Recording:
         name=folder.name, robot=DEFAULT_ROBOT, hand=False, pose="free-motion", source=str(folder), trial=folder.name,
         fs=1000.0, extra={"format": "gaz2019-text-log", "motion": "free"},
     )
-    return Recording(
-        t=arrays["time"] - arrays["time"][0], q=arrays["q"], dq=arrays["dq"], tau_J=arrays["tau_J"],
-        contact=np.zeros(n, np.uint8), meta=meta,
-    )
+    try:
+        return Recording(
+            t=arrays["time"] - arrays["time"][0], q=arrays["q"], dq=arrays["dq"], tau_J=arrays["tau_J"],
+            contact=np.zeros(n, np.uint8), meta=meta,
+        )
+    except ContactbenchError as exc:
+        raise FormatError(f"{folder}: {exc}") from None
 
 
 def find_sources(paths: Iterable[str | Path], bag_options=None) -> list[tuple[Path, Callable[[Path], list[Recording]]]]:

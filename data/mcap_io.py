@@ -215,6 +215,7 @@ def write_mcap(recording: Recording, path: str | os.PathLike, *, force: bool = F
                 "meta": recording.meta.to_json(),
                 # the metadata record has no CRC of its own: a digest catches a flipped bit that still parses
                 "meta_sha256": hashlib.sha256(recording.meta.to_json().encode()).hexdigest(),
+                "topics": json.dumps(sorted(topic for topic, _, _ in streams)),
                 "gesture_labels": "true" if recording.gesture is not None else "false",
             }
         )
@@ -233,10 +234,15 @@ def read_metadata(path: str | os.PathLike) -> dict[str, str]:
             for record in reader.iter_metadata():
                 if record.name == METADATA_NAME:
                     return dict(record.metadata)
+            summary = reader.get_summary()
+            schemas = [s.name for s in summary.schemas.values()] if summary is not None else []
+            ours = reader.get_header().library == "contactbench" or any(s.startswith("contactbench_msgs/") for s in schemas)
     except FileNotFoundError:
         raise FormatError(f"{path}: file not found") from None
     except Exception as exc:  # mcap raises several types for damaged files
         raise FormatError(f"{path}: not a readable MCAP file ({exc})") from None
+    if ours:  # written by contactbench, so it had one: not a bag to read with default metadata
+        raise FormatError(f"{path}: a contactbench recording whose metadata record is missing or damaged")
     return {}
 
 
@@ -314,6 +320,8 @@ def read_mcap(path: str | os.PathLike, *, cache: bool = True) -> Recording:
             store_decoded(recording, cached)
         return recording
     stored = read_metadata(path)
+    if stored and ("meta" not in stored or "format_version" not in stored):
+        raise FormatError(f"{path}: the contactbench metadata record is damaged (fields missing)")
     verify_crcs(path)
     try:
         columns = _decode_topics(path)
@@ -323,6 +331,14 @@ def read_mcap(path: str | os.PathLike, *, cache: bool = True) -> Recording:
         raise FormatError(f"{path}: cannot decode ({type(exc).__name__}: {exc})") from None
     if MEASURED_TOPIC not in columns:
         raise FormatError(f"{path}: missing topic {MEASURED_TOPIC} (the measured joint states)")
+    if "topics" in stored:  # the topics it was written with: one lost to damage is an error, not a missing signal
+        try:
+            written = json.loads(stored["topics"])
+        except (json.JSONDecodeError, RecursionError):
+            raise FormatError(f"{path}: the contactbench metadata record is damaged (topics)") from None
+        lost = sorted(set(written) - set(columns)) if isinstance(written, list) else ["?"]
+        if lost:
+            raise FormatError(f"{path}: topic {lost[0]} is missing or damaged")
 
     if "meta" in stored:
         digest = stored.get("meta_sha256")

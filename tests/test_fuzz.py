@@ -123,6 +123,11 @@ def test_readers_survive_damaged_files(samples, tmp_path_factory, name):
             _outcome(name.replace("a4", "damaged "), "clean error")
         else:
             assert all(r.n_samples >= 2 for r in recordings)
+            if name.endswith(".mcap"):  # checked by CRCs and digests: the signals that read are the written ones
+                original = _read_recording(samples / name)[0]
+                for field in ("t", "q", "dq", "tau_J", "tau_ext", "contact"):
+                    if getattr(recordings[0], field) is not None:
+                        np.testing.assert_array_equal(getattr(recordings[0], field), getattr(original, field))
             _outcome(name.replace("a4", "damaged "), "read as a valid recording")
 
     check()
