@@ -140,13 +140,12 @@ def _check_output_file(option: str, path: Path | None, force: bool) -> None:
 
 def _check_number(option: str, value: float, *, minimum: float | None = None, maximum: float | None = None,
                   strict: bool = False) -> None:
-    """One clear error for a number option that is not finite or out of range."""
-    if not math.isfinite(value):
-        raise ContactbenchError(f"{option} {value}: must be a finite number")
-    if minimum is not None and (value < minimum or (strict and value == minimum)):
-        raise ContactbenchError(f"{option} {value:g}: must be {'>' if strict else '>='} {minimum:g}")
-    if maximum is not None and value > maximum:
-        raise ContactbenchError(f"{option} {value:g}: must be <= {maximum:g}")
+    """One clear error for a number option that is not finite or out of range (the parameters' `number` check)."""
+    from contactbench.data.params import number
+
+    problem = number(minimum, maximum, open_low=strict)(value)
+    if problem:
+        raise ContactbenchError(f"{option} {value}: {problem}")
 
 
 @app.command()

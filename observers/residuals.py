@@ -100,6 +100,7 @@ class ResidualEstimator(Params, ABC):
 
     def reset(self, model, t: float, q: np.ndarray, dq: np.ndarray, tau_J: np.ndarray) -> np.ndarray:
         """Start a run on ``model`` at a recording's first sample; the residual starts at zero."""
+        self.check_params()  # the declared constraints; gain/bandwidth shapes are checked where they are used
         self.model = model
         self._data = model.create_data()
         self.t = t
@@ -224,7 +225,7 @@ class SecondOrderMomentumObserver(ResidualEstimator):
 
     def _reset(self, q, dq, tau_J) -> None:
         w = _per_joint(self.bandwidth, self.model.n_joints, "bandwidth")
-        zeta = _per_joint(self.damping, 1, "damping")[0]
+        zeta = float(self.damping)
         self.k1, self.k2 = 2.0 * zeta * w, w**2
         p, _ = self._terms(q, dq, tau_J)
         self.integral = p.copy()
@@ -273,8 +274,6 @@ class KalmanObserver(ResidualEstimator):
     def _reset(self, q, dq, tau_J) -> None:
         from filterpy.kalman import KalmanFilter
 
-        for name in ("q_momentum", "q_disturbance", "r_momentum"):
-            _per_joint(getattr(self, name), 1, name)
         n = self.model.n_joints
         p, _ = self._terms(q, dq, tau_J)
         kf = KalmanFilter(dim_x=2 * n, dim_z=n, dim_u=n)
@@ -324,8 +323,6 @@ class SlidingModeObserver(ResidualEstimator):
         self.friction = friction
 
     def _reset(self, q, dq, tau_J) -> None:
-        for name in ("s1", "s2", "smoothing"):
-            _per_joint(getattr(self, name), 1, name)
         self.t1, self.t2 = 2.0 * math.sqrt(self.s1), 2.0 * math.sqrt(self.s2)
         p, _ = self._terms(q, dq, tau_J)
         self.p_hat = p.copy()
@@ -369,7 +366,6 @@ class EnergyObserver(ResidualEstimator):
         return 0.5 * float(dq @ M @ dq), float(dq @ power)
 
     def _reset(self, q, dq, tau_J) -> None:
-        _per_joint(self.gain, 1, "gain")
         kinetic, _ = self._energy_terms(q, dq, tau_J)
         self.integral = kinetic
         self.sigma = 0.0

@@ -55,15 +55,6 @@ def threshold_score(residual: np.ndarray, thresholds: np.ndarray) -> np.ndarray:
     return np.max(np.abs(residual) / thresholds, axis=-1)
 
 
-def _positive(value: Any, name: str) -> float:
-    """A positive, finite number, else a `DetectorError` naming the parameter."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise DetectorError(f"{name} must be a number, got {value!r}")
-    if not (np.isfinite(value) and value > 0):
-        raise DetectorError(f"{name} must be positive and finite, got {value!r}")
-    return float(value)
-
-
 class DecisionRule(Params, ABC):
     """Base rule. ``fit(residuals, velocities)`` takes lists of (N_i, c) no-contact arrays.
 
@@ -86,9 +77,7 @@ class DecisionRule(Params, ABC):
 
     def fit(self, residuals: Sequence[np.ndarray], velocities: Sequence[np.ndarray]) -> DecisionRule:
         """Learn noise statistics; given ``thresholds`` are kept as they are."""
-        _positive(self.k, "k")
-        if not (isinstance(self.floor, (int, float, np.number)) and np.isfinite(self.floor) and self.floor >= 0):
-            raise DetectorError(f"floor must be a finite number >= 0, got {self.floor!r}")
+        self.check_params()
         pooled = np.concatenate(residuals, axis=0)
         self.noise_std_ = np.maximum(pooled.std(axis=0), 1e-9)
         if self.thresholds is None:
@@ -165,7 +154,6 @@ class BandRule(DecisionRule):
 
     def reset(self, dt: float, *, scale: float = 1.0) -> None:
         super().reset(dt, scale=scale)
-        _positive(self.cutoff, "cutoff")
         self.track = None
 
     def step(self, residual, dq) -> float:
@@ -199,8 +187,6 @@ class CusumRule(DecisionRule):
 
     def reset(self, dt: float, *, scale: float = 1.0) -> None:
         super().reset(dt, scale=scale)
-        _positive(self.drift, "drift")
-        _positive(self.level, "level")
         self.up = None
         self.down = None
 
