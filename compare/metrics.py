@@ -14,18 +14,27 @@ constant ``contact``), with an allowable delay A (default 150 ms, as Song et al.
 - DD: mean onset delay over detected contact onsets; RD: the same over releases
   (no-contact segments after a contact). Missed onsets/releases are counted apart.
 
-Allowances apply at label changes only: a recording's first segment has no onset
-to react to and its last no release, so neither gets one (the paper's notebook
-applied them there too, which forgives a detector's warm-up).
+The allowances apply to every segment, a recording's first and last included
+(DESIGN.md; the paper's notebook does the same): a detector's warm-up at the start
+is forgiven for up to A, as is a decision that changes up to A before the end.
+A recording that starts in contact counts that segment as an onset (its delay
+enters DD); a first no-contact segment is no release (it follows no contact).
 
 Gesture classification is scored over samples with contact label 1 *and* predicted
 contact 1: accuracy, confusion matrix, per-gesture error (row sum - diagonal) /
 row sum (the paper's "per-gesture DFR"), and the true per-gesture contact DFR.
+Event-level gesture accuracy gives each touch one class, the majority of the
+predicted gestures over its detected samples (ties: the lowest class id), against
+the touch's own gesture; touches with no detected sample are counted apart
+(``gesture_events_missed``). Gesture accuracy is also kept against time since
+onset, in bins of `ONSET_BIN` s (a training hop of the paper's windows), over the
+first `ONSET_BINS` bins of every touch.
 
 Beyond the paper: event recall (a contact segment with any predicted contact in
 it), false alarms per minute of no-contact time (predicted contact runs that do not
 touch a true contact segment widened by A on both sides), median and p95 onset
-delay of detected events without the A limit.
+delay of detected events without the A limit. A tap shorter than 2A leaves no
+sample scored, so DFR cannot see it missed: event recall and missed onsets can.
 
 Per recording figures come from `ContactCounts` / `GestureCounts`; over several
 recordings, `macro_average` gives the paper's mean over trials and `pool` adds the
@@ -44,6 +53,8 @@ from contactbench.data.recording import GESTURES, label_runs
 
 DEFAULT_ALLOWABLE_DELAY = 0.150  # s, Song et al. 2025, Sec. IV-A
 GESTURE_CLASSES = tuple(GESTURES)  # 0 NC, 1 ST, 2 P, 3 G, 4 DT
+ONSET_BIN = 0.070  # s: 14 samples at 200 Hz, the paper's training hop
+ONSET_BINS = 6
 
 
 def _percent(numerator: float, denominator: float) -> float:
@@ -152,28 +163,45 @@ class ContactCounts:
         }
 
 
+def _zeros(*shape: int) -> np.ndarray:
+    return np.zeros(shape, np.int64)
+
+
 @dataclass(frozen=True)
 class GestureCounts:
-    """Counts behind the gesture metrics (rows: true class, columns: predicted)."""
+    """Counts behind the gesture metrics (rows: true class, columns: predicted).
 
-    confusion: np.ndarray = field(default_factory=lambda: np.zeros((len(GESTURE_CLASSES),) * 2, np.int64))
-    contact_tp: np.ndarray = field(default_factory=lambda: np.zeros(len(GESTURE_CLASSES), np.int64))
-    contact_fn: np.ndarray = field(default_factory=lambda: np.zeros(len(GESTURE_CLASSES), np.int64))
+    ``confusion`` counts samples, ``event_confusion`` touches (one majority class each);
+    ``onset_correct`` / ``onset_total`` count samples per `ONSET_BIN` after a touch's onset.
+    """
+
+    confusion: np.ndarray = field(default_factory=lambda: _zeros(len(GESTURE_CLASSES), len(GESTURE_CLASSES)))
+    contact_tp: np.ndarray = field(default_factory=lambda: _zeros(len(GESTURE_CLASSES)))
+    contact_fn: np.ndarray = field(default_factory=lambda: _zeros(len(GESTURE_CLASSES)))
+    event_confusion: np.ndarray = field(default_factory=lambda: _zeros(len(GESTURE_CLASSES), len(GESTURE_CLASSES)))
+    events_missed: np.ndarray = field(default_factory=lambda: _zeros(len(GESTURE_CLASSES)))
+    onset_correct: np.ndarray = field(default_factory=lambda: _zeros(ONSET_BINS))
+    onset_total: np.ndarray = field(default_factory=lambda: _zeros(ONSET_BINS))
 
     def __add__(self, other: GestureCounts) -> GestureCounts:
-        return GestureCounts(
-            confusion=self.confusion + other.confusion,
-            contact_tp=self.contact_tp + other.contact_tp,
-            contact_fn=self.contact_fn + other.contact_fn,
-        )
+        return GestureCounts(**{f.name: getattr(self, f.name) + getattr(other, f.name) for f in fields(self)})
 
     @property
     def acc(self) -> float:
         """Gesture accuracy over samples in true and predicted contact, %."""
         return _percent(np.trace(self.confusion), self.confusion.sum())
 
+    @property
+    def event_acc(self) -> float:
+        """Gesture accuracy over detected touches (one majority class per touch), %."""
+        return _percent(np.trace(self.event_confusion), self.event_confusion.sum())
+
+    def acc_since_onset(self) -> list[float]:
+        """Gesture accuracy (%) in each `ONSET_BIN` after the touches' onsets (NaN where nothing was detected)."""
+        return [_percent(c, n) for c, n in zip(self.onset_correct, self.onset_total)]
+
     def per_gesture_error(self) -> dict[str, float]:
-        """(row sum - diagonal) / row sum per true gesture with support, % (the paper's per-gesture DFR)."""
+        """(row sum - diagonal) / row sum per true gesture with support, % (the paper's "per-gesture DFR")."""
         rows = self.confusion.sum(axis=1)
         return {
             GESTURES[g]: _percent(rows[g] - self.confusion[g, g], rows[g]) for g in GESTURE_CLASSES if g and rows[g]
@@ -185,10 +213,12 @@ class GestureCounts:
         return {GESTURES[g]: _percent(self.contact_fn[g], support[g]) for g in GESTURE_CLASSES if g and support[g]}
 
     def summary(self) -> dict[str, float]:
-        """Flat figures: accuracy, per-gesture error and per-gesture contact DFR."""
-        out: dict[str, float] = {"gesture_acc_pct": self.acc}
+        """Flat figures: sample and event accuracy, per-gesture error and contact DFR, accuracy since onset."""
+        out: dict[str, float] = {"gesture_acc_pct": self.acc, "gesture_event_acc_pct": self.event_acc,
+                                 "gesture_events_missed": int(self.events_missed.sum())}
         out.update({f"gesture_error_{k}_pct": v for k, v in self.per_gesture_error().items()})
         out.update({f"contact_dfr_{k}_pct": v for k, v in self.per_gesture_contact_dfr().items()})
+        out.update({f"gesture_acc_bin{i + 1}_pct": v for i, v in enumerate(self.acc_since_onset())})
         return out
 
 
@@ -213,21 +243,21 @@ def _score_contact(y: np.ndarray, p: np.ndarray, t: np.ndarray, allowable_delay:
     changes = {0: 0, 1: 0}
     for s, e in label_runs(y):
         label = int(y[s])
-        start = s
-        if s > 0:
+        counted = s > 0 or label == 1  # a first no-contact segment follows no contact: no release
+        if counted:
             changes[label] += 1
-            match = np.flatnonzero(p[s:min(s + a, e)] == label)
-            if match.size:
-                start = s + int(match[0])
+        match = np.flatnonzero(p[s:min(s + a, e)] == label)
+        if match.size:
+            start = s + int(match[0])
+            if counted:
                 (onset_delays if label == 1 else release_delays).append(float(t[start] - t[s]))
-            else:
-                missed[label] += 1
-                start = min(s + a, e)
+        else:
+            missed[label] += counted
+            start = min(s + a, e)
         end = e
-        if e < n:
-            lowest = max(start, e - a)
-            while end > lowest and p[end - 1] != label:
-                end -= 1
+        lowest = max(start, e - a)
+        while end > lowest and p[end - 1] != label:
+            end -= 1
         scored[start:end] = True
 
     yy, pp = y[scored], p[scored]
@@ -238,8 +268,7 @@ def _score_contact(y: np.ndarray, p: np.ndarray, t: np.ndarray, allowable_delay:
         hits = np.flatnonzero(p[s:e] == 1)
         if hits.size:
             detected += 1
-            if s > 0:
-                event_delays.append(float(t[s + hits[0]] - t[s]))
+            event_delays.append(float(t[s + hits[0]] - t[s]))
     near_contact = np.zeros(n, bool)
     for s, e in events:
         near_contact[max(0, s - a):min(n, e + a)] = True
@@ -288,12 +317,28 @@ def gesture_metrics(
     k = len(GESTURE_CLASSES)
     if np.any(g_pred[both] < 0) or np.any(g_pred >= k) or np.any(g_true < 0) or np.any(g_true >= k):
         raise ValueError("gesture ids must lie in 0..4 where contact is predicted")
-    confusion = np.zeros((k, k), np.int64)
+    confusion = _zeros(k, k)
     np.add.at(confusion, (g_true[both], g_pred[both]), 1)
     scored_contact = scoring.scored & y
     contact_tp = np.bincount(g_true[scored_contact & p], minlength=k)
     contact_fn = np.bincount(g_true[scored_contact & ~p], minlength=k)
-    return GestureCounts(confusion=confusion, contact_tp=contact_tp, contact_fn=contact_fn)
+    event_confusion, events_missed = _zeros(k, k), _zeros(k)
+    onset_correct, onset_total = _zeros(ONSET_BINS), _zeros(ONSET_BINS)
+    t = np.asarray(t, dtype=np.float64)
+    for s, e in label_runs(y.astype(np.int8), value=1):
+        truth = int(np.argmax(np.bincount(g_true[s:e], minlength=k)))
+        detected = both[s:e]
+        if not detected.any():
+            events_missed[truth] += 1
+            continue
+        event_confusion[truth, int(np.argmax(np.bincount(g_pred[s:e][detected], minlength=k)))] += 1
+        bins = np.floor((t[s:e] - t[s]) / ONSET_BIN + 1e-9).astype(np.int64)
+        inside = detected & (bins < ONSET_BINS)
+        np.add.at(onset_total, bins[inside], 1)
+        np.add.at(onset_correct, bins[inside & (g_pred[s:e] == g_true[s:e])], 1)
+    return GestureCounts(confusion=confusion, contact_tp=contact_tp, contact_fn=contact_fn,
+                         event_confusion=event_confusion, events_missed=events_missed,
+                         onset_correct=onset_correct, onset_total=onset_total)
 
 
 def pool(counts: Sequence[ContactCounts] | Sequence[GestureCounts]):

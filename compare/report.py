@@ -26,12 +26,25 @@ from contactbench.data.atomic import atomic_output, write_json
 from contactbench.data.recording import GESTURES
 
 TABLE_COLUMNS = (
-    ("acc_pct", "ACC %", max), ("dfr_pct", "DFR %", min), ("far_pct", "FAR %", min), ("dd_ms", "DD ms", min),
-    ("rd_ms", "RD ms", min), ("missed_onsets", "missed", min), ("false_alarms_per_min", "FA/min", min),
-    ("gesture_acc_pct", "gesture ACC %", max), ("gesture_error_ST_pct", "ST err %", min),
-    ("gesture_error_P_pct", "P err %", min), ("gesture_error_G_pct", "G err %", min),
+    ("acc_pct", "ACC %", max), ("dfr_pct", "DFR %", min), ("event_recall_pct", "recall %", max),
+    ("missed_onsets", "missed", min), ("far_pct", "FAR %", min), ("dd_ms", "DD ms", min),
+    ("rd_ms", "RD ms", min), ("false_alarms_per_min", "FA/min", min),
+    ("gesture_acc_pct", "gesture ACC %", max), ("gesture_event_acc_pct", "per-touch ACC %", max),
+    ("gesture_error_ST_pct", "ST err %", min), ("gesture_error_P_pct", "P err %", min),
+    ("gesture_error_G_pct", "G err %", min),
 )
 BOOTSTRAP = 1000
+#: Figures with a bootstrap interval; the headline ones of the report's answer (key, title, better).
+INTERVAL_KEYS = ("acc_pct", "dfr_pct", "event_recall_pct", "far_pct", "dd_ms", "gesture_acc_pct",
+                 "gesture_event_acc_pct")
+ANSWER = {
+    "contact": (("acc_pct", "ACC %", max), ("dfr_pct", "DFR %", min), ("event_recall_pct", "event recall %", max),
+                ("far_pct", "FAR %", min), ("dd_ms", "DD ms", min)),
+    "gestures": (("gesture_acc_pct", "gesture ACC %", max), ("gesture_event_acc_pct", "per-touch gesture ACC %", max)),
+}
+SCHOOLS = ("model-based", "learned", "baseline")
+#: A detector on for more than this share of the scored no-contact time (FAR, %) is degenerate.
+DEGENERATE_FAR = 50.0
 
 
 def _figures(contact: list[ContactCounts], gesture: list[GestureCounts]) -> dict[str, float]:
@@ -44,7 +57,7 @@ def _figures(contact: list[ContactCounts], gesture: list[GestureCounts]) -> dict
 def _bootstrap(contact: list[ContactCounts], gesture: list[GestureCounts | None], seed: int) -> dict[str, list[float]]:
     rng = np.random.default_rng(seed)
     n = len(contact)
-    keys = ("acc_pct", "dfr_pct", "far_pct", "dd_ms", "gesture_acc_pct")
+    keys = INTERVAL_KEYS
     samples: dict[str, list[float]] = {k: [] for k in keys}
     for _ in range(BOOTSTRAP):
         pick = rng.integers(0, n, n)
@@ -58,6 +71,15 @@ def _bootstrap(contact: list[ContactCounts], gesture: list[GestureCounts | None]
         if values.size:
             out[key] = [float(np.percentile(values, 2.5)), float(np.percentile(values, 97.5))]
     return out
+
+
+def degenerate(contact: ContactCounts) -> str | None:
+    """Why pooled decisions are degenerate (never on, or on for most of the no-contact time), else None."""
+    if contact.tp + contact.fp == 0 and contact.events_detected == 0 and contact.false_alarms == 0:
+        return "never on"
+    if contact.far > DEGENERATE_FAR:
+        return f"on for {contact.far:.0f} % of the no-contact time"
+    return None
 
 
 def summarise(results: Sequence[JobResult], seed: int = 0) -> list[dict[str, Any]]:
@@ -76,6 +98,8 @@ def summarise(results: Sequence[JobResult], seed: int = 0) -> list[dict[str, Any
         total_seconds = sum(j.recording_seconds for j in jobs)
         rows.append({
             "detector": name, "family": jobs[0].family, "figures": _figures(contact, present),
+            "degenerate": degenerate(pool(contact)),
+            "since_onset": (pool(present).acc_since_onset() if present else None),
             "interval95": _bootstrap(contact, gesture, seed), "folds": folds,
             "confusion": pool(present).confusion.tolist() if present else None,
             "onset_delays_ms": [1000 * d for c in contact for d in c.event_delays],
@@ -113,19 +137,74 @@ def _pyplot():
 def figure_tradeoff(rows) -> bytes:
     """DFR against FAR, one point per detector, coloured by family."""
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
     colours = {"model-based": "tab:blue", "learned": "tab:orange", "baseline": "tab:green"}
-    for row in rows:
+    # points carry numbers, the key beside the axes names them: labels never overlap, however close the points
+    fig, ax = plt.subplots(figsize=(9, 5), constrained_layout=True)
+    key = []
+    for number, row in enumerate(rows, start=1):
         f = row["figures"]
-        ax.scatter(f["far_pct"], f["dfr_pct"], color=colours.get(row["family"], "grey"), s=30)
-        ax.annotate(row["detector"], (f["far_pct"], f["dfr_pct"]), fontsize=7, xytext=(3, 3), textcoords="offset points")
+        colour = colours.get(row["family"], "grey")
+        ax.scatter(f["far_pct"], f["dfr_pct"], color=colour, s=90, alpha=0.35, edgecolors=colour)
+        ax.annotate(str(number), (f["far_pct"], f["dfr_pct"]), fontsize=7, ha="center", va="center")
+        key.append(f"{number:>2} {row['detector']}" + (" (degenerate)" if row.get("degenerate") else ""))
     for family, colour in colours.items():
         ax.scatter([], [], color=colour, label=family)
     ax.set_xlabel("FAR (%)")
     ax.set_ylabel("DFR (%)")
     ax.set_title("Detection failures against false alarms (pooled over test recordings)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper right")
+    ax.text(1.02, 1.0, "\n".join(key), transform=ax.transAxes, fontsize=7, va="top", family="monospace")
+    return _png(fig)
+
+
+def oracle_bound(results, data_roots: Sequence[str], seed: int = 0) -> list[float] | None:
+    """Mean over folds of the truth oracle's accuracy since onset (`compare.oracle`), None without sim truth."""
+    from contactbench.compare.harness import recording_index
+    from contactbench.compare.oracle import oracle_since_onset
+    from contactbench.data.errors import ContactbenchError
+
+    folds = {}
+    for job in results:
+        if job.classifies_gestures and job.trained_on and job.fold not in folds:
+            folds[job.fold] = (job.trained_on, tuple(r.name for r in job.recordings))
+    if not folds:
+        return None
+    try:
+        index = recording_index(data_roots)
+        load = lambda name: index[name][0].load(name)  # noqa: E731
+        curves = []
+        for train, test in folds.values():
+            train_recs, test_recs = [load(n) for n in train], [load(n) for n in test]
+            if any(r.truth is None or r.gesture is None for r in [*train_recs, *test_recs]):
+                return None
+            curves.append(oracle_since_onset(train_recs, test_recs, source="truth", seed=seed))
+    except (ContactbenchError, KeyError):
+        return None
+    return [float(v) for v in np.mean(curves, axis=0)]
+
+
+def figure_since_onset(rows, bound: list[float] | None) -> bytes | None:
+    """Gesture accuracy against time since onset, per classifying detector, beside the oracle bound."""
+    from contactbench.compare.metrics import ONSET_BIN
+
+    curves = [r for r in rows if r.get("since_onset") and not all(math.isnan(v) for v in r["since_onset"])]
+    if not curves:
+        return None
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
+    bins = len(curves[0]["since_onset"])
+    x = 1000 * ONSET_BIN * np.arange(1, bins + 1)
+    cmap = plt.get_cmap("tab20")
+    for i, row in enumerate(curves):
+        ax.plot(x, row["since_onset"], marker="o", ms=3, lw=1, color=cmap(i % 20), label=row["detector"])
+    if bound is not None:
+        ax.plot(x, bound, color="black", lw=2.5, ls="--", label="oracle on true tau_ext (touch known)")
+    ax.set_xlabel("time since the touch's onset (ms, end of each bin)")
+    ax.set_ylabel("gesture accuracy in the bin (%)")
+    ax.set_ylim(0, 101)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2, loc="lower right")
     return _png(fig)
 
 
@@ -221,6 +300,12 @@ def figure_timeline(results, data_roots: Sequence[str]) -> bytes | None:
                            color="black" if g < 0 else cmap(int(g)))
     bottom.set_yticks(range(len(rows), 0, -1), [r[0] for r in rows], fontsize=7)
     bottom.set_xlabel("time (s)")
+    shown = sorted({int(g) for _, contact, gesture in rows for g in np.unique(gesture[contact == 1])})
+    handles = [plt.Line2D([], [], ls="", marker="s", color="black" if g < 0 else cmap(g),
+                          label="contact (no gesture)" if g < 0 else GESTURES.get(g, str(g))) for g in shown]
+    if handles:
+        bottom.legend(handles=handles, fontsize=7, ncol=len(handles), loc="upper right", title="decision",
+                      title_fontsize=7)
     return _png(fig)
 
 
@@ -232,9 +317,83 @@ def _fmt(value: Any) -> str:
 
 
 def _best(rows, key, choose):
-    values = [row["figures"].get(key, math.nan) for row in rows]
+    """Best value of a column over the non-degenerate rows (None when none has it)."""
+    values = [row["figures"].get(key, math.nan) for row in rows if not row.get("degenerate")]
     values = [v for v in values if not math.isnan(v)]
     return choose(values) if values else None
+
+
+def _interval(row, key) -> tuple[float, float] | None:
+    value = row["interval95"].get(key)
+    return (value[0], value[1]) if value else None
+
+
+def answer(rows) -> dict[str, list[dict[str, Any]]]:
+    """The comparison's answer: per headline metric, the best non-degenerate detector of each school.
+
+    Returns, per group (``contact``, ``gestures``), one entry per metric with the best
+    row of each school present (name, value, 95 % interval) and whether the model-based
+    and learned intervals overlap (None when either is missing).
+    """
+    out: dict[str, list[dict[str, Any]]] = {}
+    for group, metrics in ANSWER.items():
+        entries = []
+        for key, title, choose in metrics:
+            best = {}
+            for school in SCHOOLS:
+                candidates = [r for r in rows if r["family"] == school and not r.get("degenerate")
+                              and not math.isnan(r["figures"].get(key, math.nan))]
+                if candidates:
+                    value = choose(r["figures"][key] for r in candidates)
+                    row = next(r for r in candidates if r["figures"][key] == value)
+                    best[school] = {"detector": row["detector"], "value": value, "interval95": _interval(row, key)}
+            if not best:
+                continue
+            a, b = best.get("model-based"), best.get("learned")
+            overlap = None
+            if a and b and a["interval95"] and b["interval95"]:
+                overlap = a["interval95"][0] <= b["interval95"][1] and b["interval95"][0] <= a["interval95"][1]
+            entries.append({"metric": key, "title": title, "better": "higher" if choose is max else "lower",
+                            "best": best, "overlap": overlap})
+        if entries:
+            out[group] = entries
+    return out
+
+
+def _answer_markdown(result: dict[str, list[dict[str, Any]]]) -> tuple[str, str]:
+    """The answer as a table, and one computed sentence per group."""
+    schools = [s for s in SCHOOLS if any(s in e["best"] for entries in result.values() for e in entries)]
+    lines = ["| metric | " + " | ".join(f"best {s}" for s in schools) + " | model-based vs learned |",
+             "|" + "---|" * (len(schools) + 2)]
+    sentences = []
+    for group, entries in result.items():
+        for entry in entries:
+            cells = []
+            for school in schools:
+                best = entry["best"].get(school)
+                if best is None:
+                    cells.append("-")
+                    continue
+                interval = best["interval95"]
+                span = f" [{interval[0]:.2f}-{interval[1]:.2f}]" if interval else ""
+                cells.append(f"{_md(best['detector'])} {_fmt(best['value'])}{span}")
+            verdict = {None: "-", True: "intervals overlap", False: "intervals apart"}[entry["overlap"]]
+            lines.append(f"| {entry['title']} ({entry['better']} is better) | " + " | ".join(cells) + f" | {verdict} |")
+        head = entries[0]
+        a, b = head["best"].get("model-based"), head["best"].get("learned")
+        if a and b:
+            if head["overlap"]:
+                outcome = "their 95 % intervals overlap, so this run does not separate the schools"
+            else:
+                winner = a if (a["value"] > b["value"]) == (head["better"] == "higher") else b
+                outcome = f"their 95 % intervals do not overlap: {_md(winner['detector'])} is better"
+            sentences.append(f"{group.capitalize()} ({head['title']}): best model-based {_md(a['detector'])} "
+                             f"{_fmt(a['value'])}, best learned {_md(b['detector'])} {_fmt(b['value'])}; {outcome}.")
+        else:
+            only = a or b or next(iter(head["best"].values()))
+            sentences.append(f"{group.capitalize()} ({head['title']}): only one school classifies here; "
+                             f"best {_md(only['detector'])} {_fmt(only['value'])}.")
+    return "\n".join(lines), " ".join(sentences)
 
 
 def _md(text: Any) -> str:
@@ -252,8 +411,32 @@ def table_markdown(rows) -> str:
         for key, _, _ in TABLE_COLUMNS:
             value = row["figures"].get(key, math.nan)
             text = _fmt(value)
-            cells.append(f"**{text}**" if best[key] is not None and value == best[key] else text)
-        lines.append(f"| {_md(row['detector'])} | {_md(row['family'])} | " + " | ".join(cells) + " |")
+            bold = best[key] is not None and value == best[key] and not row.get("degenerate")
+            cells.append(f"**{text}**" if bold else text)
+        name = _md(row["detector"]) + (f" (degenerate: {_md(row['degenerate'])})" if row.get("degenerate") else "")
+        lines.append(f"| {name} | {_md(row['family'])} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def settings_markdown(results, config) -> str:
+    """What produced the figures: seeds, budgets, tuned scales, target FAR, code version."""
+    from contactbench.compare.harness import code_version
+
+    lines = ["| setting | value |", "|---|---|",
+             f"| protocol | {_md(config.protocol)} |", f"| data | {_md(config.data)} |",
+             f"| seed | {config.seed} |", f"| target FAR for tuning | "
+             f"{'-' if config.target_far is None else _fmt(float(config.target_far)) + ' %'} |",
+             f"| code version | {_md(code_version())} |"]
+    epochs = sorted({int(r.params["max_epochs"]) for r in results if "max_epochs" in r.params})
+    if epochs:
+        lines.append(f"| learned training budget (max epochs, early stopping) | {', '.join(map(str, epochs))} |")
+    overrides = {k: v for k, v in (config.params or {}).items() if v}
+    if overrides:
+        lines.append(f"| parameter overrides | {_md(overrides)} |")
+    tuned = [r for r in results if r.tuned_threshold_scale is not None]
+    if tuned:
+        lines.append("| tuned threshold scales | " + "; ".join(
+            f"{_md(r.detector)} ({_md(r.fold)}) {r.tuned_threshold_scale:.3g}" for r in tuned) + " |")
     return "\n".join(lines)
 
 
@@ -276,12 +459,15 @@ def write_report(out: Path, results, config) -> None:
     """All report files of a run into ``out``."""
     rows = summarise(results, seed=config.seed)
     write_metrics(out, rows, results)
+    roots = [*config.train, *config.test] or [config.data]
     figures = {
         "tradeoff": ("Detection failures against false alarms", figure_tradeoff(rows)),
         "delays": ("Onset delays of detected events", figure_delays(rows)),
         "latency": ("Streaming latency against real-time budgets", figure_latency(rows)),
         "confusion": ("Gesture confusion matrices", figure_confusions(rows)),
-        "timeline": ("A test recording, decision by decision", figure_timeline(results, [*config.train, *config.test] or [config.data])),
+        "since_onset": ("Gesture accuracy against time since onset",
+                        figure_since_onset(rows, oracle_bound(results, roots, config.seed))),
+        "timeline": ("A test recording, decision by decision", figure_timeline(results, roots)),
     }
     (out / "figures").mkdir(exist_ok=True)
     for key, (_, png) in figures.items():
@@ -298,17 +484,22 @@ def write_report(out: Path, results, config) -> None:
     intervals = "\n".join(
         f"| {_md(r['detector'])} | " + " | ".join(
             f"{v[0]:.2f}-{v[1]:.2f}" if (v := r["interval95"].get(k)) else "-"
-            for k in ("acc_pct", "dfr_pct", "far_pct", "dd_ms", "gesture_acc_pct")) + " |" for r in rows)
+            for k in INTERVAL_KEYS) + " |" for r in rows)
+    table, verdict = _answer_markdown(answer(rows)) if rows else ("", "")
     sections = [
-        ("Results", table_markdown(rows)),
+        ("Answer", table, verdict + " Best of each school per metric, degenerate detectors left out; "
+         "intervals: 95 % bootstrap over test recordings."),
+        ("Results", table_markdown(rows), _degenerate_note(rows)),
         ("95 % bootstrap intervals over test recordings",
-         "| detector | ACC % | DFR % | FAR % | DD ms | gesture ACC % |\n|---|---|---|---|---|---|\n" + intervals),
+         "| detector | " + " | ".join(_TITLES[k] for k in INTERVAL_KEYS) + " |\n|" + "---|" * (len(INTERVAL_KEYS) + 1)
+         + "\n" + intervals, ""),
         ("Compute cost",
-         "| detector | fit s | real-time factor | update median us | update p99 us |\n|---|---|---|---|---|\n" + cost),
+         "| detector | fit s | real-time factor | update median us | update p99 us |\n|---|---|---|---|---|\n" + cost, ""),
+        ("Settings", settings_markdown(results, config), ""),
     ]
     markdown = [f"# contactbench report: {_md(config.protocol)}", "", intro, ""]
-    for title, body in sections:
-        markdown += [f"## {title}", "", body, ""]
+    for title, body, note in sections:
+        markdown += [f"## {title}", "", body, ""] + ([note, ""] if note else [])
     for key, (title, png) in figures.items():
         if png is not None:
             markdown += [f"## {title}", "", f"![{title}](figures/{key}.png)", ""]
@@ -316,6 +507,19 @@ def write_report(out: Path, results, config) -> None:
         tmp.write_text("\n".join(markdown))
     with atomic_output(out / "report.html") as tmp:
         tmp.write_text(_html(config, intro, sections, figures))
+
+
+_TITLES = {"acc_pct": "ACC %", "dfr_pct": "DFR %", "event_recall_pct": "event recall %", "far_pct": "FAR %",
+           "dd_ms": "DD ms", "gesture_acc_pct": "gesture ACC %", "gesture_event_acc_pct": "per-touch ACC %"}
+
+
+def _degenerate_note(rows) -> str:
+    marked = [r for r in rows if r.get("degenerate")]
+    if not marked:
+        return ""
+    return ("Degenerate (never bold): " + "; ".join(f"{_md(r['detector'])}: {_md(r['degenerate'])}" for r in marked)
+            + f". A detector is degenerate when it is never on or on for more than {DEGENERATE_FAR:.0f} % "
+            "of the scored no-contact time.")
 
 
 def _markdown_table_html(text: str) -> str:
@@ -341,8 +545,10 @@ def _html(config, intro, sections, figures) -> str:
         " td:first-child,th:first-child{text-align:left} img{max-width:100%}</style></head><body>",
         f"<h1>contactbench report: {html.escape(config.protocol)}</h1><p>{html.escape(html.unescape(intro))}</p>",
     ]
-    for title, body in sections:
-        parts.append(f"<h2>{html.escape(title)}</h2>{_markdown_table_html(body)}")
+    for title, body, note in sections:
+        parts.append(f"<h2>{html.escape(title)}</h2>{_markdown_table_html(body) if body else ''}")
+        if note:
+            parts.append(f"<p>{html.escape(html.unescape(note))}</p>")
     for key, (title, png) in figures.items():
         if png is not None:
             data = base64.b64encode(png).decode()

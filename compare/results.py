@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from contactbench.compare.metrics import ContactCounts, GestureCounts
+from contactbench.compare.metrics import GESTURE_CLASSES, ONSET_BINS, ContactCounts, GestureCounts
 from contactbench.data.errors import FormatError
 
 
@@ -56,19 +56,22 @@ def contact_counts_from_dict(content: Any, where: str) -> ContactCounts:
 
 
 def gesture_counts_from_dict(content: Any, where: str) -> GestureCounts | None:
-    """`GestureCounts` from its JSON form (None stays None)."""
+    """`GestureCounts` from its JSON form (None stays None), every array checked."""
     if content is None:
         return None
-    try:
-        confusion = np.asarray(_need(content, "confusion", list, where), dtype=np.int64)
-        tp = np.asarray(_need(content, "contact_tp", list, where), dtype=np.int64)
-        fn = np.asarray(_need(content, "contact_fn", list, where), dtype=np.int64)
-    except (TypeError, ValueError):
-        raise FormatError(f"{where}: gesture counts are not integer arrays") from None
-    k = tp.shape[0] if tp.ndim == 1 else -1
-    if confusion.shape != (k, k) or fn.shape != (k,) or (confusion < 0).any():
-        raise FormatError(f"{where}: gesture counts have inconsistent shapes")
-    return GestureCounts(confusion=confusion, contact_tp=tp, contact_fn=fn)
+    k = len(GESTURE_CLASSES)
+    shapes = {"confusion": (k, k), "contact_tp": (k,), "contact_fn": (k,), "event_confusion": (k, k),
+              "events_missed": (k,), "onset_correct": (ONSET_BINS,), "onset_total": (ONSET_BINS,)}
+    values = {}
+    for key, shape in shapes.items():
+        try:
+            array = np.asarray(_need(content, key, list, where), dtype=np.int64)
+        except (TypeError, ValueError, OverflowError):
+            raise FormatError(f"{where}: gesture counts {key!r} are not integer arrays") from None
+        if array.shape != shape or (array < 0).any():
+            raise FormatError(f"{where}: gesture counts {key!r} must be {shape} non-negative integers")
+        values[key] = array
+    return GestureCounts(**values)
 
 
 @dataclass(frozen=True)
@@ -85,8 +88,7 @@ class RecordingScore:
         """Plain JSON form (``trained_on`` is kept once per job, not per recording)."""
         gesture = None
         if self.gesture is not None:
-            gesture = {"confusion": self.gesture.confusion.tolist(), "contact_tp": self.gesture.contact_tp.tolist(),
-                       "contact_fn": self.gesture.contact_fn.tolist()}
+            gesture = {f.name: getattr(self.gesture, f.name).tolist() for f in fields(self.gesture)}
         return {"name": self.name, "pose": self.pose, "contact": asdict(self.contact), "gesture": gesture}
 
     @classmethod

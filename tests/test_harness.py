@@ -45,7 +45,7 @@ def serial_run(tiny, tmp_path_factory):
 def test_run_writes_every_report_file(serial_run):
     for name in ("report.md", "report.html", "metrics.json", "metrics.csv", "run.json"):
         assert (serial_run / name).is_file(), name
-    for name in ("tradeoff", "delays", "latency", "confusion", "timeline"):
+    for name in ("tradeoff", "delays", "latency", "confusion", "since_onset", "timeline"):
         assert (serial_run / "figures" / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
     rows = (serial_run / "metrics.csv").read_text().splitlines()
     assert rows[0] == "detector,fold,metric,value"
@@ -112,7 +112,7 @@ def test_html_renders_in_headless_chromium(serial_run, tmp_path):
     dom = subprocess.run([chromium, *flags, "--dump-dom", page.as_uri()], capture_output=True, text=True, timeout=120)
     probe_value = dom.stdout.split('data-probe="')[1].split('"')[0]
     total, rendered = map(int, probe_value.split(":"))
-    assert total == 5 and rendered == total, probe_value
+    assert total == 6 and rendered == total, probe_value
     shot = tmp_path / "shot.png"
     subprocess.run([chromium, *flags, f"--screenshot={shot}", "--window-size=1200,2000", page.as_uri()],
                    capture_output=True, timeout=120)
@@ -224,3 +224,46 @@ def test_bench_reports_budgets(tiny):
     row = bench_one("momentum", str(tiny))
     assert 0 < row["median_us"] <= row["p99_us"] and row["batch_samples_per_s"] > 1000
     assert row["meets_200hz"] == (row["p99_us"] < 5000)
+
+
+def test_report_opens_with_the_answer_and_lists_its_settings(serial_run):
+    report = (serial_run / "report.md").read_text()
+    assert report.index("## Answer") < report.index("## Results")
+    answer_part = report[report.index("## Answer"):report.index("## Results")]
+    assert "best model-based" in answer_part and "best learned" in answer_part
+    assert "ACC % (higher is better)" in answer_part
+    settings = report[report.index("## Settings"):]
+    assert "| seed | 0 |" in settings and "code version" in settings
+    metrics = json.loads((serial_run / "metrics.json").read_text())
+    for row in metrics["detectors"]:
+        if row["family"] == "learned":
+            assert len(row["since_onset"]) == 6
+
+
+def _row(name, family, acc, interval, degenerate=None):
+    return {"detector": name, "family": family, "figures": {"acc_pct": acc}, "interval95": {"acc_pct": interval},
+            "degenerate": degenerate}
+
+
+def test_answer_picks_each_schools_best_and_says_whether_intervals_overlap():
+    from contactbench.compare.report import answer
+
+    rows = [_row("a", "model-based", 90.0, [88, 92]), _row("b", "model-based", 95.0, [94, 96]),
+            _row("c", "learned", 97.0, [96.5, 98]), _row("never", "learned", 99.9, [99, 100], "never on")]
+    entry = next(e for e in answer(rows)["contact"] if e["metric"] == "acc_pct")
+    assert entry["best"]["model-based"]["detector"] == "b" and entry["best"]["learned"]["detector"] == "c"
+    assert entry["overlap"] is False
+    rows[2]["interval95"]["acc_pct"] = [95.5, 98]
+    assert next(e for e in answer(rows)["contact"] if e["metric"] == "acc_pct")["overlap"] is True
+
+
+def test_degenerate_detectors_are_marked_and_never_bold():
+    from contactbench.compare.metrics import ContactCounts
+    from contactbench.compare.report import degenerate, table_markdown
+
+    assert degenerate(ContactCounts(tn=100, fn=20, n_events=2)) == "never on"
+    assert "no-contact time" in degenerate(ContactCounts(tp=20, fp=80, tn=20, events_detected=2))
+    assert degenerate(ContactCounts(tp=20, fp=1, tn=99, events_detected=2)) is None
+    rows = [_row("good", "model-based", 90.0, [88, 92]), _row("always", "model-based", 99.0, [98, 100], "always on")]
+    table = table_markdown(rows)
+    assert "**90.00**" in table and "**99.00**" not in table and "always (degenerate: always on)" in table

@@ -139,3 +139,72 @@ def test_default_allowance_is_150_ms_at_200_hz():
     late30 = contact_metrics(y, np.r_[np.zeros(70), np.ones(30)].astype(int), t)
     assert late29.missed_onsets == 0 and late29.dd == pytest.approx(145.0)
     assert late30.missed_onsets == 1
+
+
+def test_first_segment_gets_the_onset_allowance():
+    # a detector's warm-up: on for the first 2 samples, then right. Forgiven (A = 3 samples), no release counted
+    c = score(predicted((0, 2), (10, 20)))
+    assert (c.fp, c.tn) == (0, 18) and c.far == 0.0
+    assert c.n_releases == 1 and c.missed_releases == 0
+    # on for 4 samples: beyond A, so the first segment is scored from sample 3 and sample 3 is a false positive
+    late = score(predicted((0, 4), (10, 20)))
+    assert (late.fp, late.tn) == (1, 16)
+    assert late.n_releases == 1 and late.missed_releases == 0
+
+
+def test_last_segment_gets_the_release_allowance():
+    # the decision turns on 2 samples before the end of the recording: not scored
+    c = score(predicted((10, 20), (28, 30)))
+    assert (c.fp, c.tn) == (0, 18)
+    beyond = score(predicted((10, 20), (26, 30)))
+    assert (beyond.fp, beyond.tn) == (1, 16)
+
+
+def test_recording_that_starts_in_contact_counts_the_onset():
+    y = np.r_[np.ones(10), np.zeros(20)].astype(int)
+    c = score(predicted((2, 10)), y=y)
+    assert c.n_onsets == 1 and c.missed_onsets == 0 and c.dd == pytest.approx(20.0)
+    assert (c.tp, c.fn) == (8, 0)
+
+
+def test_a_missed_short_tap_shows_in_event_recall_not_in_dfr():
+    # a 4-sample tap (shorter than 2A) at 100 Hz: a detector that never fires scores nothing on it
+    y = np.zeros(30, int)
+    y[12:16] = 1
+    c = score(predicted(), y=y)
+    assert c.acc == 100.0 and math.isnan(c.dfr)
+    assert c.event_recall == 0.0 and c.missed_onsets == 1
+    assert c.summary()["event_recall_pct"] == 0.0
+
+
+def test_event_level_gesture_accuracy_takes_the_majority_per_touch():
+    y = np.r_[np.zeros(10), np.ones(10), np.zeros(10), np.ones(10), np.zeros(10)].astype(int)
+    t = np.arange(50) / 100.0
+    gesture = y * 2  # two pushes
+    p = predicted((10, 20), n=50)  # the second push is never detected
+    g_pred = np.where(p == 1, 2, 0)
+    g_pred[17:20] = 3  # 7 of 10 samples push, 3 grab: the touch is a push
+    g = gesture_metrics(y, gesture, p, g_pred, t, allowable_delay=A)
+    assert g.acc == 70.0 and g.event_acc == 100.0
+    assert g.event_confusion[2, 2] == 1 and g.event_confusion.sum() == 1
+    assert g.events_missed[2] == 1 and g.summary()["gesture_events_missed"] == 1
+    # since onset at 100 Hz, ONSET_BIN = 70 ms: samples 10..16 in bin 1 (all right), 17..19 in bin 2 (all grab)
+    assert g.acc_since_onset()[0] == 100.0 and g.acc_since_onset()[1] == 0.0
+    assert math.isnan(g.acc_since_onset()[2])
+
+
+def test_gesture_counts_round_trip_and_damage_is_refused():
+    from contactbench.compare.results import RecordingScore
+    from contactbench.data.errors import FormatError
+
+    y = TRUTH
+    g = gesture_metrics(y, y * 3, predicted((10, 20)), y * 3, T, allowable_delay=A)
+    score_ = RecordingScore("r", "1", score(predicted((10, 20))), g)
+    import json
+
+    back = RecordingScore.from_dict(json.loads(json.dumps(score_.to_dict())), where="job.json")
+    assert back.gesture.event_acc == 100.0 and (back.gesture.onset_total == g.onset_total).all()
+    damaged = json.loads(json.dumps(score_.to_dict()))
+    damaged["gesture"]["event_confusion"] = [[1, 2]]
+    with pytest.raises(FormatError, match="event_confusion"):
+        RecordingScore.from_dict(damaged, where="job.json")
