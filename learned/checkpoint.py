@@ -69,7 +69,9 @@ def save_checkpoint(detector, path: str | os.PathLike, *, force: bool = False, n
         "binary": bool(detector.binary_),
         "representation": detector.representation,
         "window": WINDOW, "features": list(FEATURES), "n_channels": len(FEATURES) * detector.n_joints_,
-        "normalisation": "none (as the paper)",
+        "normalisation": ({"mean": [float(v) for v in detector.channel_mean_],
+                           "scale": [float(v) for v in detector.channel_scale_]}
+                          if detector.standardize else "none (as the paper)"),
         "training": {
             **{k: v for k, v in detector.training_summary_.items() if k != "class_counts"},
             **({"detector": name} if name else {}),
@@ -145,5 +147,17 @@ def load_checkpoint(path: str | os.PathLike, *, representation: str | None = Non
     detector.binary_ = content["binary"]
     detector.n_joints_ = n_joints
     detector.training_summary_ = content["training"]
+    if detector.standardize:
+        scaling = content.get("normalisation")
+        try:
+            mean = np.asarray(scaling["mean"], dtype=np.float64)
+            scale = np.asarray(scaling["scale"], dtype=np.float64)
+        except (TypeError, KeyError, ValueError):
+            raise DetectorError(f"{path}: a standardising model without its channel means and scales") from None
+        if mean.shape != (content["n_channels"],) or scale.shape != mean.shape or not (
+                np.isfinite(mean).all() and np.isfinite(scale).all() and (scale > 0).all()):
+            raise DetectorError(f"{path}: channel means and scales must be {content['n_channels']} finite numbers "
+                                "(scales > 0)")
+        detector.channel_mean_, detector.channel_scale_ = mean, scale
     detector.fitted_ = True
     return detector

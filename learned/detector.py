@@ -12,6 +12,12 @@ Subclasses set the representation and implement ``_train`` / ``_predict_proba``:
 `NetworkDetector` (the paper's CNNs and LSTM, torch), `KNNDetector` and
 `MiniRocketDetector`.
 
+Input conditioning (off by default: the paper's exact inputs): ``static_level``
+removes each recording's static torque level causally (`StaticLevel`: the mean of
+its contact-free start, or a slow tracker frozen during touches), ``standardize``
+scales every channel by its mean and standard deviation on the training side
+(``channel_mean_``, ``channel_scale_``).
+
 Binary mode trains a 2-class contact detector; it is chosen automatically when
 no training recording carries gesture labels (e.g. the real Franka trials).
 Network scores are computed in float32: streaming (batch 1) and batch scoring
@@ -27,15 +33,32 @@ import numpy as np
 
 from contactbench.data.detector import Decision, Decisions, Detector
 from contactbench.data.errors import DetectorError
-from contactbench.data.params import OPTIONAL_BOOLEAN, number, one_of
+from contactbench.data.params import BOOLEAN, OPTIONAL_BOOLEAN, number, one_of
 from contactbench.learned.models import ARCHITECTURES
 from contactbench.data.recording import Recording, RecordingMeta, Sample
 from contactbench.representations.spectral import REPRESENTATIONS
-from contactbench.representations.windows import TRAIN_HOP, WINDOW, channel_matrix, window_ends, windows
+from contactbench.representations.windows import (
+    LEVEL_MODES,
+    TRAIN_HOP,
+    WINDOW,
+    StaticLevel,
+    channel_matrix,
+    window_ends,
+    windows,
+)
 
 
 #: Windows per batch in `process`: small enough to stay in cache (big batches pay for page faults).
 BATCH = 256
+
+
+def _dominant_gesture(recording: Recording) -> int:
+    labels = recording.gesture if recording.gesture is not None else recording.contact
+    if labels is None:
+        return 0
+    touched = np.asarray(labels, dtype=np.int64)
+    touched = touched[touched > 0]
+    return int(np.bincount(touched).argmax()) if touched.size else 0
 
 
 def vote(history: list[int]) -> int:
@@ -57,7 +80,9 @@ class WindowedDetector(Detector):
     the majority vote, 1 = none), ``binary`` (None: automatic), ``label_mode``
     (``"paper"`` or ``"causal"`` window labels), ``tau_ext_source`` (``"robot"``,
     or ``"momentum"`` for the hybrid representation whose tau_ext channel is a
-    contactbench momentum-observer residual), ``seed``.
+    contactbench momentum-observer residual), ``static_level`` (``"none"``, ``"start"``,
+    ``"tracker"``: `StaticLevel`), ``standardize`` (per-channel scaling fitted on the
+    training side), ``seed``.
     """
 
     # Song et al. 2025 record at 200 Hz: a 28-sample window is 140 ms, the STFT assumes fs = 200
@@ -67,7 +92,7 @@ class WindowedDetector(Detector):
     _constraints = {
         "hop": number(1, integer=True), "vote": number(1, integer=True), "binary": OPTIONAL_BOOLEAN,
         "label_mode": one_of("paper", "causal"), "tau_ext_source": one_of("robot", "momentum"),
-        "seed": number(0, integer=True),
+        "static_level": one_of(*LEVEL_MODES), "standardize": BOOLEAN, "seed": number(0, integer=True),
     }
 
     # ------------------------------------------------------------ channels
@@ -77,20 +102,35 @@ class WindowedDetector(Detector):
 
         return MomentumObserver(gain=25.0)
 
-    def _channels(self, recording: Recording) -> np.ndarray:
+    def _level(self, n_channels: int) -> StaticLevel:
+        return StaticLevel(self.static_level, n_channels, 1.0 / self.get_tag("sample_rate"))
+
+    def _raw_channels(self, recording: Recording) -> np.ndarray:
+        """The joint-major channel matrix with the static level removed (not yet standardised)."""
         fitted = getattr(self, "n_joints_", None)
         if fitted is not None and recording.n_joints != fitted:
             raise DetectorError(
                 f"recording {recording.name!r}: {recording.n_joints} joints, {type(self).__name__} was trained on {fitted}"
             )
         if self.tau_ext_source == "robot":
-            return channel_matrix(recording)
-        if self.tau_ext_source == "momentum":
+            matrix = channel_matrix(recording)
+        elif self.tau_ext_source == "momentum":
             from contactbench.data.robot import RobotModel
 
             model = RobotModel.for_recording(recording.meta)
-            return channel_matrix(recording, tau_ext=self._observer().run(model, recording))
-        raise DetectorError(f"tau_ext_source must be 'robot' or 'momentum', got {self.tau_ext_source!r}")
+            matrix = channel_matrix(recording, tau_ext=self._observer().run(model, recording))
+        else:
+            raise DetectorError(f"tau_ext_source must be 'robot' or 'momentum', got {self.tau_ext_source!r}")
+        return self._level(matrix.shape[1]).run(matrix)
+
+    def _standardized(self, matrix: np.ndarray) -> np.ndarray:
+        if not self.standardize:
+            return matrix
+        return (matrix - self.channel_mean_) / self.channel_scale_
+
+    def _channels(self, recording: Recording) -> np.ndarray:
+        """The conditioned (N, 4 n) channel matrix the representation is computed from."""
+        return self._standardized(self._raw_channels(recording))
 
     def _represent(self, batch: np.ndarray) -> np.ndarray:
         return REPRESENTATIONS[self.representation](batch).astype(np.float32)
@@ -107,10 +147,18 @@ class WindowedDetector(Detector):
         self.n_joints_ = joints[0]
         binary = self.binary if self.binary is not None else not any(r.has_gestures for r in recordings)
         self.binary_ = bool(binary)
+        raw = {r.name: self._raw_channels(r) for r in recordings}
+        if self.standardize:
+            stacked = np.concatenate(list(raw.values()))
+            self.channel_mean_ = stacked.mean(axis=0)
+            spread = stacked.std(axis=0)
+            self.channel_scale_ = np.where(spread > 1e-9, spread, 1.0)
         X, y, groups = windows_and_labels(
             recordings, self._represent, hop=TRAIN_HOP, label_mode=self.label_mode, binary=self.binary_,
-            channels=self._channels,
+            channels=lambda r: self._standardized(raw[r.name]),
         )
+        #: each recording's gesture (its most frequent touch class; 0 without touches), for stratified validation
+        self._strata = {r.name: _dominant_gesture(r) for r in recordings}
         self.classes_ = np.unique(y)
         if self.classes_.size < 2:
             raise DetectorError(f"{type(self).__name__}: training windows hold a single class ({self.classes_})")
@@ -143,6 +191,7 @@ class WindowedDetector(Detector):
         self._buffer: deque[np.ndarray] = deque(maxlen=WINDOW)
         self._history: deque[int] = deque(maxlen=self.vote)
         self._seen = 0
+        self._stream_level = None
         self._stream_observer = None
         if self.tau_ext_source == "momentum":
             if meta is None:
@@ -164,7 +213,9 @@ class WindowedDetector(Detector):
         if external is None:
             raise DetectorError("sample has no tau_ext")
         row = np.stack([sample.q_d - sample.q, sample.dq_d - sample.dq, sample.tau_J, external], axis=1).ravel()
-        self._buffer.append(row)
+        if self._stream_level is None:
+            self._stream_level = self._level(row.size)
+        self._buffer.append(self._standardized(self._stream_level.update(row)))
         self._seen += 1
         k = self._seen - 1
         if k < WINDOW - 1 or (k - (WINDOW - 1)) % self.hop:
@@ -211,6 +262,10 @@ class NetworkDetector(WindowedDetector):
         Architecture name, e.g. ``"stft2dcnn"``, ``"stt3dcnn"``, ``"lstm"``.
     max_epochs, patience, batch_size, learning_rate, validation_fraction
         Training settings (defaults: the paper's).
+    validation : {"recordings", "stratified"}
+        Which whole recordings validate early stopping: a seeded random share, or the
+        same share of each gesture's recordings (at least one each where a gesture has
+        two or more), so that no gesture is validated on alone or never.
     class_weight : {None, "balanced"}
         None as the paper (plain cross-entropy).
     threads : int
@@ -225,14 +280,15 @@ class NetworkDetector(WindowedDetector):
     _constraints = {
         "network": one_of(*ARCHITECTURES), "max_epochs": number(1, integer=True), "patience": number(1, integer=True),
         "batch_size": number(1, integer=True), "learning_rate": number(0.0, open_low=True),
-        "validation_fraction": number(0.0, 1.0, open_high=True), "class_weight": one_of(None, "balanced"),
-        "threads": number(1, integer=True),
+        "validation_fraction": number(0.0, 1.0, open_high=True), "validation": one_of("recordings", "stratified"),
+        "class_weight": one_of(None, "balanced"), "threads": number(1, integer=True),
     }
 
     def __init__(
         self, *, network: str = "stft2dcnn", hop: int = 1, vote: int = 3, binary: bool | None = None,
-        label_mode: str = "paper", tau_ext_source: str = "robot", max_epochs: int = 150, patience: int = 10,
-        batch_size: int = 64, learning_rate: float = 1e-3, validation_fraction: float = 0.2,
+        label_mode: str = "paper", tau_ext_source: str = "robot", static_level: str = "none",
+        standardize: bool = False, max_epochs: int = 150, patience: int = 10, batch_size: int = 64,
+        learning_rate: float = 1e-3, validation_fraction: float = 0.2, validation: str = "recordings",
         class_weight: str | None = None, threads: int = 1, seed: int = 0,
     ):
         self.network = network
@@ -241,11 +297,14 @@ class NetworkDetector(WindowedDetector):
         self.binary = binary
         self.label_mode = label_mode
         self.tau_ext_source = tau_ext_source
+        self.static_level = static_level
+        self.standardize = standardize
         self.max_epochs = max_epochs
         self.patience = patience
         self.batch_size = batch_size
         self.learning_rate = learning_rate
         self.validation_fraction = validation_fraction
+        self.validation = validation
         self.class_weight = class_weight
         self.threads = threads
         self.seed = seed
@@ -275,7 +334,9 @@ class NetworkDetector(WindowedDetector):
                                 max_epochs=self.max_epochs, patience=self.patience,
                                 validation_fraction=self.validation_fraction, seed=self.seed)
         weights = balanced_weights(y, len(self.classes_)) if self.class_weight == "balanced" else None
-        self.training_report_ = train_network(self.network_, X, y, groups, config, class_weights=weights)
+        strata = self._strata if self.validation == "stratified" else None
+        self.training_report_ = train_network(self.network_, X, y, groups, config, class_weights=weights,
+                                              strata=strata)
 
     def _predict_proba(self, X: np.ndarray) -> np.ndarray:
         import torch
@@ -298,12 +359,15 @@ class KNNDetector(WindowedDetector):
     _constraints = {"max_k": number(1, integer=True)}
 
     def __init__(self, *, hop: int = 1, vote: int = 3, binary: bool | None = None, label_mode: str = "paper",
-                 tau_ext_source: str = "robot", max_k: int = 20, seed: int = 0):
+                 tau_ext_source: str = "robot", static_level: str = "none", standardize: bool = False,
+                 max_k: int = 20, seed: int = 0):
         self.hop = hop
         self.vote = vote
         self.binary = binary
         self.label_mode = label_mode
         self.tau_ext_source = tau_ext_source
+        self.static_level = static_level
+        self.standardize = standardize
         self.max_k = max_k
         self.seed = seed
 
@@ -349,12 +413,15 @@ class MiniRocketDetector(WindowedDetector):
     _constraints = {"n_kernels": number(84, integer=True)}  # MiniRocket's 84 kernels at least once
 
     def __init__(self, *, hop: int = 1, vote: int = 3, binary: bool | None = None, label_mode: str = "paper",
-                 tau_ext_source: str = "robot", n_kernels: int = 2000, seed: int = 0):
+                 tau_ext_source: str = "robot", static_level: str = "none", standardize: bool = False,
+                 n_kernels: int = 2000, seed: int = 0):
         self.hop = hop
         self.vote = vote
         self.binary = binary
         self.label_mode = label_mode
         self.tau_ext_source = tau_ext_source
+        self.static_level = static_level
+        self.standardize = standardize
         self.n_kernels = n_kernels
         self.seed = seed
 

@@ -45,28 +45,42 @@ class TrainingReport:
     seconds: float = 0.0
 
 
-def split_by_recording(groups: np.ndarray, fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+def split_by_recording(groups: np.ndarray, fraction: float, seed: int,
+                       strata: dict[str, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Boolean masks (train, validation) over windows, holding out whole recordings.
 
     With fewer than `MIN_RECORDINGS_FOR_VALIDATION` recordings nothing is held out
     (one held-out recording of one gesture would stop training on noise); training
-    then runs its full epoch budget and keeps the last weights.
+    then runs its full epoch budget and keeps the last weights. With ``strata``
+    (recording name -> class), each class with two recordings or more gives the
+    rounded share of its recordings, at least one, and keeps one for training.
     """
     names = np.unique(groups)
     if names.size < MIN_RECORDINGS_FOR_VALIDATION:
         return np.ones(groups.size, bool), np.zeros(groups.size, bool)
     rng = np.random.default_rng(seed)
-    count = min(names.size - 1, max(1, int(round(fraction * names.size))))
-    held = rng.choice(names, size=count, replace=False)
+    if strata is None:
+        count = min(names.size - 1, max(1, int(round(fraction * names.size))))
+        held = list(rng.choice(names, size=count, replace=False))
+    else:
+        held = []
+        for stratum in sorted({strata.get(str(n), 0) for n in names}):
+            members = np.array([n for n in names if strata.get(str(n), 0) == stratum])
+            if members.size >= 2:
+                count = min(members.size - 1, max(1, int(round(fraction * members.size))))
+                held += list(rng.choice(members, size=count, replace=False))
     validation = np.isin(groups, held)
     return ~validation, validation
 
 
 def train_network(
     network, X: np.ndarray, y: np.ndarray, groups: np.ndarray, config: TrainingConfig = TrainingConfig(),
-    class_weights: np.ndarray | None = None,
+    class_weights: np.ndarray | None = None, strata: dict[str, int] | None = None,
 ) -> TrainingReport:
-    """Train ``network`` in place on windows ``X`` (float32) with labels ``y``; best weights restored."""
+    """Train ``network`` in place on windows ``X`` (float32) with labels ``y``; best weights restored.
+
+    ``strata`` (recording name -> gesture) stratifies the validation recordings (`split_by_recording`).
+    """
     import time
 
     import torch
@@ -76,7 +90,7 @@ def train_network(
         raise DetectorError("no training windows")
     torch.manual_seed(config.seed)
     generator = torch.Generator().manual_seed(config.seed)
-    train_mask, val_mask = split_by_recording(groups, config.validation_fraction, config.seed)
+    train_mask, val_mask = split_by_recording(groups, config.validation_fraction, config.seed, strata)
     X_train = torch.as_tensor(X[train_mask], dtype=torch.float32)
     y_train = torch.as_tensor(y[train_mask], dtype=torch.long)
     X_val = torch.as_tensor(X[val_mask], dtype=torch.float32)

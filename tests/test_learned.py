@@ -138,3 +138,44 @@ def test_hybrid_channel_is_the_momentum_residual(small_sim):
 def test_needs_desired_signals(free_motion):
     with pytest.raises(DetectorError, match="q_d"):
         registry.make("knn").fit([free_motion])
+
+
+def test_static_level_streams_as_it_batches_and_ignores_a_pose_offset(small_sim):
+    from dataclasses import replace
+
+    from contactbench.data.detector import stream
+    from contactbench.representations.windows import StaticLevel
+    from contactbench.testing import check_detector
+
+    train, test = small_sim
+    for mode in ("start", "tracker"):
+        detector = registry.make("lstm", hop=3, max_epochs=3, static_level=mode, standardize=True).fit(train)
+        detector.reset(test[0].meta)
+        assert stream(detector, test[0]).equals(detector.process(test[0]), atol=1e-5)
+        # a static offset of the torque channels (another pose's gravity torque) changes nothing after levelling
+        shifted = replace(test[0], tau_J=test[0].tau_J + 7.5)
+        matrix, moved = detector._channels(test[0]), detector._channels(shifted)
+        np.testing.assert_allclose(matrix, moved, atol=1e-9)
+        level = StaticLevel(mode, 8, 0.005)
+        rows = np.random.default_rng(1).normal(size=(300, 8)) + 3.0
+        np.testing.assert_array_equal(StaticLevel(mode, 8, 0.005).run(rows), np.array([level.update(r) for r in rows]))
+    check_detector(registry.make("stft2dcnn", hop=4, max_epochs=2, static_level="tracker", standardize=True))
+
+
+def test_stratified_validation_holds_out_every_gesture():
+    groups = np.repeat(np.array([f"{g}-{i}" for g in ("ST", "P", "G") for i in range(3)], dtype=object), 5)
+    strata = {f"{g}-{i}": k for k, g in enumerate(("ST", "P", "G"), start=1) for i in range(3)}
+    for seed in range(5):
+        train, validation = split_by_recording(groups, 0.2, seed, strata)
+        held = set(groups[validation])
+        assert {strata[n] for n in held} == {1, 2, 3} and len(held) == 3
+        assert {strata[n] for n in set(groups[train])} == {1, 2, 3}
+
+
+def test_standardising_checkpoint_keeps_its_scaling(small_sim, tmp_path):
+    train, test = small_sim
+    detector = registry.make("rt2dcnn", hop=4, max_epochs=2, static_level="start", standardize=True).fit(train)
+    assert detector.channel_scale_.shape == (28,) and (detector.channel_scale_ > 0).all()
+    restored = load_checkpoint(save_checkpoint(detector, tmp_path / "rt.pt"))
+    np.testing.assert_array_equal(restored.channel_mean_, detector.channel_mean_)
+    assert restored.process(test[0]).equals(detector.process(test[0]))

@@ -189,3 +189,35 @@ def test_free_motion_residual_matches_the_real_log(pose1, free_motion):
     simulated = p99(sim, RobotModel.for_robot("panda", hand=True))
     ratio = simulated[:4] / real[:4]
     assert np.all((ratio > 1 / 3) & (ratio < 3)), ratio
+
+
+def test_gesture_physics_table_lists_every_range_with_its_values():
+    import re
+    from dataclasses import fields
+    from pathlib import Path
+
+    from contactbench.data.sim.touches import GestureRanges
+
+    table = (Path(__file__).resolve().parents[1] / "docs" / "gesture_physics.md").read_text()
+    rows = dict(re.findall(r"^\| `(\w+)` \| ([^|]+) \|", table, flags=re.M))
+    ranges = GestureRanges()
+    assert set(rows) == {f.name for f in fields(ranges)}
+    for name, text in rows.items():
+        low, high = (float(v) for v in text.strip().split("-"))
+        assert (low, high) == getattr(ranges, name), name
+
+
+def test_a_grab_twists_the_link_and_a_push_does_not():
+    from contactbench.data.sim.touches import GestureRanges
+
+    nominal = RobotModel.for_robot("panda")
+    site = next(s for s in touch_sites(PANDA) if s.link == 8)  # the hand, on joint 7's axis
+    peaks = {}
+    for label, twist in (("twist", (0.6, 0.6)), ("none", (0.0, 0.0))):
+        ranges = GestureRanges(grab_twist=twist, hand_weight_share=(0.0, 0.0))
+        rng = np.random.default_rng(4)
+        scenario = gesture_scenario("grab", PANDA, "1", rng, [("G", site, "left")], ranges)
+        rec = simulate(scenario, PANDA, nominal, nominal, SimulationConfig.ideal(), rng)
+        peaks[label] = np.abs(rec.truth.tau_ext[:, 6]).max()
+    # joint 7's axis is the hand's: a 0.6 N m twist shows there almost fully, the squeeze and pull hardly
+    assert peaks["twist"] > peaks["none"] + 0.4

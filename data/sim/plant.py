@@ -30,7 +30,7 @@ rotor inertia                 0.4..0.1 kg m^2 reflected motor inertia before the
 tau_J noise                   chosen so std(diff tau_J)/sqrt 2 matches the real trials (DESIGN.md) after stale samples
 stale samples                 55 %: 60 % of consecutive tau_J samples are equal in the real 200 Hz trials
 tau_ext low-pass              6 Hz: the real tau_ext lags tau_J by 30 ms (6 samples) at gain 0.9
-gesture ranges                observers_background.md §6.2 (taps 2-15 N, pushes 5-30 N with 8-12 Hz tremor, grabs)
+gesture ranges                docs/gesture_physics.md: every range with its source (`GestureRanges`)
 glove threshold               1 N (the glove sends frames while a finger pressure exceeds its threshold)
 ===========================  =========================================================
 """
@@ -249,11 +249,18 @@ def _touch_torque(touch: Touch, index: int, magnitude: float, q, dq, plant, data
         return jacobians[0].T @ force, force
     p = touch.params
     grip = magnitude / p["level"]
-    squeeze = magnitude * entry["squeeze_axis"]  # the axis points to the human: this presses the near side in
-    # the holding hand: a net pull plus a spring-damper about where the grab began, both fading with the grip
+    side = entry["squeeze_axis"]  # points to the human, across the link axis
+    squeeze = magnitude * side  # presses the near side in, the far side back: no net force
+    # the wrapped hand twists about the link axis: a couple of tangential forces at the two sides
+    # (moment 2 r f along the axis, no net force), so a grab loads the joint along that axis
+    tangent = np.cross(entry["axis"], side)
+    couple = grip * p["twist"] / (2.0 * touch.site.radius) * tangent
+    # the holding hand: a net pull, part of its own weight, and a spring-damper about where the
+    # grab began (the arm's impedance), all fading with the grip
     velocity = jacobians[2] @ dq
-    net = grip * (p["net"] * direction - p["stiffness"] * (positions[2] - entry["rest"]) - p["damping"] * velocity)
-    torque = jacobians[0].T @ (-squeeze) + jacobians[1].T @ squeeze + jacobians[2].T @ net
+    net = grip * (p["net"] * direction - p["hand_load"] * np.array([0.0, 0.0, 1.0])
+                  - p["stiffness"] * (positions[2] - entry["rest"]) - p["damping"] * velocity)
+    torque = jacobians[0].T @ (couple - squeeze) + jacobians[1].T @ (squeeze - couple) + jacobians[2].T @ net
     return torque, net
 
 
@@ -278,6 +285,6 @@ def _contact_points(touch: Touch, q, plant, data) -> dict[str, Any]:
     entry: dict[str, Any] = {}
     if touch.gesture == "G":
         points += [center - site.radius * side + tangent, center]
-        entry.update(squeeze_axis=side, rest=center.copy())
+        entry.update(squeeze_axis=side, axis=axis.copy(), rest=center.copy())
     entry["points"] = np.array([placement.actInv(p) for p in points])
     return entry

@@ -18,7 +18,7 @@ if TYPE_CHECKING:
     from contactbench.data.sim.plant import SimulationConfig
     from contactbench.data.sim.scenarios import Scenario, Trajectory
 
-SIMULATOR_VERSION = "1"
+SIMULATOR_VERSION = "2"  # 2: grabs twist about the link axis and rest part of the hand's weight on it
 
 
 @dataclass(frozen=True)

@@ -62,7 +62,11 @@ def touch_sites(robot: RobotSpec, links: Sequence[int] | None = None) -> list[To
 class GestureRanges:
     """Ranges (low, high) gesture parameters are drawn from, uniformly.
 
-    Sources: observers_background.md §6.2 (its tap, push and grab rows) unless noted.
+    Every range has its source in ``docs/gesture_physics.md`` (the table there is
+    checked against these values by a test); in short: taps from keystroke studies,
+    push levels from the real trials' torques, tremor from physiological-tremor and
+    force-steadiness studies, grip forces from grip-strength norms, the holding arm's
+    impedance from arm-posture impedance studies, the hand's mass from anthropometry.
     """
 
     tap_duration: tuple[float, float] = (0.06, 0.15)  # s, half-sine contact
@@ -78,6 +82,9 @@ class GestureRanges:
     grab_hold: tuple[float, float] = (0.4, 1.5)  # s
     grab_stiffness: tuple[float, float] = (100.0, 1000.0)  # N/m, hand holding the link
     grab_damping: tuple[float, float] = (5.0, 30.0)  # N s/m
+    grab_twist: tuple[float, float] = (0.1, 0.8)  # N m about the link axis, either sense
+    hand_mass: tuple[float, float] = (0.35, 0.6)  # kg, one hand
+    hand_weight_share: tuple[float, float] = (0.0, 0.5)  # of the hand's weight left resting on the link
     rest: tuple[float, float] = (0.7, 1.5)  # s of no contact between gestures
 
 
@@ -119,7 +126,9 @@ def draw_touch(rng: np.random.Generator, gesture: str, site: TouchSite, directio
         params = {"ramp": u(ranges.push_ramp), "hold": u(ranges.grab_hold), "level": u(ranges.grab_squeeze),
                   "net": u(ranges.grab_net), "stiffness": u(ranges.grab_stiffness), "damping": u(ranges.grab_damping),
                   "tremor_freq": u(ranges.tremor_freq), "tremor_amp": u(ranges.tremor_amp),
-                  "phase": u((0.0, 2 * math.pi)), "drift": 0.0}
+                  "phase": u((0.0, 2 * math.pi)), "drift": 0.0,
+                  "twist": u(ranges.grab_twist) * (1.0 if rng.random() < 0.5 else -1.0),
+                  "hand_load": u(ranges.hand_mass) * u(ranges.hand_weight_share) * 9.81}
     else:
         raise ValueError(f"unknown gesture {gesture!r} (ST, DT, P, G)")
     params["tangent"] = u((-0.02, 0.02))  # m, off-axis offset of the contact point
