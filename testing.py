@@ -133,6 +133,12 @@ def check_decisions(detector, fit_once, train, test) -> None:
         assert set(np.unique(out.gesture)) <= {-1, 0, 1, 2, 3, 4}, "unknown gesture ids"
     else:
         assert np.all(out.gesture == -1), "a detector that does not classify must report gesture -1"
+    if detector.get_tag("isolates"):
+        named = out.link[out.link >= 0]
+        assert np.all((named >= 1) & (named <= test.n_joints + 1)), "a named body must be 1..n + 1"
+        assert np.all(out.contact[out.link >= 0]), "a body is named only during contact"
+    else:
+        assert np.all(out.link == -1), "a detector that does not isolate must report link -1"
 
 
 def check_stream_equals_batch(detector, fit_once, train, test) -> None:
@@ -153,6 +159,7 @@ def check_causal(detector, fit_once, train, test) -> None:
     prefix = model.process(test.slice(0, cut))
     assert np.array_equal(prefix.contact, full.contact[:cut]), "contact depends on the future"
     assert np.array_equal(prefix.gesture, full.gesture[:cut]), "gesture depends on the future"
+    assert np.array_equal(prefix.link, full.link[:cut]), "the named body depends on the future"
     np.testing.assert_allclose(prefix.score, full.score[:cut], atol=model.tags().get("score_atol", 1e-9))
 
 

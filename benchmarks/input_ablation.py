@@ -59,13 +59,10 @@ def run_cell(network: str, option: str, split: str, max_epochs: int, real_folder
         epochs.append(fitted.training_report_.epochs)
         scores += [score_recording(r, fitted.process(r)) for r in test]
     summary = summarize(scores)
-    contact = summary["contact"]["pooled"]
     row = {"network": network, "option": option, "split": split, "epochs": epochs,
-           "seconds": time.perf_counter() - start,
-           **{k: contact[k] for k in ("acc_pct", "dfr_pct", "far_pct", "event_recall_pct", "missed_onsets")}}
+           "seconds": time.perf_counter() - start, **summary["contact"]["pooled"]}
     if "gesture" in summary:
-        gesture = summary["gesture"]["pooled"]
-        row.update(gesture_acc_pct=gesture["gesture_acc_pct"], gesture_event_acc_pct=gesture["gesture_event_acc_pct"])
+        row.update(summary["gesture"]["pooled"])
     return row
 
 

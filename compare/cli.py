@@ -367,6 +367,36 @@ def tune(
     typer.echo(f"wrote {out} and {plot}")
 
 
+def run_params(names: list[str], param: list[str] | None, config: list[Path] | None = None) -> dict[str, dict[str, Any]]:
+    """Per-detector parameters of a run from ``--config`` files and ``--param DETECTOR.NAME=VALUE``.
+
+    ``learned.NAME=VALUE`` sets NAME on every learned detector of the run that has it.
+    """
+    from contactbench.compare import registry
+
+    params: dict[str, dict[str, Any]] = {}
+    for path in config or []:
+        named, tuned = _read_config(path)
+        if named not in names:
+            raise ContactbenchError(f"{path}: configures {named!r}, which this run does not include")
+        params.setdefault(named, {}).update(tuned)
+    for key, value in _parse_params(param).items():
+        name, dot, field = key.partition(".")
+        if dot and name == "learned":  # every learned detector of the run that has this parameter
+            chosen = [n for n in names if registry.entry(n).load().get_tag("family") == "learned"
+                      and field in registry.entry(n).load()._param_names()]
+            if not chosen:
+                raise ContactbenchError(f"--param {key}: no learned detector of this run has a parameter {field!r}")
+            for n in chosen:
+                params.setdefault(n, {})[field] = value
+            continue
+        if not dot or name not in names:
+            raise ContactbenchError(f"--param {key}: expected DETECTOR.NAME=VALUE (or learned.NAME=VALUE) "
+                                    "for a detector of this run")
+        params.setdefault(name, {})[field] = value
+    return params
+
+
 @app.command()
 @_user_errors
 def run(
@@ -377,7 +407,7 @@ def run(
     seed: Annotated[int, typer.Option(help="seeds every detector that takes one")] = 0,
     jobs: Annotated[int, typer.Option("--jobs", "-j", help="parallel worker processes (joblib)")] = 1,
     scheduler: Annotated[Optional[str], typer.Option(help="address of a Dask scheduler to run the jobs on")] = None,
-    param: Annotated[Optional[list[str]], typer.Option("--param", "-p", help="DETECTOR.NAME=VALUE (JSON value)")] = None,
+    param: Annotated[Optional[list[str]], typer.Option("--param", "-p", help="DETECTOR.NAME=VALUE (JSON value); learned.NAME=VALUE sets it on every learned detector")] = None,
     config: Annotated[Optional[list[Path]], typer.Option("--config", help="tuned TOML files (compare tune --out)")] = None,
     max_epochs: Annotated[Optional[int], typer.Option(help="cap the training epochs of every learned detector (paper: 150)")] = None,
     target_far: Annotated[float, typer.Option(help="tune each model-based detector's threshold scale to this FAR % on the training side")] = 1.0,
@@ -415,17 +445,7 @@ def run(
 
         folds = spec.folds_for(Dataset.open(root))
     names = expand_detectors(detectors, spec, gesture_labels=training_has_gestures(recording_index(roots), folds))
-    params: dict[str, dict[str, Any]] = {}
-    for path in config or []:
-        named, tuned = _read_config(path)
-        if named not in names:
-            raise ContactbenchError(f"{path}: configures {named!r}, which this run does not include")
-        params.setdefault(named, {}).update(tuned)
-    for key, value in _parse_params(param).items():
-        name, dot, field = key.partition(".")
-        if not dot or name not in names:
-            raise ContactbenchError(f"--param {key}: expected DETECTOR.NAME=VALUE for a detector of this run")
-        params.setdefault(name, {})[field] = value
+    params = run_params(names, param, config)
     if max_epochs is not None:
         from contactbench.compare import registry
 

@@ -13,6 +13,7 @@ from contactbench.compare.metrics import (
     DEFAULT_ALLOWABLE_DELAY,
     contact_metrics,
     gesture_metrics,
+    isolation_metrics,
     macro_average,
     pool,
 )
@@ -45,6 +46,22 @@ def conform_rate(detector: Detector, recordings: Sequence[Recording], *, resampl
     return out
 
 
+def true_links(recording: Recording):
+    """(touched body per sample, the hand id when the labels do not tell it from the last link), or None.
+
+    Simulated recordings carry the body in their truth; a real trial names its touched
+    link in its metadata (``touched_link``, the trial letter), which counts for every touch.
+    """
+    if recording.contact is None:
+        return None
+    if recording.truth is not None:
+        return recording.truth.link, None
+    link = recording.meta.extra.get("touched_link") if recording.meta.extra else None
+    if isinstance(link, bool) or not isinstance(link, int) or not 1 <= link <= recording.n_joints:
+        return None
+    return (recording.contact == 1) * link, recording.n_joints + 1
+
+
 def score_recording(
     recording: Recording, decisions: Decisions, *, allowable_delay: float = DEFAULT_ALLOWABLE_DELAY,
     trained_on: Sequence[str] = (),
@@ -59,7 +76,11 @@ def score_recording(
             recording.contact, recording.gesture, decisions.contact, decisions.gesture, recording.t,
             allowable_delay=allowable_delay,
         )
-    return RecordingScore(recording.name, recording.meta.pose, contact, gesture, tuple(trained_on))
+    isolation = None
+    links = true_links(recording) if decisions.isolates else None
+    if links is not None:
+        isolation = isolation_metrics(recording.contact, links[0], decisions.contact, decisions.link, hand=links[1])
+    return RecordingScore(recording.name, recording.meta.pose, contact, gesture, tuple(trained_on), isolation)
 
 
 def evaluate(
@@ -109,4 +130,7 @@ def summarize(results: Sequence[RecordingScore]) -> dict[str, Any]:
     gestures = [r.gesture for r in results if r.gesture is not None]
     if gestures:
         out["gesture"] = {"macro": macro_average(gestures), "pooled": pool(gestures).summary()}
+    isolations = [r.isolation for r in results if r.isolation is not None]
+    if isolations:
+        out["isolation"] = {"pooled": pool(isolations).summary(), "confusion": pool(isolations).confusion.tolist()}
     return out

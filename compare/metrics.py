@@ -366,3 +366,76 @@ def macro_average(counts: Sequence[ContactCounts] | Sequence[GestureCounts]) -> 
         values = [row[key] for row in rows if key in row and not math.isnan(row[key])]
         out[key] = float(np.mean(values)) if values else math.nan
     return out
+
+
+#: Body ids the isolation counts cover: 0 (none), links 1..n and n + 1 for the hand, for robots of up to 8 joints.
+LINK_CLASSES = 10
+
+
+@dataclass(frozen=True)
+class IsolationCounts:
+    """Counts behind contact isolation: which body a detector names for each touch.
+
+    ``confusion[true, named]`` counts touches (contact events), one named body each:
+    the majority of the detector's named bodies over the touch's detected samples
+    (ties: the lowest id). Touches detected without any body named, or not detected,
+    count in ``events_missed`` by their true body.
+    """
+
+    confusion: np.ndarray = field(default_factory=lambda: _zeros(LINK_CLASSES, LINK_CLASSES))
+    events_missed: np.ndarray = field(default_factory=lambda: _zeros(LINK_CLASSES))
+
+    def __add__(self, other: IsolationCounts) -> IsolationCounts:
+        return IsolationCounts(confusion=self.confusion + other.confusion,
+                               events_missed=self.events_missed + other.events_missed)
+
+    @property
+    def acc(self) -> float:
+        """Share of isolated touches named on the right body, %."""
+        return _percent(np.trace(self.confusion), self.confusion.sum())
+
+    def per_link_acc(self) -> dict[int, float]:
+        """Isolation accuracy per true body with support, %."""
+        rows = self.confusion.sum(axis=1)
+        return {int(b): _percent(self.confusion[b, b], rows[b]) for b in range(LINK_CLASSES) if rows[b]}
+
+    def summary(self) -> dict[str, float]:
+        out: dict[str, float] = {"isolation_acc_pct": self.acc, "isolation_events_missed": int(self.events_missed.sum())}
+        out.update({f"isolation_link{b}_pct": v for b, v in self.per_link_acc().items()})
+        return out
+
+
+def isolation_metrics(contact_true: np.ndarray, link_true: np.ndarray, contact_pred: np.ndarray,
+                      link_pred: np.ndarray, *, hand: int | None = None) -> IsolationCounts:
+    """Isolation counts of one recording (see `IsolationCounts`).
+
+    Parameters
+    ----------
+    contact_true, contact_pred : ndarray of {0, 1}, shape (N,)
+    link_true : ndarray of int, shape (N,)
+        The touched body per sample (its majority over a touch is the touch's body).
+    link_pred : ndarray of int, shape (N,)
+        The body the detector names, -1 where it names none.
+    hand : int, optional
+        The hand's body id (n + 1) when the labels do not tell the hand from the last link
+        (the real trials: "link 7" is the whole wrist body): naming the hand then counts as
+        naming link n, the same rigid body.
+    """
+    y = np.asarray(contact_true).astype(np.int8)
+    p = np.asarray(contact_pred) == 1
+    truth, named = np.asarray(link_true).astype(np.int64), np.asarray(link_pred).astype(np.int64)
+    if truth.shape != y.shape or named.shape != y.shape:
+        raise ValueError("labels, links and predictions must be 1-D of one length")
+    if np.any(truth < 0) or np.any(truth >= LINK_CLASSES) or np.any(named >= LINK_CLASSES):
+        raise ValueError(f"body ids must lie in 0..{LINK_CLASSES - 1}")
+    if hand is not None:
+        named = np.where(named == hand, hand - 1, named)
+    confusion, missed = _zeros(LINK_CLASSES, LINK_CLASSES), _zeros(LINK_CLASSES)
+    for s, e in label_runs(y, value=1):
+        body = int(np.argmax(np.bincount(truth[s:e], minlength=LINK_CLASSES)))
+        votes = named[s:e][p[s:e] & (named[s:e] >= 0)]
+        if votes.size == 0:
+            missed[body] += 1
+        else:
+            confusion[body, int(np.argmax(np.bincount(votes, minlength=LINK_CLASSES)))] += 1
+    return IsolationCounts(confusion=confusion, events_missed=missed)

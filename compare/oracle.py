@@ -11,7 +11,8 @@ Signals (``source``):
   mean over the first `STATIC_SECONDS`, before any touch), as a detector sees them.
 
 Features per joint and channel over the prefix: mean, peak (signed value of the
-largest magnitude), standard deviation, last value and mean slope. A seeded random
+largest magnitude), standard deviation, last value, mean slope and the prefix itself
+resampled to `SHAPE_POINTS` points (its shape). A seeded random
 forest (scikit-learn) is fitted on the training recordings' touches and scored on
 the test recordings'. The prefix is ``k`` `ONSET_BIN` s from the onset (k = 1..6,
 the same bins as a detector's accuracy since onset), or the whole touch
@@ -46,10 +47,15 @@ def _signal(recording: Recording, source: str) -> np.ndarray:
     return stacked - stacked[:start].mean(axis=0)
 
 
+SHAPE_POINTS = 8  # the prefix resampled to this many points per channel: its shape, not only its statistics
+
+
 def _features(segment: np.ndarray, dt: float) -> np.ndarray:
     peak = segment[np.argmax(np.abs(segment), axis=0), np.arange(segment.shape[1])]
     slope = (segment[-1] - segment[0]) / max(dt * (len(segment) - 1), dt)
-    return np.concatenate([segment.mean(axis=0), peak, segment.std(axis=0), segment[-1], slope])
+    at = np.linspace(0, len(segment) - 1, SHAPE_POINTS)
+    shape = np.stack([np.interp(at, np.arange(len(segment)), column) for column in segment.T]).ravel()
+    return np.concatenate([segment.mean(axis=0), peak, segment.std(axis=0), segment[-1], slope, shape])
 
 
 @dataclass(frozen=True)
@@ -76,21 +82,31 @@ def touch_features(recordings: Sequence[Recording], source: str, prefix_bins: in
     return Touches(np.asarray(rows, dtype=np.float64).reshape(-1, width), np.asarray(labels, dtype=np.int64))
 
 
-def oracle_accuracy(train: Sequence[Recording], test: Sequence[Recording], *, source: str,
-                    prefix_bins: int | None, seed: int = 0) -> dict[str, float]:
-    """Oracle gesture accuracy on the test touches, %: ``all`` and one entry per true gesture."""
+def oracle_predictions(train: Sequence[Recording], test: Sequence[Recording], *, source: str,
+                       prefix_bins: int | None, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(true, predicted) gesture of every test touch, the forest fitted on the training touches."""
     from sklearn.ensemble import RandomForestClassifier
 
     fit_on, score_on = touch_features(train, source, prefix_bins), touch_features(test, source, prefix_bins)
     if len(np.unique(fit_on.gestures)) < 2 or len(score_on.gestures) == 0:
         raise DetectorError("the oracle needs touches of two gestures or more to train on and touches to score")
     forest = RandomForestClassifier(n_estimators=200, random_state=seed, n_jobs=1)
-    predicted = forest.fit(fit_on.features, fit_on.gestures).predict(score_on.features)
-    right = predicted == score_on.gestures
+    return score_on.gestures, forest.fit(fit_on.features, fit_on.gestures).predict(score_on.features)
+
+
+def accuracy_by_gesture(truth: np.ndarray, predicted: np.ndarray) -> dict[str, float]:
+    """Accuracy (%): ``all`` and one entry per true gesture."""
+    right = predicted == truth
     out = {"all": 100.0 * float(right.mean())}
-    for g in np.unique(score_on.gestures):
-        out[GESTURES[int(g)]] = 100.0 * float(right[score_on.gestures == g].mean())
+    for g in np.unique(truth):
+        out[GESTURES[int(g)]] = 100.0 * float(right[truth == g].mean())
     return out
+
+
+def oracle_accuracy(train: Sequence[Recording], test: Sequence[Recording], *, source: str,
+                    prefix_bins: int | None, seed: int = 0) -> dict[str, float]:
+    """Oracle gesture accuracy on the test touches, %: ``all`` and one entry per true gesture."""
+    return accuracy_by_gesture(*oracle_predictions(train, test, source=source, prefix_bins=prefix_bins, seed=seed))
 
 
 def oracle_since_onset(train: Sequence[Recording], test: Sequence[Recording], *, source: str = "truth",

@@ -143,6 +143,13 @@ def _gesture_rules() -> Detector:
     return GestureRuleDetector(contact=ObserverDetector(estimator=MomentumObserver(), rule=KSigma()))
 
 
+def _isolating() -> Detector:
+    from contactbench.observers import ContactIsolator, IsolatingDetector, KSigma, MomentumObserver, ObserverDetector
+
+    return IsolatingDetector(contact=ObserverDetector(estimator=MomentumObserver(), rule=KSigma()),
+                             isolator=ContactIsolator())
+
+
 def _network(network: str, **params: Any) -> Callable[[], Detector]:
     def build() -> Detector:
         from contactbench.learned import NetworkDetector
@@ -183,6 +190,8 @@ register("energy", _observer("EnergyObserver"), "scalar energy observer (blind a
 register("direct", _observer("DirectResidual"), "quasi-static residual tau_J - g(q) - friction + k-sigma thresholds")
 register("momentum-gestures", _gesture_rules,
          "momentum-observer contact + a decision tree on event features (ST/P/G rules)")
+register("momentum-isolation", _isolating,
+         "momentum-observer contact + the touched body by least squares of J_c^T F against the residual")
 
 for _name, _summary in (
     ("stft2dcnn", "Song et al. 2025 STFT2DCNN: |STFT| 4n x 9 x 13, kernels (4n,3,3)->(1,3,3)"),

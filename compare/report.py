@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from contactbench.compare.metrics import ContactCounts, GestureCounts, pool
+from contactbench.compare.metrics import ContactCounts, GestureCounts, IsolationCounts, pool
 from contactbench.compare.results import JobResult
 from contactbench.data.atomic import atomic_output, write_json
 from contactbench.data.recording import GESTURES
@@ -31,7 +31,7 @@ TABLE_COLUMNS = (
     ("rd_ms", "RD ms", min), ("false_alarms_per_min", "FA/min", min),
     ("gesture_acc_pct", "gesture ACC %", max), ("gesture_event_acc_pct", "per-touch ACC %", max),
     ("gesture_error_ST_pct", "ST err %", min), ("gesture_error_P_pct", "P err %", min),
-    ("gesture_error_G_pct", "G err %", min),
+    ("gesture_error_G_pct", "G err %", min), ("isolation_acc_pct", "isolation %", max),
 )
 BOOTSTRAP = 1000
 #: Figures with a bootstrap interval; the headline ones of the report's answer (key, title, better).
@@ -47,10 +47,13 @@ SCHOOLS = ("model-based", "learned", "baseline")
 DEGENERATE_FAR = 50.0
 
 
-def _figures(contact: list[ContactCounts], gesture: list[GestureCounts]) -> dict[str, float]:
+def _figures(contact: list[ContactCounts], gesture: list[GestureCounts],
+             isolation: Sequence[IsolationCounts] = ()) -> dict[str, float]:
     row = pool(contact).summary()
     if gesture:
         row.update(pool(gesture).summary())
+    if isolation:
+        row.update(pool(list(isolation)).summary())
     return row
 
 
@@ -97,7 +100,10 @@ def summarise(results: Sequence[JobResult], seed: int = 0) -> list[dict[str, Any
                                        [r.gesture for r in job.recordings if r.gesture is not None])
         total_seconds = sum(j.recording_seconds for j in jobs)
         rows.append({
-            "detector": name, "family": jobs[0].family, "figures": _figures(contact, present),
+            "detector": name, "family": jobs[0].family,
+            "figures": _figures(contact, present, [r.isolation for r in recordings if r.isolation is not None]),
+            "link_confusion": (pool(isolated).confusion.tolist()
+                               if (isolated := [r.isolation for r in recordings if r.isolation is not None]) else None),
             "degenerate": degenerate(pool(contact)),
             "since_onset": (pool(present).acc_since_onset() if present else None),
             "interval95": _bootstrap(contact, gesture, seed), "folds": folds,
@@ -239,20 +245,22 @@ def figure_latency(rows) -> bytes:
     return _png(fig)
 
 
-def figure_confusions(rows) -> bytes | None:
-    """Gesture confusion matrices (rows true, columns predicted) of the classifying detectors."""
-    classified = [row for row in rows if row["confusion"] is not None and np.sum(row["confusion"]) > 0]
+def figure_confusions(rows, key: str = "confusion", labels: dict[int, str] | None = None) -> bytes | None:
+    """Confusion matrices (rows true, columns predicted) of the detectors that have one under ``key``:
+    gestures (default) or touched bodies (``"link_confusion"``)."""
+    classified = [row for row in rows if row.get(key) is not None and np.sum(row[key]) > 0]
     if not classified:
         return None
+    names = labels or GESTURES
     plt = _pyplot()
     columns = min(4, len(classified))
     lines = math.ceil(len(classified) / columns)
     fig, axes = plt.subplots(lines, columns, figsize=(3.2 * columns, 3.0 * lines), constrained_layout=True, squeeze=False)
-    labels = [GESTURES[g] for g in GESTURES]
     for ax in axes.ravel():
         ax.axis("off")
     for ax, row in zip(axes.ravel(), classified):
-        matrix = np.asarray(row["confusion"], dtype=float)
+        matrix = np.asarray(row[key], dtype=float)
+        labels = [names.get(i, str(i)) for i in range(matrix.shape[0])]
         used = np.flatnonzero(matrix.sum(axis=0) + matrix.sum(axis=1))
         matrix = matrix[np.ix_(used, used)]
         share = matrix / np.maximum(matrix.sum(axis=1, keepdims=True), 1)
@@ -465,6 +473,8 @@ def write_report(out: Path, results, config) -> None:
         "delays": ("Onset delays of detected events", figure_delays(rows)),
         "latency": ("Streaming latency against real-time budgets", figure_latency(rows)),
         "confusion": ("Gesture confusion matrices", figure_confusions(rows)),
+        "isolation": ("Touched body named per touch (rows true, columns named)",
+                      figure_confusions(rows, "link_confusion", {0: "none", **{b: f"L{b}" for b in range(1, 10)}})),
         "since_onset": ("Gesture accuracy against time since onset",
                         figure_since_onset(rows, oracle_bound(results, roots, config.seed))),
         "timeline": ("A test recording, decision by decision", figure_timeline(results, roots)),

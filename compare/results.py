@@ -13,7 +13,14 @@ from typing import Any
 
 import numpy as np
 
-from contactbench.compare.metrics import GESTURE_CLASSES, ONSET_BINS, ContactCounts, GestureCounts
+from contactbench.compare.metrics import (
+    GESTURE_CLASSES,
+    LINK_CLASSES,
+    ONSET_BINS,
+    ContactCounts,
+    GestureCounts,
+    IsolationCounts,
+)
 from contactbench.data.errors import FormatError
 
 
@@ -55,6 +62,16 @@ def contact_counts_from_dict(content: Any, where: str) -> ContactCounts:
     return ContactCounts(**values)
 
 
+def _int_array(content: Any, key: str, shape: tuple[int, ...], where: str) -> np.ndarray:
+    try:
+        array = np.asarray(_need(content, key, list, where), dtype=np.int64)
+    except (TypeError, ValueError, OverflowError):
+        raise FormatError(f"{where}: counts {key!r} are not integer arrays") from None
+    if array.shape != shape or (array < 0).any():
+        raise FormatError(f"{where}: counts {key!r} must be {shape} non-negative integers")
+    return array
+
+
 def gesture_counts_from_dict(content: Any, where: str) -> GestureCounts | None:
     """`GestureCounts` from its JSON form (None stays None), every array checked."""
     if content is None:
@@ -64,14 +81,16 @@ def gesture_counts_from_dict(content: Any, where: str) -> GestureCounts | None:
               "events_missed": (k,), "onset_correct": (ONSET_BINS,), "onset_total": (ONSET_BINS,)}
     values = {}
     for key, shape in shapes.items():
-        try:
-            array = np.asarray(_need(content, key, list, where), dtype=np.int64)
-        except (TypeError, ValueError, OverflowError):
-            raise FormatError(f"{where}: gesture counts {key!r} are not integer arrays") from None
-        if array.shape != shape or (array < 0).any():
-            raise FormatError(f"{where}: gesture counts {key!r} must be {shape} non-negative integers")
-        values[key] = array
+        values[key] = _int_array(content, key, shape, where)
     return GestureCounts(**values)
+
+
+def isolation_counts_from_dict(content: Any, where: str) -> IsolationCounts | None:
+    """`IsolationCounts` from its JSON form (None stays None)."""
+    if content is None:
+        return None
+    return IsolationCounts(confusion=_int_array(content, "confusion", (LINK_CLASSES, LINK_CLASSES), where),
+                           events_missed=_int_array(content, "events_missed", (LINK_CLASSES,), where))
 
 
 @dataclass(frozen=True)
@@ -83,13 +102,17 @@ class RecordingScore:
     contact: ContactCounts
     gesture: GestureCounts | None
     trained_on: tuple[str, ...] = ()
+    isolation: IsolationCounts | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON form (``trained_on`` is kept once per job, not per recording)."""
         gesture = None
         if self.gesture is not None:
             gesture = {f.name: getattr(self.gesture, f.name).tolist() for f in fields(self.gesture)}
-        return {"name": self.name, "pose": self.pose, "contact": asdict(self.contact), "gesture": gesture}
+        isolation = None if self.isolation is None else {
+            "confusion": self.isolation.confusion.tolist(), "events_missed": self.isolation.events_missed.tolist()}
+        return {"name": self.name, "pose": self.pose, "contact": asdict(self.contact), "gesture": gesture,
+                "isolation": isolation}
 
     @classmethod
     def from_dict(cls, content: Any, *, where: str, trained_on: tuple[str, ...] = ()) -> RecordingScore:
@@ -99,7 +122,8 @@ class RecordingScore:
             raise FormatError(f"{where}: field 'pose' must be a string")
         inner = f"{where}, recording {name!r}"
         return cls(name=name, pose=pose, contact=contact_counts_from_dict(content.get("contact"), inner),
-                   gesture=gesture_counts_from_dict(content.get("gesture"), inner), trained_on=trained_on)
+                   gesture=gesture_counts_from_dict(content.get("gesture"), inner), trained_on=trained_on,
+                   isolation=isolation_counts_from_dict(content.get("isolation"), inner))
 
 
 @dataclass(frozen=True)

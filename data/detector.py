@@ -45,12 +45,16 @@ class Decision:
     score : float
         Detector-specific evidence (residual over threshold, class probability...),
         larger means more contact.
+    link : int
+        The touched body the detector names (1..n links, n + 1 the hand), or -1 when
+        it names none (no contact, or the detector does not isolate).
     """
 
     t: float
     contact: bool
     gesture: int = -1
     score: float = 0.0
+    link: int = -1
 
 
 @dataclass(frozen=True)
@@ -66,6 +70,11 @@ class Decisions:
     gesture: np.ndarray
     score: np.ndarray
     diagnostics: dict[str, np.ndarray] = field(default_factory=dict)
+    link: np.ndarray | None = None  # the named body per sample, -1 where none (all -1 when left out)
+
+    def __post_init__(self) -> None:
+        if self.link is None:
+            object.__setattr__(self, "link", np.full(np.asarray(self.contact).size, -1, np.int8))
 
     @classmethod
     def empty(cls, n_samples: int) -> Decisions:
@@ -75,6 +84,11 @@ class Decisions:
             gesture=np.full(n_samples, -1, np.int8),
             score=np.zeros(n_samples),
         )
+
+    @property
+    def isolates(self) -> bool:
+        """Whether any sample names a touched body."""
+        return bool(np.any(self.link >= 0))
 
     def __len__(self) -> int:
         return int(self.contact.size)
@@ -86,6 +100,8 @@ class Decisions:
 
         columns: dict[str, Any] = {} if t is None else {"t": np.asarray(t)}
         columns.update(contact=self.contact, gesture=self.gesture, score=self.score)
+        if self.isolates:
+            columns["link"] = self.link
         for name, values in self.diagnostics.items():
             values = np.asarray(values)
             if values.ndim == 1:
@@ -99,6 +115,7 @@ class Decisions:
         return (
             np.array_equal(self.contact, other.contact)
             and np.array_equal(self.gesture, other.gesture)
+            and np.array_equal(self.link, other.link)
             and np.allclose(self.score, other.score, rtol=0.0, atol=atol, equal_nan=True)
         )
 
@@ -123,6 +140,8 @@ class Detector(Params, ABC):
     ``sample_rate``
         The rate (Hz) the detector's windows and settings assume, or None when any rate
         will do (observers integrate with each recording's own time steps).
+    ``isolates``
+        ``link`` names the touched body during contact (contact isolation).
     """
 
     _tags: ClassVar[dict[str, Any]] = {
@@ -134,6 +153,7 @@ class Detector(Params, ABC):
         "needs_gesture_labels": False,
         "family": "model-based",
         "sample_rate": None,
+        "isolates": False,
     }
 
     _ready: bool = False
@@ -258,4 +278,5 @@ def stream(detector: Detector, recording: Recording) -> Decisions:
             out.contact[k] = current.contact
             out.gesture[k] = current.gesture
             out.score[k] = current.score
+            out.link[k] = current.link
     return out

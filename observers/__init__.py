@@ -15,6 +15,7 @@ _NAMES = {
     "DecisionRule": "thresholds", "KSigma": "thresholds", "VelocityRule": "thresholds", "BandRule": "thresholds",
     "CusumRule": "thresholds", "Hysteresis": "thresholds",
     "ObserverDetector": "detector", "GestureRuleDetector": "gestures", "FrankaThreshold": "franka_threshold",
+    "ContactIsolator": "isolation", "IsolatingDetector": "isolation",
 }
 __all__ = sorted(_NAMES)
 __getattr__, __dir__ = lazy_exports(__name__, _NAMES)

@@ -90,3 +90,20 @@ def test_user_errors_are_one_line_with_exit_2(tmp_path):
 def test_console_script_runs():
     result = subprocess.run([str(REPO / ".venv" / "bin" / "compare"), "list"], capture_output=True, text=True)
     assert result.returncode == 0 and "franka-threshold" in result.stdout
+
+
+def test_run_params_reach_every_learned_detector():
+    import pytest
+
+    from contactbench.compare.cli import run_params
+    from contactbench.data.errors import ContactbenchError
+
+    names = ["momentum", "stft2dcnn", "lstm", "knn"]
+    params = run_params(names, ['learned.static_level="start"', "lstm.max_epochs=5"])
+    assert params == {"stft2dcnn": {"static_level": "start"}, "lstm": {"static_level": "start", "max_epochs": 5},
+                      "knn": {"static_level": "start"}}
+    assert run_params(names, ["learned.validation=\"stratified\""]).keys() == {"stft2dcnn", "lstm"}
+    with pytest.raises(ContactbenchError, match="no learned detector of this run has a parameter 'nope'"):
+        run_params(names, ["learned.nope=1"])
+    with pytest.raises(ContactbenchError, match="DETECTOR.NAME=VALUE"):
+        run_params(names, ["kalman.gain=1"])
