@@ -133,7 +133,7 @@ def check_decisions(detector, fit_once, train, test) -> None:
         assert set(np.unique(out.gesture)) <= {-1, 0, 1, 2, 3, 4}, "unknown gesture ids"
     else:
         assert np.all(out.gesture == -1), "a detector that does not classify must report gesture -1"
-    if detector.get_tag("isolates"):
+    if detector.get_tag("isolates") or detector.get_params().get("isolate") is True:  # the tag, or isolate=True
         named = out.link[out.link >= 0]
         assert np.all((named >= 1) & (named <= test.n_joints + 1)), "a named body must be 1..n + 1"
         assert np.all(out.contact[out.link >= 0]), "a body is named only during contact"

@@ -670,7 +670,8 @@ def _load_config(path: Path | None, detector: str) -> dict[str, Any]:
 
 
 CONTACT_COLUMNS = {
-    "acc_pct": "ACC %", "dfr_pct": "DFR %", "far_pct": "FAR %", "dd_ms": "DD ms", "rd_ms": "RD ms",
+    "acc_pct": "ACC %", "dfr_pct": "DFR %", "event_recall_pct": "recall %", "far_pct": "FAR %", "dd_ms": "DD ms",
+    "rd_ms": "RD ms",
     "missed_onsets": "missed", "onsets": "onsets", "false_alarms_per_min": "FA/min",
 }
 
@@ -696,6 +697,13 @@ def _print_contact_table(detector: str, results, summary) -> None:
             row = summary["gesture"][label]
             parts = ", ".join(f"{k.removeprefix('gesture_').removesuffix('_pct')} {_fmt(v)} %" for k, v in row.items())
             console.print(f"gesture ({label}): {parts}")
+    if "isolation" in summary:
+        row = summary["isolation"]["pooled"]
+        per_link = ", ".join(f"link {k.removeprefix('isolation_link').removesuffix('_pct')} {_fmt(v)} %"
+                             for k, v in row.items() if k.startswith("isolation_link"))
+        console.print(f"isolation (pooled, per touch): {_fmt(row['isolation_acc_pct'])} % of "
+                      f"{sum(map(sum, summary['isolation']['confusion']))} isolated touches named on the right body "
+                      f"({per_link}); {row['isolation_events_missed']} touches not isolated")
 
 
 def main() -> None:

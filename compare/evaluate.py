@@ -20,7 +20,7 @@ from contactbench.compare.metrics import (
 from contactbench.compare.results import RecordingScore
 from contactbench.data.detector import Decisions, Detector
 from contactbench.data.errors import DetectorError
-from contactbench.data.recording import Recording
+from contactbench.data.recording import Recording, touched_bodies
 
 
 def conform_rate(detector: Detector, recordings: Sequence[Recording], *, resample: bool = False) -> list[Recording]:
@@ -46,22 +46,6 @@ def conform_rate(detector: Detector, recordings: Sequence[Recording], *, resampl
     return out
 
 
-def true_links(recording: Recording):
-    """(touched body per sample, the hand id when the labels do not tell it from the last link), or None.
-
-    Simulated recordings carry the body in their truth; a real trial names its touched
-    link in its metadata (``touched_link``, the trial letter), which counts for every touch.
-    """
-    if recording.contact is None:
-        return None
-    if recording.truth is not None:
-        return recording.truth.link, None
-    link = recording.meta.extra.get("touched_link") if recording.meta.extra else None
-    if isinstance(link, bool) or not isinstance(link, int) or not 1 <= link <= recording.n_joints:
-        return None
-    return (recording.contact == 1) * link, recording.n_joints + 1
-
-
 def score_recording(
     recording: Recording, decisions: Decisions, *, allowable_delay: float = DEFAULT_ALLOWABLE_DELAY,
     trained_on: Sequence[str] = (),
@@ -77,7 +61,7 @@ def score_recording(
             allowable_delay=allowable_delay,
         )
     isolation = None
-    links = true_links(recording) if decisions.isolates else None
+    links = touched_bodies(recording) if decisions.isolates else None
     if links is not None:
         isolation = isolation_metrics(recording.contact, links[0], decisions.contact, decisions.link, hand=links[1])
     return RecordingScore(recording.name, recording.meta.pose, contact, gesture, tuple(trained_on), isolation)

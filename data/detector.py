@@ -141,7 +141,8 @@ class Detector(Params, ABC):
         The rate (Hz) the detector's windows and settings assume, or None when any rate
         will do (observers integrate with each recording's own time steps).
     ``isolates``
-        ``link`` names the touched body during contact (contact isolation).
+        ``link`` names the touched body during contact (contact isolation); a detector
+        whose isolation is optional says so with an ``isolate`` parameter instead.
     """
 
     _tags: ClassVar[dict[str, Any]] = {

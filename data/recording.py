@@ -506,3 +506,20 @@ def label_runs(labels: np.ndarray, value: int | None = None) -> list[tuple[int, 
     starts = np.concatenate(([0], edges))
     stops = np.concatenate((edges, [labels.size]))
     return [(int(s), int(e)) for s, e in zip(starts, stops) if value is None or labels[s] == value]
+
+
+def touched_bodies(recording: Recording) -> tuple[np.ndarray, int | None] | None:
+    """(touched body per sample, the hand's id when the labels do not tell it from the last link), or None.
+
+    Simulated recordings carry the body in their truth (0 free, 1..n links, n + 1 the
+    hand); a real trial names its touched link in its metadata (``touched_link``, from
+    the trial letter), which then holds for every touch of it, the hand included.
+    """
+    if recording.contact is None:
+        return None
+    if recording.truth is not None:
+        return recording.truth.link, None
+    link = recording.meta.extra.get("touched_link") if recording.meta.extra else None
+    if isinstance(link, bool) or not isinstance(link, int) or not 1 <= link <= recording.n_joints:
+        return None
+    return (recording.contact == 1) * link, recording.n_joints + 1

@@ -81,6 +81,10 @@ def save_checkpoint(detector, path: str | os.PathLike, *, force: bool = False, n
         },
         "versions": _versions(),
     }
+    if hasattr(detector, "link_classes_"):  # the twin network that names the touched body
+        content["link_state_dict"] = detector.link_network_.state_dict()
+        content["link_weights_sha256"] = weights_digest(detector.link_network_.state_dict())
+        content["link_classes"] = [int(c) for c in detector.link_classes_]
     path = Path(path)
     with atomic_output(path, force=force) as tmp:
         torch.save(content, tmp)
@@ -147,6 +151,18 @@ def load_checkpoint(path: str | os.PathLike, *, representation: str | None = Non
     detector.binary_ = content["binary"]
     detector.n_joints_ = n_joints
     detector.training_summary_ = content["training"]
+    if detector.isolate:
+        link_state, link_classes = content.get("link_state_dict"), content.get("link_classes")
+        if (not isinstance(link_state, dict) or not isinstance(link_classes, list)
+                or content.get("link_weights_sha256") != weights_digest(link_state)):
+            raise DetectorError(f"{path}: an isolating model without intact link-network weights")
+        link_network = build_network(detector.network, len(link_classes), n_joints)
+        try:
+            link_network.load_state_dict(link_state)
+        except RuntimeError as exc:
+            raise DetectorError(f"{path}: link-network weights do not fit network {detector.network!r} ({exc})") from None
+        link_network.eval()
+        detector.link_network_, detector.link_classes_ = link_network, np.asarray(link_classes, dtype=np.int64)
     if detector.standardize:
         scaling = content.get("normalisation")
         try:

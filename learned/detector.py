@@ -35,7 +35,7 @@ from contactbench.data.detector import Decision, Decisions, Detector
 from contactbench.data.errors import DetectorError
 from contactbench.data.params import BOOLEAN, OPTIONAL_BOOLEAN, number, one_of
 from contactbench.learned.models import ARCHITECTURES
-from contactbench.data.recording import Recording, RecordingMeta, Sample
+from contactbench.data.recording import Recording, RecordingMeta, Sample, touched_bodies
 from contactbench.representations.spectral import REPRESENTATIONS
 from contactbench.representations.windows import (
     LEVEL_MODES,
@@ -168,6 +168,31 @@ class WindowedDetector(Detector):
             "class_counts": {int(c): int((y == c).sum()) for c in self.classes_}, "binary": self.binary_,
         }
         self._train(X, index, groups)
+        self.__dict__.pop("link_classes_", None)
+        if getattr(self, "isolate", False):
+            self._fit_links(recordings, X, groups)
+
+    def _fit_links(self, recordings: list[Recording], X: np.ndarray, groups: np.ndarray) -> None:
+        """The link classifier: the same windows, labelled by the touched body at their newest sample."""
+        links = []
+        for recording in recordings:
+            ends = window_ends(recording.n_samples, TRAIN_HOP)
+            if ends.size == 0:
+                continue
+            bodies = touched_bodies(recording)
+            links.append(np.zeros(ends.size, np.int64) if bodies is None else bodies[0][ends].astype(np.int64))
+        links = np.concatenate(links)
+        touched = links > 0
+        classes = np.unique(links[touched])
+        if classes.size < 2:
+            raise DetectorError(f"{type(self).__name__}: isolate=True needs touches on two bodies or more in the "
+                                f"training recordings (simulator truth, or real trials that name their link), "
+                                f"found {classes.tolist()}")
+        self.link_classes_ = classes
+        self._train_links(X[touched], np.searchsorted(classes, links[touched]), groups[touched])
+
+    def _train_links(self, X: np.ndarray, y: np.ndarray, groups: np.ndarray) -> None:
+        raise DetectorError(f"{type(self).__name__} cannot isolate contacts")
 
     def _train(self, X: np.ndarray, y: np.ndarray, groups: np.ndarray) -> None:
         raise NotImplementedError
@@ -182,9 +207,22 @@ class WindowedDetector(Detector):
         no_contact = np.flatnonzero(self.classes_ == 0)
         return 1.0 - (proba[:, no_contact[0]] if no_contact.size else 0.0)
 
-    def _decision(self, t: float, label: int, score: float) -> Decision:
+    def _decision(self, t: float, label: int, score: float, link: int = -1) -> Decision:
         gesture = -1 if self.binary_ else int(label)
-        return Decision(t=t, contact=bool(label != 0), gesture=gesture, score=float(score))
+        return Decision(t=t, contact=bool(label != 0), gesture=gesture, score=float(score),
+                        link=int(link) if label != 0 else -1)
+
+    # ----------------------------------------------------------- isolation
+    @property
+    def _isolating(self) -> bool:
+        return hasattr(self, "link_classes_")
+
+    def _links(self, represented: np.ndarray) -> np.ndarray:
+        """The body the link classifier names for each represented window."""
+        return self.link_classes_[np.argmax(self._predict_link_proba(represented), axis=1)]
+
+    def _predict_link_proba(self, X: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
 
     # ----------------------------------------------------------- streaming
     def _reset(self, meta: RecordingMeta | None) -> None:
@@ -222,11 +260,13 @@ class WindowedDetector(Detector):
             return None
         if self._seen == 1 and sample.q.size != self.n_joints_:
             raise DetectorError(f"sample has {sample.q.size} joints, {type(self).__name__} was trained on {self.n_joints_}")
-        window = np.array(self._buffer).T[None]  # (1, channels, 28)
-        proba = self._predict_proba(self._represent(window))
+        window = self._represent(np.array(self._buffer).T[None])  # (1, channels, 28) represented
+        proba = self._predict_proba(window)
         label = int(self._labels(proba)[0])
         self._history.append(label)
-        return self._decision(sample.t, vote(list(self._history)), float(self._contact_score(proba)[0]))
+        voted = vote(list(self._history))
+        link = int(self._links(window)[0]) if self._isolating and voted != 0 else -1
+        return self._decision(sample.t, voted, float(self._contact_score(proba)[0]), link)
 
     # --------------------------------------------------------------- batch
     def _process(self, recording: Recording) -> Decisions:
@@ -235,21 +275,23 @@ class WindowedDetector(Detector):
         if ends.size == 0:
             return out
         matrix = self._channels(recording)
-        probas = []
+        probas, links = [], []
         for begin in range(0, ends.size, BATCH):
-            chunk = ends[begin:begin + BATCH]
-            probas.append(self._predict_proba(self._represent(windows(matrix, chunk))))
+            represented = self._represent(windows(matrix, ends[begin:begin + BATCH]))
+            probas.append(self._predict_proba(represented))
+            links.append(self._links(represented) if self._isolating else np.full(len(represented), -1))
         proba = np.concatenate(probas)
         labels = self._labels(proba)
         scores = self._contact_score(proba)
         history: deque[int] = deque(maxlen=self.vote)
         stops = np.r_[ends[1:], recording.n_samples]
-        for end, stop, label, score in zip(ends, stops, labels, scores):
+        for end, stop, label, score, link in zip(ends, stops, labels, scores, np.concatenate(links)):
             history.append(int(label))
-            decision = self._decision(float(recording.t[end]), vote(list(history)), float(score))
+            decision = self._decision(float(recording.t[end]), vote(list(history)), float(score), int(link))
             out.contact[end:stop] = decision.contact
             out.gesture[end:stop] = decision.gesture
             out.score[end:stop] = decision.score
+            out.link[end:stop] = decision.link
         return out
 
 
@@ -270,6 +312,10 @@ class NetworkDetector(WindowedDetector):
         None as the paper (plain cross-entropy).
     threads : int
         torch threads for training and inference.
+    isolate : bool
+        Also name the touched body: a twin of the network (same architecture, one class
+        per body seen in training) trained on the same windows of contact, labelled by
+        the body touched at their newest sample (``link_network_``, ``link_classes_``).
 
     Attributes
     ----------
@@ -281,7 +327,7 @@ class NetworkDetector(WindowedDetector):
         "network": one_of(*ARCHITECTURES), "max_epochs": number(1, integer=True), "patience": number(1, integer=True),
         "batch_size": number(1, integer=True), "learning_rate": number(0.0, open_low=True),
         "validation_fraction": number(0.0, 1.0, open_high=True), "validation": one_of("recordings", "stratified"),
-        "class_weight": one_of(None, "balanced"), "threads": number(1, integer=True),
+        "class_weight": one_of(None, "balanced"), "threads": number(1, integer=True), "isolate": BOOLEAN,
     }
 
     def __init__(
@@ -289,7 +335,7 @@ class NetworkDetector(WindowedDetector):
         label_mode: str = "paper", tau_ext_source: str = "robot", static_level: str = "none",
         standardize: bool = False, max_epochs: int = 150, patience: int = 10, batch_size: int = 64,
         learning_rate: float = 1e-3, validation_fraction: float = 0.2, validation: str = "recordings",
-        class_weight: str | None = None, threads: int = 1, seed: int = 0,
+        class_weight: str | None = None, threads: int = 1, isolate: bool = False, seed: int = 0,
     ):
         self.network = network
         self.hop = hop
@@ -307,6 +353,7 @@ class NetworkDetector(WindowedDetector):
         self.validation = validation
         self.class_weight = class_weight
         self.threads = threads
+        self.isolate = isolate
         self.seed = seed
 
     @classmethod
@@ -338,13 +385,32 @@ class NetworkDetector(WindowedDetector):
         self.training_report_ = train_network(self.network_, X, y, groups, config, class_weights=weights,
                                               strata=strata)
 
-    def _predict_proba(self, X: np.ndarray) -> np.ndarray:
+    def _train_links(self, X, y, groups) -> None:
         import torch
 
-        torch.set_num_threads(self.threads)
+        from contactbench.learned.models import build_network
+        from contactbench.learned.training import TrainingConfig, train_network
+
+        torch.manual_seed(self.seed + 1)
+        self.link_network_ = build_network(self.network, len(self.link_classes_), self.n_joints_)
+        config = TrainingConfig(learning_rate=self.learning_rate, batch_size=self.batch_size,
+                                max_epochs=self.max_epochs, patience=self.patience,
+                                validation_fraction=self.validation_fraction, seed=self.seed)
+        self.link_training_report_ = train_network(self.link_network_, X, y, groups, config)
+
+    @staticmethod
+    def _softmax(network, X: np.ndarray, threads: int) -> np.ndarray:
+        import torch
+
+        torch.set_num_threads(threads)
         with torch.inference_mode():
-            logits = self.network_(torch.from_numpy(np.ascontiguousarray(X)))
-            return torch.softmax(logits, dim=1).numpy()
+            return torch.softmax(network(torch.from_numpy(np.ascontiguousarray(X))), dim=1).numpy()
+
+    def _predict_proba(self, X: np.ndarray) -> np.ndarray:
+        return self._softmax(self.network_, X, self.threads)
+
+    def _predict_link_proba(self, X: np.ndarray) -> np.ndarray:
+        return self._softmax(self.link_network_, X, self.threads)
 
 
 class KNNDetector(WindowedDetector):

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from contactbench.compare import registry
-from contactbench.compare.evaluate import evaluate, summarize, true_links
+from contactbench.compare.evaluate import evaluate, summarize
+from contactbench.data.recording import touched_bodies
 from contactbench.compare.metrics import isolation_metrics
 from contactbench.data.robot import RobotModel
 from contactbench.data.robots import PANDA
@@ -47,9 +48,39 @@ def test_naming_the_hand_counts_as_link_7_when_labels_do_not_tell_them_apart():
 def test_real_trials_are_isolated_better_than_the_naive_rule(real_trials):
     train = [real_trials[n] for n in ("a4", "b6", "c2", "d3", "f2")]
     test = [real_trials[n] for n in ("a5", "b8", "c3", "f3")]
-    assert true_links(test[0])[0].max() == 7 and true_links(test[0])[1] == 8  # trial letter a = link 7
+    assert touched_bodies(test[0])[0].max() == 7 and touched_bodies(test[0])[1] == 8  # trial letter a = link 7
     summary = summarize(evaluate(registry.make("momentum-isolation"), test, train=train))
     isolation = summary["isolation"]["pooled"]
     # the highest joint above 8 sigma names the link of 46 % of the real touches (issue notes)
     assert isolation["isolation_acc_pct"] > 55, isolation
     assert summary["contact"]["pooled"]["event_recall_pct"] > 90
+
+
+def test_a_network_learns_to_name_the_touched_link(real_trials):
+    from contactbench.data.detector import stream
+    from contactbench.testing import check_detector
+
+    train = [real_trials[n] for n in ("a4", "b6", "c2", "d3", "f2")]
+    test = [real_trials[n] for n in ("a5", "b8")]
+    detector = registry.make("rt2dcnn", hop=2, max_epochs=15, isolate=True).fit(train)
+    assert list(detector.link_classes_) == [2, 4, 5, 6, 7]
+    decisions = detector.process(test[1])
+    assert set(np.unique(decisions.link[decisions.contact])) <= {2, 4, 5, 6, 7}
+    assert np.all(decisions.link[~decisions.contact] == -1)
+    detector.reset(test[1].meta)
+    assert stream(detector, test[1]).equals(decisions, atol=1e-5)
+    summary = summarize(evaluate(detector, test, train=train))
+    assert summary["isolation"]["pooled"]["isolation_acc_pct"] >= 0  # scored (its size is for the benchmark)
+    with pytest.raises(Exception, match="two bodies or more"):
+        registry.make("rt2dcnn", max_epochs=1, isolate=True).fit([real_trials["a4"], real_trials["a5"]])
+    check_detector(registry.make("lstm", hop=4, max_epochs=2, isolate=True))
+
+
+def test_an_isolating_checkpoint_keeps_its_link_network(real_trials, tmp_path):
+    from contactbench.learned.checkpoint import load_checkpoint, save_checkpoint
+
+    train = [real_trials[n] for n in ("a4", "b6", "c2")]
+    detector = registry.make("rt3dcnn", hop=4, max_epochs=2, isolate=True).fit(train)
+    restored = load_checkpoint(save_checkpoint(detector, tmp_path / "iso.pt"))
+    assert list(restored.link_classes_) == [5, 6, 7]
+    assert restored.process(real_trials["b8"]).equals(detector.process(real_trials["b8"]))
