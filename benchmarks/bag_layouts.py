@@ -47,7 +47,7 @@ def main() -> None:
                  lambda p: write_ros1_bag(p, trial), BagOptions()))
     from contactbench.data.sim import DatasetSpec, SimulationConfig, simulate_job
 
-    spec = DatasetSpec(seed=4, poses=("1",), gestures=("P",), recordings_per_gesture=1, touches_per_recording=4,
+    spec = DatasetSpec(moving_recordings_per_gesture=0, seed=4, poses=("1",), gestures=("P",), recordings_per_gesture=1, touches_per_recording=4,
                        free_motion_recordings=0, config=SimulationConfig(fs_record=1000.0))
     khz = simulate_job(spec, spec.jobs()[0])
     jobs.append(("sim-joint_states-1khz", "plain /joint_states, 1 kHz simulator", "mcap", lambda p: write_ros2_bag(

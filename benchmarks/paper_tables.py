@@ -60,13 +60,15 @@ def _fmt(value) -> str:
     return "-" if value is None or value != value else f"{value:.2f}"
 
 
-def cells_needed(options: list[str]) -> list[tuple[str, str, str]]:
-    """(network, option, split) of every table cell."""
+def cells_needed(options: list[str], experiments: tuple[str, ...] = ("exp1", "exp2", "exp3")) -> list[tuple[str, str, str]]:
+    """(network, option, split) of every table cell of the chosen experiments."""
     needed = []
     for option in options:
         for split, models in PAPER.items():
-            needed += [(network, option, split) for network in models]
-        needed += [(network, option, "exp2") for network in PAPER_EXP3 if network not in PAPER["exp2"]]
+            if split in experiments:
+                needed += [(network, option, split) for network in models]
+        if "exp3" in experiments:
+            needed += [(network, option, "exp2") for network in PAPER_EXP3 if network not in PAPER["exp2"]]
     return needed
 
 
@@ -88,9 +90,19 @@ def tables(rows: dict[tuple[str, str, str], dict], option: str) -> str:
     return "\n".join(out)
 
 
+def _cached(cells: Path, max_epochs: int) -> dict[tuple[str, str, str], Path]:
+    """Every cached cell at this budget, keyed (network, option, split)."""
+    out = {}
+    for path in cells.glob(f"*-{max_epochs}.json"):
+        row = json.loads(path.read_text())
+        out[(row["network"], row["option"], row["split"])] = path
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--option", action="append", choices=list(OPTIONS))
+    parser.add_argument("--experiments", default="exp1,exp2,exp3", help="which tables to fill (the rest stay '-')")
     parser.add_argument("--max-epochs", type=int, default=150)
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--real", type=Path, default=ROOT / "build" / "real-static")
@@ -101,7 +113,7 @@ def main() -> None:
     cells = args.out / "cells"
     cells.mkdir(parents=True, exist_ok=True)
     rows, todo = {}, []
-    for network, option, split in cells_needed(options):
+    for network, option, split in cells_needed(options, tuple(args.experiments.split(","))):
         path = cells / f"{network}-{option}-{split}-{args.max_epochs}.json"
         if path.is_file():
             rows[(network, option, split)] = json.loads(path.read_text())
@@ -111,6 +123,8 @@ def main() -> None:
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         for row in pool.map(_cell, todo):
             rows[(row["network"], row["option"], row["split"])] = row
+    rows.update({key: json.loads(path.read_text()) for key, path in _cached(cells, args.max_epochs).items()
+                 if key not in rows})
     text = "\n\n".join(tables(rows, option) for option in options) + "\n"
     (args.out / "paper_tables.md").write_text(text)
     print(text)

@@ -76,6 +76,14 @@ def _bootstrap(contact: list[ContactCounts], gesture: list[GestureCounts | None]
     return out
 
 
+MOVING = "-move-"  # the name part of the built-in dataset's recordings in which the arm moves while touched
+
+
+def motion_group(name: str) -> str:
+    """``"moving"`` for a recording in which the arm moves while touched, else ``"static"``."""
+    return "moving" if MOVING in name else "static"
+
+
 def degenerate(contact: ContactCounts) -> str | None:
     """Why pooled decisions are degenerate (never on, or on for most of the no-contact time), else None."""
     if contact.tp + contact.fp == 0 and contact.events_detected == 0 and contact.false_alarms == 0:
@@ -98,6 +106,11 @@ def summarise(results: Sequence[JobResult], seed: int = 0) -> list[dict[str, Any
         for job in jobs:
             folds[job.fold] = _figures([r.contact for r in job.recordings],
                                        [r.gesture for r in job.recordings if r.gesture is not None])
+        groups = {}
+        for group in ("static", "moving"):
+            chosen = [rec for rec in recordings if motion_group(rec.name) == group]
+            if chosen:
+                groups[group] = _figures([r.contact for r in chosen], [r.gesture for r in chosen if r.gesture is not None])
         total_seconds = sum(j.recording_seconds for j in jobs)
         rows.append({
             "detector": name, "family": jobs[0].family,
@@ -107,6 +120,7 @@ def summarise(results: Sequence[JobResult], seed: int = 0) -> list[dict[str, Any
             "degenerate": degenerate(pool(contact)),
             "since_onset": (pool(present).acc_since_onset() if present else None),
             "interval95": _bootstrap(contact, gesture, seed), "folds": folds,
+            "motion_groups": groups if len(groups) > 1 else None,
             "confusion": pool(present).confusion.tolist() if present else None,
             "onset_delays_ms": [1000 * d for c in contact for d in c.event_delays],
             "cost": {
@@ -500,6 +514,8 @@ def write_report(out: Path, results, config) -> None:
         ("Answer", table, verdict + " Best of each school per metric, degenerate detectors left out; "
          "intervals: 95 % bootstrap over test recordings."),
         ("Results", table_markdown(rows), _degenerate_note(rows)),
+        ("Static against moving test recordings", motion_markdown(rows),
+         "Test recordings whose name holds '-move-' are touched while the arm moves (the motion protocol)."),
         ("95 % bootstrap intervals over test recordings",
          "| detector | " + " | ".join(_TITLES[k] for k in INTERVAL_KEYS) + " |\n|" + "---|" * (len(INTERVAL_KEYS) + 1)
          + "\n" + intervals, ""),
@@ -508,6 +524,7 @@ def write_report(out: Path, results, config) -> None:
         ("Settings", settings_markdown(results, config), ""),
     ]
     markdown = [f"# contactbench report: {_md(config.protocol)}", "", intro, ""]
+    sections = [section for section in sections if section[1] or section[0] == "Answer"]
     for title, body, note in sections:
         markdown += [f"## {title}", "", body, ""] + ([note, ""] if note else [])
     for key, (title, png) in figures.items():
@@ -521,6 +538,22 @@ def write_report(out: Path, results, config) -> None:
 
 _TITLES = {"acc_pct": "ACC %", "dfr_pct": "DFR %", "event_recall_pct": "event recall %", "far_pct": "FAR %",
            "dd_ms": "DD ms", "gesture_acc_pct": "gesture ACC %", "gesture_event_acc_pct": "per-touch ACC %"}
+
+
+def motion_markdown(rows) -> str:
+    """DFR, event recall, FAR and DD on static against moving test recordings (when a run has both)."""
+    mixed = [r for r in rows if r.get("motion_groups")]
+    if not mixed:
+        return ""
+    keys = (("dfr_pct", "DFR %"), ("event_recall_pct", "recall %"), ("far_pct", "FAR %"), ("dd_ms", "DD ms"),
+            ("false_alarms_per_min", "FA/min"))
+    head = "| detector | family | " + " | ".join(f"{t} static | {t} moving" for _, t in keys) + " |"
+    lines = [head, "|" + "---|" * (2 + 2 * len(keys))]
+    for row in sorted(mixed, key=lambda r: (r["family"], r["detector"])):
+        groups = row["motion_groups"]
+        cells = [_fmt(groups[g].get(k, math.nan)) for k, _ in keys for g in ("static", "moving")]
+        lines.append(f"| {_md(row['detector'])} | {_md(row['family'])} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def _degenerate_note(rows) -> str:

@@ -61,7 +61,7 @@ def test_ros1_franka_state_bag_takes_the_same_path(tmp_path, a4):
 def test_one_khz_joint_states_of_another_robot(tmp_path):
     from contactbench.data.sim import DatasetSpec, SimulationConfig, simulate_job
 
-    spec = DatasetSpec(seed=4, poses=("1",), gestures=("P",), recordings_per_gesture=1, touches_per_recording=2,
+    spec = DatasetSpec(moving_recordings_per_gesture=0, seed=4, poses=("1",), gestures=("P",), recordings_per_gesture=1, touches_per_recording=2,
                        free_motion_recordings=0, config=SimulationConfig(fs_record=1000.0))
     source = simulate_job(spec, spec.jobs()[0])
     names = [f"j2s6s200_joint_{j}" for j in range(1, 8)]  # a 7-name list the table does not know

@@ -21,7 +21,7 @@ PARAMS = {"knn": {"max_k": 3, "hop": 4}}
 
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
-    spec = DatasetSpec(seed=2, recordings_per_gesture=1, touches_per_recording=3, free_motion_recordings=0)
+    spec = DatasetSpec(moving_recordings_per_gesture=0, seed=2, recordings_per_gesture=1, touches_per_recording=3, free_motion_recordings=0)
     return generate_dataset(tmp_path_factory.mktemp("tiny") / "sim", spec, n_jobs=2).root
 
 
@@ -145,7 +145,7 @@ def test_protocol_folds():
 
 
 def test_builtin_protocols_are_shipped_files():
-    assert set(builtin_protocols()) == {"exp1", "exp2", "exp3", "lopo", "real-contact", "real-loto"}
+    assert set(builtin_protocols()) == {"exp1", "exp2", "exp3", "lopo", "motion", "real-contact", "real-loto"}
     for name in builtin_protocols():
         assert load_protocol(name).name == name
 
@@ -267,3 +267,27 @@ def test_degenerate_detectors_are_marked_and_never_bold():
     rows = [_row("good", "model-based", 90.0, [88, 92]), _row("always", "model-based", 99.0, [98, 100], "always on")]
     table = table_markdown(rows)
     assert "**90.00**" in table and "**99.00**" not in table and "always (degenerate: always on)" in table
+
+
+def test_the_paper_protocols_leave_the_moving_recordings_out_and_motion_tests_both():
+    names = [(f"pose{p}-{g}-0{i}", p) for p in "1234" for g in ("ST", "P") for i in range(1, 6)]
+    names += [(f"pose{p}-{g}-move-0{i}", p) for p in "1234" for g in ("ST", "P") for i in (1, 2)]
+    dataset = _fake(names)
+    for protocol in ("exp1", "exp2", "lopo"):
+        for fold in folds(protocol, dataset):
+            assert not any("-move-" in n for n in fold.train + fold.test), protocol
+    [fold] = folds("motion", dataset)
+    assert any("-move-" in n for n in fold.train) and {n[:5] for n in fold.test} == {"pose4"}
+    assert {"pose4-ST-01", "pose4-ST-move-01"} <= set(fold.test)
+
+
+def test_report_splits_static_and_moving_test_recordings():
+    from contactbench.compare.report import motion_group, motion_markdown
+
+    assert motion_group("pose4-P-move-02") == "moving" and motion_group("pose4-P-02") == "static"
+    row = {"detector": "momentum", "family": "model-based", "motion_groups": {
+        "static": {"dfr_pct": 1.0, "event_recall_pct": 100.0, "far_pct": 0.5, "dd_ms": 40.0, "false_alarms_per_min": 0.0},
+        "moving": {"dfr_pct": 9.0, "event_recall_pct": 90.0, "far_pct": 4.0, "dd_ms": 60.0, "false_alarms_per_min": 3.0}}}
+    table = motion_markdown([row])
+    assert "| momentum | model-based | 1.00 | 9.00 | 100.00 | 90.00 | 0.50 | 4.00 | 40.00 | 60.00 | 0.00 | 3.00 |" in table
+    assert motion_markdown([{**row, "motion_groups": None}]) == ""

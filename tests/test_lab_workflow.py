@@ -140,7 +140,7 @@ def test_run_on_folders_of_my_own_and_load_run(real, tmp_path):
 def test_a_detector_refuses_a_recording_at_another_rate(tmp_path):
     from contactbench.data.sim import DatasetSpec, SimulationConfig, generate_dataset
 
-    spec = DatasetSpec(seed=6, poses=("1",), recordings_per_gesture=1, touches_per_recording=3,
+    spec = DatasetSpec(moving_recordings_per_gesture=0, seed=6, poses=("1",), recordings_per_gesture=1, touches_per_recording=3,
                        free_motion_recordings=0, config=SimulationConfig(fs_record=1000.0))
     data = generate_dataset(tmp_path / "khz", spec).root
     args = ["score", "lstm", "--param", "max_epochs=1", "--leave-one-out", "--data", str(data)]

@@ -109,7 +109,7 @@ def test_plugin_detector_joins_list_and_run(tmp_path):
     compare = [sys.executable, "-m", "contactbench.compare.cli"]
     listed = subprocess.run([*compare, "list"], capture_output=True, text=True, env=env)
     assert listed.returncode == 0 and "tauj-step" in listed.stdout, listed.stderr
-    spec = DatasetSpec(seed=3, recordings_per_gesture=1, touches_per_recording=3, free_motion_recordings=0)
+    spec = DatasetSpec(moving_recordings_per_gesture=0, seed=3, recordings_per_gesture=1, touches_per_recording=3, free_motion_recordings=0)
     data = generate_dataset(tmp_path / "sim", spec, n_jobs=1).root
     out = tmp_path / "run"
     ran = subprocess.run([*compare, "run", "-d", "tauj-step", "-d", "momentum", "--protocol", "exp2", "--data", str(data),

@@ -30,7 +30,7 @@ def pose1():
     spec = DatasetSpec(poses=("1",))
     jobs = spec.jobs()
     assert [j["name"] for j in jobs] == [j["name"] for j in DEFAULT.jobs() if j["pose"] == "1"]
-    picked = [j for j in jobs if j["kind"] == "free" or j["name"].endswith(("-01", "-02"))]
+    picked = [j for j in jobs if j["kind"] == "free" or (j["kind"] == "gestures" and j["name"].endswith(("-01", "-02")))]
     recordings = {j["name"]: simulate_job(spec, j) for j in picked}
     return recordings
 
@@ -75,12 +75,13 @@ def test_default_dataset_plan():
 
 
 def test_same_seed_same_recording_bit_for_bit():
-    spec = DatasetSpec(poses=("2",), touches_per_recording=2, recordings_per_gesture=1)
+    spec = DatasetSpec(moving_recordings_per_gesture=0, poses=("2",), touches_per_recording=2, recordings_per_gesture=1)
     job = spec.jobs()[1]
     a, b = simulate_job(spec, job), simulate_job(spec, job)
     for name in ("t", "q", "tau_J", "tau_ext", "contact", "gesture"):
         assert getattr(a, name).tobytes() == getattr(b, name).tobytes()
-    other = simulate_job(DatasetSpec(seed=1, poses=("2",), touches_per_recording=2, recordings_per_gesture=1), job)
+    other = simulate_job(DatasetSpec(moving_recordings_per_gesture=0, seed=1, poses=("2",), touches_per_recording=2,
+                                     recordings_per_gesture=1), job)
     assert not np.array_equal(other.tau_J, a.tau_J)
 
 
@@ -135,7 +136,7 @@ def test_gesture_profiles():
 
 
 def test_recording_at_1khz():
-    spec = DatasetSpec(poses=("1",), touches_per_recording=1, recordings_per_gesture=1,
+    spec = DatasetSpec(moving_recordings_per_gesture=0, poses=("1",), touches_per_recording=1, recordings_per_gesture=1,
                        config=SimulationConfig(fs_record=1000.0))
     rec = simulate_job(spec, spec.jobs()[0])
     assert rec.fs == 1000.0 and abs(np.median(np.diff(rec.t)) - 1e-3) < 1e-6
@@ -144,7 +145,8 @@ def test_recording_at_1khz():
 
 def test_generate_and_cache(tmp_path, monkeypatch):
     monkeypatch.setenv("CONTACTBENCH_CACHE", str(tmp_path / "cache"))
-    spec = DatasetSpec(poses=("4",), gestures=("ST", "DT"), recordings_per_gesture=1, touches_per_recording=2,
+    spec = DatasetSpec(moving_recordings_per_gesture=0, poses=("4",), gestures=("ST", "DT"), recordings_per_gesture=1,
+                       touches_per_recording=2,
                        free_motion_recordings=0)
     first = default_dataset(spec, n_jobs=1)
     names = sorted(e.name for e in first.entries)
@@ -221,3 +223,26 @@ def test_a_grab_twists_the_link_and_a_push_does_not():
         peaks[label] = np.abs(rec.truth.tau_ext[:, 6]).max()
     # joint 7's axis is the hand's: a 0.6 N m twist shows there almost fully, the squeeze and pull hardly
     assert peaks["twist"] > peaks["none"] + 0.4
+
+
+@pytest.mark.parametrize("style", ["rest-to-rest", "continuous"])
+def test_touches_while_the_arm_moves(style):
+    from contactbench.data.sim.scenarios import desired_trajectory, moving_gesture_scenario
+
+    spec = DatasetSpec(poses=("4",), gestures=("P",), recordings_per_gesture=0, touches_per_recording=4,
+                       free_motion_recordings=0, moving_recordings_per_gesture=2)
+    job = next(j for j in spec.jobs() if j["style"] == style)
+    assert job["name"].startswith("pose4-P-move-")
+    rng = np.random.default_rng(job["seed"])
+    scenario = moving_gesture_scenario(job["name"], PANDA, "4", rng, job["plan"], style=style)
+    t = np.arange(0, scenario.duration, 1e-3)
+    desired = desired_trajectory(scenario, t)
+    assert 0.2 < np.abs(desired.dq).max() <= 1.0 + 1e-9  # up to 1 rad/s, like the free-motion log
+    # the velocity and acceleration are the position's derivatives (feed-forward and labels agree)
+    np.testing.assert_allclose(np.gradient(desired.q, t, axis=0)[1:-1], desired.dq[1:-1], atol=2e-3)
+    np.testing.assert_allclose(np.gradient(desired.dq, t, axis=0)[1:-1], desired.ddq[1:-1], atol=2e-2)
+    rec = simulate_job(spec, job)
+    assert rec.meta.extra["motion"] == style and len(rec.contact_events()) == 4
+    speeds = [np.abs(rec.dq_d[s:e]).max() for s, e in rec.contact_events()]
+    assert sum(v > 0.05 for v in speeds) >= (4 if style == "continuous" else 1)  # touched during motion
+    assert np.abs(rec.q - rec.q_d).max() < 0.1  # the impedance controller tracks the motion

@@ -6,8 +6,10 @@
 
 Default contents, per pose (the Panda's 4 poses of the robot table): for each gesture ST,
 P and G, 5 recordings of 10 touches each, so that the 50 touches of a gesture cover
-every one of the 10 sites x 5 directions once, in a seeded random order; plus one
-free-motion recording (no contact). All recordings of a dataset share one "true"
+every one of the 10 sites x 5 directions once, in a seeded random order; 2 recordings
+of 10 touches per gesture while the arm moves (``-move-01`` rest-to-rest, ``-move-02``
+continuous; peak joint speeds up to 1 rad/s); plus one free-motion recording (no
+contact). All recordings of a dataset share one "true"
 plant: the same robot, perturbed once from the nominal model by the seed.
 """
 
@@ -30,9 +32,13 @@ from contactbench.data.dataset import Dataset, DatasetEntry
 from contactbench.data.errors import ContactbenchError, OutputExistsError
 from contactbench.data.robots import ROBOTS, RobotSpec
 from contactbench.data.sim.plant import SimulationConfig, simulate
-from contactbench.data.sim.scenarios import free_motion_scenario, gesture_scenario
+from contactbench.data.sim.scenarios import free_motion_scenario, gesture_scenario, moving_gesture_scenario
 from contactbench.data.sim.sensors import SIMULATOR_VERSION
 from contactbench.data.sim.touches import DIRECTIONS, GestureRanges, touch_sites
+
+#: Motion of the moving recordings, in turn: quintic moves with rests, and continuous sums of sines.
+MOTION_STYLES = ("rest-to-rest", "continuous")
+
 
 @dataclass(frozen=True)
 class DatasetSpec:
@@ -53,6 +59,9 @@ class DatasetSpec:
     touches_per_recording : int
     free_motion_recordings : int
         Free-motion (no contact) recordings per pose.
+    moving_recordings_per_gesture : int
+        Recordings per gesture type and pose in which the arm moves while touched
+        (``pose<p>-<G>-move-<k>``), alternately rest-to-rest and continuous motion.
     links : tuple of int, optional
         Touched bodies, 1..n and n + 1 for the hand (default: the robot table's touch sites,
         the Panda's link 7 and hand).
@@ -67,6 +76,7 @@ class DatasetSpec:
     recordings_per_gesture: int = 5
     touches_per_recording: int = 10
     free_motion_recordings: int = 1
+    moving_recordings_per_gesture: int = 2
     links: tuple[int, ...] | None = None
     config: SimulationConfig = field(default_factory=SimulationConfig)
     ranges: GestureRanges = field(default_factory=GestureRanges)
@@ -116,6 +126,17 @@ class DatasetSpec:
                         "plan": [(gesture, site, direction) for site, direction in picks],
                         "seed": [self.seed, p_index, g_index, r, 2],
                     })
+            for g_index, gesture in enumerate(self.gestures):
+                order = np.random.default_rng([self.seed, p_index, g_index, 4]).permutation(len(combos))
+                per = self.touches_per_recording
+                for r in range(self.moving_recordings_per_gesture):
+                    picks = [combos[order[(r * per + i) % len(combos)]] for i in range(per)]
+                    jobs.append({
+                        "name": f"pose{pose}-{gesture}-move-{r + 1:02d}", "pose": pose, "kind": "moving",
+                        "style": MOTION_STYLES[r % len(MOTION_STYLES)],
+                        "plan": [(gesture, site, direction) for site, direction in picks],
+                        "seed": [self.seed, p_index, g_index, r, 5],
+                    })
             for r in range(self.free_motion_recordings):
                 jobs.append({
                     "name": f"pose{pose}-free-{r + 1:02d}", "pose": pose, "kind": "free",
@@ -146,6 +167,9 @@ def simulate_job(spec: DatasetSpec, job: dict[str, Any], models=None):
     robot = spec.robot_spec
     if job["kind"] == "free":
         scenario = free_motion_scenario(job["name"], robot, job["pose"], rng)
+    elif job["kind"] == "moving":
+        scenario = moving_gesture_scenario(job["name"], robot, job["pose"], rng, job["plan"], spec.ranges,
+                                           style=job["style"])
     else:
         scenario = gesture_scenario(job["name"], robot, job["pose"], rng, job["plan"], spec.ranges)
     scenario.trial = job["name"]

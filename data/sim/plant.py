@@ -45,7 +45,7 @@ import numpy as np
 
 from contactbench.data.recording import Recording
 from contactbench.data.robots import RobotSpec
-from contactbench.data.sim.scenarios import Scenario, quintic_moves
+from contactbench.data.sim.scenarios import Scenario, desired_trajectory
 from contactbench.data.sim.sensors import PlantTrace, record
 from contactbench.data.sim.touches import DIRECTIONS, Touch, force_profile
 
@@ -150,9 +150,7 @@ def simulate(scenario: Scenario, robot: RobotSpec, nominal, plant, config: Simul
     n = int(round(scenario.duration * config.fs_sim))
     t = np.arange(n) * T
     joints = nominal.n_joints
-    desired = quintic_moves(
-        scenario.q_home, scenario.waypoints, scenario.move_durations, scenario.move_rests, t, scenario.move_start
-    )
+    desired = desired_trajectory(scenario, t)
     q_d, dq_d, ddq_d = desired.q, desired.dq, desired.ddq
     per_joint = {name: config.per_joint(name, robot) for name in (
         "stiffness", "damping", "rotor_inertia", "model_error_rest", "model_error_motion", "tau_noise", "dq_noise")}

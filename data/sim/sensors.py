@@ -75,7 +75,7 @@ def record(scenario: Scenario, trace: PlantTrace, config: SimulationConfig, rng:
         seed=scenario.seed, fs=config.fs_record,
         extra={
             "simulator_version": SIMULATOR_VERSION,
-            "motion": "free" if scenario.waypoints else "static",
+            "motion": scenario.motion,
             "touches": [
                 {"start": round(x.start, 6), "gesture": x.gesture, "site": x.site.name, "link": x.site.link,
                  "direction": x.direction, **{k: round(v, 6) for k, v in x.params.items()}}
