@@ -145,7 +145,7 @@ def test_protocol_folds():
 
 
 def test_builtin_protocols_are_shipped_files():
-    assert set(builtin_protocols()) == {"exp1", "exp2", "exp3", "lopo", "motion", "real-contact", "real-loto"}
+    assert set(builtin_protocols()) == {"exp1", "exp2", "exp3", "lopo", "motion", "real-contact", "real-locations", "real-loto"}
     for name in builtin_protocols():
         assert load_protocol(name).name == name
 

@@ -114,29 +114,23 @@ class DatasetSpec:
         """One job per recording, each with its own seed (order-independent)."""
         sites = touch_sites(self.robot_spec, self.links)
         combos = [(site, direction) for site in sites for direction in DIRECTIONS]
+        per = self.touches_per_recording
+        # (kind, recordings per gesture, name infix, seed tags of the site order and of the recording)
+        kinds = (("gestures", self.recordings_per_gesture, "", 1, 2),
+                 ("moving", self.moving_recordings_per_gesture, "move-", 4, 5))
         jobs = []
         for p_index, pose in enumerate(self.poses):
-            for g_index, gesture in enumerate(self.gestures):
-                order = np.random.default_rng([self.seed, p_index, g_index, 1]).permutation(len(combos))
-                per = self.touches_per_recording
-                for r in range(self.recordings_per_gesture):
-                    picks = [combos[order[(r * per + i) % len(combos)]] for i in range(per)]
-                    jobs.append({
-                        "name": f"pose{pose}-{gesture}-{r + 1:02d}", "pose": pose, "kind": "gestures",
-                        "plan": [(gesture, site, direction) for site, direction in picks],
-                        "seed": [self.seed, p_index, g_index, r, 2],
-                    })
-            for g_index, gesture in enumerate(self.gestures):
-                order = np.random.default_rng([self.seed, p_index, g_index, 4]).permutation(len(combos))
-                per = self.touches_per_recording
-                for r in range(self.moving_recordings_per_gesture):
-                    picks = [combos[order[(r * per + i) % len(combos)]] for i in range(per)]
-                    jobs.append({
-                        "name": f"pose{pose}-{gesture}-move-{r + 1:02d}", "pose": pose, "kind": "moving",
-                        "style": MOTION_STYLES[r % len(MOTION_STYLES)],
-                        "plan": [(gesture, site, direction) for site, direction in picks],
-                        "seed": [self.seed, p_index, g_index, r, 5],
-                    })
+            for kind, count, infix, order_tag, seed_tag in kinds:
+                for g_index, gesture in enumerate(self.gestures):
+                    order = np.random.default_rng([self.seed, p_index, g_index, order_tag]).permutation(len(combos))
+                    for r in range(count):
+                        picks = [combos[order[(r * per + i) % len(combos)]] for i in range(per)]
+                        job = {"name": f"pose{pose}-{gesture}-{infix}{r + 1:02d}", "pose": pose, "kind": kind,
+                               "plan": [(gesture, site, direction) for site, direction in picks],
+                               "seed": [self.seed, p_index, g_index, r, seed_tag]}
+                        if kind == "moving":
+                            job["style"] = MOTION_STYLES[r % len(MOTION_STYLES)]
+                        jobs.append(job)
             for r in range(self.free_motion_recordings):
                 jobs.append({
                     "name": f"pose{pose}-free-{r + 1:02d}", "pose": pose, "kind": "free",
