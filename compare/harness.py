@@ -113,7 +113,7 @@ def expand_detectors(
         protocol = load_protocol(protocol)
     known = registry.names()
     out: list[str] = []
-    for name in names:
+    for name in (part.strip() for entry in names for part in entry.split(",") if part.strip()):  # -d a,b too
         if name == "all":
             chosen = list(protocol.detectors) if protocol is not None and protocol.detectors else known
             if not gesture_labels:

@@ -142,6 +142,7 @@ def test_protocol_folds():
     assert set(fixed.train) == {"a4", "b6", "c2", "d3", "f2"} and len(fixed.test) == 5
     assert len(folds("real-loto", real)) == 10
     assert "stft3dcnn-4+7" in expand_detectors(["all"], "exp3") and "momentum" not in expand_detectors(["all"], "exp3")
+    assert expand_detectors(["momentum,lstm", "knn", "lstm"]) == ["momentum", "lstm", "knn"]  # commas or repeats
 
 
 def test_builtin_protocols_are_shipped_files():
