@@ -95,7 +95,11 @@ class ContactIsolator(Params):
             errors.append(misfit[best])
             forces.append(F[best])
         self.errors_ = np.asarray(errors)
-        chosen = int(np.argmax(self.errors_ <= self.errors_.min() + self.margin))  # the nearest body that fits
+        # the nearest joint whose bodies fit within the margin; between bodies on one joint (link n and the
+        # hand ride on the same joint: the same torque patterns) the better fit
+        joints = np.array([joint for _, joint, _ in self._bodies])
+        nearest = joints[int(np.argmax(self.errors_ <= self.errors_.min() + self.margin))]
+        chosen = int(np.argmin(np.where(joints == nearest, self.errors_, np.inf)))
         self.force_ = forces[chosen]
         return int(self.bodies_[chosen])
 
