@@ -76,13 +76,24 @@ def vote(history: list[int]) -> int:
 class WindowedDetector(Detector):
     """Base of the window classifiers (see module docstring).
 
-    Common parameters: ``hop`` (samples between decisions), ``vote`` (windows in
-    the majority vote, 1 = none), ``binary`` (None: automatic), ``label_mode``
-    (``"paper"`` or ``"causal"`` window labels), ``tau_ext_source`` (``"robot"``,
-    or ``"momentum"`` for the hybrid representation whose tau_ext channel is a
-    contactbench momentum-observer residual), ``static_level`` (``"none"``, ``"start"``,
-    ``"tracker"``: `StaticLevel`), ``standardize`` (per-channel scaling fitted on the
-    training side), ``seed``.
+    Parameters
+    ----------
+    hop : int
+        Samples between decisions (1 as on the paper's robot).
+    vote : int
+        Window predictions in the majority vote (1 = none).
+    binary : bool, optional
+        Train a 2-class contact detector; None: when no training recording has gesture labels.
+    label_mode : {"paper", "causal"}
+        Window labels: the paper's first touched sample of the window, or its newest sample.
+    tau_ext_source : {"robot", "momentum"}
+        The tau_ext channel: the robot's own, or a momentum-observer residual (the hybrid).
+    static_level : {"none", "start", "tracker"}
+        Causal removal of each recording's static torque level (`StaticLevel`); "none" as the paper.
+    standardize : bool
+        Scale every channel by its mean and standard deviation on the training side.
+    seed : int
+        Seeds weights, shuffling and validation split.
     """
 
     # Song et al. 2025 record at 200 Hz: a 28-sample window is 140 ms, the STFT assumes fs = 200
