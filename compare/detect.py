@@ -91,6 +91,11 @@ def foxglove_layout(detectors: Iterable[str] | None = None, n_joints: int = 7) -
         *((f"/contactbench/detections/{name}.contact", name) for name in names)])
     plots["Plot!gestures"] = _plot("gestures (0 NC, 1 ST, 2 P, 3 G, 4 DT)", [
         ("/contactbench/labels.gesture", "label"), *((f"/contactbench/detections/{name}.gesture", name) for name in names)])
+    isolating = [name for name in names if registry.entry(name).load().get_tag("isolates")]
+    if isolating:
+        plots["Plot!links"] = _plot("touched body (truth; named by isolating detectors; -1 none)", [
+            ("/contactbench/sim_truth.link", "truth (simulated)"),
+            *((f"/contactbench/detections/{name}.link", name) for name in isolating)])
     order = list(plots)
     layout: dict | str = order[-1]
     for key in reversed(order[:-1]):

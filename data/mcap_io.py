@@ -71,6 +71,7 @@ bool contact        # the detector says a human touches the robot
 int8 gesture        # 0 NC, 1 ST, 2 P, 3 G, 4 DT; -1 when the detector does not classify
 float64 score       # detector-specific evidence, > 1 (observers) or a probability (networks) means contact
 float64[] channels  # per-joint evidence where the detector has it (bias-free residual, Nm, Franka sign)
+int8 link           # the touched body the detector names (1..n links, n + 1 the hand); -1 none
 """
 
 
@@ -184,7 +185,8 @@ def write_mcap(recording: Recording, path: str | os.PathLike, *, force: bool = F
             for k, stamp in enumerate(stamps):
                 yield stamp, Detection(header=header(stamp), contact=bool(decisions.contact[k]),
                                        gesture=int(decisions.gesture[k]), score=float(decisions.score[k]),
-                                       channels=np.asarray(channels[k], dtype=np.float64))
+                                       channels=np.asarray(channels[k], dtype=np.float64),
+                                       link=int(decisions.link[k]))
 
         streams.append((f"{DETECTIONS_TOPIC}/{name}", DETECTION, decided()))
 

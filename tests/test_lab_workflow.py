@@ -79,7 +79,7 @@ def test_detect_writes_mcap_parquet_and_csv_that_tools_open(real, tmp_path):
         for _, channel, _, message in reader.iter_decoded_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             if channel.topic == "/contactbench/detections/momentum":
-                assert len(message.channels) == 7
+                assert len(message.channels) == 7 and message.link == -1  # momentum names no body
     from contactbench.data.mcap_io import read_mcap
 
     source = read_mcap(real / "test" / "c2.mcap")
@@ -210,3 +210,23 @@ def test_unlabelled_recordings_work_with_inspect_detect_and_bench(real, tmp_path
     assert detected.exit_code == 0, detected.output
     rows = {row["detector"]: row for row in bench(["momentum", "lstm"], data)}
     assert rows["momentum"]["median_us"] > 0 and "no labels" in rows["lstm"]["skipped"]
+
+
+def test_detections_in_mcap_carry_the_named_body(real_trials, tmp_path):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from contactbench.data.detector import Decisions
+    from contactbench.data.mcap_io import write_mcap
+
+    recording = real_trials["b8"]
+    decisions = Decisions.empty(recording.n_samples)
+    decisions.contact[:] = recording.contact == 1
+    decisions.link[decisions.contact] = 6
+    path = write_mcap(recording, tmp_path / "b8.mcap", detections={"isolating": decisions})
+    links = []
+    with open(path, "rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        for _, channel, _, message in reader.iter_decoded_messages(topics=["/contactbench/detections/isolating"]):
+            links.append(message.link)
+    assert np.array_equal(np.array(links), np.where(recording.contact == 1, 6, -1))
