@@ -104,6 +104,24 @@ class ContactIsolator(Params):
         return int(self.bodies_[chosen])
 
 
+class _EventBody:
+    """The running event's named body, one per run: re-isolated whenever the normalised residual
+    reaches a new peak inside the event, -1 outside contact."""
+
+    def __init__(self, isolator: ContactIsolator, sigma: np.ndarray):
+        self.isolator, self.sigma = isolator, sigma
+        self.peak, self.link = 0.0, -1
+
+    def step(self, contact: bool, q: np.ndarray, residual: np.ndarray | None) -> int:
+        if not contact or residual is None:
+            self.peak, self.link = 0.0, -1
+            return -1
+        magnitude = float(np.max(np.abs(residual) / self.sigma))
+        if self.link < 0 or magnitude > self.peak:
+            self.peak, self.link = magnitude, self.isolator.isolate(q, residual, self.sigma)
+        return self.link
+
+
 class IsolatingDetector(Detector):
     """An observer detector that also names the touched body (`ContactIsolator`).
 
@@ -129,43 +147,31 @@ class IsolatingDetector(Detector):
     def _fit(self, recordings: list[Recording]) -> None:
         self.contact_ = (ObserverDetector() if self.contact is None else self.contact).clone().fit(recordings)
 
-    def _isolator(self, meta: RecordingMeta) -> ContactIsolator:
+    def _tracker(self, meta: RecordingMeta) -> _EventBody:
         from contactbench.data.robots import ROBOTS
 
         isolator = ContactIsolator() if self.isolator is None else self.isolator.clone()
-        return isolator.reset(self.contact_.model_for(meta), ROBOTS.get(meta.robot))
+        isolator.reset(self.contact_.model_for(meta), ROBOTS.get(meta.robot))
+        return _EventBody(isolator, self.contact_.rule_.noise_std_)
 
     # --------------------------------------------------------------- streaming
     def _reset(self, meta: RecordingMeta | None) -> None:
         self._inner = copy.deepcopy(self.contact_)
         self._inner.reset(meta)
-        self._stream_isolator = self._isolator(meta)
-        self._peak, self._link = 0.0, -1
-
-    def _named(self, isolator: ContactIsolator, contact: bool, q: np.ndarray, residual: np.ndarray | None) -> int:
-        """The running event's body: re-isolated whenever the normalised residual reaches a new peak."""
-        if not contact or residual is None:
-            self._peak, self._link = 0.0, -1
-            return -1
-        sigma = self.contact_.rule_.noise_std_
-        magnitude = float(np.max(np.abs(residual) / sigma))
-        if self._link < 0 or magnitude > self._peak:
-            self._peak, self._link = magnitude, isolator.isolate(q, residual, sigma)
-        return self._link
+        self._stream_body = self._tracker(meta)
 
     def _update(self, sample: Sample) -> Decision:
         decision = self._inner.update(sample)
-        link = self._named(self._stream_isolator, decision.contact, sample.q, getattr(self._inner, "residual_", None))
+        link = self._stream_body.step(decision.contact, sample.q, getattr(self._inner, "residual_", None))
         return Decision(t=sample.t, contact=decision.contact, gesture=decision.gesture, score=decision.score, link=link)
 
     # ------------------------------------------------------------------- batch
     def _process(self, recording: Recording) -> Decisions:
         contact = self.contact_.process(recording)
-        isolator = self._isolator(recording.meta)
+        body = self._tracker(recording.meta)
         residual = contact.diagnostics["residual"]
         link = np.full(recording.n_samples, -1, np.int8)
-        self._peak, self._link = 0.0, -1
         for k in np.flatnonzero(contact.contact | np.r_[False, contact.contact[:-1]]):
-            link[k] = self._named(isolator, bool(contact.contact[k]), recording.q[k], residual[k])
+            link[k] = body.step(bool(contact.contact[k]), recording.q[k], residual[k])
         return Decisions(contact=contact.contact, gesture=contact.gesture, score=contact.score,
                          diagnostics=contact.diagnostics, link=link)
