@@ -104,7 +104,6 @@ def load_checkpoint(path: str | os.PathLike, *, representation: str | None = Non
     import torch
 
     from contactbench.learned.detector import NetworkDetector
-    from contactbench.learned.models import build_network
 
     path = Path(path)
     try:
@@ -140,13 +139,7 @@ def load_checkpoint(path: str | os.PathLike, *, representation: str | None = Non
     if detector.representation != content["representation"]:
         raise DetectorError(f"{path}: network {detector.network!r} does not use representation {content['representation']!r}")
     n_joints = int(content["n_channels"]) // 4
-    network = build_network(detector.network, len(content["classes"]), n_joints)
-    try:
-        network.load_state_dict(content["state_dict"])
-    except RuntimeError as exc:
-        raise DetectorError(f"{path}: weights do not fit network {detector.network!r} ({exc})") from None
-    network.eval()
-    detector.network_ = network
+    detector.network_ = _restored(path, detector.network, len(content["classes"]), n_joints, content["state_dict"])
     detector.classes_ = np.asarray(content["classes"])
     detector.binary_ = content["binary"]
     detector.n_joints_ = n_joints
@@ -156,13 +149,8 @@ def load_checkpoint(path: str | os.PathLike, *, representation: str | None = Non
         if (not isinstance(link_state, dict) or not isinstance(link_classes, list)
                 or content.get("link_weights_sha256") != weights_digest(link_state)):
             raise DetectorError(f"{path}: an isolating model without intact link-network weights")
-        link_network = build_network(detector.network, len(link_classes), n_joints)
-        try:
-            link_network.load_state_dict(link_state)
-        except RuntimeError as exc:
-            raise DetectorError(f"{path}: link-network weights do not fit network {detector.network!r} ({exc})") from None
-        link_network.eval()
-        detector.link_network_, detector.link_classes_ = link_network, np.asarray(link_classes, dtype=np.int64)
+        detector.link_network_ = _restored(path, detector.network, len(link_classes), n_joints, link_state, "link-network ")
+        detector.link_classes_ = np.asarray(link_classes, dtype=np.int64)
     if detector.standardize:
         scaling = content.get("normalisation")
         try:
@@ -177,3 +165,16 @@ def load_checkpoint(path: str | os.PathLike, *, representation: str | None = Non
         detector.channel_mean_, detector.channel_scale_ = mean, scale
     detector.fitted_ = True
     return detector
+
+
+def _restored(path: Path, name: str, n_classes: int, n_joints: int, state: dict, what: str = ""):
+    """A network of architecture ``name`` with the stored weights, in eval mode."""
+    from contactbench.learned.models import build_network
+
+    network = build_network(name, n_classes, n_joints)
+    try:
+        network.load_state_dict(state)
+    except RuntimeError as exc:
+        raise DetectorError(f"{path}: {what}weights do not fit network {name!r} ({exc})") from None
+    network.eval()
+    return network

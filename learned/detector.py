@@ -379,34 +379,33 @@ class NetworkDetector(WindowedDetector):
             raise DetectorError(f"unknown network {self.network!r} (known: {', '.join(ARCHITECTURES)})")
         return ARCHITECTURES[self.network].representation
 
-    def _train(self, X, y, groups) -> None:
+    def _fresh_network(self, n_classes: int, seed: int):
+        """An untrained network of this architecture (torch threads and seed set) and its training settings."""
         import torch
 
         from contactbench.learned.models import build_network
-        from contactbench.learned.training import TrainingConfig, balanced_weights, train_network
+        from contactbench.learned.training import TrainingConfig
 
         torch.set_num_threads(self.threads)
-        torch.manual_seed(self.seed)
-        self.network_ = build_network(self.network, len(self.classes_), self.n_joints_)
+        torch.manual_seed(seed)
         config = TrainingConfig(learning_rate=self.learning_rate, batch_size=self.batch_size,
                                 max_epochs=self.max_epochs, patience=self.patience,
                                 validation_fraction=self.validation_fraction, seed=self.seed)
+        return build_network(self.network, n_classes, self.n_joints_), config
+
+    def _train(self, X, y, groups) -> None:
+        from contactbench.learned.training import balanced_weights, train_network
+
+        self.network_, config = self._fresh_network(len(self.classes_), self.seed)
         weights = balanced_weights(y, len(self.classes_)) if self.class_weight == "balanced" else None
         strata = self._strata if self.validation == "stratified" else None
         self.training_report_ = train_network(self.network_, X, y, groups, config, class_weights=weights,
                                               strata=strata)
 
     def _train_links(self, X, y, groups) -> None:
-        import torch
+        from contactbench.learned.training import train_network
 
-        from contactbench.learned.models import build_network
-        from contactbench.learned.training import TrainingConfig, train_network
-
-        torch.manual_seed(self.seed + 1)
-        self.link_network_ = build_network(self.network, len(self.link_classes_), self.n_joints_)
-        config = TrainingConfig(learning_rate=self.learning_rate, batch_size=self.batch_size,
-                                max_epochs=self.max_epochs, patience=self.patience,
-                                validation_fraction=self.validation_fraction, seed=self.seed)
+        self.link_network_, config = self._fresh_network(len(self.link_classes_), self.seed + 1)
         self.link_training_report_ = train_network(self.link_network_, X, y, groups, config)
 
     @staticmethod
