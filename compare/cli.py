@@ -383,8 +383,9 @@ def run_params(names: list[str], param: list[str] | None, config: list[Path] | N
     for key, value in _parse_params(param).items():
         name, dot, field = key.partition(".")
         if dot and name == "learned":  # every learned detector of the run that has this parameter
-            chosen = [n for n in names if registry.entry(n).load().get_tag("family") == "learned"
-                      and field in registry.entry(n).load()._param_names()]
+            classes = {n: registry.entry(n).load() for n in names}
+            chosen = [n for n, cls in classes.items()
+                      if cls.get_tag("family") == "learned" and field in cls._param_names()]
             if not chosen:
                 raise ContactbenchError(f"--param {key}: no learned detector of this run has a parameter {field!r}")
             for n in chosen:
@@ -466,11 +467,11 @@ def run(
 @_user_errors
 def report(run_dir: Annotated[Path, typer.Argument(help="a `compare run` output folder")]) -> None:
     """Rebuild a run's report from its cached job results."""
-    from contactbench.compare.harness import load_results
+    from contactbench.compare.harness import load_results, recorded_code_version
     from contactbench.compare.report import write_report
 
     config_, results = load_results(run_dir)
-    write_report(run_dir, results, config_)
+    write_report(run_dir, results, config_, recorded_code_version(run_dir) or "unknown (run.json records none)")
     typer.echo(f"report: {run_dir / 'report.html'}")
 
 

@@ -116,5 +116,6 @@ def summarize(results: Sequence[RecordingScore]) -> dict[str, Any]:
         out["gesture"] = {"macro": macro_average(gestures), "pooled": pool(gestures).summary()}
     isolations = [r.isolation for r in results if r.isolation is not None]
     if isolations:
-        out["isolation"] = {"pooled": pool(isolations).summary(), "confusion": pool(isolations).confusion.tolist()}
+        pooled = pool(isolations)
+        out["isolation"] = {"pooled": pooled.summary(), "confusion": pooled.confusion.tolist()}
     return out

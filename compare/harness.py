@@ -428,10 +428,10 @@ def run(config: RunConfig, *, progress=None, force: bool = False) -> Path:
     try:
         with RunLock(out):
             results = execute(config, progress=progress)
-            write_report(out, results, config)
+            code = code_version()
+            write_report(out, results, config, code)
             # written last: a run.json means the report beside it is complete
-            write_json(out / "run.json", {**asdict(config), "code_version": code_version(),
-                                          "jobs": [r.key for r in results]})
+            write_json(out / "run.json", {**asdict(config), "code_version": code, "jobs": [r.key for r in results]})
     except BaseException:
         jobs = out / "jobs"
         if jobs.is_dir() and not any(jobs.iterdir()):
@@ -440,6 +440,16 @@ def run(config: RunConfig, *, progress=None, force: bool = False) -> Path:
             out.rmdir()
         raise
     return out
+
+
+def recorded_code_version(out: str | os.PathLike) -> str | None:
+    """The code version a finished run recorded in its ``run.json`` (None when it has none)."""
+    try:
+        meta = json.loads((Path(out) / "run.json").read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError):
+        return None
+    version = meta.get("code_version") if isinstance(meta, dict) else None
+    return version if isinstance(version, str) else None
 
 
 def load_results(out: str | os.PathLike) -> tuple[RunConfig, list[JobResult]]:

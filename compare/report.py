@@ -34,9 +34,10 @@ TABLE_COLUMNS = (
     ("gesture_error_G_pct", "G err %", min), ("isolation_acc_pct", "isolation %", max),
 )
 BOOTSTRAP = 1000
-#: Figures with a bootstrap interval; the headline ones of the report's answer (key, title, better).
-INTERVAL_KEYS = ("acc_pct", "dfr_pct", "event_recall_pct", "far_pct", "dd_ms", "gesture_acc_pct",
-                 "gesture_event_acc_pct")
+#: Figures with a bootstrap interval (key: title).
+INTERVALS = {"acc_pct": "ACC %", "dfr_pct": "DFR %", "event_recall_pct": "event recall %", "far_pct": "FAR %",
+             "dd_ms": "DD ms", "gesture_acc_pct": "gesture ACC %", "gesture_event_acc_pct": "per-touch ACC %"}
+#: The headline figures of the report's answer (key, title, better).
 ANSWER = {
     "contact": (("acc_pct", "ACC %", max), ("dfr_pct", "DFR %", min), ("event_recall_pct", "event recall %", max),
                 ("far_pct", "FAR %", min), ("dd_ms", "DD ms", min)),
@@ -60,7 +61,7 @@ def _figures(contact: list[ContactCounts], gesture: list[GestureCounts],
 def _bootstrap(contact: list[ContactCounts], gesture: list[GestureCounts | None], seed: int) -> dict[str, list[float]]:
     rng = np.random.default_rng(seed)
     n = len(contact)
-    keys = INTERVAL_KEYS
+    keys = tuple(INTERVALS)
     samples: dict[str, list[float]] = {k: [] for k in keys}
     for _ in range(BOOTSTRAP):
         pick = rng.integers(0, n, n)
@@ -112,16 +113,16 @@ def summarise(results: Sequence[JobResult], seed: int = 0) -> list[dict[str, Any
             if chosen:
                 groups[group] = _figures([r.contact for r in chosen], [r.gesture for r in chosen if r.gesture is not None])
         total_seconds = sum(j.recording_seconds for j in jobs)
+        isolated = [r.isolation for r in recordings if r.isolation is not None]
+        gestures = pool(present) if present else None
         rows.append({
-            "detector": name, "family": jobs[0].family,
-            "figures": _figures(contact, present, [r.isolation for r in recordings if r.isolation is not None]),
-            "link_confusion": (pool(isolated).confusion.tolist()
-                               if (isolated := [r.isolation for r in recordings if r.isolation is not None]) else None),
+            "detector": name, "family": jobs[0].family, "figures": _figures(contact, present, isolated),
+            "link_confusion": pool(isolated).confusion.tolist() if isolated else None,
             "degenerate": degenerate(pool(contact)),
-            "since_onset": (pool(present).acc_since_onset() if present else None),
+            "since_onset": gestures.acc_since_onset() if gestures else None,
             "interval95": _bootstrap(contact, gesture, seed), "folds": folds,
             "motion_groups": groups if len(groups) > 1 else None,
-            "confusion": pool(present).confusion.tolist() if present else None,
+            "confusion": gestures.confusion.tolist() if gestures else None,
             "onset_delays_ms": [1000 * d for c in contact for d in c.event_delays],
             "cost": {
                 "fit_seconds": sum(j.fit_seconds for j in jobs),
@@ -440,15 +441,13 @@ def table_markdown(rows) -> str:
     return "\n".join(lines)
 
 
-def settings_markdown(results, config) -> str:
-    """What produced the figures: seeds, budgets, tuned scales, target FAR, code version."""
-    from contactbench.compare.harness import code_version
-
+def settings_markdown(results, config, code: str) -> str:
+    """What produced the figures: seeds, budgets, tuned scales, target FAR, the code version ``code``."""
     lines = ["| setting | value |", "|---|---|",
              f"| protocol | {_md(config.protocol)} |", f"| data | {_md(config.data)} |",
              f"| seed | {config.seed} |", f"| target FAR for tuning | "
              f"{'-' if config.target_far is None else _fmt(float(config.target_far)) + ' %'} |",
-             f"| code version | {_md(code_version())} |"]
+             f"| code version | {_md(code)} |"]
     epochs = sorted({int(r.params["max_epochs"]) for r in results if "max_epochs" in r.params})
     if epochs:
         lines.append(f"| learned training budget (max epochs, early stopping) | {', '.join(map(str, epochs))} |")
@@ -477,8 +476,12 @@ def write_metrics(out: Path, rows, results) -> None:
                 writer.writerow([row["detector"], "all", metric, value])
 
 
-def write_report(out: Path, results, config) -> None:
-    """All report files of a run into ``out``."""
+def write_report(out: Path, results, config, code: str | None = None) -> None:
+    """All report files of a run into ``out``; ``code`` is the code version that ran it (default: this one)."""
+    if code is None:
+        from contactbench.compare.harness import code_version
+
+        code = code_version()
     rows = summarise(results, seed=config.seed)
     write_metrics(out, rows, results)
     roots = [*config.train, *config.test] or [config.data]
@@ -508,7 +511,7 @@ def write_report(out: Path, results, config) -> None:
     intervals = "\n".join(
         f"| {_md(r['detector'])} | " + " | ".join(
             f"{v[0]:.2f}-{v[1]:.2f}" if (v := r["interval95"].get(k)) else "-"
-            for k in INTERVAL_KEYS) + " |" for r in rows)
+            for k in INTERVALS) + " |" for r in rows)
     table, verdict = _answer_markdown(answer(rows)) if rows else ("", "")
     sections = [
         ("Answer", table, verdict + " Best of each school per metric, degenerate detectors left out; "
@@ -517,11 +520,11 @@ def write_report(out: Path, results, config) -> None:
         ("Static against moving test recordings", motion_markdown(rows),
          "Test recordings whose name holds '-move-' are touched while the arm moves (the motion protocol)."),
         ("95 % bootstrap intervals over test recordings",
-         "| detector | " + " | ".join(_TITLES[k] for k in INTERVAL_KEYS) + " |\n|" + "---|" * (len(INTERVAL_KEYS) + 1)
+         "| detector | " + " | ".join(INTERVALS.values()) + " |\n|" + "---|" * (len(INTERVALS) + 1)
          + "\n" + intervals, ""),
         ("Compute cost",
          "| detector | fit s | real-time factor | update median us | update p99 us |\n|---|---|---|---|---|\n" + cost, ""),
-        ("Settings", settings_markdown(results, config), ""),
+        ("Settings", settings_markdown(results, config, code), ""),
     ]
     markdown = [f"# contactbench report: {_md(config.protocol)}", "", intro, ""]
     sections = [section for section in sections if section[1] or section[0] == "Answer"]
@@ -534,10 +537,6 @@ def write_report(out: Path, results, config) -> None:
         tmp.write_text("\n".join(markdown))
     with atomic_output(out / "report.html") as tmp:
         tmp.write_text(_html(config, intro, sections, figures))
-
-
-_TITLES = {"acc_pct": "ACC %", "dfr_pct": "DFR %", "event_recall_pct": "event recall %", "far_pct": "FAR %",
-           "dd_ms": "DD ms", "gesture_acc_pct": "gesture ACC %", "gesture_event_acc_pct": "per-touch ACC %"}
 
 
 def motion_markdown(rows) -> str:

@@ -235,6 +235,8 @@ def test_report_opens_with_the_answer_and_lists_its_settings(serial_run):
     assert "ACC % (higher is better)" in answer_part
     settings = report[report.index("## Settings"):]
     assert "| seed | 0 |" in settings and "code version" in settings
+    recorded = json.loads((serial_run / "run.json").read_text())["code_version"]
+    assert f"| code version | {recorded} |" in settings  # the version that ran it, also after `compare report`
     metrics = json.loads((serial_run / "metrics.json").read_text())
     for row in metrics["detectors"]:
         if row["family"] == "learned":
