@@ -69,6 +69,11 @@ def _quantile_ms(values: Sequence[float], q: float) -> float:
     return 1000.0 * float(np.quantile(values, q)) if len(values) else math.nan
 
 
+def majority(values: np.ndarray, classes: int) -> int:
+    """The most frequent of non-negative class ids below ``classes`` (ties: the lowest id)."""
+    return int(np.argmax(np.bincount(values, minlength=classes)))
+
+
 def allowance_samples(t: np.ndarray, allowable_delay: float) -> int:
     """Allowable delay in samples at the recording's nominal rate (1 / median dt)."""
     return int(round(allowable_delay / float(np.median(np.diff(t)))))
@@ -326,12 +331,12 @@ def gesture_metrics(
     onset_correct, onset_total = _zeros(ONSET_BINS), _zeros(ONSET_BINS)
     t = np.asarray(t, dtype=np.float64)
     for s, e in label_runs(y.astype(np.int8), value=1):
-        truth = int(np.argmax(np.bincount(g_true[s:e], minlength=k)))
+        truth = majority(g_true[s:e], k)
         detected = both[s:e]
         if not detected.any():
             events_missed[truth] += 1
             continue
-        event_confusion[truth, int(np.argmax(np.bincount(g_pred[s:e][detected], minlength=k)))] += 1
+        event_confusion[truth, majority(g_pred[s:e][detected], k)] += 1
         bins = np.floor((t[s:e] - t[s]) / ONSET_BIN + 1e-9).astype(np.int64)
         inside = detected & (bins < ONSET_BINS)
         np.add.at(onset_total, bins[inside], 1)
@@ -432,10 +437,10 @@ def isolation_metrics(contact_true: np.ndarray, link_true: np.ndarray, contact_p
         named = np.where(named == hand, hand - 1, named)
     confusion, missed = _zeros(LINK_CLASSES, LINK_CLASSES), _zeros(LINK_CLASSES)
     for s, e in label_runs(y, value=1):
-        body = int(np.argmax(np.bincount(truth[s:e], minlength=LINK_CLASSES)))
+        body = majority(truth[s:e], LINK_CLASSES)
         votes = named[s:e][p[s:e] & (named[s:e] >= 0)]
         if votes.size == 0:
             missed[body] += 1
         else:
-            confusion[body, int(np.argmax(np.bincount(votes, minlength=LINK_CLASSES)))] += 1
+            confusion[body, majority(votes, LINK_CLASSES)] += 1
     return IsolationCounts(confusion=confusion, events_missed=missed)

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from contactbench.compare.metrics import ONSET_BIN, ONSET_BINS
+from contactbench.compare.metrics import ONSET_BIN, ONSET_BINS, majority
 from contactbench.data.errors import DetectorError
 from contactbench.data.recording import GESTURES, Recording, label_runs
 
@@ -77,7 +77,7 @@ def touch_features(recordings: Sequence[Recording], source: str, prefix_bins: in
         for s, e in label_runs(recording.contact.astype(np.int8), value=1):
             stop = e if prefix_bins is None else s + max(1, int(round(prefix_bins * ONSET_BIN / dt)))
             rows.append(_features(signal[s:min(stop, recording.n_samples)], dt))
-            labels.append(int(np.argmax(np.bincount(recording.gesture[s:e]))))
+            labels.append(majority(recording.gesture[s:e], len(GESTURES)))
     width = rows[0].size if rows else 0
     return Touches(np.asarray(rows, dtype=np.float64).reshape(-1, width), np.asarray(labels, dtype=np.int64))
 
