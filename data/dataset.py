@@ -81,6 +81,7 @@ class Dataset:
 
     root: Path
     entries: list[DatasetEntry]
+    pending: list[str] = field(default_factory=list)  # files an import was writing when it stopped
 
     @classmethod
     def open(cls, root: str | os.PathLike) -> Dataset:
@@ -99,6 +100,10 @@ class Dataset:
         if not isinstance(recordings, list):
             raise FormatError(f"{index}: field 'recordings' must be a list")
         entries = [_entry(index, k, item) for k, item in enumerate(recordings)]
+        pending = content.get("pending", [])
+        if not isinstance(pending, list) or not all(
+                isinstance(file, str) and file.endswith(".mcap") and file == safe_name(file) for file in pending):
+            raise FormatError(f"{index}: field 'pending' must be a list of plain .mcap file names")
         seen: set[str] = set()
         inside = root.resolve()
         for entry in entries:
@@ -110,7 +115,7 @@ class Dataset:
                 raise FormatError(f"{index}: recording {entry.name!r} names file {entry.file!r} outside the dataset folder")
             if not target.is_file():
                 raise FormatError(f"{index}: recording {entry.name!r} names missing file {entry.file}")
-        return cls(root=root, entries=entries)
+        return cls(root=root, entries=entries, pending=pending)
 
     def __len__(self) -> int:
         return len(self.entries)
@@ -148,6 +153,7 @@ class Dataset:
         write_json(index, {
             "format": INDEX_FORMAT, "version": INDEX_VERSION,
             "recordings": [asdict(entry) for entry in self.entries],
+            **({"pending": self.pending} if self.pending else {}),
         })
         return index
 
@@ -199,22 +205,24 @@ def import_sources(
             raise OutputExistsError(
                 f"{root / INDEX_NAME}: already holds a recording named {recording.name!r} (use --force to replace it)"
             )
-        if (root / f"{recording.name}.mcap").exists() and not force:
+        if (root / f"{recording.name}.mcap").exists() and not force and f"{recording.name}.mcap" not in dataset.pending:
             raise OutputExistsError(f"{root / recording.name}.mcap: already exists (use --force to overwrite)")
         seen[recording.name] = source
         recordings.append(recording)
+    root.mkdir(parents=True, exist_ok=True)
     for recording in recordings:
+        # The index names a file as pending before it is written and as a recording once it is
+        # complete, so a killed import leaves no file the index does not know; a rerun may
+        # overwrite a pending file without --force.
         file = f"{recording.name}.mcap"
-        existed = (root / file).exists()
-        write_mcap(recording, root / file, force=force)
-        try:
-            by_name[recording.name] = DatasetEntry.describe(recording, file)
-            dataset.entries = list(by_name.values())
-            dataset.save_index()  # after every file, so an interrupted import keeps a true index
-        except BaseException:
-            if not existed:  # no file the index does not name
-                (root / file).unlink(missing_ok=True)
-            raise
+        overwrite = force or file in dataset.pending
+        dataset.pending = sorted({*dataset.pending, file})
+        dataset.save_index()
+        write_mcap(recording, root / file, force=overwrite)
+        by_name[recording.name] = DatasetEntry.describe(recording, file)
+        dataset.entries = list(by_name.values())
+        dataset.pending = [name for name in dataset.pending if name != file]
+        dataset.save_index()
     return dataset
 
 

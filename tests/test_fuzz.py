@@ -436,6 +436,27 @@ def test_duplicate_names_in_an_index_are_refused(tmp_path, small_data):
         Dataset.open(tmp_path / "d")
 
 
+def test_a_file_left_pending_by_a_killed_import_is_rewritten_by_the_next(tmp_path):
+    from contactbench.data.dataset import Dataset, import_sources
+
+    out = tmp_path / "data"
+    import_sources([trial_csv("a4")], out)
+    index = json.loads((out / "dataset.json").read_text())
+    (out / "a5.mcap").write_bytes(b"half a file")  # what a kill during the write of a5 leaves
+    (out / "dataset.json").write_text(json.dumps({**index, "pending": ["a5.mcap"]}))
+    assert Dataset.open(out).pending == ["a5.mcap"]
+    (out / "b6.mcap").write_bytes(b"someone's file")  # not pending: still never overwritten
+    with pytest.raises(ContactbenchError, match="b6.mcap: already exists"):
+        import_sources([trial_csv("b6")], out)
+    dataset = import_sources([trial_csv("a5")], out)
+    assert [entry.name for entry in dataset.entries] == ["a4", "a5"] and not dataset.pending
+    assert Dataset.open(out).load("a5").n_samples == dataset.entry("a5").n_samples
+    for bad in (["../x.mcap"], "a5.mcap", [3], ["notes.txt"]):
+        (out / "dataset.json").write_text(json.dumps({**index, "pending": bad}))
+        with pytest.raises(ContactbenchError, match="'pending'"):
+            Dataset.open(out)
+
+
 def test_report_markdown_escapes_html(tmp_path):
     from contactbench.compare.report import _md
 
@@ -460,7 +481,7 @@ def _kill_after(args: list[str], delay: float) -> None:
 
 @pytest.mark.parametrize("delay", [0.8, 1.6, 2.4, 3.2])
 def test_sigkill_during_import_leaves_old_or_complete_state(tmp_path, delay):
-    from contactbench.data.dataset import Dataset
+    from contactbench.data.dataset import Dataset, import_sources
     from contactbench.data.mcap_io import read_mcap
 
     out = tmp_path / "data"
@@ -469,8 +490,11 @@ def test_sigkill_during_import_leaves_old_or_complete_state(tmp_path, delay):
         dataset = Dataset.open(out)  # a true index: every file it names is complete
         for entry in dataset.entries:
             assert read_mcap(dataset.path(entry), cache=False).n_samples == entry.n_samples
-        named = {entry.file for entry in dataset.entries}
-        assert {p.name for p in out.glob("*.mcap")} <= named | {p.name for p in out.glob("*.mcap") if p.name in named}
+        named = {entry.file for entry in dataset.entries} | set(dataset.pending)
+        assert {p.name for p in out.glob("*.mcap")} <= named  # no file the index does not know
+        if not dataset.entries:  # killed before its first recording completed: the same import simply runs again
+            rerun = import_sources([trial_csv(n) for n in ("a4", "a5", "b6", "b8", "c2")], out)
+            assert len(rerun.entries) == 5 and not rerun.pending
     leftovers = [p.name for p in tmp_path.rglob("*") if p.is_file() and ".tmp" in p.name]
     assert not leftovers or all(p.startswith(".") for p in leftovers)
 
