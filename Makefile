@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test bench fuzz chromium clean-venv
+.PHONY: demo test bench fuzz studies chromium clean-venv
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -43,6 +43,11 @@ fuzz: $(STAMP)
 	CONTACTBENCH_FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) CONTACTBENCH_FUZZ_LOG=build/fuzz-outcomes.json \
 	  $(BIN)/python -m pytest -q -p no:cacheprovider tests/test_fuzz.py
 	@cat build/fuzz-outcomes.json
+
+# The generalisation studies (motion, poses, locations, robots) and their summary page
+studies: $(STAMP)
+	$(BIN)/compare study all --realdata $(REALDATA) --out reports/studies
+	@echo "studies: reports/studies/index.html"
 
 bench: $(STAMP)
 	$(BIN)/python -m pytest -q benchmarks --benchmark-only

@@ -421,7 +421,7 @@ def run(
 ) -> None:
     """Fit and score detectors under a protocol (or --train/--test folders) and write the report (cached, resumable)."""
     from contactbench.compare.harness import (
-        RunConfig, expand_detectors, recording_index, run as run_all, training_has_gestures, user_split,
+        RunConfig, cap_epochs, expand_detectors, recording_index, run as run_all, training_has_gestures, user_split,
     )
     from contactbench.compare.protocols import load_protocol
 
@@ -448,11 +448,7 @@ def run(
     names = expand_detectors(detectors, spec, gesture_labels=training_has_gestures(recording_index(roots), folds))
     params = run_params(names, param, config)
     if max_epochs is not None:
-        from contactbench.compare import registry
-
-        for name in names:
-            if "max_epochs" in registry.entry(name).load()._param_names():
-                params.setdefault(name, {}).setdefault("max_epochs", max_epochs)
+        cap_epochs(names, params, max_epochs)
     target = out or Path("reports") / (spec.name if spec else "user-split")
     config_ = RunConfig(detectors=names, protocol="user-split" if split else protocol, data=str(root), out=str(target),
                         seed=seed, jobs=jobs, scheduler=scheduler, params=params,
@@ -473,6 +469,35 @@ def report(run_dir: Annotated[Path, typer.Argument(help="a `compare run` output 
     config_, results = load_results(run_dir)
     write_report(run_dir, results, config_, recorded_code_version(run_dir) or "unknown (run.json records none)")
     typer.echo(f"report: {run_dir / 'report.html'}")
+
+
+@app.command()
+@_user_errors
+def study(
+    names: Annotated[list[str], typer.Argument(help="motion, poses, locations, robots, or all")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="folder of the study pages")] = Path("reports/studies"),
+    detectors: Annotated[Optional[str], typer.Option("--detectors", "-d", help="comma-separated detector names (default: a cross-section of both schools)")] = None,
+    max_epochs: Annotated[Optional[int], typer.Option(help="training cap of every learned detector (default 30)")] = None,
+    jobs: Annotated[int, typer.Option("--jobs", "-j", help="parallel jobs and simulation processes")] = 2,
+    seed: Annotated[int, typer.Option(help="seeds the data, the random poses and every detector")] = 0,
+    size: Annotated[str, typer.Option(help="full, or small (a few recordings per part: a quick check)")] = "full",
+    realdata: Annotated[Optional[Path], typer.Option(help="folder of the real recordings (default ../shared/realdata beside the checkout)")] = None,
+) -> None:
+    """Run generalisation studies (cached, resumable) and write <out>/index.html with a computed answer per question."""
+    from contactbench.compare import registry
+    from contactbench.compare.studies import STUDY_DETECTORS, STUDY_EPOCHS, StudySettings, run_studies
+
+    chosen = _csv(detectors) or STUDY_DETECTORS
+    for name in chosen:
+        registry.entry(name)  # a clear error for unknown names
+    settings_args: dict[str, Any] = {"out": str(out), "detectors": tuple(chosen), "jobs": jobs, "seed": seed,
+                                     "size": size, "max_epochs": STUDY_EPOCHS if max_epochs is None else max_epochs}
+    if realdata is not None:
+        settings_args["realdata"] = str(realdata)
+    index = run_studies(names, StudySettings(**settings_args),
+                        progress=lambda items, total=None: _progress_n(items, total, "jobs") if total else items,
+                        echo=typer.echo)
+    typer.echo(f"studies: {index}")
 
 
 @app.command()

@@ -127,6 +127,14 @@ def expand_detectors(
     return out
 
 
+def cap_epochs(names: Sequence[str], params: dict[str, dict[str, Any]], max_epochs: int) -> dict[str, dict[str, Any]]:
+    """Set ``max_epochs`` on every named detector that trains for epochs, unless its params set it."""
+    for name in names:
+        if "max_epochs" in registry.entry(name).load()._param_names():
+            params.setdefault(name, {}).setdefault("max_epochs", max_epochs)
+    return params
+
+
 def run_job(job: Job) -> JobResult:
     """Fit on the fold's training side, score its test side; a JSON-ready result."""
     import random

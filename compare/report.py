@@ -14,14 +14,14 @@ import csv
 import html
 import io
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from contactbench.compare.metrics import ContactCounts, GestureCounts, IsolationCounts, pool
-from contactbench.compare.results import JobResult
+from contactbench.compare.results import JobResult, RecordingScore
 from contactbench.data.atomic import atomic_output, write_json
 from contactbench.data.recording import GESTURES
 
@@ -85,6 +85,22 @@ def motion_group(name: str) -> str:
     return "moving" if MOVING in name else "static"
 
 
+def group_figures(recordings: Sequence[RecordingScore], group_of: Callable[[RecordingScore | str], str | None], *,
+                  by_name: bool = True) -> dict[str, dict[str, float]]:
+    """Pooled figures per group of test recordings, groups in first-seen order (None: left out).
+
+    ``group_of`` gets each recording's name (``by_name``) or its whole `RecordingScore`.
+    """
+    members: dict[str, list[RecordingScore]] = {}
+    for rec in recordings:
+        group = group_of(rec.name if by_name else rec)
+        if group is not None:
+            members.setdefault(group, []).append(rec)
+    return {group: _figures([r.contact for r in chosen], [r.gesture for r in chosen if r.gesture is not None],
+                            [r.isolation for r in chosen if r.isolation is not None])
+            for group, chosen in members.items()}
+
+
 def degenerate(contact: ContactCounts) -> str | None:
     """Why pooled decisions are degenerate (never on, or on for most of the no-contact time), else None."""
     if contact.tp + contact.fp == 0 and contact.events_detected == 0 and contact.false_alarms == 0:
@@ -107,11 +123,7 @@ def summarise(results: Sequence[JobResult], seed: int = 0) -> list[dict[str, Any
         for job in jobs:
             folds[job.fold] = _figures([r.contact for r in job.recordings],
                                        [r.gesture for r in job.recordings if r.gesture is not None])
-        groups = {}
-        for group in ("static", "moving"):
-            chosen = [rec for rec in recordings if motion_group(rec.name) == group]
-            if chosen:
-                groups[group] = _figures([r.contact for r in chosen], [r.gesture for r in chosen if r.gesture is not None])
+        groups = group_figures(recordings, motion_group)
         total_seconds = sum(j.recording_seconds for j in jobs)
         isolated = [r.isolation for r in recordings if r.isolation is not None]
         gestures = pool(present) if present else None

@@ -242,3 +242,43 @@ def load_recordings(paths: Sequence[str | os.PathLike]) -> list[Recording]:
         else:
             raise FormatError(f"{path}: neither a dataset folder nor an .mcap file")
     return recordings
+
+
+def combine_datasets(out: str | os.PathLike, parts: Sequence[Dataset], *, force: bool = False) -> Dataset:
+    """One dataset folder holding the recordings of several (hard links where the file system allows).
+
+    A name in two parts is refused (give the parts distinct name prefixes). The folder is
+    built beside ``out`` and renamed into place, so it is complete or absent.
+    """
+    import shutil
+    import tempfile
+
+    out = Path(out)
+    if out.exists() and not force:
+        raise OutputExistsError(f"{out}: already exists (use --force to replace it)")
+    entries: dict[str, DatasetEntry] = {}
+    for part in parts:
+        for entry in part.entries:
+            if entry.name in entries:
+                raise FormatError(f"{part.root / INDEX_NAME}: recording {entry.name!r} is also in another part")
+            entries[entry.name] = entry
+    out.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        combined = []
+        for part in parts:
+            for entry in part.entries:
+                file = f"{entry.name}.mcap"
+                try:
+                    os.link(part.path(entry), staging / file)
+                except OSError:  # another file system: copy
+                    shutil.copyfile(part.path(entry), staging / file)
+                combined.append(dataclasses.replace(entry, file=file))
+        Dataset(root=staging, entries=combined).save_index()
+        if out.exists():
+            shutil.rmtree(out)
+        os.replace(staging, out)
+    finally:
+        if staging.exists():
+            shutil.rmtree(staging)
+    return Dataset.open(out)

@@ -15,6 +15,7 @@ plant: the same robot, perturbed once from the nominal model by the seed.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -30,6 +31,7 @@ import numpy as np
 from contactbench.data.cache import cache_root
 from contactbench.data.dataset import Dataset, DatasetEntry
 from contactbench.data.errors import ContactbenchError, OutputExistsError
+from contactbench.data.recording import safe_name
 from contactbench.data.robots import ROBOTS, RobotSpec
 from contactbench.data.sim.plant import SimulationConfig, simulate
 from contactbench.data.sim.scenarios import free_motion_scenario, gesture_scenario, moving_gesture_scenario
@@ -67,6 +69,12 @@ class DatasetSpec:
         the Panda's link 7 and hand).
     config : SimulationConfig
     ranges : GestureRanges
+    prefix : str
+        Starts every recording name (so that datasets of several specs combine, see
+        `contactbench.data.dataset.combine_datasets`).
+    extra_poses : tuple of (str, tuple of float)
+        Poses beside the robot table's, by name and joint angles (rad); name them in
+        ``poses`` to simulate them (e.g. `workspace_poses`).
     """
 
     seed: int = 0
@@ -80,11 +88,23 @@ class DatasetSpec:
     links: tuple[int, ...] | None = None
     config: SimulationConfig = field(default_factory=SimulationConfig)
     ranges: GestureRanges = field(default_factory=GestureRanges)
+    prefix: str = ""
+    extra_poses: tuple[tuple[str, tuple[float, ...]], ...] = ()
 
     def __post_init__(self) -> None:
         if self.robot not in ROBOTS or ROBOTS[self.robot].sim is None:
             known = [name for name, spec in ROBOTS.items() if spec.sim is not None]
             raise ContactbenchError(f"robot {self.robot!r}: the simulator knows {', '.join(known)}")
+        if self.prefix and (self.prefix != safe_name(self.prefix) or "/" in self.prefix):
+            raise ContactbenchError(f"prefix {self.prefix[:40]!r}: must be a plain name part")
+        table = ROBOTS[self.robot]
+        for name, q in self.extra_poses:
+            if name in table.poses or not name or name != safe_name(name):
+                raise ContactbenchError(f"extra pose {name!r}: a plain name not among {self.robot}'s own poses")
+            q = np.asarray(q, dtype=float)
+            if q.shape != (table.n_joints,) or not np.all(np.isfinite(q)) \
+                    or np.any(q < np.asarray(table.lower)) or np.any(q > np.asarray(table.upper)):
+                raise ContactbenchError(f"extra pose {name!r}: needs {table.n_joints} finite angles within the joint limits")
         poses = self.robot_spec.poses
         if self.poses is None:
             object.__setattr__(self, "poses", tuple(poses))
@@ -102,12 +122,19 @@ class DatasetSpec:
 
     @property
     def robot_spec(self) -> RobotSpec:
-        """The robot table entry of this dataset's robot."""
-        return ROBOTS[self.robot]
+        """The robot table entry of this dataset's robot, with the extra poses added."""
+        table = ROBOTS[self.robot]
+        if not self.extra_poses:
+            return table
+        return dataclasses.replace(table, poses={**table.poses, **{name: tuple(q) for name, q in self.extra_poses}})
 
     def key(self) -> str:
         """A short hash of everything that shapes the data (spec and simulator version)."""
-        text = json.dumps({"spec": asdict(self), "version": SIMULATOR_VERSION}, sort_keys=True)
+        spec = asdict(self)
+        for name in ("prefix", "extra_poses"):  # later fields enter only when set: older caches stay valid
+            if not spec[name]:
+                del spec[name]
+        text = json.dumps({"spec": spec, "version": SIMULATOR_VERSION}, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:12]
 
     def jobs(self) -> list[dict[str, Any]]:
@@ -125,7 +152,7 @@ class DatasetSpec:
                     order = np.random.default_rng([self.seed, p_index, g_index, order_tag]).permutation(len(combos))
                     for r in range(count):
                         picks = [combos[order[(r * per + i) % len(combos)]] for i in range(per)]
-                        job = {"name": f"pose{pose}-{gesture}-{infix}{r + 1:02d}", "pose": pose, "kind": kind,
+                        job = {"name": f"{self.prefix}pose{pose}-{gesture}-{infix}{r + 1:02d}", "pose": pose, "kind": kind,
                                "plan": [(gesture, site, direction) for site, direction in picks],
                                "seed": [self.seed, p_index, g_index, r, seed_tag]}
                         if kind == "moving":
@@ -133,10 +160,63 @@ class DatasetSpec:
                         jobs.append(job)
             for r in range(self.free_motion_recordings):
                 jobs.append({
-                    "name": f"pose{pose}-free-{r + 1:02d}", "pose": pose, "kind": "free",
+                    "name": f"{self.prefix}pose{pose}-free-{r + 1:02d}", "pose": pose, "kind": "free",
                     "seed": [self.seed, p_index, 99, r, 3],
                 })
         return jobs
+
+
+WORKSPACE_MARGIN = 0.1  # of each joint's range kept clear of its limits
+WORKSPACE_FLOOR = 0.15  # m: every joint origin after the shoulder stays this far above the base plane
+WORKSPACE_GRAVITY_SHARE = 0.7  # of each joint's torque limit the gravity torque may take
+
+
+def workspace_poses(
+    robot: str, count: int, seed: int = 0, *, prefix: str = "r", around: dict[str, tuple[float, ...]] | None = None,
+    radius: tuple[float, float] = (0.2, 1.6),
+) -> tuple[tuple[str, tuple[float, ...]], ...]:
+    """Seeded random poses of a robot's workspace, named ``<prefix>01``, ``<prefix>02``, ...
+
+    Joint angles are drawn uniformly inside the limits less `WORKSPACE_MARGIN` of each range
+    or, with ``around``, at a joint-space distance from ``radius[0]`` to ``radius[1]`` rad
+    (evenly spread over the poses) in a random direction from those poses in turn. A pose is
+    kept when every joint origin from the third on lies `WORKSPACE_FLOOR` above the base
+    plane (the arm clear of its table) and the gravity torque stays within
+    `WORKSPACE_GRAVITY_SHARE` of the torque limits.
+    """
+    import pinocchio as pin
+
+    from contactbench.data.robot import RobotModel
+
+    if not 1 <= count <= 99:
+        raise ContactbenchError(f"workspace poses: {count} asked, 1..99 allowed")
+    table = ROBOTS[robot]
+    model = RobotModel.for_robot(robot, hand=True)
+    data = model.create_data()
+    lower, upper = np.asarray(table.lower), np.asarray(table.upper)
+    span = upper - lower
+    low, high = lower + WORKSPACE_MARGIN * span, upper - WORKSPACE_MARGIN * span
+    limit = WORKSPACE_GRAVITY_SHARE * np.asarray(table.torque_limit)
+    rng = np.random.default_rng([seed, 11])
+    centres = [np.asarray(q, dtype=float) for q in (around or {}).values()]
+    radii = np.linspace(radius[0], radius[1], count)
+    poses = []
+    for _ in range(10000 * count):
+        if centres:
+            k = len(poses)
+            step = rng.normal(size=len(low))
+            q = centres[k % len(centres)] + radii[k] * step / np.linalg.norm(step)
+            if np.any(q < low) or np.any(q > high):
+                continue
+        else:
+            q = rng.uniform(low, high)
+        pin.forwardKinematics(model.model, data, q)
+        heights = [data.oMi[j].translation[2] for j in range(3, model.model.njoints)]
+        if min(heights) > WORKSPACE_FLOOR and np.all(np.abs(model.gravity(q, data)) < limit):
+            poses.append((f"{prefix}{len(poses) + 1:02d}", tuple(round(float(v), 4) for v in q)))
+            if len(poses) == count:
+                return tuple(poses)
+    raise ContactbenchError(f"workspace poses: found {len(poses)} of {count} clear poses of {robot}")
 
 
 def _models(spec: DatasetSpec):

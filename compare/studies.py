@@ -1,0 +1,611 @@
+"""Generalisation studies: the questions Song et al. 2025 leave open, each a protocol on data made for it.
+
+    compare study motion|poses|locations|robots|all [--out reports/studies]
+
+A study builds (once, cached) the recordings it needs, runs the chosen detectors under its
+protocol file through the harness (so each run is a full, cached, resumable `compare run`
+report of its own), then writes a page with its own table and figure and a paragraph that
+answers its question from the figures. `write_index` links every study from one page.
+
+- ``motion``: touches while the arm moves (built-in dataset, ``motion`` protocol): static
+  against moving test recordings, and false alarms per minute on the real free-motion log
+  (Gaz et al. 2019) of the model-based detectors fitted on static only and on static + moving.
+- ``poses``: trained on the 4 built-in poses, tested on seeded random poses (half near the
+  built-in ones, half anywhere in the workspace), against the joint-space distance to the
+  nearest training pose.
+- ``locations``: trained on touches on link 7 and the hand, tested on links 2-6 (simulated),
+  and on the real trials trained on a/b (links 7, 6) and tested on c-f (``real-locations``).
+- ``robots``: the detectors on a simulated second robot (the Kinova arm of the robot table),
+  model-based ones unchanged with thresholds tuned on its own training recordings, learned
+  ones retrained there; networks trained on the Panda are tried on it as they are.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import html
+import json
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from contactbench.data.errors import ContactbenchError
+
+STUDIES = ("motion", "poses", "locations", "robots")
+#: What each study asks.
+QUESTIONS = {
+    "motion": "Do the detectors still work when the robot moves while it is touched?",
+    "poses": "How far from its training poses does each detector keep working?",
+    "locations": "Does a detector trained on touches on link 7 and the hand find touches on other links, and name them?",
+    "robots": "Do the detectors carry over to another robot?",
+}
+#: A cross-section of both schools and the vendor baseline; `--detectors` takes any.
+STUDY_DETECTORS = ("franka-threshold", "momentum", "momentum-velocity", "sliding-mode", "momentum-isolation",
+                   "stft2dcnn", "lstm")
+STUDY_EPOCHS = 30  # the studies' training cap (the paper trains up to 150 with early stopping)
+SCHOOLS = ("model-based", "learned")
+REALDATA = Path(__file__).resolve().parents[2] / "shared" / "realdata"
+REAL_TRIALS = "tactileGestureDetection_configuration1"
+GAZ_LOG = "gaz2019_exciting_trajectory"
+POSE_BINS = (0.0, 0.6, 1.2, 1.8, math.inf)  # rad, joint-space distance to the nearest training pose
+
+
+@dataclass(frozen=True)
+class StudySettings:
+    """How the studies run.
+
+    Parameters
+    ----------
+    out : str
+        Folder of the study pages (``<out>/index.html``, ``<out>/<study>/``).
+    detectors : tuple of str
+    max_epochs : int
+        Training cap of every learned detector.
+    jobs : int
+        Parallel (detector, fold) jobs and simulation processes.
+    seed : int
+        Seeds the simulated data, the random poses and every detector.
+    size : str
+        ``"full"`` or ``"small"`` (a few recordings per part: a quick check of the whole path).
+    realdata : str
+        Folder holding the real recordings (the trials and the Gaz log); missing parts are skipped.
+    """
+
+    out: str = "reports/studies"
+    detectors: tuple[str, ...] = STUDY_DETECTORS
+    max_epochs: int = STUDY_EPOCHS
+    jobs: int = 2
+    seed: int = 0
+    size: str = "full"
+    realdata: str = str(REALDATA)
+
+    def __post_init__(self) -> None:
+        if self.size not in ("full", "small"):
+            raise ContactbenchError(f"--size {self.size!r}: full or small")
+        if not isinstance(self.max_epochs, int) or self.max_epochs < 1:
+            raise ContactbenchError(f"--max-epochs {self.max_epochs}: must be at least 1")
+        if not isinstance(self.jobs, int) or self.jobs < 1:
+            raise ContactbenchError(f"--jobs {self.jobs}: must be at least 1")
+        if not self.detectors:
+            raise ContactbenchError("--detectors: name at least one detector")
+
+
+@dataclass
+class StudyResult:
+    """A study's answer, tables (title, Markdown) and the run folders it made."""
+
+    name: str
+    answer: str
+    tables: list[tuple[str, str]] = field(default_factory=list)
+    runs: list[str] = field(default_factory=list)
+    figure: bytes | None = None
+    seconds: float = 0.0
+
+
+# ------------------------------------------------------------------ data
+def _sizes(settings: StudySettings) -> dict[str, int]:
+    small = settings.size == "small"
+    return {"per_gesture": 1 if small else 5, "touches": 3 if small else 10, "random_poses": 2 if small else 10,
+            "free": 0 if small else 1}
+
+
+def _simulated(spec, settings: StudySettings, progress=None):
+    from contactbench.data.sim.builtin import default_dataset
+
+    return default_dataset(spec, n_jobs=settings.jobs, progress=progress)
+
+
+def _base_spec(settings: StudySettings, **changes):
+    """The built-in dataset's static part (or its small version): poses 1-4, link 7 and the hand."""
+    from contactbench.data.sim.builtin import DatasetSpec
+
+    sizes = _sizes(settings)
+    return DatasetSpec(**{"seed": settings.seed, "recordings_per_gesture": sizes["per_gesture"],
+                          "touches_per_recording": sizes["touches"], "free_motion_recordings": sizes["free"],
+                          "moving_recordings_per_gesture": 0, **changes})
+
+
+def _combined(name: str, specs, settings: StudySettings, progress=None):
+    """One dataset folder of several simulated parts (each simulated once into the cache)."""
+    from contactbench.data.cache import cache_root
+    from contactbench.data.dataset import Dataset, combine_datasets
+
+    key = hashlib.sha256(json.dumps([spec.key() for spec in specs]).encode()).hexdigest()[:12]
+    target = cache_root() / f"study-{name}-{key}"
+    if (target / "dataset.json").is_file():
+        return Dataset.open(target)
+    parts = [_simulated(spec, settings, progress) for spec in specs]
+    return combine_datasets(target, parts, force=target.exists())
+
+
+def _real_trials(settings: StudySettings):
+    """The real static trials, imported once into the cache (None when the folder is missing)."""
+    from contactbench.data.cache import cache_root
+    from contactbench.data.dataset import Dataset, import_sources
+
+    source = Path(settings.realdata) / REAL_TRIALS
+    if not source.is_dir():
+        return None
+    target = cache_root() / f"real-trials-{hashlib.sha256(str(source.resolve()).encode()).hexdigest()[:12]}"
+    if (target / "dataset.json").is_file() and not Dataset.open(target).pending:
+        return Dataset.open(target)
+    return import_sources([source], target, force=True)
+
+
+# ------------------------------------------------------------------ runs
+def _run(settings: StudySettings, study: str, part: str, protocol: str, data, progress=None,
+         detectors: Sequence[str] | None = None):
+    """One harness run under ``<out>/<study>/<part>``; its results and folder."""
+    from contactbench.compare.harness import (
+        RunConfig, cap_epochs, expand_detectors, load_results, run, training_has_gestures,
+    )
+    from contactbench.compare.protocols import load_protocol
+
+    spec = load_protocol(protocol)
+    folds = spec.folds_for(data)
+    names = expand_detectors(list(detectors or settings.detectors), spec,
+                             gesture_labels=training_has_gestures(data, folds))
+    out = Path(settings.out) / study / part
+    config = RunConfig(detectors=names, protocol=protocol, data=str(data.root), out=str(out), seed=settings.seed,
+                       jobs=settings.jobs, params=cap_epochs(names, {}, settings.max_epochs))
+    run(config, progress=progress, force=True)
+    return load_results(out)[1], out
+
+
+def _rows(results) -> dict[str, dict[str, Any]]:
+    from contactbench.compare.report import summarise
+
+    return {row["detector"]: row for row in summarise(results)}
+
+
+def _by_detector(results) -> dict[str, list]:
+    out: dict[str, list] = {}
+    for job in results:
+        out.setdefault(job.detector, []).extend(job.recordings)
+    return out
+
+
+def _families(results) -> dict[str, str]:
+    return {job.detector: job.family for job in results}
+
+
+def _value(figures: dict[str, float] | None, key: str) -> float:
+    return math.nan if figures is None else float(figures.get(key, math.nan))
+
+
+def _table(head: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    from contactbench.compare.report import _fmt, _md
+
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines += ["| " + " | ".join(_md(_fmt(cell)) for cell in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def _best_of(rows: dict[str, dict[str, Any]], families: dict[str, str], school: str, score: Callable[[str], float],
+             ) -> str | None:
+    """The non-degenerate detector of a school with the highest finite score."""
+    scored = [(score(name), name) for name in rows if families[name] == school and not rows[name].get("degenerate")]
+    scored = [(value, name) for value, name in scored if not math.isnan(value)]
+    return max(scored)[1] if scored else None
+
+
+def _f(value: float, unit: str = " %") -> str:
+    return "n/a" if math.isnan(value) else f"{value:.1f}{unit}"
+
+
+# ------------------------------------------------------------------ studies
+def study_motion(settings: StudySettings, progress=None) -> StudyResult:
+    """Static against moving test recordings; false alarms on the real free-motion log."""
+    from contactbench.compare.report import motion_group
+    from contactbench.data.sim.builtin import DatasetSpec
+
+    sizes = _sizes(settings)
+    spec = DatasetSpec(seed=settings.seed, recordings_per_gesture=sizes["per_gesture"],
+                       touches_per_recording=sizes["touches"], free_motion_recordings=sizes["free"],
+                       moving_recordings_per_gesture=1 if settings.size == "small" else 2)
+    data = _simulated(spec, settings, progress)
+    results, folder = _run(settings, "motion", "motion", "motion", data, progress)
+    rows, families = _rows(results), _families(results)
+    groups = {name: _group(recordings, motion_group) for name, recordings in _by_detector(results).items()}
+    keys = (("dfr_pct", "DFR %"), ("far_pct", "FAR %"), ("dd_ms", "DD ms"), ("gesture_event_acc_pct", "gesture per touch %"))
+    body = [[name, families[name], *(_value(groups[name].get(g), k) for k, _ in keys for g in ("static", "moving"))]
+            for name in rows]
+    table = _table(["detector", "family", *(f"{t} {g}" for _, t in keys for g in ("static", "moving"))], body)
+    gaz = gaz_false_alarms(settings, data, results)
+    sentences = []
+    for school in SCHOOLS:
+        best = _best_of(rows, families, school, lambda n: -_value(groups[n].get("moving"), "dfr_pct"))
+        if best is None:
+            continue
+        g = groups[best]
+        sentences.append(
+            f"{school} (best on moving recordings: {best}) DFR goes from {_f(_value(g.get('static'), 'dfr_pct'))} "
+            f"static to {_f(_value(g.get('moving'), 'dfr_pct'))} moving, FAR from {_f(_value(g.get('static'), 'far_pct'))} "
+            f"to {_f(_value(g.get('moving'), 'far_pct'))}")
+    tables = [("Static against moving test recordings (trained on static + moving poses 1-3)", table)]
+    if gaz:
+        tables.append(("False alarms on the real free-motion log (Gaz et al. 2019, no contact)", _table(
+            ["detector", "trained on", "false alarms / min", "on % of the time"],
+            [[r["detector"], r["trained_on"], r["false_alarms_per_min"], r["on_pct"]] for r in gaz])))
+        best = min((r for r in gaz if r["trained_on"] == "static"), key=lambda r: r["false_alarms_per_min"])
+        moving = next(r for r in gaz if r["detector"] == best["detector"] and r["trained_on"] == "static + moving")
+        sentences.append(
+            f"on the real free-motion log the best model-based detector fitted on static recordings only "
+            f"({best['detector']}) raises {best['false_alarms_per_min']:.1f} false alarms per minute, "
+            f"fitted on static + moving ones {moving['false_alarms_per_min']:.1f}")
+    answer = ("; ".join(sentences) + ".") if sentences else "No detector of either school ran."
+    return StudyResult("motion", answer[0].upper() + answer[1:], tables, [str(folder)])
+
+
+def _group(recordings, group_of, by_name: bool = True) -> dict[str, dict[str, float]]:
+    from contactbench.compare.report import group_figures
+
+    return group_figures(recordings, group_of, by_name=by_name)
+
+
+def gaz_false_alarms(settings: StudySettings, data, results) -> list[dict[str, Any]]:
+    """False alarms per minute of each model-based detector of a motion run on the real Gaz log.
+
+    Each is fitted with the run's tuned threshold scale, once on the fold's static training
+    recordings and once on all of them (static + moving); the log has no contact, so every
+    predicted contact run is a false alarm. Empty when the log is missing.
+    """
+    from contactbench.compare import registry
+    from contactbench.compare.metrics import contact_metrics
+    from contactbench.compare.report import motion_group
+    from contactbench.compare.tuning import threshold_path
+    from contactbench.data.importers import read_gaz_log
+
+    folder = Path(settings.realdata) / GAZ_LOG
+    if not folder.is_dir():
+        return []
+    log = read_gaz_log(folder)
+    free = np.zeros(log.n_samples, np.int8)
+    rows = []
+    for job in results:
+        if job.family != "model-based":
+            continue
+        path = threshold_path(registry.make(job.detector, **job.params))
+        params = {**job.params, **({path: job.tuned_threshold_scale} if path and job.tuned_threshold_scale else {})}
+        static = [name for name in job.trained_on if motion_group(name) == "static"]
+        for trained_on, names in (("static", static), ("static + moving", list(job.trained_on))):
+            fitted = registry.make(job.detector, **params).fit([data.load(name) for name in names])
+            try:
+                decisions = fitted.process(log)
+            except ContactbenchError:  # needs a signal the log lacks (desired torques, the robot's tau_ext)
+                break
+            counts = contact_metrics(free, decisions.contact, log.t)
+            rows.append({"detector": job.detector, "trained_on": trained_on,
+                         "false_alarms_per_min": counts.false_alarms_per_min,
+                         "on_pct": 100.0 * float(np.mean(decisions.contact))})
+    return rows
+
+
+def study_poses(settings: StudySettings, progress=None) -> StudyResult:
+    """Trained on the built-in poses; figures per random test pose against the distance to them."""
+    from contactbench.data.robots import PANDA
+    from contactbench.data.sim.builtin import workspace_poses
+
+    count = _sizes(settings)["random_poses"]
+    near = workspace_poses("panda", count, settings.seed, prefix="n", around=PANDA.poses)
+    anywhere = workspace_poses("panda", count, settings.seed, prefix="r")
+    extra = near + anywhere
+    base = _base_spec(settings)
+    random = _base_spec(settings, poses=tuple(name for name, _ in extra), extra_poses=extra, recordings_per_gesture=1,
+                        free_motion_recordings=0)
+    data = _combined("poses", [base, random], settings, progress)
+    results, folder = _run(settings, "poses", "poses", "poses", data, progress)
+    rows, families = _rows(results), _families(results)
+    training = np.array(list(PANDA.poses.values()))
+    distance = {name: float(np.min(np.linalg.norm(training - np.array(q), axis=1))) for name, q in extra}
+
+    def bin_of(rec) -> str | None:
+        d = distance.get(rec.pose)
+        if d is None:
+            return None
+        k = int(np.searchsorted(POSE_BINS, d, side="right")) - 1
+        return _bin_label(k)
+
+    per_bin = {name: _group(recs, bin_of, by_name=False) for name, recs in _by_detector(results).items()}
+    per_pose = {name: _group(recs, lambda rec: rec.pose, by_name=False) for name, recs in _by_detector(results).items()}
+    labels = [_bin_label(k) for k in range(len(POSE_BINS) - 1)
+              if any(_bin_label(k) in bins for bins in per_bin.values())]
+    keys = (("dfr_pct", "DFR %"), ("far_pct", "FAR %"), ("gesture_event_acc_pct", "gesture per touch %"))
+    body = [[name, families[name], *(_value(per_bin[name].get(b), k) for k, _ in keys for b in labels)] for name in rows]
+    table = _table(["detector", "family", *(f"{t} {b}" for _, t in keys for b in labels)], body)
+    poses = _table(["pose", "distance rad", *(f"{name} DFR %" for name in rows)],
+                   [[pose, distance[pose], *(_value(per_pose[name].get(pose), "dfr_pct") for name in rows)]
+                    for pose in sorted(distance, key=distance.get)])
+    sentences = []
+    for school in SCHOOLS:
+        best = _best_of(rows, families, school, lambda n: -rows[n]["figures"].get("dfr_pct", math.nan))
+        if best is None or len(labels) < 1:
+            continue
+        first, last = per_bin[best].get(labels[0]), per_bin[best].get(labels[-1])
+        text = (f"{school} (best: {best}) DFR {_f(_value(first, 'dfr_pct'))} at {labels[0]} from the nearest "
+                f"training pose and {_f(_value(last, 'dfr_pct'))} at {labels[-1]}")
+        if not math.isnan(_value(first, "gesture_event_acc_pct")):
+            text += (f", gestures per touch {_f(_value(first, 'gesture_event_acc_pct'))} and "
+                     f"{_f(_value(last, 'gesture_event_acc_pct'))}")
+        sentences.append(text)
+    answer = ("; ".join(sentences) + ".") if sentences else "No detector of either school ran."
+    return StudyResult("poses", answer[0].upper() + answer[1:],
+                       [("Figures by joint-space distance to the nearest training pose", table),
+                        ("DFR per test pose", poses)],
+                       [str(folder)], figure=_pose_figure(rows, families, per_pose, distance))
+
+
+def _bin_label(k: int) -> str:
+    low, high = POSE_BINS[k], POSE_BINS[k + 1]
+    return f"{low:.1f}+ rad" if math.isinf(high) else f"{low:.1f}-{high:.1f} rad"
+
+
+def _pose_figure(rows, families, per_pose, distance) -> bytes | None:
+    from contactbench.compare.report import _png, _pyplot
+
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    order = sorted(distance, key=distance.get)
+    for name in rows:
+        style = "-o" if families[name] == "learned" else "--s"
+        x = [distance[p] for p in order]
+        for axis, key in zip(axes, ("dfr_pct", "gesture_event_acc_pct")):
+            y = [_value(per_pose[name].get(p), key) for p in order]
+            if not all(math.isnan(v) for v in y):
+                axis.plot(x, y, style, ms=4, label=name)
+    for axis, title in zip(axes, ("DFR % (lower is better)", "gesture accuracy per touch % (higher is better)")):
+        axis.set_xlabel("joint-space distance to the nearest training pose (rad)")
+        axis.set_title(title)
+        axis.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    return _png(fig)
+
+
+def study_locations(settings: StudySettings, progress=None) -> StudyResult:
+    """Trained on link 7 and the hand; tested per link 2-6 (simulated) and on the real trials c-f."""
+    links = (2, 3, 4, 5, 6)
+    base = _base_spec(settings)
+    parts = [_base_spec(settings, links=(link,), prefix=f"link{link}-", poses=("1", "4"),
+                        recordings_per_gesture=1 if settings.size == "small" else 2, free_motion_recordings=0)
+             for link in links]
+    data = _combined("locations", [base, *parts], settings, progress)
+    results, folder = _run(settings, "locations", "simulated", "locations", data, progress)
+    rows, families = _rows(results), _families(results)
+
+    def link_of(name: str) -> str | None:
+        head = name.split("-", 1)[0]
+        return head if head.startswith("link") else None
+
+    per_link = {name: _group(recs, link_of) for name, recs in _by_detector(results).items()}
+    labels = [f"link{link}" for link in links]
+    keys = (("dfr_pct", "DFR %"), ("event_recall_pct", "recall %"), ("isolation_acc_pct", "isolation %"))
+    body = [[name, families[name], *(_value(per_link[name].get(label), k) for label in labels for k, _ in keys)]
+            for name in rows]
+    tables = [("Simulated: trained on link 7 and the hand, per test link", _table(
+        ["detector", "family", *(f"{label} {t}" for label in labels for _, t in keys)], body))]
+    runs = [str(folder)]
+    sentences = []
+    for school in SCHOOLS:
+        best = _best_of(rows, families, school, lambda n: -rows[n]["figures"].get("dfr_pct", math.nan))
+        if best is None:
+            continue
+        dfr = {label: _value(per_link[best].get(label), "dfr_pct") for label in labels}
+        worst = max(dfr, key=lambda k: -math.inf if math.isnan(dfr[k]) else dfr[k])
+        sentences.append(f"{school} (best: {best}) DFR on links 2-6 {_f(rows[best]['figures'].get('dfr_pct', math.nan))}"
+                         f", worst on {worst} ({_f(dfr[worst])})")
+    isolating = [name for name in rows if not math.isnan(rows[name]["figures"].get("isolation_acc_pct", math.nan))]
+    for name in isolating:
+        sentences.append(f"{name} names the touched link for "
+                         f"{_f(rows[name]['figures']['isolation_acc_pct'])} of the touches on links 2-6")
+    real = _real_trials(settings)
+    if real is not None:
+        real_results, real_folder = _run(settings, "locations", "real", "real-locations", real, progress)
+        runs.append(str(real_folder))
+        real_rows, real_families = _rows(real_results), _families(real_results)
+        link_names = {entry.name: entry.link for entry in real.entries}
+        per_real = {name: _group(recs, lambda n: f"link{link_names.get(n)}" if link_names.get(n) else None)
+                    for name, recs in _by_detector(real_results).items()}
+        real_labels = [f"link{link}" for link in sorted({v for v in link_names.values() if v}, reverse=True)
+                       if any(f"link{link}" in g for g in per_real.values())]
+        tables.append(("Real trials: trained on a/b (links 7, 6), per test link", _table(
+            ["detector", "family", *(f"{label} {t}" for label in real_labels for _, t in keys)],
+            [[name, real_families[name], *(_value(per_real[name].get(label), k) for label in real_labels for k, _ in keys)]
+             for name in real_rows])))
+        for school in SCHOOLS:
+            best = _best_of(real_rows, real_families, school, lambda n: real_rows[n]["figures"].get("acc_pct", math.nan))
+            if best is not None:
+                figures = real_rows[best]["figures"]
+                sentences.append(f"on the real trials c-f the best {school} detector ({best}) reaches ACC "
+                                 f"{_f(figures.get('acc_pct', math.nan))}, DFR {_f(figures.get('dfr_pct', math.nan))}")
+        for name in real_rows:
+            value = real_rows[name]["figures"].get("isolation_acc_pct", math.nan)
+            if not math.isnan(value):
+                sentences.append(f"{name} names the real touched link for {_f(value)}")
+    answer = ("; ".join(sentences) + ".") if sentences else "No detector of either school ran."
+    return StudyResult("locations", answer[0].upper() + answer[1:], tables, runs)
+
+
+def study_robots(settings: StudySettings, progress=None) -> StudyResult:
+    """The detectors on the simulated Kinova arm; Panda-trained networks tried on it as they are."""
+    from contactbench.data.sim.builtin import DatasetSpec
+
+    sizes = _sizes(settings)
+    spec = DatasetSpec(seed=settings.seed, robot="kinova-jaco2", recordings_per_gesture=sizes["per_gesture"],
+                       touches_per_recording=sizes["touches"], free_motion_recordings=sizes["free"],
+                       moving_recordings_per_gesture=0)
+    data = _simulated(spec, settings, progress)
+    results, folder = _run(settings, "robots", "kinova", "robots", data, progress)
+    rows, families = _rows(results), _families(results)
+    keys = (("acc_pct", "ACC %"), ("dfr_pct", "DFR %"), ("far_pct", "FAR %"), ("dd_ms", "DD ms"),
+            ("gesture_event_acc_pct", "gesture per touch %"))
+    tables = [("Kinova arm (6 joints): fitted on its pose 1, tested on its pose 2", _table(
+        ["detector", "family", *(t for _, t in keys)],
+        [[name, families[name], *(rows[name]["figures"].get(k, math.nan) for k, _ in keys)] for name in rows]))]
+    carried = panda_networks_on(settings, data, [name for name in rows if families[name] == "learned"])
+    if carried:
+        tables.append(("Learned detectors trained on the Panda, run on the Kinova arm as they are",
+                       _table(["detector", "outcome"], [[r["detector"], r["outcome"]] for r in carried])))
+    sentences = []
+    for school in SCHOOLS:
+        best = _best_of(rows, families, school, lambda n: rows[n]["figures"].get("acc_pct", math.nan))
+        if best is not None:
+            figures = rows[best]["figures"]
+            how = "unchanged, thresholds tuned on its training recordings" if school == "model-based" else "retrained on it"
+            sentences.append(f"{school} ({how}), best {best}: ACC {_f(figures.get('acc_pct', math.nan))}, DFR "
+                             f"{_f(figures.get('dfr_pct', math.nan))}, FAR {_f(figures.get('far_pct', math.nan))}")
+    refused = [r for r in carried if r["refused"]]
+    if carried:
+        sentences.append(f"{len(refused)} of {len(carried)} networks trained on the Panda refuse the Kinova recordings "
+                         "as they are" + (f" ({refused[0]['outcome']})" if refused else ""))
+    answer = ("; ".join(sentences) + ".") if sentences else "No detector of either school ran."
+    return StudyResult("robots", answer[0].upper() + answer[1:], tables, [str(folder)])
+
+
+def panda_networks_on(settings: StudySettings, data, names: Sequence[str]) -> list[dict[str, Any]]:
+    """Each learned detector trained (one epoch, one built-in recording) on the Panda, run on a Kinova recording."""
+    from contactbench.compare import registry
+    from contactbench.data.sim.builtin import DatasetSpec
+
+    panda = _simulated(DatasetSpec(seed=settings.seed, poses=("1",), gestures=("P",), recordings_per_gesture=1,
+                                   touches_per_recording=3, free_motion_recordings=0,
+                                   moving_recordings_per_gesture=0), settings)
+    train = panda.recordings()
+    test = next(data.load(entry) for entry in data.entries if entry.labels.get("contact_events"))
+    rows = []
+    for name in names:
+        detector = registry.make(name, **({"max_epochs": 1} if "max_epochs" in registry.entry(name).load()._param_names()
+                                          else {})).fit(train)
+        try:
+            detector.process(test)
+        except ContactbenchError as error:
+            rows.append({"detector": name, "refused": True, "outcome": f"refused: {error}"})
+        else:
+            rows.append({"detector": name, "refused": False, "outcome": "ran (scores not comparable: 1 epoch)"})
+    return rows
+
+
+RUNNERS: dict[str, Callable[..., StudyResult]] = {
+    "motion": study_motion, "poses": study_poses, "locations": study_locations, "robots": study_robots,
+}
+
+
+# ------------------------------------------------------------------ pages
+def run_study(name: str, settings: StudySettings, progress=None) -> StudyResult:
+    """Run one study, write ``<out>/<name>/study.md``/``.html`` and ``study.json``; its result."""
+    if name not in RUNNERS:
+        raise ContactbenchError(f"study {name!r}: one of {', '.join(STUDIES)} or all")
+    start = time.perf_counter()
+    result = RUNNERS[name](settings, progress)
+    result.seconds = time.perf_counter() - start
+    folder = Path(settings.out) / name
+    folder.mkdir(parents=True, exist_ok=True)
+    _write_page(folder, result, settings)
+    return result
+
+
+def _write_page(folder: Path, result: StudyResult, settings: StudySettings) -> None:
+    from contactbench.compare.report import _markdown_table_html, _md
+    from contactbench.data.atomic import atomic_output, write_json
+
+    links = [Path(run).relative_to(folder).as_posix() for run in result.runs]
+    markdown = [f"# Study: {result.name}", "", f"**{QUESTIONS[result.name]}**", "", _md(result.answer), ""]
+    parts = [_page_head(f"Study: {result.name}"), f"<h1>Study: {html.escape(result.name)}</h1>",
+             f"<p><b>{html.escape(QUESTIONS[result.name])}</b></p><p>{html.escape(result.answer)}</p>"]
+    for title, table in result.tables:
+        markdown += [f"## {title}", "", table, ""]
+        parts.append(f"<h2>{html.escape(title)}</h2>{_markdown_table_html(table)}")
+    if result.figure is not None:
+        with atomic_output(folder / "figure.png") as tmp:
+            tmp.write_bytes(result.figure)
+        markdown += ["![figure](figure.png)", ""]
+        parts.append("<img src='figure.png' alt='study figure' style='max-width:100%'>")
+    markdown += ["Full reports: " + ", ".join(f"[{link}]({link}/report.html)" for link in links), "",
+                 _settings_line(settings, result.seconds)]
+    parts.append("<p>Full reports: " + ", ".join(f"<a href='{html.escape(link)}/report.html'>{html.escape(link)}</a>"
+                                                   for link in links) + "</p>")
+    parts.append(f"<p>{html.escape(_settings_line(settings, result.seconds))}</p></body></html>")
+    with atomic_output(folder / "study.md") as tmp:
+        tmp.write_text("\n".join(markdown))
+    with atomic_output(folder / "study.html") as tmp:
+        tmp.write_text("\n".join(parts))
+    write_json(folder / "study.json", {"name": result.name, "question": QUESTIONS[result.name], "answer": result.answer,
+                                       "tables": result.tables, "runs": links, "seconds": result.seconds,
+                                       "settings": asdict(settings)})
+
+
+def _settings_line(settings: StudySettings, seconds: float) -> str:
+    return (f"Settings: detectors {', '.join(settings.detectors)}; learned training capped at {settings.max_epochs} "
+            f"epochs; seed {settings.seed}; size {settings.size}; {settings.jobs} job(s); wall time {seconds:.0f} s.")
+
+
+def _page_head(title: str) -> str:
+    return ("<!doctype html><html><head><meta charset='utf-8'>"
+            f"<title>{html.escape(title)}</title><style>body{{font-family:sans-serif;margin:2em;max-width:1200px}}"
+            " table{border-collapse:collapse;font-size:13px} td,th{border:1px solid #ccc;padding:3px 6px;"
+            "text-align:right} th{background:#f3f3f3} td:first-child,th:first-child{text-align:left}</style></head><body>")
+
+
+def write_index(settings: StudySettings, results: Sequence[StudyResult]) -> Path:
+    """``<out>/index.html`` (and ``index.md``): one question and its computed answer per study, linked."""
+    from contactbench.compare.report import _md
+    from contactbench.data.atomic import atomic_output
+
+    out = Path(settings.out)
+    out.mkdir(parents=True, exist_ok=True)
+    total = sum(r.seconds for r in results)
+    parts = [_page_head("contactbench studies"), "<h1>contactbench generalisation studies</h1>"]
+    markdown = ["# contactbench generalisation studies", ""]
+    for result in results:
+        parts.append(f"<h2><a href='{result.name}/study.html'>{html.escape(QUESTIONS[result.name])}</a></h2>"
+                     f"<p>{html.escape(result.answer)}</p>")
+        markdown += [f"## [{QUESTIONS[result.name]}]({result.name}/study.md)", "", _md(result.answer), ""]
+    line = _settings_line(settings, total)
+    parts.append(f"<p>{html.escape(line)}</p></body></html>")
+    markdown.append(line)
+    with atomic_output(out / "index.md") as tmp:
+        tmp.write_text("\n".join(markdown) + "\n")
+    with atomic_output(out / "index.html") as tmp:
+        tmp.write_text("\n".join(parts))
+    return out / "index.html"
+
+
+def run_studies(names: Sequence[str], settings: StudySettings, progress=None,
+                echo: Callable[[str], None] = print) -> Path:
+    """Run studies in turn (``all``: every one) and write the index page; its path."""
+    chosen = list(STUDIES) if "all" in names else list(dict.fromkeys(names))
+    unknown = [name for name in chosen if name not in RUNNERS]
+    if unknown:
+        raise ContactbenchError(f"study {unknown[0]!r}: one of {', '.join(STUDIES)} or all")
+    results = []
+    for name in chosen:
+        echo(f"study {name}: {QUESTIONS[name]}")
+        result = run_study(name, settings, progress)
+        echo(f"  {result.answer} ({result.seconds:.0f} s)")
+        results.append(result)
+    return write_index(settings, results)
