@@ -39,6 +39,9 @@ def bench_one(name: str, root: str) -> dict[str, Any]:
     detector.fit(train)
     start = time.perf_counter()
     detector.process(test)
+    cold = test.n_samples / (time.perf_counter() - start)
+    start = time.perf_counter()
+    detector.process(test)  # again: the recording's rigid-body terms (and caches) are shared now
     batch = test.n_samples / (time.perf_counter() - start)
     detector.reset(test.meta)
     warm = min(test.n_samples // 3, 300)
@@ -54,7 +57,8 @@ def bench_one(name: str, root: str) -> dict[str, Any]:
     p99 = float(np.percentile(times, 99))
     return {
         "detector": name, "median_us": float(np.median(times)) * 1e6, "p99_us": p99 * 1e6,
-        "batch_samples_per_s": batch, "meets_200hz": p99 < 5e-3, "meets_1khz": p99 < 1e-3,
+        "batch_samples_per_s": batch, "batch_first_samples_per_s": cold, "meets_200hz": p99 < 5e-3,
+        "meets_1khz": p99 < 1e-3,
     }
 
 
@@ -89,6 +93,39 @@ def pinocchio_reference(root: str) -> dict[str, Any]:
             "batch_samples_per_s": 1.0 / float(np.mean(times)), "meets_200hz": p99 < 5e-3, "meets_1khz": p99 < 1e-3}
 
 
+OBSERVER = "momentum observer"
+
+
+def observer_row(root: str) -> dict[str, Any]:
+    """The streaming first-order momentum observer alone (`MomentumObserver.update`), per sample.
+
+    Timed on the same samples as `pinocchio_reference`, so their ratio is the observer's
+    own overhead over the Pinocchio calls it needs.
+    """
+    from contactbench.data.robot import RobotModel
+    from contactbench.observers.residuals import MomentumObserver
+
+    _, test = _recordings(root, False)
+    model = RobotModel.for_recording(test.meta)
+    observer = MomentumObserver()
+    observer.reset(model, test.t[0], test.q[0], test.dq[0], test.tau_J[0])
+    times = []
+    for k in range(1, min(test.n_samples, UPDATES + 100)):
+        t, q, dq, tau_J = test.t[k], test.q[k], test.dq[k], test.tau_J[k]
+        begin = time.perf_counter()
+        observer.update(t, q, dq, tau_J)
+        if k >= 100:
+            times.append(time.perf_counter() - begin)
+    times = np.array(times)
+    MomentumObserver().run(model, test)  # the first run computes the recording's rigid-body terms ...
+    start = time.perf_counter()
+    MomentumObserver().run(model, test)  # ... which every later run shares
+    batch = test.n_samples / (time.perf_counter() - start)
+    p99 = float(np.percentile(times, 99))
+    return {"detector": OBSERVER, "median_us": float(np.median(times)) * 1e6, "p99_us": p99 * 1e6,
+            "batch_samples_per_s": batch, "meets_200hz": p99 < 5e-3, "meets_1khz": p99 < 1e-3}
+
+
 def bench(names: Sequence[str], root, *, progress: Callable[[Iterable, int], Iterable] | None = None) -> list[dict[str, Any]]:
     """`bench_one` for every name, in order; a detector that cannot run on the data gets a row saying why
     (e.g. a learned detector on unlabelled recordings, which it cannot be trained on)."""
@@ -99,7 +136,7 @@ def bench(names: Sequence[str], root, *, progress: Callable[[Iterable, int], Ite
             return {"detector": name, "skipped": str(exc)}
 
     items = (one(name) for name in names)
-    rows = [pinocchio_reference(str(root))] + list(progress(items, len(names)) if progress else items)
+    rows = [pinocchio_reference(str(root)), observer_row(str(root))] + list(progress(items, len(names)) if progress else items)
     reference = rows[0]["median_us"]
     for row in rows[1:]:
         if "median_us" in row:

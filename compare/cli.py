@@ -517,14 +517,16 @@ def bench(
     rows = run_bench(expand_detectors(detectors), _resolve_data([data] if data else None)[0],
                      progress=lambda items, total: _progress_n(items, total, "benchmarking"))
     table = Table(title="compare bench: time per update() and batch throughput (this machine); "
-                        "pinocchio = the bare crba, Coriolis and gravity calls of one observer step")
+                        "pinocchio = the bare crba, Coriolis and gravity calls of one observer step; "
+                        "momentum observer = MomentumObserver.update alone; batch = process() with the recording's "
+                        "rigid-body terms shared")
     for column in ("detector", "update median us", "x pinocchio", "update p99 us", "batch samples/s", "200 Hz", "1 kHz"):
         table.add_column(column, justify="left" if column == "detector" else "right")
     for row in rows:
         if "skipped" in row:
             table.add_row(row["detector"], "-", "-", "-", "-", "-", "-")
             continue
-        ratio = f"{row['ratio_to_pinocchio']:.1f}" if "ratio_to_pinocchio" in row else "1.0"
+        ratio = f"{row['ratio_to_pinocchio']:.2f}" if "ratio_to_pinocchio" in row else "1.00"
         table.add_row(row["detector"], f"{row['median_us']:.1f}", ratio, f"{row['p99_us']:.1f}",
                       f"{row['batch_samples_per_s']:.0f}", "yes" if row["meets_200hz"] else "no",
                       "yes" if row["meets_1khz"] else "no")

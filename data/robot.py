@@ -268,6 +268,15 @@ class RobotModel:
 
         return pin.aba(self.model, data or self._data, q, dq, tau).copy()
 
+    @cached_property
+    def friction_parameters(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(p1, p2, p3, offset) of the friction model for `contactbench.data.kernels.gaz_friction` (zeros: none)."""
+        if self.friction is None:
+            zeros = np.zeros(self.n_joints)
+            return zeros, zeros, zeros, zeros
+        f = self.friction
+        return f.p1, f.p2, f.p3, np.asarray(f._offset)
+
     def friction_torque(self, dq: np.ndarray) -> np.ndarray:
         """Link-side friction tau_f(dq), zeros without a friction model."""
         return np.zeros_like(dq) if self.friction is None else self.friction(dq)
@@ -358,11 +367,13 @@ TERMS_CACHE_SIZE = 96  # recordings; about 1.2 MB each at 3,000 samples of a 7-j
 
 
 def dynamics_terms(model: RobotModel, q: np.ndarray, dq: np.ndarray) -> DynamicsTerms:
-    """The rigid-body terms of a trajectory on a model, computed once and shared in this process.
+    """The rigid-body terms of a trajectory on a model, computed once and shared.
 
     Keyed by the model's parameters and the bytes of q and dq, so every estimator and detector
     that runs on the same recording and model (tuning, fitting, scoring, the hybrid network)
-    reuses one Pinocchio pass. The calls are those of a streaming step, so the values are equal.
+    reuses one Pinocchio pass: kept in this process (the last `TERMS_CACHE_SIZE`) and stored
+    under the cache root (``dynamics/``) for the other worker processes of a run. The calls are
+    those of a streaming step, so the values are equal.
     """
     import hashlib
 
@@ -373,22 +384,72 @@ def dynamics_terms(model: RobotModel, q: np.ndarray, dq: np.ndarray) -> Dynamics
     if cached is not None:
         _TERMS.move_to_end(key)
         return cached
+    stored = _stored_terms(key)
+    if stored is not None:
+        return _remember(key, stored)
+    from contactbench.data.kernels import gaz_friction, transposed_product
+
     data = model.create_data()
+    q = np.ascontiguousarray(q, dtype=np.float64)
+    dq = np.ascontiguousarray(dq, dtype=np.float64)
     n, joints = q.shape
     M = np.empty((n, joints, joints))
     ctdq = np.empty((n, joints))
     g = np.empty((n, joints))
+    friction = np.empty((n, joints))
+    parameters = model.friction_parameters
     for k in range(n):
         M[k] = pin.crba(model.model, data, q[k])
-        ctdq[k] = pin.computeCoriolisMatrix(model.model, data, q[k], dq[k]).T @ dq[k]
+        transposed_product(pin.computeCoriolisMatrix(model.model, data, q[k], dq[k]), dq[k], ctdq[k])
         g[k] = pin.computeGeneralizedGravity(model.model, data, q[k])
-    terms = DynamicsTerms(M=M, ctdq=ctdq, g=g, friction=model.friction_torque(np.asarray(dq, dtype=np.float64)))
+        gaz_friction(dq[k], *parameters, friction[k])
+    terms = DynamicsTerms(M=M, ctdq=ctdq, g=g, friction=friction)
+    _store_terms(key, terms)
+    return _remember(key, terms)
+
+
+def _remember(key: tuple[str, str], terms: DynamicsTerms) -> DynamicsTerms:
     for array in (terms.M, terms.ctdq, terms.g, terms.friction):
         array.setflags(write=False)
     _TERMS[key] = terms
     while len(_TERMS) > TERMS_CACHE_SIZE:
         _TERMS.popitem(last=False)
     return terms
+
+
+TERMS_VERSION = "1"  # of the stored form (and of how the terms are computed)
+
+
+def _terms_path(key: tuple[str, str]) -> Path:
+    from contactbench.data.cache import cache_root
+
+    return cache_root() / "dynamics" / f"{key[0][:20]}-{key[1]}-v{TERMS_VERSION}.npz"
+
+
+def _stored_terms(key: tuple[str, str]) -> DynamicsTerms | None:
+    """Terms another process stored for this (model, trajectory), or None (a damaged file is dropped)."""
+    path = _terms_path(key)
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as stored:
+            return DynamicsTerms(M=stored["M"], ctdq=stored["ctdq"], g=stored["g"], friction=stored["friction"])
+    except Exception:
+        path.unlink(missing_ok=True)
+        return None
+
+
+def _store_terms(key: tuple[str, str], terms: DynamicsTerms) -> None:
+    """Keep the terms next to the decoded recordings, so every worker process of a run shares one pass."""
+    from contactbench.data.atomic import atomic_output
+
+    path = _terms_path(key)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_output(path, force=True) as tmp, open(tmp, "wb") as stream:
+            np.savez(stream, M=terms.M, ctdq=terms.ctdq, g=terms.g, friction=terms.friction)
+    except OSError:  # a read-only cache only costs the recomputation
+        pass
 
 
 @lru_cache(maxsize=16)

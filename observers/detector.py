@@ -182,10 +182,9 @@ class ObserverDetector(Detector):
         rule = self._fresh_rule(_nominal_dt(recording.meta), threshold_scale)
         hysteresis = Hysteresis(release=self.release, dwell=self.dwell)
         out = Decisions.empty(recording.n_samples)
-        for k in range(stop, recording.n_samples):
-            score = rule.step(residual[k], recording.dq[k])
-            out.score[k] = score
-            out.contact[k] = hysteresis.step(score)
+        scores = rule.scores(residual[stop:], recording.dq[stop:])
+        out.score[stop:] = scores
+        out.contact[stop:] = hysteresis.steps(scores)
         residual[:stop] = 0.0
         out.diagnostics["residual"] = residual
         return out

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from functools import lru_cache
 from typing import Any, ClassVar
 
 import numpy as np
@@ -84,19 +85,28 @@ class ResidualEstimator(Params, ABC):
             return terms.M[k], terms.ctdq[k], terms.g[k], terms.friction[k]
         import pinocchio as pin
 
+        from contactbench.data.kernels import gaz_friction, transposed_product
+
         model, data = self.model.model, self._data
+        dq = np.ascontiguousarray(dq, dtype=np.float64)
         M = pin.crba(model, data, q)
-        C = pin.computeCoriolisMatrix(model, data, q, dq)
+        ctdq, tau_f = np.empty(len(dq)), np.empty(len(dq))
+        transposed_product(pin.computeCoriolisMatrix(model, data, q, dq), dq, ctdq)
         g = pin.computeGeneralizedGravity(model, data, q)
-        return M, C.T @ dq, g, self.model.friction_torque(dq)
+        gaz_friction(dq, *self.model.friction_parameters, tau_f)
+        return M, ctdq, g, tau_f
 
     def _terms(self, q: np.ndarray, dq: np.ndarray, tau_J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Momentum p = M dq and observer input u = tau_J - tau_f + C^T dq - g."""
+        from contactbench.data.kernels import matrix_product
+
         M, ctdq, g, tau_f = self._dynamics(q, dq)
         u = tau_J + ctdq - g
         if self.friction:
             u = u - tau_f
-        return M @ dq, u
+        p = np.empty(len(ctdq))
+        matrix_product(M, np.ascontiguousarray(dq, dtype=np.float64), p)
+        return p, u
 
     def reset(self, model, t: float, q: np.ndarray, dq: np.ndarray, tau_J: np.ndarray) -> np.ndarray:
         """Start a run on ``model`` at a recording's first sample; the residual starts at zero."""
@@ -186,20 +196,74 @@ class MomentumObserver(ResidualEstimator):
             raise DetectorError(f"discretization must be 'euler' or 'exact', got {self.discretization!r}")
         self._gain = _per_joint(self.gain, self.model.n_joints, "gain")
         p, _ = self._terms(q, dq, tau_J)
-        self.integral = p.copy()  # Euler: I_0 = p_0, so r_0 = 0 at any initial velocity
-        self.p_previous = p
-        self.r = np.zeros(self.model.n_joints)  # De Luca sign
+        # one state array for the compiled step (observers.kernels); its rows stay readable here
+        self._state = np.zeros((5, self.model.n_joints))
+        self._state[0] = p  # Euler: I_0 = p_0, so r_0 = 0 at any initial velocity
+        self._state[1] = p
+        self._friction = np.array(self.model.friction_parameters)
+        self._use_friction = bool(self.friction)
+        self._exact = self.discretization == "exact"
+
+    @property
+    def integral(self) -> np.ndarray:
+        """I_k of the Euler form (N m s)."""
+        return self._state[0]
+
+    @property
+    def p_previous(self) -> np.ndarray:
+        """Momentum p = M dq of the latest sample (N m s)."""
+        return self._state[1]
+
+    @property
+    def r(self) -> np.ndarray:
+        """Latest residual in De Luca's sign (the torque applied to the robot), Nm."""
+        return self._state[2]
 
     def _update(self, dt, q, dq, tau_J) -> np.ndarray:
-        p, u = self._terms(q, dq, tau_J)
-        if self.discretization == "euler":
-            self.integral = self.integral + dt * (u + self.r)
-            self.r = self._gain * (p - self.integral)
-        else:
-            decay = np.exp(-self._gain * dt)
-            self.r = decay * self.r + (1.0 - decay) * ((p - self.p_previous) / dt - u)
-            self.p_previous = p
-        return -self.r
+        # the hot path of streaming: three Pinocchio calls and one compiled step
+        crba, coriolis, gravity, step, stream_step = _momentum_kernels()
+        out = np.empty(len(self._gain))
+        if self._precomputed is not None:
+            k, terms = self._cursor, self._precomputed
+            step(terms.M[k], terms.ctdq[k], terms.g[k], terms.friction[k], dq, tau_J, self._use_friction, dt,
+                 self._gain, self._exact, self._state, out)
+            return out
+        model, data = self.model.model, self._data
+        stream_step(crba(model, data, q), coriolis(model, data, q, dq), gravity(model, data, q), dq, tau_J,
+                    self._friction, self._use_friction, dt, self._gain, self._exact, self._state, out)
+        return out
+
+    def run(self, model, recording) -> np.ndarray:
+        """Estimates over a whole recording, one compiled pass over its shared rigid-body terms; equals streaming."""
+        from contactbench.data.robot import dynamics_terms
+        from contactbench.observers.kernels import momentum_run
+
+        out = np.empty((recording.n_samples, model.n_joints))
+        terms = dynamics_terms(model, recording.q, recording.dq)
+        self._precomputed, self._cursor = terms, 0
+        try:
+            out[0] = self.reset(model, recording.t[0], recording.q[0], recording.dq[0], recording.tau_J[0])
+        finally:
+            self._precomputed = None
+        t = np.ascontiguousarray(recording.t, dtype=np.float64)
+        if np.any(np.diff(t) <= 0):
+            raise ValueError(f"recording {recording.name!r}: time must increase")
+        momentum_run(terms.M, terms.ctdq, terms.g, terms.friction, np.ascontiguousarray(recording.dq, dtype=np.float64),
+                     np.ascontiguousarray(recording.tau_J, dtype=np.float64), t, bool(self.friction), self._gain,
+                     self.discretization == "exact", self._state, out)
+        self.t = float(t[-1])
+        self.residual = out[-1].copy()
+        return out
+
+
+@lru_cache(maxsize=1)
+def _momentum_kernels():
+    """Pinocchio's crba, Coriolis matrix and gravity, and the compiled momentum steps (imported once)."""
+    import pinocchio as pin
+
+    from contactbench.observers.kernels import momentum_step, momentum_stream_step
+
+    return pin.crba, pin.computeCoriolisMatrix, pin.computeGeneralizedGravity, momentum_step, momentum_stream_step
 
 
 class SecondOrderMomentumObserver(ResidualEstimator):

@@ -107,12 +107,22 @@ class DecisionRule(Params, ABC):
     def step(self, residual: np.ndarray, dq: np.ndarray) -> float:
         """Score of one sample; > 1 means contact."""
 
+    def scores(self, residual: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Scores of consecutive samples (N, c) and (N, n), equal to `step` on each in turn.
+
+        Memoryless rules compute them in one array operation; stateful ones step.
+        """
+        return np.array([self.step(r, v) for r, v in zip(residual, dq)], dtype=np.float64).reshape(len(residual))
+
 
 class KSigma(DecisionRule):
     """Constant per-joint thresholds: score = max_j |r_j| / (scale theta_j), theta_j = k sigma_j or given."""
 
     def step(self, residual, dq) -> float:
         return float(threshold_score(residual, self.scale * self.thresholds_))
+
+    def scores(self, residual, dq) -> np.ndarray:
+        return threshold_score(residual, self.scale * self.thresholds_)
 
 
 class VelocityRule(DecisionRule):
@@ -132,9 +142,12 @@ class VelocityRule(DecisionRule):
         self.slope_ = np.maximum((excess * v).sum(0) / np.maximum((v * v).sum(0), 1e-12), 0.0)
 
     def step(self, residual, dq) -> float:
-        speed = np.abs(dq) if residual.size == dq.size else np.full(residual.size, np.abs(dq).max())
+        return float(self.scores(residual[None], dq[None])[0])
+
+    def scores(self, residual, dq) -> np.ndarray:
+        speed = np.abs(dq) if residual.shape == dq.shape else np.abs(dq).max(axis=-1, keepdims=True)
         theta = self.scale * np.maximum(self.k * (self.rest_std_ + self.slope_ * speed), self.floor)
-        return float(np.max(np.abs(residual) / theta))
+        return np.max(np.abs(residual) / theta, axis=-1)
 
 
 class BandRule(DecisionRule):
@@ -230,3 +243,18 @@ class Hysteresis:
             if self.run >= self.dwell:
                 self.active = True
         return self.active
+
+    def steps(self, scores: np.ndarray) -> np.ndarray:
+        """`step` over consecutive scores, as a boolean array (the state carries on after it)."""
+        out = np.empty(len(scores), dtype=bool)
+        active, run, release, dwell = self.active, self.run, self.release, self.dwell
+        for k, score in enumerate(scores.tolist()):
+            if active:
+                active = score >= release
+                run = 0
+            else:
+                run = run + 1 if score > 1.0 else 0
+                active = run >= dwell
+            out[k] = active
+        self.active, self.run = active, run
+        return out

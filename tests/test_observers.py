@@ -1,5 +1,6 @@
 """Model-based residual estimators and decision rules, against known truth."""
 
+import functools
 import math
 
 import numpy as np
@@ -161,6 +162,36 @@ def test_hysteresis_and_dwell():
     assert out == [False, False, False, True, True, True, False, False]
 
 
+def test_dynamics_terms_are_shared_across_processes_through_the_cache(real_trials):
+    """A fresh process reads the stored terms (equal to a new pass); a damaged file is recomputed."""
+    from contactbench.data import robot as robot_module
+    from contactbench.data.robot import dynamics_terms
+
+    rec = real_trials["a4"].slice(0, 300)
+    first = dynamics_terms(NOMINAL, rec.q, rec.dq)
+    robot_module._TERMS.clear()  # what another worker process starts with
+    again = dynamics_terms(NOMINAL, rec.q, rec.dq)
+    assert again is not first
+    for name in ("M", "ctdq", "g", "friction"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(first, name))
+    [stored] = [p for p in robot_module._terms_path(next(iter(robot_module._TERMS))).parent.glob("*.npz")
+                if p.name.startswith(NOMINAL.key[:20]) and next(iter(robot_module._TERMS))[1] in p.name]
+    stored.write_bytes(b"damaged")
+    robot_module._TERMS.clear()
+    np.testing.assert_array_equal(dynamics_terms(NOMINAL, rec.q, rec.dq).M, first.M)
+
+
+def test_momentum_observer_state_stays_inspectable_after_each_step(real_trials):
+    rec = real_trials["a4"].slice(0, 50)
+    observer = MomentumObserver(gain=30.0)
+    observer.reset(NOMINAL, rec.t[0], rec.q[0], rec.dq[0], rec.tau_J[0])
+    for k in range(1, 50):
+        residual = observer.update(rec.t[k], rec.q[k], rec.dq[k], rec.tau_J[k])
+    np.testing.assert_array_equal(residual, -observer.r)
+    np.testing.assert_allclose(observer.r, 30.0 * (observer.p_previous - observer.integral), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(observer.p_previous, NOMINAL.mass_matrix(rec.q[49]) @ rec.dq[49], rtol=1e-12, atol=1e-12)
+
+
 def test_one_dynamics_pass_per_recording_and_model(real_trials):
     """Every estimator run on a recording and model shares one set of rigid-body terms; batch still equals streaming."""
     from contactbench.data.robot import dynamics_terms
@@ -170,7 +201,8 @@ def test_one_dynamics_pass_per_recording_and_model(real_trials):
     assert dynamics_terms(NOMINAL, rec.q, rec.dq) is first
     other = RobotModel.for_robot("panda", hand=False)
     assert other.key != NOMINAL.key and dynamics_terms(other, rec.q, rec.dq) is not first
-    for cls in (MomentumObserver, KalmanObserver, EnergyObserver, DirectResidual):
+    exact = functools.partial(MomentumObserver, discretization="exact")
+    for cls in (MomentumObserver, exact, KalmanObserver, EnergyObserver, DirectResidual):
         estimator = cls()
         streamed = [estimator.reset(NOMINAL, rec.t[0], rec.q[0], rec.dq[0], rec.tau_J[0])]
         streamed += [estimator.update(rec.t[k], rec.q[k], rec.dq[k], rec.tau_J[k]) for k in range(1, rec.n_samples)]

@@ -1,0 +1,40 @@
+"""Compiled per-sample helpers of the rigid-body terms (numba).
+
+The streaming step and the batch pass of every residual estimator call these same
+functions, so the two agree bit for bit (a BLAS product would sum in another order).
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+
+@njit(cache=True)
+def transposed_product(C, v, out):
+    """out = C^T v for a square C (n, n) and v (n,)."""
+    n = v.shape[0]
+    for i in range(n):
+        total = 0.0
+        for j in range(n):
+            total += C[j, i] * v[j]
+        out[i] = total
+
+
+@njit(cache=True)
+def matrix_product(M, v, out):
+    """out = M v for a square M (n, n) and v (n,)."""
+    n = v.shape[0]
+    for i in range(n):
+        total = 0.0
+        for j in range(n):
+            total += M[i, j] * v[j]
+        out[i] = total
+
+
+@njit(cache=True)
+def gaz_friction(dq, p1, p2, p3, offset, out):
+    """Gaz et al. 2019 link-side friction p1 / (1 + exp(-p2 (dq + p3))) - offset per joint, Nm (zeros for p1 = 0)."""
+    for i in range(dq.shape[0]):
+        out[i] = p1[i] / (1.0 + math.exp(-p2[i] * (dq[i] + p3[i]))) - offset[i]

@@ -1,0 +1,58 @@
+"""Compiled steps of the first-order momentum observer (numba), shared by streaming and batch.
+
+`momentum_step` is one step from a sample's rigid-body terms; `momentum_stream_step`
+first forms C^T dq and the friction torque from Pinocchio's Coriolis matrix with the
+helpers `contactbench.data.robot.dynamics_terms` uses, and `momentum_run` steps over a
+whole recording's precomputed terms. Every path performs the same floating-point
+operations in the same order, so a stream and a batch run agree bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from contactbench.data.kernels import gaz_friction, transposed_product
+
+#: Rows of the observer's state array: the integral I, the previous momentum p, the residual r
+#: (De Luca sign), then two scratch rows (C^T dq and tau_f of the current sample).
+INTEGRAL, PREVIOUS, RESIDUAL, CTDQ, FRICTION = range(5)
+
+
+@njit(cache=True)
+def momentum_step(M, ctdq, g, tau_f, dq, tau_J, use_friction, dt, gain, exact, state, out):
+    """One step: p = M dq, u = tau_J + C^T dq - g (- tau_f), then Euler or zero-order-hold update; out = -r."""
+    n = dq.shape[0]
+    for i in range(n):
+        p = 0.0
+        for j in range(n):
+            p += M[i, j] * dq[j]
+        u = tau_J[i] + ctdq[i] - g[i]
+        if use_friction:
+            u = u - tau_f[i]
+        if exact:
+            decay = math.exp(-gain[i] * dt)
+            r = decay * state[RESIDUAL, i] + (1.0 - decay) * ((p - state[PREVIOUS, i]) / dt - u)
+        else:
+            state[INTEGRAL, i] = state[INTEGRAL, i] + dt * (u + state[RESIDUAL, i])
+            r = gain[i] * (p - state[INTEGRAL, i])
+        state[PREVIOUS, i] = p
+        state[RESIDUAL, i] = r
+        out[i] = -r
+
+
+@njit(cache=True)
+def momentum_stream_step(M, C, g, dq, tau_J, friction, use_friction, dt, gain, exact, state, out):
+    """`momentum_step` from Pinocchio's M, C (Coriolis matrix) and g; friction rows (p1, p2, p3, offset)."""
+    transposed_product(C, dq, state[CTDQ])
+    gaz_friction(dq, friction[0], friction[1], friction[2], friction[3], state[FRICTION])
+    momentum_step(M, state[CTDQ], g, state[FRICTION], dq, tau_J, use_friction, dt, gain, exact, state, out)
+
+
+@njit(cache=True)
+def momentum_run(M, ctdq, g, tau_f, dq, tau_J, t, use_friction, gain, exact, state, out):
+    """`momentum_step` over samples 1..N-1 of a recording's terms (state started on sample 0)."""
+    for k in range(1, dq.shape[0]):
+        momentum_step(M[k], ctdq[k], g[k], tau_f[k], dq[k], tau_J[k], use_friction, t[k] - t[k - 1], gain, exact,
+                      state, out[k])
