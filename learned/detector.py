@@ -26,6 +26,7 @@ agree to about 1e-6 in probability.
 
 from __future__ import annotations
 
+import itertools
 from collections import deque
 from typing import Any
 
@@ -36,7 +37,7 @@ from contactbench.data.errors import DetectorError
 from contactbench.data.params import BOOLEAN, OPTIONAL_BOOLEAN, number, one_of
 from contactbench.learned.models import ARCHITECTURES
 from contactbench.data.recording import Recording, RecordingMeta, Sample, touched_bodies
-from contactbench.representations.spectral import REPRESENTATIONS
+from contactbench.representations.spectral import NPERSEG, REPRESENTATIONS
 from contactbench.representations.windows import (
     LEVEL_MODES,
     TRAIN_HOP,
@@ -50,6 +51,8 @@ from contactbench.representations.windows import (
 
 #: Windows per batch in `process`: small enough to stay in cache (big batches pay for page faults).
 BATCH = 256
+#: Axis of time in a ConvClassifier's activations per representation, for hop-1 streaming.
+STREAMING_TIME_AXIS = {"stft": 4, "stt": 3, "rt": 2}
 
 
 def _dominant_gesture(recording: Recording) -> int:
@@ -240,6 +243,7 @@ class WindowedDetector(Detector):
         self._buffer: deque[np.ndarray] = deque(maxlen=WINDOW)
         self._history: deque[int] = deque(maxlen=self.vote)
         self._seen = 0
+        self._streamer = None
         self._stream_level = None
         self._stream_observer = None
         if self.tau_ext_source == "momentum":
@@ -271,13 +275,20 @@ class WindowedDetector(Detector):
             return None
         if self._seen == 1 and sample.q.size != self.n_joints_:
             raise DetectorError(f"sample has {sample.q.size} joints, {type(self).__name__} was trained on {self.n_joints_}")
-        window = self._represent(np.array(self._buffer).T[None])  # (1, channels, 28) represented
-        proba = self._predict_proba(window)
+        proba = self._window_proba()
         label = int(self._labels(proba)[0])
         self._history.append(label)
         voted = vote(list(self._history))
-        link = int(self._links(window)[0]) if self._isolating and voted != 0 else -1
+        link = int(self._links(self._window())[0]) if self._isolating and voted != 0 else -1
         return self._decision(sample.t, voted, float(self._contact_score(proba)[0]), link)
+
+    def _window(self) -> np.ndarray:
+        """The latest window of the stream, represented: (1, ...)."""
+        return self._represent(np.array(self._buffer).T[None])
+
+    def _window_proba(self) -> np.ndarray:
+        """Class probabilities (1, classes) of the latest window of the stream."""
+        return self._predict_proba(self._window())
 
     # --------------------------------------------------------------- batch
     def _process(self, recording: Recording) -> Decisions:
@@ -421,6 +432,26 @@ class NetworkDetector(WindowedDetector):
 
     def _predict_link_proba(self, X: np.ndarray) -> np.ndarray:
         return self._softmax(self.link_network_, X, self.threads)
+
+    def _window_proba(self) -> np.ndarray:
+        """At hop 1 a convolutional network streams (`learned.networks.StreamingConv`): each window
+        after the first costs one new slice per layer instead of the whole window."""
+        if self.hop != 1 or self.representation not in STREAMING_TIME_AXIS:
+            return super()._window_proba()
+        import torch
+
+        from contactbench.learned.networks import StreamingConv
+        from contactbench.representations.spectral import newest_slice
+
+        if self._streamer is None:
+            torch.set_num_threads(self.threads)
+            self._streamer = StreamingConv(self.network_, STREAMING_TIME_AXIS[self.representation])
+            logits = self._streamer.start(torch.from_numpy(self._window()))
+        else:
+            recent = np.array(list(itertools.islice(self._buffer, WINDOW - NPERSEG, WINDOW))).T  # (channels, 16)
+            column = newest_slice(self.representation, recent).astype(np.float32)[None]
+            logits = self._streamer.push(torch.from_numpy(column))
+        return torch.softmax(logits, dim=1).numpy()
 
 
 class KNNDetector(WindowedDetector):

@@ -104,3 +104,77 @@ class LSTMClassifier(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         out, _ = self.lstm(x)
         return self.fc(out[:, -1, :])
+
+
+class StreamingConv:
+    """A `ConvClassifier` evaluated window after window at hop 1, one new time slice at a time.
+
+    Consecutive windows at hop 1 share all but their newest slice along time (an STFT frame,
+    or a raw sample for STT and RT). A convolution without padding maps slices to slices
+    that depend only on the kernel's extent along time, so the next window's activations are
+    the previous ones shifted by one slice plus one new slice per layer, and the global max
+    pool is the max over the per-slice maxima of the last window. Each layer's new slice is
+    one convolution over the spatial axes, its last ``extent`` input slices stacked as
+    channels (time-major, the kernel rearranged to match). `start` runs the full network on
+    a first window; `push` then costs one output slice per layer. Equal to ``net(x)`` up to
+    float rounding (tested to 1e-5).
+
+    Parameters
+    ----------
+    net : ConvClassifier
+    time_axis : int
+        Axis of time in the network's 5-D activations (B, C, D, H, W): 4 for STFT frames,
+        2 for the raw stack; the Hankel STT path always streams its raw samples.
+    """
+
+    def __init__(self, net: ConvClassifier, time_axis: int):
+        self.net = net
+        with torch.no_grad():
+            if net.hankel:  # activations (B, C, depth, time); kernels (O, C, d, 5)
+                self.axis = 3
+                weights = [(_antidiagonal_kernel(conv), conv.bias) for conv in net.convs]
+            else:
+                self.axis = time_axis
+                weights = [(conv.weight, conv.bias) for conv in net.convs]
+            self.extents = [weight.shape[self.axis] for weight, _ in weights]
+            self.kernels = []
+            for weight, bias in weights:
+                moved = weight.movedim(self.axis, 1)  # (O, extent, C, rest...)
+                self.kernels.append((moved.reshape(moved.shape[0], -1, *moved.shape[3:]).contiguous(),
+                                     bias.detach().clone()))
+        self.conv = F.conv1d if len(self.kernels[0][0].shape) == 3 else F.conv2d
+
+    def _slices(self, h: torch.Tensor, count: int) -> list[torch.Tensor]:
+        size = h.shape[self.axis]
+        return [h.select(self.axis, i).contiguous() for i in range(size - count, size)]
+
+    def start(self, x: torch.Tensor) -> torch.Tensor:
+        """Logits of a first window ``x`` (1, ...) in the network's input layout; keeps its activations."""
+        with torch.inference_mode():
+            h = StreamingConv._raw(x) if self.net.hankel else x.unsqueeze(1)
+            self.inputs = []
+            for conv, extent in zip(self.net.convs, self.extents):
+                self.inputs.append(self._slices(h, extent - 1))
+                if self.net.hankel:
+                    h = torch.relu(F.conv2d(h, _antidiagonal_kernel(conv), conv.bias))
+                else:
+                    h = torch.relu(_conv3d_as_2d(h, conv) if h.shape[0] <= SMALL_BATCH else conv(h))
+            self.maxima = [s.flatten(2).amax(dim=2) for s in self._slices(h, h.shape[self.axis])]
+            return self.net.fc(torch.stack(self.maxima).amax(dim=0))
+
+    def push(self, column: torch.Tensor) -> torch.Tensor:
+        """Logits of the next window from its newest input slice, (1, C, spatial...) without the time axis."""
+        with torch.inference_mode():
+            h = column
+            for k, (kernel, bias) in enumerate(self.kernels):
+                self.inputs[k].append(h)
+                h = torch.relu(self.conv(torch.cat(self.inputs[k], dim=1), kernel, bias))
+                del self.inputs[k][0]
+            self.maxima.append(h.flatten(2).amax(dim=2))
+            del self.maxima[0]
+            return self.net.fc(torch.stack(self.maxima).amax(dim=0))
+
+    @staticmethod
+    def _raw(stt: torch.Tensor) -> torch.Tensor:
+        """The raw window (B, 1, channels, 28) under an STT pseudo-spectrogram, as the Hankel path reads it."""
+        return torch.cat([stt[:, :, :, 0], stt[:, :, -1, 1:]], dim=2).unsqueeze(1)

@@ -64,6 +64,24 @@ def flat(windows: np.ndarray) -> np.ndarray:
     return lstm(windows).reshape(windows.shape[0], -1)
 
 
+def newest_slice(name: str, recent: np.ndarray) -> np.ndarray:
+    """The newest time slice of a representation, from a window's last 16 samples (4n, 16).
+
+    Shaped as one input channel of the networks: ``stft`` (1, 4n, 9) the newest frame,
+    ``stt`` (1, 4n) the newest raw sample (the Hankel path streams raw samples), ``rt``
+    (1, n, 4) the newest sample. Equal to the matching slice of the whole window's
+    representation (the frame is the same transform of the same samples).
+    """
+    if name == "stft":
+        window = _hamming()
+        return np.abs(np.fft.rfft(recent * window, axis=-1) / window.sum())[None]
+    if name == "stt":
+        return recent[None, :, -1]
+    if name == "rt":
+        return recent[:, -1].reshape(1, -1, 4)
+    raise ValueError(f"representation {name!r} has no streaming slice")
+
+
 REPRESENTATIONS = {"stft": stft, "stt": stt, "rt": rt, "lstm": lstm, "flat": flat}
 
 

@@ -46,6 +46,38 @@ def test_fast_paths_equal_the_plain_conv3d(name):
         assert torch.allclose(torch.cat([net(x[i:i + 1]) for i in range(16)]), plain, atol=1e-5)  # batch-1 path
 
 
+@pytest.mark.parametrize("name", [n for n in ARCHITECTURES if n != "lstm"])
+def test_hop_one_streaming_equals_the_whole_window(name):
+    """Each new slice through StreamingConv gives the logits of the whole shifted window."""
+    from contactbench.learned.detector import STREAMING_TIME_AXIS
+    from contactbench.learned.networks import StreamingConv
+    from contactbench.representations.spectral import NPERSEG, newest_slice
+
+    torch.manual_seed(0)
+    net = build_network(name, 4, 7).eval()
+    representation = ARCHITECTURES[name].representation
+    signal = np.random.default_rng(2).normal(size=(28, 90))
+    streamer = StreamingConv(net, STREAMING_TIME_AXIS[representation])
+    whole = [REPRESENTATIONS[representation](signal[None, :, end - 28:end]).astype(np.float32) for end in range(28, 91)]
+    streamed = [streamer.start(torch.from_numpy(whole[0]))]
+    for end in range(29, 91):
+        column = newest_slice(representation, signal[:, end - NPERSEG:end]).astype(np.float32)[None]
+        streamed.append(streamer.push(torch.from_numpy(column)))
+    with torch.no_grad():
+        reference = torch.cat([net(torch.from_numpy(window)) for window in whole])
+    assert torch.allclose(torch.cat(streamed), reference, atol=1e-5)
+
+
+def test_hop_one_detectors_stream_as_they_batch(small_sim):
+    from contactbench.data.detector import stream
+
+    train, test = small_sim
+    for name in ("stft3dcnn", "stt3dcnn", "rt3dcnn"):
+        detector = registry.make(name, hop=1, max_epochs=2, static_level="start").fit(train)
+        detector.reset(test[0].meta)
+        assert stream(detector, test[0]).equals(detector.process(test[0]), atol=1e-5)
+
+
 def test_vote():
     assert vote([1]) == 1 and vote([2, 2, 3]) == 2 and vote([1, 2, 2]) == 2
     assert vote([1, 2, 3]) == 3  # three-way tie: the newest window
