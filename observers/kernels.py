@@ -56,3 +56,29 @@ def momentum_run(M, ctdq, g, tau_f, dq, tau_J, t, use_friction, gain, exact, sta
     for k in range(1, dq.shape[0]):
         momentum_step(M[k], ctdq[k], g[k], tau_f[k], dq[k], tau_J[k], use_friction, t[k] - t[k - 1], gain, exact,
                       state, out[k])
+
+
+@njit(cache=True)
+def band_scores(residual, thresholds, alpha, track, out):
+    """`thresholds.BandRule.step` over consecutive samples: the score on r minus a tracker that
+    follows r (gain ``alpha``) only while the score stays <= 1; ``track`` carries on in place."""
+    for k in range(residual.shape[0]):
+        score = 0.0
+        for i in range(residual.shape[1]):
+            score = max(score, abs(residual[k, i] - track[i]) / thresholds[i])
+        out[k] = score
+        if score <= 1.0:
+            for i in range(residual.shape[1]):
+                track[i] = track[i] + alpha * (residual[k, i] - track[i])
+
+
+@njit(cache=True)
+def cusum_scores(x, drift, level, up, down, out):
+    """`thresholds.CusumRule.step` over consecutive samples of x = r / sigma; ``up``/``down`` carry on in place."""
+    for k in range(x.shape[0]):
+        largest = 0.0
+        for i in range(x.shape[1]):
+            up[i] = min(max(0.0, up[i] + x[k, i] - drift), 2 * level)
+            down[i] = min(max(0.0, down[i] - x[k, i] - drift), 2 * level)
+            largest = max(largest, up[i], down[i])
+        out[k] = largest / level

@@ -110,7 +110,8 @@ class DecisionRule(Params, ABC):
     def scores(self, residual: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Scores of consecutive samples (N, c) and (N, n), equal to `step` on each in turn.
 
-        Memoryless rules compute them in one array operation; stateful ones step.
+        Memoryless rules compute them in one array operation, stateful ones in one compiled
+        loop (`contactbench.observers.kernels`) that `step` also runs, one sample long.
         """
         return np.array([self.step(r, v) for r, v in zip(residual, dq)], dtype=np.float64).reshape(len(residual))
 
@@ -170,13 +171,18 @@ class BandRule(DecisionRule):
         self.track = None
 
     def step(self, residual, dq) -> float:
+        return float(self.scores(np.asarray(residual, dtype=np.float64)[None], dq)[0])
+
+    def scores(self, residual, dq) -> np.ndarray:
+        from contactbench.observers.kernels import band_scores
+
+        residual = np.ascontiguousarray(residual, dtype=np.float64)
         if self.track is None:
-            self.track = residual.copy()
-        score = float(np.max(np.abs(residual - self.track) / (self.scale * self.thresholds_)))
-        if score <= 1.0:  # follow slow drift only while no contact
-            alpha = 1.0 - np.exp(-2 * np.pi * self.cutoff * self.dt)
-            self.track = self.track + alpha * (residual - self.track)
-        return score
+            self.track = residual[0].copy()
+        alpha = 1.0 - np.exp(-2 * np.pi * self.cutoff * self.dt)  # follow slow drift only while no contact
+        out = np.empty(len(residual))
+        band_scores(residual, self.scale * self.thresholds_, float(alpha), self.track, out)
+        return out
 
 
 class CusumRule(DecisionRule):
@@ -204,14 +210,18 @@ class CusumRule(DecisionRule):
         self.down = None
 
     def step(self, residual, dq) -> float:
-        x = residual / np.maximum(self.noise_std_, self.floor / max(self.k, 1e-9))
+        return float(self.scores(np.asarray(residual, dtype=np.float64)[None], dq)[0])
+
+    def scores(self, residual, dq) -> np.ndarray:
+        from contactbench.observers.kernels import cusum_scores
+
+        x = np.ascontiguousarray(residual / np.maximum(self.noise_std_, self.floor / max(self.k, 1e-9)), dtype=np.float64)
         if self.up is None:
-            self.up = np.zeros_like(x)
-            self.down = np.zeros_like(x)
-        h = self.scale * self.level
-        self.up = np.minimum(np.maximum(0.0, self.up + x - self.drift), 2 * h)
-        self.down = np.minimum(np.maximum(0.0, self.down - x - self.drift), 2 * h)
-        return float(max(self.up.max(), self.down.max()) / h)
+            self.up = np.zeros(x.shape[1])
+            self.down = np.zeros(x.shape[1])
+        out = np.empty(len(x))
+        cusum_scores(x, float(self.drift), float(self.scale * self.level), self.up, self.down, out)
+        return out
 
 
 class Hysteresis:
