@@ -483,28 +483,55 @@ class KNNDetector(WindowedDetector):
         return {"max_k": 5, "hop": 2}
 
     def _train(self, X, y, groups) -> None:
-        from sklearn.model_selection import GridSearchCV, GroupKFold
+        from sklearn.model_selection import GroupKFold
         from sklearn.neighbors import KNeighborsClassifier
         from sklearn.pipeline import make_pipeline
         from sklearn.preprocessing import StandardScaler
 
-        pipeline = make_pipeline(StandardScaler(), KNeighborsClassifier())
-        grid = {"kneighborsclassifier__n_neighbors": list(range(1, self.max_k + 1)),
-                "kneighborsclassifier__weights": ["uniform", "distance"]}
         folds = min(5, len(np.unique(groups)))
+        best = {"n_neighbors": 5, "weights": "uniform"}
         if folds >= 2:
-            search = GridSearchCV(pipeline, grid, cv=GroupKFold(n_splits=folds), n_jobs=1)
-            search.fit(X, y, groups=groups)
-            self.model_ = search.best_estimator_
-            self.best_params_ = {k.split("__")[1]: v for k, v in search.best_params_.items()}
-        else:
-            self.model_ = pipeline.fit(X, y)
-            self.best_params_ = {"n_neighbors": 5, "weights": "uniform"}
+            candidates = [(k, weights) for k in range(1, self.max_k + 1) for weights in ("uniform", "distance")]
+            scores = np.zeros(len(candidates))
+            for train, test in GroupKFold(n_splits=folds).split(X, y, groups):
+                scaler = StandardScaler().fit(X[train])
+                knn = KNeighborsClassifier(n_neighbors=min(self.max_k, len(train))).fit(scaler.transform(X[train]),
+                                                                                       y[train])
+                distances, neighbours = knn.kneighbors(scaler.transform(X[test]))
+                labels = np.searchsorted(knn.classes_, y[train])[neighbours]  # (queries, max_k) class indices
+                for c, (k, weights) in enumerate(candidates):
+                    predicted = knn.classes_[_neighbour_vote(labels[:, :k], distances[:, :k], weights,
+                                                             len(knn.classes_))]
+                    scores[c] += np.mean(predicted == y[test]) / folds
+            best = dict(zip(("n_neighbors", "weights"), candidates[int(np.argmax(scores))]))
+        self.model_ = make_pipeline(StandardScaler(), KNeighborsClassifier(**best)).fit(X, y)
+        self.best_params_ = best
 
     def _predict_proba(self, X: np.ndarray) -> np.ndarray:
         proba = np.zeros((len(X), len(self.classes_)))
         proba[:, self.model_.classes_] = self.model_.predict_proba(X.astype(np.float64))
         return proba
+
+
+def _neighbour_vote(labels: np.ndarray, distances: np.ndarray, weights: str, n_classes: int) -> np.ndarray:
+    """The class index scikit-learn's KNeighborsClassifier predicts from given neighbours (ties: the lowest).
+
+    One k-nearest query with the largest k then scores every (k, weights) of the grid search
+    (GridSearchCV refits and queries once per candidate and fold): uniform votes count, distance
+    votes weigh 1 / d, and a neighbour at distance 0 takes all the weight.
+    """
+    if weights == "uniform":
+        votes = np.ones(labels.shape)
+    else:
+        with np.errstate(divide="ignore"):
+            votes = 1.0 / distances
+        exact = np.isinf(votes)
+        rows = exact.any(axis=1)
+        votes[rows] = exact[rows]
+    tally = np.zeros((len(labels), n_classes))
+    for column in range(labels.shape[1]):
+        tally[np.arange(len(labels)), labels[:, column]] += votes[:, column]
+    return np.argmax(tally, axis=1)
 
 
 class MiniRocketDetector(WindowedDetector):

@@ -78,6 +78,28 @@ def test_hop_one_detectors_stream_as_they_batch(small_sim):
         assert stream(detector, test[0]).equals(detector.process(test[0]), atol=1e-5)
 
 
+def test_knn_grid_search_from_one_neighbour_query_equals_gridsearchcv():
+    from sklearn.model_selection import GridSearchCV, GroupKFold
+    from sklearn.neighbors import KNeighborsClassifier
+    from sklearn.pipeline import make_pipeline
+    from sklearn.preprocessing import StandardScaler
+
+    from contactbench.learned.detector import KNNDetector
+
+    rng = np.random.default_rng(0)
+    grid = {"kneighborsclassifier__n_neighbors": list(range(1, 13)), "kneighborsclassifier__weights": ["uniform", "distance"]}
+    for trial in range(4):
+        X = rng.normal(size=(600, 30)).astype(np.float32)
+        y = (X[:, 0] + rng.normal(scale=0.8, size=600) > 0).astype(int) + 2 * (X[:, 1] > 1.2)
+        groups = np.repeat(np.arange(6), 100).astype(str)
+        detector = KNNDetector(max_k=12)
+        detector._train(X, y, groups)
+        search = GridSearchCV(make_pipeline(StandardScaler(), KNeighborsClassifier()), grid,
+                              cv=GroupKFold(n_splits=5)).fit(X, y, groups=groups)
+        assert detector.best_params_ == {k.split("__")[1]: v for k, v in search.best_params_.items()}
+        np.testing.assert_array_equal(detector.model_.predict(X), search.best_estimator_.predict(X))
+
+
 def test_vote():
     assert vote([1]) == 1 and vote([2, 2, 3]) == 2 and vote([1, 2, 2]) == 2
     assert vote([1, 2, 3]) == 3  # three-way tie: the newest window
