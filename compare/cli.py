@@ -402,7 +402,7 @@ def run_params(names: list[str], param: list[str] | None, config: list[Path] | N
 @_user_errors
 def run(
     detectors: Annotated[list[str], typer.Option("--detectors", "-d", help="detector names or 'all' (repeatable)")] = ["all"],
-    protocol: Annotated[str, typer.Option(help="built-in exp1, exp2, lopo, exp3, real-contact, real-loto, or a protocol .toml file")] = "exp2",
+    protocol: Annotated[str, typer.Option(help="built-in exp1, exp2, exp3, lopo, motion, real-contact, real-loto, real-locations, poses, locations, robots, or a protocol .toml file")] = "exp2",
     data: Annotated[Optional[Path], typer.Option(help="dataset folder (default: the built-in dataset)")] = None,
     out: Annotated[Optional[Path], typer.Option("--out", "-o", help="report folder (default reports/<protocol>)")] = None,
     seed: Annotated[int, typer.Option(help="seeds every detector that takes one")] = 0,

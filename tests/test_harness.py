@@ -146,7 +146,8 @@ def test_protocol_folds():
 
 
 def test_builtin_protocols_are_shipped_files():
-    assert set(builtin_protocols()) == {"exp1", "exp2", "exp3", "lopo", "motion", "real-contact", "real-locations", "real-loto"}
+    assert set(builtin_protocols()) == {"exp1", "exp2", "exp3", "lopo", "motion", "real-contact", "real-locations", "real-loto",
+                                        "poses", "locations", "robots"}
     for name in builtin_protocols():
         assert load_protocol(name).name == name
 
