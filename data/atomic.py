@@ -1,4 +1,4 @@
-"""Atomic, non-clobbering file output: write a temporary file, then rename it."""
+"""Atomic, non-clobbering output: write a temporary file (or folder), then rename it."""
 
 from __future__ import annotations
 
@@ -40,6 +40,29 @@ def atomic_output(path: str | os.PathLike, *, force: bool = True) -> Iterator[Pa
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+@contextmanager
+def atomic_folder(path: str | os.PathLike, *, force: bool = False) -> Iterator[Path]:
+    """Yield an empty staging folder beside ``path``; it replaces ``path`` if the block succeeds.
+
+    The folder is complete or absent: a failed block leaves ``path`` as it was and no staging behind.
+    """
+    import shutil
+
+    path = Path(path)
+    if path.exists() and not force:
+        raise OutputExistsError(f"{path}: already exists (use --force to replace it)")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
+    try:
+        yield staging
+        if path.exists():
+            shutil.rmtree(path)
+        os.replace(staging, path)
+    finally:
+        if staging.exists():
+            shutil.rmtree(staging)
 
 
 def plain(value: Any, *, drop_none: bool = False) -> Any:

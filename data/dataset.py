@@ -251,20 +251,16 @@ def combine_datasets(out: str | os.PathLike, parts: Sequence[Dataset], *, force:
     built beside ``out`` and renamed into place, so it is complete or absent.
     """
     import shutil
-    import tempfile
 
-    out = Path(out)
-    if out.exists() and not force:
-        raise OutputExistsError(f"{out}: already exists (use --force to replace it)")
+    from contactbench.data.atomic import atomic_folder
+
     entries: dict[str, DatasetEntry] = {}
     for part in parts:
         for entry in part.entries:
             if entry.name in entries:
                 raise FormatError(f"{part.root / INDEX_NAME}: recording {entry.name!r} is also in another part")
             entries[entry.name] = entry
-    out.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    try:
+    with atomic_folder(out, force=force) as staging:
         combined = []
         for part in parts:
             for entry in part.entries:
@@ -275,10 +271,4 @@ def combine_datasets(out: str | os.PathLike, parts: Sequence[Dataset], *, force:
                     shutil.copyfile(part.path(entry), staging / file)
                 combined.append(dataclasses.replace(entry, file=file))
         Dataset(root=staging, entries=combined).save_index()
-        if out.exists():
-            shutil.rmtree(out)
-        os.replace(staging, out)
-    finally:
-        if staging.exists():
-            shutil.rmtree(staging)
     return Dataset.open(out)

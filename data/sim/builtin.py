@@ -19,8 +19,6 @@ import dataclasses
 import hashlib
 import json
 import os
-import shutil
-import tempfile
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -28,9 +26,10 @@ from typing import Any
 
 import numpy as np
 
+from contactbench.data.atomic import atomic_folder
 from contactbench.data.cache import cache_root
 from contactbench.data.dataset import Dataset, DatasetEntry
-from contactbench.data.errors import ContactbenchError, OutputExistsError
+from contactbench.data.errors import ContactbenchError
 from contactbench.data.recording import safe_name
 from contactbench.data.robots import ROBOTS, RobotSpec
 from contactbench.data.sim.plant import SimulationConfig, simulate
@@ -277,12 +276,7 @@ def generate_dataset(
     """
     from joblib import Parallel, delayed
 
-    out = Path(out)
-    if out.exists() and not force:
-        raise OutputExistsError(f"{out}: already exists (use --force to replace it)")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    try:
+    with atomic_folder(out, force=force) as staging:
         jobs = spec.jobs()
         runner = Parallel(n_jobs=n_jobs, return_as="generator")
         results = runner(delayed(_write_job)(spec, job, str(staging)) for job in jobs)
@@ -292,12 +286,6 @@ def generate_dataset(
         (staging / "simulation.json").write_text(json.dumps({
             "spec": asdict(spec), "key": spec.key(), "simulator_version": SIMULATOR_VERSION,
         }, indent=2) + "\n")
-        if out.exists():
-            shutil.rmtree(out)
-        os.replace(staging, out)
-    finally:
-        if staging.exists():
-            shutil.rmtree(staging)
     return Dataset.open(out)
 
 
