@@ -12,19 +12,8 @@ from numba import njit
 
 
 @njit(cache=True)
-def transposed_product(C, v, out):
-    """out = C^T v for a square C (n, n) and v (n,)."""
-    n = v.shape[0]
-    for i in range(n):
-        total = 0.0
-        for j in range(n):
-            total += C[j, i] * v[j]
-        out[i] = total
-
-
-@njit(cache=True)
 def matrix_product(M, v, out):
-    """out = M v for a square M (n, n) and v (n,)."""
+    """out = M v for a square M (n, n) and v (n,), summed in index order (C^T dq: pass ``C.T``)."""
     n = v.shape[0]
     for i in range(n):
         total = 0.0

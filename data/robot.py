@@ -387,7 +387,7 @@ def dynamics_terms(model: RobotModel, q: np.ndarray, dq: np.ndarray) -> Dynamics
     stored = _stored_terms(key)
     if stored is not None:
         return _remember(key, stored)
-    from contactbench.data.kernels import gaz_friction, transposed_product
+    from contactbench.data.kernels import gaz_friction, matrix_product
 
     data = model.create_data()
     q = np.ascontiguousarray(q, dtype=np.float64)
@@ -400,7 +400,7 @@ def dynamics_terms(model: RobotModel, q: np.ndarray, dq: np.ndarray) -> Dynamics
     parameters = model.friction_parameters
     for k in range(n):
         M[k] = pin.crba(model.model, data, q[k])
-        transposed_product(pin.computeCoriolisMatrix(model.model, data, q[k], dq[k]), dq[k], ctdq[k])
+        matrix_product(pin.computeCoriolisMatrix(model.model, data, q[k], dq[k]).T, dq[k], ctdq[k])
         g[k] = pin.computeGeneralizedGravity(model.model, data, q[k])
         gaz_friction(dq[k], *parameters, friction[k])
     terms = DynamicsTerms(M=M, ctdq=ctdq, g=g, friction=friction)

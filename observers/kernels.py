@@ -13,7 +13,7 @@ import math
 
 from numba import njit
 
-from contactbench.data.kernels import gaz_friction, transposed_product
+from contactbench.data.kernels import gaz_friction, matrix_product
 
 #: Rows of the observer's state array: the integral I, the previous momentum p, the residual r
 #: (De Luca sign), then two scratch rows (C^T dq and tau_f of the current sample).
@@ -45,7 +45,7 @@ def momentum_step(M, ctdq, g, tau_f, dq, tau_J, use_friction, dt, gain, exact, s
 @njit(cache=True)
 def momentum_stream_step(M, C, g, dq, tau_J, friction, use_friction, dt, gain, exact, state, out):
     """`momentum_step` from Pinocchio's M, C (Coriolis matrix) and g; friction rows (p1, p2, p3, offset)."""
-    transposed_product(C, dq, state[CTDQ])
+    matrix_product(C.T, dq, state[CTDQ])
     gaz_friction(dq, friction[0], friction[1], friction[2], friction[3], state[FRICTION])
     momentum_step(M, state[CTDQ], g, state[FRICTION], dq, tau_J, use_friction, dt, gain, exact, state, out)
 

@@ -85,13 +85,13 @@ class ResidualEstimator(Params, ABC):
             return terms.M[k], terms.ctdq[k], terms.g[k], terms.friction[k]
         import pinocchio as pin
 
-        from contactbench.data.kernels import gaz_friction, transposed_product
+        from contactbench.data.kernels import gaz_friction, matrix_product
 
         model, data = self.model.model, self._data
         dq = np.ascontiguousarray(dq, dtype=np.float64)
         M = pin.crba(model, data, q)
         ctdq, tau_f = np.empty(len(dq)), np.empty(len(dq))
-        transposed_product(pin.computeCoriolisMatrix(model, data, q, dq), dq, ctdq)
+        matrix_product(pin.computeCoriolisMatrix(model, data, q, dq).T, dq, ctdq)
         g = pin.computeGeneralizedGravity(model, data, q)
         gaz_friction(dq, *self.model.friction_parameters, tau_f)
         return M, ctdq, g, tau_f
