@@ -371,18 +371,20 @@ def _pose_figure(rows, families, per_pose, distance) -> bytes | None:
     plt = _pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     order = sorted(distance, key=distance.get)
-    for name in rows:
+    for index, name in enumerate(rows):
         style = "-o" if families[name] == "learned" else "--s"
         x = [distance[p] for p in order]
         for axis, key in zip(axes, ("dfr_pct", "gesture_event_acc_pct")):
             y = [_value(per_pose[name].get(p), key) for p in order]
-            if not all(math.isnan(v) for v in y):
-                axis.plot(x, y, style, ms=4, label=name)
+            if not all(math.isnan(v) for v in y):  # one colour per detector on both axes
+                axis.plot(x, y, style, ms=4, label=name, color=f"C{index % 10}")
     for axis, title in zip(axes, ("DFR % (lower is better)", "gesture accuracy per touch % (higher is better)")):
         axis.set_xlabel("joint-space distance to the nearest training pose (rad)")
         axis.set_title(title)
         axis.grid(alpha=0.3)
-    axes[0].legend(fontsize=7)
+    for axis in axes:
+        if axis.lines:
+            axis.legend(fontsize=7)
     fig.tight_layout()
     return _png(fig)
 

@@ -43,11 +43,17 @@ def momentum_step(M, ctdq, g, tau_f, dq, tau_J, use_friction, dt, gain, exact, s
 
 
 @njit(cache=True)
-def momentum_stream_step(M, C, g, dq, tau_J, friction, use_friction, dt, gain, exact, state, out):
-    """`momentum_step` from Pinocchio's M, C (Coriolis matrix) and g; friction rows (p1, p2, p3, offset)."""
+def momentum_stream_step(M, C, g, dq, tau_J, settings, dt, state, out):
+    """`momentum_step` from Pinocchio's M, C (Coriolis matrix) and g.
+
+    ``settings`` rows (one array, so a streaming call passes few arguments): the friction
+    model's p1, p2, p3 and offset, the gain K, then in row 5 a code: 1 (subtract friction) + 2 (exact).
+    """
     matrix_product(C.T, dq, state[CTDQ])
-    gaz_friction(dq, friction[0], friction[1], friction[2], friction[3], state[FRICTION])
-    momentum_step(M, state[CTDQ], g, state[FRICTION], dq, tau_J, use_friction, dt, gain, exact, state, out)
+    gaz_friction(dq, settings[0], settings[1], settings[2], settings[3], state[FRICTION])
+    code = int(settings[5, 0])
+    momentum_step(M, state[CTDQ], g, state[FRICTION], dq, tau_J, (code & 1) != 0, dt, settings[4], (code & 2) != 0,
+                  state, out)
 
 
 @njit(cache=True)

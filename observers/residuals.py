@@ -200,9 +200,11 @@ class MomentumObserver(ResidualEstimator):
         self._state = np.zeros((5, self.model.n_joints))
         self._state[0] = p  # Euler: I_0 = p_0, so r_0 = 0 at any initial velocity
         self._state[1] = p
-        self._friction = np.array(self.model.friction_parameters)
         self._use_friction = bool(self.friction)
         self._exact = self.discretization == "exact"
+        code = np.zeros(self.model.n_joints)
+        code[0] = int(self._use_friction) + 2 * int(self._exact)
+        self._settings = np.vstack([*self.model.friction_parameters, self._gain, code])  # observers.kernels layout
 
     @property
     def integral(self) -> np.ndarray:
@@ -230,7 +232,7 @@ class MomentumObserver(ResidualEstimator):
             return out
         model, data = self.model.model, self._data
         stream_step(crba(model, data, q), coriolis(model, data, q, dq), gravity(model, data, q), dq, tau_J,
-                    self._friction, self._use_friction, dt, self._gain, self._exact, self._state, out)
+                    self._settings, dt, self._state, out)
         return out
 
     def run(self, model, recording) -> np.ndarray:
