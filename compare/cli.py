@@ -474,7 +474,7 @@ def report(run_dir: Annotated[Path, typer.Argument(help="a `compare run` output 
 @app.command()
 @_user_errors
 def study(
-    names: Annotated[list[str], typer.Argument(help="motion, poses, locations, robots, or all")],
+    names: Annotated[list[str], typer.Argument(help="motion, poses, locations, robots, or all", metavar="STUDY")],
     out: Annotated[Path, typer.Option("--out", "-o", help="folder of the study pages")] = Path("reports/studies"),
     detectors: Annotated[Optional[str], typer.Option("--detectors", "-d", help="comma-separated detector names (default: a cross-section of both schools)")] = None,
     max_epochs: Annotated[Optional[int], typer.Option(help="training cap of every learned detector (default 30)")] = None,
