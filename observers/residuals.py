@@ -222,14 +222,9 @@ class MomentumObserver(ResidualEstimator):
         return self._state[2]
 
     def _update(self, dt, q, dq, tau_J) -> np.ndarray:
-        # the hot path of streaming: three Pinocchio calls and one compiled step
-        crba, coriolis, gravity, step, stream_step = _momentum_kernels()
+        # the hot path of streaming: three Pinocchio calls and one compiled step (`run` has its own loop)
+        crba, coriolis, gravity, stream_step = _momentum_kernels()
         out = np.empty(len(self._gain))
-        if self._precomputed is not None:
-            k, terms = self._cursor, self._precomputed
-            step(terms.M[k], terms.ctdq[k], terms.g[k], terms.friction[k], dq, tau_J, self._use_friction, dt,
-                 self._gain, self._exact, self._state, out)
-            return out
         model, data = self.model.model, self._data
         stream_step(crba(model, data, q), coriolis(model, data, q, dq), gravity(model, data, q), dq, tau_J,
                     self._settings, dt, self._state, out)
@@ -251,8 +246,8 @@ class MomentumObserver(ResidualEstimator):
         if np.any(np.diff(t) <= 0):
             raise ValueError(f"recording {recording.name!r}: time must increase")
         momentum_run(terms.M, terms.ctdq, terms.g, terms.friction, np.ascontiguousarray(recording.dq, dtype=np.float64),
-                     np.ascontiguousarray(recording.tau_J, dtype=np.float64), t, bool(self.friction), self._gain,
-                     self.discretization == "exact", self._state, out)
+                     np.ascontiguousarray(recording.tau_J, dtype=np.float64), t, self._use_friction, self._gain,
+                     self._exact, self._state, out)
         self.t = float(t[-1])
         self.residual = out[-1].copy()
         return out
@@ -263,9 +258,9 @@ def _momentum_kernels():
     """Pinocchio's crba, Coriolis matrix and gravity, and the compiled momentum steps (imported once)."""
     import pinocchio as pin
 
-    from contactbench.observers.kernels import momentum_step, momentum_stream_step
+    from contactbench.observers.kernels import momentum_stream_step
 
-    return pin.crba, pin.computeCoriolisMatrix, pin.computeGeneralizedGravity, momentum_step, momentum_stream_step
+    return pin.crba, pin.computeCoriolisMatrix, pin.computeGeneralizedGravity, momentum_stream_step
 
 
 class SecondOrderMomentumObserver(ResidualEstimator):
