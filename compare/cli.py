@@ -495,7 +495,7 @@ def study(
     if realdata is not None:
         settings_args["realdata"] = str(realdata)
     index = run_studies(names, StudySettings(**settings_args),
-                        progress=lambda items, total=None: _progress_n(items, total, "jobs") if total else items,
+                        progress=lambda items, total, description: _progress_n(items, total, description),
                         echo=typer.echo)
     typer.echo(f"studies: {index}")
 

@@ -115,9 +115,11 @@ def _sizes(settings: StudySettings) -> dict[str, int]:
 
 
 def _simulated(spec, settings: StudySettings, progress=None):
+    """A simulated dataset from the cache, generated first when missing (with a progress bar per recording)."""
     from contactbench.data.sim.builtin import default_dataset
 
-    return default_dataset(spec, n_jobs=settings.jobs, progress=progress)
+    bar = None if progress is None else (lambda items: progress(items, len(spec.jobs()), "simulating"))
+    return default_dataset(spec, n_jobs=settings.jobs, progress=bar)
 
 
 def _base_spec(settings: StudySettings, **changes):
@@ -173,7 +175,8 @@ def _run(settings: StudySettings, study: str, part: str, protocol: str, data, pr
     out = Path(settings.out) / study / part
     config = RunConfig(detectors=names, protocol=protocol, data=str(data.root), out=str(out), seed=settings.seed,
                        jobs=settings.jobs, params=cap_epochs(names, {}, settings.max_epochs))
-    run(config, progress=progress, force=True)
+    run(config, progress=None if progress is None else (lambda items, total: progress(items, total, "jobs")),
+        force=True)
     return load_results(out)[1], out
 
 
@@ -599,7 +602,10 @@ def write_index(settings: StudySettings, results: Sequence[StudyResult]) -> Path
 
 def run_studies(names: Sequence[str], settings: StudySettings, progress=None,
                 echo: Callable[[str], None] = print) -> Path:
-    """Run studies in turn (``all``: every one) and write the index page; its path."""
+    """Run studies in turn (``all``: every one) and write the index page; its path.
+
+    ``progress(items, total, description)`` wraps long iterations (simulated recordings, jobs).
+    """
     chosen = list(STUDIES) if "all" in names else list(dict.fromkeys(names))
     unknown = [name for name in chosen if name not in RUNNERS]
     if unknown:
