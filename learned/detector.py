@@ -51,6 +51,8 @@ from contactbench.representations.windows import (
 
 #: Windows per batch in `process`: small enough to stay in cache (big batches pay for page faults).
 BATCH = 256
+#: Windows per chunk of the hop-1 sliding pass of a convolutional network over a recording.
+SLIDING_CHUNK = 2048
 #: Axis of time in a ConvClassifier's activations per representation, for hop-1 streaming.
 STREAMING_TIME_AXIS = {"stft": 4, "stt": 3, "rt": 2}
 
@@ -282,6 +284,15 @@ class WindowedDetector(Detector):
         link = int(self._links(self._window())[0]) if self._isolating and voted != 0 else -1
         return self._decision(sample.t, voted, float(self._contact_score(proba)[0]), link)
 
+    def _window_probas(self, matrix: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Class probabilities (windows, classes) and named bodies (-1: none) of the windows ending at ``ends``."""
+        probas, links = [], []
+        for begin in range(0, ends.size, BATCH):
+            represented = self._represent(windows(matrix, ends[begin:begin + BATCH]))
+            probas.append(self._predict_proba(represented))
+            links.append(self._links(represented) if self._isolating else np.full(len(represented), -1))
+        return np.concatenate(probas), np.concatenate(links)
+
     def _window(self) -> np.ndarray:
         """The latest window of the stream, represented: (1, ...)."""
         return self._represent(np.array(self._buffer).T[None])
@@ -297,17 +308,12 @@ class WindowedDetector(Detector):
         if ends.size == 0:
             return out
         matrix = self._channels(recording)
-        probas, links = [], []
-        for begin in range(0, ends.size, BATCH):
-            represented = self._represent(windows(matrix, ends[begin:begin + BATCH]))
-            probas.append(self._predict_proba(represented))
-            links.append(self._links(represented) if self._isolating else np.full(len(represented), -1))
-        proba = np.concatenate(probas)
+        proba, link_of = self._window_probas(matrix, ends)
         labels = self._labels(proba)
         scores = self._contact_score(proba)
         history: deque[int] = deque(maxlen=self.vote)
         stops = np.r_[ends[1:], recording.n_samples]
-        for end, stop, label, score, link in zip(ends, stops, labels, scores, np.concatenate(links)):
+        for end, stop, label, score, link in zip(ends, stops, labels, scores, link_of):
             history.append(int(label))
             decision = self._decision(float(recording.t[end]), vote(list(history)), float(score), int(link))
             out.contact[end:stop] = decision.contact
@@ -432,6 +438,30 @@ class NetworkDetector(WindowedDetector):
 
     def _predict_link_proba(self, X: np.ndarray) -> np.ndarray:
         return self._softmax(self.link_network_, X, self.threads)
+
+    def _window_probas(self, matrix: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """At hop 1 a convolutional network runs once over the recording's whole time axis, chunk by chunk
+        (`learned.networks.ConvClassifier.sliding_logits`), instead of once per window."""
+        if self.hop != 1 or self.representation not in STREAMING_TIME_AXIS or self._isolating:
+            return super()._window_probas(matrix, ends)
+        import torch
+
+        torch.set_num_threads(self.threads)
+        axis = STREAMING_TIME_AXIS[self.representation]
+        probas = []
+        for begin in range(0, ends.size, SLIDING_CHUNK):
+            count = min(SLIDING_CHUNK, ends.size - begin)
+            first = int(ends[begin]) - (WINDOW - 1)
+            span = matrix[first:first + count + WINDOW - 1].T[None]  # (1, channels, samples of `count` windows)
+            if self.network_.hankel:
+                sequence, frames = span, WINDOW  # the Hankel path reads raw samples
+            else:
+                sequence = self._represent(span)
+                frames = sequence.shape[axis - 1] - count + 1  # time slices per window
+            logits = self.network_.sliding_logits(torch.from_numpy(np.ascontiguousarray(sequence, dtype=np.float32)),
+                                                  axis, frames)
+            probas.append(torch.softmax(logits, dim=1).numpy())
+        return np.concatenate(probas), np.full(ends.size, -1)
 
     def _window_proba(self) -> np.ndarray:
         """At hop 1 a convolutional network streams (`learned.networks.StreamingConv`): each window

@@ -76,6 +76,33 @@ class ConvClassifier(nn.Module):
             h = torch.relu(_conv3d_as_2d(h, conv) if small else conv(h))
         return self.fc(h.amax(dim=(2, 3, 4)))
 
+    def sliding_logits(self, x: torch.Tensor, time_axis: int, frames: int) -> torch.Tensor:
+        """Logits (windows, classes) of every run of ``frames`` consecutive time slices of one long input.
+
+        ``x`` (1, ...) is the network's input layout with a time axis longer than one window (for the
+        Hankel path: the raw samples, (1, channels, T)). Without padding, each layer maps the long
+        input to the activations of all its windows at once, and a window's global max pool is a
+        sliding max over the per-slice maxima: every slice is computed once instead of once per window
+        (the batch counterpart of `StreamingConv`; equal to `forward` per window up to float rounding).
+        """
+        with torch.inference_mode():
+            if self.hankel:
+                h = x.unsqueeze(1)  # (1, 1, channels, T)
+                axis, span = 3, frames
+                for conv in self.convs:
+                    h = torch.relu(F.conv2d(h, _antidiagonal_kernel(conv), conv.bias))
+                    span -= 4
+            else:
+                h = x.unsqueeze(1)
+                axis, span = time_axis, frames
+                for conv in self.convs:
+                    h = torch.relu(_conv3d_as_2d(h, conv))
+                    span -= conv.weight.shape[time_axis] - 1
+            other = tuple(d for d in range(2, h.dim()) if d != axis)
+            maxima = h.amax(dim=other) if other else h  # (1, filters, slices)
+            pooled = F.max_pool1d(maxima, kernel_size=span, stride=1)  # (1, filters, windows)
+            return self.fc(pooled[0].transpose(0, 1))
+
     def plain_forward(self, x: torch.Tensor) -> torch.Tensor:
         """The textbook Conv3d path, for checking the shortcuts."""
         h = x.unsqueeze(1)

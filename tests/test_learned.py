@@ -48,7 +48,8 @@ def test_fast_paths_equal_the_plain_conv3d(name):
 
 @pytest.mark.parametrize("name", [n for n in ARCHITECTURES if n != "lstm"])
 def test_hop_one_streaming_equals_the_whole_window(name):
-    """Each new slice through StreamingConv gives the logits of the whole shifted window."""
+    """Each new slice through StreamingConv, and one sliding pass over the whole signal, give the
+    logits of every window."""
     from contactbench.learned.detector import STREAMING_TIME_AXIS
     from contactbench.learned.networks import StreamingConv
     from contactbench.representations.spectral import NPERSEG, newest_slice
@@ -66,6 +67,15 @@ def test_hop_one_streaming_equals_the_whole_window(name):
     with torch.no_grad():
         reference = torch.cat([net(torch.from_numpy(window)) for window in whole])
     assert torch.allclose(torch.cat(streamed), reference, atol=1e-5)
+    # the batch counterpart: one pass over the whole time axis, a sliding max per window
+    axis = STREAMING_TIME_AXIS[representation]
+    if net.hankel:
+        sequence, frames = signal[None].astype(np.float32), 28
+    else:
+        sequence = REPRESENTATIONS[representation](signal[None]).astype(np.float32)
+        frames = sequence.shape[axis - 1] - len(whole) + 1
+    sliding = net.sliding_logits(torch.from_numpy(np.ascontiguousarray(sequence)), axis, frames)
+    assert sliding.shape == reference.shape and torch.allclose(sliding, reference, atol=1e-5)
 
 
 def test_hop_one_detectors_stream_as_they_batch(small_sim):
