@@ -175,8 +175,7 @@ def _run(settings: StudySettings, study: str, part: str, protocol: str, data, pr
     out = Path(settings.out) / study / part
     config = RunConfig(detectors=names, protocol=protocol, data=str(data.root), out=str(out), seed=settings.seed,
                        jobs=settings.jobs, params=cap_epochs(names, {}, settings.max_epochs))
-    run(config, progress=None if progress is None else (lambda items, total: progress(items, total, "jobs")),
-        force=True)
+    run(config, progress=None if progress is None else (lambda items, total: progress(items, total, "jobs")))
     return load_results(out)[1], out
 
 
@@ -600,6 +599,22 @@ def write_index(settings: StudySettings, results: Sequence[StudyResult]) -> Path
     return out / "index.html"
 
 
+def check_studies_folder(out: Path) -> None:
+    """Studies write only into a new or empty folder, or one that earlier studies wrote (never over other files)."""
+    if out.exists() and not out.is_dir():
+        raise ContactbenchError(f"--out {out}: exists and is not a folder")
+    if not out.exists():
+        return
+    entries = {p.name for p in out.iterdir()}
+    ours = {"index.html", "index.md", *STUDIES}
+    if entries and not entries & ours:
+        raise ContactbenchError(f"--out {out}: holds files that are not contactbench studies "
+                                f"({', '.join(sorted(entries)[:4])}); choose a new or empty folder")
+    for name in sorted(entries & set(STUDIES)):
+        if not (out / name).is_dir():
+            raise ContactbenchError(f"--out {out}: {name} is not a study folder")
+
+
 def run_studies(names: Sequence[str], settings: StudySettings, progress=None,
                 echo: Callable[[str], None] = print) -> Path:
     """Run studies in turn (``all``: every one) and write the index page; its path.
@@ -610,6 +625,7 @@ def run_studies(names: Sequence[str], settings: StudySettings, progress=None,
     unknown = [name for name in chosen if name not in RUNNERS]
     if unknown:
         raise ContactbenchError(f"study {unknown[0]!r}: one of {', '.join(STUDIES)} or all")
+    check_studies_folder(Path(settings.out))
     results = []
     for name in chosen:
         echo(f"study {name}: {QUESTIONS[name]}")

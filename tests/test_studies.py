@@ -87,3 +87,8 @@ def test_study_command_refuses_bad_options_with_one_line(tmp_path):
         result = runner.invoke(app, [*args, "--out", str(tmp_path / "s")])
         assert result.exit_code != 0 and message in result.output and "Traceback" not in result.output
     assert not (tmp_path / "s").exists()
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "thesis.tex").write_text("keep me")
+    result = runner.invoke(app, ["study", "poses", "--out", str(tmp_path / "mine")])
+    assert result.exit_code != 0 and "not contactbench studies" in result.output
+    assert [p.name for p in (tmp_path / "mine").iterdir()] == ["thesis.tex"]
