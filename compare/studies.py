@@ -626,10 +626,25 @@ def run_studies(names: Sequence[str], settings: StudySettings, progress=None,
     if unknown:
         raise ContactbenchError(f"study {unknown[0]!r}: one of {', '.join(STUDIES)} or all")
     check_studies_folder(Path(settings.out))
-    results = []
+    results = {}
     for name in chosen:
         echo(f"study {name}: {QUESTIONS[name]}")
         result = run_study(name, settings, progress)
         echo(f"  {result.answer} ({result.seconds:.0f} s)")
-        results.append(result)
-    return write_index(settings, results)
+        results[name] = result
+    for name in STUDIES:  # the index keeps the studies an earlier command wrote there
+        if name not in results and (earlier := _earlier_result(Path(settings.out) / name / "study.json")):
+            results[name] = earlier
+    return write_index(settings, [results[name] for name in STUDIES if name in results])
+
+
+def _earlier_result(path: Path) -> StudyResult | None:
+    """The answer an earlier `compare study` wrote (None when the file is missing or not one of ours)."""
+    try:
+        content = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError):
+        return None
+    if not isinstance(content, dict) or content.get("name") not in STUDIES or path.parent.name != content["name"] \
+            or not isinstance(content.get("answer"), str) or not isinstance(content.get("seconds"), (int, float)):
+        return None
+    return StudyResult(content["name"], content["answer"][:4000], seconds=float(content["seconds"]))

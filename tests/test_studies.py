@@ -66,7 +66,13 @@ def test_a_small_poses_study_answers_from_its_own_table(tmp_path):
 
     settings = StudySettings(out=str(tmp_path / "studies"), detectors=("momentum",), size="small", jobs=1,
                              realdata=str(REALDATA))
+    for name, answer in (("motion", "An earlier motion answer."), ("robots", 42)):  # the second is not ours
+        (tmp_path / "studies" / name).mkdir(parents=True)
+        (tmp_path / "studies" / name / "study.json").write_text(json.dumps({"name": name, "answer": answer, "seconds": 1}))
     index = run_studies(["poses"], settings, echo=lambda text: None)
+    text = index.read_text()
+    assert "An earlier motion answer." in text and "robots/study.html" not in text
+    assert text.index("motion/study.html") < text.index("poses/study.html")
     study = json.loads((tmp_path / "studies" / "poses" / "study.json").read_text())
     assert index.read_text().count("poses/study.html") == 1 and study["answer"] in index.read_text()
     [table] = [body for title, body in study["tables"] if title.startswith("Figures by")]
