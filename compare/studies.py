@@ -123,7 +123,8 @@ def _simulated(spec, settings: StudySettings, progress=None):
 
 
 def _base_spec(settings: StudySettings, **changes):
-    """The built-in dataset's static part (or its small version): poses 1-4, link 7 and the hand."""
+    """The built-in dataset's static part (or its small version): poses 1-4, link 7 and the hand; ``changes``
+    set any other `DatasetSpec` field."""
     from contactbench.data.sim.builtin import DatasetSpec
 
     sizes = _sizes(settings)
@@ -154,14 +155,15 @@ def _real_trials(settings: StudySettings):
     if not source.is_dir():
         return None
     target = cache_root() / f"real-trials-{hashlib.sha256(str(source.resolve()).encode()).hexdigest()[:12]}"
-    if (target / "dataset.json").is_file() and not Dataset.open(target).pending:
-        return Dataset.open(target)
+    if (target / "dataset.json").is_file():
+        imported = Dataset.open(target)
+        if not imported.pending:
+            return imported
     return import_sources([source], target, force=True)
 
 
 # ------------------------------------------------------------------ runs
-def _run(settings: StudySettings, study: str, part: str, protocol: str, data, progress=None,
-         detectors: Sequence[str] | None = None):
+def _run(settings: StudySettings, study: str, part: str, protocol: str, data, progress=None):
     """One harness run under ``<out>/<study>/<part>``; its results and folder."""
     from contactbench.compare.harness import (
         RunConfig, cap_epochs, expand_detectors, load_results, run, training_has_gestures,
@@ -170,7 +172,7 @@ def _run(settings: StudySettings, study: str, part: str, protocol: str, data, pr
 
     spec = load_protocol(protocol)
     folds = spec.folds_for(data)
-    names = expand_detectors(list(detectors or settings.detectors), spec,
+    names = expand_detectors(list(settings.detectors), spec,
                              gesture_labels=training_has_gestures(data, folds))
     out = Path(settings.out) / study / part
     config = RunConfig(detectors=names, protocol=protocol, data=str(data.root), out=str(out), seed=settings.seed,
@@ -208,6 +210,14 @@ def _table(head: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
     return "\n".join(lines)
 
 
+def _group_table(rows, families: dict[str, str], groups: dict[str, dict[str, dict[str, float]]],
+                 columns: Sequence[tuple[str, str, str]]) -> str:
+    """One row per detector of its figures per group; ``columns`` are (group, figure key, title) in order."""
+    return _table(["detector", "family", *(title for _, _, title in columns)],
+                  [[name, families[name], *(_value(groups[name].get(group), key) for group, key, _ in columns)]
+                   for name in rows])
+
+
 def _best_of(rows: dict[str, dict[str, Any]], families: dict[str, str], school: str, score: Callable[[str], float],
              ) -> str | None:
     """The non-degenerate detector of a school with the highest finite score."""
@@ -220,24 +230,26 @@ def _f(value: float, unit: str = " %") -> str:
     return "n/a" if math.isnan(value) else f"{value:.1f}{unit}"
 
 
+def _answer(sentences: Sequence[str]) -> str:
+    """A study's paragraph from its computed sentences."""
+    if not sentences:
+        return "No detector of either school ran."
+    text = "; ".join(sentences) + "."
+    return text[0].upper() + text[1:]
+
+
 # ------------------------------------------------------------------ studies
 def study_motion(settings: StudySettings, progress=None) -> StudyResult:
     """Static against moving test recordings; false alarms on the real free-motion log."""
-    from contactbench.compare.report import motion_group
-    from contactbench.data.sim.builtin import DatasetSpec
+    from contactbench.compare.report import group_figures, motion_group
 
-    sizes = _sizes(settings)
-    spec = DatasetSpec(seed=settings.seed, recordings_per_gesture=sizes["per_gesture"],
-                       touches_per_recording=sizes["touches"], free_motion_recordings=sizes["free"],
-                       moving_recordings_per_gesture=1 if settings.size == "small" else 2)
+    spec = _base_spec(settings, moving_recordings_per_gesture=1 if settings.size == "small" else 2)
     data = _simulated(spec, settings, progress)
     results, folder = _run(settings, "motion", "motion", "motion", data, progress)
     rows, families = _rows(results), _families(results)
-    groups = {name: _group(recordings, motion_group) for name, recordings in _by_detector(results).items()}
+    groups = {name: group_figures(recordings, motion_group) for name, recordings in _by_detector(results).items()}
     keys = (("dfr_pct", "DFR %"), ("far_pct", "FAR %"), ("dd_ms", "DD ms"), ("gesture_event_acc_pct", "gesture per touch %"))
-    body = [[name, families[name], *(_value(groups[name].get(g), k) for k, _ in keys for g in ("static", "moving"))]
-            for name in rows]
-    table = _table(["detector", "family", *(f"{t} {g}" for _, t in keys for g in ("static", "moving"))], body)
+    table = _group_table(rows, families, groups, [(g, k, f"{t} {g}") for k, t in keys for g in ("static", "moving")])
     gaz = gaz_false_alarms(settings, data, results)
     sentences = []
     for school in SCHOOLS:
@@ -260,14 +272,7 @@ def study_motion(settings: StudySettings, progress=None) -> StudyResult:
             f"on the real free-motion log the best model-based detector fitted on static recordings only "
             f"({best['detector']}) raises {best['false_alarms_per_min']:.1f} false alarms per minute, "
             f"fitted on static + moving ones {moving['false_alarms_per_min']:.1f}")
-    answer = ("; ".join(sentences) + ".") if sentences else "No detector of either school ran."
-    return StudyResult("motion", answer[0].upper() + answer[1:], tables, [str(folder)])
-
-
-def _group(recordings, group_of, by_name: bool = True) -> dict[str, dict[str, float]]:
-    from contactbench.compare.report import group_figures
-
-    return group_figures(recordings, group_of, by_name=by_name)
+    return StudyResult("motion", _answer(sentences), tables, [str(folder)])
 
 
 def gaz_false_alarms(settings: StudySettings, data, results) -> list[dict[str, Any]]:
@@ -310,6 +315,7 @@ def gaz_false_alarms(settings: StudySettings, data, results) -> list[dict[str, A
 
 def study_poses(settings: StudySettings, progress=None) -> StudyResult:
     """Trained on the built-in poses; figures per random test pose against the distance to them."""
+    from contactbench.compare.report import group_figures
     from contactbench.data.robots import PANDA
     from contactbench.data.sim.builtin import workspace_poses
 
@@ -333,13 +339,12 @@ def study_poses(settings: StudySettings, progress=None) -> StudyResult:
         k = int(np.searchsorted(POSE_BINS, d, side="right")) - 1
         return _bin_label(k)
 
-    per_bin = {name: _group(recs, bin_of, by_name=False) for name, recs in _by_detector(results).items()}
-    per_pose = {name: _group(recs, lambda rec: rec.pose, by_name=False) for name, recs in _by_detector(results).items()}
+    per_bin = {name: group_figures(recs, bin_of, by_name=False) for name, recs in _by_detector(results).items()}
+    per_pose = {name: group_figures(recs, lambda rec: rec.pose, by_name=False) for name, recs in _by_detector(results).items()}
     labels = [_bin_label(k) for k in range(len(POSE_BINS) - 1)
               if any(_bin_label(k) in bins for bins in per_bin.values())]
     keys = (("dfr_pct", "DFR %"), ("far_pct", "FAR %"), ("gesture_event_acc_pct", "gesture per touch %"))
-    body = [[name, families[name], *(_value(per_bin[name].get(b), k) for k, _ in keys for b in labels)] for name in rows]
-    table = _table(["detector", "family", *(f"{t} {b}" for _, t in keys for b in labels)], body)
+    table = _group_table(rows, families, per_bin, [(b, k, f"{t} {b}") for k, t in keys for b in labels])
     poses = _table(["pose", "distance rad", *(f"{name} DFR %" for name in rows)],
                    [[pose, distance[pose], *(_value(per_pose[name].get(pose), "dfr_pct") for name in rows)]
                     for pose in sorted(distance, key=distance.get)])
@@ -355,8 +360,7 @@ def study_poses(settings: StudySettings, progress=None) -> StudyResult:
             text += (f", gestures per touch {_f(_value(first, 'gesture_event_acc_pct'))} and "
                      f"{_f(_value(last, 'gesture_event_acc_pct'))}")
         sentences.append(text)
-    answer = ("; ".join(sentences) + ".") if sentences else "No detector of either school ran."
-    return StudyResult("poses", answer[0].upper() + answer[1:],
+    return StudyResult("poses", _answer(sentences),
                        [("Figures by joint-space distance to the nearest training pose", table),
                         ("DFR per test pose", poses)],
                        [str(folder)], figure=_pose_figure(rows, families, per_pose, distance))
@@ -393,6 +397,8 @@ def _pose_figure(rows, families, per_pose, distance) -> bytes | None:
 
 def study_locations(settings: StudySettings, progress=None) -> StudyResult:
     """Trained on link 7 and the hand; tested per link 2-6 (simulated) and on the real trials c-f."""
+    from contactbench.compare.report import group_figures
+
     links = (2, 3, 4, 5, 6)
     base = _base_spec(settings)
     parts = [_base_spec(settings, links=(link,), prefix=f"link{link}-", poses=("1", "4"),
@@ -406,13 +412,11 @@ def study_locations(settings: StudySettings, progress=None) -> StudyResult:
         head = name.split("-", 1)[0]
         return head if head.startswith("link") else None
 
-    per_link = {name: _group(recs, link_of) for name, recs in _by_detector(results).items()}
+    per_link = {name: group_figures(recs, link_of) for name, recs in _by_detector(results).items()}
     labels = [f"link{link}" for link in links]
     keys = (("dfr_pct", "DFR %"), ("event_recall_pct", "recall %"), ("isolation_acc_pct", "isolation %"))
-    body = [[name, families[name], *(_value(per_link[name].get(label), k) for label in labels for k, _ in keys)]
-            for name in rows]
-    tables = [("Simulated: trained on link 7 and the hand, per test link", _table(
-        ["detector", "family", *(f"{label} {t}" for label in labels for _, t in keys)], body))]
+    tables = [("Simulated: trained on link 7 and the hand, per test link",
+               _group_table(rows, families, per_link, [(label, k, f"{label} {t}") for label in labels for k, t in keys]))]
     runs = [str(folder)]
     sentences = []
     for school in SCHOOLS:
@@ -433,14 +437,13 @@ def study_locations(settings: StudySettings, progress=None) -> StudyResult:
         runs.append(str(real_folder))
         real_rows, real_families = _rows(real_results), _families(real_results)
         link_names = {entry.name: entry.link for entry in real.entries}
-        per_real = {name: _group(recs, lambda n: f"link{link_names.get(n)}" if link_names.get(n) else None)
+        per_real = {name: group_figures(recs, lambda n: f"link{link_names.get(n)}" if link_names.get(n) else None)
                     for name, recs in _by_detector(real_results).items()}
         real_labels = [f"link{link}" for link in sorted({v for v in link_names.values() if v}, reverse=True)
                        if any(f"link{link}" in g for g in per_real.values())]
-        tables.append(("Real trials: trained on a/b (links 7, 6), per test link", _table(
-            ["detector", "family", *(f"{label} {t}" for label in real_labels for _, t in keys)],
-            [[name, real_families[name], *(_value(per_real[name].get(label), k) for label in real_labels for k, _ in keys)]
-             for name in real_rows])))
+        tables.append(("Real trials: trained on a/b (links 7, 6), per test link",
+                       _group_table(real_rows, real_families, per_real,
+                                    [(label, k, f"{label} {t}") for label in real_labels for k, t in keys])))
         for school in SCHOOLS:
             best = _best_of(real_rows, real_families, school, lambda n: real_rows[n]["figures"].get("acc_pct", math.nan))
             if best is not None:
@@ -451,19 +454,12 @@ def study_locations(settings: StudySettings, progress=None) -> StudyResult:
             value = real_rows[name]["figures"].get("isolation_acc_pct", math.nan)
             if not math.isnan(value):
                 sentences.append(f"{name} names the real touched link for {_f(value)}")
-    answer = ("; ".join(sentences) + ".") if sentences else "No detector of either school ran."
-    return StudyResult("locations", answer[0].upper() + answer[1:], tables, runs)
+    return StudyResult("locations", _answer(sentences), tables, runs)
 
 
 def study_robots(settings: StudySettings, progress=None) -> StudyResult:
     """The detectors on the simulated Kinova arm; Panda-trained networks tried on it as they are."""
-    from contactbench.data.sim.builtin import DatasetSpec
-
-    sizes = _sizes(settings)
-    spec = DatasetSpec(seed=settings.seed, robot="kinova-jaco2", recordings_per_gesture=sizes["per_gesture"],
-                       touches_per_recording=sizes["touches"], free_motion_recordings=sizes["free"],
-                       moving_recordings_per_gesture=0)
-    data = _simulated(spec, settings, progress)
+    data = _simulated(_base_spec(settings, robot="kinova-jaco2"), settings, progress)
     results, folder = _run(settings, "robots", "kinova", "robots", data, progress)
     rows, families = _rows(results), _families(results)
     keys = (("acc_pct", "ACC %"), ("dfr_pct", "DFR %"), ("far_pct", "FAR %"), ("dd_ms", "DD ms"),
@@ -487,24 +483,21 @@ def study_robots(settings: StudySettings, progress=None) -> StudyResult:
     if carried:
         sentences.append(f"{len(refused)} of {len(carried)} networks trained on the Panda refuse the Kinova recordings "
                          "as they are" + (f" ({refused[0]['outcome']})" if refused else ""))
-    answer = ("; ".join(sentences) + ".") if sentences else "No detector of either school ran."
-    return StudyResult("robots", answer[0].upper() + answer[1:], tables, [str(folder)])
+    return StudyResult("robots", _answer(sentences), tables, [str(folder)])
 
 
 def panda_networks_on(settings: StudySettings, data, names: Sequence[str]) -> list[dict[str, Any]]:
     """Each learned detector trained (one epoch, one built-in recording) on the Panda, run on a Kinova recording."""
     from contactbench.compare import registry
-    from contactbench.data.sim.builtin import DatasetSpec
+    from contactbench.compare.harness import cap_epochs
 
-    panda = _simulated(DatasetSpec(seed=settings.seed, poses=("1",), gestures=("P",), recordings_per_gesture=1,
-                                   touches_per_recording=3, free_motion_recordings=0,
-                                   moving_recordings_per_gesture=0), settings)
+    panda = _simulated(_base_spec(settings, poses=("1",), gestures=("P",), recordings_per_gesture=1,
+                                  touches_per_recording=3, free_motion_recordings=0), settings)
     train = panda.recordings()
     test = next(data.load(entry) for entry in data.entries if entry.labels.get("contact_events"))
     rows = []
     for name in names:
-        detector = registry.make(name, **({"max_epochs": 1} if "max_epochs" in registry.entry(name).load()._param_names()
-                                          else {})).fit(train)
+        detector = registry.make(name, **cap_epochs([name], {}, 1).get(name, {})).fit(train)
         try:
             detector.process(test)
         except ContactbenchError as error:
