@@ -31,10 +31,19 @@ def _recordings(root: str, classifies: bool):
     return train, dataset.load(pool[-1])
 
 
+def _timing_row(name: str, times: list[float], batch: float, **extra: Any) -> dict[str, Any]:
+    """A bench row from per-update times (s) and a batch throughput (samples/s)."""
+    times = np.array(times)
+    p99 = float(np.percentile(times, 99))
+    return {"detector": name, "median_us": float(np.median(times)) * 1e6, "p99_us": p99 * 1e6,
+            "batch_samples_per_s": batch, **extra, "meets_200hz": p99 < 5e-3, "meets_1khz": p99 < 1e-3}
+
+
 def bench_one(name: str, root: str) -> dict[str, Any]:
     """Timings of one registered detector (learned ones trained for 3 epochs: speed does not depend on it)."""
-    cls = registry.entry(name).load()
-    detector = registry.make(name, **({"max_epochs": 3} if "max_epochs" in cls._param_names() else {}))
+    from contactbench.compare.harness import cap_epochs
+
+    detector = registry.make(name, **cap_epochs([name], {}, 3).get(name, {}))
     train, test = _recordings(root, bool(detector.get_tag("classifies_gestures")))
     detector.fit(train)
     start = time.perf_counter()
@@ -53,13 +62,7 @@ def bench_one(name: str, root: str) -> dict[str, Any]:
             times.append(time.perf_counter() - begin)
         if len(times) >= UPDATES:
             break
-    times = np.array(times)
-    p99 = float(np.percentile(times, 99))
-    return {
-        "detector": name, "median_us": float(np.median(times)) * 1e6, "p99_us": p99 * 1e6,
-        "batch_samples_per_s": batch, "batch_first_samples_per_s": cold, "meets_200hz": p99 < 5e-3,
-        "meets_1khz": p99 < 1e-3,
-    }
+    return _timing_row(name, times, batch, batch_first_samples_per_s=cold)
 
 
 REFERENCE = "pinocchio"
@@ -87,10 +90,7 @@ def pinocchio_reference(root: str) -> dict[str, Any]:
         pin.computeGeneralizedGravity(model.model, data, q)
         if k >= 100:
             times.append(time.perf_counter() - begin)
-    times = np.array(times)
-    p99 = float(np.percentile(times, 99))
-    return {"detector": REFERENCE, "median_us": float(np.median(times)) * 1e6, "p99_us": p99 * 1e6,
-            "batch_samples_per_s": 1.0 / float(np.mean(times)), "meets_200hz": p99 < 5e-3, "meets_1khz": p99 < 1e-3}
+    return _timing_row(REFERENCE, times, 1.0 / float(np.mean(times)))
 
 
 OBSERVER = "momentum observer"
@@ -116,14 +116,11 @@ def observer_row(root: str) -> dict[str, Any]:
         observer.update(t, q, dq, tau_J)
         if k >= 100:
             times.append(time.perf_counter() - begin)
-    times = np.array(times)
     MomentumObserver().run(model, test)  # the first run computes the recording's rigid-body terms ...
     start = time.perf_counter()
     MomentumObserver().run(model, test)  # ... which every later run shares
     batch = test.n_samples / (time.perf_counter() - start)
-    p99 = float(np.percentile(times, 99))
-    return {"detector": OBSERVER, "median_us": float(np.median(times)) * 1e6, "p99_us": p99 * 1e6,
-            "batch_samples_per_s": batch, "meets_200hz": p99 < 5e-3, "meets_1khz": p99 < 1e-3}
+    return _timing_row(OBSERVER, times, batch)
 
 
 def bench(names: Sequence[str], root, *, progress: Callable[[Iterable, int], Iterable] | None = None) -> list[dict[str, Any]]:
