@@ -24,6 +24,7 @@ sys.path.insert(0, str(ROOT))
 
 from contactbench.compare import registry  # noqa: E402
 from contactbench.compare.evaluate import evaluate, score_recording, summarize  # noqa: E402
+from contactbench.compare.harness import cap_epochs  # noqa: E402
 from contactbench.data.sim.builtin import default_dataset  # noqa: E402
 from contactbench.data.importers import read_paper_csv  # noqa: E402
 from contactbench.representations.windows import window_ends, windows  # noqa: E402
@@ -60,7 +61,7 @@ def main() -> None:
     real_test = [read_paper_csv(REAL / f"{n}_labeled_data.csv.gz") for n in ("a5", "b8", "c3", "c12", "f3")]
     rows = {}
     for name in args.names:
-        extra = {"max_epochs": args.max_epochs} if "max_epochs" in registry.entry(name).load()._param_names() else {}
+        extra = cap_epochs([name], {}, args.max_epochs).get(name, {})
         detector = registry.make(name, **extra)
         start = time.perf_counter()
         detector.fit(train)
