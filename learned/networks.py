@@ -68,13 +68,28 @@ class ConvClassifier(nn.Module):
         self.hankel = hankel and all(k[1:] == (3, 3) for k in kernels)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if self.hankel:
-            return self.fc(self._hankel_features(x))
-        h = x.unsqueeze(1)
-        small = h.shape[0] <= SMALL_BATCH
+        h = self.first_activation(x)
         for conv in self.convs:
-            h = torch.relu(_conv3d_as_2d(h, conv) if small else conv(h))
-        return self.fc(h.amax(dim=(2, 3, 4)))
+            h = self.layer(conv, h)
+        return self.fc(h.flatten(2).amax(dim=2))
+
+    def first_activation(self, x: torch.Tensor) -> torch.Tensor:
+        """What the first layer reads: (B, 1, D, H, W), or for the Hankel path the raw window (B, 1, channels, 28)."""
+        if not self.hankel:
+            return x.unsqueeze(1)
+        # recover the raw window from the pseudo-spectrogram: x[0..15] is column 0, x[16..27] the last row
+        return torch.cat([x[:, :, :, 0], x[:, :, -1, 1:]], dim=2).unsqueeze(1)
+
+    def layer(self, conv: nn.Conv3d, h: torch.Tensor) -> torch.Tensor:
+        """One convolution and ReLU by the fastest exact path: the Hankel (d, 5) kernel over raw time,
+        depth slices as channels at small batches, else Conv3d."""
+        if self.hankel:
+            return torch.relu(F.conv2d(h, _antidiagonal_kernel(conv), conv.bias))
+        return torch.relu(_conv3d_as_2d(h, conv) if h.shape[0] <= SMALL_BATCH else conv(h))
+
+    def time_extent(self, conv: nn.Conv3d, time_axis: int) -> int:
+        """The kernel's extent along time (axis ``time_axis`` of the activations; the Hankel path: 5 raw samples)."""
+        return 5 if self.hankel else conv.weight.shape[time_axis]
 
     def sliding_logits(self, x: torch.Tensor, time_axis: int, frames: int) -> torch.Tensor:
         """Logits (windows, classes) of every run of ``frames`` consecutive time slices of one long input.
@@ -85,19 +100,12 @@ class ConvClassifier(nn.Module):
         sliding max over the per-slice maxima: every slice is computed once instead of once per window
         (the batch counterpart of `StreamingConv`; equal to `forward` per window up to float rounding).
         """
+        axis = 3 if self.hankel else time_axis
         with torch.inference_mode():
-            if self.hankel:
-                h = x.unsqueeze(1)  # (1, 1, channels, T)
-                axis, span = 3, frames
-                for conv in self.convs:
-                    h = torch.relu(F.conv2d(h, _antidiagonal_kernel(conv), conv.bias))
-                    span -= 4
-            else:
-                h = x.unsqueeze(1)
-                axis, span = time_axis, frames
-                for conv in self.convs:
-                    h = torch.relu(_conv3d_as_2d(h, conv))
-                    span -= conv.weight.shape[time_axis] - 1
+            h, span = x.unsqueeze(1), frames  # the Hankel path: (1, 1, channels, T) raw samples
+            for conv in self.convs:
+                h = self.layer(conv, h)
+                span -= self.time_extent(conv, axis) - 1
             other = tuple(d for d in range(2, h.dim()) if d != axis)
             maxima = h.amax(dim=other) if other else h  # (1, filters, slices)
             pooled = F.max_pool1d(maxima, kernel_size=span, stride=1)  # (1, filters, windows)
@@ -109,15 +117,6 @@ class ConvClassifier(nn.Module):
         for conv in self.convs:
             h = torch.relu(conv(h))
         return self.fc(h.amax(dim=(2, 3, 4)))
-
-    def _hankel_features(self, stt: torch.Tensor) -> torch.Tensor:
-        # recover the raw window: x[0..15] is column 0, x[16..27] the last row
-        raw = torch.cat([stt[:, :, :, 0], stt[:, :, -1, 1:]], dim=2)  # (B, channels, 28 time)
-        h = raw.unsqueeze(1)  # (B, 1, depth, time)
-        for conv in self.convs:
-            kernel = _antidiagonal_kernel(conv)  # (O, C, d, 5)
-            h = torch.relu(F.conv2d(h, kernel, conv.bias))
-        return h.amax(dim=(2, 3))
 
 
 class LSTMClassifier(nn.Module):
@@ -163,7 +162,7 @@ class StreamingConv:
             else:
                 self.axis = time_axis
                 weights = [(conv.weight, conv.bias) for conv in net.convs]
-            self.extents = [weight.shape[self.axis] for weight, _ in weights]
+            self.extents = [net.time_extent(conv, self.axis) for conv in net.convs]
             self.kernels = []
             for weight, bias in weights:
                 moved = weight.movedim(self.axis, 1)  # (O, extent, C, rest...)
@@ -178,14 +177,11 @@ class StreamingConv:
     def start(self, x: torch.Tensor) -> torch.Tensor:
         """Logits of a first window ``x`` (1, ...) in the network's input layout; keeps its activations."""
         with torch.inference_mode():
-            h = StreamingConv._raw(x) if self.net.hankel else x.unsqueeze(1)
+            h = self.net.first_activation(x)
             self.inputs = []
             for conv, extent in zip(self.net.convs, self.extents):
                 self.inputs.append(self._slices(h, extent - 1))
-                if self.net.hankel:
-                    h = torch.relu(F.conv2d(h, _antidiagonal_kernel(conv), conv.bias))
-                else:
-                    h = torch.relu(_conv3d_as_2d(h, conv) if h.shape[0] <= SMALL_BATCH else conv(h))
+                h = self.net.layer(conv, h)
             self.maxima = [s.flatten(2).amax(dim=2) for s in self._slices(h, h.shape[self.axis])]
             return self.net.fc(torch.stack(self.maxima).amax(dim=0))
 
@@ -200,8 +196,3 @@ class StreamingConv:
             self.maxima.append(h.flatten(2).amax(dim=2))
             del self.maxima[0]
             return self.net.fc(torch.stack(self.maxima).amax(dim=0))
-
-    @staticmethod
-    def _raw(stt: torch.Tensor) -> torch.Tensor:
-        """The raw window (B, 1, channels, 28) under an STT pseudo-spectrogram, as the Hankel path reads it."""
-        return torch.cat([stt[:, :, :, 0], stt[:, :, -1, 1:]], dim=2).unsqueeze(1)
