@@ -418,6 +418,7 @@ def _remember(key: tuple[str, str], terms: DynamicsTerms) -> DynamicsTerms:
 
 
 TERMS_VERSION = "1"  # of the stored form (and of how the terms are computed)
+_TERMS_FIELDS = ("M", "ctdq", "g", "friction")
 
 
 def _terms_path(key: tuple[str, str]) -> Path:
@@ -428,28 +429,18 @@ def _terms_path(key: tuple[str, str]) -> Path:
 
 def _stored_terms(key: tuple[str, str]) -> DynamicsTerms | None:
     """Terms another process stored for this (model, trajectory), or None (a damaged file is dropped)."""
-    path = _terms_path(key)
-    if not path.is_file():
-        return None
-    try:
-        with np.load(path, allow_pickle=False) as stored:
-            return DynamicsTerms(M=stored["M"], ctdq=stored["ctdq"], g=stored["g"], friction=stored["friction"])
-    except Exception:
-        path.unlink(missing_ok=True)
-        return None
+    from contactbench.data.cache import load_arrays
+
+    stored = load_arrays(_terms_path(key), _TERMS_FIELDS)
+    return DynamicsTerms(**stored) if stored is not None and len(stored) == len(_TERMS_FIELDS) else None
 
 
 def _store_terms(key: tuple[str, str], terms: DynamicsTerms) -> None:
-    """Keep the terms next to the decoded recordings, so every worker process of a run shares one pass."""
-    from contactbench.data.atomic import atomic_output
+    """Keep the terms next to the decoded recordings, so every worker process of a run shares one pass
+    (a read-only cache only costs the recomputation)."""
+    from contactbench.data.cache import store_arrays
 
-    path = _terms_path(key)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with atomic_output(path, force=True) as tmp, open(tmp, "wb") as stream:
-            np.savez(stream, M=terms.M, ctdq=terms.ctdq, g=terms.g, friction=terms.friction)
-    except OSError:  # a read-only cache only costs the recomputation
-        pass
+    store_arrays(_terms_path(key), {name: getattr(terms, name) for name in _TERMS_FIELDS})
 
 
 @lru_cache(maxsize=16)
