@@ -27,7 +27,6 @@ from typing import Any
 import numpy as np
 
 from contactbench.data.detector import Decision, Decisions, Detector
-from contactbench.data.errors import DetectorError
 from contactbench.data.params import Params, instance, number
 from contactbench.data.recording import Recording, RecordingMeta, Sample
 from contactbench.observers.detector import ObserverDetector
