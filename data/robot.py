@@ -366,6 +366,32 @@ _TERMS: OrderedDict[tuple[str, str], DynamicsTerms] = OrderedDict()
 TERMS_CACHE_SIZE = 96  # recordings; about 1.2 MB each at 3,000 samples of a 7-joint arm
 
 
+@lru_cache(maxsize=1)
+def _term_calls():
+    """Pinocchio's crba, Coriolis matrix and gravity and the compiled helpers (imported once)."""
+    import pinocchio as pin
+
+    from contactbench.data.kernels import gaz_friction, matrix_product
+
+    return pin.crba, pin.computeCoriolisMatrix, pin.computeGeneralizedGravity, gaz_friction, matrix_product
+
+
+def sample_terms(model: RobotModel, q: np.ndarray, dq: np.ndarray, data) -> tuple[np.ndarray, ...]:
+    """M(q), C(q, dq)^T dq, g(q) and tau_f(dq) at one sample, in workspace ``data``.
+
+    The one computation behind both `dynamics_terms` and a streaming estimator step, so batch
+    and streaming agree bit for bit.
+    """
+    crba, coriolis, gravity, gaz_friction, matrix_product = _term_calls()
+    dq = np.ascontiguousarray(dq, dtype=np.float64)
+    ctdq, tau_f = np.empty(len(dq)), np.empty(len(dq))
+    M = crba(model.model, data, q)
+    matrix_product(coriolis(model.model, data, q, dq).T, dq, ctdq)
+    g = gravity(model.model, data, q)
+    gaz_friction(dq, *model.friction_parameters, tau_f)
+    return M, ctdq, g, tau_f
+
+
 def dynamics_terms(model: RobotModel, q: np.ndarray, dq: np.ndarray) -> DynamicsTerms:
     """The rigid-body terms of a trajectory on a model, computed once and shared.
 
@@ -377,8 +403,6 @@ def dynamics_terms(model: RobotModel, q: np.ndarray, dq: np.ndarray) -> Dynamics
     """
     import hashlib
 
-    import pinocchio as pin
-
     key = (model.key, hashlib.sha1(np.ascontiguousarray(q).tobytes() + np.ascontiguousarray(dq).tobytes()).hexdigest())
     cached = _TERMS.get(key)
     if cached is not None:
@@ -387,8 +411,6 @@ def dynamics_terms(model: RobotModel, q: np.ndarray, dq: np.ndarray) -> Dynamics
     stored = _stored_terms(key)
     if stored is not None:
         return _remember(key, stored)
-    from contactbench.data.kernels import gaz_friction, matrix_product
-
     data = model.create_data()
     q = np.ascontiguousarray(q, dtype=np.float64)
     dq = np.ascontiguousarray(dq, dtype=np.float64)
@@ -397,12 +419,8 @@ def dynamics_terms(model: RobotModel, q: np.ndarray, dq: np.ndarray) -> Dynamics
     ctdq = np.empty((n, joints))
     g = np.empty((n, joints))
     friction = np.empty((n, joints))
-    parameters = model.friction_parameters
     for k in range(n):
-        M[k] = pin.crba(model.model, data, q[k])
-        matrix_product(pin.computeCoriolisMatrix(model.model, data, q[k], dq[k]).T, dq[k], ctdq[k])
-        g[k] = pin.computeGeneralizedGravity(model.model, data, q[k])
-        gaz_friction(dq[k], *parameters, friction[k])
+        M[k], ctdq[k], g[k], friction[k] = sample_terms(model, q[k], dq[k], data)
     terms = DynamicsTerms(M=M, ctdq=ctdq, g=g, friction=friction)
     _store_terms(key, terms)
     return _remember(key, terms)

@@ -83,18 +83,9 @@ class ResidualEstimator(Params, ABC):
         if self._precomputed is not None:
             k, terms = self._cursor, self._precomputed
             return terms.M[k], terms.ctdq[k], terms.g[k], terms.friction[k]
-        import pinocchio as pin
+        from contactbench.data.robot import sample_terms
 
-        from contactbench.data.kernels import gaz_friction, matrix_product
-
-        model, data = self.model.model, self._data
-        dq = np.ascontiguousarray(dq, dtype=np.float64)
-        M = pin.crba(model, data, q)
-        ctdq, tau_f = np.empty(len(dq)), np.empty(len(dq))
-        matrix_product(pin.computeCoriolisMatrix(model, data, q, dq).T, dq, ctdq)
-        g = pin.computeGeneralizedGravity(model, data, q)
-        gaz_friction(dq, *self.model.friction_parameters, tau_f)
-        return M, ctdq, g, tau_f
+        return sample_terms(self.model, q, dq, self._data)
 
     def _terms(self, q: np.ndarray, dq: np.ndarray, tau_J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Momentum p = M dq and observer input u = tau_J - tau_f + C^T dq - g."""
