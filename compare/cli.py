@@ -27,6 +27,9 @@ app = typer.Typer(
 )
 
 
+SEED_MAX = 2**32 - 1  # numpy's seeds are unsigned 32-bit
+
+
 def one_line(text: str) -> str:
     """A message as one printable line: whitespace runs become one space, control characters are escaped."""
     flat = " ".join(str(text).split())
@@ -165,7 +168,7 @@ def _csv(value: str | None) -> tuple[str, ...] | None:
 @_user_errors
 def simulate(
     out: Annotated[Optional[Path], typer.Option("--out", "-o", help="dataset folder (default: the built-in dataset's cache folder)")] = None,
-    seed: Annotated[int, typer.Option(help="seeds the plant and every recording")] = 0,
+    seed: Annotated[int, typer.Option(help="seeds the plant and every recording", min=0, max=SEED_MAX)] = 0,
     robot: Annotated[str, typer.Option(help="robot of the table: panda, fr3, kinova-jaco2")] = "panda",
     poses: Annotated[Optional[str], typer.Option(help="comma-separated pose ids (default: all of the robot's)")] = None,
     gestures: Annotated[Optional[str], typer.Option(help="comma-separated gestures among ST,DT,P,G (default ST,P,G)")] = None,
@@ -405,7 +408,7 @@ def run(
     protocol: Annotated[str, typer.Option(help="built-in exp1, exp2, exp3, lopo, motion, real-contact, real-loto, real-locations, poses, locations, robots, or a protocol .toml file")] = "exp2",
     data: Annotated[Optional[Path], typer.Option(help="dataset folder (default: the built-in dataset)")] = None,
     out: Annotated[Optional[Path], typer.Option("--out", "-o", help="report folder (default reports/<protocol>)")] = None,
-    seed: Annotated[int, typer.Option(help="seeds every detector that takes one")] = 0,
+    seed: Annotated[int, typer.Option(help="seeds every detector that takes one", min=0, max=SEED_MAX)] = 0,
     jobs: Annotated[int, typer.Option("--jobs", "-j", help="parallel worker processes (joblib)")] = 1,
     scheduler: Annotated[Optional[str], typer.Option(help="address of a Dask scheduler to run the jobs on")] = None,
     param: Annotated[Optional[list[str]], typer.Option("--param", "-p", help="DETECTOR.NAME=VALUE (JSON value); learned.NAME=VALUE sets it on every learned detector")] = None,
@@ -479,7 +482,7 @@ def study(
     detectors: Annotated[Optional[str], typer.Option("--detectors", "-d", help="comma-separated detector names (default: a cross-section of both schools)")] = None,
     max_epochs: Annotated[Optional[int], typer.Option(help="training cap of every learned detector (default 30)")] = None,
     jobs: Annotated[int, typer.Option("--jobs", "-j", help="parallel jobs and simulation processes")] = 2,
-    seed: Annotated[int, typer.Option(help="seeds the data, the random poses and every detector")] = 0,
+    seed: Annotated[int, typer.Option(help="seeds the data, the random poses and every detector", min=0, max=SEED_MAX)] = 0,
     size: Annotated[str, typer.Option(help="full, or small (a few recordings per part: a quick check)")] = "full",
     realdata: Annotated[Optional[Path], typer.Option(help="folder of the real recordings (default ../shared/realdata beside the checkout)")] = None,
 ) -> None:

@@ -91,6 +91,8 @@ class StudySettings:
             raise ContactbenchError(f"--max-epochs {self.max_epochs}: must be at least 1")
         if not isinstance(self.jobs, int) or self.jobs < 1:
             raise ContactbenchError(f"--jobs {self.jobs}: must be at least 1")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**32:
+            raise ContactbenchError(f"--seed {self.seed!r}: a whole number from 0 to 2**32 - 1")
         if not self.detectors:
             raise ContactbenchError("--detectors: name at least one detector")
 

@@ -39,7 +39,7 @@ def test_extra_poses_and_prefix_shape_names_and_key_but_not_the_builtin_key():
     assert {job["name"] for job in spec.jobs()} == {"x-poser01-ST-01", "x-poser01-P-01", "x-poser01-G-01"}
     for bad in ({"extra_poses": (("1", extra[0][1]),)}, {"extra_poses": (("z", (0.0,) * 6),)},
                 {"extra_poses": (("z", (9.0,) * 7),)}, {"extra_poses": (("z", (float("nan"),) * 7),)},
-                {"prefix": "../x"}):
+                {"prefix": "../x"}, {"seed": -1}, {"seed": 2**32}, {"seed": 1.5}):
         with pytest.raises(ContactbenchError):
             DatasetSpec(**bad)
 
@@ -89,7 +89,9 @@ def test_study_command_refuses_bad_options_with_one_line(tmp_path):
     runner = CliRunner()
     for args, message in ((["study", "nowhere"], "one of motion"), (["study", "poses", "--size", "huge"], "full or small"),
                           (["study", "poses", "--max-epochs", "0"], "at least 1"),
-                          (["study", "poses", "--detectors", "nope"], "nope")):
+                          (["study", "poses", "--detectors", "nope"], "nope"),
+                          (["study", "poses", "--seed", "-1"], "--seed"), (["run", "--seed", "-1"], "--seed"),
+                          (["simulate", "--seed", str(2**32)], "--seed")):
         result = runner.invoke(app, [*args, "--out", str(tmp_path / "s")])
         assert result.exit_code != 0 and message in result.output and "Traceback" not in result.output
     assert not (tmp_path / "s").exists()

@@ -91,6 +91,8 @@ class DatasetSpec:
     extra_poses: tuple[tuple[str, tuple[float, ...]], ...] = ()
 
     def __post_init__(self) -> None:
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or not 0 <= self.seed < 2**32:
+            raise ContactbenchError(f"seed {self.seed!r}: a whole number from 0 to 2**32 - 1")
         if self.robot not in ROBOTS or ROBOTS[self.robot].sim is None:
             known = [name for name, spec in ROBOTS.items() if spec.sim is not None]
             raise ContactbenchError(f"robot {self.robot!r}: the simulator knows {', '.join(known)}")
