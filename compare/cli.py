@@ -496,6 +496,8 @@ def study(
     settings_args: dict[str, Any] = {"out": str(out), "detectors": tuple(chosen), "jobs": jobs, "seed": seed,
                                      "size": size, "max_epochs": STUDY_EPOCHS if max_epochs is None else max_epochs}
     if realdata is not None:
+        if not realdata.is_dir():
+            raise ContactbenchError(f"--realdata {realdata}: no such folder")
         settings_args["realdata"] = str(realdata)
     index = run_studies(names, StudySettings(**settings_args),
                         progress=lambda items, total, description: _progress_n(items, total, description),

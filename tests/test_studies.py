@@ -91,7 +91,8 @@ def test_study_command_refuses_bad_options_with_one_line(tmp_path):
                           (["study", "poses", "--max-epochs", "0"], "at least 1"),
                           (["study", "poses", "--detectors", "nope"], "nope"),
                           (["study", "poses", "--seed", "-1"], "--seed"), (["run", "--seed", "-1"], "--seed"),
-                          (["simulate", "--seed", str(2**32)], "--seed")):
+                          (["simulate", "--seed", str(2**32)], "--seed"),
+                          (["study", "poses", "--realdata", str(tmp_path / "nowhere")], "no such folder")):
         result = runner.invoke(app, [*args, "--out", str(tmp_path / "s")])
         assert result.exit_code != 0 and message in result.output and "Traceback" not in result.output
     assert not (tmp_path / "s").exists()
