@@ -16,17 +16,23 @@ $(STAMP): pyproject.toml constraints.txt
 	touch $(STAMP)
 
 REALDATA ?= ../shared/realdata
-DEMO_EPOCHS ?= 10
+# The paper's budget (150 epochs, early stopping); `make demo DEMO_EPOCHS=10` is the quick version
+DEMO_EPOCHS ?= 150
+# The two 4+7 networks train in mixed precision where the CPU runs bfloat16 natively (about 2x per
+# step there, float32 elsewhere; README "The main job"); DEMO_PRECISION=float32 trains all as the paper
+DEMO_PRECISION ?= auto
+DEMO_PARAMS := --param stft3dcnn-4+7.precision=$(DEMO_PRECISION) --param stt3dcnn.precision=$(DEMO_PRECISION)
 
 # The main job: every registered detector, paper protocol EXP2 (train poses 1-3, test pose 4) on the
 # built-in simulated dataset, then the real-contact protocol on the real Franka trials.
 demo: $(STAMP)
 	$(BIN)/compare simulate
-	$(BIN)/compare run --detectors all --protocol exp2 --jobs 2 --max-epochs $(DEMO_EPOCHS) --out reports/exp2
+	$(BIN)/compare run --detectors all --protocol exp2 --jobs 2 --max-epochs $(DEMO_EPOCHS) $(DEMO_PARAMS) \
+	  --out reports/exp2
 	test -f build/real-static/dataset.json || \
 	  $(BIN)/compare import $(REALDATA)/tactileGestureDetection_configuration1 --out build/real-static
 	$(BIN)/compare run --detectors all --protocol real-contact --data build/real-static --jobs 2 \
-	  --max-epochs $(DEMO_EPOCHS) --out reports/real-contact
+	  --max-epochs $(DEMO_EPOCHS) $(DEMO_PARAMS) --out reports/real-contact
 	@echo "reports: reports/exp2/report.html and reports/real-contact/report.html"
 
 test: $(STAMP) chromium

@@ -172,6 +172,7 @@ class WindowedDetector(Detector):
         X, y, groups = windows_and_labels(
             recordings, self._represent, hop=TRAIN_HOP, label_mode=self.label_mode, binary=self.binary_,
             channels=lambda r: self._standardized(raw[r.name]),
+            name=f"{type(self)._represent.__qualname__}/{self.representation}",  # shared by every detector of this transform
         )
         #: each recording's gesture (its most frequent touch class; 0 without touches), for stratified validation
         self._strata = {r.name: _dominant_gesture(r) for r in recordings}
@@ -340,6 +341,12 @@ class NetworkDetector(WindowedDetector):
         None as the paper (plain cross-entropy).
     threads : int
         torch threads for training and inference.
+    precision : {"float32", "bfloat16", "auto"}
+        Training arithmetic: float32 as the paper, or mixed precision (bfloat16 autocast,
+        float32 weights and validation; `learned.training`), about 2x faster per step for
+        the 4+7 networks on a CPU with AMX and no faster for the small ones; ``"auto"``:
+        bfloat16 where the CPU runs it natively. Inference is float32 either way; the
+        precision used is ``training_summary_["precision"]``.
     isolate : bool
         Also name the touched body: a twin of the network (same architecture, one class
         per body seen in training) trained on the same windows of contact, labelled by
@@ -356,6 +363,7 @@ class NetworkDetector(WindowedDetector):
         "batch_size": number(1, integer=True), "learning_rate": number(0.0, open_low=True),
         "validation_fraction": number(0.0, 1.0, open_high=True), "validation": one_of("recordings", "stratified"),
         "class_weight": one_of(None, "balanced"), "threads": number(1, integer=True), "isolate": BOOLEAN,
+        "precision": one_of("float32", "bfloat16", "auto"),
     }
 
     def __init__(
@@ -363,7 +371,8 @@ class NetworkDetector(WindowedDetector):
         label_mode: str = "paper", tau_ext_source: str = "robot", static_level: str = "none",
         standardize: bool = False, max_epochs: int = 150, patience: int = 10, batch_size: int = 64,
         learning_rate: float = 1e-3, validation_fraction: float = 0.2, validation: str = "recordings",
-        class_weight: str | None = None, threads: int = 1, isolate: bool = False, seed: int = 0,
+        class_weight: str | None = None, threads: int = 1, precision: str = "float32", isolate: bool = False,
+        seed: int = 0,
     ):
         self.network = network
         self.hop = hop
@@ -381,6 +390,7 @@ class NetworkDetector(WindowedDetector):
         self.validation = validation
         self.class_weight = class_weight
         self.threads = threads
+        self.precision = precision
         self.isolate = isolate
         self.seed = seed
 
@@ -401,13 +411,15 @@ class NetworkDetector(WindowedDetector):
         import torch
 
         from contactbench.learned.models import build_network
-        from contactbench.learned.training import TrainingConfig
+        from contactbench.learned.training import TrainingConfig, resolve_precision
 
         torch.set_num_threads(self.threads)
         torch.manual_seed(seed)
         config = TrainingConfig(learning_rate=self.learning_rate, batch_size=self.batch_size,
                                 max_epochs=self.max_epochs, patience=self.patience,
-                                validation_fraction=self.validation_fraction, seed=self.seed)
+                                validation_fraction=self.validation_fraction, seed=self.seed,
+                                precision=resolve_precision(self.precision))
+        self.training_summary_["precision"] = config.precision
         return build_network(self.network, n_classes, self.n_joints_), config
 
     def _train(self, X, y, groups) -> None:

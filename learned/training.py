@@ -5,11 +5,20 @@ shuffled, cross-entropy, early stopping on the validation loss with patience 10
 and min_delta 1e-4, best weights restored, at most 150 epochs. Unlike their code,
 the validation set is whole recordings: overlapping windows of one recording never
 sit on both sides. Seeded and deterministic on the CPU.
+
+``precision="bfloat16"`` trains in mixed precision: the forward and backward passes
+run under bfloat16 autocast (convolutions and linear layers in bfloat16, on the
+CPU's AMX / AVX512-BF16 units), while the weights, the optimiser, the loss and the
+validation loss that stops training stay float32, and inference is always float32.
+It changes the trained weights (bfloat16 keeps 8 significant bits), so figures
+differ from float32 training by what a second seed would change; `compare run`
+records the option with every result.
 """
 
 from __future__ import annotations
 
 import copy
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -32,6 +41,7 @@ class TrainingConfig:
     min_delta: float = 1e-4
     validation_fraction: float = 0.2
     seed: int = 0
+    precision: str = "float32"  # or "bfloat16": mixed-precision training (module docstring)
 
 
 @dataclass
@@ -99,6 +109,7 @@ def train_network(
     loss_fn = nn.CrossEntropyLoss(weight=weight)
     optimiser = torch.optim.Adam(network.parameters(), lr=config.learning_rate)
     report = TrainingReport(epochs=0, best_epoch=0)
+    forward = _forward_in(config.precision, network)
     best_loss, best_state, waited = np.inf, copy.deepcopy(network.state_dict()), 0
     start = time.perf_counter()
     for epoch in range(config.max_epochs):
@@ -108,7 +119,7 @@ def train_network(
         for begin in range(0, len(order), config.batch_size):
             batch = order[begin:begin + config.batch_size]
             optimiser.zero_grad()
-            loss = loss_fn(network(X_train[batch]), y_train[batch])
+            loss = loss_fn(forward(X_train[batch]), y_train[batch])
             loss.backward()
             optimiser.step()
             total += float(loss.detach()) * len(batch)
@@ -120,8 +131,7 @@ def train_network(
             continue
         else:
             network.eval()
-            with torch.no_grad():
-                monitored = float(loss_fn(network(X_val), y_val))
+            monitored = _validation_loss(network, X_val, y_val, weight, config.batch_size)
         report.validation_loss.append(monitored)
         report.epochs = epoch + 1
         if monitored < best_loss - config.min_delta:
@@ -136,6 +146,59 @@ def train_network(
     return report
 
 
+def _validation_loss(network, X, y, weight, batch_size: int) -> float:
+    """Mean (class-weighted) cross-entropy over the validation windows, evaluated in training-size
+    batches (on a CPU a 64-window batch runs the convolutions 1.4-2.5x faster per window than one
+    batch of thousands); the same loss as one pass up to float rounding of the sum."""
+    import torch
+    from torch.nn.functional import cross_entropy
+
+    total, norm = 0.0, 0.0
+    with torch.no_grad():
+        for begin in range(0, len(X), batch_size):
+            labels = y[begin:begin + batch_size]
+            total += float(cross_entropy(network(X[begin:begin + batch_size]), labels, weight=weight, reduction="sum"))
+            norm += float(len(labels) if weight is None else weight[labels].sum())
+    return total / norm
+
+
+PRECISIONS = ("float32", "bfloat16")
+
+
+def resolve_precision(precision: str) -> str:
+    """``"auto"``: bfloat16 where the CPU runs it natively (`bfloat16_supported`), else float32."""
+    if precision == "auto":
+        return "bfloat16" if bfloat16_supported() else "float32"
+    if precision not in PRECISIONS:
+        raise DetectorError(f"precision must be one of {', '.join(PRECISIONS)} or 'auto', not {precision!r}")
+    return precision
+
+
+def bfloat16_supported() -> bool:
+    """Whether this CPU runs bfloat16 convolutions natively (oneDNN: AVX512-BF16 or AMX)."""
+    import torch
+
+    return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+
+
+def _forward_in(precision: str, network):
+    """The training forward pass: plain float32, or under bfloat16 autocast with float32 logits."""
+    import torch
+
+    if resolve_precision(precision) == "float32":
+        return network
+    if not bfloat16_supported():
+        raise DetectorError("precision 'bfloat16' needs a CPU with AVX512-BF16 or AMX (this one has neither); "
+                            "use precision 'float32'")
+
+    def mixed(x):
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            logits = network(x)
+        return logits.float()
+
+    return mixed
+
+
 def balanced_weights(y: np.ndarray, n_classes: int) -> np.ndarray:
     """Inverse-frequency class weights (mean 1), for imbalanced window sets."""
     counts = np.bincount(y, minlength=n_classes).astype(np.float64)
@@ -143,23 +206,61 @@ def balanced_weights(y: np.ndarray, n_classes: int) -> np.ndarray:
     return weights / weights[counts > 0].mean()
 
 
+#: Bytes of training tensors one process keeps for detectors that ask again (`windows_and_labels`).
+TENSOR_MEMO_BYTES = 1 << 30
+_tensor_memo: OrderedDict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = OrderedDict()
+
+
 def windows_and_labels(recordings: Sequence, representation, *, hop: int, label_mode: str, binary: bool,
-                       channels) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Training tensors from recordings: representation of every window, its label, its recording."""
+                       channels, name: str | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Training tensors from recordings: representation of every window, its label, its recording.
+
+    With ``name`` (the representation's name: the same name must mean the same function), the
+    tensors are computed once per process for the same conditioned channels and labels and handed
+    to every later caller (read-only arrays): the detectors of a run that share a representation
+    and a fold train on one computation. The key is a digest of the channel matrices, labels and
+    settings themselves, so a changed recording or option never reuses stale tensors; the least
+    recently used entries leave beyond `TENSOR_MEMO_BYTES`.
+    """
     from contactbench.representations.windows import window_ends, window_labels, windows
 
-    X, y, groups = [], [], []
+    matrices, label_sets = [], []
     for recording in recordings:
-        matrix = channels(recording)
+        labels = recording.gesture if recording.gesture is not None and not binary else recording.contact
+        if labels is None and window_ends(recording.n_samples, hop).size:
+            raise DetectorError(f"recording {recording.name!r}: no labels to train on")
+        matrices.append(np.ascontiguousarray(channels(recording)))
+        label_sets.append(None if labels is None else labels.astype(np.int64))
+    key = None if name is None else _tensor_key(recordings, matrices, label_sets, name, hop, label_mode)
+    if key in _tensor_memo:
+        _tensor_memo.move_to_end(key)
+        return _tensor_memo[key]
+    X, y, groups = [], [], []
+    for recording, matrix, labels in zip(recordings, matrices, label_sets):
         ends = window_ends(recording.n_samples, hop)
         if ends.size == 0:
             continue
-        labels = recording.gesture if recording.gesture is not None and not binary else recording.contact
-        if labels is None:
-            raise DetectorError(f"recording {recording.name!r}: no labels to train on")
         X.append(representation(windows(matrix, ends)).astype(np.float32))
-        y.append(window_labels(labels.astype(np.int64), ends, mode=label_mode))
+        y.append(window_labels(labels, ends, mode=label_mode))
         groups.append(np.full(ends.size, recording.name, dtype=object))
     if not X:
         raise DetectorError("recordings too short for a single window")
-    return np.concatenate(X), np.concatenate(y), np.concatenate(groups)
+    tensors = (np.concatenate(X), np.concatenate(y), np.concatenate(groups))
+    if key is not None:
+        for array in tensors:
+            array.flags.writeable = False
+        _tensor_memo[key] = tensors
+        while len(_tensor_memo) > 1 and sum(t[0].nbytes for t in _tensor_memo.values()) > TENSOR_MEMO_BYTES:
+            _tensor_memo.popitem(last=False)
+    return tensors
+
+
+def _tensor_key(recordings, matrices, label_sets, name: str, hop: int, label_mode: str) -> str:
+    import hashlib
+
+    digest = hashlib.blake2b(repr((name, hop, label_mode)).encode(), digest_size=20)
+    for recording, matrix, labels in zip(recordings, matrices, label_sets):
+        digest.update(repr((recording.name, matrix.shape, str(matrix.dtype))).encode())
+        digest.update(matrix.data)
+        digest.update(b"-" if labels is None else labels.data)
+    return digest.hexdigest()

@@ -347,6 +347,43 @@ class KalmanObserver(ResidualEstimator):
         self.kf.update(p)
         return -self.kf.x[n:].copy()
 
+    def run(self, model, recording) -> np.ndarray:
+        """Estimates over a whole recording: one compiled pass (`observers.kernels.kalman_run`) over the
+        shared rigid-body terms, equal to streaming through filterpy up to rounding; ``kf`` ends in the
+        state streaming would leave (its ``x`` and ``P``)."""
+        from contactbench.data.robot import dynamics_terms
+        from contactbench.observers.kernels import kalman_run
+
+        t = np.ascontiguousarray(recording.t, dtype=np.float64)
+        if np.any(np.diff(t) <= 0):
+            raise ValueError(f"recording {recording.name!r}: time must increase")
+        terms = dynamics_terms(model, recording.q, recording.dq)
+        self._precomputed, self._cursor = terms, 0
+        try:
+            first = self.reset(model, t[0], recording.q[0], recording.dq[0], recording.tau_J[0])
+        finally:
+            self._precomputed = None
+        n = model.n_joints
+        u = recording.tau_J + terms.ctdq - terms.g
+        if self.friction:
+            u = u - terms.friction
+        x = np.vstack([self.kf.x[:n], self.kf.x[n:]])
+        P = np.empty((n, 2, 2))
+        for a in range(2):
+            for b in range(2):
+                P[:, a, b] = np.diag(self.kf.P[a * n:(a + 1) * n, b * n:(b + 1) * n])
+        out = np.empty((recording.n_samples, n))
+        out[0] = first
+        kalman_run(terms.M, np.ascontiguousarray(recording.dq, dtype=np.float64), np.ascontiguousarray(u, dtype=np.float64), t, float(self.q_momentum),
+                   float(self.q_disturbance), float(self.r_momentum), x, P, out)
+        self.kf.x = x.reshape(-1).copy()
+        for a in range(2):
+            for b in range(2):
+                self.kf.P[a * n:(a + 1) * n, b * n:(b + 1) * n] = np.diag(P[:, a, b])
+        self.t = float(t[-1])
+        self.residual = out[-1].copy()
+        return out
+
 
 class SlidingModeObserver(ResidualEstimator):
     """Super-twisting sliding-mode momentum observer (Garofalo et al., ICRA 2019).

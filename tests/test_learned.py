@@ -1,5 +1,7 @@
 """The learned school: the paper's networks, training, checkpoints, binary mode, voting."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -44,6 +46,23 @@ def test_fast_paths_equal_the_plain_conv3d(name):
         plain = net.plain_forward(x)
         assert torch.allclose(net(x), plain, atol=1e-5)  # batch path (Hankel for STT)
         assert torch.allclose(torch.cat([net(x[i:i + 1]) for i in range(16)]), plain, atol=1e-5)  # batch-1 path
+
+
+@pytest.mark.parametrize("name", [n for n in ARCHITECTURES if n != "lstm"])
+def test_training_gradients_equal_the_plain_conv3d(name):
+    """In-place ReLU and the max pool's index scatter give the textbook network's gradients."""
+    torch.manual_seed(0)
+    net = build_network(name, 4, 7)
+    windows = np.random.default_rng(3).normal(size=(64, 28, 28))
+    x = torch.from_numpy(REPRESENTATIONS[ARCHITECTURES[name].representation](windows).astype(np.float32))
+    target = torch.arange(64) % 4
+    grads = []
+    for forward in (net, net.plain_forward):
+        net.zero_grad()
+        torch.nn.functional.cross_entropy(forward(x), target).backward()
+        grads.append([p.grad.clone() for p in net.parameters()])
+    for fast, plain in zip(*grads):
+        assert torch.allclose(fast, plain, atol=1e-6, rtol=1e-4)
 
 
 @pytest.mark.parametrize("name", [n for n in ARCHITECTURES if n != "lstm"])
@@ -159,6 +178,50 @@ def test_training_is_deterministic(small_sim):
     b = registry.make("rt3dcnn", max_epochs=3).fit(train)
     for (key, x), y in zip(a.network_.state_dict().items(), b.network_.state_dict().values()):
         assert torch.equal(x, y), key
+
+
+def test_detectors_sharing_a_representation_share_its_training_tensors(small_sim):
+    from contactbench.learned import training
+
+    train, _ = small_sim
+    training._tensor_memo.clear()
+    first = registry.make("stft2dcnn", max_epochs=1).fit(train)
+    assert len(training._tensor_memo) == 1
+    registry.make("stft3dcnn", max_epochs=1).fit(train)  # same STFT windows: no second entry
+    registry.make("stft2dcnn", max_epochs=1, tau_ext_source="momentum").fit(train)  # other channels: own entry
+    registry.make("rt2dcnn", max_epochs=1).fit(train)
+    assert len(training._tensor_memo) == 3
+    (X, y, groups), = [t for t in training._tensor_memo.values() if t[0].ndim == 4 and t[0].shape[2] == 9][:1]
+    assert not X.flags.writeable and len(y) == first.training_summary_["windows"]
+    # a changed recording is never served stale tensors
+    changed = [dataclasses.replace(train[0], tau_J=train[0].tau_J + 1.0), *train[1:]]
+    again = registry.make("stft2dcnn", max_epochs=1).fit(changed)
+    assert len(training._tensor_memo) == 4 and again.training_summary_["windows"] == len(y)
+    # a memo hit trains exactly as a fresh computation
+    hit = registry.make("stft2dcnn", max_epochs=1).fit(train)
+    training._tensor_memo.clear()
+    fresh = registry.make("stft2dcnn", max_epochs=1).fit(train)
+    for a, b in zip(hit.network_.state_dict().values(), fresh.network_.state_dict().values()):
+        assert torch.equal(a, b)
+
+
+@pytest.mark.skipif(not __import__("contactbench.learned.training", fromlist=["x"]).bfloat16_supported(),
+                    reason="this CPU has no bfloat16 convolutions")
+def test_mixed_precision_training_keeps_float32_weights_and_inference(small_sim):
+    train, test = small_sim
+    mixed = registry.make("stt3dcnn", max_epochs=3, precision="bfloat16").fit(train)
+    plain = registry.make("stt3dcnn", max_epochs=3).fit(train)
+    weights = list(mixed.network_.state_dict().values())
+    assert all(w.dtype == torch.float32 for w in weights)
+    assert any(not torch.equal(a, b) for a, b in zip(weights, plain.network_.state_dict().values()))
+    out = mixed.process(test[0])
+    assert out.score.dtype == np.float64 and np.isfinite(out.score).all()
+    assert mixed.training_summary_["precision"] == "bfloat16" and plain.training_summary_["precision"] == "float32"
+    auto = registry.make("stt3dcnn", max_epochs=3, precision="auto").fit(train)  # this CPU: bfloat16
+    for a, b in zip(auto.network_.state_dict().values(), weights):
+        assert torch.equal(a, b)
+    with pytest.raises(DetectorError, match="precision"):
+        registry.make("stt3dcnn", precision="float16").fit(train)
 
 
 def test_early_stopping_restores_the_best_epoch(small_sim):

@@ -206,4 +206,10 @@ def test_one_dynamics_pass_per_recording_and_model(real_trials):
         estimator = cls()
         streamed = [estimator.reset(NOMINAL, rec.t[0], rec.q[0], rec.dq[0], rec.tau_J[0])]
         streamed += [estimator.update(rec.t[k], rec.q[k], rec.dq[k], rec.tau_J[k]) for k in range(1, rec.n_samples)]
-        np.testing.assert_array_equal(cls().run(NOMINAL, rec), np.array(streamed))
+        batch = cls()
+        if cls is KalmanObserver:  # compiled scalar filters against filterpy's BLAS products: rounding apart
+            np.testing.assert_allclose(batch.run(NOMINAL, rec), np.array(streamed), rtol=0, atol=1e-12)
+            np.testing.assert_allclose(batch.kf.x, estimator.kf.x, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(batch.kf.P, estimator.kf.P, rtol=1e-12, atol=1e-15)
+        else:
+            np.testing.assert_array_equal(batch.run(NOMINAL, rec), np.array(streamed))
