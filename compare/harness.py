@@ -342,8 +342,20 @@ def _dispatch(jobs: list[Job], config: RunConfig) -> Iterable[JobResult]:
     if config.jobs > 1:
         from joblib import Parallel, delayed
 
-        return Parallel(n_jobs=config.jobs, return_as="generator_unordered")(delayed(run_job)(job) for job in jobs)
-    return (run_job(job) for job in jobs)
+        return Parallel(n_jobs=config.jobs, return_as="generator_unordered")(delayed(_run_job_in_worker)(job)
+                                                                            for job in jobs)
+    return (run_job(job) for job in jobs)  # in one process: detectors of one representation share its tensors
+
+
+def _run_job_in_worker(job: Job) -> JobResult:
+    """`run_job` in a worker process, which then drops its shared training tensors: loky restarts a
+    worker whose memory grew by 300 MB, which costs more than the tensors would save."""
+    from contactbench.learned.training import clear_tensor_memo
+
+    try:
+        return run_job(job)
+    finally:
+        clear_tensor_memo()
 
 
 def _on_dask(jobs: list[Job], address: str) -> Iterable[JobResult]:
@@ -356,7 +368,7 @@ def _on_dask(jobs: list[Job], address: str) -> Iterable[JobResult]:
     except (OSError, TimeoutError) as exc:
         raise ContactbenchError(f"--scheduler {address}: cannot reach the Dask scheduler ({exc})") from None
     try:
-        futures = client.map(run_job, jobs, pure=False)
+        futures = client.map(_run_job_in_worker, jobs, pure=False)
         for future in as_completed(futures):
             yield future.result()
     finally:

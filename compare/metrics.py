@@ -61,7 +61,8 @@ def _percent(numerator: float, denominator: float) -> float:
     return 100.0 * numerator / denominator if denominator else math.nan
 
 
-def _mean_ms(values: Sequence[float]) -> float:
+def mean_ms(values: Sequence[float]) -> float:
+    """Mean of delays in seconds, in ms (NaN for none)."""
     return 1000.0 * float(np.mean(values)) if len(values) else math.nan
 
 
@@ -132,12 +133,12 @@ class ContactCounts:
     @property
     def dd(self) -> float:
         """Mean detection delay over detected onsets, ms."""
-        return _mean_ms(self.onset_delays)
+        return mean_ms(self.onset_delays)
 
     @property
     def rd(self) -> float:
         """Mean recovery delay over detected releases, ms."""
-        return _mean_ms(self.release_delays)
+        return mean_ms(self.release_delays)
 
     @property
     def event_recall(self) -> float:

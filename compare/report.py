@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from contactbench.compare.metrics import ContactCounts, GestureCounts, IsolationCounts, pool
+from contactbench.compare.metrics import ContactCounts, GestureCounts, IsolationCounts, mean_ms, pool
 from contactbench.compare.results import JobResult, RecordingScore
 from contactbench.data.atomic import atomic_output, write_json
 from contactbench.data.recording import GESTURES
@@ -59,19 +59,37 @@ def _figures(contact: list[ContactCounts], gesture: list[GestureCounts],
 
 
 def _bootstrap(contact: list[ContactCounts], gesture: list[GestureCounts | None], seed: int) -> dict[str, list[float]]:
+    """95 % percentile intervals of `INTERVALS` over `BOOTSTRAP` resamples of the recordings.
+
+    Each resample's figures are those `pool` + ``summary`` give for the resampled recordings, formed
+    from per-recording count arrays (integer sums, the same float operations; the mean delay over
+    the resample's delays in pick order), so the intervals equal pooling every resample.
+    """
     rng = np.random.default_rng(seed)
     n = len(contact)
-    keys = tuple(INTERVALS)
-    samples: dict[str, list[float]] = {k: [] for k in keys}
-    for _ in range(BOOTSTRAP):
-        pick = rng.integers(0, n, n)
-        row = _figures([contact[i] for i in pick], [gesture[i] for i in pick if gesture[i] is not None])
-        for key in keys:
-            samples[key].append(row.get(key, math.nan))
+    scalars = np.array([[c.tp, c.tn, c.fp, c.fn, c.events_detected, c.n_events] for c in contact], dtype=np.int64)
+    onset_delays = [np.asarray(c.onset_delays, dtype=float) for c in contact]
+    has_gesture = np.array([g is not None for g in gesture])
+    traces = np.array([[np.trace(g.confusion), g.confusion.sum(), np.trace(g.event_confusion), g.event_confusion.sum()]
+                       if g is not None else [0, 0, 0, 0] for g in gesture], dtype=np.int64)
+    picks = np.stack([rng.integers(0, n, n) for _ in range(BOOTSTRAP)])  # one draw per resample, as before
+    tp, tn, fp, fn, detected, events = scalars[picks].sum(axis=1).T
+    gesture_correct, gesture_total, touch_correct, touch_total = traces[picks].sum(axis=1).T
+    with np.errstate(invalid="ignore", divide="ignore"):
+        def percent(numerator, denominator):
+            return np.where(denominator > 0, 100.0 * numerator / denominator, math.nan)
+
+        samples = {
+            "acc_pct": percent(tp + tn, tp + tn + fp + fn), "dfr_pct": percent(fn, tp + fn),
+            "event_recall_pct": percent(detected, events), "far_pct": percent(fp, tn + fp),
+            "dd_ms": np.array([mean_ms(np.concatenate([onset_delays[i] for i in pick])) for pick in picks]),
+        }
+        any_gesture = has_gesture[picks].any(axis=1)
+        samples["gesture_acc_pct"] = np.where(any_gesture, percent(gesture_correct, gesture_total), math.nan)
+        samples["gesture_event_acc_pct"] = np.where(any_gesture, percent(touch_correct, touch_total), math.nan)
     out = {}
-    for key, values in samples.items():
-        values = np.asarray(values, dtype=float)
-        values = values[~np.isnan(values)]
+    for key in INTERVALS:
+        values = samples[key][~np.isnan(samples[key])]
         if values.size:
             out[key] = [float(np.percentile(values, 2.5)), float(np.percentile(values, 97.5))]
     return out

@@ -255,6 +255,11 @@ def windows_and_labels(recordings: Sequence, representation, *, hop: int, label_
     return tensors
 
 
+def clear_tensor_memo() -> None:
+    """Drop every training tensor `windows_and_labels` keeps."""
+    _tensor_memo.clear()
+
+
 def _tensor_key(recordings, matrices, label_sets, name: str, hop: int, label_mode: str) -> str:
     import hashlib
 

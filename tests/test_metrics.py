@@ -208,3 +208,36 @@ def test_gesture_counts_round_trip_and_damage_is_refused():
     damaged["gesture"]["event_confusion"] = [[1, 2]]
     with pytest.raises(FormatError, match="event_confusion"):
         RecordingScore.from_dict(damaged, where="job.json")
+
+
+def test_bootstrap_intervals_equal_pooling_every_resample():
+    """The report's array bootstrap gives the figures `pool` + summary give for each resample."""
+    from contactbench.compare.report import BOOTSTRAP, INTERVALS, _bootstrap, _figures
+
+    rng = np.random.default_rng(5)
+    t = np.arange(400) / 200.0
+    contact, gesture = [], []
+    for k in range(7):
+        truth = np.zeros(400, int)
+        for start in rng.choice(np.arange(20, 360, 40), size=3, replace=False):
+            truth[start:start + int(rng.integers(10, 35))] = 1
+        guess = np.roll(truth, int(rng.integers(0, 8))) * (rng.random(400) > 0.05)
+        contact.append(contact_metrics(truth, guess, t))
+        if k != 3:  # one recording without gesture labels
+            classes = truth * rng.integers(1, 4, 400)
+            gesture.append(gesture_metrics(truth, classes, guess, np.where(guess > 0, rng.integers(1, 4, 400), 0), t))
+        else:
+            gesture.append(None)
+    intervals = _bootstrap(contact, gesture, seed=11)
+    draws = np.random.default_rng(11)
+    samples = {key: [] for key in INTERVALS}
+    for _ in range(BOOTSTRAP):
+        pick = draws.integers(0, len(contact), len(contact))
+        row = _figures([contact[i] for i in pick], [gesture[i] for i in pick if gesture[i] is not None])
+        for key in INTERVALS:
+            samples[key].append(row.get(key, math.nan))
+    assert set(intervals) == set(INTERVALS)
+    for key, values in samples.items():
+        values = np.asarray(values)
+        values = values[~np.isnan(values)]
+        assert intervals[key] == [float(np.percentile(values, 2.5)), float(np.percentile(values, 97.5))], key
