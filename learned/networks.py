@@ -71,9 +71,7 @@ class ConvClassifier(nn.Module):
         h = self.first_activation(x)
         for conv in self.convs:
             h = self.layer(conv, h)
-        # max with its index: the backward pass scatters to one element instead of comparing every
-        # activation with the maximum (amax); the same gradient unless two activations tie exactly
-        return self.fc(h.flatten(2).max(dim=2).values)
+        return self.fc(h.flatten(2).amax(dim=2))
 
     def first_activation(self, x: torch.Tensor) -> torch.Tensor:
         """What the first layer reads: (B, 1, D, H, W), or for the Hankel path the raw window (B, 1, channels, 28)."""
@@ -85,10 +83,9 @@ class ConvClassifier(nn.Module):
     def layer(self, conv: nn.Conv3d, h: torch.Tensor) -> torch.Tensor:
         """One convolution and ReLU by the fastest exact path: the Hankel (d, 5) kernel over raw time,
         depth slices as channels at small batches, else Conv3d."""
-        # ReLU in place: a convolution's backward needs its input and weight, never its output
         if self.hankel:
-            return F.conv2d(h, _antidiagonal_kernel(conv), conv.bias).relu_()
-        return (_conv3d_as_2d(h, conv) if h.shape[0] <= SMALL_BATCH else conv(h)).relu_()
+            return torch.relu(F.conv2d(h, _antidiagonal_kernel(conv), conv.bias))
+        return torch.relu(_conv3d_as_2d(h, conv) if h.shape[0] <= SMALL_BATCH else conv(h))
 
     def time_extent(self, conv: nn.Conv3d, time_axis: int) -> int:
         """The kernel's extent along time (axis ``time_axis`` of the activations; the Hankel path: 5 raw samples)."""

@@ -131,7 +131,7 @@ def train_network(
             continue
         else:
             network.eval()
-            monitored = _validation_loss(network, X_val, y_val, weight, config.batch_size)
+            monitored = _validation_loss(network, X_val, y_val, loss_fn, config.batch_size)
         report.validation_loss.append(monitored)
         report.epochs = epoch + 1
         if monitored < best_loss - config.min_delta:
@@ -146,20 +146,15 @@ def train_network(
     return report
 
 
-def _validation_loss(network, X, y, weight, batch_size: int) -> float:
-    """Mean (class-weighted) cross-entropy over the validation windows, evaluated in training-size
-    batches (on a CPU a 64-window batch runs the convolutions 1.4-2.5x faster per window than one
-    batch of thousands); the same loss as one pass up to float rounding of the sum."""
+def _validation_loss(network, X, y, loss_fn, batch_size: int) -> float:
+    """The loss over the validation windows, their logits computed in training-size batches (on a
+    CPU a 64-window batch runs the convolutions 1.4-2.5x faster per window than one batch of
+    thousands); one loss over all logits, as a single pass reduces them."""
     import torch
-    from torch.nn.functional import cross_entropy
 
-    total, norm = 0.0, 0.0
     with torch.no_grad():
-        for begin in range(0, len(X), batch_size):
-            labels = y[begin:begin + batch_size]
-            total += float(cross_entropy(network(X[begin:begin + batch_size]), labels, weight=weight, reduction="sum"))
-            norm += float(len(labels) if weight is None else weight[labels].sum())
-    return total / norm
+        logits = torch.cat([network(X[begin:begin + batch_size]) for begin in range(0, len(X), batch_size)])
+        return float(loss_fn(logits, y))
 
 
 PRECISIONS = ("float32", "bfloat16")

@@ -50,7 +50,7 @@ def test_fast_paths_equal_the_plain_conv3d(name):
 
 @pytest.mark.parametrize("name", [n for n in ARCHITECTURES if n != "lstm"])
 def test_training_gradients_equal_the_plain_conv3d(name):
-    """In-place ReLU and the max pool's index scatter give the textbook network's gradients."""
+    """The fast paths train as the textbook network: the same gradients."""
     torch.manual_seed(0)
     net = build_network(name, 4, 7)
     windows = np.random.default_rng(3).normal(size=(64, 28, 28))
