@@ -11,6 +11,7 @@ import functools
 import json
 import math
 import sys
+import time
 from pathlib import Path
 from typing import Annotated, Any, Optional
 
@@ -181,7 +182,6 @@ def simulate(
     force: Annotated[bool, typer.Option("--force", help="replace an existing dataset folder")] = False,
 ) -> None:
     """Simulate labelled recordings (the defaults build the built-in dataset)."""
-    import time
 
     from contactbench.data.sim.builtin import DatasetSpec, default_dataset_path, generate_dataset
     from contactbench.data.sim.plant import SimulationConfig
@@ -225,9 +225,16 @@ def simulate(
 
 
 def _progress_n(items, total: int, description: str):
-    """A progress bar over an iterator of known length."""
+    """A progress bar over an iterator of known length; one plain line per item on stderr when it is not
+    a terminal (a piped or logged run keeps its progress)."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+    if not _stderr_console().is_terminal:
+        start = time.perf_counter()
+        for done, item in enumerate(items, 1):
+            print(f"{description}: {done}/{total} ({time.perf_counter() - start:.0f} s)", file=sys.stderr, flush=True)
+            yield item
+        return
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, transient=True, console=_stderr_console()) as progress:
         yield from progress.track(items, total=total, description=description)

@@ -107,3 +107,11 @@ def test_run_params_reach_every_learned_detector():
         run_params(names, ["learned.nope=1"])
     with pytest.raises(ContactbenchError, match="DETECTOR.NAME=VALUE"):
         run_params(names, ["kalman.gain=1"])
+
+
+def test_progress_is_one_line_per_item_when_stderr_is_not_a_terminal(tmp_path):
+    """A piped or logged run keeps its progress: plain lines instead of a transient bar."""
+    result = runner.invoke(app, ["import", str(trial_csv("a4")), str(trial_csv("c2")), "--out", str(tmp_path / "ds")])
+    assert result.exit_code == 0, result.output
+    lines = [line for line in result.stderr.splitlines() if re.search(r": \d+/2 \(\d+ s\)$", line)]
+    assert [line.split(": ")[-1].split(" ")[0] for line in lines] == ["1/2", "2/2"], result.stderr
