@@ -477,7 +477,10 @@ class NetworkDetector(WindowedDetector):
 
     def _window_proba(self) -> np.ndarray:
         """At hop 1 a convolutional network streams (`learned.networks.StreamingConv`): each window
-        after the first costs one new slice per layer instead of the whole window."""
+        after the first costs one new slice per layer instead of the whole window. The LSTM runs one
+        window through a compiled cell (`learned.kernels.lstm_logits`) instead of a torch call."""
+        if self.representation == "lstm":
+            return self._lstm_window_proba()
         if self.hop != 1 or self.representation not in STREAMING_TIME_AXIS:
             return super()._window_proba()
         import torch
@@ -494,6 +497,20 @@ class NetworkDetector(WindowedDetector):
             column = newest_slice(self.representation, recent).astype(np.float32)[None]
             logits = self._streamer.push(torch.from_numpy(column))
         return torch.softmax(logits, dim=1).numpy()
+
+
+    def _lstm_window_proba(self) -> np.ndarray:
+        from contactbench.learned.kernels import lstm_logits
+
+        if self._streamer is None:  # the weights in float64, once per stream
+            lstm, fc = self.network_.lstm, self.network_.fc
+            state = {k: v.detach().double().numpy() for k, v in lstm.state_dict().items()}
+            self._streamer = (state["weight_ih_l0"], state["weight_hh_l0"], state["bias_ih_l0"] + state["bias_hh_l0"],
+                              fc.weight.detach().double().numpy(), fc.bias.detach().double().numpy())
+        logits = np.empty(len(self.classes_))
+        lstm_logits(self._window()[0].astype(np.float64), *self._streamer, logits)
+        shifted = np.exp(logits - logits.max())
+        return (shifted / shifted.sum())[None]
 
 
 class KNNDetector(WindowedDetector):

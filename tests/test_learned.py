@@ -97,11 +97,28 @@ def test_hop_one_streaming_equals_the_whole_window(name):
     assert sliding.shape == reference.shape and torch.allclose(sliding, reference, atol=1e-5)
 
 
+def test_compiled_lstm_equals_the_torch_module():
+    from contactbench.learned.kernels import lstm_logits
+
+    torch.manual_seed(4)
+    net = build_network("lstm", 4, 7).eval()
+    x = np.random.default_rng(5).normal(size=(3, 7, 112)).astype(np.float32)
+    state = {k: v.double().numpy() for k, v in net.lstm.state_dict().items()}
+    weights = (state["weight_ih_l0"], state["weight_hh_l0"], state["bias_ih_l0"] + state["bias_hh_l0"],
+               net.fc.weight.detach().double().numpy(), net.fc.bias.detach().double().numpy())
+    with torch.no_grad():
+        expected = net(torch.from_numpy(x)).numpy()
+    for window, want in zip(x, expected):
+        out = np.empty(4)
+        lstm_logits(window.astype(np.float64), *weights, out)
+        np.testing.assert_allclose(out, want, atol=1e-5)
+
+
 def test_hop_one_detectors_stream_as_they_batch(small_sim):
     from contactbench.data.detector import stream
 
     train, test = small_sim
-    for name in ("stft3dcnn", "stt3dcnn", "rt3dcnn"):
+    for name in ("stft3dcnn", "stt3dcnn", "rt3dcnn", "lstm"):
         detector = registry.make(name, hop=1, max_epochs=2, static_level="start").fit(train)
         detector.reset(test[0].meta)
         assert stream(detector, test[0]).equals(detector.process(test[0]), atol=1e-5)
