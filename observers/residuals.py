@@ -138,6 +138,29 @@ class ResidualEstimator(Params, ABC):
             self._precomputed = None
         return out
 
+    def _start_compiled_run(self, model, recording) -> tuple[Any, np.ndarray, np.ndarray]:
+        """For a compiled `run`: the recording's shared rigid-body terms, its time (s, checked to
+        increase) and the output array, row 0 filled by `reset` on those terms."""
+        from contactbench.data.robot import dynamics_terms
+
+        t = np.ascontiguousarray(recording.t, dtype=np.float64)
+        if np.any(np.diff(t) <= 0):
+            raise ValueError(f"recording {recording.name!r}: time must increase")
+        terms = dynamics_terms(model, recording.q, recording.dq)
+        out = np.empty((recording.n_samples, self.n_channels(model)))
+        self._precomputed, self._cursor = terms, 0
+        try:
+            out[0] = self.reset(model, t[0], recording.q[0], recording.dq[0], recording.tau_J[0])
+        finally:
+            self._precomputed = None
+        return terms, t, out
+
+    def _finish_compiled_run(self, t: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Leave the streaming state at the recording's last sample, as `update` would."""
+        self.t = float(t[-1])
+        self.residual = out[-1].copy()
+        return out
+
     @abstractmethod
     def _reset(self, q, dq, tau_J) -> None:
         """Initialise the filter state."""
@@ -223,25 +246,13 @@ class MomentumObserver(ResidualEstimator):
 
     def run(self, model, recording) -> np.ndarray:
         """Estimates over a whole recording, one compiled pass over its shared rigid-body terms; equals streaming."""
-        from contactbench.data.robot import dynamics_terms
         from contactbench.observers.kernels import momentum_run
 
-        out = np.empty((recording.n_samples, model.n_joints))
-        terms = dynamics_terms(model, recording.q, recording.dq)
-        self._precomputed, self._cursor = terms, 0
-        try:
-            out[0] = self.reset(model, recording.t[0], recording.q[0], recording.dq[0], recording.tau_J[0])
-        finally:
-            self._precomputed = None
-        t = np.ascontiguousarray(recording.t, dtype=np.float64)
-        if np.any(np.diff(t) <= 0):
-            raise ValueError(f"recording {recording.name!r}: time must increase")
+        terms, t, out = self._start_compiled_run(model, recording)
         momentum_run(terms.M, terms.ctdq, terms.g, terms.friction, np.ascontiguousarray(recording.dq, dtype=np.float64),
                      np.ascontiguousarray(recording.tau_J, dtype=np.float64), t, self._use_friction, self._gain,
                      self._exact, self._state, out)
-        self.t = float(t[-1])
-        self.residual = out[-1].copy()
-        return out
+        return self._finish_compiled_run(t, out)
 
 
 @lru_cache(maxsize=1)
@@ -351,38 +362,24 @@ class KalmanObserver(ResidualEstimator):
         """Estimates over a whole recording: one compiled pass (`observers.kernels.kalman_run`) over the
         shared rigid-body terms, equal to streaming through filterpy up to rounding; ``kf`` ends in the
         state streaming would leave (its ``x`` and ``P``)."""
-        from contactbench.data.robot import dynamics_terms
         from contactbench.observers.kernels import kalman_run
 
-        t = np.ascontiguousarray(recording.t, dtype=np.float64)
-        if np.any(np.diff(t) <= 0):
-            raise ValueError(f"recording {recording.name!r}: time must increase")
-        terms = dynamics_terms(model, recording.q, recording.dq)
-        self._precomputed, self._cursor = terms, 0
-        try:
-            first = self.reset(model, t[0], recording.q[0], recording.dq[0], recording.tau_J[0])
-        finally:
-            self._precomputed = None
+        terms, t, out = self._start_compiled_run(model, recording)
         n = model.n_joints
         u = recording.tau_J + terms.ctdq - terms.g
         if self.friction:
             u = u - terms.friction
         x = np.vstack([self.kf.x[:n], self.kf.x[n:]])
+        blocks = [(a, b, slice(a * n, (a + 1) * n), slice(b * n, (b + 1) * n)) for a in range(2) for b in range(2)]
         P = np.empty((n, 2, 2))
-        for a in range(2):
-            for b in range(2):
-                P[:, a, b] = np.diag(self.kf.P[a * n:(a + 1) * n, b * n:(b + 1) * n])
-        out = np.empty((recording.n_samples, n))
-        out[0] = first
-        kalman_run(terms.M, np.ascontiguousarray(recording.dq, dtype=np.float64), np.ascontiguousarray(u, dtype=np.float64), t, float(self.q_momentum),
-                   float(self.q_disturbance), float(self.r_momentum), x, P, out)
+        for a, b, rows, columns in blocks:
+            P[:, a, b] = np.diag(self.kf.P[rows, columns])
+        kalman_run(terms.M, np.ascontiguousarray(recording.dq, dtype=np.float64), np.ascontiguousarray(u, dtype=np.float64),
+                   t, float(self.q_momentum), float(self.q_disturbance), float(self.r_momentum), x, P, out)
         self.kf.x = x.reshape(-1).copy()
-        for a in range(2):
-            for b in range(2):
-                self.kf.P[a * n:(a + 1) * n, b * n:(b + 1) * n] = np.diag(P[:, a, b])
-        self.t = float(t[-1])
-        self.residual = out[-1].copy()
-        return out
+        for a, b, rows, columns in blocks:
+            self.kf.P[rows, columns] = np.diag(P[:, a, b])
+        return self._finish_compiled_run(t, out)
 
 
 class SlidingModeObserver(ResidualEstimator):
