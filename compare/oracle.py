@@ -90,11 +90,8 @@ def oracle_predictions(train: Sequence[Recording], test: Sequence[Recording], *,
     fit_on, score_on = touch_features(train, source, prefix_bins), touch_features(test, source, prefix_bins)
     if len(np.unique(fit_on.gestures)) < 2 or len(score_on.gestures) == 0:
         raise DetectorError("the oracle needs touches of two gestures or more to train on and touches to score")
-    # trees grow on every core (each tree's seed is drawn before, so the forest does not depend on
-    # it); prediction on one thread keeps the vote's summation order fixed
-    forest = RandomForestClassifier(n_estimators=200, random_state=seed, n_jobs=-1).fit(fit_on.features,
-                                                                                      fit_on.gestures)
-    return score_on.gestures, forest.set_params(n_jobs=1).predict(score_on.features)
+    forest = RandomForestClassifier(n_estimators=200, random_state=seed, n_jobs=1)
+    return score_on.gestures, forest.fit(fit_on.features, fit_on.gestures).predict(score_on.features)
 
 
 def accuracy_by_gesture(truth: np.ndarray, predicted: np.ndarray) -> dict[str, float]:

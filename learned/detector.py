@@ -498,7 +498,6 @@ class NetworkDetector(WindowedDetector):
             logits = self._streamer.push(torch.from_numpy(column))
         return torch.softmax(logits, dim=1).numpy()
 
-
     def _lstm_window_proba(self) -> np.ndarray:
         from contactbench.learned.kernels import lstm_logits
 
