@@ -144,10 +144,11 @@ def _gesture_rules() -> Detector:
 
 
 def _isolating() -> Detector:
-    from contactbench.observers import ContactIsolator, IsolatingDetector, KSigma, MomentumObserver, ObserverDetector
+    from contactbench.observers import IsolatingDetector, KSigma, MomentumObserver, ObserverDetector
+    from contactbench.observers.localisation import SurfaceLocaliser
 
     return IsolatingDetector(contact=ObserverDetector(estimator=MomentumObserver(), rule=KSigma()),
-                             isolator=ContactIsolator())
+                             localiser=SurfaceLocaliser())
 
 
 def _network(network: str, **params: Any) -> Callable[[], Detector]:
@@ -191,7 +192,8 @@ register("direct", _observer("DirectResidual"), "quasi-static residual tau_J - g
 register("momentum-gestures", _gesture_rules,
          "momentum-observer contact + a decision tree on event features (ST/P/G rules)")
 register("momentum-isolation", _isolating,
-         "momentum-observer contact + the touched body by least squares of J_c^T F against the residual")
+         "momentum-observer contact + the touched point and pushing force on the surface (friction-cone fits "
+         "of J_c^T F to the residual; method=rings: the earlier ring isolator)")
 
 for _name, _summary in (
     ("stft2dcnn", "Song et al. 2025 STFT2DCNN: |STFT| 4n x 9 x 13, kernels (4n,3,3)->(1,3,3)"),

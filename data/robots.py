@@ -113,6 +113,8 @@ class RobotSpec:
     sites : dict
         Touch sites per body for the simulator; body n + 1 is the hand.
     sim : SimDefaults or None
+    surface_spacing : float
+        Distance between the contact localiser's candidate points on the surface, m (`data.surface`).
     borrowed : str
         Which facts come from another robot, stated plainly.
     source : str
@@ -135,6 +137,7 @@ class RobotSpec:
     rates: tuple[float, ...] = (1000.0,)
     sites: dict[int, TouchSites] = field(default_factory=dict)
     sim: SimDefaults | None = None
+    surface_spacing: float = 0.025  # 2.5 cm: below the 5 cm point-error target, ~1,000 points on a Panda
     borrowed: str = ""
     source: str = ""
 

@@ -27,9 +27,10 @@ from typing import Any
 import numpy as np
 
 from contactbench.data.detector import Decision, Decisions, Detector
-from contactbench.data.params import Params, instance, number
+from contactbench.data.params import Params, instance, number, one_of
 from contactbench.data.recording import Recording, RecordingMeta, Sample
 from contactbench.observers.detector import ObserverDetector
+from contactbench.observers.localisation import SurfaceLocaliser, _EventSurface
 
 
 class ContactIsolator(Params):
@@ -103,6 +104,13 @@ class ContactIsolator(Params):
         return int(self.bodies_[chosen])
 
 
+def _table_robot(name: str):
+    """The robot table's entry of a name, or None."""
+    from contactbench.data.robots import ROBOTS
+
+    return ROBOTS.get(name)
+
+
 class _EventBody:
     """The running event's named body, one per run: re-isolated whenever the normalised residual
     reaches a new peak inside the event, -1 outside contact."""
@@ -122,36 +130,83 @@ class _EventBody:
 
 
 class IsolatingDetector(Detector):
-    """An observer detector that also names the touched body (`ContactIsolator`).
+    """An observer detector that also names the touched body, and where on it it was touched.
 
     Parameters
     ----------
     contact : ObserverDetector, optional
         The contact detector (default momentum observer + k-sigma thresholds), ``contact__...``.
+    method : {"surface", "rings"}
+        ``"surface"``: `SurfaceLocaliser` (friction-cone fits over the collision surface, every
+        sample of the event); ``"rings"``: the earlier `ContactIsolator` (unconstrained fits on
+        rings at the site heights, at the event's running peak), kept for comparison.
     isolator : ContactIsolator, optional
-        The isolation fit, ``isolator__...``.
+        The rings fit, ``isolator__...``.
+    localiser : SurfaceLocaliser, optional
+        The surface fit, ``localiser__...``.
     """
 
     _tags = {"requires_fit": True, "needs_model": True, "family": "model-based", "isolates": True}
-    _constraints = {"contact": instance(ObserverDetector), "isolator": instance(ContactIsolator)}
+    _constraints = {"contact": instance(ObserverDetector), "isolator": instance(ContactIsolator),
+                    "localiser": instance(SurfaceLocaliser), "method": one_of("surface", "rings")}
 
-    def __init__(self, *, contact: ObserverDetector | None = None, isolator: ContactIsolator | None = None):
+    def __init__(self, *, contact: ObserverDetector | None = None, method: str = "surface",
+                 isolator: ContactIsolator | None = None, localiser: SurfaceLocaliser | None = None):
         self.contact = contact
+        self.method = method
         self.isolator = isolator
+        self.localiser = localiser
 
     @classmethod
     def _test_params(cls) -> dict[str, Any]:
-        return {"contact__bias_window": 0.2, "isolator__angles": 4}
+        return {"contact__bias_window": 0.2, "isolator__angles": 4, "localiser__spacing": 0.05}
 
     def _fit(self, recordings: list[Recording]) -> None:
         self.contact_ = (ObserverDetector() if self.contact is None else self.contact).clone().fit(recordings)
+        self.margin_ = None
+        if self.method == "surface" and (self.localiser is None or self.localiser.margin is None):
+            self.margin_ = self._fit_margin(recordings)
 
-    def _tracker(self, meta: RecordingMeta) -> _EventBody:
-        from contactbench.data.robots import ROBOTS
+    def _fit_margin(self, recordings: list[Recording]) -> float:
+        """The surface localiser's nearer-body margin that names the most training touches right (0 with none)."""
+        from contactbench.data.recording import label_runs, touched_bodies
+        from contactbench.observers.localisation import MARGINS, fit_margin
 
+        tracks, tracker = [], None
+        for recording in recordings:
+            labels = touched_bodies(recording)
+            if labels is None or _table_robot(recording.meta.robot) is None:
+                continue
+            truth, hand = labels
+            contact = self.contact_.process(recording)
+            tracker = self._tracker(recording.meta, margin=0.0)
+            residual = contact.diagnostics["residual"]
+            for s, e in label_runs(np.asarray(recording.contact).astype(np.int8), value=1):
+                errors, count = [], []
+                for k in range(s, e):
+                    link = tracker.step(bool(contact.contact[k]), recording.q[k], residual[k])
+                    if link >= 0:
+                        errors.append(tracker.localiser.errors_.copy())
+                        count.append(tracker.localiser._count)
+                tracker.step(False, recording.q[e - 1], None)
+                if errors:
+                    body = int(np.argmax(np.bincount(truth[s:e])))
+                    tracks.append((np.array(errors), np.array(count, float), body, -1 if hand is None else hand))
+        if not tracks:
+            return 0.0
+        return fit_margin(tracks, tracker.localiser._joints, tracker.localiser.bodies_, MARGINS)
+
+    def _tracker(self, meta: RecordingMeta, margin: float | None = None):
+        model, robot, sigma = self.contact_.model_for(meta), _table_robot(meta.robot), self.contact_.rule_.noise_std_
+        if self.method == "surface" and robot is not None:
+            localiser = SurfaceLocaliser() if self.localiser is None else self.localiser.clone()
+            margin = getattr(self, "margin_", None) if margin is None else margin
+            if margin is not None:
+                localiser.set_params(margin=margin)
+            return _EventSurface(localiser.reset(model, robot), sigma)
         isolator = ContactIsolator() if self.isolator is None else self.isolator.clone()
-        isolator.reset(self.contact_.model_for(meta), ROBOTS.get(meta.robot))
-        return _EventBody(isolator, self.contact_.rule_.noise_std_)
+        isolator.reset(model, robot)
+        return _EventBody(isolator, sigma)
 
     # --------------------------------------------------------------- streaming
     def _reset(self, meta: RecordingMeta | None) -> None:
@@ -170,7 +225,17 @@ class IsolatingDetector(Detector):
         body = self._tracker(recording.meta)
         residual = contact.diagnostics["residual"]
         link = np.full(recording.n_samples, -1, np.int8)
+        surface = isinstance(body, _EventSurface)
+        if surface:  # where on the body and how hard: NaN outside contact
+            point, force = np.full((recording.n_samples, 3), np.nan), np.full((recording.n_samples, 3), np.nan)
+            confidence = np.full(recording.n_samples, np.nan)
         for k in np.flatnonzero(contact.contact | np.r_[False, contact.contact[:-1]]):
             link[k] = body.step(bool(contact.contact[k]), recording.q[k], residual[k])
+            if surface and link[k] >= 0:
+                point[k], force[k], confidence[k] = body.localiser.point_, body.localiser.force_, \
+                    body.localiser.confidence_
+        diagnostics = dict(contact.diagnostics)
+        if surface:
+            diagnostics.update(contact_point=point, contact_force=force, isolation_confidence=confidence)
         return Decisions(contact=contact.contact, gesture=contact.gesture, score=contact.score,
-                         diagnostics=contact.diagnostics, link=link)
+                         diagnostics=diagnostics, link=link)

@@ -1,0 +1,208 @@
+"""The robot's touchable surface: candidate contact points with inward normals, per body.
+
+A contact localiser searches the surface for the point and force that explain a joint-torque
+residual (Manuelli and Tedrake, "Localizing external contact using proprioceptive sensors",
+IROS 2016; Han and Kim, 2023, precompute the same candidates from the meshes). The points come
+from each body's collision geometry as the URDF states it, loaded through Pinocchio's geometry
+model (coal meshes and boxes; example-robot-data ships the Panda's collision meshes), sampled
+evenly over the area at the robot table's spacing (`RobotSpec.surface_spacing`). A robot whose
+meshes cannot be loaded falls back to the table's own primitive: a cylinder around each body's
+joint axis over its touch-site heights and radius (`RobotSpec.sites`).
+
+Points and normals are expressed in the frame of the joint that carries the body (the frame
+`RobotModel.point_jacobians` takes); body n + 1 is the hand, which rides on joint n. The
+normal points *into* the body: the direction a human finger can push.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from contactbench.data.robots import RobotSpec
+
+#: Candidates drawn per spacing^2 of area before thinning to one per spacing-sized cell (evenness).
+_OVERSAMPLE = 12
+_SEED = 0  # the sampling is deterministic: one surface per robot and spacing
+
+
+@dataclass(frozen=True)
+class Surface:
+    """Candidate contact points of a robot.
+
+    Attributes
+    ----------
+    body : ndarray of int, shape (K,)
+        Body of each point: 1..n the links, n + 1 the hand.
+    joint : ndarray of int, shape (K,)
+        The joint whose frame the point is given in (the hand's is n).
+    points : ndarray, shape (K, 3)
+        Positions in that joint's frame, m.
+    normals : ndarray, shape (K, 3)
+        Unit inward surface normals in that joint's frame.
+    source : str
+        ``"mesh"`` (collision geometry) or ``"primitive"`` (the table's cylinders).
+    """
+
+    body: np.ndarray
+    joint: np.ndarray
+    points: np.ndarray
+    normals: np.ndarray
+    source: str
+
+    @property
+    def bodies(self) -> np.ndarray:
+        """The distinct bodies, ascending."""
+        return np.unique(self.body)
+
+    def __len__(self) -> int:
+        return int(self.body.size)
+
+
+def robot_surface(robot: RobotSpec, *, spacing: float | None = None, hand: bool | None = None) -> Surface:
+    """The candidate surface of a table robot (cached per robot, spacing and hand).
+
+    Parameters
+    ----------
+    robot : RobotSpec
+    spacing : float, optional
+        Distance between neighbouring candidates, m (default the table's ``surface_spacing``).
+    hand : bool, optional
+        Include the hand (default: the table's ``hand``).
+    """
+    spacing = float(robot.surface_spacing if spacing is None else spacing)
+    if not spacing > 0:
+        raise ValueError(f"surface spacing must be > 0 m, got {spacing}")
+    key = (robot.name, robot.urdf, robot.joints)
+    _SPECS[key] = robot
+    return _surface(key, spacing, robot.hand if hand is None else bool(hand))
+
+
+_SPECS: dict[tuple, RobotSpec] = {}  # the robot behind a cache key (a RobotSpec holds dicts: not hashable)
+
+
+@lru_cache(maxsize=8)
+def _surface(key: tuple, spacing: float, hand: bool) -> Surface:
+    robot = _SPECS[key]
+    try:
+        patches = _mesh_patches(robot, hand)
+        source = "mesh"
+    except (OSError, RuntimeError, ValueError, ImportError):
+        patches = None
+    if not patches:
+        patches, source = _primitive_patches(robot, hand), "primitive"
+    rng = np.random.default_rng(_SEED)
+    body, joint, points, normals = [], [], [], []
+    for b, j, triangles, outward in patches:
+        p, nrm = _sample(triangles, outward, spacing, rng)
+        body.append(np.full(len(p), b)); joint.append(np.full(len(p), j)); points.append(p); normals.append(-nrm)
+    out = Surface(body=np.concatenate(body), joint=np.concatenate(joint), points=np.concatenate(points),
+                  normals=np.concatenate(normals), source=source)
+    for array in (out.body, out.joint, out.points, out.normals):
+        array.setflags(write=False)
+    return out
+
+
+# ------------------------------------------------------------------ meshes
+def _mesh_patches(robot: RobotSpec, hand: bool) -> list[tuple[int, int, np.ndarray, np.ndarray]]:
+    """(body, joint, triangles (T, 3, 3) in the joint frame, outward normals (T, 3)) per collision object."""
+    import pinocchio as pin
+
+    urdf = robot.urdf_path()
+    share = urdf.parents[[p.name for p in urdf.parents].index("example-robot-data") + 1] \
+        if "example-robot-data" in [p.name for p in urdf.parents] else urdf.parent
+    text = urdf.read_text()
+    full = pin.buildModelFromXML(text.replace('type="continuous"', 'type="revolute"'))
+    geom = pin.buildGeomFromUrdfString(full, text.replace('type="continuous"', 'type="revolute"'),
+                                       pin.GeometryType.COLLISION, package_dirs=[str(share)])
+    kept = {full.getJointId(name): j + 1 for j, name in enumerate(robot.joints) if full.existJointName(name)}
+    if len(kept) != robot.n_joints:
+        return []
+    data = full.createData()
+    pin.forwardKinematics(full, data, pin.neutral(full))
+    patches = []
+    for obj in geom.geometryObjects:
+        carrier = obj.parentJoint
+        while carrier and carrier not in kept:  # a locked joint (a finger) rides on its kept ancestor
+            carrier = full.parents[carrier]
+        if not carrier:
+            continue  # the base does not move: a touch there reaches no joint
+        joint = kept[carrier]
+        frame = full.frames[obj.parentFrame]
+        own_link = obj.parentJoint == carrier and full.frames[frame.previousFrame].type == pin.FrameType.JOINT
+        body = joint if own_link or joint < robot.n_joints else robot.hand_link
+        if body == robot.hand_link and not hand:
+            continue
+        placement = data.oMi[carrier].actInv(data.oMi[obj.parentJoint]) * obj.placement
+        triangles = _triangles(obj.geometry)
+        if triangles is None or not len(triangles):
+            continue
+        triangles = triangles @ placement.rotation.T + placement.translation
+        patches.append((body, joint, triangles, _outward(triangles)))
+    return patches
+
+
+def _triangles(shape) -> np.ndarray | None:
+    """Triangles (T, 3, 3) of a coal mesh or box in its own frame, or None for another shape."""
+    if hasattr(shape, "num_tris"):
+        vertices = np.asarray(shape.vertices(), dtype=np.float64)
+        index = np.array([[shape.tri_indices(i)[k] for k in range(3)] for i in range(shape.num_tris)])
+        return vertices[index]
+    if hasattr(shape, "halfSide"):
+        h = np.asarray(shape.halfSide, dtype=np.float64)
+        corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64) * h
+        faces = [(0, 1, 3, 2), (4, 5, 7, 6), (0, 1, 5, 4), (2, 3, 7, 6), (0, 2, 6, 4), (1, 3, 7, 5)]
+        return np.array([corners[[a, b, c]] for a, b, c, d in faces] + [corners[[a, c, d]] for a, b, c, d in faces])
+    return None
+
+
+def _outward(triangles: np.ndarray) -> np.ndarray:
+    """Unit normals of triangles, turned away from the object's centroid (collision meshes are convex)."""
+    normal = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
+    length = np.linalg.norm(normal, axis=1, keepdims=True)
+    normal = normal / np.where(length > 0, length, 1.0)
+    away = triangles.mean(axis=1) - triangles.reshape(-1, 3).mean(axis=0)
+    return normal * np.where(np.sum(normal * away, axis=1, keepdims=True) < 0, -1.0, 1.0)
+
+
+# --------------------------------------------------------------- primitive
+def _primitive_patches(robot: RobotSpec, hand: bool) -> list[tuple[int, int, np.ndarray, np.ndarray]]:
+    """A closed-side cylinder around each body's joint z axis over its sites' heights (+-2 cm), as triangles."""
+    from contactbench.data.sim.touches import OTHER_LINK_SITES
+
+    n = robot.n_joints
+    patches = []
+    for body in range(1, n + (2 if hand else 1)):
+        spec = robot.sites.get(body, OTHER_LINK_SITES)
+        low, high = min(spec.heights) - 0.02, max(spec.heights) + 0.02
+        angles = np.linspace(0.0, 2 * np.pi, 25)
+        ring = np.column_stack([spec.radius * np.cos(angles), spec.radius * np.sin(angles)])
+        triangles = []
+        for (x0, y0), (x1, y1) in zip(ring[:-1], ring[1:]):
+            a, b, c, d = (x0, y0, low), (x1, y1, low), (x1, y1, high), (x0, y0, high)
+            triangles += [(a, b, c), (a, c, d)]
+        triangles = np.asarray(triangles, dtype=np.float64)
+        radial = triangles.mean(axis=1) * [1.0, 1.0, 0.0]
+        patches.append((body, min(body, n), triangles, radial / np.linalg.norm(radial, axis=1, keepdims=True)))
+    return patches
+
+
+# ---------------------------------------------------------------- sampling
+def _sample(triangles: np.ndarray, normals: np.ndarray, spacing: float,
+            rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Points spread evenly over triangles: area-weighted random draws, one kept per spacing-sized cell."""
+    area = 0.5 * np.linalg.norm(np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0]), axis=1)
+    total = float(area.sum())
+    count = max(1, int(np.ceil(_OVERSAMPLE * total / spacing**2)))
+    pick = rng.choice(len(triangles), size=count, p=area / total)
+    u, v = rng.random(count), rng.random(count)
+    flip = u + v > 1.0
+    u, v = np.where(flip, 1.0 - u, u), np.where(flip, 1.0 - v, v)
+    t = triangles[pick]
+    points = t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
+    cells = np.floor(points / spacing).astype(np.int64)
+    _, first = np.unique(cells, axis=0, return_index=True)
+    first = np.sort(first)
+    return points[first], normals[pick[first]]

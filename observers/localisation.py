@@ -1,0 +1,232 @@
+"""Contact localisation on the robot's surface: the point and the pushing force that explain the residual.
+
+A force F at a point c of body b shows in the joints as tau = J_c(q)^T F (De Luca sign). A
+human can only push, so F lies in a friction cone around the surface's inward normal n_c
+(half-angle atan(mu)), approximated by ``generators`` unit edges d_i = (n + mu t_i) / |.|; the
+best force at a candidate is the non-negative combination of the edges that minimises the
+noise-weighted error ||(r - J_c^T D g) / sigma||^2 (`observers._cone`: an exact small NNLS).
+`SurfaceLocaliser` evaluates it at every candidate point of the robot's collision surface
+(`data.surface`), summing each candidate's error over every sample of the event so far (the
+stacked residual, one force per sample), and names the body whose best candidate leaves the
+least error (Manuelli and Tedrake, "Localizing external contact using proprioceptive
+sensors", IROS 2016, score surface candidates so; Han and Kim 2023 precompute them from the
+mesh). The point is refined as the mean of the named body's candidates near its best one,
+weighted by a tempered likelihood exp(-(e - e_min) / 2) of their per-sample mean errors e (a
+fixed-grid version of the CPF's posterior); the confidence is the runner-up body's error over
+the named body's.
+
+The robot is static within an event here: the Jacobians and the cone fits' inverse Gram
+matrices are computed once per pose (again when q moves by more than ``requery`` rad), so a
+streaming sample costs one pass over the candidates.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from contactbench.data.params import Params, number
+
+
+#: Margins (per-sample noise variances) a detector chooses from on its training side.
+MARGINS = (0.0, 0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0)
+
+
+class SurfaceLocaliser(Params):
+    """Localises one pushing contact on the robot's surface from the joint-torque residual.
+
+    Parameters
+    ----------
+    mu : float
+        Friction coefficient of the cone around the inward normal (a finger on painted metal or
+        plastic: about 0.5-1; 0.7 here, not tuned on any trial).
+    generators : int
+        Edges of the pyramid that approximates the cone (inscribed).
+    spacing : float, optional
+        Distance between candidate points, m (default the robot table's ``surface_spacing``).
+    margin : float, optional
+        A body farther from the base is named only if its error beats every nearer body's by more
+        than this, in per-sample noise variances (0: the least error wins; a farther body can
+        mimic a nearer one by pushing through the joints between). None: `IsolatingDetector`
+        chooses it on its training recordings where they name the touched body (`MARGINS`), else 0.
+    radius : float
+        Neighbourhood of the best candidate the point refinement averages over, m.
+    ridge : float
+        Relative Tikhonov term of the cone fits.
+    requery : float
+        Joint motion (rad, max over joints) after which the Jacobians are recomputed.
+
+    Attributes
+    ----------
+    surface_ : data.surface.Surface
+    body_ : int
+        The named body of the last update (-1 before any).
+    point_ : ndarray (3,)
+        Contact point in the named body's joint frame, m.
+    force_ : ndarray (3,)
+        Fitted force at the named body's best candidate, N, base frame (pointing into the body).
+    confidence_ : float
+        Runner-up body's summed error over the named body's (>= 1; larger is surer).
+    errors_ : ndarray (bodies,)
+        Summed weighted error of each body's best candidate over the event so far.
+    """
+
+    _constraints = {
+        "mu": number(0.0, open_low=True), "generators": number(3, 12, integer=True),
+        "spacing": number(0.005, none=True), "margin": number(0.0, none=True), "radius": number(0.0),
+        "ridge": number(0.0), "requery": number(0.0, open_low=True),
+    }
+
+    def __init__(self, *, mu: float = 0.7, generators: int = 4, spacing: float | None = None, margin: float | None = None,
+                 radius: float = 0.05, ridge: float = 1e-6, requery: float = 0.01):
+        self.mu = mu
+        self.generators = generators
+        self.spacing = spacing
+        self.margin = margin
+        self.radius = radius
+        self.ridge = ridge
+        self.requery = requery
+
+    # ------------------------------------------------------------------ setup
+    def reset(self, model, robot) -> SurfaceLocaliser:
+        """Candidates of ``robot`` (a table `RobotSpec`) on ``model`` (a `RobotModel`); forgets any event."""
+        from contactbench.data.surface import robot_surface
+        from contactbench.observers._cone import subsets
+
+        self.check_params()
+        self._model, self._data = model, model.create_data()
+        hand = not model.name.endswith("-nohand") and "-nohand" not in model.name
+        self.surface_ = robot_surface(robot, spacing=self.spacing, hand=hand and robot.hand)
+        order = np.argsort(self.surface_.body, kind="stable")
+        if np.any(order != np.arange(len(order))):
+            raise ValueError("surface candidates must be grouped by body")
+        self.bodies_, self._starts = np.unique(self.surface_.body, return_index=True)
+        self._joints = np.array([int(self.surface_.joint[s]) for s in self._starts])
+        self._index, self._sizes = subsets(self.generators)
+        angle = 2 * np.pi * np.arange(self.generators) / self.generators
+        self._ring = np.column_stack([np.cos(angle), np.sin(angle)])
+        self._pose = None
+        self.start()
+        return self
+
+    def prepare(self, q: np.ndarray, sigma: np.ndarray) -> None:
+        """Jacobians, cone edges and inverse Gram matrices of every candidate at configuration ``q``."""
+        from contactbench.observers._cone import prepare
+
+        s = self.surface_
+        K, n = len(s), self._model.n_joints
+        jt = np.empty((K, n, 3))
+        normal = np.empty((K, 3))
+        rotation = {}
+        self._world = np.empty((K, 3))
+        for joint in np.unique(s.joint):
+            rows = np.flatnonzero(s.joint == joint)
+            positions, jacobians = self._model.point_jacobians(q, int(joint), s.points[rows], self._data)
+            rotation[int(joint)] = self._data.oMi[int(joint)].rotation.copy()
+            jt[rows] = np.transpose(jacobians, (0, 2, 1))
+            normal[rows] = s.normals[rows] @ rotation[int(joint)].T
+            self._world[rows] = positions
+        helper = np.where(np.abs(normal[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+        t1 = np.cross(normal, helper)
+        t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+        t2 = np.cross(normal, t1)
+        edges = normal[:, :, None] + self.mu * (t1[:, :, None] * self._ring[:, 0] + t2[:, :, None] * self._ring[:, 1])
+        self._edges = edges / np.linalg.norm(edges, axis=1, keepdims=True)  # (K, 3, G)
+        self._A = np.ascontiguousarray((jt @ self._edges) / sigma[None, :, None])
+        self._inverse = np.zeros((K, len(self._sizes), 3, 3))
+        prepare(self._A, self._index, self._sizes, self.ridge, self._inverse)
+        self._error = np.empty(K)
+        self._coefficients = np.empty((K, self.generators))
+        self._pose, self._sigma = np.array(q, dtype=np.float64), np.array(sigma, dtype=np.float64)
+
+    def start(self) -> None:
+        """Forget the event: the next `update` begins a new one."""
+        self._total = None
+        self._count = 0
+        self.body_, self.confidence_ = -1, 0.0
+        self.point_ = np.full(3, np.nan)
+        self.force_ = np.full(3, np.nan)
+
+    # --------------------------------------------------------------- updating
+    def update(self, q: np.ndarray, residual: np.ndarray, sigma: np.ndarray) -> int:
+        """Add one sample of the event (residual in Nm, De Luca sign; noise ``sigma`` Nm); the named body."""
+        from contactbench.observers._cone import misfit
+
+        if (self._pose is None or np.max(np.abs(q - self._pose)) > self.requery
+                or not np.array_equal(sigma, self._sigma)):
+            self.prepare(q, sigma)
+        misfit(self._A, self._inverse, self._index, self._sizes, np.ascontiguousarray(residual / sigma),
+               self._error, self._coefficients)
+        if self._total is None:
+            self._total = self._error.copy()
+        else:
+            self._total += self._error
+        self._count += 1
+        return self._decide()
+
+    def _decide(self) -> int:
+        total = self._total
+        best = np.minimum.reduceat(total, self._starts)
+        self.errors_ = best
+        margin = 0.0 if self.margin is None else self.margin
+        chosen = int(choose(best[None], np.array([self._count]), self._joints, margin)[0])
+        lo = self._starts[chosen]
+        hi = self._starts[chosen + 1] if chosen + 1 < len(self._starts) else len(total)
+        k = lo + int(np.argmin(total[lo:hi]))
+        others = np.delete(best, chosen)
+        self.confidence_ = float(others.min() / max(best[chosen], 1e-12)) if others.size else np.inf
+        self.body_ = int(self.bodies_[chosen])
+        self.force_ = self._edges[k] @ self._coefficients[k]
+        points = self.surface_.points[lo:hi]
+        near = np.linalg.norm(points - points[k - lo], axis=1) <= self.radius
+        weight = np.exp(-0.5 * (total[lo:hi][near] - total[k]) / self._count)
+        self.point_ = weight @ points[near] / weight.sum()
+        self.candidate_ = k
+        return self.body_
+
+
+def choose(errors: np.ndarray, count: np.ndarray, joints: np.ndarray, margin: float) -> np.ndarray:
+    """Index of the named body per row of summed body errors (N, B) after ``count`` (N,) samples.
+
+    The nearest joint (to the base) whose bodies fit within ``margin`` per-sample noise variances of
+    the least error; between the bodies on that joint (link n and the hand) the better fit.
+    """
+    within = errors <= errors.min(axis=1, keepdims=True) + margin * count[:, None]
+    nearest = joints[np.argmax(within, axis=1)]
+    return np.argmin(np.where(joints[None] == nearest[:, None], errors, np.inf), axis=1)
+
+
+def fit_margin(tracks: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]], joints: np.ndarray, bodies: np.ndarray,
+               grid: tuple[float, ...]) -> float:
+    """The margin of ``grid`` that names the most training touches right (ties: the smallest).
+
+    ``tracks`` holds one entry per touch: summed body errors (N, B), sample counts (N,), and the
+    true body (the hand's id already folded into link n where labels do not tell them apart),
+    with ``hand`` the id to fold named hands into (or -1).
+    """
+    scores = []
+    for margin in grid:
+        right = 0
+        for errors, count, truth, hand in tracks:
+            named = bodies[choose(errors, count, joints, margin)]
+            if hand >= 0:
+                named = np.where(named == hand, hand - 1, named)
+            right += int(np.argmax(np.bincount(named, minlength=bodies.max() + 1)) == truth)
+        scores.append(right)
+    return float(grid[int(np.argmax(scores))])
+
+
+class _EventSurface:
+    """The running event's localisation, one per run: every contact sample joins the event; -1 outside."""
+
+    def __init__(self, localiser: SurfaceLocaliser, sigma: np.ndarray):
+        self.localiser, self.sigma = localiser, sigma
+        self.active = False
+
+    def step(self, contact: bool, q: np.ndarray, residual: np.ndarray | None) -> int:
+        if not contact or residual is None:
+            if self.active:
+                self.localiser.start()
+            self.active = False
+            return -1
+        self.active = True
+        return self.localiser.update(q, residual, self.sigma)
