@@ -144,11 +144,11 @@ def _gesture_rules() -> Detector:
 
 
 def _isolating() -> Detector:
-    from contactbench.observers import IsolatingDetector, KSigma, MomentumObserver, ObserverDetector
+    from contactbench.observers import ContactIsolator, IsolatingDetector, KSigma, MomentumObserver, ObserverDetector
     from contactbench.observers.localisation import SurfaceLocaliser
 
     return IsolatingDetector(contact=ObserverDetector(estimator=MomentumObserver(), rule=KSigma()),
-                             localiser=SurfaceLocaliser())
+                             isolator=ContactIsolator(), localiser=SurfaceLocaliser())
 
 
 def _network(network: str, **params: Any) -> Callable[[], Detector]:

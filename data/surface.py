@@ -131,7 +131,7 @@ def _mesh_patches(robot: RobotSpec, hand: bool) -> list[tuple[int, int, np.ndarr
             continue  # the base does not move: a touch there reaches no joint
         joint = kept[carrier]
         frame = full.frames[obj.parentFrame]
-        own_link = obj.parentJoint == carrier and full.frames[frame.previousFrame].type == pin.FrameType.JOINT
+        own_link = obj.parentJoint == carrier and full.frames[frame.parentFrame].type == pin.FrameType.JOINT
         body = joint if own_link or joint < robot.n_joints else robot.hand_link
         if body == robot.hand_link and not hand:
             continue

@@ -230,3 +230,58 @@ class _EventSurface:
             return -1
         self.active = True
         return self.localiser.update(q, residual, self.sigma)
+
+
+def surface_identifiability(model, robot, q: np.ndarray, sigma: np.ndarray, *, force: float = 10.0,
+                            threshold: float = 9.0, stride: int = 3,
+                            localiser: SurfaceLocaliser | None = None) -> dict[int, dict[str, float]]:
+    """What the torques allow at one pose: per body, how well a push on it can be told from the others.
+
+    Every ``stride``-th candidate of each body is probed with a push of ``force`` N along its inward
+    normal; its noise-free torque J_c^T F / sigma is fitted at every candidate (`SurfaceLocaliser`'s
+    cone fits). A probe is *identifiable* when every body on another joint leaves a weighted error
+    above ``threshold`` (9: a 3-sigma distance in one sample); link n and the hand share joint n and
+    are not told apart by this count.
+
+    Returns
+    -------
+    dict
+        Per body: ``identifiable_pct`` (share of its probes), ``nearest_pct`` (share where no body
+        nearer the base fits: what naming the nearest body that fits can reach; a farther body
+        can mimic a nearer one by pushing through the joints between), ``rank`` (median number of singular
+        values of J_c^T / sigma above 3 / ``force``: force directions that show above 3 sigma),
+        ``condition`` (median ratio of its largest to smallest singular value),
+        ``confused_with`` (the other-joint body that most often fits within the threshold, or 0).
+    """
+    localiser = (SurfaceLocaliser(margin=0.0) if localiser is None else localiser.clone()).reset(model, robot)
+    localiser.prepare(np.asarray(q, dtype=np.float64), np.asarray(sigma, dtype=np.float64))
+    from contactbench.observers._cone import misfit
+
+    s = localiser.surface_
+    joints = localiser._joints
+    out: dict[int, dict[str, float]] = {}
+    for b, (body, joint) in enumerate(zip(localiser.bodies_, joints)):
+        probes = np.flatnonzero(s.body == body)[::stride]
+        other = joints != joint
+        nearer = joints < joint
+        right, parsimonious, confused, ranks, conditions = 0, 0, np.zeros(len(joints), int), [], []
+        for c in probes:
+            normal = localiser._edges[c].mean(axis=1)
+            normal /= np.linalg.norm(normal)
+            jt = localiser._A[c] @ np.linalg.pinv(localiser._edges[c])  # J_c^T / sigma (n, 3)
+            values = np.linalg.svd(jt, compute_uv=False)
+            ranks.append(int(np.sum(values * force > 3.0)))
+            conditions.append(float(values[0] / max(values[-1], 1e-12)))
+            b_probe = np.ascontiguousarray(jt @ (force * normal))
+            misfit(localiser._A, localiser._inverse, localiser._index, localiser._sizes, b_probe,
+                   localiser._error, localiser._coefficients)
+            best = np.minimum.reduceat(localiser._error, localiser._starts)
+            close = other & (best <= threshold)
+            right += int(not close.any())
+            parsimonious += int(not (close & nearer).any())
+            confused += close
+        out[int(body)] = {"identifiable_pct": 100.0 * right / max(len(probes), 1),
+                          "nearest_pct": 100.0 * parsimonious / max(len(probes), 1), "rank": float(np.median(ranks)),
+                          "condition": float(np.median(conditions)),
+                          "confused_with": int(localiser.bodies_[int(np.argmax(confused))]) if confused.any() else 0}
+    return out

@@ -230,7 +230,8 @@ def simulate(scenario: Scenario, robot: RobotSpec, nominal, plant, config: Simul
         q = q + dq * T
 
     trace = PlantTrace(t=t, desired=desired, q=rec_q, dq=rec_dq, tau_J=rec_tau, tau_J_d=rec_taud, tau_ext=rec_ext,
-                       applied=applied, true_ext=true_ext, true_link=true_link, true_force=true_force)
+                       applied=applied, true_ext=true_ext, true_link=true_link, true_force=true_force,
+                       touch_points={i: entry["points"][0] for i, entry in touch_state.items()})
     return record(scenario, trace, config, rng)
 
 

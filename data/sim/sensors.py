@@ -7,7 +7,7 @@ few (dropped), and stamps them with jitter; the contact label is the glove's vie
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -27,7 +27,9 @@ class PlantTrace:
 
     Joint arrays are (N, n): measured ``q``, ``dq``, ``tau_J``; the user torque ``tau_J_d``;
     the Franka-like filtered ``tau_ext``; truth ``true_ext`` (De Luca sign), ``true_link``
-    (N,), ``true_force`` (N, 3); ``applied`` (N,) the strongest finger force (N).
+    (N,), ``true_force`` (N, 3); ``applied`` (N,) the strongest finger force (N);
+    ``touch_points`` the contact point of each touch (by index) in its joint's frame, m (a grab's
+    near-side point).
     """
 
     t: np.ndarray
@@ -41,6 +43,7 @@ class PlantTrace:
     true_ext: np.ndarray
     true_link: np.ndarray
     true_force: np.ndarray
+    touch_points: dict[int, np.ndarray] = field(default_factory=dict)
 
 
 def record(scenario: Scenario, trace: PlantTrace, config: SimulationConfig, rng: np.random.Generator) -> Recording:
@@ -78,8 +81,9 @@ def record(scenario: Scenario, trace: PlantTrace, config: SimulationConfig, rng:
             "motion": scenario.motion,
             "touches": [
                 {"start": round(x.start, 6), "gesture": x.gesture, "site": x.site.name, "link": x.site.link,
-                 "direction": x.direction, **{k: round(v, 6) for k, v in x.params.items()}}
-                for x in scenario.touches
+                 "direction": x.direction, **{k: round(v, 6) for k, v in x.params.items()},
+                 **({"point": [round(float(v), 6) for v in trace.touch_points[i]]} if i in trace.touch_points else {})}
+                for i, x in enumerate(scenario.touches)
             ],
         },
     )
