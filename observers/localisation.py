@@ -276,7 +276,8 @@ def surface_identifiability(model, robot, q: np.ndarray, sigma: np.ndarray, *, f
             misfit(localiser._A, localiser._inverse, localiser._index, localiser._sizes, b_probe,
                    localiser._error, localiser._coefficients)
             best = np.minimum.reduceat(localiser._error, localiser._starts)
-            close = other & (best <= threshold)
+            shows = float(b_probe @ b_probe) > threshold  # a push that does not show is not identifiable
+            close = other & (best <= threshold) | (not shows)
             right += int(not close.any())
             parsimonious += int(not (close & nearer).any())
             confused += close

@@ -1,0 +1,90 @@
+"""Contact localisation on the robot's surface (issue 23): body accuracy, point and direction errors, the bound.
+
+    .venv/bin/python benchmarks/localisation.py [--touches 6] [--seed 1]
+
+Simulated pushes and taps on links 2-8 at poses 1 and 4 (training recordings of another seed
+choose the surface localiser's nearer-body margin), scored for ``momentum-isolation`` with the
+surface localiser (``method=surface``) and the earlier ring isolator (``method=rings``): body
+accuracy per touch, the same over the touches the identifiability bound calls identifiable at
+their pose (`observers.localisation.surface_identifiability`, 'nearest' count), point and
+force-direction errors. Prints one block per method and the bound per body and pose.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from contactbench.compare import registry  # noqa: E402
+from contactbench.compare.metrics import IsolationCounts, isolation_metrics  # noqa: E402
+from contactbench.compare.localisation import LocalisationErrors, localisation_errors  # noqa: E402
+from contactbench.data.sim.builtin import DatasetSpec, simulate_job  # noqa: E402
+
+
+def dataset(seed: int, touches: int, gestures=("ST", "P")) -> list:
+    spec = DatasetSpec(seed=seed, poses=("1", "4"), gestures=gestures, recordings_per_gesture=1,
+                       touches_per_recording=touches, free_motion_recordings=0, moving_recordings_per_gesture=0,
+                       links=(2, 3, 4, 5, 6, 7, 8))
+    return [simulate_job(spec, job) for job in spec.jobs()]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--touches", type=int, default=14)
+    parser.add_argument("--seed", type=int, default=1)
+    args = parser.parse_args()
+    t0 = time.process_time()
+    train, test = dataset(args.seed + 100, args.touches), dataset(args.seed, args.touches)
+    print(f"simulated {len(train)} + {len(test)} recordings in {time.process_time() - t0:.0f} s CPU")
+    from contactbench.data.robot import RobotModel
+    from contactbench.data.robots import PANDA
+    from contactbench.observers.localisation import surface_identifiability
+
+    model = RobotModel.for_robot("panda")
+    bound = {}
+    for pose in ("1", "4"):
+        bound[pose] = surface_identifiability(model, PANDA, np.array(PANDA.poses[pose]), np.array(PANDA.sim.tau_noise))
+        print(f"bound pose {pose}: " + "; ".join(
+            f"body {b} identifiable {v['identifiable_pct']:.0f} % (nearest-first {v['nearest_pct']:.0f} %, "
+            f"rank {v['rank']:.0f}, cond {v['condition']:.2g}, confused with {v['confused_with']})"
+            for b, v in bound[pose].items()))
+    for method in ("surface", "rings"):
+        t0 = time.process_time()
+        detector = registry.make("momentum-isolation", method=method).fit(train)
+        counts, errors, right, total = IsolationCounts(), LocalisationErrors(), 0, 0
+        for rec in test:
+            decisions = detector.process(rec)
+            counts = counts + isolation_metrics(rec.contact, rec.truth.link, decisions.contact, decisions.link)
+            errors = errors + localisation_errors(rec, decisions)
+            for s, e in _runs(rec.contact):
+                body = int(np.bincount(rec.truth.link[s:e]).argmax())
+                named = decisions.link[s:e][decisions.contact[s:e] & (decisions.link[s:e] >= 0)]
+                if named.size == 0 or bound[rec.meta.pose][body]["nearest_pct"] < 50:
+                    continue
+                total += 1
+                right += int(np.bincount(named).argmax() == body)
+        conf = counts.confusion
+        acc = 100 * np.trace(conf) / conf.sum()
+        per = {b: f"{100 * conf[b, b] / conf[b].sum():.0f}" for b in range(10) if conf[b].sum()}
+        print(f"{method}: {acc:.1f} % of {conf.sum()} touches named right (per body {per}); "
+              f"{100 * right / max(total, 1):.1f} % of {total} on bodies identifiable at their pose (bound >= 50 %); "
+              f"margin {getattr(detector, 'margin_', None)}; {errors.summary()}; {time.process_time() - t0:.0f} s CPU")
+        print("  confusion rows true:", {b: conf[b, :9].tolist() for b in range(10) if conf[b].sum()})
+
+
+def _runs(contact):
+    from contactbench.data.recording import label_runs
+
+    return label_runs(np.asarray(contact).astype(np.int8), value=1)
+
+
+if __name__ == "__main__":
+    main()

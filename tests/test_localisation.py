@@ -1,0 +1,85 @@
+"""Contact localisation on the surface: candidates, the exact cone fit, and a synthetic push found."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.optimize import nnls
+
+from contactbench.data.robot import RobotModel
+from contactbench.data.robots import PANDA
+from contactbench.data.surface import robot_surface
+from contactbench.observers._cone import misfit, prepare, subsets
+from contactbench.observers.localisation import SurfaceLocaliser, surface_identifiability
+
+
+def test_the_panda_surface_comes_from_its_collision_meshes():
+    surface = robot_surface(PANDA)
+    assert surface.source == "mesh" and list(surface.bodies) == list(range(1, 9))
+    assert np.allclose(np.linalg.norm(surface.normals, axis=1), 1.0)
+    assert set(surface.joint[surface.body == 8]) == {7}  # the hand rides on joint 7
+    # inward normals of a link point on average towards the link's own middle
+    for body in range(2, 8):
+        rows = surface.body == body
+        towards = surface.points[rows].mean(axis=0) - surface.points[rows]
+        assert np.mean(np.sum(towards * surface.normals[rows], axis=1) > 0) > 0.8, body
+    coarse = robot_surface(PANDA, spacing=0.05)
+    assert len(coarse) < len(surface)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), generators=st.sampled_from([3, 4, 6]))
+def test_the_cone_fit_is_the_exact_non_negative_least_squares(seed, generators):
+    rng = np.random.default_rng(seed)
+    angle = 2 * np.pi * np.arange(generators) / generators
+    cone = np.stack([np.cos(angle), np.sin(angle), np.full(generators, 1.0 / rng.uniform(0.3, 1.5))])  # pointed
+    rotation = np.linalg.qr(rng.normal(size=(5, 3, 3)))[0]
+    A = rng.normal(size=(5, 7, 3)) @ rotation @ cone  # (n, G) of rank 3, as J_c^T D
+    b = rng.normal(size=7)
+    index, sizes = subsets(generators)
+    inverse = np.zeros((5, len(sizes), 3, 3))
+    prepare(A, index, sizes, 1e-12, inverse)
+    error, coefficients = np.empty(5), np.empty((5, generators))
+    misfit(A, inverse, index, sizes, b, error, coefficients)
+    for k in range(5):
+        g, norm = nnls(A[k], b)
+        assert error[k] == pytest.approx(norm**2, rel=1e-6, abs=1e-9)
+        assert np.all(coefficients[k] >= 0)
+        assert np.sum((b - A[k] @ coefficients[k]) ** 2) == pytest.approx(error[k], rel=1e-6, abs=1e-9)
+
+
+@pytest.mark.parametrize("body", [5, 6, 7, 8])
+def test_a_synthetic_push_is_found_on_its_body_within_a_few_cm(body):
+    model = RobotModel.for_robot("panda")
+    q = np.array(PANDA.poses["1"])
+    sigma = np.array(PANDA.sim.tau_noise)
+    localiser = SurfaceLocaliser(margin=0.0).reset(model, PANDA)
+    surface = localiser.surface_
+    rng = np.random.default_rng(body)
+    rows = np.flatnonzero(surface.body == body)
+    c = rows[len(rows) // 3]
+    joint = int(surface.joint[c])
+    point = surface.points[c] + 0.005 * rng.normal(size=3)  # off the candidate grid
+    position, J = model.point_jacobian(q, joint, point)
+    rotation = model._data.oMi[joint].rotation
+    tilt = rng.normal(size=3)
+    tilt -= (tilt @ surface.normals[c]) * surface.normals[c]
+    direction = surface.normals[c] + 0.3 * tilt / np.linalg.norm(tilt)  # inside a mu = 0.7 cone
+    force = 12.0 * rotation @ (direction / np.linalg.norm(direction))
+    for _ in range(40):
+        named = localiser.update(q, J.T @ force + rng.normal(0.0, sigma), sigma)
+    assert named == body or {named, body} == {7, 8}, (named, localiser.errors_.round(1))
+    assert np.linalg.norm(localiser.point_ - point) < 0.04
+    # the force lies in the friction cone around the inward normal, and points like the push
+    normal = rotation @ surface.normals[localiser.candidate_]
+    f = localiser.force_
+    assert f @ normal >= np.linalg.norm(f - (f @ normal) * normal) / localiser.mu - 1e-9
+    assert f @ force / (np.linalg.norm(f) * np.linalg.norm(force)) > np.cos(np.radians(35))
+
+
+def test_the_bound_says_a_push_on_link_1_does_not_show():
+    model = RobotModel.for_robot("panda")
+    bound = surface_identifiability(model, PANDA, np.array(PANDA.poses["1"]), np.array(PANDA.sim.tau_noise),
+                                    stride=6, localiser=SurfaceLocaliser(spacing=0.05))
+    assert bound[1]["identifiable_pct"] == 0.0 and bound[1]["rank"] <= 1  # joint 1 only, along its axis: nothing
+    assert bound[7]["rank"] == 3 and bound[7]["nearest_pct"] > 80
