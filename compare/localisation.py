@@ -35,7 +35,8 @@ class LocalisationErrors:
 
         return {"point_error_median_cm": q(self.point_cm, 0.5), "point_error_p90_cm": q(self.point_cm, 0.9),
                 "point_error_touches": len(self.point_cm), "direction_error_median_deg": q(self.direction_deg, 0.5),
-                "direction_error_p90_deg": q(self.direction_deg, 0.9), "direction_error_touches": len(self.direction_deg)}
+                "direction_error_p90_deg": q(self.direction_deg, 0.9),
+                "direction_error_touches": len(self.direction_deg)}
 
 
 def localisation_errors(recording, decisions, *, n_joints: int | None = None) -> LocalisationErrors:

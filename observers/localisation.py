@@ -76,8 +76,8 @@ class SurfaceLocaliser(Params):
         "ridge": number(0.0), "requery": number(0.0, open_low=True),
     }
 
-    def __init__(self, *, mu: float = 0.7, generators: int = 4, spacing: float | None = None, margin: float | None = None,
-                 radius: float = 0.05, ridge: float = 1e-6, requery: float = 0.01):
+    def __init__(self, *, mu: float = 0.7, generators: int = 4, spacing: float | None = None,
+                 margin: float | None = None, radius: float = 0.05, ridge: float = 1e-6, requery: float = 0.01):
         self.mu = mu
         self.generators = generators
         self.spacing = spacing
@@ -229,7 +229,9 @@ class _EventSurface:
             self.active = False
             return -1
         self.active = True
-        return self.localiser.update(q, residual, self.sigma)
+        # the observer's residual has the Franka sign (-tau_ext, the torque the robot exerts: against the
+        # simulator's truth it correlates -0.94..-0.99 per joint); the fit takes the torque applied to it
+        return self.localiser.update(q, -residual, self.sigma)
 
 
 def surface_identifiability(model, robot, q: np.ndarray, sigma: np.ndarray, *, force: float = 10.0,
@@ -279,7 +281,7 @@ def surface_identifiability(model, robot, q: np.ndarray, sigma: np.ndarray, *, f
             shows = float(b_probe @ b_probe) > threshold  # a push that does not show is not identifiable
             close = other & (best <= threshold) | (not shows)
             right += int(not close.any())
-            parsimonious += int(not (close & nearer).any())
+            parsimonious += int(shows and not (close & nearer).any())
             confused += close
         out[int(body)] = {"identifiable_pct": 100.0 * right / max(len(probes), 1),
                           "nearest_pct": 100.0 * parsimonious / max(len(probes), 1), "rank": float(np.median(ranks)),
