@@ -122,3 +122,83 @@ def misfit(A, inverse, index, sizes, b, error, coefficients):
                 for i in range(m):
                     coefficients[k, index[s, i]] = g[i]
         error[k] = best
+
+
+@njit(cache=True)
+def pyramid_fit(MT, gram_inverse, edges, faces, single, pair, b, error, force, total, starts, best, best_index):
+    """The cone fit of every candidate for a pyramid of G edges in cyclic order, and the running sums.
+
+    The least-squares force f = (M^T M)^-1 M^T b of a candidate (M = J_c^T / sigma, (n, 3)) is the
+    cone optimum when it lies inside the pyramid (every inward face normal has f . h >= 0); otherwise
+    the optimum lies on the pyramid's boundary, on one face (edges i, i + 1) or one edge, whose
+    small least squares are tried (the same optimum as `misfit` over every subset, at a fraction
+    of the work). The error is ||b||^2 - u . f with u = M^T b (exact for least squares).
+
+    Parameters
+    ----------
+    MT : (K, 3, n) M^T per candidate; gram_inverse : (K, 3, 3) (M^T M + ridge)^-1
+    edges : (K, 3, G) unit edges; faces : (K, G, 3) inward normals of the faces (edge i, i + 1)
+    single : (K, G) 1 / (d_i^T M^T M d_i + ridge); pair : (K, G, 3) the inverse of face i's 2 x 2 Gram
+        (entries 00, 01, 11)
+    b : (n,) weighted residual; error : (K,) out; force : (K, 3) out, N (the frame of ``edges``)
+    total : (K,) running sums, updated; starts : (B,) first candidate of each body
+    best, best_index : (B,) out: each body's least running sum and its candidate
+    """
+    K, _, n = MT.shape
+    G = edges.shape[2]
+    bb = 0.0
+    for r in range(n):
+        bb += b[r] * b[r]
+    u = np.empty(3)
+    f = np.empty(3)
+    c = np.empty(G)
+    for k in range(K):
+        for i in range(3):
+            total_i = 0.0
+            for r in range(n):
+                total_i += MT[k, i, r] * b[r]
+            u[i] = total_i
+        for i in range(3):
+            f[i] = gram_inverse[k, i, 0] * u[0] + gram_inverse[k, i, 1] * u[1] + gram_inverse[k, i, 2] * u[2]
+        inside = True
+        for i in range(G):
+            if faces[k, i, 0] * f[0] + faces[k, i, 1] * f[1] + faces[k, i, 2] * f[2] < 0.0:
+                inside = False
+                break
+        if inside:
+            e = bb - (u[0] * f[0] + u[1] * f[1] + u[2] * f[2])
+            force[k, 0], force[k, 1], force[k, 2] = f[0], f[1], f[2]
+        else:
+            e = bb
+            force[k, 0], force[k, 1], force[k, 2] = 0.0, 0.0, 0.0
+            for i in range(G):
+                c[i] = edges[k, 0, i] * u[0] + edges[k, 1, i] * u[1] + edges[k, 2, i] * u[2]
+            for i in range(G):
+                if c[i] > 0.0:
+                    g = c[i] * single[k, i]
+                    if bb - c[i] * g < e:
+                        e = bb - c[i] * g
+                        for a in range(3):
+                            force[k, a] = g * edges[k, a, i]
+            for i in range(G):
+                j = (i + 1) % G
+                g0 = pair[k, i, 0] * c[i] + pair[k, i, 1] * c[j]
+                g1 = pair[k, i, 1] * c[i] + pair[k, i, 2] * c[j]
+                if g0 >= 0.0 and g1 >= 0.0 and bb - (c[i] * g0 + c[j] * g1) < e:
+                    e = bb - (c[i] * g0 + c[j] * g1)
+                    for a in range(3):
+                        force[k, a] = g0 * edges[k, a, i] + g1 * edges[k, a, j]
+        if e < 0.0:
+            e = 0.0
+        error[k] = e
+        total[k] += e
+    B = starts.shape[0]
+    for body in range(B):
+        lo = starts[body]
+        hi = starts[body + 1] if body + 1 < B else K
+        best[body] = total[lo]
+        best_index[body] = lo
+        for k in range(lo + 1, hi):
+            if total[k] < best[body]:
+                best[body] = total[k]
+                best_index[body] = k

@@ -90,8 +90,6 @@ class SurfaceLocaliser(Params):
     def reset(self, model, robot) -> SurfaceLocaliser:
         """Candidates of ``robot`` (a table `RobotSpec`) on ``model`` (a `RobotModel`); forgets any event."""
         from contactbench.data.surface import robot_surface
-        from contactbench.observers._cone import subsets
-
         self.check_params()
         self._model, self._data = model, model.create_data()
         hand = not model.name.endswith("-nohand") and "-nohand" not in model.name
@@ -101,7 +99,6 @@ class SurfaceLocaliser(Params):
             raise ValueError("surface candidates must be grouped by body")
         self.bodies_, self._starts = np.unique(self.surface_.body, return_index=True)
         self._joints = np.array([int(self.surface_.joint[s]) for s in self._starts])
-        self._index, self._sizes = subsets(self.generators)
         angle = 2 * np.pi * np.arange(self.generators) / self.generators
         self._ring = np.column_stack([np.cos(angle), np.sin(angle)])
         self._pose = None
@@ -109,79 +106,91 @@ class SurfaceLocaliser(Params):
         return self
 
     def prepare(self, q: np.ndarray, sigma: np.ndarray) -> None:
-        """Jacobians, cone edges and inverse Gram matrices of every candidate at configuration ``q``."""
-        from contactbench.observers._cone import prepare
-
+        """Jacobians, cone edges and the small inverse Gram matrices of every candidate at configuration ``q``."""
         s = self.surface_
-        K, n = len(s), self._model.n_joints
+        K, n, G = len(s), self._model.n_joints, self.generators
         jt = np.empty((K, n, 3))
         normal = np.empty((K, 3))
-        rotation = {}
-        self._world = np.empty((K, 3))
         for joint in np.unique(s.joint):
             rows = np.flatnonzero(s.joint == joint)
-            positions, jacobians = self._model.point_jacobians(q, int(joint), s.points[rows], self._data)
-            rotation[int(joint)] = self._data.oMi[int(joint)].rotation.copy()
+            _, jacobians = self._model.point_jacobians(q, int(joint), s.points[rows], self._data)
             jt[rows] = np.transpose(jacobians, (0, 2, 1))
-            normal[rows] = s.normals[rows] @ rotation[int(joint)].T
-            self._world[rows] = positions
+            normal[rows] = s.normals[rows] @ self._data.oMi[int(joint)].rotation.T
         helper = np.where(np.abs(normal[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
         t1 = np.cross(normal, helper)
         t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
         t2 = np.cross(normal, t1)
         edges = normal[:, :, None] + self.mu * (t1[:, :, None] * self._ring[:, 0] + t2[:, :, None] * self._ring[:, 1])
-        self._edges = edges / np.linalg.norm(edges, axis=1, keepdims=True)  # (K, 3, G)
-        self._A = np.ascontiguousarray((jt @ self._edges) / sigma[None, :, None])
-        self._inverse = np.zeros((K, len(self._sizes), 3, 3))
-        prepare(self._A, self._index, self._sizes, self.ridge, self._inverse)
-        self._error = np.empty(K)
-        self._coefficients = np.empty((K, self.generators))
+        edges /= np.linalg.norm(edges, axis=1, keepdims=True)  # (K, 3, G), in cyclic order around the normal
+        M = jt / sigma[None, :, None]  # (K, n, 3): J_c^T weighted by the noise
+        gram = np.transpose(M, (0, 2, 1)) @ M
+        ridge = self.ridge * np.trace(gram, axis1=1, axis2=2) / 3.0 + 1e-300
+        self._MT = np.ascontiguousarray(np.transpose(M, (0, 2, 1)))
+        self._gram_inverse = np.linalg.inv(gram + ridge[:, None, None] * np.eye(3))
+        faces = np.cross(edges.transpose(0, 2, 1), np.roll(edges, -1, axis=2).transpose(0, 2, 1))  # (K, G, 3)
+        faces *= np.sign(np.sum(faces * normal[:, None, :], axis=2, keepdims=True))
+        edge_gram = edges.transpose(0, 2, 1) @ gram @ edges  # (K, G, G)
+        diagonal = np.diagonal(edge_gram, axis1=1, axis2=2) + ridge[:, None]
+        following = np.take_along_axis(edge_gram, (np.arange(G)[None, :, None] + 1) % G, axis=2)[..., 0]
+        nxt = np.roll(diagonal, -1, axis=1)
+        det = diagonal * nxt - following**2
+        self._edges, self._faces, self._normal = np.ascontiguousarray(edges), np.ascontiguousarray(faces), normal
+        self._single = 1.0 / diagonal
+        self._pair = np.ascontiguousarray(np.stack([nxt / det, -following / det, diagonal / det], axis=2))
+        self._error, self._force = np.empty(K), np.empty((K, 3))
+        self._best, self._best_index = np.empty(len(self._starts)), np.empty(len(self._starts), np.int64)
         self._pose, self._sigma = np.array(q, dtype=np.float64), np.array(sigma, dtype=np.float64)
 
     def start(self) -> None:
         """Forget the event: the next `update` begins a new one."""
-        self._total = None
+        self._total = np.zeros(len(self.surface_))
         self._count = 0
-        self.body_, self.confidence_ = -1, 0.0
-        self.point_ = np.full(3, np.nan)
+        self.body_, self.confidence_, self.candidate_ = -1, 0.0, -1
         self.force_ = np.full(3, np.nan)
 
     # --------------------------------------------------------------- updating
     def update(self, q: np.ndarray, residual: np.ndarray, sigma: np.ndarray) -> int:
         """Add one sample of the event (residual in Nm, De Luca sign; noise ``sigma`` Nm); the named body."""
-        from contactbench.observers._cone import misfit
+        from contactbench.observers._cone import pyramid_fit
 
         if (self._pose is None or np.max(np.abs(q - self._pose)) > self.requery
                 or not np.array_equal(sigma, self._sigma)):
             self.prepare(q, sigma)
-        misfit(self._A, self._inverse, self._index, self._sizes, np.ascontiguousarray(residual / sigma),
-               self._error, self._coefficients)
-        if self._total is None:
-            self._total = self._error.copy()
-        else:
-            self._total += self._error
+        pyramid_fit(self._MT, self._gram_inverse, self._edges, self._faces, self._single, self._pair,
+                    np.ascontiguousarray(residual / sigma), self._error, self._force, self._total, self._starts,
+                    self._best, self._best_index)
         self._count += 1
-        return self._decide()
-
-    def _decide(self) -> int:
-        total = self._total
-        best = np.minimum.reduceat(total, self._starts)
+        best = self._best
         self.errors_ = best
         margin = 0.0 if self.margin is None else self.margin
-        chosen = int(choose(best[None], np.array([self._count]), self._joints, margin)[0])
+        chosen = _choose_one(best, self._count, self._joints, margin)
+        k = int(self._best_index[chosen])
+        runner_up = min((best[i] for i in range(len(best)) if i != chosen), default=np.inf)
+        self.confidence_ = float(runner_up / max(best[chosen], 1e-12))
+        self.body_, self.candidate_, self._chosen = int(self.bodies_[chosen]), k, chosen
+        self.force_ = self._force[k].copy()
+        return self.body_
+
+    @property
+    def point_(self) -> np.ndarray:
+        """Contact point in the named body's joint frame (m), refined around its best candidate (NaN before any)."""
+        if self.candidate_ < 0:
+            return np.full(3, np.nan)
+        chosen, k = self._chosen, self.candidate_
         lo = self._starts[chosen]
-        hi = self._starts[chosen + 1] if chosen + 1 < len(self._starts) else len(total)
-        k = lo + int(np.argmin(total[lo:hi]))
-        others = np.delete(best, chosen)
-        self.confidence_ = float(others.min() / max(best[chosen], 1e-12)) if others.size else np.inf
-        self.body_ = int(self.bodies_[chosen])
-        self.force_ = self._edges[k] @ self._coefficients[k]
+        hi = self._starts[chosen + 1] if chosen + 1 < len(self._starts) else len(self._total)
         points = self.surface_.points[lo:hi]
         near = np.linalg.norm(points - points[k - lo], axis=1) <= self.radius
-        weight = np.exp(-0.5 * (total[lo:hi][near] - total[k]) / self._count)
-        self.point_ = weight @ points[near] / weight.sum()
-        self.candidate_ = k
-        return self.body_
+        weight = np.exp(-0.5 * (self._total[lo:hi][near] - self._total[k]) / self._count)
+        return weight @ points[near] / weight.sum()
+
+
+def _choose_one(best: np.ndarray, count: int, joints: np.ndarray, margin: float) -> int:
+    """`choose` for one row, without array overhead (a streaming step)."""
+    limit = best.min() + margin * count
+    nearest = next(int(joints[i]) for i in range(len(best)) if best[i] <= limit)
+    candidates = [i for i in range(len(best)) if joints[i] == nearest]
+    return min(candidates, key=lambda i: best[i])
 
 
 def choose(errors: np.ndarray, count: np.ndarray, joints: np.ndarray, margin: float) -> np.ndarray:
@@ -257,30 +266,31 @@ def surface_identifiability(model, robot, q: np.ndarray, sigma: np.ndarray, *, f
     """
     localiser = (SurfaceLocaliser(margin=0.0) if localiser is None else localiser.clone()).reset(model, robot)
     localiser.prepare(np.asarray(q, dtype=np.float64), np.asarray(sigma, dtype=np.float64))
-    from contactbench.observers._cone import misfit
+    from contactbench.observers._cone import pyramid_fit
 
     s = localiser.surface_
     joints = localiser._joints
     out: dict[int, dict[str, float]] = {}
-    for b, (body, joint) in enumerate(zip(localiser.bodies_, joints)):
+    scratch = np.zeros(len(s))
+    for body, joint in zip(localiser.bodies_, joints):
         probes = np.flatnonzero(s.body == body)[::stride]
         other = joints != joint
         nearer = joints < joint
         right, parsimonious, confused, ranks, conditions = 0, 0, np.zeros(len(joints), int), [], []
         for c in probes:
-            normal = localiser._edges[c].mean(axis=1)
-            normal /= np.linalg.norm(normal)
-            jt = localiser._A[c] @ np.linalg.pinv(localiser._edges[c])  # J_c^T / sigma (n, 3)
+            jt = localiser._MT[c].T  # J_c^T / sigma (n, 3)
             values = np.linalg.svd(jt, compute_uv=False)
             ranks.append(int(np.sum(values * force > 3.0)))
             conditions.append(float(values[0] / max(values[-1], 1e-12)))
-            b_probe = np.ascontiguousarray(jt @ (force * normal))
-            misfit(localiser._A, localiser._inverse, localiser._index, localiser._sizes, b_probe,
-                   localiser._error, localiser._coefficients)
-            best = np.minimum.reduceat(localiser._error, localiser._starts)
+            b_probe = np.ascontiguousarray(jt @ (force * localiser._normal[c]))
+            scratch[:] = 0.0
+            pyramid_fit(localiser._MT, localiser._gram_inverse, localiser._edges, localiser._faces, localiser._single,
+                        localiser._pair, b_probe, localiser._error, localiser._force, scratch, localiser._starts,
+                        localiser._best, localiser._best_index)
+            best = localiser._best
             shows = float(b_probe @ b_probe) > threshold  # a push that does not show is not identifiable
-            close = other & (best <= threshold) | (not shows)
-            right += int(not close.any())
+            close = other & (best <= threshold)
+            right += int(shows and not close.any())
             parsimonious += int(shows and not (close & nearer).any())
             confused += close
         out[int(body)] = {"identifiable_pct": 100.0 * right / max(len(probes), 1),

@@ -9,7 +9,7 @@ from scipy.optimize import nnls
 from contactbench.data.robot import RobotModel
 from contactbench.data.robots import PANDA
 from contactbench.data.surface import robot_surface
-from contactbench.observers._cone import misfit, prepare, subsets
+from contactbench.observers._cone import misfit, prepare, pyramid_fit, subsets
 from contactbench.observers.localisation import SurfaceLocaliser, surface_identifiability
 
 
@@ -83,3 +83,26 @@ def test_the_bound_says_a_push_on_link_1_does_not_show():
                                     stride=6, localiser=SurfaceLocaliser(spacing=0.05))
     assert bound[1]["identifiable_pct"] == 0.0 and bound[1]["rank"] <= 1  # joint 1 only, along its axis: nothing
     assert bound[7]["rank"] == 3 and bound[7]["nearest_pct"] > 80
+
+
+def test_the_pyramid_fit_equals_the_fit_over_every_subset_of_edges():
+    model = RobotModel.for_robot("panda")
+    sigma = np.array(PANDA.sim.tau_noise)
+    localiser = SurfaceLocaliser(spacing=0.05, generators=5).reset(model, PANDA)
+    localiser.prepare(np.array(PANDA.poses["4"]), sigma)
+    rows = np.arange(0, len(localiser.surface_), 7)
+    A = np.ascontiguousarray(np.transpose(localiser._MT[rows], (0, 2, 1)) @ localiser._edges[rows])  # (k, n, G)
+    index, sizes = subsets(5)
+    inverse = np.zeros((len(rows), len(sizes), 3, 3))
+    prepare(A, index, sizes, 1e-12, inverse)
+    reference, coefficients = np.empty(len(rows)), np.empty((len(rows), 5))
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        b = rng.normal(size=7) * 10
+        misfit(A, inverse, index, sizes, b, reference, coefficients)
+        localiser.start()
+        pyramid_fit(localiser._MT, localiser._gram_inverse, localiser._edges, localiser._faces, localiser._single,
+                    localiser._pair, b, localiser._error, localiser._force, localiser._total, localiser._starts,
+                    localiser._best, localiser._best_index)
+        # equal up to the relative ridge's bias, largest (0.1 %) where J_c^T is near rank 2 (links 1-3)
+        assert np.allclose(localiser._error[rows], reference, rtol=3e-3, atol=1e-5 * (b @ b))
