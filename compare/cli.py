@@ -744,6 +744,14 @@ def _print_contact_table(detector: str, results, summary) -> None:
         console.print(f"isolation (pooled, per touch): {_fmt(row['isolation_acc_pct'])} % of "
                       f"{sum(map(sum, summary['isolation']['confusion']))} isolated touches named on the right body "
                       f"({per_link}); {row['isolation_events_missed']} touches not isolated")
+        console.print(f"isolation confusion (rows true body 1-9, columns named): "
+                      f"{[row[1:9] for row in summary['isolation']['confusion'][1:9]]}")
+    if "localisation" in summary:
+        row = summary["localisation"]
+        console.print(f"localisation (simulated touches): contact point {_fmt(row['point_error_median_cm'])} cm median, "
+                      f"{_fmt(row['point_error_p90_cm'])} cm p90 over {row['point_error_touches']} touches named on "
+                      f"their body; force direction {_fmt(row['direction_error_median_deg'])} deg median, "
+                      f"{_fmt(row['direction_error_p90_deg'])} deg p90")
 
 
 def main() -> None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+from contactbench.compare.localisation import localisation_errors
 from contactbench.compare.metrics import (
     DEFAULT_ALLOWABLE_DELAY,
     contact_metrics,
@@ -64,7 +65,11 @@ def score_recording(
     links = touched_bodies(recording) if decisions.isolates else None
     if links is not None:
         isolation = isolation_metrics(recording.contact, links[0], decisions.contact, decisions.link, hand=links[1])
-    return RecordingScore(recording.name, recording.meta.pose, contact, gesture, tuple(trained_on), isolation)
+    localisation = None
+    if recording.truth is not None and "contact_point" in decisions.diagnostics:
+        localisation = localisation_errors(recording, decisions)
+    return RecordingScore(recording.name, recording.meta.pose, contact, gesture, tuple(trained_on), isolation,
+                          localisation)
 
 
 def evaluate(
@@ -118,4 +123,7 @@ def summarize(results: Sequence[RecordingScore]) -> dict[str, Any]:
     if isolations:
         pooled = pool(isolations)
         out["isolation"] = {"pooled": pooled.summary(), "confusion": pooled.confusion.tolist()}
+    localised = [r.localisation for r in results if r.localisation is not None]
+    if localised:
+        out["localisation"] = sum(localised[1:], localised[0]).summary()
     return out

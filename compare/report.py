@@ -554,6 +554,9 @@ def write_report(out: Path, results, config, code: str | None = None) -> None:
          + "\n" + intervals, ""),
         ("Compute cost",
          "| detector | fit s | real-time factor | update median us | update p99 us |\n|---|---|---|---|---|\n" + cost, ""),
+        ("Where on the body: contact point and force direction", localisation_markdown(results),
+         "Per touch, the last decision inside it against the simulator's truth; points only where the named body "
+         "rides on the true body's joint."),
         ("Settings", settings_markdown(results, config, code), ""),
     ]
     markdown = [f"# contactbench report: {_md(config.protocol)}", "", intro, ""]
@@ -628,3 +631,21 @@ def _html(config, intro, sections, figures) -> str:
                          f"src='data:image/png;base64,{data}'>")
     parts.append("</body></html>")
     return "\n".join(parts)
+
+
+def localisation_markdown(results) -> str:
+    """Contact-point and force-direction errors per detector that localises (simulated test touches only)."""
+    lines = []
+    for name in dict.fromkeys(r.detector for r in results):
+        errors = [rec.localisation for job in results if job.detector == name for rec in job.recordings
+                  if rec.localisation is not None]
+        if not errors:
+            continue
+        row = sum(errors[1:], errors[0]).summary()
+        lines.append(f"| {_md(name)} | {_fmt(row['point_error_median_cm'])} | {_fmt(row['point_error_p90_cm'])} | "
+                     f"{row['point_error_touches']} | {_fmt(row['direction_error_median_deg'])} | "
+                     f"{_fmt(row['direction_error_p90_deg'])} | {row['direction_error_touches']} |")
+    if not lines:
+        return ""
+    return ("| detector | point median cm | point p90 cm | touches | direction median deg | direction p90 deg | "
+            "touches |\n|---|---|---|---|---|---|---|\n" + "\n".join(lines))

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from contactbench.compare.localisation import LocalisationErrors
 from contactbench.compare.metrics import (
     GESTURE_CLASSES,
     LINK_CLASSES,
@@ -103,6 +104,7 @@ class RecordingScore:
     gesture: GestureCounts | None
     trained_on: tuple[str, ...] = ()
     isolation: IsolationCounts | None = None
+    localisation: LocalisationErrors | None = None  # point and force-direction errors (simulated touches)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON form (``trained_on`` is kept once per job, not per recording)."""
@@ -111,8 +113,12 @@ class RecordingScore:
             gesture = {f.name: getattr(self.gesture, f.name).tolist() for f in fields(self.gesture)}
         isolation = None if self.isolation is None else {
             "confusion": self.isolation.confusion.tolist(), "events_missed": self.isolation.events_missed.tolist()}
-        return {"name": self.name, "pose": self.pose, "contact": asdict(self.contact), "gesture": gesture,
-                "isolation": isolation}
+        out = {"name": self.name, "pose": self.pose, "contact": asdict(self.contact), "gesture": gesture,
+               "isolation": isolation}
+        if self.localisation is not None:
+            out["localisation"] = {"point_cm": self.localisation.point_cm,
+                                   "direction_deg": self.localisation.direction_deg}
+        return out
 
     @classmethod
     def from_dict(cls, content: Any, *, where: str, trained_on: tuple[str, ...] = ()) -> RecordingScore:
@@ -123,7 +129,18 @@ class RecordingScore:
         inner = f"{where}, recording {name!r}"
         return cls(name=name, pose=pose, contact=contact_counts_from_dict(content.get("contact"), inner),
                    gesture=gesture_counts_from_dict(content.get("gesture"), inner), trained_on=trained_on,
-                   isolation=isolation_counts_from_dict(content.get("isolation"), inner))
+                   isolation=isolation_counts_from_dict(content.get("isolation"), inner),
+                   localisation=_localisation_from_dict(content.get("localisation"), inner))
+
+
+def _localisation_from_dict(content: Any, where: str) -> LocalisationErrors | None:
+    """`LocalisationErrors` from its JSON form (None stays None)."""
+    if content is None:
+        return None
+    try:
+        return LocalisationErrors([float(v) for v in content["point_cm"]], [float(v) for v in content["direction_deg"]])
+    except (KeyError, TypeError, ValueError):
+        raise FormatError(f"{where}: field 'localisation' needs lists 'point_cm' and 'direction_deg'") from None
 
 
 @dataclass(frozen=True)
