@@ -206,7 +206,11 @@ def choose(errors: np.ndarray, count: np.ndarray, joints: np.ndarray, margin: fl
 
 def fit_margin(tracks: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]], joints: np.ndarray, bodies: np.ndarray,
                grid: tuple[float, ...]) -> float:
-    """The margin of ``grid`` that names the most training touches right (ties: the smallest).
+    """The margin of ``grid`` that names the most training touches right (ties: the largest).
+
+    Between margins the training side cannot tell apart, the largest is kept: the nearer body is
+    the simpler explanation (fewer joints loaded), and a training side with touches on far bodies
+    only (links 6-7) says nothing against preferring it.
 
     ``tracks`` holds one entry per touch: summed body errors (N, B), sample counts (N,), and the
     true body (the hand's id already folded into link n where labels do not tell them apart),
@@ -221,7 +225,7 @@ def fit_margin(tracks: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]], joi
                 named = np.where(named == hand, hand - 1, named)
             right += int(np.argmax(np.bincount(named, minlength=bodies.max() + 1)) == truth)
         scores.append(right)
-    return float(grid[int(np.argmax(scores))])
+    return float(grid[len(scores) - 1 - int(np.argmax(scores[::-1]))])
 
 
 class _EventSurface:
