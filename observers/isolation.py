@@ -13,8 +13,11 @@ Survey on Detection, Isolation, and Identification", IEEE T-RO 33(6), 2017, §V;
 Manuelli and Tedrake, "Localizing external contact using proprioceptive sensors",
 IROS 2016, fit J_c^T F to the residual over candidate surface points the same way).
 
-`IsolatingDetector` wraps an `ObserverDetector`: inside each detected event it
-isolates the residual at the event's running peak (the sample of largest
+`IsolatingDetector` wraps an `ObserverDetector`. By default (``method="surface"``) it
+localises every event on the robot's collision surface with friction-cone fits
+(`observers.localisation.SurfaceLocaliser`); with ``method="rings"`` it uses
+`ContactIsolator` as before: inside each detected event it isolates the residual at the
+event's running peak (the sample of largest
 normalised magnitude so far, the best signal-to-noise ratio seen yet), so the named
 body only uses samples up to now.
 """

@@ -106,3 +106,21 @@ def test_the_pyramid_fit_equals_the_fit_over_every_subset_of_edges():
                     localiser._best, localiser._best_index)
         # equal up to the relative ridge's bias, largest (0.1 %) where J_c^T is near rank 2 (links 1-3)
         assert np.allclose(localiser._error[rows], reference, rtol=3e-3, atol=1e-5 * (b @ b))
+
+
+@settings(max_examples=15, deadline=None)
+@given(name=st.sampled_from(["mu", "generators", "spacing", "margin", "radius"]),
+       value=st.sampled_from([-1.0, 0.0, 1.5, 2, 100, "x", None]))
+def test_bad_localiser_settings_are_refused_at_the_boundary(name, value):
+    from contactbench.compare import registry
+    from contactbench.data.errors import DetectorError
+
+    localiser = SurfaceLocaliser()
+    problem = localiser._constraints[name](value)
+    if problem is None:
+        registry.make("momentum-isolation", **{f"localiser__{name}": value})
+    else:
+        with pytest.raises(DetectorError, match=name):
+            registry.make("momentum-isolation", **{f"localiser__{name}": value})
+    with pytest.raises(DetectorError, match="method"):
+        registry.make("momentum-isolation", method="mesh")
