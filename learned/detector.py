@@ -5,7 +5,10 @@ n joints, joint-major ``[e, de, tau_J, tau_ext]``), classifies a window every ``
 samples (1 as on the paper's robot, 14 for cheap offline scoring), and takes the
 majority over the last ``vote`` window predictions (ties go to the newest; the
 paper's deployed STFT code made this vote a no-op). Contact is "class is not NC";
-the gesture is the class. Decisions hold between hops; before the first full
+the gesture is the class. With ``contact_threshold`` set, a window says contact when
+its contact probability (1 - p(NC)) reaches the threshold (its class then the most
+probable touch class) instead of by argmax; the vote follows either way
+(`window_labels`, `vote_labels`, `WindowedDetector.contact_at_thresholds`). Decisions hold between hops; before the first full
 window there is none.
 
 Subclasses set the representation and implement ``_train`` / ``_predict_proba``:
@@ -66,6 +69,39 @@ def _dominant_gesture(recording: Recording) -> int:
     return int(np.bincount(touched).argmax()) if touched.size else 0
 
 
+def window_labels(proba: np.ndarray, classes: np.ndarray, threshold: float | None) -> np.ndarray:
+    """Each window's class before the vote: argmax (``threshold`` None, the paper), or by contact probability.
+
+    With a threshold, a window is a touch when 1 - p(NC) >= ``threshold`` and takes the most
+    probable touch class, else NC (0). ``proba`` is (windows, classes) over ``classes``.
+    """
+    if threshold is None:
+        return classes[np.argmax(proba, axis=1)]
+    touch = np.flatnonzero(classes != 0)
+    no_contact = np.flatnonzero(classes == 0)
+    score = 1.0 - (proba[:, no_contact[0]] if no_contact.size else 0.0)
+    if touch.size == 0:
+        return np.zeros(len(proba), classes.dtype)
+    best = classes[touch][np.argmax(proba[:, touch], axis=1)]
+    return np.where(score >= threshold, best, 0)
+
+
+def vote_labels(labels: np.ndarray, size: int) -> np.ndarray:
+    """`vote` at every position of a label sequence at once: the majority of the last ``size`` labels
+    (fewer at the start), ties to the newest; equal to a ``deque(maxlen=size)`` fed label by label."""
+    labels = np.asarray(labels, dtype=np.int64)
+    n = labels.size
+    if size <= 1 or n == 0:
+        return labels.copy()
+    lagged = np.full((size, n), -1, np.int64)  # row j: the label j windows back (-1: none yet)
+    for j in range(min(size, n)):
+        lagged[j, j:] = labels[:n - j]
+    counts = (lagged[:, None, :] == lagged[None, :, :]).sum(axis=1)
+    counts[lagged < 0] = -1
+    newest_best = np.argmax(counts == counts.max(axis=0), axis=0)  # the first (newest) lag with the top count
+    return lagged[newest_best, np.arange(n)]
+
+
 def vote(history: list[int]) -> int:
     """Majority class of the last predictions; ties go to the newest."""
     counts: dict[int, int] = {}
@@ -87,6 +123,11 @@ class WindowedDetector(Detector):
         Samples between decisions (1 as on the paper's robot).
     vote : int
         Window predictions in the majority vote (1 = none).
+    contact_threshold : float, optional
+        Contact probability (1 - p(NC), in (0, 1)) at or above which a window says contact;
+        None: argmax over the classes (the paper). It only changes decisions, so
+        `with_contact_threshold` sets it on a fitted detector (a run chooses it on the
+        training side to ``--target-far``).
     binary : bool, optional
         Train a 2-class contact detector; None: when no training recording has gesture labels.
     label_mode : {"paper", "causal"}
@@ -107,6 +148,7 @@ class WindowedDetector(Detector):
     representation: str = "flat"
     _constraints = {
         "hop": number(1, integer=True), "vote": number(1, integer=True), "binary": OPTIONAL_BOOLEAN,
+        "contact_threshold": number(0.0, 1.0, open_low=True, open_high=True, none=True),
         "label_mode": one_of("paper", "causal"), "tau_ext_source": one_of("robot", "momentum"),
         "static_level": one_of(*LEVEL_MODES), "standardize": BOOLEAN, "seed": number(0, integer=True),
     }
@@ -218,7 +260,47 @@ class WindowedDetector(Detector):
         raise NotImplementedError
 
     def _labels(self, proba: np.ndarray) -> np.ndarray:
-        return self.classes_[np.argmax(proba, axis=1)]
+        return window_labels(proba, self.classes_, self.contact_threshold)
+
+    def with_contact_threshold(self, threshold: float | None) -> WindowedDetector:
+        """Set ``contact_threshold`` keeping the fitted state (it only changes decisions); returns self."""
+        problem = self._constraints["contact_threshold"](threshold)
+        if problem:
+            raise DetectorError(f"contact_threshold {problem}")
+        self.contact_threshold = None if threshold is None else float(threshold)
+        return self
+
+    @property
+    def validation_recordings(self) -> tuple[str, ...]:
+        """Training recordings held out of the weights (early stopping only); none for this kind."""
+        return ()
+
+    def contact_at_thresholds(self, recording: Recording, thresholds) -> tuple[np.ndarray, np.ndarray]:
+        """Per-sample contact at every contact-probability threshold, and the contact score.
+
+        The windows are classified once; each threshold gives `window_labels`, then the
+        ``vote``, exactly as `process` decides with ``contact_threshold`` set to it.
+
+        Returns
+        -------
+        contact : ndarray of bool, shape (len(thresholds), N)
+        score : ndarray, shape (N,)
+            The decisions' contact score (1 - p(NC), held between hops; 0 before the first window).
+        """
+        self.reset(recording.meta)
+        thresholds = np.asarray(thresholds, dtype=float)
+        ends = window_ends(recording.n_samples, self.hop)
+        contact = np.zeros((thresholds.size, recording.n_samples), bool)
+        score = np.zeros(recording.n_samples)
+        if ends.size == 0:
+            return contact, score
+        proba, _ = self._window_probas(self._channels(recording), ends)
+        holder, held = _holding(ends, recording.n_samples)
+        score[held] = self._contact_score(proba)[holder]
+        for row, threshold in enumerate(thresholds):
+            voted = vote_labels(window_labels(proba, self.classes_, float(threshold)), self.vote)
+            contact[row, held] = voted[holder] != 0
+        return contact, score
 
     def _contact_score(self, proba: np.ndarray) -> np.ndarray:
         no_contact = np.flatnonzero(self.classes_ == 0)
@@ -310,18 +392,21 @@ class WindowedDetector(Detector):
             return out
         matrix = self._channels(recording)
         proba, link_of = self._window_probas(matrix, ends)
-        labels = self._labels(proba)
-        scores = self._contact_score(proba)
-        history: deque[int] = deque(maxlen=self.vote)
-        stops = np.r_[ends[1:], recording.n_samples]
-        for end, stop, label, score, link in zip(ends, stops, labels, scores, link_of):
-            history.append(int(label))
-            decision = self._decision(float(recording.t[end]), vote(list(history)), float(score), int(link))
-            out.contact[end:stop] = decision.contact
-            out.gesture[end:stop] = decision.gesture
-            out.score[end:stop] = decision.score
-            out.link[end:stop] = decision.link
+        voted = vote_labels(self._labels(proba), self.vote)
+        touch = voted != 0
+        holder, held = _holding(ends, recording.n_samples)
+        out.contact[held] = touch[holder]
+        out.gesture[held] = -1 if self.binary_ else voted[holder]
+        out.score[held] = self._contact_score(proba)[holder]
+        out.link[held] = np.where(touch, link_of, -1)[holder]
         return out
+
+
+def _holding(ends: np.ndarray, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
+    """Which window's decision holds at each sample (decisions hold between hops) and which samples have one."""
+    holder = np.searchsorted(ends, np.arange(n_samples), side="right") - 1
+    held = holder >= 0
+    return holder[held], held
 
 
 class NetworkDetector(WindowedDetector):
@@ -367,7 +452,8 @@ class NetworkDetector(WindowedDetector):
     }
 
     def __init__(
-        self, *, network: str = "stft2dcnn", hop: int = 1, vote: int = 3, binary: bool | None = None,
+        self, *, network: str = "stft2dcnn", hop: int = 1, vote: int = 3, contact_threshold: float | None = None,
+        binary: bool | None = None,
         label_mode: str = "paper", tau_ext_source: str = "robot", static_level: str = "none",
         standardize: bool = False, max_epochs: int = 150, patience: int = 10, batch_size: int = 64,
         learning_rate: float = 1e-3, validation_fraction: float = 0.2, validation: str = "recordings",
@@ -377,6 +463,7 @@ class NetworkDetector(WindowedDetector):
         self.network = network
         self.hop = hop
         self.vote = vote
+        self.contact_threshold = contact_threshold
         self.binary = binary
         self.label_mode = label_mode
         self.tau_ext_source = tau_ext_source
@@ -430,6 +517,12 @@ class NetworkDetector(WindowedDetector):
         strata = self._strata if self.validation == "stratified" else None
         self.training_report_ = train_network(self.network_, X, y, groups, config, class_weights=weights,
                                               strata=strata)
+
+    @property
+    def validation_recordings(self) -> tuple[str, ...]:
+        """The training recordings held out for early stopping (none when too few to hold any out)."""
+        report = getattr(self, "training_report_", None)
+        return tuple(report.validation_recordings) if report is not None else ()
 
     def _train_links(self, X, y, groups) -> None:
         from contactbench.learned.training import train_network
@@ -523,11 +616,13 @@ class KNNDetector(WindowedDetector):
     representation = "flat"
     _constraints = {"max_k": number(1, integer=True)}
 
-    def __init__(self, *, hop: int = 1, vote: int = 3, binary: bool | None = None, label_mode: str = "paper",
+    def __init__(self, *, hop: int = 1, vote: int = 3, contact_threshold: float | None = None,
+                 binary: bool | None = None, label_mode: str = "paper",
                  tau_ext_source: str = "robot", static_level: str = "none", standardize: bool = False,
                  max_k: int = 20, seed: int = 0):
         self.hop = hop
         self.vote = vote
+        self.contact_threshold = contact_threshold
         self.binary = binary
         self.label_mode = label_mode
         self.tau_ext_source = tau_ext_source
@@ -604,11 +699,13 @@ class MiniRocketDetector(WindowedDetector):
     representation = "raw"
     _constraints = {"n_kernels": number(84, integer=True)}  # MiniRocket's 84 kernels at least once
 
-    def __init__(self, *, hop: int = 1, vote: int = 3, binary: bool | None = None, label_mode: str = "paper",
+    def __init__(self, *, hop: int = 1, vote: int = 3, contact_threshold: float | None = None,
+                 binary: bool | None = None, label_mode: str = "paper",
                  tau_ext_source: str = "robot", static_level: str = "none", standardize: bool = False,
                  n_kernels: int = 2000, seed: int = 0):
         self.hop = hop
         self.vote = vote
+        self.contact_threshold = contact_threshold
         self.binary = binary
         self.label_mode = label_mode
         self.tau_ext_source = tau_ext_source

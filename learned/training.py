@@ -53,6 +53,7 @@ class TrainingReport:
     train_loss: list[float] = field(default_factory=list)
     validation_loss: list[float] = field(default_factory=list)
     seconds: float = 0.0
+    validation_recordings: list[str] = field(default_factory=list)  # the held-out recordings (names)
 
 
 def split_by_recording(groups: np.ndarray, fraction: float, seed: int,
@@ -108,7 +109,8 @@ def train_network(
     weight = None if class_weights is None else torch.as_tensor(class_weights, dtype=torch.float32)
     loss_fn = nn.CrossEntropyLoss(weight=weight)
     optimiser = torch.optim.Adam(network.parameters(), lr=config.learning_rate)
-    report = TrainingReport(epochs=0, best_epoch=0)
+    report = TrainingReport(epochs=0, best_epoch=0,
+                            validation_recordings=sorted(str(g) for g in np.unique(groups[val_mask])))
     forward = _forward_in(config.precision, network)
     best_loss, best_state, waited = np.inf, copy.deepcopy(network.state_dict()), 0
     start = time.perf_counter()
