@@ -421,8 +421,9 @@ def run(
     param: Annotated[Optional[list[str]], typer.Option("--param", "-p", help="DETECTOR.NAME=VALUE (JSON value); learned.NAME=VALUE sets it on every learned detector")] = None,
     config: Annotated[Optional[list[Path]], typer.Option("--config", help="tuned TOML files (compare tune --out)")] = None,
     max_epochs: Annotated[Optional[int], typer.Option(help="cap the training epochs of every learned detector (paper: 150)")] = None,
-    target_far: Annotated[float, typer.Option(help="tune each model-based detector's threshold scale to this FAR % on the training side")] = 1.0,
-    no_tune: Annotated[bool, typer.Option("--no-tune", help="keep the model-based detectors' default thresholds")] = False,
+    target_far: Annotated[float, typer.Option(help="both schools choose their threshold on the training side to this FAR % (model-based: the threshold scale; learned: the contact probability)")] = 1.0,
+    no_tune: Annotated[bool, typer.Option("--no-tune", help="keep the default decisions: model-based default thresholds, learned argmax (the paper's)")] = False,
+    criterion: Annotated[str, typer.Option(help="how each school's representative is chosen on the training side: dfr (lowest DFR at the target FAR) or dd (shortest delay there)")] = "dfr",
     train: Annotated[Optional[list[Path]], typer.Option("--train", "-t", help="a split of your own: these dataset folders train (with --test)")] = None,
     test: Annotated[Optional[list[Path]], typer.Option("--test", help="... and these dataset folders test")] = None,
     resample: Annotated[bool, typer.Option("--resample", help="convert recordings whose rate differs from a detector's")] = False,
@@ -440,6 +441,10 @@ def run(
     if max_epochs is not None and max_epochs < 1:
         raise ContactbenchError(f"--max-epochs {max_epochs}: must be at least 1")
     _check_number("--target-far", target_far, minimum=0.0, maximum=100.0)
+    from contactbench.compare.statistics import CRITERIA
+
+    if criterion not in CRITERIA:
+        raise ContactbenchError(f"--criterion {criterion}: must be one of {', '.join(CRITERIA)}")
     split = bool(train or test)
     if split:
         probe = RunConfig(detectors=[], protocol="user-split", data="", out="", train=[str(p) for p in train or []],
@@ -463,7 +468,8 @@ def run(
     config_ = RunConfig(detectors=names, protocol="user-split" if split else protocol, data=str(root), out=str(target),
                         seed=seed, jobs=jobs, scheduler=scheduler, params=params,
                         target_far=None if no_tune else target_far, train=[str(p) for p in train or []],
-                        test=[str(p) for p in test or []], resample=resample, save_models=save_models)
+                        test=[str(p) for p in test or []], resample=resample, save_models=save_models,
+                        criterion=criterion)
     folder = run_all(config_, progress=lambda items, total: _progress_n(items, total, "(detector, fold) jobs"),
                      force=force)
     typer.echo(f"report: {folder / 'report.html'} (also report.md, metrics.json, metrics.csv)")

@@ -30,6 +30,7 @@ import numpy as np
 
 from contactbench.compare import registry
 from contactbench.compare.evaluate import score_recording
+from contactbench.compare.operating import choose_on_training_side, operating_curve, sweepable
 from contactbench.compare.protocols import Fold, Protocol, load_protocol
 from contactbench.compare.results import JobResult, Timeline
 from contactbench.compare.tuning import threshold_path, tune
@@ -99,6 +100,7 @@ class RunConfig:
     test: list[str] = field(default_factory=list)  # ... and these test (instead of a protocol)
     resample: bool = False
     save_models: bool = False
+    criterion: str = "dfr"  # how each school's representative is chosen on the training side (statistics.CRITERIA)
 
 
 def expand_detectors(
@@ -148,12 +150,21 @@ def run_job(job: Job) -> JobResult:
     train = conform_rate(detector, [index[name][0].load(name) for name in job.fold.train], resample=job.resample)
     test = conform_rate(detector, [index[name][0].load(name) for name in job.fold.test], resample=job.resample)
     start = time.perf_counter()
-    tuned = None
+    tuned, operating = None, None
     path = threshold_path(detector)
     if job.target_far is not None and path is not None and path not in job.params:
-        tuned = tune(job.detector, detector, train, target_far=job.target_far).chosen.scale
+        tuning = tune(job.detector, detector, train, target_far=job.target_far)
+        tuned = tuning.chosen.scale
+        operating = {"parameter": path, "threshold": tuned, "far_pct": tuning.chosen.far, "dfr_pct": tuning.chosen.dfr,
+                     "dd_ms": tuning.chosen.dd, "chosen_on": "training recordings", "criterion": tuning.criterion}
         detector = registry.make(job.detector, **{**job.params, path: tuned})
     detector.fit(train)
+    learned = sweepable(detector) == "contact_threshold"
+    if job.target_far is not None and learned and "contact_threshold" not in job.params:
+        # a learned detector chooses its probability threshold on its own training side, as the scale above
+        operating = choose_on_training_side(detector, train, job.target_far, seed=job.seed)
+        if operating is not None:
+            detector.with_contact_threshold(operating["threshold"])
     fit_seconds = time.perf_counter() - start
     if job.models is not None:
         _keep_model(job, detector)
@@ -169,6 +180,7 @@ def run_job(job: Job) -> JobResult:
         if timeline is None:
             timeline = Timeline(recording.name, tuple(decisions.contact.astype(int).tolist()),
                                 tuple(decisions.gesture.astype(int).tolist()))
+    curve = operating_curve(detector, test, train=train)  # the test-side curve: figures at every FAR, oracle points
     latencies = _stream_latency(detector, test[0])
     return JobResult(
         key=job.key(), detector=job.detector, family=detector.get_tag("family"),
@@ -178,7 +190,8 @@ def run_job(job: Job) -> JobResult:
         recording_seconds=duration, real_time_factor=seconds / duration if duration else None,
         stream_latency_median_us=float(np.median(latencies)) * 1e6,
         stream_latency_p99_us=float(np.percentile(latencies, 99)) * 1e6,
-        recordings=tuple(recordings), timeline=timeline,
+        recordings=tuple(recordings), timeline=timeline, operating=plain(operating) if operating else None,
+        curve=curve,
     )
 
 

@@ -20,8 +20,9 @@ from typing import Any
 
 import numpy as np
 
-from contactbench.compare.metrics import ContactCounts, GestureCounts, IsolationCounts, mean_ms, pool
+from contactbench.compare.metrics import ContactCounts, GestureCounts, IsolationCounts, pool
 from contactbench.compare.results import JobResult, RecordingScore
+from contactbench.compare.statistics import INTERVALS, bootstrap_intervals
 from contactbench.data.atomic import atomic_output, write_json
 from contactbench.data.recording import GESTURES
 
@@ -33,16 +34,6 @@ TABLE_COLUMNS = (
     ("gesture_error_ST_pct", "ST err %", min), ("gesture_error_P_pct", "P err %", min),
     ("gesture_error_G_pct", "G err %", min), ("isolation_acc_pct", "isolation %", max),
 )
-BOOTSTRAP = 1000
-#: Figures with a bootstrap interval (key: title).
-INTERVALS = {"acc_pct": "ACC %", "dfr_pct": "DFR %", "event_recall_pct": "event recall %", "far_pct": "FAR %",
-             "dd_ms": "DD ms", "gesture_acc_pct": "gesture ACC %", "gesture_event_acc_pct": "per-touch ACC %"}
-#: The headline figures of the report's answer (key, title, better).
-ANSWER = {
-    "contact": (("acc_pct", "ACC %", max), ("dfr_pct", "DFR %", min), ("event_recall_pct", "event recall %", max),
-                ("far_pct", "FAR %", min), ("dd_ms", "DD ms", min)),
-    "gestures": (("gesture_acc_pct", "gesture ACC %", max), ("gesture_event_acc_pct", "per-touch gesture ACC %", max)),
-}
 SCHOOLS = ("model-based", "learned", "baseline")
 #: A detector on for more than this share of the scored no-contact time (FAR, %) is degenerate.
 DEGENERATE_FAR = 50.0
@@ -56,43 +47,6 @@ def _figures(contact: list[ContactCounts], gesture: list[GestureCounts],
     if isolation:
         row.update(pool(list(isolation)).summary())
     return row
-
-
-def _bootstrap(contact: list[ContactCounts], gesture: list[GestureCounts | None], seed: int) -> dict[str, list[float]]:
-    """95 % percentile intervals of `INTERVALS` over `BOOTSTRAP` resamples of the recordings.
-
-    Each resample's figures are those `pool` + ``summary`` give for the resampled recordings, formed
-    from per-recording count arrays (integer sums, the same float operations; the mean delay over
-    the resample's delays in pick order), so the intervals equal pooling every resample.
-    """
-    rng = np.random.default_rng(seed)
-    n = len(contact)
-    scalars = np.array([[c.tp, c.tn, c.fp, c.fn, c.events_detected, c.n_events] for c in contact], dtype=np.int64)
-    onset_delays = [np.asarray(c.onset_delays, dtype=float) for c in contact]
-    has_gesture = np.array([g is not None for g in gesture])
-    traces = np.array([[np.trace(g.confusion), g.confusion.sum(), np.trace(g.event_confusion), g.event_confusion.sum()]
-                       if g is not None else [0, 0, 0, 0] for g in gesture], dtype=np.int64)
-    picks = np.stack([rng.integers(0, n, n) for _ in range(BOOTSTRAP)])  # one draw per resample, as before
-    tp, tn, fp, fn, detected, events = scalars[picks].sum(axis=1).T
-    gesture_correct, gesture_total, touch_correct, touch_total = traces[picks].sum(axis=1).T
-    with np.errstate(invalid="ignore", divide="ignore"):
-        def percent(numerator, denominator):
-            return np.where(denominator > 0, 100.0 * numerator / denominator, math.nan)
-
-        samples = {
-            "acc_pct": percent(tp + tn, tp + tn + fp + fn), "dfr_pct": percent(fn, tp + fn),
-            "event_recall_pct": percent(detected, events), "far_pct": percent(fp, tn + fp),
-            "dd_ms": np.array([mean_ms(np.concatenate([onset_delays[i] for i in pick])) for pick in picks]),
-        }
-        any_gesture = has_gesture[picks].any(axis=1)
-        samples["gesture_acc_pct"] = np.where(any_gesture, percent(gesture_correct, gesture_total), math.nan)
-        samples["gesture_event_acc_pct"] = np.where(any_gesture, percent(touch_correct, touch_total), math.nan)
-    out = {}
-    for key in INTERVALS:
-        values = samples[key][~np.isnan(samples[key])]
-        if values.size:
-            out[key] = [float(np.percentile(values, 2.5)), float(np.percentile(values, 97.5))]
-    return out
 
 
 MOVING = "-move-"  # the name part of the built-in dataset's recordings in which the arm moves while touched
@@ -128,8 +82,15 @@ def degenerate(contact: ContactCounts) -> str | None:
     return None
 
 
-def summarise(results: Sequence[JobResult], seed: int = 0) -> list[dict[str, Any]]:
-    """One row per detector: pooled figures, 95 % intervals, per-fold figures and cost."""
+def summarise(results: Sequence[JobResult], seed: int = 0, target_far: float | None = None) -> list[dict[str, Any]]:
+    """One row per detector: pooled figures, 95 % intervals, per-fold figures, operating curves and cost.
+
+    Each fold's test-side curve (``curve``, its points) adds the figures of `operating.curve_summary`
+    to that fold's figures (with ``target_far``, the oracle point there); the detector's own are those
+    of its one fold's curve, or of the folds' curves averaged vertically.
+    """
+    from contactbench.compare.operating import average_curves, curve_points, curve_summary
+
     rows = []
     for name in dict.fromkeys(r.detector for r in results):
         jobs = [r for r in results if r.detector == name]
@@ -141,16 +102,25 @@ def summarise(results: Sequence[JobResult], seed: int = 0) -> list[dict[str, Any
         for job in jobs:
             folds[job.fold] = _figures([r.contact for r in job.recordings],
                                        [r.gesture for r in job.recordings if r.gesture is not None])
+        curves = {job.fold: curve_points(job.curve) for job in jobs if job.curve is not None}
+        for fold, points in curves.items():
+            folds[fold].update(curve_summary(points, target_far))
+        both = list(curves.values())
+        det = (both[0] if len(both) == 1 else average_curves(both)) if both else None
         groups = group_figures(recordings, motion_group)
         total_seconds = sum(j.recording_seconds for j in jobs)
         isolated = [r.isolation for r in recordings if r.isolation is not None]
         gestures = pool(present) if present else None
+        figures = _figures(contact, present, isolated)
+        if det:
+            figures.update(curve_summary(det, target_far))
         rows.append({
-            "detector": name, "family": jobs[0].family, "figures": _figures(contact, present, isolated),
+            "detector": name, "family": jobs[0].family, "figures": figures,
+            "curve": curves, "det_curve": det, "operating": {job.fold: job.operating for job in jobs},
             "link_confusion": pool(isolated).confusion.tolist() if isolated else None,
             "degenerate": degenerate(pool(contact)),
             "since_onset": gestures.acc_since_onset() if gestures else None,
-            "interval95": _bootstrap(contact, gesture, seed), "folds": folds,
+            "interval95": bootstrap_intervals(contact, gesture, seed), "folds": folds,
             "motion_groups": groups if len(groups) > 1 else None,
             "confusion": gestures.confusion.tolist() if gestures else None,
             "onset_delays_ms": [1000 * d for c in contact for d in c.event_delays],
@@ -185,27 +155,61 @@ def _pyplot():
     return plt
 
 
-def figure_tradeoff(rows) -> bytes:
-    """DFR against FAR, one point per detector, coloured by family."""
+#: Colour families of the schools in the DET figure (matplotlib colour maps).
+SCHOOL_COLOURS = {"model-based": "Blues", "learned": "Oranges", "baseline": "Greens"}
+#: Rates (%) a DET axis spans and marks (normal-deviate axes clip 0 and 100 % to its ends).
+DET_TICKS = (0.01, 0.1, 0.5, 1, 2, 5, 10, 20, 40, 60, 80, 95, 99)
+
+
+def figure_det(rows, target_far: float | None = None) -> bytes | None:
+    """DET curves: miss rate (DFR) against false-alarm rate on normal-deviate axes (NIST's DET convention).
+
+    One line per detector (its test-side curve's Pareto front, folds averaged vertically), the schools
+    in two colour families (the vendor baseline in a third), each detector's point at its
+    training-chosen threshold as a dot; the target FAR as a dashed line. The legend sits beside the axes.
+    """
+    from scipy.stats import norm
+
+    curved = [row for row in rows if row.get("det_curve")]
+    if not curved:
+        return None
+    from contactbench.compare.operating import pareto
+
     plt = _pyplot()
-    colours = {"model-based": "tab:blue", "learned": "tab:orange", "baseline": "tab:green"}
-    # points carry numbers, the key beside the axes names them: labels never overlap, however close the points
-    fig, ax = plt.subplots(figsize=(9, 5), constrained_layout=True)
-    key = []
-    for number, row in enumerate(rows, start=1):
-        f = row["figures"]
-        colour = colours.get(row["family"], "grey")
-        ax.scatter(f["far_pct"], f["dfr_pct"], color=colour, s=90, alpha=0.35, edgecolors=colour)
-        ax.annotate(str(number), (f["far_pct"], f["dfr_pct"]), fontsize=7, ha="center", va="center")
-        key.append(f"{number:>2} {row['detector']}" + (" (degenerate)" if row.get("degenerate") else ""))
-    for family, colour in colours.items():
-        ax.scatter([], [], color=colour, label=family)
-    ax.set_xlabel("FAR (%)")
-    ax.set_ylabel("DFR (%)")
-    ax.set_title("Detection failures against false alarms (pooled over test recordings)")
+    low, high = DET_TICKS[0] / 100, DET_TICKS[-1] / 100
+
+    def deviate(percent):
+        return norm.ppf(np.clip(np.asarray(percent, float) / 100.0, low, high))
+
+    fig, ax = plt.subplots(figsize=(10, 6), constrained_layout=True)
+    by_school: dict[str, list[dict]] = {}
+    for row in curved:
+        by_school.setdefault(row["family"], []).append(row)
+    for school, members in by_school.items():
+        cmap = plt.get_cmap(SCHOOL_COLOURS.get(school, "Greys"))
+        for i, row in enumerate(sorted(members, key=lambda r: r["detector"])):
+            colour = cmap(0.45 + 0.5 * (i + 1) / (len(members) + 1))
+            points = row["det_curve"]
+            _, far, dfr = pareto([p["far_pct"] for p in points], [p["dfr_pct"] for p in points])
+            label = f"{row['detector']} ({school})" + (" (degenerate)" if row.get("degenerate") else "")
+            ax.plot(deviate(far), deviate(dfr), "-", lw=1.6, color=colour, label=label, drawstyle="default")
+            chosen = row["figures"]
+            ax.plot(deviate(chosen["far_pct"]), deviate(chosen["dfr_pct"]), "o", ms=6, color=colour,
+                    markeredgecolor="black", markeredgewidth=0.6)
+    if target_far is not None:
+        ax.axvline(float(deviate(target_far)), color="grey", ls="--", lw=1, label=f"target FAR {target_far:g} %")
+    ax.plot([], [], "o", color="white", markeredgecolor="black", label="at the training-chosen threshold")
+    ticks = deviate(DET_TICKS)
+    labels = [f"{t:g}" for t in DET_TICKS]
+    ax.set_xticks(ticks, labels)
+    ax.set_yticks(ticks, labels)
+    ax.set_xlim(ticks[0], ticks[-1])
+    ax.set_ylim(ticks[0], ticks[-1])
+    ax.set_xlabel("false alarm rate FAR (%, normal-deviate scale)")
+    ax.set_ylabel("miss rate DFR (%, normal-deviate scale)")
+    ax.set_title("DET curves on the test recordings (lower left is better)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="upper right")
-    ax.text(1.02, 1.0, "\n".join(key), transform=ax.transAxes, fontsize=7, va="top", family="monospace")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
     return _png(fig)
 
 
@@ -255,7 +259,7 @@ def figure_since_onset(rows, bound: list[float] | None) -> bytes | None:
     ax.set_ylabel("gesture accuracy in the bin (%)")
     ax.set_ylim(0, 101)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, ncol=2, loc="lower right")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
     return _png(fig)
 
 
@@ -268,7 +272,7 @@ def figure_delays(rows) -> bytes:
     ax.set_yticks(range(1, len(rows) + 1), [row["detector"] for row in rows], fontsize=8)
     ax.axvline(rows[0]["allowable_delay_s"] * 1000, color="red", ls="--", lw=1, label="allowable delay")
     ax.set_xlabel("onset delay of detected events (ms)")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
     return _png(fig)
 
 
@@ -286,7 +290,7 @@ def figure_latency(rows) -> bytes:
     ax.set_xscale("log")
     ax.set_yticks(y, [row["detector"] for row in rows], fontsize=8)
     ax.set_xlabel("time per update (us)")
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
     return _png(fig)
 
 
@@ -340,10 +344,13 @@ def figure_timeline(results, data_roots: Sequence[str]) -> bytes | None:
         top.plot(recording.t, signal[:, joint], lw=0.8, label=f"tau_ext j{joint + 1}")
     top.fill_between(recording.t, *top.get_ylim(), where=recording.contact == 1, color="grey", alpha=0.2, label="true contact")
     top.set_ylabel("Nm")
-    top.legend(fontsize=7, ncol=5, loc="upper right")
+    top.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
     top.set_title(f"{name}: true contact (shaded) and each detector's decisions (gesture colour)")
     cmap = plt.get_cmap("tab10")
-    rows = [("truth", recording.contact, recording.gesture if recording.gesture is not None else recording.contact)]
+    # without gesture labels the truth row is contact alone (drawn and named as "contact", never as a gesture id)
+    truth_gesture = (recording.gesture if recording.gesture is not None
+                     else np.where(recording.contact == 1, -1, 0))
+    rows = [("truth", recording.contact, truth_gesture)]
     rows += [(r.detector, np.asarray(r.timeline.contact), np.asarray(r.timeline.gesture)) for r in lines]
     for i, (label, contact, gesture) in enumerate(rows):
         level = len(rows) - i
@@ -355,10 +362,10 @@ def figure_timeline(results, data_roots: Sequence[str]) -> bytes | None:
     bottom.set_xlabel("time (s)")
     shown = sorted({int(g) for _, contact, gesture in rows for g in np.unique(gesture[contact == 1])})
     handles = [plt.Line2D([], [], ls="", marker="s", color="black" if g < 0 else cmap(g),
-                          label="contact (no gesture)" if g < 0 else GESTURES.get(g, str(g))) for g in shown]
+                          label="contact" if g < 0 else GESTURES.get(g, str(g))) for g in shown]
     if handles:
-        bottom.legend(handles=handles, fontsize=7, ncol=len(handles), loc="upper right", title="decision",
-                      title_fontsize=7)
+        bottom.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0,
+                      title="decision", title_fontsize=7)
     return _png(fig)
 
 
@@ -381,71 +388,73 @@ def _interval(row, key) -> tuple[float, float] | None:
     return (value[0], value[1]) if value else None
 
 
-def answer(rows) -> dict[str, list[dict[str, Any]]]:
-    """The comparison's answer: per headline metric, the best non-degenerate detector of each school.
-
-    Returns, per group (``contact``, ``gestures``), one entry per metric with the best
-    row of each school present (name, value, 95 % interval) and whether the model-based
-    and learned intervals overlap (None when either is missing).
-    """
-    out: dict[str, list[dict[str, Any]]] = {}
-    for group, metrics in ANSWER.items():
-        entries = []
-        for key, title, choose in metrics:
-            best = {}
-            for school in SCHOOLS:
-                candidates = [r for r in rows if r["family"] == school and not r.get("degenerate")
-                              and not math.isnan(r["figures"].get(key, math.nan))]
-                if candidates:
-                    value = choose(r["figures"][key] for r in candidates)
-                    row = next(r for r in candidates if r["figures"][key] == value)
-                    best[school] = {"detector": row["detector"], "value": value, "interval95": _interval(row, key)}
-            if not best:
-                continue
-            a, b = best.get("model-based"), best.get("learned")
-            overlap = None
-            if a and b and a["interval95"] and b["interval95"]:
-                overlap = a["interval95"][0] <= b["interval95"][1] and b["interval95"][0] <= a["interval95"][1]
-            entries.append({"metric": key, "title": title, "better": "higher" if choose is max else "lower",
-                            "best": best, "overlap": overlap})
-        if entries:
-            out[group] = entries
-    return out
+def _value(value: float, unit: str) -> str:
+    return "-" if value is None or math.isnan(value) else f"{value:.2f}{' ms' if unit == 'ms' else ' %'}"
 
 
-def _answer_markdown(result: dict[str, list[dict[str, Any]]]) -> tuple[str, str]:
-    """The answer as a table, and one computed sentence per group."""
-    schools = [s for s in SCHOOLS if any(s in e["best"] for entries in result.values() for e in entries)]
-    lines = ["| metric | " + " | ".join(f"best {s}" for s in schools) + " | model-based vs learned |",
-             "|" + "---|" * (len(schools) + 2)]
+def _answer_markdown(result: dict[str, Any]) -> tuple[str, str]:
+    """The paired answer (`statistics.paired_answer`) as a table and its sentences."""
+    from contactbench.compare.statistics import comparison_sentence
+
+    target = result["target_far"]
+    at = (f"at FAR {target:g} % (each at its threshold chosen on its training side)" if target is not None
+          else "at their default operating points (argmax, default scales)")
+    lines = ["| metric | model-based | learned | vendor baseline | model-based - learned [95 %] | Wilcoxon p | "
+             "Holm p | paired verdict |", "|" + "---|" * 8]
     sentences = []
-    for group, entries in result.items():
-        for entry in entries:
-            cells = []
-            for school in schools:
-                best = entry["best"].get(school)
-                if best is None:
-                    cells.append("-")
-                    continue
-                interval = best["interval95"]
-                span = f" [{interval[0]:.2f}-{interval[1]:.2f}]" if interval else ""
-                cells.append(f"{_md(best['detector'])} {_fmt(best['value'])}{span}")
-            verdict = {None: "-", True: "intervals overlap", False: "intervals apart"}[entry["overlap"]]
-            lines.append(f"| {entry['title']} ({entry['better']} is better) | " + " | ".join(cells) + f" | {verdict} |")
-        head = entries[0]
-        a, b = head["best"].get("model-based"), head["best"].get("learned")
-        if a and b:
-            if head["overlap"]:
-                outcome = "their 95 % intervals overlap, so this run does not separate the schools"
+    for group, entry in result["groups"].items():
+        reps = entry["representatives"]
+        comparisons = {c["metric"]: c for c in entry["comparisons"] or []}
+        for key, title, better, unit in entry["metrics"]:
+            cells = [f"{_md(reps[s]['detector'])} {_value(entry['values'][s][key], unit)}" if s in reps else "-"
+                     for s in SCHOOLS]
+            c = comparisons.get(key)
+            if c is None or math.isnan(c["difference"]):
+                cells += ["-", "-", "-", "-"]
             else:
-                winner = a if (a["value"] > b["value"]) == (head["better"] == "higher") else b
-                outcome = f"their 95 % intervals do not overlap: {_md(winner['detector'])} is better"
-            sentences.append(f"{group.capitalize()} ({head['title']}): best model-based {_md(a['detector'])} "
-                             f"{_fmt(a['value'])}, best learned {_md(b['detector'])} {_fmt(b['value'])}; {outcome}.")
+                low, high = c["interval95"]
+                cells += [f"{c['difference']:+.2f} [{low:+.2f}, {high:+.2f}]", f"{c['p']:.3g}", f"{c['p_holm']:.3g}",
+                          "separated" if c["separated"] else "not separated"]
+            lines.append(f"| {group}: {title} ({better} is better) | " + " | ".join(cells) + " |")
+        named = [f"{school} {_md(reps[school]['detector'])}" for school in SCHOOLS if school in reps]
+        how = (f"chosen on the training side by {result['criterion']}" if entry["selection"] == "training side"
+               else f"chosen on the {entry['selection']}: each school's best {entry['metrics'][0][1]}")
+        sentences.append(f"{group.capitalize()}: the representatives are {', '.join(named)} ({how}).")
+        a, b = reps.get("model-based"), reps.get("learned")
+        if a and b:
+            sentences += [comparison_sentence(_md(a["detector"]), _md(b["detector"]), c, at)
+                          for c in entry["comparisons"]]
         else:
-            only = a or b or next(iter(head["best"].values()))
-            sentences.append(f"{group.capitalize()} ({head['title']}): only one school classifies here; "
-                             f"best {_md(only['detector'])} {_fmt(only['value'])}.")
+            only = a or b
+            if only is not None:
+                school = "model-based" if a else "learned"
+                key, title, _, unit = entry["metrics"][0]
+                sentences.append(f"Only the {school} school has a detector for {group} here "
+                                 f"({_md(only['detector'])}: {title} {_value(entry['values'][school][key], unit)}); "
+                                 "nothing to compare it with.")
+        if "baseline" in reps and entry["metrics"]:
+            key, title, better, unit = entry["metrics"][0]
+            base = entry["values"]["baseline"][key]
+            beaten = [_md(reps[s]["detector"]) for s in ("model-based", "learned") if s in reps
+                      and not math.isnan(entry["values"][s][key]) and not math.isnan(base)
+                      and ((base > entry["values"][s][key]) == (better == "higher")) and base != entry["values"][s][key]]
+            verdict = (f"better than {' and '.join(beaten)}" if beaten
+                       else "not better than any representative")
+            sentences.append(f"The vendor baseline {_md(reps['baseline']['detector'])} has {title} "
+                             f"{_value(base, unit)}: {verdict}.")
+    levels = result.get("far_levels")
+    if levels:
+        contact = result["groups"]["contact"]["representatives"]
+        words = []
+        for school in ("model-based", "learned"):
+            fars = [f"{lv['far_pct']:g}" for lv in levels if lv["lower"] == school]
+            if fars:
+                words.append(f"{_md(contact[school]['detector'])}'s at FAR {', '.join(fars)} %")
+        if words:
+            change = ("the answer changes between FAR 0.1 % and 2 %" if result.get("far_levels_change")
+                      else "the answer is the same from FAR 0.1 % to 2 %")
+            sentences.append(f"On the test-side curves (oracle operating points, pooled) the lower DFR is "
+                             f"{'; '.join(words)}: {change}.")
     return "\n".join(lines), " ".join(sentences)
 
 
@@ -484,6 +493,11 @@ def settings_markdown(results, config, code: str) -> str:
     overrides = {k: v for k, v in (config.params or {}).items() if v}
     if overrides:
         lines.append(f"| parameter overrides | {_md(overrides)} |")
+    chosen = [r for r in results if r.operating and r.operating.get("parameter") == "contact_threshold"]
+    if chosen:
+        lines.append("| learned contact thresholds (chosen on the training side) | " + "; ".join(
+            f"{_md(r.detector)} ({_md(r.fold)}) {r.operating['threshold']:.4g}" for r in chosen) + " |")
+    lines.append(f"| school representatives chosen by | {_md(getattr(config, 'criterion', 'dfr'))} |")
     tuned = [r for r in results if r.tuned_threshold_scale is not None]
     if tuned:
         lines.append("| tuned threshold scales | " + "; ".join(
@@ -512,11 +526,11 @@ def write_report(out: Path, results, config, code: str | None = None) -> None:
         from contactbench.compare.harness import code_version
 
         code = code_version()
-    rows = summarise(results, seed=config.seed)
+    rows = summarise(results, seed=config.seed, target_far=config.target_far)
     write_metrics(out, rows, results)
     roots = [*config.train, *config.test] or [config.data]
     figures = {
-        "tradeoff": ("Detection failures against false alarms", figure_tradeoff(rows)),
+        "det": ("Miss rate against false-alarm rate (DET curves, test side)", figure_det(rows, config.target_far)),
         "delays": ("Onset delays of detected events", figure_delays(rows)),
         "latency": ("Streaming latency against real-time budgets", figure_latency(rows)),
         "confusion": ("Gesture confusion matrices", figure_confusions(rows)),
@@ -542,10 +556,18 @@ def write_report(out: Path, results, config, code: str | None = None) -> None:
         f"| {_md(r['detector'])} | " + " | ".join(
             f"{v[0]:.2f}-{v[1]:.2f}" if (v := r["interval95"].get(k)) else "-"
             for k in INTERVALS) + " |" for r in rows)
-    table, verdict = _answer_markdown(answer(rows)) if rows else ("", "")
+    from contactbench.compare.statistics import paired_answer
+
+    criterion = getattr(config, "criterion", "dfr")
+    table, verdict = (_answer_markdown(paired_answer(rows, results, target_far=config.target_far, seed=config.seed,
+                                                     criterion=criterion)) if rows else ("", ""))
     sections = [
-        ("Answer", table, verdict + " Best of each school per metric, degenerate detectors left out; "
-         "intervals: 95 % bootstrap over test recordings."),
+        ("Answer", table, verdict + " One representative per school, chosen before the test side is seen "
+         "(degenerate detectors left out); differences are means over paired test recordings with 95 % "
+         "paired-bootstrap intervals, Wilcoxon signed-rank p-values and Holm's correction over the headline "
+         "metrics; 'separated' needs both the corrected p < 0.05 and an interval without 0. The best per "
+         "metric is in bold in the results table."),
+        ("Operating points", operating_markdown(rows, config.target_far), _OPERATING_NOTE),
         ("Results", table_markdown(rows), _degenerate_note(rows)),
         ("Static against moving test recordings", motion_markdown(rows),
          "Test recordings whose name holds '-move-' are touched while the arm moves (the motion protocol)."),
@@ -567,6 +589,37 @@ def write_report(out: Path, results, config, code: str | None = None) -> None:
         tmp.write_text("\n".join(markdown))
     with atomic_output(out / "report.html") as tmp:
         tmp.write_text(_html(config, intro, sections, figures))
+
+
+_OPERATING_NOTE = ("Chosen: the threshold each detector chose on its own training side (model-based: the "
+                   "threshold scale on the training recordings; learned: the contact probability on its validation "
+                   "recordings, or cross-fitted) and its figures there and on the test side. DFR/DD at FAR x: read "
+                   "off the test-side curve (linear between its Pareto points); oracle: exactly at the target FAR "
+                   "on the test side, a point no detector could choose without the test labels. pAUC: area under "
+                   "1 - DFR for FAR <= 2 %, over its maximum.")
+
+
+def operating_markdown(rows, target_far: float | None) -> str:
+    """Every detector at its training-chosen threshold and read off its test-side curve at fixed FARs."""
+    curved = [r for r in rows if r.get("det_curve")]
+    if not curved:
+        return ""
+    head = ("| detector | family | chosen threshold | chosen on | train FAR % | train DFR % | test FAR % | test DFR % "
+            "| DFR@0.1 % | DFR@0.5 % | DFR@1 % | DFR@2 % | DD@1 % ms | pAUC FAR<=2 % | oracle DFR % | oracle DD ms |")
+    lines = [head, "|" + "---|" * 16]
+    for row in sorted(curved, key=lambda r: (r["family"], r["detector"])):
+        f = row["figures"]
+        points = [p for p in (row.get("operating") or {}).values() if p]
+        threshold = "; ".join(f"{p['parameter'].split('__')[-1]} {p['threshold']:.4g}" for p in points) or "default"
+        where = "; ".join(str(p["chosen_on"]).split(":")[0] for p in points) or "-"
+        train = [_fmt(float(np.mean([p[k] for p in points]))) if points else "-" for k in ("far_pct", "dfr_pct")]
+        cells = [threshold, where, *train] + [_fmt(f.get(k, math.nan)) for k in (
+            "far_pct", "dfr_pct", "dfr_at_far0.1_pct", "dfr_at_far0.5_pct", "dfr_at_far1_pct", "dfr_at_far2_pct",
+            "dd_at_far1_ms", "pauc_far2", "oracle_dfr_pct", "oracle_dd_ms")]
+        if target_far is None:
+            cells[-2:] = ["-", "-"]
+        lines.append(f"| {_md(row['detector'])} | {_md(row['family'])} | " + " | ".join(_md(c) for c in cells) + " |")
+    return "\n".join(lines)
 
 
 def motion_markdown(rows) -> str:

@@ -21,6 +21,7 @@ from contactbench.compare.metrics import (
     GestureCounts,
     IsolationCounts,
 )
+from contactbench.compare.operating import OperatingCurve
 from contactbench.data.errors import FormatError
 
 
@@ -157,10 +158,15 @@ class JobResult:
     stream_latency_p99_us: float
     recordings: tuple[RecordingScore, ...]
     timeline: Timeline | None = None
+    #: the operating point chosen on the training side (threshold, its training FAR/DFR/DD, where), if any
+    operating: dict[str, Any] | None = None
+    #: the test-side operating curve (`compare.operating.OperatingCurve`), if the detector has a threshold
+    curve: OperatingCurve | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON form (the job cache file)."""
-        out = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("recordings", "timeline")}
+        out = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("recordings", "timeline", "curve")}
+        out["curve"] = None if self.curve is None else self.curve.to_dict()
         out["trained_on"] = list(self.trained_on)
         out["recordings"] = [r.to_dict() for r in self.recordings]
         out["timeline"] = None if self.timeline is None else {
@@ -190,6 +196,11 @@ class JobResult:
             except (TypeError, ValueError):
                 raise FormatError(f"{where}: field 'timeline' holds non-integers") from None
         params = _need(content, "params", dict, where)
+        operating = content.get("operating")
+        if operating is not None and not isinstance(operating, dict):
+            raise FormatError(f"{where}: field 'operating' must be an object")
+        curve = content.get("curve")
+        curve = None if curve is None else OperatingCurve.from_dict(curve, where=where)
         return cls(
             key=_need(content, "key", str, where), detector=_need(content, "detector", str, where),
             family=_need(content, "family", str, where),
@@ -203,5 +214,5 @@ class JobResult:
             real_time_factor=_number(content, "real_time_factor", where, optional=True),
             stream_latency_median_us=_number(content, "stream_latency_median_us", where),
             stream_latency_p99_us=_number(content, "stream_latency_p99_us", where),
-            recordings=recordings, timeline=timeline,
+            recordings=recordings, timeline=timeline, operating=operating, curve=curve,
         )

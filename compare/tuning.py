@@ -65,25 +65,12 @@ def sweep(
     A detector whose contact decision comes from a nested one (the gesture rules'
     ``contact``) has that one swept: the part that owns the threshold scale.
     """
-    path = threshold_path(detector)
-    if path is None:
-        raise DetectorError(f"{type(detector).__name__} has no threshold_scale to tune")
-    if path != "threshold_scale":
-        detector = detector.get_params(deep=True)[path.rsplit("__", 1)[0]]
+    detector = contact_part(detector)
     labelled = [r for r in recordings if r.contact is not None]
     if not labelled:
         raise DetectorError("tuning needs labelled recordings")
     model = detector.clone().fit(labelled)
-    if hasattr(model, "estimate") and hasattr(model, "decide"):
-        # one estimate per recording, reused for every scale (the costly part is the dynamics)
-        estimates = [model.estimate(r) for r in labelled]
-
-        def decisions(scale):
-            return [model.decide(r, e, threshold_scale=scale).contact for r, e in zip(labelled, estimates)]
-    else:
-        def decisions(scale):
-            scaled = model.clone().set_params(threshold_scale=scale).fit(labelled)
-            return [scaled.process(r).contact for r in labelled]
+    decisions = scale_decider(model, labelled, fit_on=labelled)
     points = []
     for scale in scales:
         counts = [
@@ -96,6 +83,33 @@ def sweep(
             missed_onsets=total.missed_onsets, false_alarms_per_min=total.false_alarms_per_min,
         ))
     return points
+
+
+def contact_part(detector: Detector) -> Detector:
+    """The part of ``detector`` that owns its threshold scale (itself, or the nested ``contact`` of gesture rules)."""
+    path = threshold_path(detector)
+    if path is None:
+        raise DetectorError(f"{type(detector).__name__} has no threshold_scale to tune")
+    return detector if path == "threshold_scale" else detector.get_params(deep=True)[path.rsplit("__", 1)[0]]
+
+
+def scale_decider(model: Detector, recordings: Sequence[Recording], *, fit_on: Sequence[Recording]):
+    """A function of a threshold scale giving the fitted ``model``'s contact decisions on ``recordings``.
+
+    A detector with ``estimate``/``decide`` (the observers) estimates each recording once and
+    decides at every scale; any other is refitted per scale on ``fit_on`` (its training side).
+    """
+    if hasattr(model, "estimate") and hasattr(model, "decide"):
+        # one estimate per recording, reused for every scale (the costly part is the dynamics)
+        estimates = [model.estimate(r) for r in recordings]
+
+        def decisions(scale):
+            return [model.decide(r, e, threshold_scale=scale).contact for r, e in zip(recordings, estimates)]
+    else:
+        def decisions(scale):
+            scaled = model.clone().set_params(threshold_scale=scale).fit(list(fit_on))
+            return [scaled.process(r).contact for r in recordings]
+    return decisions
 
 
 def choose(points: Sequence[SweepPoint], *, target_far: float | None = 1.0, maximize: str | None = None) -> tuple[SweepPoint, str]:

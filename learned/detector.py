@@ -8,8 +8,8 @@ paper's deployed STFT code made this vote a no-op). Contact is "class is not NC"
 the gesture is the class. With ``contact_threshold`` set, a window says contact when
 its contact probability (1 - p(NC)) reaches the threshold (its class then the most
 probable touch class) instead of by argmax; the vote follows either way
-(`window_labels`, `vote_labels`, `WindowedDetector.contact_at_thresholds`). Decisions hold between hops; before the first full
-window there is none.
+(`window_labels`, `vote_labels`, `WindowedDetector.contact_at_thresholds`). Decisions
+hold between hops; before the first full window there is none.
 
 Subclasses set the representation and implement ``_train`` / ``_predict_proba``:
 `NetworkDetector` (the paper's CNNs and LSTM, torch), `KNNDetector` and
@@ -124,7 +124,7 @@ class WindowedDetector(Detector):
     vote : int
         Window predictions in the majority vote (1 = none).
     contact_threshold : float, optional
-        Contact probability (1 - p(NC), in (0, 1)) at or above which a window says contact;
+        Contact probability (1 - p(NC), in (0, 1]) at or above which a window says contact;
         None: argmax over the classes (the paper). It only changes decisions, so
         `with_contact_threshold` sets it on a fitted detector (a run chooses it on the
         training side to ``--target-far``).
@@ -148,7 +148,7 @@ class WindowedDetector(Detector):
     representation: str = "flat"
     _constraints = {
         "hop": number(1, integer=True), "vote": number(1, integer=True), "binary": OPTIONAL_BOOLEAN,
-        "contact_threshold": number(0.0, 1.0, open_low=True, open_high=True, none=True),
+        "contact_threshold": number(0.0, 1.0, open_low=True, none=True),
         "label_mode": one_of("paper", "causal"), "tau_ext_source": one_of("robot", "momentum"),
         "static_level": one_of(*LEVEL_MODES), "standardize": BOOLEAN, "seed": number(0, integer=True),
     }
@@ -264,7 +264,7 @@ class WindowedDetector(Detector):
 
     def with_contact_threshold(self, threshold: float | None) -> WindowedDetector:
         """Set ``contact_threshold`` keeping the fitted state (it only changes decisions); returns self."""
-        problem = self._constraints["contact_threshold"](threshold)
+        problem = WindowedDetector._constraints["contact_threshold"](threshold)
         if problem:
             raise DetectorError(f"contact_threshold {problem}")
         self.contact_threshold = None if threshold is None else float(threshold)
@@ -275,11 +275,21 @@ class WindowedDetector(Detector):
         """Training recordings held out of the weights (early stopping only); none for this kind."""
         return ()
 
-    def contact_at_thresholds(self, recording: Recording, thresholds) -> tuple[np.ndarray, np.ndarray]:
+    def window_probabilities(self, recording: Recording) -> tuple[np.ndarray, np.ndarray]:
+        """The window ends (sample indices) of a recording at ``hop`` and their class probabilities."""
+        self.reset(recording.meta)
+        ends = window_ends(recording.n_samples, self.hop)
+        if ends.size == 0:
+            return ends, np.zeros((0, len(self.classes_)))
+        return ends, self._window_probas(self._channels(recording), ends)[0]
+
+    def contact_at_thresholds(self, recording: Recording, thresholds,
+                              windows: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Per-sample contact at every contact-probability threshold, and the contact score.
 
-        The windows are classified once; each threshold gives `window_labels`, then the
-        ``vote``, exactly as `process` decides with ``contact_threshold`` set to it.
+        The windows are classified once (or come as ``windows``, `window_probabilities`'s
+        result); each threshold gives `window_labels`, then the ``vote``, exactly as
+        `process` decides with ``contact_threshold`` set to it.
 
         Returns
         -------
@@ -287,14 +297,12 @@ class WindowedDetector(Detector):
         score : ndarray, shape (N,)
             The decisions' contact score (1 - p(NC), held between hops; 0 before the first window).
         """
-        self.reset(recording.meta)
-        thresholds = np.asarray(thresholds, dtype=float)
-        ends = window_ends(recording.n_samples, self.hop)
+        ends, proba = self.window_probabilities(recording) if windows is None else windows
+        thresholds = np.asarray(thresholds, dtype=float).ravel()
         contact = np.zeros((thresholds.size, recording.n_samples), bool)
         score = np.zeros(recording.n_samples)
         if ends.size == 0:
             return contact, score
-        proba, _ = self._window_probas(self._channels(recording), ends)
         holder, held = _holding(ends, recording.n_samples)
         score[held] = self._contact_score(proba)[holder]
         for row, threshold in enumerate(thresholds):

@@ -45,7 +45,7 @@ def serial_run(tiny, tmp_path_factory):
 def test_run_writes_every_report_file(serial_run):
     for name in ("report.md", "report.html", "metrics.json", "metrics.csv", "run.json"):
         assert (serial_run / name).is_file(), name
-    for name in ("tradeoff", "delays", "latency", "confusion", "since_onset", "timeline"):
+    for name in ("det", "delays", "latency", "confusion", "since_onset", "timeline"):
         assert (serial_run / "figures" / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
     rows = (serial_run / "metrics.csv").read_text().splitlines()
     assert rows[0] == "detector,fold,metric,value"
@@ -56,6 +56,17 @@ def test_run_writes_every_report_file(serial_run):
     momentum = next(d for d in metrics["detectors"] if d["detector"] == "momentum")
     low, high = momentum["interval95"]["acc_pct"]
     assert low <= momentum["figures"]["acc_pct"] <= high
+    for row in metrics["detectors"]:  # every detector's test-side operating curve and its figures
+        curve = row["curve"]["train123-test4"]
+        assert curve[0]["threshold"] is None and len(curve) >= 2  # the never-on anchor and the sweep
+        assert {"threshold", "dfr_pct", "event_recall_pct", "far_pct", "false_alarms_per_min", "dd_ms"} <= set(curve[1])
+        for figures in (row["figures"], row["folds"]["train123-test4"]):
+            assert {"dfr_at_far0.1_pct", "dfr_at_far0.5_pct", "dfr_at_far1_pct", "dfr_at_far2_pct", "dd_at_far1_ms",
+                    "pauc_far2"} <= set(figures)
+        assert row["operating"]["train123-test4"]["far_pct"] >= 0  # chosen on the training side, both schools
+    assert any(r.startswith("knn,train123-test4,dfr_at_far1_pct,") for r in rows)
+    knn = next(d for d in metrics["detectors"] if d["detector"] == "knn")["operating"]["train123-test4"]
+    assert knn["parameter"] == "contact_threshold" and knn["chosen_on"].startswith(("cross-fit", "validation"))
 
 
 def test_rerun_uses_the_cache_and_resumes(serial_run, tiny):
@@ -232,8 +243,10 @@ def test_report_opens_with_the_answer_and_lists_its_settings(serial_run):
     report = (serial_run / "report.md").read_text()
     assert report.index("## Answer") < report.index("## Results")
     answer_part = report[report.index("## Answer"):report.index("## Results")]
-    assert "best model-based" in answer_part and "best learned" in answer_part
-    assert "ACC % (higher is better)" in answer_part
+    assert "the representatives are model-based" in answer_part and "learned knn" in answer_part
+    assert "contact: ACC (higher is better)" in answer_part and "Holm-corrected" in answer_part
+    assert "best" not in answer_part.split("The best per metric")[0]  # the answer names representatives, no champions
+    assert "## Operating points" in report and "| knn | learned | contact_threshold" in report
     settings = report[report.index("## Settings"):]
     assert "| seed | 0 |" in settings and "code version" in settings
     recorded = json.loads((serial_run / "run.json").read_text())["code_version"]
@@ -242,23 +255,6 @@ def test_report_opens_with_the_answer_and_lists_its_settings(serial_run):
     for row in metrics["detectors"]:
         if row["family"] == "learned":
             assert len(row["since_onset"]) == 6
-
-
-def _row(name, family, acc, interval, degenerate=None):
-    return {"detector": name, "family": family, "figures": {"acc_pct": acc}, "interval95": {"acc_pct": interval},
-            "degenerate": degenerate}
-
-
-def test_answer_picks_each_schools_best_and_says_whether_intervals_overlap():
-    from contactbench.compare.report import answer
-
-    rows = [_row("a", "model-based", 90.0, [88, 92]), _row("b", "model-based", 95.0, [94, 96]),
-            _row("c", "learned", 97.0, [96.5, 98]), _row("never", "learned", 99.9, [99, 100], "never on")]
-    entry = next(e for e in answer(rows)["contact"] if e["metric"] == "acc_pct")
-    assert entry["best"]["model-based"]["detector"] == "b" and entry["best"]["learned"]["detector"] == "c"
-    assert entry["overlap"] is False
-    rows[2]["interval95"]["acc_pct"] = [95.5, 98]
-    assert next(e for e in answer(rows)["contact"] if e["metric"] == "acc_pct")["overlap"] is True
 
 
 def test_degenerate_detectors_are_marked_and_never_bold():

@@ -212,7 +212,8 @@ def test_gesture_counts_round_trip_and_damage_is_refused():
 
 def test_bootstrap_intervals_equal_pooling_every_resample():
     """The report's array bootstrap gives the figures `pool` + summary give for each resample."""
-    from contactbench.compare.report import BOOTSTRAP, INTERVALS, _bootstrap, _figures
+    from contactbench.compare.report import _figures
+    from contactbench.compare.statistics import BOOTSTRAP, INTERVALS, bootstrap_intervals
 
     rng = np.random.default_rng(5)
     t = np.arange(400) / 200.0
@@ -228,7 +229,7 @@ def test_bootstrap_intervals_equal_pooling_every_resample():
             gesture.append(gesture_metrics(truth, classes, guess, np.where(guess > 0, rng.integers(1, 4, 400), 0), t))
         else:
             gesture.append(None)
-    intervals = _bootstrap(contact, gesture, seed=11)
+    intervals = bootstrap_intervals(contact, gesture, seed=11)
     draws = np.random.default_rng(11)
     samples = {key: [] for key in INTERVALS}
     for _ in range(BOOTSTRAP):
