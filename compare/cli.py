@@ -416,6 +416,7 @@ def run(
     data: Annotated[Optional[Path], typer.Option(help="dataset folder (default: the built-in dataset)")] = None,
     out: Annotated[Optional[Path], typer.Option("--out", "-o", help="report folder (default reports/<protocol>)")] = None,
     seed: Annotated[int, typer.Option(help="seeds every detector that takes one", min=0, max=SEED_MAX)] = 0,
+    seeds: Annotated[Optional[str], typer.Option(help="training seeds, e.g. 0,1,2: every detector with a random part runs once per seed (figures: mean, sd, min-max over seeds)")] = None,
     jobs: Annotated[int, typer.Option("--jobs", "-j", help="parallel worker processes (joblib)")] = 1,
     scheduler: Annotated[Optional[str], typer.Option(help="address of a Dask scheduler to run the jobs on")] = None,
     param: Annotated[Optional[list[str]], typer.Option("--param", "-p", help="DETECTOR.NAME=VALUE (JSON value); learned.NAME=VALUE sets it on every learned detector")] = None,
@@ -445,6 +446,9 @@ def run(
 
     if criterion not in CRITERIA:
         raise ContactbenchError(f"--criterion {criterion}: must be one of {', '.join(CRITERIA)}")
+    seed_list = _seed_list(seeds)
+    if seed_list:
+        seed = seed_list[0]
     split = bool(train or test)
     if split:
         probe = RunConfig(detectors=[], protocol="user-split", data="", out="", train=[str(p) for p in train or []],
@@ -469,10 +473,23 @@ def run(
                         seed=seed, jobs=jobs, scheduler=scheduler, params=params,
                         target_far=None if no_tune else target_far, train=[str(p) for p in train or []],
                         test=[str(p) for p in test or []], resample=resample, save_models=save_models,
-                        criterion=criterion)
+                        criterion=criterion, seeds=seed_list)
     folder = run_all(config_, progress=lambda items, total: _progress_n(items, total, "(detector, fold) jobs"),
                      force=force)
     typer.echo(f"report: {folder / 'report.html'} (also report.md, metrics.json, metrics.csv)")
+
+
+def _seed_list(text: str | None) -> list[int]:
+    """``--seeds 0,1,2``: distinct whole numbers in 0..SEED_MAX, in the given order (empty: the one --seed)."""
+    if text is None:
+        return []
+    parts = [p.strip() for p in text.split(",") if p.strip()]
+    if not parts or not all(p.isdigit() and int(p) <= SEED_MAX for p in parts):
+        raise ContactbenchError(f"--seeds {text!r}: give whole numbers 0..{SEED_MAX} separated by commas, e.g. 0,1,2")
+    values = [int(p) for p in parts]
+    if len(set(values)) != len(values):
+        raise ContactbenchError(f"--seeds {text!r}: a seed is given twice")
+    return values
 
 
 @app.command()

@@ -101,6 +101,7 @@ class RunConfig:
     resample: bool = False
     save_models: bool = False
     criterion: str = "dfr"  # how each school's representative is chosen on the training side (statistics.CRITERIA)
+    seeds: list[int] = field(default_factory=list)  # training seeds of the detectors with a random part (else [seed])
 
 
 def expand_detectors(
@@ -258,13 +259,17 @@ def plan(config: RunConfig) -> list[Job]:
     code = code_version()
     models = str(Path(config.out) / "models") if config.save_models else None
     jobs = []
+    data = tuple(str(Dataset.open(r).root) for r in roots)
     for name in expand_detectors(config.detectors, protocol, gesture_labels=training_has_gestures(index, folds)):
         params = dict(config.params.get(name, {}))
-        if "seed" in registry.entry(name).load()._param_names():
-            params.setdefault("seed", config.seed)
-        for fold in folds:
-            jobs.append(Job(name, params, fold, tuple(str(Dataset.open(r).root) for r in roots), index_digest, code,
-                            config.seed, config.target_far, config.resample, models))
+        seeds = [config.seed]
+        if "seed" in registry.entry(name).load()._param_names() and "seed" not in params:
+            seeds = list(config.seeds) or [config.seed]  # a detector with a random part: once per training seed
+        for seed in seeds:
+            seeded = {**params, "seed": seed} if "seed" in registry.entry(name).load()._param_names() else params
+            for fold in folds:
+                jobs.append(Job(name, seeded, fold, data, index_digest, code, seed, config.target_far,
+                                config.resample, models))
     return jobs
 
 

@@ -89,51 +89,105 @@ def summarise(results: Sequence[JobResult], seed: int = 0, target_far: float | N
     to that fold's figures (with ``target_far``, the oracle point there); the detector's own are those
     of its one fold's curve, or of the folds' curves averaged vertically.
     """
-    from contactbench.compare.operating import average_curves, curve_points, curve_summary
-
     rows = []
     for name in dict.fromkeys(r.detector for r in results):
         jobs = [r for r in results if r.detector == name]
-        recordings = [rec for job in jobs for rec in job.recordings]
-        contact = [rec.contact for rec in recordings]
-        gesture = [rec.gesture for rec in recordings]
-        present = [g for g in gesture if g is not None]
-        folds = {}
-        for job in jobs:
-            folds[job.fold] = _figures([r.contact for r in job.recordings],
-                                       [r.gesture for r in job.recordings if r.gesture is not None])
-        curves = {job.fold: curve_points(job.curve) for job in jobs if job.curve is not None}
-        for fold, points in curves.items():
-            folds[fold].update(curve_summary(points, target_far))
-        both = list(curves.values())
-        det = (both[0] if len(both) == 1 else average_curves(both)) if both else None
-        groups = group_figures(recordings, motion_group)
-        total_seconds = sum(j.recording_seconds for j in jobs)
-        isolated = [r.isolation for r in recordings if r.isolation is not None]
-        gestures = pool(present) if present else None
-        figures = _figures(contact, present, isolated)
-        if det:
-            figures.update(curve_summary(det, target_far))
-        rows.append({
-            "detector": name, "family": jobs[0].family, "figures": figures,
-            "curve": curves, "det_curve": det, "operating": {job.fold: job.operating for job in jobs},
-            "link_confusion": pool(isolated).confusion.tolist() if isolated else None,
-            "degenerate": degenerate(pool(contact)),
-            "since_onset": gestures.acc_since_onset() if gestures else None,
-            "interval95": bootstrap_intervals(contact, gesture, seed), "folds": folds,
-            "motion_groups": groups if len(groups) > 1 else None,
-            "confusion": gestures.confusion.tolist() if gestures else None,
-            "onset_delays_ms": [1000 * d for c in contact for d in c.event_delays],
-            "cost": {
-                "fit_seconds": sum(j.fit_seconds for j in jobs),
-                "real_time_factor": sum(j.process_seconds for j in jobs) / total_seconds if total_seconds else None,
-                "stream_latency_median_us": float(np.median([j.stream_latency_median_us for j in jobs])),
-                "stream_latency_p99_us": float(np.max([j.stream_latency_p99_us for j in jobs])),
-                "window": jobs[0].window,
-            },
-            "allowable_delay_s": contact[0].allowable_delay,
-        })
+        seeds = sorted({int(j.params["seed"]) for j in jobs if "seed" in j.params})
+        if len(seeds) < 2:
+            rows.append(_summarise_detector(name, jobs, seed, target_far))
+            continue
+        per_seed = {s: _summarise_detector(name, [j for j in jobs if j.params.get("seed") == s], seed, target_far)
+                    for s in seeds}
+        rows.append(_over_seeds(per_seed, jobs, seed))
     return rows
+
+
+def _over_seeds(per_seed: dict[int, dict[str, Any]], jobs: Sequence[JobResult], seed: int) -> dict[str, Any]:
+    """One detector's row over training seeds: every figure the mean over seeds, with ``<figure>_mean``,
+    ``_sd``, ``_min`` and ``_max``; the 95 % intervals by the two-level bootstrap (seeds, then recordings)."""
+    from contactbench.compare.operating import average_curves
+    from contactbench.compare.statistics import seed_spread, two_level_intervals
+
+    seeds = list(per_seed)
+    rows = list(per_seed.values())
+
+    def spread(tables: list[dict[str, float]]) -> dict[str, float]:
+        out: dict[str, float] = {}
+        for key in dict.fromkeys(k for table in tables for k in table):
+            stats = seed_spread([float(table.get(key, math.nan)) for table in tables])
+            out[key] = stats["mean"]
+            out.update({f"{key}_{name}": value for name, value in stats.items()})
+        return out
+
+    row = dict(rows[0])
+    row["figures"] = spread([r["figures"] for r in rows])
+    row["folds"] = {fold: spread([r["folds"][fold] for r in rows if fold in r["folds"]]) for fold in rows[0]["folds"]}
+    row["seeds"] = {str(s): r["figures"] for s, r in per_seed.items()}
+    row["curve"] = {f"{fold}/seed{s}": points for s, r in per_seed.items() for fold, points in r["curve"].items()}
+    row["operating"] = {f"{fold}/seed{s}": p for s, r in per_seed.items() for fold, p in r["operating"].items()}
+    curves = [r["det_curve"] for r in rows if r.get("det_curve")]
+    row["det_curve"] = average_curves(curves) if curves else None
+    per_recordings = []
+    for s in seeds:
+        scored = [rec for job in jobs if job.params.get("seed") == s for rec in job.recordings]
+        per_recordings.append(([r.contact for r in scored], [r.gesture for r in scored]))
+    row["interval95"] = two_level_intervals(per_recordings, seed)
+    marks = [r["degenerate"] for r in rows if r.get("degenerate")]
+    row["degenerate"] = f"{marks[0]} (with {len(marks)} of {len(rows)} seeds)" if marks else None
+    row["onset_delays_ms"] = [d for r in rows for d in r["onset_delays_ms"]]
+    row["cost"] = {**rows[0]["cost"], "fit_seconds": float(np.mean([r["cost"]["fit_seconds"] for r in rows]))}
+    for key in ("confusion", "link_confusion"):
+        if row.get(key) is not None:
+            row[key] = np.sum([r[key] for r in rows if r.get(key) is not None], axis=0).tolist()
+    if row.get("since_onset"):
+        row["since_onset"] = [seed_spread(values)["mean"] for values in zip(*(r["since_onset"] for r in rows))]
+    row["training_seeds"] = seeds
+    return row
+
+
+def _summarise_detector(name: str, jobs: Sequence[JobResult], seed: int, target_far: float | None) -> dict[str, Any]:
+    """One detector's row from its jobs of one training seed (one per fold)."""
+    from contactbench.compare.operating import average_curves, curve_points, curve_summary
+
+    recordings = [rec for job in jobs for rec in job.recordings]
+    contact = [rec.contact for rec in recordings]
+    gesture = [rec.gesture for rec in recordings]
+    present = [g for g in gesture if g is not None]
+    folds = {}
+    for job in jobs:
+        folds[job.fold] = _figures([r.contact for r in job.recordings],
+                                   [r.gesture for r in job.recordings if r.gesture is not None])
+    curves = {job.fold: curve_points(job.curve) for job in jobs if job.curve is not None}
+    for fold, points in curves.items():
+        folds[fold].update(curve_summary(points, target_far))
+    both = list(curves.values())
+    det = (both[0] if len(both) == 1 else average_curves(both)) if both else None
+    groups = group_figures(recordings, motion_group)
+    total_seconds = sum(j.recording_seconds for j in jobs)
+    isolated = [r.isolation for r in recordings if r.isolation is not None]
+    gestures = pool(present) if present else None
+    figures = _figures(contact, present, isolated)
+    if det:
+        figures.update(curve_summary(det, target_far))
+    return {
+        "detector": name, "family": jobs[0].family, "figures": figures,
+        "curve": curves, "det_curve": det, "operating": {job.fold: job.operating for job in jobs},
+        "link_confusion": pool(isolated).confusion.tolist() if isolated else None,
+        "degenerate": degenerate(pool(contact)),
+        "since_onset": gestures.acc_since_onset() if gestures else None,
+        "interval95": bootstrap_intervals(contact, gesture, seed), "folds": folds,
+        "motion_groups": groups if len(groups) > 1 else None,
+        "confusion": gestures.confusion.tolist() if gestures else None,
+        "onset_delays_ms": [1000 * d for c in contact for d in c.event_delays],
+        "cost": {
+            "fit_seconds": sum(j.fit_seconds for j in jobs),
+            "real_time_factor": sum(j.process_seconds for j in jobs) / total_seconds if total_seconds else None,
+            "stream_latency_median_us": float(np.median([j.stream_latency_median_us for j in jobs])),
+            "stream_latency_p99_us": float(np.max([j.stream_latency_p99_us for j in jobs])),
+            "window": jobs[0].window,
+        },
+        "allowable_delay_s": contact[0].allowable_delay,
+    }
 
 
 # ------------------------------------------------------------------ figures
@@ -333,7 +387,7 @@ def figure_timeline(results, data_roots: Sequence[str]) -> bytes | None:
     if not lines:
         return None
     name = lines[0].timeline.recording
-    lines = [r for r in lines if r.timeline.recording == name]
+    lines = list({r.detector: r for r in reversed(lines) if r.timeline.recording == name}.values())[::-1]  # 1 seed
     dataset, _ = recording_index(data_roots)[name]
     recording = dataset.load(name)
     plt = _pyplot()
@@ -484,7 +538,9 @@ def settings_markdown(results, config, code: str) -> str:
     """What produced the figures: seeds, budgets, tuned scales, target FAR, the code version ``code``."""
     lines = ["| setting | value |", "|---|---|",
              f"| protocol | {_md(config.protocol)} |", f"| data | {_md(config.data)} |",
-             f"| seed | {config.seed} |", f"| target FAR for tuning | "
+             f"| seed | {config.seed} |",
+             f"| training seeds | {', '.join(map(str, getattr(config, 'seeds', None) or [config.seed]))} |",
+             f"| target FAR for tuning | "
              f"{'-' if config.target_far is None else _fmt(float(config.target_far)) + ' %'} |",
              f"| code version | {_md(code)} |"]
     epochs = sorted({int(r.params["max_epochs"]) for r in results if "max_epochs" in r.params})
@@ -563,9 +619,9 @@ def write_report(out: Path, results, config, code: str | None = None) -> None:
                                                      criterion=criterion)) if rows else ("", ""))
     sections = [
         ("Answer", table, verdict + " One representative per school, chosen before the test side is seen "
-         "(degenerate detectors left out); differences are means over paired test recordings with 95 % "
-         "paired-bootstrap intervals, Wilcoxon signed-rank p-values and Holm's correction over the headline "
-         "metrics; 'separated' needs both the corrected p < 0.05 and an interval without 0. The best per "
+         "(degenerate detectors left out); a difference is that of the two pooled figures, its 95 % interval a "
+         "paired bootstrap (the test recordings resampled together for both), with the Wilcoxon signed-rank "
+         "test of the per-recording differences and Holm's correction over the headline metrics; 'separated' needs both the corrected p < 0.05 and an interval without 0. The best per "
          "metric is in bold in the results table."),
         ("Operating points", operating_markdown(rows, config.target_far), _OPERATING_NOTE),
         ("Results", table_markdown(rows), _degenerate_note(rows)),

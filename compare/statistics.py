@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -36,8 +37,8 @@ HEADLINE = {
                  ("gesture_event_acc_pct", "per-touch gesture ACC", "higher", "points")),
 }
 #: The declared criteria a school's representative can be chosen by (training-side operating point).
-CRITERIA = {"dfr": "lowest DFR at the target FAR on the training side",
-            "dd": "shortest DD at the target FAR on the training side"}
+CRITERIA = {"dfr": "lowest DFR at the target FAR",
+            "dd": "shortest DD at the target FAR"}
 ALPHA = 0.05
 
 
@@ -51,12 +52,41 @@ def bootstrap_intervals(contact: list[ContactCounts], gesture: list[GestureCount
     """
     rng = np.random.default_rng(seed)
     n = len(contact)
+    picks = np.stack([rng.integers(0, n, n) for _ in range(BOOTSTRAP)])  # one draw per resample, as before
+    return _percentile_intervals(_resampled_figures(contact, gesture, picks))
+
+
+def two_level_intervals(per_seed: Sequence[tuple[list[ContactCounts], list[GestureCounts | None]]],
+                        seed: int) -> dict[str, list[float]]:
+    """95 % intervals of the mean over training seeds: each draw resamples the seeds, then the test recordings.
+
+    ``per_seed`` holds one (contact, gesture) list per seed, over the same test recordings in the
+    same order; a draw's recordings are the same for every seed it picks (the seeds were scored on
+    the same recordings), and its figure is the mean over its picked seeds of their pooled figures.
+    """
+    rng = np.random.default_rng(seed)
+    n, seeds = len(per_seed[0][0]), len(per_seed)
+    picks = np.stack([rng.integers(0, n, n) for _ in range(BOOTSTRAP)])
+    chosen = rng.integers(0, seeds, (BOOTSTRAP, seeds))
+    figures = [_resampled_figures(contact, gesture, picks) for contact, gesture in per_seed]
+    draws = np.arange(BOOTSTRAP)[:, None]
+    samples = {}
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a draw whose seeds all lack a figure: NaN, left out
+        for key in INTERVALS:
+            stacked = np.stack([f[key] for f in figures])  # (seeds, draws)
+            samples[key] = np.nanmean(stacked[chosen, draws], axis=1)
+    return _percentile_intervals(samples)
+
+
+def _resampled_figures(contact: list[ContactCounts], gesture: list[GestureCounts | None],
+                       picks: np.ndarray) -> dict[str, np.ndarray]:
+    """The `INTERVALS` figures of every resample (rows of ``picks``: recording indices), pooled."""
     scalars = np.array([[c.tp, c.tn, c.fp, c.fn, c.events_detected, c.n_events] for c in contact], dtype=np.int64)
     onset_delays = [np.asarray(c.onset_delays, dtype=float) for c in contact]
     has_gesture = np.array([g is not None for g in gesture])
     traces = np.array([[np.trace(g.confusion), g.confusion.sum(), np.trace(g.event_confusion), g.event_confusion.sum()]
                        if g is not None else [0, 0, 0, 0] for g in gesture], dtype=np.int64)
-    picks = np.stack([rng.integers(0, n, n) for _ in range(BOOTSTRAP)])  # one draw per resample, as before
     tp, tn, fp, fn, detected, events = scalars[picks].sum(axis=1).T
     gesture_correct, gesture_total, touch_correct, touch_total = traces[picks].sum(axis=1).T
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -71,12 +101,25 @@ def bootstrap_intervals(contact: list[ContactCounts], gesture: list[GestureCount
         any_gesture = has_gesture[picks].any(axis=1)
         samples["gesture_acc_pct"] = np.where(any_gesture, percent(gesture_correct, gesture_total), math.nan)
         samples["gesture_event_acc_pct"] = np.where(any_gesture, percent(touch_correct, touch_total), math.nan)
+    return samples
+
+
+def _percentile_intervals(samples: dict[str, np.ndarray]) -> dict[str, list[float]]:
     out = {}
     for key in INTERVALS:
         values = samples[key][~np.isnan(samples[key])]
         if values.size:
             out[key] = [float(np.percentile(values, 2.5)), float(np.percentile(values, 97.5))]
     return out
+
+
+def seed_spread(values: Sequence[float]) -> dict[str, float]:
+    """Mean, sample standard deviation, min and max over seeds (NaN values left out; sd NaN for one seed)."""
+    v = np.asarray([x for x in values if not math.isnan(x)], dtype=float)
+    if v.size == 0:
+        return {"mean": math.nan, "sd": math.nan, "min": math.nan, "max": math.nan}
+    return {"mean": float(v.mean()), "sd": float(v.std(ddof=1)) if v.size > 1 else math.nan,
+            "min": float(v.min()), "max": float(v.max())}
 
 
 def holm(pvalues: Sequence[float]) -> list[float]:
@@ -116,33 +159,49 @@ def paired_bootstrap(differences: Sequence[float], seed: int, draws: int = BOOTS
     return float(d.mean()), [float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))]
 
 
-def per_recording(recordings, key: str) -> dict[str, float]:
-    """One figure per test recording (name -> value) from `RecordingScore` objects (NaN where undefined)."""
-    out = {}
-    for rec in recordings:
-        figures = rec.contact.summary()
-        if rec.gesture is not None:
-            figures.update(rec.gesture.summary())
-        out[rec.name] = float(figures.get(key, math.nan))
-    return out
-
-
-def paired_comparison(a: dict[str, dict[str, float]], b: dict[str, dict[str, float]],
+def paired_comparison(a: Sequence[dict[str, tuple]], b: Sequence[dict[str, tuple]],
                       metrics: Sequence[tuple[str, str, str, str]], seed: int = 0) -> list[dict[str, Any]]:
-    """Detector ``a`` against ``b`` on their common recordings, per metric (key -> {recording: value}).
+    """Detector ``a`` against ``b`` on their common test recordings, per metric.
 
-    Each entry: ``difference`` (mean over recordings of a - b), ``interval95`` (paired bootstrap),
-    ``p`` (Wilcoxon), ``p_holm`` (Holm over the metrics compared), ``n`` (recordings with both values),
-    ``separated`` (corrected p < 5 % and the interval excludes 0) and ``better`` (``"a"``, ``"b"`` or None).
+    ``a`` and ``b`` hold one mapping per training seed: recording key -> (ContactCounts,
+    GestureCounts or None). Each entry: ``difference`` = a's figure - b's, both pooled over the
+    common recordings (mean over seeds), so it is the difference of the figures the tables show;
+    ``interval95`` from the paired bootstrap (every draw resamples the recordings once, for both
+    detectors and every seed); ``p`` the Wilcoxon signed-rank test of the per-recording
+    differences (per-recording figures, mean over seeds), ``p_holm`` Holm over the metrics compared;
+    ``n`` the recordings with both figures; ``separated`` (corrected p < 5 % and the interval
+    excludes 0); ``winner`` (``"a"``, ``"b"`` or None by the sign).
     """
+    names = [n for n in a[0] if all(n in side for side in (*a, *b))]
+    rng = np.random.default_rng(seed)
+    picks = np.stack([rng.integers(0, len(names), len(names)) for _ in range(BOOTSTRAP)]) if names else None
+
+    def pooled_and_draws(sides):
+        whole = [_resampled_figures([s[n][0] for n in names], [s[n][1] for n in names], np.arange(len(names))[None])
+                 for s in sides]
+        draws = [_resampled_figures([s[n][0] for n in names], [s[n][1] for n in names], picks) for s in sides]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return ({k: float(np.nanmean([w[k][0] for w in whole])) for k in INTERVALS},
+                    {k: np.nanmean(np.stack([d[k] for d in draws]), axis=0) for k in INTERVALS})
+
     entries = []
+    if names:
+        (pa, da), (pb, db) = pooled_and_draws(a), pooled_and_draws(b)
     for key, title, better, unit in metrics:
-        left, right = a.get(key, {}), b.get(key, {})
-        names = [n for n in left if n in right and not math.isnan(left[n]) and not math.isnan(right[n])]
-        d = np.array([left[n] - right[n] for n in names])
-        difference, interval = paired_bootstrap(d, seed)
-        entries.append({"metric": key, "title": title, "better": better, "unit": unit, "n": len(names),
-                        "difference": difference, "interval95": interval, "p": wilcoxon_p(d)})
+        per_a = {n: seed_spread([_figure(s[n], key) for s in a])["mean"] for n in names}
+        per_b = {n: seed_spread([_figure(s[n], key) for s in b])["mean"] for n in names}
+        paired = [n for n in names if not math.isnan(per_a[n]) and not math.isnan(per_b[n])]
+        difference, interval = math.nan, [math.nan, math.nan]
+        if names and key in INTERVALS:
+            difference = pa[key] - pb[key]
+            d = da[key] - db[key]
+            d = d[~np.isnan(d)]
+            if d.size:
+                interval = [float(np.percentile(d, 2.5)), float(np.percentile(d, 97.5))]
+        entries.append({"metric": key, "title": title, "better": better, "unit": unit, "n": len(paired),
+                        "difference": difference, "interval95": interval,
+                        "p": wilcoxon_p([per_a[n] - per_b[n] for n in paired])})
     for entry, corrected in zip(entries, holm([e["p"] for e in entries])):
         low, high = entry["interval95"]
         entry["p_holm"] = corrected
@@ -150,7 +209,16 @@ def paired_comparison(a: dict[str, dict[str, float]], b: dict[str, dict[str, flo
         sign = entry["difference"]
         entry["winner"] = None if math.isnan(sign) or sign == 0 else (
             "a" if (sign > 0) == (entry["better"] == "higher") else "b")
+        entry["smallest_p"] = 2.0 / 2 ** entry["n"] if entry["n"] else math.nan  # Wilcoxon's floor at this n
     return entries
+
+
+def _figure(scores: tuple, key: str) -> float:
+    contact, gesture = scores
+    figures = contact.summary()
+    if gesture is not None:
+        figures.update(gesture.summary())
+    return float(figures.get(key, math.nan))
 
 
 def training_point(row: dict[str, Any]) -> dict[str, float] | None:
@@ -197,7 +265,7 @@ def _amount(entry: dict[str, Any]) -> str:
     size, unit = abs(entry["difference"]), entry["unit"]
     # the interval of |a - b| in the direction stated: the signed interval, flipped when a - b < 0
     lo, hi = (low, high) if entry["difference"] >= 0 else (-high, -low)
-    return f"{size:.2f} [{lo:.2f}, {hi:.2f}] {unit}"
+    return f"{size:.2f} [{lo + 0.0:.2f}, {hi + 0.0:.2f}] {unit}"  # + 0.0: no "-0.00"
 
 
 def comparison_sentence(a: str, b: str, entry: dict[str, Any], at: str) -> str:
@@ -208,20 +276,21 @@ def comparison_sentence(a: str, b: str, entry: dict[str, Any], at: str) -> str:
         return f"{a}'s {entry['title']} equals {b}'s {at} on {entry['n']} paired test recordings."
     direction = "higher" if entry["difference"] > 0 else "lower"
     verdict = ("separated" if entry["separated"] else "not separated")
-    return (f"{a}'s {entry['title']} is {_amount(entry)} {direction} than {b}'s {at} (mean of {entry['n']} paired "
-            f"test recordings, 95 % paired bootstrap; Wilcoxon p = {entry['p']:.3g}, Holm-corrected "
+    if entry.get("smallest_p", 0.0) >= ALPHA:
+        verdict += f"; with {entry['n']} recordings no two-sided Wilcoxon p can fall below {entry['smallest_p']:.3g}"
+    return (f"{a}'s {entry['title']} is {_amount(entry)} {direction} than {b}'s {at} (pooled over {entry['n']} "
+            f"paired test recordings, 95 % paired bootstrap; Wilcoxon p = {entry['p']:.3g}, Holm-corrected "
             f"{entry['p_holm']:.3g}: {verdict}).")
 
 
-def _recording_values(results, detector: str, keys: Sequence[str]) -> dict[str, dict[str, float]]:
-    """{metric: {fold/recording: value}} of one detector over every fold's test recordings."""
-    out: dict[str, dict[str, float]] = {key: {} for key in keys}
+def _recording_scores(results, detector: str) -> list[dict[str, tuple]]:
+    """One mapping per training seed: "fold/recording" -> (ContactCounts, GestureCounts or None)."""
+    by_seed: dict[Any, dict[str, tuple]] = {}
     for job in results:
-        if job.detector != detector:
-            continue
-        for key in keys:
-            out[key].update({f"{job.fold}/{name}": value for name, value in per_recording(job.recordings, key).items()})
-    return out
+        if job.detector == detector:
+            side = by_seed.setdefault(job.params.get("seed"), {})
+            side.update({f"{job.fold}/{r.name}": (r.contact, r.gesture) for r in job.recordings})
+    return list(by_seed.values())
 
 
 def paired_answer(rows: Sequence[dict[str, Any]], results, *, target_far: float | None, seed: int = 0,
@@ -263,9 +332,8 @@ def paired_answer(rows: Sequence[dict[str, Any]], results, *, target_far: float 
                                  "metrics": present, "comparisons": None}
         a, b = chosen.get("model-based"), chosen.get("learned")
         if a and b:
-            keys = [m[0] for m in present]
-            entry["comparisons"] = paired_comparison(_recording_values(results, a["detector"], keys),
-                                                     _recording_values(results, b["detector"], keys), present, seed)
+            entry["comparisons"] = paired_comparison(_recording_scores(results, a["detector"]),
+                                                     _recording_scores(results, b["detector"]), present, seed)
             if group == "contact":
                 levels = []
                 for far, name in FAR_LEVELS.items():

@@ -257,6 +257,11 @@ def test_report_opens_with_the_answer_and_lists_its_settings(serial_run):
             assert len(row["since_onset"]) == 6
 
 
+def _row(name, family, acc, interval, degenerate=None):
+    return {"detector": name, "family": family, "figures": {"acc_pct": acc}, "interval95": {"acc_pct": interval},
+            "degenerate": degenerate}
+
+
 def test_degenerate_detectors_are_marked_and_never_bold():
     from contactbench.compare.metrics import ContactCounts
     from contactbench.compare.report import degenerate, table_markdown
@@ -291,3 +296,25 @@ def test_report_splits_static_and_moving_test_recordings():
     table = motion_markdown([row])
     assert "| momentum | model-based | 1.00 | 9.00 | 100.00 | 90.00 | 0.50 | 4.00 | 40.00 | 60.00 | 0.00 | 3.00 |" in table
     assert motion_markdown([{**row, "motion_groups": None}]) == ""
+
+
+def test_seeds_run_seeded_detectors_once_per_seed_and_report_the_spread(tiny, tmp_path):
+    out = tmp_path / "seeds"
+    settings = config(tiny, out, detectors=["momentum", "knn"], seeds=[0, 1])
+    results = execute(settings)
+    assert sorted((r.detector, r.params.get("seed")) for r in results) == [("knn", 0), ("knn", 1), ("momentum", None)]
+    again = execute(settings)  # cached per seed: a rerun computes nothing (the same fit times)
+    assert [(r.key, r.fit_seconds) for r in again] == [(r.key, r.fit_seconds) for r in results]
+    run(settings)
+    metrics = json.loads((out / "metrics.json").read_text())
+    knn = next(d for d in metrics["detectors"] if d["detector"] == "knn")
+    per_seed = [knn["seeds"][s]["acc_pct"] for s in ("0", "1")]
+    assert knn["figures"]["acc_pct"] == pytest.approx(sum(per_seed) / 2) == pytest.approx(knn["figures"]["acc_pct_mean"])
+    assert knn["figures"]["acc_pct_min"] == min(per_seed) and knn["figures"]["acc_pct_max"] == max(per_seed)
+    assert "dfr_at_far1_pct_sd" in knn["figures"] and set(knn["curve"]) == {"train123-test4/seed0", "train123-test4/seed1"}
+    low, high = knn["interval95"]["acc_pct"]
+    assert low <= knn["figures"]["acc_pct"] <= high
+    rows = (out / "metrics.csv").read_text().splitlines()
+    assert any(r.startswith("knn,all,acc_pct_sd,") for r in rows)
+    momentum = next(d for d in metrics["detectors"] if d["detector"] == "momentum")
+    assert "seeds" not in momentum  # no random part: run once

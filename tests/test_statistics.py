@@ -16,7 +16,7 @@ from contactbench.compare.statistics import (
 )
 
 DFR = ("dfr_pct", "DFR", "lower", "points")
-ACC = ("acc_pct", "ACC", "higher", "points")
+FAR = ("far_pct", "FAR", "lower", "points")
 
 
 def test_holm_steps_down_and_stays_monotone():
@@ -35,32 +35,44 @@ def test_wilcoxon_and_paired_bootstrap_on_constructed_differences():
     assert paired_bootstrap(d, seed=3) == paired_bootstrap(d, seed=3)  # seeded
 
 
+def _scores(fn, fp):
+    """Per-recording counts: 100 contact samples with ``fn`` missed (DFR = fn %), 1000 quiet with ``fp`` alarms."""
+    from contactbench.compare.metrics import ContactCounts
+
+    return {f"fold/r{i}": (ContactCounts(tp=100 - f, fn=f, fp=p, tn=1000 - p, n_events=1, events_detected=1), None)
+            for i, (f, p) in enumerate(zip(fn, fp))}
+
+
 def test_paired_comparison_separates_a_consistent_difference_and_not_noise():
-    names = [f"r{i}" for i in range(8)]
-    rng = np.random.default_rng(0)
-    base = rng.uniform(5, 15, 8)
-    a = {"dfr_pct": dict(zip(names, base - 2.0 - rng.uniform(0, 0.5, 8))), "acc_pct": dict(zip(names, base))}
-    b = {"dfr_pct": dict(zip(names, base)), "acc_pct": dict(zip(names, base + rng.normal(0, 1, 8)))}
-    dfr, acc = paired_comparison(a, b, [DFR, ACC], seed=0)
-    assert dfr["n"] == 8 and dfr["difference"] < -2 and dfr["interval95"][1] < 0
-    assert [dfr["p_holm"], acc["p_holm"]] == pytest.approx(holm([dfr["p"], acc["p"]]))
+    b_fn = [10, 11, 12, 13, 14, 15, 16, 17]
+    a_fn = [f - 2 - i % 2 for i, f in enumerate(b_fn)]
+    a = _scores(a_fn, [5, 3, 6, 4, 5, 7, 2, 6])
+    b = _scores(b_fn, [4, 5, 5, 6, 3, 6, 4, 5])
+    dfr, far = paired_comparison([a], [b], [DFR, FAR], seed=0)
+    assert dfr["n"] == 8 and dfr["difference"] == pytest.approx(np.mean(a_fn) - np.mean(b_fn))  # pooled figures
+    assert dfr["interval95"][1] < 0 and dfr["p"] == pytest.approx(wilcoxon(np.subtract(a_fn, b_fn)).pvalue)
+    assert [dfr["p_holm"], far["p_holm"]] == pytest.approx(holm([dfr["p"], far["p"]]))
     assert dfr["separated"] and dfr["winner"] == "a"  # lower DFR is better: a wins
-    assert not acc["separated"]
+    assert not far["separated"]
     sentence = comparison_sentence("momentum-band", "stft2dcnn", dfr, "at FAR 1 %")
     low, high = -dfr["interval95"][1], -dfr["interval95"][0]
     assert sentence.startswith(f"momentum-band's DFR is {-dfr['difference']:.2f} [{low:.2f}, {high:.2f}] points "
                                "lower than stft2dcnn's at FAR 1 %")
     assert ": separated" in sentence
+    # two seeds of a: the mean over seeds is compared
+    other = _scores([f + 1 for f in a_fn], [5, 3, 6, 4, 5, 7, 2, 6])
+    [twice] = paired_comparison([a, other], [b], [DFR], seed=0)
+    assert twice["difference"] == pytest.approx(np.mean(a_fn) + 0.5 - np.mean(b_fn))
 
 
 def test_overlapping_marginal_intervals_can_still_be_a_paired_difference():
     """Recordings differ far more from each other than the two detectors do: paired, the difference shows."""
-    names = [f"r{i}" for i in range(10)]
-    level = np.linspace(0, 40, 10)  # recording difficulty spans 40 points
-    a = {"dfr_pct": dict(zip(names, level + 1.0))}
-    b = {"dfr_pct": dict(zip(names, level + 2.0 + np.linspace(-0.1, 0.1, 10)))}
-    [entry] = paired_comparison(a, b, [DFR], seed=1)
+    level = [0, 4, 9, 13, 18, 22, 27, 31, 36, 40]  # recording difficulty spans 40 points of DFR
+    a = _scores([x + 1 for x in level], [0] * 10)
+    b = _scores([x + 2 for x in level], [0] * 10)
+    [entry] = paired_comparison([a], [b], [DFR], seed=1)
     assert entry["separated"] and entry["interval95"][1] < 0
+    assert entry["smallest_p"] == pytest.approx(2 / 2 ** 10)
 
 
 def _row(name, family, far, dfr, degenerate=None):
@@ -79,3 +91,28 @@ def test_representatives_are_chosen_on_training_figures_only():
     assert representatives([{**r, "operating": {}} for r in rows], target_far=1.0) == {}
     with pytest.raises(ValueError):
         representatives(rows, 1.0, criterion="acc")
+
+
+def _counts(rng, miss):
+    from contactbench.compare.metrics import contact_metrics
+
+    t = np.arange(400) / 200.0
+    truth = np.zeros(400, int)
+    for start in (40, 160, 280):
+        truth[start:start + 40] = 1
+    guess = truth * (rng.random(400) > miss)
+    return contact_metrics(truth, guess, t)
+
+
+def test_two_level_bootstrap_reduces_to_the_recording_bootstrap_for_identical_seeds_and_widens_with_seed_spread():
+    from contactbench.compare.statistics import bootstrap_intervals, seed_spread, two_level_intervals
+
+    rng = np.random.default_rng(2)
+    contact = [_counts(rng, 0.1) for _ in range(6)]
+    gesture = [None] * 6
+    single = bootstrap_intervals(contact, gesture, seed=4)
+    assert two_level_intervals([(contact, gesture), (contact, gesture)], seed=4) == single
+    worse = [_counts(rng, 0.6) for _ in range(6)]
+    spread = two_level_intervals([(contact, gesture), (worse, gesture)], seed=4)
+    assert spread["dfr_pct"][1] - spread["dfr_pct"][0] > single["dfr_pct"][1] - single["dfr_pct"][0]
+    assert seed_spread([1.0, 3.0, float("nan")]) == {"mean": 2.0, "sd": pytest.approx(2 ** 0.5), "min": 1.0, "max": 3.0}
