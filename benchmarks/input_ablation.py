@@ -19,6 +19,8 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
@@ -42,28 +44,67 @@ def _datasets(real_folder: Path):
     return default_dataset(), Dataset.open(real_folder)
 
 
-def run_cell(network: str, option: str, split: str, max_epochs: int, real_folder: str) -> dict:
-    """Train and score one (network, option, split) cell; pooled figures over its folds."""
+#: The paper code's allowable delay: 20 samples at 200 Hz (paper_code_notes.md §5), not the paper's 150 ms.
+PAPER_CODE_ALLOWABLE_DELAY = 0.100
+
+
+def run_cell(network: str, option: str, split: str, max_epochs: int, real_folder: str,
+             extra: dict | None = None) -> dict:
+    """Train and score one (network, option, split) cell; pooled figures over its folds.
+
+    ``extra``: more detector parameters (``seed``, ``split``). Beside the pooled figures at
+    A = 150 ms, ``paper_code`` holds the macro average over test recordings at A = 100 ms (the
+    paper code's evaluation), and a detector trained on the leaky window split adds
+    ``leaky_windows``: window-level figures on its held-out random windows (`window_figures`).
+    """
     from contactbench.compare import registry
     from contactbench.compare.evaluate import score_recording, summarize
     from contactbench.compare.protocols import load_protocol
 
     sim, real = _datasets(Path(real_folder))
     dataset, protocol = (real, "real-contact") if split == "real" else (sim, split)
-    detector = registry.make(network, max_epochs=max_epochs, **OPTIONS[option])
-    scores, epochs, start = [], [], time.perf_counter()
+    detector = registry.make(network, max_epochs=max_epochs, **OPTIONS[option], **(extra or {}))
+    scores, code_scores, epochs, held, start = [], [], [], [], time.perf_counter()
     for fold in load_protocol(protocol).folds_for(dataset):
         train = [dataset.load(n) for n in fold.train]
         test = [dataset.load(n) for n in fold.test]
         fitted = detector.clone().fit(train)
         epochs.append(fitted.training_report_.epochs)
-        scores += [score_recording(r, fitted.process(r)) for r in test]
-    summary = summarize(scores)
+        for recording in test:
+            decisions = fitted.process(recording)
+            scores.append(score_recording(recording, decisions))
+            code_scores.append(score_recording(recording, decisions, allowable_delay=PAPER_CODE_ALLOWABLE_DELAY))
+        held.append(getattr(fitted, "leaky_test_windows_", None))
+    summary, code = summarize(scores), summarize(code_scores)
     row = {"network": network, "option": option, "split": split, "epochs": epochs,
-           "seconds": time.perf_counter() - start, **summary["contact"]["pooled"]}
+           "seconds": time.perf_counter() - start, **summary["contact"]["pooled"], **(extra or {}),
+           "paper_code": {**code["contact"]["macro"], **code.get("gesture", {}).get("macro", {})}}
     if "gesture" in summary:
         row.update(summary["gesture"]["pooled"])
+    if all(h is not None for h in held):
+        row["leaky_windows"] = window_figures(np.concatenate([h["labels"] for h in held]),
+                                              np.concatenate([h["predicted"] for h in held]))
     return row
+
+
+def window_figures(labels: np.ndarray, predicted: np.ndarray) -> dict[str, float]:
+    """Window-level figures (%), as the paper code's offline test: each window counts once, no vote, no delay.
+
+    Contact is "class is not NC (0)": ``acc_pct``, ``dfr_pct`` (contact windows called NC),
+    ``far_pct`` (NC windows called contact); ``class_acc_pct``, the 4-class accuracy its training
+    scripts print; ``gesture_acc_pct`` over windows in true and predicted contact.
+    """
+    touched, called = labels != 0, predicted != 0
+    both = touched & called
+
+    def pct(hits, count) -> float:
+        return float(100.0 * hits / count) if count else float("nan")
+
+    return {"windows": int(labels.size), "acc_pct": pct((touched == called).sum(), labels.size),
+            "dfr_pct": pct((touched & ~called).sum(), touched.sum()), "far_pct": pct((~touched & called).sum(),
+                                                                                       (~touched).sum()),
+            "class_acc_pct": pct((labels == predicted).sum(), labels.size),
+            "gesture_acc_pct": pct((labels[both] == predicted[both]).sum(), both.sum())}
 
 
 def _cell(args) -> dict:

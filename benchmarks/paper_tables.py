@@ -1,6 +1,7 @@
 """Song et al. 2025's EXP1, EXP2 and EXP3 tables, ours beside theirs.
 
     .venv/bin/python benchmarks/paper_tables.py [--option paper] [--option level-start ...]
+        [--experiments exp1,exp2,exp3,seeds] [--seeds 0,1,2] [--leaky stt3dcnn,stft2dcnn]
         [--max-epochs 150] [--jobs 2] [--out build/ablation]
 
 For each input option (`input_ablation.OPTIONS`; ``paper`` = the paper's exact inputs), the
@@ -11,6 +12,15 @@ test recordings at hop 1 with a 3-window vote, A = 150 ms; gesture figures over 
 true and predicted contact, as the paper's. Cells are shared with `input_ablation.py`
 (same cache); ``--out/paper_tables.md`` holds the tables. The paper's numbers are from its
 Tables II and III (paper_song2025_tactile_gestures.tex).
+
+The ``seeds`` table repeats EXP2 for ``--seed-networks`` once per training seed (``--seeds``,
+default 0,1,2) and gives mean +- sd (min-max of gesture ACC) over seeds, then the same networks
+trained on the paper code's offline split (``split="leaky-random-windows"`` of
+`learned.detector.NetworkDetector`: windows of poses 1-3 shuffled across recordings, seed 42,
+64/16/20 % train/validation/test), which LEAKS overlapping windows of one recording into
+validation and test. Each leaky network is scored twice: on pose 4 as every other row (what
+leaky early stopping changes), and on its own held-out random windows (what the paper code's
+offline test measures). Rows marked LEAKY never measure generalisation to new recordings.
 """
 
 from __future__ import annotations
@@ -23,7 +33,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from input_ablation import OPTIONS, ROOT, _cell, _datasets  # noqa: E402
+import numpy as np  # noqa: E402
+from input_ablation import OPTIONS, ROOT, _cell, _datasets, run_cell  # noqa: E402
 
 # Table II of Song et al. 2025: ACC, DFR, FAR (%), DD, RD (ms), gesture ACC, per-gesture DFR ST, P, G (%)
 PAPER = {
@@ -90,6 +101,79 @@ def tables(rows: dict[tuple[str, str, str], dict], option: str) -> str:
     return "\n".join(out)
 
 
+LEAKY = "leaky-random-windows"
+#: Columns of the seeds table: (title, key in a cell row); ``leaky_windows`` rows use their window figures.
+SEED_COLUMNS = (("ACC", "acc_pct"), ("DFR", "dfr_pct"), ("FAR", "far_pct"), ("DD ms", "dd_ms"),
+                ("gesture ACC", "gesture_acc_pct"), ("per-touch gesture ACC", "gesture_event_acc_pct"))
+
+
+def seeded_cells(networks: list[str], leaky: list[str], seeds: list[int]) -> list[tuple[str, str, int]]:
+    """(network, split mode, seed) of every cell of the seeds table, on EXP2 with the paper's inputs."""
+    return ([(n, "recording", s) for n in networks for s in seeds] + [(n, LEAKY, s) for n in leaky for s in seeds])
+
+
+def seeded_path(cells: Path, network: str, mode: str, seed: int, max_epochs: int) -> Path:
+    """Where a seeds-table cell is cached; seed 0 on the recording split is the EXP2 cell of Table II."""
+    if mode == "recording" and seed == 0:
+        return cells / f"{network}-paper-exp2-{max_epochs}.json"
+    return cells / f"{network}-paper-exp2-{max_epochs}-seed{seed}" + ("-leaky.json" if mode == LEAKY else ".json")
+
+
+def _seeded_cell(args) -> dict:
+    network, mode, seed, max_epochs, real_folder, path = args
+    import torch
+
+    torch.set_num_threads(1)
+    row = run_cell(network, "paper", "exp2", max_epochs, real_folder, extra={"seed": seed, "split": mode})
+    Path(path).write_text(json.dumps(row, indent=1))
+    print(f"{network:10s} {mode:21s} seed {seed} ACC {row['acc_pct']:.2f} "
+          f"G {row.get('gesture_acc_pct', float('nan')):.2f} ({row['seconds']:.0f} s, epochs {row['epochs']})",
+          flush=True)
+    return row
+
+
+def _spread(values: list[float]) -> str:
+    values = [v for v in values if v is not None and v == v]
+    if not values:
+        return "-"
+    return f"{np.mean(values):.2f} +- {np.std(values, ddof=1) if len(values) > 1 else 0.0:.2f}"
+
+
+def seeds_table(rows: dict[tuple[str, str, int], dict], networks: list[str], leaky: list[str],
+                seeds: list[int]) -> str:
+    """EXP2 over training seeds (mean +- sd, sample sd), recording split and the leaky window split."""
+    head = " | ".join(t for t, _ in SEED_COLUMNS)
+    out = [f"### EXP2 over training seeds {','.join(map(str, seeds))} (paper inputs; mean +- sd over seeds)", "",
+           "Rows marked LEAKY use the paper code's offline split (windows shuffled across recordings, seed 42): "
+           "overlapping windows of one recording sit in train, validation and test; they do not measure "
+           "generalisation to a new recording and are never a default.", "",
+           f"| model | split | test side | seeds | {head} | gesture ACC per seed | paper-code eval: ACC / gesture ACC "
+           "| epochs | paper ACC / gesture ACC |",
+           "|" + "---|" * (len(SEED_COLUMNS) + 8)]
+    lines = [(n, "recording", "pose 4 recordings") for n in networks]
+    lines += [line for n in leaky for line in ((n, LEAKY, "pose 4 recordings"), (n, LEAKY, "its random 20 % windows"))]
+    for network, mode, side in lines:
+        cells = [rows[(network, mode, s)] for s in seeds if (network, mode, s) in rows]
+        windowed = side.startswith("its")
+        source = [c.get("leaky_windows", {}) for c in cells] if windowed else cells
+        figures = [_spread([c.get(key) for c in source]) if not (windowed and key in ("dd_ms", "gesture_event_acc_pct"))
+                   else "-" for _, key in SEED_COLUMNS]
+        per_seed = ", ".join(_fmt(c.get("gesture_acc_pct")) for c in source)
+        code = "-" if windowed else (f"{_spread([c.get('paper_code', {}).get('acc_pct') for c in cells])} / "
+                                     f"{_spread([c.get('paper_code', {}).get('gesture_acc_pct') for c in cells])}")
+        epochs = ", ".join(str(e) for c in cells for e in c["epochs"])
+        paper = PAPER["exp2"].get(network)
+        label = f"{LEAKY} (LEAKY)" if mode == LEAKY else "recording (ours)"
+        out.append(f"| {network} | {label} | {side} | {len(cells)} | " + " | ".join(figures) +
+                   f" | {per_seed or '-'} | {code} | {epochs or '-'} | "
+                   f"{_fmt(paper[0]) if paper else '-'} / {_fmt(paper[5]) if paper else '-'} |")
+    out += ["", "Pose-4 rows: pooled over the pose-4 recordings at hop 1 with a 3-window vote, A = 150 ms; "
+            "'paper-code eval': the macro average over recordings at A = 100 ms (the paper code's "
+            "allowable_delay = 20 samples). Window rows: each held-out window (step 14, the paper's "
+            "any-contact window label) counts once, no vote, no delay (the paper code's offline test)."]
+    return "\n".join(out)
+
+
 def _cached(cells: Path, max_epochs: int) -> dict[tuple[str, str, str], Path]:
     """Every cached cell at this budget, keyed (network, option, split)."""
     out = {}
@@ -102,30 +186,55 @@ def _cached(cells: Path, max_epochs: int) -> dict[tuple[str, str, str], Path]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--option", action="append", choices=list(OPTIONS))
-    parser.add_argument("--experiments", default="exp1,exp2,exp3", help="which tables to fill (the rest stay '-')")
+    parser.add_argument("--experiments", default="exp1,exp2,exp3,seeds",
+                        help="which tables to fill (the rest stay '-')")
+    parser.add_argument("--seeds", default="0,1,2", help="training seeds of the seeds table")
+    parser.add_argument("--seed-networks", default="stft2dcnn,stt3dcnn,lstm", help="networks of the seeds table")
+    parser.add_argument("--leaky", default="stt3dcnn,stft2dcnn",
+                        help="networks of the seeds table also trained on the paper code's LEAKY window split")
     parser.add_argument("--max-epochs", type=int, default=150)
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--real", type=Path, default=ROOT / "build" / "real-static")
     parser.add_argument("--out", type=Path, default=ROOT / "build" / "ablation")
     args = parser.parse_args()
     options = args.option or ["paper"]
+    experiments = tuple(args.experiments.split(","))
+    seeds = [int(s) for s in args.seeds.split(",")]
+    networks, leaky = args.seed_networks.split(","), [n for n in args.leaky.split(",") if n]
     _datasets(args.real)
     cells = args.out / "cells"
     cells.mkdir(parents=True, exist_ok=True)
-    rows, todo = {}, []
-    for network, option, split in cells_needed(options, tuple(args.experiments.split(","))):
+    rows, todo, seeded, seeded_todo = {}, [], {}, []
+    for network, option, split in cells_needed(options, experiments):
         path = cells / f"{network}-{option}-{split}-{args.max_epochs}.json"
         if path.is_file():
             rows[(network, option, split)] = json.loads(path.read_text())
         else:
             todo.append((network, option, split, args.max_epochs, str(args.real), str(path)))
-    print(f"{len(rows)} cells cached, {len(todo)} to run on {args.jobs} processes", flush=True)
+    if "seeds" in experiments:
+        for network, mode, seed in seeded_cells(networks, leaky, seeds):
+            path = seeded_path(cells, network, mode, seed, args.max_epochs)
+            if path.is_file():
+                seeded[(network, mode, seed)] = json.loads(path.read_text())
+            elif not any(t[-1] == str(path) for t in todo):
+                seeded_todo.append((network, mode, seed, args.max_epochs, str(args.real), str(path)))
+    print(f"{len(rows) + len(seeded)} cells cached, {len(todo) + len(seeded_todo)} to run on {args.jobs} processes",
+          flush=True)
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+        seeded_rows = pool.map(_seeded_cell, seeded_todo)  # the seeds table first: it is the one asked for
         for row in pool.map(_cell, todo):
             rows[(row["network"], row["option"], row["split"])] = row
+        for args_, row in zip(seeded_todo, seeded_rows):
+            seeded[args_[:3]] = row
     rows.update({key: json.loads(path.read_text()) for key, path in _cached(cells, args.max_epochs).items()
                  if key not in rows})
-    text = "\n\n".join(tables(rows, option) for option in options) + "\n"
+    for network in networks:  # seed 0 of the recording split is Table II's EXP2 cell
+        if (network, "recording", 0) in seeded_cells(networks, leaky, seeds) and (network, "paper", "exp2") in rows:
+            seeded.setdefault((network, "recording", 0), rows[(network, "paper", "exp2")])
+    parts = [tables(rows, option) for option in options if set(experiments) & {"exp1", "exp2", "exp3"}]
+    if "seeds" in experiments:
+        parts.append(seeds_table(seeded, networks, leaky, seeds))
+    text = "\n\n".join(parts) + "\n"
     (args.out / "paper_tables.md").write_text(text)
     print(text)
 

@@ -36,6 +36,7 @@ from contactbench.data.detector import Decision, Decisions, Detector
 from contactbench.data.errors import DetectorError
 from contactbench.data.params import BOOLEAN, OPTIONAL_BOOLEAN, number, one_of
 from contactbench.learned.models import ARCHITECTURES
+from contactbench.learned.training import SPLITS
 from contactbench.data.recording import Recording, RecordingMeta, Sample, touched_bodies
 from contactbench.representations.spectral import NPERSEG, REPRESENTATIONS
 from contactbench.representations.windows import (
@@ -351,11 +352,22 @@ class NetworkDetector(WindowedDetector):
         Also name the touched body: a twin of the network (same architecture, one class
         per body seen in training) trained on the same windows of contact, labelled by
         the body touched at their newest sample (``link_network_``, ``link_classes_``).
+    split : {"recording", "leaky-random-windows"}
+        How the training windows are split. ``"recording"`` (default): whole recordings
+        validate early stopping. ``"leaky-random-windows"``: the paper code's offline split
+        (`learned.training.split_random_windows`: windows shuffled across recordings with
+        seed 42, 64 / 16 / 20 % train / validation / test), LEAKY because overlapping windows
+        of one recording sit on every side; only for reproducing the paper's offline figures.
+        The network then trains on 64 % of the windows, and its predictions on the held-out
+        20 % are kept in ``leaky_test_windows_``.
 
     Attributes
     ----------
     network_ : torch.nn.Module
     training_report_ : learned.training.TrainingReport
+    leaky_test_windows_ : dict of arrays
+        Only with the leaky split: ``labels`` (true class), ``predicted`` (argmax class) and
+        ``recordings`` (name) of each held-out window (step `TRAIN_HOP`, the paper's labels).
     """
 
     _constraints = {
@@ -363,7 +375,7 @@ class NetworkDetector(WindowedDetector):
         "batch_size": number(1, integer=True), "learning_rate": number(0.0, open_low=True),
         "validation_fraction": number(0.0, 1.0, open_high=True), "validation": one_of("recordings", "stratified"),
         "class_weight": one_of(None, "balanced"), "threads": number(1, integer=True), "isolate": BOOLEAN,
-        "precision": one_of("float32", "bfloat16", "auto"),
+        "precision": one_of("float32", "bfloat16", "auto"), "split": one_of(*SPLITS),
     }
 
     def __init__(
@@ -372,7 +384,7 @@ class NetworkDetector(WindowedDetector):
         standardize: bool = False, max_epochs: int = 150, patience: int = 10, batch_size: int = 64,
         learning_rate: float = 1e-3, validation_fraction: float = 0.2, validation: str = "recordings",
         class_weight: str | None = None, threads: int = 1, precision: str = "float32", isolate: bool = False,
-        seed: int = 0,
+        split: str = "recording", seed: int = 0,
     ):
         self.network = network
         self.hop = hop
@@ -392,6 +404,7 @@ class NetworkDetector(WindowedDetector):
         self.threads = threads
         self.precision = precision
         self.isolate = isolate
+        self.split = split
         self.seed = seed
 
     @classmethod
@@ -418,8 +431,9 @@ class NetworkDetector(WindowedDetector):
         config = TrainingConfig(learning_rate=self.learning_rate, batch_size=self.batch_size,
                                 max_epochs=self.max_epochs, patience=self.patience,
                                 validation_fraction=self.validation_fraction, seed=self.seed,
-                                precision=resolve_precision(self.precision))
+                                precision=resolve_precision(self.precision), split=self.split)
         self.training_summary_["precision"] = config.precision
+        self.training_summary_["split"] = config.split
         return build_network(self.network, n_classes, self.n_joints_), config
 
     def _train(self, X, y, groups) -> None:
@@ -430,6 +444,13 @@ class NetworkDetector(WindowedDetector):
         strata = self._strata if self.validation == "stratified" else None
         self.training_report_ = train_network(self.network_, X, y, groups, config, class_weights=weights,
                                               strata=strata)
+        self.__dict__.pop("leaky_test_windows_", None)
+        test = self.training_report_.held_out_test
+        if test is not None:
+            predicted = np.concatenate([self._labels(self._predict_proba(X[test[begin:begin + BATCH]]))
+                                        for begin in range(0, test.size, BATCH)])
+            self.leaky_test_windows_ = {"labels": self.classes_[y[test]], "predicted": predicted,
+                                        "recordings": groups[test]}
 
     def _train_links(self, X, y, groups) -> None:
         from contactbench.learned.training import train_network

@@ -6,6 +6,13 @@ and min_delta 1e-4, best weights restored, at most 150 epochs. Unlike their code
 the validation set is whole recordings: overlapping windows of one recording never
 sit on both sides. Seeded and deterministic on the CPU.
 
+``split="leaky-random-windows"`` reproduces the paper's offline split instead, for
+comparison only and never by default: the windows of all training recordings are
+shuffled together and split at random (`split_random_windows`), so windows that
+overlap by half a window, cut from the same recordings, sit in train, validation and
+test alike. That split is LEAKY: its validation loss and its test figures measure
+recall of neighbouring windows, not generalisation to a new recording.
+
 ``precision="bfloat16"`` trains in mixed precision: the forward and backward passes
 run under bfloat16 autocast (convolutions and linear layers in bfloat16, on the
 CPU's AMX / AVX512-BF16 units), while the weights, the optimiser, the loss and the
@@ -28,6 +35,12 @@ from contactbench.data.errors import DetectorError
 
 
 MIN_RECORDINGS_FOR_VALIDATION = 5
+#: How the training windows are split (`TrainingConfig.split`): whole recordings, or the paper's leaky shuffle.
+SPLITS = ("recording", "leaky-random-windows")
+#: The paper code's random window split (paper_code_notes.md §1.4, ``ProcessData/6_csvTrainTestSplit.py``):
+#: ``train_test_split(test_size=0.2, random_state=42)`` over windows, then 20 % of the rest validates.
+PAPER_SPLIT_SEED = 42
+PAPER_TEST_FRACTION = 0.2
 
 
 @dataclass(frozen=True)
@@ -42,6 +55,7 @@ class TrainingConfig:
     validation_fraction: float = 0.2
     seed: int = 0
     precision: str = "float32"  # or "bfloat16": mixed-precision training (module docstring)
+    split: str = "recording"  # or "leaky-random-windows": the paper's leaky window shuffle (module docstring)
 
 
 @dataclass
@@ -53,6 +67,8 @@ class TrainingReport:
     train_loss: list[float] = field(default_factory=list)
     validation_loss: list[float] = field(default_factory=list)
     seconds: float = 0.0
+    #: indices of the windows held out as a test set (only with the leaky split), else None
+    held_out_test: np.ndarray | None = None
 
 
 def split_by_recording(groups: np.ndarray, fraction: float, seed: int,
@@ -83,6 +99,28 @@ def split_by_recording(groups: np.ndarray, fraction: float, seed: int,
     return ~validation, validation
 
 
+def split_random_windows(n_windows: int, validation_fraction: float, seed: int = PAPER_SPLIT_SEED,
+                         test_fraction: float = PAPER_TEST_FRACTION) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Boolean masks (train, validation, test) over windows shuffled across recordings: LEAKY.
+
+    The paper code's offline split (paper_code_notes.md §1.4): scikit-learn's
+    ``train_test_split`` with ``random_state=seed`` (42 in ``6_csvTrainTestSplit.py``) holds out
+    ``test_fraction`` of the windows (0.2), then ``validation_fraction`` of the rest validates
+    (0.2 of the remainder, as its ``random_split``; here drawn with ``seed + 1``): 64 / 16 / 20 %.
+    Neighbouring windows overlap and come from the same recordings, so every part holds windows
+    of every recording; figures on this test set are not figures on unseen recordings.
+    """
+    from sklearn.model_selection import train_test_split
+
+    index = np.arange(n_windows)
+    masks = [np.zeros(n_windows, bool) for _ in range(3)]
+    rest, test = train_test_split(index, test_size=test_fraction, random_state=seed)
+    train, validation = train_test_split(rest, test_size=validation_fraction, random_state=seed + 1)
+    for mask, part in zip(masks, (train, validation, test)):
+        mask[part] = True
+    return masks[0], masks[1], masks[2]
+
+
 def train_network(
     network, X: np.ndarray, y: np.ndarray, groups: np.ndarray, config: TrainingConfig = TrainingConfig(),
     class_weights: np.ndarray | None = None, strata: dict[str, int] | None = None,
@@ -90,6 +128,9 @@ def train_network(
     """Train ``network`` in place on windows ``X`` (float32) with labels ``y``; best weights restored.
 
     ``strata`` (recording name -> gesture) stratifies the validation recordings (`split_by_recording`).
+    With ``config.split == "leaky-random-windows"`` the windows are split as the paper's code splits
+    them (`split_random_windows`, LEAKY): training and validation use 80 % of them, and the indices of
+    the other 20 % are the report's ``held_out_test``.
     """
     import time
 
@@ -100,7 +141,14 @@ def train_network(
         raise DetectorError("no training windows")
     torch.manual_seed(config.seed)
     generator = torch.Generator().manual_seed(config.seed)
-    train_mask, val_mask = split_by_recording(groups, config.validation_fraction, config.seed, strata)
+    test_index = None
+    if config.split == "leaky-random-windows":
+        train_mask, val_mask, test_mask = split_random_windows(len(X), config.validation_fraction)
+        test_index = np.flatnonzero(test_mask)
+    elif config.split == "recording":
+        train_mask, val_mask = split_by_recording(groups, config.validation_fraction, config.seed, strata)
+    else:
+        raise DetectorError(f"split must be one of {', '.join(SPLITS)}, not {config.split!r}")
     X_train = torch.as_tensor(X[train_mask], dtype=torch.float32)
     y_train = torch.as_tensor(y[train_mask], dtype=torch.long)
     X_val = torch.as_tensor(X[val_mask], dtype=torch.float32)
@@ -108,7 +156,7 @@ def train_network(
     weight = None if class_weights is None else torch.as_tensor(class_weights, dtype=torch.float32)
     loss_fn = nn.CrossEntropyLoss(weight=weight)
     optimiser = torch.optim.Adam(network.parameters(), lr=config.learning_rate)
-    report = TrainingReport(epochs=0, best_epoch=0)
+    report = TrainingReport(epochs=0, best_epoch=0, held_out_test=test_index)
     forward = _forward_in(config.precision, network)
     best_loss, best_state, waited = np.inf, copy.deepcopy(network.state_dict()), 0
     start = time.perf_counter()

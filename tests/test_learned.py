@@ -12,7 +12,7 @@ from contactbench.data.errors import DetectorError, OutputExistsError
 from contactbench.learned.checkpoint import load_checkpoint, save_checkpoint
 from contactbench.learned.detector import vote
 from contactbench.learned.models import ARCHITECTURES, PAPER_PARAMETERS, build_network, count_parameters
-from contactbench.learned.training import split_by_recording
+from contactbench.learned.training import split_by_recording, split_random_windows
 from contactbench.representations.spectral import REPRESENTATIONS, shapes
 
 
@@ -158,6 +158,36 @@ def test_split_by_recording_holds_out_whole_recordings():
     held = set(groups[validation])
     assert len(held) == 1 and not held & set(groups[train])
     assert not split_by_recording(groups[:30], 0.2, seed=0)[1].any()  # 3 recordings: nothing held out
+
+
+def test_leaky_random_window_split_mixes_recordings_and_the_default_does_not():
+    groups = np.repeat(np.array(["a", "b", "c", "d", "e", "f"], dtype=object), 50)
+    train, validation, test = split_random_windows(groups.size, 0.2)
+    assert (train.astype(int) + validation + test == 1).all()  # a partition of the windows
+    assert test.sum() == 60 and validation.sum() == 48  # 20 % test, 20 % of the rest validates (64 / 16 / 20)
+    for part in (validation, test):  # every recording on every side: the paper code's leak
+        assert set(groups[part]) == set(groups[train]) == set(groups)
+    neighbours = np.flatnonzero(test[:-1] & train[1:] & (groups[:-1] == groups[1:]))
+    assert neighbours.size > 0  # overlapping neighbours of one recording split between test and train
+    assert all((a == b).all() for a, b in zip((train, validation, test), split_random_windows(groups.size, 0.2)))
+    default_train, default_validation = split_by_recording(groups, 0.2, seed=0)
+    assert not set(groups[default_train]) & set(groups[default_validation])
+
+
+def test_leaky_split_is_an_option_of_the_network_detector(small_sim):
+    train, _ = small_sim
+    with pytest.raises(DetectorError, match="split"):
+        registry.make("rt3dcnn", split="random-windows")
+    leaky = registry.make("rt3dcnn", max_epochs=1, split="leaky-random-windows").fit(train)
+    plain = registry.make("rt3dcnn", max_epochs=1).fit(train)
+    assert plain.training_report_.held_out_test is None and not hasattr(plain, "leaky_test_windows_")
+    assert plain.training_summary_["split"] == "recording" and leaky.training_summary_["split"] == "leaky-random-windows"
+    held = leaky.leaky_test_windows_
+    windows = leaky.training_summary_["windows"]
+    assert len(held["labels"]) == len(held["predicted"]) == leaky.training_report_.held_out_test.size
+    assert abs(len(held["labels"]) - 0.2 * windows) <= 1
+    assert set(held["recordings"]) == {r.name for r in train}  # test windows come from every training recording
+    assert set(held["predicted"]) <= set(leaky.classes_)
 
 
 def test_networks_learn_gestures(small_sim):
