@@ -1,7 +1,7 @@
 """Song et al. 2025's EXP1, EXP2 and EXP3 tables, ours beside theirs.
 
     .venv/bin/python benchmarks/paper_tables.py [--option paper] [--option level-start ...]
-        [--experiments exp1,exp2,exp3,seeds] [--seeds 0,1,2] [--leaky stt3dcnn,stft2dcnn]
+        [--experiments exp1,exp2,exp3,seeds] [--seeds 0,1,2] [--leaky stt3dcnn,stft2dcnn] [--leaky-seeds 0]
         [--max-epochs 150] [--jobs 2] [--out build/ablation]
 
 For each input option (`input_ablation.OPTIONS`; ``paper`` = the paper's exact inputs), the
@@ -107,9 +107,11 @@ SEED_COLUMNS = (("ACC", "acc_pct"), ("DFR", "dfr_pct"), ("FAR", "far_pct"), ("DD
                 ("gesture ACC", "gesture_acc_pct"), ("per-touch gesture ACC", "gesture_event_acc_pct"))
 
 
-def seeded_cells(networks: list[str], leaky: list[str], seeds: list[int]) -> list[tuple[str, str, int]]:
+def seeded_cells(networks: list[str], leaky: list[str], seeds: list[int],
+                 leaky_seeds: list[int] | None = None) -> list[tuple[str, str, int]]:
     """(network, split mode, seed) of every cell of the seeds table, on EXP2 with the paper's inputs."""
-    return ([(n, "recording", s) for n in networks for s in seeds] + [(n, LEAKY, s) for n in leaky for s in seeds])
+    leaky_seeds = seeds if leaky_seeds is None else leaky_seeds
+    return [(n, "recording", s) for n in networks for s in seeds] + [(n, LEAKY, s) for n in leaky for s in leaky_seeds]
 
 
 def seeded_path(cells: Path, network: str, mode: str, seed: int, max_epochs: int) -> Path:
@@ -134,13 +136,13 @@ def _seeded_cell(args) -> dict:
 
 def _spread(values: list[float]) -> str:
     values = [v for v in values if v is not None and v == v]
-    if not values:
-        return "-"
-    return f"{np.mean(values):.2f} +- {np.std(values, ddof=1) if len(values) > 1 else 0.0:.2f}"
+    if len(values) < 2:
+        return _fmt(values[0] if values else None)  # one seed: no spread to show
+    return f"{np.mean(values):.2f} +- {np.std(values, ddof=1):.2f}"
 
 
 def seeds_table(rows: dict[tuple[str, str, int], dict], networks: list[str], leaky: list[str],
-                seeds: list[int]) -> str:
+                seeds: list[int], leaky_seeds: list[int] | None = None) -> str:
     """EXP2 over training seeds (mean +- sd, sample sd), recording split and the leaky window split."""
     head = " | ".join(t for t, _ in SEED_COLUMNS)
     out = [f"### EXP2 over training seeds {','.join(map(str, seeds))} (paper inputs; mean +- sd over seeds)", "",
@@ -153,14 +155,18 @@ def seeds_table(rows: dict[tuple[str, str, int], dict], networks: list[str], lea
     lines = [(n, "recording", "pose 4 recordings") for n in networks]
     lines += [line for n in leaky for line in ((n, LEAKY, "pose 4 recordings"), (n, LEAKY, "its random 20 % windows"))]
     for network, mode, side in lines:
-        cells = [rows[(network, mode, s)] for s in seeds if (network, mode, s) in rows]
+        cells = [rows[(network, mode, s)] for s in (leaky_seeds or seeds if mode == LEAKY else seeds)
+                 if (network, mode, s) in rows]
         windowed = side.startswith("its")
         source = [c.get("leaky_windows", {}) for c in cells] if windowed else cells
         figures = [_spread([c.get(key) for c in source]) if not (windowed and key in ("dd_ms", "gesture_event_acc_pct"))
                    else "-" for _, key in SEED_COLUMNS]
         per_seed = ", ".join(_fmt(c.get("gesture_acc_pct")) for c in source)
-        code = "-" if windowed else (f"{_spread([c.get('paper_code', {}).get('acc_pct') for c in cells])} / "
-                                     f"{_spread([c.get('paper_code', {}).get('gesture_acc_pct') for c in cells])}")
+        if windowed:  # the 4-class window accuracy the paper code's training scripts print
+            code = f"4-class ACC {_spread([c.get('class_acc_pct') for c in source])}"
+        else:
+            code = (f"{_spread([c.get('paper_code', {}).get('acc_pct') for c in cells])} / "
+                    f"{_spread([c.get('paper_code', {}).get('gesture_acc_pct') for c in cells])}")
         epochs = ", ".join(str(e) for c in cells for e in c["epochs"])
         paper = PAPER["exp2"].get(network)
         label = f"{LEAKY} (LEAKY)" if mode == LEAKY else "recording (ours)"
@@ -192,6 +198,7 @@ def main() -> None:
     parser.add_argument("--seed-networks", default="stft2dcnn,stt3dcnn,lstm", help="networks of the seeds table")
     parser.add_argument("--leaky", default="stt3dcnn,stft2dcnn",
                         help="networks of the seeds table also trained on the paper code's LEAKY window split")
+    parser.add_argument("--leaky-seeds", help="training seeds of the leaky rows (default: --seeds)")
     parser.add_argument("--max-epochs", type=int, default=150)
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--real", type=Path, default=ROOT / "build" / "real-static")
@@ -200,6 +207,7 @@ def main() -> None:
     options = args.option or ["paper"]
     experiments = tuple(args.experiments.split(","))
     seeds = [int(s) for s in args.seeds.split(",")]
+    leaky_seeds = seeds if args.leaky_seeds is None else [int(s) for s in args.leaky_seeds.split(",")]
     networks, leaky = args.seed_networks.split(","), [n for n in args.leaky.split(",") if n]
     _datasets(args.real)
     cells = args.out / "cells"
@@ -212,7 +220,7 @@ def main() -> None:
         else:
             todo.append((network, option, split, args.max_epochs, str(args.real), str(path)))
     if "seeds" in experiments:
-        for network, mode, seed in seeded_cells(networks, leaky, seeds):
+        for network, mode, seed in seeded_cells(networks, leaky, seeds, leaky_seeds):
             path = seeded_path(cells, network, mode, seed, args.max_epochs)
             if path.is_file():
                 seeded[(network, mode, seed)] = json.loads(path.read_text())
@@ -220,6 +228,7 @@ def main() -> None:
                 seeded_todo.append((network, mode, seed, args.max_epochs, str(args.real), str(path)))
     print(f"{len(rows) + len(seeded)} cells cached, {len(todo) + len(seeded_todo)} to run on {args.jobs} processes",
           flush=True)
+    seeded_todo.sort(key=lambda cell: cell[2])  # seed by seed: an interrupted run leaves whole seeds
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         seeded_rows = pool.map(_seeded_cell, seeded_todo)  # the seeds table first: it is the one asked for
         for row in pool.map(_cell, todo):
@@ -233,7 +242,7 @@ def main() -> None:
             seeded.setdefault((network, "recording", 0), rows[(network, "paper", "exp2")])
     parts = [tables(rows, option) for option in options if set(experiments) & {"exp1", "exp2", "exp3"}]
     if "seeds" in experiments:
-        parts.append(seeds_table(seeded, networks, leaky, seeds))
+        parts.append(seeds_table(seeded, networks, leaky, seeds, leaky_seeds))
     text = "\n\n".join(parts) + "\n"
     (args.out / "paper_tables.md").write_text(text)
     print(text)
