@@ -118,7 +118,7 @@ def seeded_path(cells: Path, network: str, mode: str, seed: int, max_epochs: int
     """Where a seeds-table cell is cached; seed 0 on the recording split is the EXP2 cell of Table II."""
     if mode == "recording" and seed == 0:
         return cells / f"{network}-paper-exp2-{max_epochs}.json"
-    return cells / f"{network}-paper-exp2-{max_epochs}-seed{seed}" + ("-leaky.json" if mode == LEAKY else ".json")
+    return cells / (f"{network}-paper-exp2-{max_epochs}-seed{seed}" + ("-leaky.json" if mode == LEAKY else ".json"))
 
 
 def _seeded_cell(args) -> dict:
