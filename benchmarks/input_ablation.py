@@ -54,7 +54,8 @@ def run_cell(network: str, option: str, split: str, max_epochs: int, real_folder
 
     ``extra``: more detector parameters (``seed``, ``split``). Beside the pooled figures at
     A = 150 ms, ``paper_code`` holds the macro average over test recordings at A = 100 ms (the
-    paper code's evaluation), and a detector trained on the leaky window split adds
+    paper code's evaluation), ``training`` each fold's best epoch and loss curves, and a detector
+    trained on the leaky window split adds
     ``leaky_windows``: window-level figures on its held-out random windows (`window_figures`).
     """
     from contactbench.compare import registry
@@ -64,12 +65,13 @@ def run_cell(network: str, option: str, split: str, max_epochs: int, real_folder
     sim, real = _datasets(Path(real_folder))
     dataset, protocol = (real, "real-contact") if split == "real" else (sim, split)
     detector = registry.make(network, max_epochs=max_epochs, **OPTIONS[option], **(extra or {}))
-    scores, code_scores, epochs, held, start = [], [], [], [], time.perf_counter()
+    scores, code_scores, epochs, curves, held, start = [], [], [], [], [], time.perf_counter()
     for fold in load_protocol(protocol).folds_for(dataset):
         train = [dataset.load(n) for n in fold.train]
         test = [dataset.load(n) for n in fold.test]
         fitted = detector.clone().fit(train)
         epochs.append(fitted.training_report_.epochs)
+        curves.append({k: getattr(fitted.training_report_, k) for k in ("best_epoch", "train_loss", "validation_loss")})
         for recording in test:
             decisions = fitted.process(recording)
             scores.append(score_recording(recording, decisions))
@@ -78,7 +80,8 @@ def run_cell(network: str, option: str, split: str, max_epochs: int, real_folder
     summary, code = summarize(scores), summarize(code_scores)
     row = {"network": network, "option": option, "split": split, "epochs": epochs,
            "seconds": time.perf_counter() - start, **summary["contact"]["pooled"], **(extra or {}),
-           "paper_code": {**code["contact"]["macro"], **code.get("gesture", {}).get("macro", {})}}
+           "paper_code": {**code["contact"]["macro"], **code.get("gesture", {}).get("macro", {})},
+           "training": curves}
     if "gesture" in summary:
         row.update(summary["gesture"]["pooled"])
     if all(h is not None for h in held):
