@@ -206,6 +206,13 @@ def _decode_state(obj: Any, state: dict[str, Any], path: Path) -> None:
         if not (isinstance(key, str) and key.isidentifier() and key.endswith("_") and not key.startswith("_")):
             raise FormatError(f"{path}: fitted attribute {key!r} is not allowed")
         setattr(obj, key, _decode(value, path, obj))
+    from contactbench.compare.model_checks import check_fitted
+
+    check_fitted(obj, path)
+
+
+#: dtypes a kept array may have: booleans and numbers, never objects or strings.
+ARRAY_KINDS = "biuf"
 
 
 def _decode(value: Any, path: Path, owner: Any) -> Any:
@@ -215,10 +222,18 @@ def _decode(value: Any, path: Path, owner: Any) -> Any:
         return value
     if "array" in value:
         try:
-            return np.asarray(value["array"], dtype=np.dtype(str(value["dtype"])))
-        except (TypeError, ValueError):
-            raise FormatError(f"{path}: an array of the model is malformed") from None
+            dtype = np.dtype(str(value.get("dtype")))
+            if dtype.kind not in ARRAY_KINDS or dtype.itemsize > 8 or set(value) != {"array", "dtype"}:
+                raise TypeError
+            array = np.asarray(value["array"], dtype=dtype)
+        except (TypeError, ValueError, OverflowError, RecursionError):
+            raise FormatError(f"{path}: an array of the model is malformed (numbers of one dtype only)") from None
+        if array.size > path.stat().st_size:  # every value takes at least a byte of the file
+            raise FormatError(f"{path}: an array of the model is larger than its file")
+        return array
     if "mapping" in value:
+        if not isinstance(value["mapping"], dict):
+            raise FormatError(f"{path}: a mapping of the model is malformed")
         return {k: _decode(v, path, owner) for k, v in value["mapping"].items()}
     if "part" in value:
         return _decode_part(value, path, owner)
@@ -236,8 +251,12 @@ def _decode_part(value: dict[str, Any], path: Path, owner: Any) -> Params:
             break
     else:
         part = _allowed_part(value["part"], path)
+    params = value.get("params", {})
+    if not isinstance(params, dict) or not isinstance(value.get("state", {}), dict):
+        raise FormatError(f"{path}: part {str(value['part'])[:80]!r} of the model is malformed")
     try:
-        part.set_params(**value.get("params", {}))
+        part.set_params(**params)
+        part.check_params()
     except DetectorError as exc:
         raise FormatError(f"{path}: {exc}") from None
     _decode_state(part, value.get("state", {}), path)
@@ -260,24 +279,22 @@ def _allowed_part(name: str, path: Path) -> Params:
 
 
 def _decode_tree(value: dict[str, Any], path: Path):
-    from sklearn.tree import DecisionTreeClassifier
+    """A kept decision tree, its arrays checked as a tree (`model_checks.check_tree`) before scikit-learn sees them."""
     from sklearn.tree._tree import Tree
 
+    from contactbench.compare.model_checks import check_tree, check_tree_params
+
+    arrays = check_tree(value, path, path.stat().st_size)
+    tree = check_tree_params(value["params"], path)
+    classes = np.asarray(value["classes"], dtype=np.int64)
+    tree.classes_ = classes
+    tree.n_classes_ = int(classes.size)
+    tree.n_features_in_ = int(value["n_features"])
+    tree.n_outputs_ = 1
+    inner = Tree(tree.n_features_in_, np.array([classes.size], dtype=np.intp), 1)
     try:
-        dtype = np.dtype([(f, np.dtype(s)) for f, s in value["node_dtype"]])
-        nodes = np.zeros(int(value["node_count"]), dtype=dtype)
-        for field in dtype.names:
-            nodes[field] = value["nodes"][field]
-        classes = np.asarray(value["classes"])
-        tree = DecisionTreeClassifier(**value["params"])
-        tree.classes_ = classes
-        tree.n_classes_ = int(classes.size)
-        tree.n_features_in_ = int(value["n_features"])
-        tree.n_outputs_ = 1
-        inner = Tree(tree.n_features_in_, np.array([classes.size], dtype=np.intp), 1)
-        inner.__setstate__({"max_depth": int(value["max_depth"]), "node_count": int(value["node_count"]),
-                            "nodes": nodes, "values": np.asarray(value["values"], dtype=np.float64)})
-        tree.tree_ = inner
+        inner.__setstate__(arrays)
     except (KeyError, TypeError, ValueError) as exc:
         raise FormatError(f"{path}: the decision tree of the model is malformed ({exc})") from None
+    tree.tree_ = inner
     return tree

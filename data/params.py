@@ -21,6 +21,24 @@ import numpy as np
 from contactbench.data.errors import DetectorError
 
 
+# ------------------------------------------------------------------ bounds
+# Ranges that make physical sense, so that a typo (1e32) is refused rather than run as a detector that never fires.
+#: Largest seed (numpy's seeds are unsigned 32-bit).
+SEED_MAX = 2**32 - 1
+#: Largest residual threshold or floor, Nm: ten times the largest joint torque limit of the robot table (87 Nm).
+MAX_THRESHOLD = 1000.0
+#: Largest k of a k-sigma threshold (a 100-sigma event is never noise).
+MAX_K = 100.0
+#: Largest threshold scale (`compare tune` sweeps about 0.3 to 5).
+MAX_THRESHOLD_SCALE = 1000.0
+#: Largest payload, kg (the Panda and FR3 carry 3 kg, the Kinova Jaco2 2.6 kg).
+MAX_PAYLOAD_KG = 50.0
+#: Longest bias window, s.
+MAX_BIAS_WINDOW = 60.0
+#: Most samples of dwell (50 s at 200 Hz).
+MAX_DWELL = 10_000
+
+
 # ------------------------------------------------------------------ constraints
 #: A constraint checks one parameter value; it returns what is wrong with it, or None.
 Constraint = Callable[[Any], "str | None"]
@@ -45,12 +63,15 @@ def number(low: float | None = None, high: float | None = None, *, open_low: boo
         if high is not None and (value > high or (open_high and value == high)):
             return f"must be {'<' if open_high else '<='} {high:g}"
         return None
+    ends = f"{'(' if open_low else '['}{'-inf' if low is None else f'{low:g}'}, " \
+           f"{'inf' if high is None else f'{high:g}'}{')' if open_high else ']'}"
+    check.allowed = f"{'whole number' if integer else 'number'} in {ends}{' or None' if none else ''}"  # type: ignore
     return check
 
 
-def positive(*, none: bool = False, sequence: bool = False) -> Constraint:
-    """A positive, finite number (or, with ``sequence``, a list of them: one per joint), or None."""
-    single = number(0.0, open_low=True, none=none)
+def positive(*, high: float | None = None, none: bool = False, sequence: bool = False) -> Constraint:
+    """A positive, finite number up to ``high`` (or, with ``sequence``, a list of them: one per joint), or None."""
+    single = number(0.0, high, open_low=True, none=none)
 
     def check(value: Any) -> str | None:
         if sequence and isinstance(value, (list, tuple, np.ndarray)) and not isinstance(value, str):
@@ -59,6 +80,7 @@ def positive(*, none: bool = False, sequence: bool = False) -> Constraint:
             problems = [single(v) for v in np.asarray(value, dtype=object).ravel()]
             return next((f"holds a value that {p}" for p in problems if p), None)
         return single(value)
+    check.allowed = single.allowed + (" (or one per joint)" if sequence else "")  # type: ignore[attr-defined]
     return check
 
 
@@ -67,6 +89,7 @@ def one_of(*choices: Any) -> Constraint:
     def check(value: Any) -> str | None:
         return None if any(value is c or (type(value) is type(c) and value == c) for c in choices) else \
             f"must be one of {', '.join(repr(c) for c in choices)}"
+    check.allowed = f"one of {', '.join(repr(c) for c in choices)}"  # type: ignore[attr-defined]
     return check
 
 
@@ -77,6 +100,21 @@ def instance(kind: type, *, none: bool = True) -> Constraint:
             return None
         return None if isinstance(value, kind) else f"must be a {kind.__name__}"
     return check
+
+
+def per_joint(value: Any, n: int, name: str) -> np.ndarray:
+    """A positive, finite scalar or n-vector parameter as an (n,) array: one value per joint of the robot.
+
+    Raises `DetectorError` naming the parameter when it has another length (``[1, 2]`` on a 7-joint robot).
+    """
+    try:
+        array = np.broadcast_to(np.asarray(value, dtype=np.float64), (n,)).copy()
+    except (TypeError, ValueError, OverflowError):
+        raise DetectorError(f"parameter {name} must be one number or {n} of them (one per joint of the robot), "
+                            f"got {value!r}"[:300]) from None
+    if not np.all(np.isfinite(array) & (array > 0)):
+        raise DetectorError(f"parameter {name} must be positive and finite, got {value!r}"[:300])
+    return array
 
 
 BOOLEAN = one_of(True, False)
@@ -92,12 +130,18 @@ class Params:
 
     _constraints: ClassVar[dict[str, Constraint]] = {}
 
-    def check_params(self, _prefix: str = "") -> None:
-        """Raise `DetectorError` for the first parameter (nested ones too, as ``part__name``) that breaks its constraint."""
+    @classmethod
+    def constraints(cls) -> dict[str, Constraint]:
+        """Every parameter's constraint along the MRO (a subclass's replaces its parent's)."""
         constraints: dict[str, Constraint] = {}
-        for klass in reversed(type(self).__mro__):  # a subclass's constraint replaces its parent's
+        for klass in reversed(cls.__mro__):
             constraints.update(klass.__dict__.get("_constraints", {}))
-        for name, constraint in constraints.items():
+        return constraints
+
+    def check_params(self, _prefix: str = "") -> None:
+        """Raise `DetectorError` for the first parameter (nested ones too, as ``part__name``) that breaks its
+        constraint."""
+        for name, constraint in self.constraints().items():
             value = getattr(self, name)
             problem = constraint(value)
             if problem:
@@ -183,16 +227,20 @@ def clone(part: Params) -> Params:
 
 
 def describe_params(obj: Params) -> list[tuple[str, Any, str]]:
-    """(name, current value, first line of its docstring entry) for every parameter, nested ones included."""
+    """(name, current value, first line of its docstring entry and the values its constraint allows) for every
+    parameter, nested ones included."""
     rows: list[tuple[str, Any, str]] = []
     docs = _parameter_docs(type(obj))
+    constraints = obj.constraints()
     for name in obj._param_names():
         value = getattr(obj, name)
+        allowed = getattr(constraints.get(name), "allowed", None)
+        doc = docs.get(name, "") + (f" [{allowed}]" if allowed else "")
         if isinstance(value, Params):
-            rows.append((name, type(value).__name__, docs.get(name, "")))
+            rows.append((name, type(value).__name__, doc))
             rows += [(f"{name}__{inner}", v, doc) for inner, v, doc in describe_params(value)]
         else:
-            rows.append((name, value, docs.get(name, "")))
+            rows.append((name, value, doc))
     return rows
 
 

@@ -116,7 +116,9 @@ def load_checkpoint(path: str | os.PathLike, *, representation: str | None = Non
     if not isinstance(content, dict) or content.get("format") != FORMAT:
         raise DetectorError(f"{path}: not a contactbench network checkpoint")
     state = content.get("state_dict")
-    if not isinstance(state, dict) or content.get("weights_sha256") != weights_digest(state):
+    if not _tensors(state):
+        raise DetectorError(f"{path}: checkpoint field 'state_dict' must map names to tensors")
+    if content.get("weights_sha256") != weights_digest(state):
         raise DetectorError(f"{path}: the weights do not match their SHA-256 (damaged or edited checkpoint)")
     required = {"params": dict, "classes": list, "binary": bool, "representation": str, "n_channels": int, "training": dict}
     for key, kind in required.items():
@@ -126,6 +128,7 @@ def load_checkpoint(path: str | os.PathLike, *, representation: str | None = Non
         raise DetectorError(f"{path}: checkpoint version {content.get('version')}, this contactbench reads {VERSION}")
     if representation is not None and content["representation"] != representation:
         raise DetectorError(f"{path}: a {content['representation']!r} model, expected {representation!r}")
+    _check_fields(path, content)
     if n_channels is not None and content["n_channels"] != n_channels:
         raise DetectorError(
             f"{path}: trained on {content['n_channels']} channels ({content['n_channels'] // 4} joints), "
@@ -146,9 +149,12 @@ def load_checkpoint(path: str | os.PathLike, *, representation: str | None = Non
     detector.training_summary_ = content["training"]
     if detector.isolate:
         link_state, link_classes = content.get("link_state_dict"), content.get("link_classes")
-        if (not isinstance(link_state, dict) or not isinstance(link_classes, list)
+        if (not _tensors(link_state) or not isinstance(link_classes, list)
                 or content.get("link_weights_sha256") != weights_digest(link_state)):
             raise DetectorError(f"{path}: an isolating model without intact link-network weights")
+        if (not link_classes or not all(type(c) is int and 1 <= c <= MAX_JOINTS for c in link_classes)
+                or link_classes != sorted(set(link_classes))):
+            raise DetectorError(f"{path}: checkpoint field 'link_classes' must be distinct bodies 1..{MAX_JOINTS}")
         detector.link_network_ = _restored(path, detector.network, len(link_classes), n_joints, link_state, "link-network ")
         detector.link_classes_ = np.asarray(link_classes, dtype=np.int64)
     if detector.standardize:
@@ -167,11 +173,51 @@ def load_checkpoint(path: str | os.PathLike, *, representation: str | None = Non
     return detector
 
 
+#: Most joints a checkpoint's channel layout may describe (any robot of the table has 6 or 7).
+MAX_JOINTS = 64
+
+
+def _tensors(state: Any) -> bool:
+    """Whether a stored state dict is what torch writes: tensor values under string names."""
+    import torch
+
+    return isinstance(state, dict) and bool(state) and all(
+        isinstance(k, str) and type(v) is torch.Tensor for k, v in state.items())
+
+
+def _check_fields(path: Path, content: dict[str, Any]) -> None:
+    """The channel count, classes and training summary of a checkpoint: values the network can have."""
+    from contactbench.data.recording import GESTURES
+    from contactbench.representations.windows import FEATURES
+
+    channels, classes = content["n_channels"], content["classes"]
+    if isinstance(channels, bool) or channels % len(FEATURES) or not 1 <= channels // len(FEATURES) <= MAX_JOINTS:
+        raise DetectorError(f"{path}: checkpoint field 'n_channels' ({channels}) must be {len(FEATURES)} per joint, "
+                            f"1 to {MAX_JOINTS} joints")
+    wanted = [0, 1] if content["binary"] else sorted(GESTURES)
+    if (len(classes) < 2 or not all(type(c) is int for c in classes) or classes != sorted(set(classes))
+            or not set(classes) <= set(wanted)):
+        raise DetectorError(f"{path}: checkpoint field 'classes' must be distinct, sorted classes among {wanted}")
+    name = content["training"].get("detector")
+    if name is not None and not isinstance(name, str):
+        raise DetectorError(f"{path}: checkpoint field 'training.detector' must be a detector name")
+
+
 def _restored(path: Path, name: str, n_classes: int, n_joints: int, state: dict, what: str = ""):
     """A network of architecture ``name`` with the stored weights, in eval mode."""
     from contactbench.learned.models import build_network
 
     network = build_network(name, n_classes, n_joints)
+    expected = network.state_dict()
+    if set(state) != set(expected):
+        raise DetectorError(f"{path}: {what}weights do not fit network {name!r} (other tensor names)")
+    for key, tensor in expected.items():
+        given = state[key]
+        if given.shape != tensor.shape or given.dtype != tensor.dtype:
+            raise DetectorError(f"{path}: {what}tensor {key!r} is {given.dtype} {tuple(given.shape)}, network {name!r} "
+                                f"built from the checkpoint's parameters takes {tensor.dtype} {tuple(tensor.shape)}")
+        if given.is_floating_point() and not bool(given.isfinite().all()):
+            raise DetectorError(f"{path}: {what}tensor {key!r} holds values that are not finite")
     try:
         network.load_state_dict(state)
     except RuntimeError as exc:

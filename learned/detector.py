@@ -34,7 +34,7 @@ import numpy as np
 
 from contactbench.data.detector import Decision, Decisions, Detector
 from contactbench.data.errors import DetectorError
-from contactbench.data.params import BOOLEAN, OPTIONAL_BOOLEAN, number, one_of
+from contactbench.data.params import BOOLEAN, OPTIONAL_BOOLEAN, SEED_MAX, number, one_of
 from contactbench.learned.models import ARCHITECTURES
 from contactbench.data.recording import Recording, RecordingMeta, Sample, touched_bodies
 from contactbench.representations.spectral import NPERSEG, REPRESENTATIONS
@@ -106,9 +106,9 @@ class WindowedDetector(Detector):
              "score_atol": 1e-5, "sample_rate": 200.0}
     representation: str = "flat"
     _constraints = {
-        "hop": number(1, integer=True), "vote": number(1, integer=True), "binary": OPTIONAL_BOOLEAN,
+        "hop": number(1, 1000, integer=True), "vote": number(1, 1000, integer=True), "binary": OPTIONAL_BOOLEAN,
         "label_mode": one_of("paper", "causal"), "tau_ext_source": one_of("robot", "momentum"),
-        "static_level": one_of(*LEVEL_MODES), "standardize": BOOLEAN, "seed": number(0, integer=True),
+        "static_level": one_of(*LEVEL_MODES), "standardize": BOOLEAN, "seed": number(0, SEED_MAX, integer=True),
     }
 
     # ------------------------------------------------------------ channels
@@ -359,10 +359,11 @@ class NetworkDetector(WindowedDetector):
     """
 
     _constraints = {
-        "network": one_of(*ARCHITECTURES), "max_epochs": number(1, integer=True), "patience": number(1, integer=True),
-        "batch_size": number(1, integer=True), "learning_rate": number(0.0, open_low=True),
+        "network": one_of(*ARCHITECTURES), "max_epochs": number(1, 10**5, integer=True),
+        "patience": number(1, 10**5, integer=True),
+        "batch_size": number(1, 2**16, integer=True), "learning_rate": number(0.0, 10.0, open_low=True),
         "validation_fraction": number(0.0, 1.0, open_high=True), "validation": one_of("recordings", "stratified"),
-        "class_weight": one_of(None, "balanced"), "threads": number(1, integer=True), "isolate": BOOLEAN,
+        "class_weight": one_of(None, "balanced"), "threads": number(1, 1024, integer=True), "isolate": BOOLEAN,
         "precision": one_of("float32", "bfloat16", "auto"),
     }
 
@@ -521,7 +522,7 @@ class KNNDetector(WindowedDetector):
     """
 
     representation = "flat"
-    _constraints = {"max_k": number(1, integer=True)}
+    _constraints = {"max_k": number(1, 1000, integer=True)}
 
     def __init__(self, *, hop: int = 1, vote: int = 3, binary: bool | None = None, label_mode: str = "paper",
                  tau_ext_source: str = "robot", static_level: str = "none", standardize: bool = False,
@@ -602,7 +603,7 @@ class MiniRocketDetector(WindowedDetector):
     """
 
     representation = "raw"
-    _constraints = {"n_kernels": number(84, integer=True)}  # MiniRocket's 84 kernels at least once
+    _constraints = {"n_kernels": number(84, 10**5, integer=True)}  # MiniRocket's 84 kernels at least once
 
     def __init__(self, *, hop: int = 1, vote: int = 3, binary: bool | None = None, label_mode: str = "paper",
                  tau_ext_source: str = "robot", static_level: str = "none", standardize: bool = False,

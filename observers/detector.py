@@ -19,7 +19,9 @@ import numpy as np
 
 from contactbench.data.detector import Decision, Decisions, Detector
 from contactbench.data.errors import DetectorError
-from contactbench.data.params import OPTIONAL_BOOLEAN, instance, number, positive
+from contactbench.data.params import (
+    MAX_BIAS_WINDOW, MAX_DWELL, MAX_PAYLOAD_KG, MAX_THRESHOLD_SCALE, OPTIONAL_BOOLEAN, instance, number, positive,
+)
 from contactbench.data.recording import Recording, RecordingMeta, Sample
 from contactbench.observers.residuals import MomentumObserver, ResidualEstimator
 from contactbench.observers.thresholds import DecisionRule, Hysteresis, KSigma, ordered_mean
@@ -63,8 +65,9 @@ class ObserverDetector(Detector):
     _tags = {"requires_fit": True, "needs_model": True, "family": "model-based"}
     _constraints = {
         "estimator": instance(ResidualEstimator), "rule": instance(DecisionRule), "hand": OPTIONAL_BOOLEAN,
-        "payload_kg": number(0.0, none=True), "bias_window": positive(), "threshold_scale": positive(),
-        "release": number(0.0, 1.0, open_low=True), "dwell": number(1, integer=True),
+        "payload_kg": number(0.0, MAX_PAYLOAD_KG, none=True), "bias_window": positive(high=MAX_BIAS_WINDOW),
+        "threshold_scale": positive(high=MAX_THRESHOLD_SCALE), "release": number(0.0, 1.0, open_low=True),
+        "dwell": number(1, MAX_DWELL, integer=True),
     }
 
     def __init__(
@@ -136,7 +139,11 @@ class ObserverDetector(Detector):
         self.rule_ = self._make_rule().fit(residuals, velocities)
 
     # --------------------------------------------------------------- streaming
-    def _fresh_rule(self, dt: float, scale: float | None = None) -> DecisionRule:
+    def _fresh_rule(self, dt: float, scale: float | None = None, channels: int | None = None) -> DecisionRule:
+        thresholds = getattr(self.rule_, "thresholds_", None)
+        if channels is not None and thresholds is not None and thresholds.size != channels:
+            raise DetectorError(f"{type(self).__name__}: fitted for {thresholds.size} residual channels, "
+                                f"this recording's robot gives {channels}")
         rule = copy.deepcopy(self.rule_)
         rule.reset(dt, scale=self.threshold_scale if scale is None else scale)
         return rule
@@ -146,7 +153,7 @@ class ObserverDetector(Detector):
             raise DetectorError(f"{type(self).__name__}.reset needs the recording's metadata (robot model)")
         self._model = self.model_for(meta)
         self._estimator = self.make_estimator()
-        self._rule = self._fresh_rule(_nominal_dt(meta))
+        self._rule = self._fresh_rule(_nominal_dt(meta), channels=self._estimator.n_channels(self._model))
         self._hysteresis = Hysteresis(release=self.release, dwell=self.dwell)
         self._t0 = None
         self._bias_sum = None
@@ -179,7 +186,7 @@ class ObserverDetector(Detector):
     def decide(self, recording: Recording, estimate: np.ndarray, threshold_scale: float | None = None) -> Decisions:
         """Decisions from precomputed raw estimates (lets tuning reuse one estimate per recording)."""
         residual, stop = self._unbiased(recording, estimate)
-        rule = self._fresh_rule(_nominal_dt(recording.meta), threshold_scale)
+        rule = self._fresh_rule(_nominal_dt(recording.meta), threshold_scale, channels=residual.shape[1])
         hysteresis = Hysteresis(release=self.release, dwell=self.dwell)
         out = Decisions.empty(recording.n_samples)
         scores = rule.scores(residual[stop:], recording.dq[stop:])

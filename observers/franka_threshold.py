@@ -16,7 +16,9 @@ import numpy as np
 
 from contactbench.data.detector import Decision, Decisions, Detector
 from contactbench.data.errors import DetectorError
-from contactbench.data.params import number, positive
+from contactbench.data.params import (
+    MAX_BIAS_WINDOW, MAX_K, MAX_THRESHOLD, MAX_THRESHOLD_SCALE, number, per_joint, positive,
+)
 from contactbench.data.recording import Recording, RecordingMeta, Sample
 from contactbench.observers.thresholds import k_sigma_thresholds, ordered_mean, threshold_score
 
@@ -53,8 +55,9 @@ class FrankaThreshold(Detector):
     """
 
     _tags = {"requires_fit": True, "family": "baseline"}
-    _constraints = {"thresholds": positive(none=True, sequence=True), "k": positive(), "floor": number(0.0),
-                    "bias_window": positive(), "threshold_scale": positive()}
+    _constraints = {"thresholds": positive(high=MAX_THRESHOLD, none=True, sequence=True), "k": positive(high=MAX_K),
+                    "floor": number(0.0, MAX_THRESHOLD), "bias_window": positive(high=MAX_BIAS_WINDOW),
+                    "threshold_scale": positive(high=MAX_THRESHOLD_SCALE)}
 
     def __init__(self, *, thresholds: Any = None, k: float = 5.0, floor: float = 0.05, bias_window: float = 0.1,
                  threshold_scale: float = 1.0):
@@ -101,7 +104,7 @@ class FrankaThreshold(Detector):
 
     def _thresholds(self, n_joints: int) -> np.ndarray:
         if self.thresholds is not None:
-            values = np.broadcast_to(np.asarray(self.thresholds, dtype=np.float64), (n_joints,)).copy()
+            values = per_joint(self.thresholds, n_joints, "thresholds")
         else:
             values = self.thresholds_
         if values.shape != (n_joints,) or np.any(values <= 0) or not self.threshold_scale > 0:

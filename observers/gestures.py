@@ -26,7 +26,7 @@ import numpy as np
 
 from contactbench.data.detector import Decision, Decisions, Detector
 from contactbench.data.errors import DetectorError
-from contactbench.data.params import instance, number
+from contactbench.data.params import SEED_MAX, instance, number
 from contactbench.data.recording import Recording, RecordingMeta, Sample
 from contactbench.observers.detector import ObserverDetector
 
@@ -97,8 +97,9 @@ class GestureRuleDetector(Detector):
 
     _tags = {"requires_fit": True, "classifies_gestures": True, "needs_model": True, "needs_gesture_labels": True,
              "family": "model-based"}
-    _constraints = {"contact": instance(ObserverDetector), "max_depth": number(1, integer=True),
-                    "min_samples_leaf": number(1, integer=True), "random_state": number(0, integer=True)}
+    _constraints = {"contact": instance(ObserverDetector), "max_depth": number(1, 64, integer=True),
+                    "min_samples_leaf": number(1, 10**6, integer=True),
+                    "random_state": number(0, SEED_MAX, integer=True)}
 
     def __init__(self, *, contact: ObserverDetector | None = None, max_depth: int = 4, min_samples_leaf: int = 20,
                  random_state: int = 0):

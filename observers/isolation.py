@@ -53,7 +53,7 @@ class ContactIsolator(Params):
         The fitted force (N, base frame) of the named body's best point.
     """
 
-    _constraints = {"angles": number(3, integer=True), "ridge": number(0.0), "margin": number(0.0)}
+    _constraints = {"angles": number(3, 3600, integer=True), "ridge": number(0.0, 1e6), "margin": number(0.0, 1e6)}
 
     def __init__(self, *, angles: int = 8, ridge: float = 1e-6, margin: float = 9.0):
         self.angles = angles

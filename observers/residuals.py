@@ -29,7 +29,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from contactbench.data.params import BOOLEAN, Params, one_of, positive
+from contactbench.data.params import BOOLEAN, Params, one_of, per_joint, positive
 
 
 class ResidualEstimator(Params, ABC):
@@ -170,19 +170,6 @@ class ResidualEstimator(Params, ABC):
         """One step; return the estimate in the Franka sign."""
 
 
-def _per_joint(value: Any, n: int, name: str) -> np.ndarray:
-    """A positive, finite scalar or n-vector parameter as an (n,) array."""
-    from contactbench.data.errors import DetectorError
-
-    try:
-        array = np.broadcast_to(np.asarray(value, dtype=np.float64), (n,)).copy()
-    except (TypeError, ValueError):
-        raise DetectorError(f"{name} must be a positive number or {n} of them, got {value!r}") from None
-    if not np.all(np.isfinite(array) & (array > 0)):
-        raise DetectorError(f"{name} must be positive and finite, got {value!r}")
-    return array
-
-
 class MomentumObserver(ResidualEstimator):
     """First-order generalized momentum observer, r = K/(s + K) tau_ext per joint.
 
@@ -196,7 +183,7 @@ class MomentumObserver(ResidualEstimator):
         g = exp(-K dt), exact for any step (Euler needs K dt < 1 to stay monotone).
     """
 
-    _constraints = {"gain": positive(sequence=True), "discretization": one_of("euler", "exact")}
+    _constraints = {"gain": positive(high=1e4, sequence=True), "discretization": one_of("euler", "exact")}
 
     def __init__(self, *, gain: Any = 25.0, discretization: str = "euler", friction: bool = True):
         self.gain = gain
@@ -208,7 +195,7 @@ class MomentumObserver(ResidualEstimator):
 
         if self.discretization not in ("euler", "exact"):
             raise DetectorError(f"discretization must be 'euler' or 'exact', got {self.discretization!r}")
-        self._gain = _per_joint(self.gain, self.model.n_joints, "gain")
+        self._gain = per_joint(self.gain, self.model.n_joints, "gain")
         p, _ = self._terms(q, dq, tau_J)
         # one state array for the compiled step (observers.kernels); its rows stay readable here
         self._state = np.zeros((5, self.model.n_joints))
@@ -279,7 +266,7 @@ class SecondOrderMomentumObserver(ResidualEstimator):
         zeta.
     """
 
-    _constraints = {"bandwidth": positive(sequence=True), "damping": positive()}
+    _constraints = {"bandwidth": positive(high=1e4, sequence=True), "damping": positive(high=100.0)}
 
     def __init__(self, *, bandwidth: Any = 25.0, damping: float = 1.0, friction: bool = True):
         self.bandwidth = bandwidth
@@ -287,7 +274,7 @@ class SecondOrderMomentumObserver(ResidualEstimator):
         self.friction = friction
 
     def _reset(self, q, dq, tau_J) -> None:
-        w = _per_joint(self.bandwidth, self.model.n_joints, "bandwidth")
+        w = per_joint(self.bandwidth, self.model.n_joints, "bandwidth")
         zeta = float(self.damping)
         self.k1, self.k2 = 2.0 * zeta * w, w**2
         p, _ = self._terms(q, dq, tau_J)
@@ -325,7 +312,8 @@ class KalmanObserver(ResidualEstimator):
         Its ``y`` (innovation), ``K`` (gain) and ``P`` stay inspectable after each step.
     """
 
-    _constraints = {"q_momentum": positive(), "q_disturbance": positive(), "r_momentum": positive()}
+    _constraints = {"q_momentum": positive(high=1e8), "q_disturbance": positive(high=1e8),
+                    "r_momentum": positive(high=1e8)}
 
     def __init__(self, *, q_momentum: float = 1e-3, q_disturbance: float = 300.0, r_momentum: float = 1e-4,
                  friction: bool = True):
@@ -400,7 +388,7 @@ class SlidingModeObserver(ResidualEstimator):
         Slope of the tanh that replaces sign(), 1/(N m s).
     """
 
-    _constraints = {"s1": positive(), "s2": positive(), "smoothing": positive()}
+    _constraints = {"s1": positive(high=1e6), "s2": positive(high=1e6), "smoothing": positive(high=1e6)}
 
     def __init__(self, *, s1: float = 200.0, s2: float = 50.0, smoothing: float = 10.0, friction: bool = True):
         self.s1 = s1
@@ -438,7 +426,7 @@ class EnergyObserver(ResidualEstimator):
 
     channels = 1
 
-    _constraints = {"gain": positive()}
+    _constraints = {"gain": positive(high=1e4)}
 
     def __init__(self, *, gain: float = 25.0, friction: bool = True):
         self.gain = gain

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from contactbench.data.errors import DetectorError
-from contactbench.data.params import Params, number, positive
+from contactbench.data.params import MAX_K, MAX_THRESHOLD, Params, number, positive
 
 
 def k_sigma_thresholds(noise_std: np.ndarray, *, k: float, floor: float = 0.0) -> np.ndarray:
@@ -68,7 +68,8 @@ class DecisionRule(Params, ABC):
         Fixed per-channel thresholds in Nm instead of k sigma.
     """
 
-    _constraints = {"k": positive(), "floor": number(0.0), "thresholds": positive(none=True, sequence=True)}
+    _constraints = {"k": positive(high=MAX_K), "floor": number(0.0, MAX_THRESHOLD),
+                    "thresholds": positive(high=MAX_THRESHOLD, none=True, sequence=True)}
 
     def __init__(self, *, k: float = 5.0, floor: float = 0.02, thresholds: Any = None):
         self.k = k
@@ -160,7 +161,7 @@ class BandRule(DecisionRule):
         Corner frequency of the tracker, Hz.
     """
 
-    _constraints = {"cutoff": positive()}
+    _constraints = {"cutoff": positive(high=100.0)}
 
     def __init__(self, *, k: float = 5.0, floor: float = 0.02, thresholds: Any = None, cutoff: float = 0.2):
         super().__init__(k=k, floor=floor, thresholds=thresholds)
@@ -196,7 +197,7 @@ class CusumRule(DecisionRule):
         h, the alarm level (scaled by the threshold scale).
     """
 
-    _constraints = {"drift": positive(), "level": positive()}
+    _constraints = {"drift": positive(high=MAX_K), "level": positive(high=1e4)}
 
     def __init__(self, *, k: float = 5.0, floor: float = 0.02, thresholds: Any = None, drift: float = 2.0,
                  level: float = 8.0):
