@@ -8,7 +8,6 @@ in one line on stderr naming the file and what is wrong, and exit status 2.
 from __future__ import annotations
 
 import functools
-import json
 import math
 import sys
 import time
@@ -29,12 +28,14 @@ app = typer.Typer(
 
 
 SEED_MAX = 2**32 - 1  # numpy's seeds are unsigned 32-bit
+MAX_ALLOWABLE_DELAY = 10.0  # s: the paper's A is 0.15 s; a delay beyond 10 s is no detection
 
 
 def one_line(text: str) -> str:
     """A message as one printable line: whitespace runs become one space, control characters are escaped."""
-    flat = " ".join(str(text).split())
-    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in flat)
+    from contactbench.data.errors import printable
+
+    return printable(" ".join(str(text).split()))
 
 
 def _user_errors(command):
@@ -72,16 +73,9 @@ def _stderr_console():
 
 
 def _parse_params(pairs: list[str] | None) -> dict[str, Any]:
-    params: dict[str, Any] = {}
-    for pair in pairs or []:
-        key, sep, raw = pair.partition("=")
-        if not sep or not key:
-            raise ContactbenchError(f"--param {pair!r}: expected NAME=VALUE")
-        try:
-            params[key] = json.loads(raw)
-        except json.JSONDecodeError:
-            params[key] = raw
-    return params
+    from contactbench.compare.options import parse_params
+
+    return parse_params(pairs)
 
 
 def _fmt(value: Any) -> str:
@@ -110,11 +104,14 @@ def import_(
     """Convert real robot logs into MCAP recordings plus a dataset.json index."""
     from contactbench.data.bags import BagOptions
     from contactbench.data.dataset import import_sources
+    from contactbench.data.params import MAX_PAYLOAD_KG
 
-    _check_number("--payload", payload, minimum=0.0)
-    _check_number("--max-gap", max_gap, minimum=0.0, strict=True)
+    _check_number("--payload", payload, minimum=0.0, maximum=MAX_PAYLOAD_KG)
+    _check_number("--max-gap", max_gap, minimum=0.0, maximum=3600.0, strict=True)
     if rate is not None:
-        _check_number("--rate", rate, minimum=0.0, strict=True)
+        from contactbench.data.resample import RATE_BOUNDS
+
+        _check_number("--rate", rate, minimum=RATE_BOUNDS[0], maximum=RATE_BOUNDS[1])
     if urdf is not None and not urdf.is_file():
         raise ContactbenchError(f"--urdf {urdf}: no such file")
     options = BagOptions(namespace=namespace, robot=robot, urdf=str(urdf) if urdf else None, hand=hand,
@@ -298,7 +295,7 @@ def score(
     from contactbench.data.atomic import write_json
     from contactbench.data.dataset import load_recordings
 
-    _check_number("--allowable-delay", allowable_delay, minimum=0.0)
+    _check_number("--allowable-delay", allowable_delay, minimum=0.0, maximum=MAX_ALLOWABLE_DELAY)
     _check_output_file("--json", json_out, force)
     split = train_poses is not None or test_poses is not None
     if sum((leave_one_out, bool(train), split)) > 1:
@@ -347,7 +344,7 @@ def tune(
     from contactbench.data.dataset import load_recordings
 
     _check_number("--target-far", target_far, minimum=0.0, maximum=100.0)
-    _check_number("--allowable-delay", allowable_delay, minimum=0.0)
+    _check_number("--allowable-delay", allowable_delay, minimum=0.0, maximum=MAX_ALLOWABLE_DELAY)
     plot = plot or out.with_suffix(".png")
     for option, target in (("--out", out), ("--plot", plot)):
         _check_output_file(option, target, force)
@@ -430,15 +427,19 @@ def run(
     force: Annotated[bool, typer.Option("--force", help="write into --out even if it holds files of other origin")] = False,
 ) -> None:
     """Fit and score detectors under a protocol (or --train/--test folders) and write the report (cached, resumable)."""
+    from contactbench.compare import registry
     from contactbench.compare.harness import (
         RunConfig, cap_epochs, expand_detectors, recording_index, run as run_all, training_has_gestures, user_split,
     )
+    from contactbench.compare.options import check_scheduler
     from contactbench.compare.protocols import load_protocol
+    from contactbench.data.recording import safe_name
 
     if jobs < 1:
         raise ContactbenchError(f"--jobs {jobs}: must be at least 1")
     if max_epochs is not None and max_epochs < 1:
         raise ContactbenchError(f"--max-epochs {max_epochs}: must be at least 1")
+    check_scheduler(scheduler)
     _check_number("--target-far", target_far, minimum=0.0, maximum=100.0)
     split = bool(train or test)
     if split:
@@ -459,7 +460,9 @@ def run(
     params = run_params(names, param, config)
     if max_epochs is not None:
         cap_epochs(names, params, max_epochs)
-    target = out or Path("reports") / (spec.name if spec else "user-split")
+    for name in names:  # every value checked before any job starts
+        registry.make(name, **params.get(name, {}))
+    target = out or Path("reports") / safe_name(spec.name if spec else "user-split")  # a name, never a path
     config_ = RunConfig(detectors=names, protocol="user-split" if split else protocol, data=str(root), out=str(target),
                         seed=seed, jobs=jobs, scheduler=scheduler, params=params,
                         target_far=None if no_tune else target_far, train=[str(p) for p in train or []],
@@ -684,19 +687,10 @@ def _split_by_pose(recordings, train_poses, test_poses):
 
 
 def _read_config(path: Path) -> tuple[str | None, dict[str, Any]]:
-    """(detector name, [params]) of a TOML config as `compare tune` writes it."""
-    import tomllib
+    """(detector name, [params]) of a TOML config as `compare tune` writes it (`compare.options.read_config`)."""
+    from contactbench.compare.options import read_config
 
-    try:
-        content = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ContactbenchError(f"{path}: file not found") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ContactbenchError(f"{path}: not valid TOML ({exc})") from None
-    params = content.get("params", {})
-    if not isinstance(params, dict):
-        raise ContactbenchError(f"{path}: [params] must be a table")
-    return content.get("detector"), params
+    return read_config(path)
 
 
 def _load_config(path: Path | None, detector: str) -> dict[str, Any]:

@@ -378,11 +378,71 @@ def _on_dask(jobs: list[Job], address: str) -> Iterable[JobResult]:
 RUN_FILES = {"run.json", "report.md", "report.html", "metrics.json", "metrics.csv", "jobs", "figures", "models", LOCK}
 
 
-def check_run_folder(out: Path, *, force: bool = False) -> None:
-    """A run writes only into an empty folder or a folder of an earlier run (or anywhere with ``force``)."""
+def check_no_links(out: Path) -> None:
+    """Refuse a run folder where a file or folder `run` and `report` write (or read) is a symbolic link:
+    writing through it would land in the link's target, outside the folder."""
+    if not out.is_dir():
+        return
+    inside = out.resolve()
+    for name in sorted(RUN_FILES):
+        path = out / name
+        entries = [path, *(path.iterdir() if path.is_dir() and not path.is_symlink() else ())]
+        for entry in entries:
+            if entry.is_symlink() or not entry.resolve().is_relative_to(inside):
+                raise ContactbenchError(f"{out}: {entry.relative_to(out)} is a symbolic link; a run folder must "
+                                        "hold its own files (remove the link or choose another folder)")
+
+
+#: What must agree between a run folder's run.json and a new run into it (adding detectors stays allowed).
+SAME_RUN = ("protocol", "data", "train", "test")
+
+
+def _same_place(a: Any, b: Any) -> bool:
+    """Whether two recorded protocol names or data paths name the same thing (paths compared resolved)."""
+    def norm(value: Any) -> Any:
+        if isinstance(value, list):
+            return [norm(v) for v in value]
+        if isinstance(value, str) and value and ("/" in value or value.endswith(".toml") or Path(value).exists()):
+            return str(Path(value).resolve())
+        return value
+    return norm(a) == norm(b)
+
+
+def check_same_run(out: Path, config: RunConfig) -> None:
+    """Refuse to replace a finished run of another protocol, data or detector set (one line naming what differs)."""
+    try:
+        earlier = json.loads((out / "run.json").read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError):
+        return  # no readable run.json: an unfinished run, resumed
+    if not isinstance(earlier, dict):
+        return
+    mine = asdict(config)
+    for key in SAME_RUN:
+        if not _same_place(earlier.get(key), mine[key]):
+            raise ContactbenchError(f"--out {out}: holds a run of {key} {one_value(earlier.get(key))}, this run has "
+                                    f"{one_value(mine[key])}; choose another folder or use --force to replace it")
+    before = earlier.get("detectors")
+    dropped = sorted(set(before) - set(config.detectors)) if isinstance(before, list) and all(
+        isinstance(d, str) for d in before) else []
+    if dropped:
+        raise ContactbenchError(f"--out {out}: holds a run with detector(s) {', '.join(dropped[:5])} this run leaves "
+                                "out; run them too (adding detectors is fine), choose another folder or use --force")
+
+
+def one_value(value: Any) -> str:
+    """A recorded value shortened for a one-line message."""
+    return repr(value)[:80]
+
+
+def check_run_folder(out: Path, *, force: bool = False, config: RunConfig | None = None) -> None:
+    """A run writes only into an empty folder or a folder of an earlier run of the same protocol and data
+    (or anywhere with ``force``), never through a symbolic link."""
     if out.exists() and not out.is_dir():
         raise ContactbenchError(f"--out {out}: exists and is not a folder")
     ours = (out / "run.json").is_file() or (out / "jobs").is_dir() or (out / LOCK).exists()  # a run, finished or not
+    check_no_links(out)
+    if ours and config is not None and not force:
+        check_same_run(out, config)
     if force or not out.exists() or ours:
         return
     foreign = sorted(p.name for p in out.iterdir() if p.name not in RUN_FILES or p.name in ("report.md", "metrics.json"))
@@ -442,7 +502,7 @@ def run(config: RunConfig, *, progress=None, force: bool = False) -> Path:
     from contactbench.compare.report import write_report
 
     out = Path(config.out)
-    check_run_folder(out, force=force)
+    check_run_folder(out, force=force, config=config)
     created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     try:
@@ -475,6 +535,7 @@ def recorded_code_version(out: str | os.PathLike) -> str | None:
 def load_results(out: str | os.PathLike) -> tuple[RunConfig, list[JobResult]]:
     """A finished run's config and job results, from its folder (for `compare report`)."""
     out = Path(out)
+    check_no_links(out)  # `report` writes its files into this folder
     index = out / "run.json"
     try:
         meta = json.loads(index.read_text(encoding="utf-8"))

@@ -118,7 +118,7 @@ def _preset(path: Path, content: Any) -> tuple[str, Detector, dict[str, Any]]:
     """(name, the registry preset with the file's parameters, the raw fitted state) of a model document."""
     if not isinstance(content, dict) or content.get("format") != FORMAT:
         raise FormatError(f"{path}: not a contactbench model (no format {FORMAT!r})")
-    if content.get("version") != VERSION:
+    if content.get("version") != VERSION or type(content.get("version")) is not int:
         raise FormatError(f"{path}: model version {content.get('version')!r}, this contactbench reads {VERSION}")
     name, params, state = content.get("detector"), content.get("params"), content.get("state")
     if not isinstance(name, str) or not isinstance(params, dict) or not isinstance(state, dict):

@@ -203,9 +203,9 @@ def parse_protocol(content: dict[str, Any], *, source: str) -> Protocol:
         if leave.get("by") not in SELECTOR_FIELDS + ("link",):
             raise ProtocolError(f"{source}: leave_one_out 'by' must be one of {', '.join(SELECTOR_FIELDS + ('link',))}")
         _selector(leave.get("select", {}), source, "leave_one_out select")
-        template = leave.get("fold", "{value}")
-        if not isinstance(template, str) or "{value}" not in template:
-            raise ProtocolError(f"{source}: leave_one_out 'fold' must be a string holding {{value}}")
+        if not _fold_template(leave.get("fold", "{value}")):
+            raise ProtocolError(f"{source}: leave_one_out 'fold' must be a string holding {{value}} and no other "
+                                "{...} field (no index, attribute, conversion or format spec)")
     if not checked and leave is None:
         raise ProtocolError(f"{source}: a protocol needs [[fold]] tables or a [leave_one_out] table")
     detectors = content.get("detectors")
@@ -219,6 +219,22 @@ def parse_protocol(content: dict[str, Any], *, source: str) -> Protocol:
         leave_one_out=leave, detectors=tuple(detectors) if detectors is not None else None,
         requires_data=content.get("requires_data"), raw=content,
     )
+
+
+def _fold_template(template: Any) -> bool:
+    """Whether a fold-name template holds ``{value}`` and no other replacement field (``{0}``, ``{value.x}``,
+    ``{value!r}``, ``{value:>9}``: a template is a name, never code that reaches into objects)."""
+    import string
+
+    if not isinstance(template, str):
+        return False
+    try:
+        fields = [(name, spec, conversion) for _, name, spec, conversion in string.Formatter().parse(template)
+                  if name is not None]
+    except ValueError:  # a lone brace
+        return False
+    return bool(fields) and all(name == "value" and not spec and conversion is None
+                                for name, spec, conversion in fields)
 
 
 def _only(table: dict[str, Any], allowed: tuple[str, ...], source: str, where: str) -> None:

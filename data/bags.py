@@ -384,6 +384,7 @@ def _recordings(path: Path, layout: str, namespace: str, streams, options: BagOp
         signals["q_d"] = signals["dq_d"] = None
     n_joints = signals["q"].shape[1]
     spec, urdf = _robot(path, names, n_joints, options)
+    _check_label_values(path, streams)
     contact, gesture = _labels(streams, stamps)
 
     step = float(np.median(np.diff(stamps))) / 1e9
@@ -409,7 +410,7 @@ def _recordings(path: Path, layout: str, namespace: str, streams, options: BagOp
         meta = RecordingMeta(
             name=base if len(bounds) == 2 else f"{base}-{k + 1}", robot=spec.name, urdf=urdf,
             hand=spec.hand if options.hand is None else options.hand, payload_kg=float(options.payload_kg),
-            pose=options.pose, source=str(path), trial=options.trial or base, fs=round(1.0 / step, 6), extra=extra,
+            pose=options.pose, source=path.name, trial=options.trial or base, fs=round(1.0 / step, 6), extra=extra,
         )
         recordings.append(Recording(
             t=(stamps[part] - stamps[lo]) / 1e9, meta=meta,
@@ -425,6 +426,20 @@ def _bag_name(path: Path) -> str:
     from contactbench.data.recording import safe_name
 
     return safe_name(path.stem if path.is_file() else path.name)
+
+
+def _check_label_values(path: Path, streams) -> None:
+    """Refuse label messages outside the label ranges: contact 0 or 1, gesture one of `GESTURES` (a -1 or a 2^40
+    would otherwise become 0 or wrap when stored)."""
+    from contactbench.data.recording import GESTURES
+
+    allowed = {"contact": (0, 1), "gesture": tuple(GESTURES)}
+    for role, fields in (("labels", ("contact", "gesture")), ("contact", ("contact",)), ("gesture", ("gesture",))):
+        for stamp, message in sorted(streams.get(role, {}).items()):
+            for field in fields:
+                if message[field] not in allowed[field]:
+                    raise FormatError(f"{path}: {field} label {message[field]!r} at stamp {stamp} ns is not one of "
+                                      f"{', '.join(map(str, allowed[field]))}")
 
 
 def _labels(streams, stamps: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass, field
@@ -58,7 +59,7 @@ def _entry(index: Path, k: int, item: Any) -> DatasetEntry:
     if not isinstance(item, dict):
         raise FormatError(f"{index}: recordings[{k}] must be an object")
     unknown = sorted(set(item) - set(kinds) - set(optional))
-    missing = sorted(set(kinds) - set(item))
+    missing = sorted(set(kinds) - set(item) | {"pose", "trial"} - set(item))  # these two may be null, not absent
     if unknown or missing:
         raise FormatError(f"{index}: recordings[{k}] has {'unknown' if unknown else 'missing'} field(s) "
                           f"{', '.join(unknown or missing)}")
@@ -69,7 +70,52 @@ def _entry(index: Path, k: int, item: Any) -> DatasetEntry:
         raise FormatError(f"{index}: recordings[{k}] field {name!r} has the wrong type ({type(value).__name__})")
     if not item["name"] or item["name"] != safe_name(item["name"]):
         raise FormatError(f"{index}: recordings[{k}] name {item['name'][:80]!r} is not a plain name")
+    where = f"{index}: recordings[{k}] ({item['name']})"
+    file = item["file"]
+    if not file.endswith(".mcap") or not all(c.isprintable() for c in file) or "\\" in file:
+        raise FormatError(f"{where} field 'file' must be a plain .mcap path, got {file[:80]!r}")
+    if not item["robot"] or item["robot"] != safe_name(item["robot"]):
+        raise FormatError(f"{where} field 'robot' is not a plain robot name, got {item['robot'][:80]!r}")
+    if not 2 <= item["n_samples"] <= MAX_SAMPLES:
+        raise FormatError(f"{where} field 'n_samples' must be 2 to {MAX_SAMPLES}, got {item['n_samples']}")
+    for name, high in (("fs", 1e6), ("duration_s", 1e9)):
+        if not (math.isfinite(item[name]) and 0 < item[name] <= high):
+            raise FormatError(f"{where} field {name!r} must be a finite number in (0, {high:g}], got {item[name]!r}")
+    if item.get("link") is not None and not 0 <= item["link"] <= 64:
+        raise FormatError(f"{where} field 'link' must be a body number 0..64, got {item['link']}")
+    _labels(where, item["labels"], item["n_samples"])
     return DatasetEntry(**item)
+
+
+#: Most samples one index entry may claim (a day at 10 kHz).
+MAX_SAMPLES = 10**9
+
+
+def _labels(where: str, labels: dict[str, Any], n_samples: int) -> None:
+    """An entry's label summary as `Recording.label_summary` writes it: known keys, each of its type and range."""
+    from contactbench.data.recording import GESTURES
+
+    def count(value: Any, high: int) -> bool:
+        return type(value) is int and 0 <= value <= high
+
+    unknown = sorted(set(labels) - {"labelled", "contact_samples", "contact_fraction", "contact_events",
+                                    "gesture_events"})
+    if unknown or not isinstance(labels.get("labelled"), bool):
+        raise FormatError(f"{where} field 'labels' must hold 'labelled' (true/false) and the label counts only")
+    if not labels["labelled"]:
+        if len(labels) > 1:
+            raise FormatError(f"{where} field 'labels': an unlabelled recording has no label counts")
+        return
+    fraction = labels.get("contact_fraction")
+    if (not count(labels.get("contact_samples"), n_samples) or not count(labels.get("contact_events"), n_samples)
+            or isinstance(fraction, bool) or not isinstance(fraction, (int, float)) or not 0 <= fraction <= 1):
+        raise FormatError(f"{where} field 'labels' needs contact_samples and contact_events (whole numbers 0 to "
+                          "n_samples) and contact_fraction (0 to 1)")
+    events = labels.get("gesture_events", {})
+    if not isinstance(events, dict) or not all(
+            name in GESTURES.values() and count(number, n_samples) for name, number in events.items()):
+        raise FormatError(f"{where} field 'labels.gesture_events' must count events of the gestures "
+                          f"{', '.join(GESTURES.values())}")
 
 
 @dataclass
@@ -96,6 +142,9 @@ class Dataset:
             raise FormatError(f"{index}: not valid JSON ({type(exc).__name__})") from None
         if not isinstance(content, dict) or content.get("format") != INDEX_FORMAT:
             raise FormatError(f"{index}: not a contactbench dataset index (field 'format' is not {INDEX_FORMAT!r})")
+        version = content.get("version")
+        if version != INDEX_VERSION or isinstance(version, bool):
+            raise FormatError(f"{index}: index version {repr(version)[:20]}, this contactbench reads {INDEX_VERSION}")
         recordings = content.get("recordings")
         if not isinstance(recordings, list):
             raise FormatError(f"{index}: field 'recordings' must be a list")
@@ -130,7 +179,14 @@ class Dataset:
 
         if isinstance(entry, str):
             entry = self.entry(entry)
-        return read_mcap(self.path(entry))
+        recording = read_mcap(self.path(entry))
+        found = {"name": recording.name, "robot": recording.meta.robot, "pose": recording.meta.pose,
+                 "trial": recording.meta.trial, "n_samples": recording.n_samples}
+        for key, value in found.items():  # the file's own metadata must be the entry's
+            if getattr(entry, key) != value:
+                raise FormatError(f"{self.root / INDEX_NAME}: recording {entry.name!r} has {key} "
+                                  f"{repr(getattr(entry, key))[:60]}, its file {entry.file} holds {repr(value)[:60]}")
+        return recording
 
     def entry(self, name: str) -> DatasetEntry:
         """The entry of a recording name."""

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from contactbench.data.errors import FormatError
+from contactbench.data.errors import FormatError, printable
 from contactbench.data.recording import GESTURES, Recording
 
 
@@ -35,7 +35,8 @@ def load_any(path: Path) -> list[Recording]:
 def describe(path: str | Path) -> str:
     """Duration, rate, gaps, joints, signals, topics, label counts and contact events of each recording of a file."""
     path = Path(path)
-    return "\n".join(_describe_one(path, recording) for recording in load_any(path))
+    text = "\n".join(_describe_one(path, recording) for recording in load_any(path))
+    return "\n".join(printable(line) for line in text.splitlines())  # names from files: escapes escaped
 
 
 def _describe_one(path: Path, recording: Recording) -> str:

@@ -40,3 +40,9 @@ class NotFittedError(ContactbenchError, RuntimeError):
 
 class DetectorError(ContactbenchError, ValueError):
     """A detector name, parameter or call order that is not valid."""
+
+
+def printable(text: object) -> str:
+    """Text with every character that is not printable (terminal escapes, NUL, newlines) written as its escape,
+    so a name read from a file cannot reach the terminal raw."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))

@@ -121,7 +121,7 @@ def read_paper_csv(path: str | Path) -> Recording:
     if pose is not None:
         pose = re.search(r"configuration\d+", pose).group(0)
     meta = RecordingMeta(
-        name=trial, robot=DEFAULT_ROBOT, hand=True, pose=pose, source=str(path), trial=trial, fs=200.0, extra=extra
+        name=trial, robot=DEFAULT_ROBOT, hand=True, pose=pose, source=path.name, trial=trial, fs=200.0, extra=extra
     )
     label = numeric["label"].to_numpy()
     if not np.all(np.isin(label, (0, 1))):
@@ -183,7 +183,7 @@ def read_gaz_log(folder: str | Path) -> Recording:
             )
         arrays[key] = values.reshape(n, N_JOINTS)
     meta = RecordingMeta(
-        name=folder.name, robot=DEFAULT_ROBOT, hand=False, pose="free-motion", source=str(folder), trial=folder.name,
+        name=folder.name, robot=DEFAULT_ROBOT, hand=False, pose="free-motion", source=folder.name, trial=folder.name,
         fs=1000.0, extra={"format": "gaz2019-text-log", "motion": "free"},
     )
     try:

@@ -33,6 +33,8 @@ def read_intervals(path: str | Path) -> list[tuple[float, float, int | None]]:
     intervals = []
     for line, row in enumerate(rows, start=2):
         try:
+            if not all(str(row[key]).isascii() for key in ("start_s", "end_s")):
+                raise ValueError  # Python reads other scripts' digits ("\u0663" is 3): a CSV number is ASCII
             start, end = float(row["start_s"]), float(row["end_s"])
         except (TypeError, ValueError):
             raise FormatError(f"{path}: line {line}: start_s and end_s must be numbers") from None
@@ -42,7 +44,7 @@ def read_intervals(path: str | Path) -> list[tuple[float, float, int | None]]:
         if "gesture" in row and row["gesture"] not in (None, ""):
             text = row["gesture"].strip()
             gesture = GESTURE_IDS.get(text.upper())
-            if gesture is None and text.isdigit() and int(text) in GESTURES:
+            if gesture is None and text.isascii() and text.isdigit() and int(text) in GESTURES:
                 gesture = int(text)
             if gesture is None or gesture == 0:
                 raise FormatError(f"{path}: line {line}: gesture {text!r} is not one of ST, P, G, DT (or 1..4)")

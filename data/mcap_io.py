@@ -351,7 +351,7 @@ def read_mcap(path: str | os.PathLike, *, cache: bool = True) -> Recording:
         except (json.JSONDecodeError, RecursionError, RecordingError) as exc:
             raise FormatError(f"{path}: damaged metadata record ({one_line_error(exc)})") from None
     else:
-        meta = RecordingMeta(name=path.stem, source=str(path))
+        meta = RecordingMeta(name=path.stem, source=path.name)
     measured = columns[MEASURED_TOPIC]
     stamps = np.asarray(measured["stamp"], dtype=np.int64)
     for topic, values in columns.items():

@@ -32,6 +32,13 @@ GESTURE_IDS: dict[str, int] = {name: gid for gid, name in GESTURES.items()}
 
 JOINT_SIGNALS = ("q", "dq", "q_d", "dq_d", "tau_J", "tau_J_d", "tau_ext")
 REQUIRED_SIGNALS = ("q", "dq", "tau_J")
+#: Magnitude bounds of the joint signals (`signal_bounds`): positions within the robot table's limits widened by
+#: POSITION_MARGIN rad on each side (a continuous joint may be logged one turn beyond +-2 pi), velocities and
+#: torques within LIMIT_FACTOR times the table's velocity and torque limits (filtering and estimation overshoot
+#: the limits; ten times never happens on a working robot). A robot given by URDF only: |value| <= SIGNAL_BOUND.
+POSITION_MARGIN = 2 * np.pi
+LIMIT_FACTOR = 10.0
+SIGNAL_BOUND = 1e6
 
 
 @dataclass(frozen=True)
@@ -172,6 +179,24 @@ class Sample:
     tau_ext: np.ndarray | None = None
 
 
+def signal_bounds(robot: str, signal: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """(lowest, highest) value per joint a joint signal may hold on a robot of the table (None: not in the table).
+
+    Positions (``q``, ``q_d``, rad): the joint limits widened by `POSITION_MARGIN`; velocities (``dq``, ``dq_d``,
+    rad/s) and torques (``tau_J``, ``tau_J_d``, ``tau_ext``, Nm): +- `LIMIT_FACTOR` times the table's limits.
+    """
+    spec = ROBOTS.get(robot)
+    if spec is None:
+        return None
+    if signal in ("q", "q_d"):
+        return np.asarray(spec.lower) - POSITION_MARGIN, np.asarray(spec.upper) + POSITION_MARGIN
+    limit = spec.velocity_limit if signal in ("dq", "dq_d") else spec.torque_limit
+    if not limit:
+        return None
+    high = LIMIT_FACTOR * np.asarray(limit, dtype=np.float64)
+    return -high, high
+
+
 def safe_name(text: str, *, fallback: str = "recording") -> str:
     """A name that is one printable path component: characters other than letters, digits and ``._+-``
     become ``_``, leading dots are dropped, at most 100 characters (recording names become file names)."""
@@ -281,11 +306,27 @@ class Recording:
                 raise RecordingError(
                     f"recording {name!r}: field {signal!r} holds a non-finite value at sample {bad[0]}, joint {bad[1] + 1}"
                 )
+            self._check_magnitude(signal, array)
             object.__setattr__(self, signal, _frozen(array, np.float64))
         if (self.q_d is None) != (self.dq_d is None):
             raise RecordingError(f"recording {name!r}: fields 'q_d' and 'dq_d' must be given together")
         self._check_labels(n_samples)
         self._check_truth(n_samples, n_joints)
+
+    def _check_magnitude(self, signal: str, array: np.ndarray) -> None:
+        """Refuse a joint signal beyond what the robot can do (`signal_bounds`; 1e308 is no torque)."""
+        bounds = signal_bounds(self.meta.robot, signal) if not self.meta.urdf else None
+        if bounds is not None and bounds[0].size == array.shape[1]:
+            low, high = bounds
+        else:
+            low, high = np.full(array.shape[1], -SIGNAL_BOUND), np.full(array.shape[1], SIGNAL_BOUND)
+        outside = (array < low) | (array > high)
+        if np.any(outside):
+            k, j = np.argwhere(outside)[0]
+            raise RecordingError(
+                f"recording {self.meta.name!r}: field {signal!r} is {array[k, j]:.6g} at sample {k}, joint {j + 1}, "
+                f"beyond what robot {self.meta.robot!r} allows ({low[j]:.4g} to {high[j]:.4g})"
+            )
 
     def _check_labels(self, n_samples: int) -> None:
         name = self.meta.name

@@ -23,6 +23,9 @@ from contactbench.data.errors import RecordingError
 from contactbench.data.recording import JOINT_SIGNALS, Recording, Truth
 
 RATE_TOLERANCE = 0.01  # a recording within 1 % of a detector's rate is used as it is
+#: Rates a recording may be converted to, Hz: the Franka control loop runs at 1 kHz, the paper records at 200 Hz;
+#: no torque-sensing arm logs above 10 kHz, and below 1 Hz no touch is resolved.
+RATE_BOUNDS = (1.0, 10_000.0)
 
 
 def rate_matches(fs: float, expected: float | None) -> bool:
@@ -32,8 +35,10 @@ def rate_matches(fs: float, expected: float | None) -> bool:
 
 def resample(recording: Recording, rate: float) -> Recording:
     """The recording at ``rate`` Hz (a copy; the same object when it is already within 1 %)."""
-    if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not math.isfinite(rate) or rate <= 0:
-        raise RecordingError(f"recording {recording.name!r}: resampling rate must be a positive number of Hz, got {rate!r}")
+    if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not math.isfinite(rate) \
+            or not RATE_BOUNDS[0] <= rate <= RATE_BOUNDS[1]:
+        raise RecordingError(f"recording {recording.name!r}: resampling rate must be {RATE_BOUNDS[0]:g} to "
+                             f"{RATE_BOUNDS[1]:g} Hz, got {rate!r}")
     fs = 1.0 / float(np.median(np.diff(recording.t)))
     if rate_matches(fs, rate):
         return recording

@@ -124,7 +124,7 @@ def load_checkpoint(path: str | os.PathLike, *, representation: str | None = Non
     for key, kind in required.items():
         if not isinstance(content.get(key), kind):
             raise DetectorError(f"{path}: checkpoint field {key!r} is missing or malformed")
-    if content.get("version") != VERSION:
+    if content.get("version") != VERSION or type(content.get("version")) is not int:
         raise DetectorError(f"{path}: checkpoint version {content.get('version')}, this contactbench reads {VERSION}")
     if representation is not None and content["representation"] != representation:
         raise DetectorError(f"{path}: a {content['representation']!r} model, expected {representation!r}")

@@ -140,3 +140,25 @@ def write_ros1_bag(path, recording, *, start=EPOCH):
                               frame_id=""))
             writer.write(connection, int(stamp), bytes(store.serialize_ros1(message, msgtype)))
     return path
+
+
+def write_label_bag(path, recording, topic, values):
+    """A ROS 2 joint-states bag of ``recording`` with an Int64 label topic: ``values`` at samples 0, 10, 20."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    store = bag_typestore()
+    stamps = np.round(recording.t * 1e9).astype(np.int64) + EPOCH
+    Header, Time = store.types["std_msgs/msg/Header"], store.types["builtin_interfaces/msg/Time"]
+    State, Int64 = store.types["sensor_msgs/msg/JointState"], store.types["std_msgs/msg/Int64"]
+    names = [f"panda_joint{j}" for j in range(1, recording.n_joints + 1)]
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        joints = writer.add_connection("/joint_states", "sensor_msgs/msg/JointState", typestore=store)
+        labels = writer.add_connection(topic, "std_msgs/msg/Int64", typestore=store)
+        for k, stamp in enumerate(stamps):
+            header = Header(stamp=Time(sec=int(stamp // 10**9), nanosec=int(stamp % 10**9)), frame_id="")
+            message = State(header=header, name=names, position=recording.q[k], velocity=recording.dq[k],
+                            effort=recording.tau_J[k])
+            writer.write(joints, int(stamp), bytes(store.serialize_cdr(message, "sensor_msgs/msg/JointState")))
+        for k, value in zip((0, 10, 20), values):
+            writer.write(labels, int(stamps[k]), bytes(store.serialize_cdr(Int64(data=value), "std_msgs/msg/Int64")))
+    return path
