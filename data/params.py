@@ -56,7 +56,7 @@ def number(low: float | None = None, high: float | None = None, *, open_low: boo
             return None if none else "must be set"
         if not _is_number(value) or (integer and not isinstance(value, (int, np.integer))):
             return f"must be {'a whole number' if integer else 'a number'}"
-        if not math.isfinite(float(value)):
+        if isinstance(value, int) and abs(value) > 2**1000 or not math.isfinite(float(value)):  # 10**400: no float
             return "must be finite"
         if low is not None and (value < low or (open_low and value == low)):
             return f"must be {'>' if open_low else '>='} {low:g}"

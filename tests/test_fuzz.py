@@ -9,10 +9,12 @@ that for the two properties that run a whole command per example).
 
 from __future__ import annotations
 
+import contextlib
 import gzip
 import json
 import os
 import shutil
+import signal
 import zipfile
 from pathlib import Path
 
@@ -32,6 +34,8 @@ FUZZ = settings(max_examples=EXAMPLES, deadline=None, derandomize=True,
                                        HealthCheck.data_too_large])
 #: Properties that run a whole command per example (a report rebuild takes a fraction of a second) get fewer.
 SLOW = settings(FUZZ, max_examples=max(25, EXAMPLES // 20))
+#: A whole command on a copied run folder, or a bag written and read, per example: fewer still in the test suite.
+SLOWER = settings(FUZZ, max_examples=max(6, EXAMPLES // 20))
 runner = CliRunner()
 OUTCOMES: dict[str, dict[str, int]] = {}
 
@@ -264,12 +268,19 @@ def test_protocol_files_of_any_text(tmp_path_factory, text):
         _outcome("protocol TOML of any text", "clean error")
 
 
-def test_checkpoint_with_flipped_bits_is_refused(tmp_path, gesture_contract_data):
+@pytest.fixture(scope="module")
+def fitted_network(gesture_contract_data):
+    """One small trained network (one epoch) for the checkpoint properties."""
     from contactbench.compare import registry
-    from contactbench.learned.checkpoint import load_checkpoint, save_checkpoint
 
     train, _ = gesture_contract_data
-    detector = registry.make("rt2dcnn", max_epochs=1, hop=4).fit(train)
+    return registry.make("rt2dcnn", max_epochs=1, hop=4).fit(train)
+
+
+def test_checkpoint_with_flipped_bits_is_refused(tmp_path, fitted_network):
+    from contactbench.learned.checkpoint import load_checkpoint, save_checkpoint
+
+    detector = fitted_network
     path = save_checkpoint(detector, tmp_path / "m.pt")
     original = path.read_bytes()
     import struct
@@ -333,11 +344,17 @@ def small_data(samples, tmp_path_factory):
 @pytest.fixture(scope="module")
 def test_folder(small_data):
     """A second dataset folder: the same trial as ``t4``, so that --train and --test folders differ."""
+    import dataclasses
+
+    from contactbench.data.mcap_io import read_mcap, write_mcap
+
     folder = small_data.parent / "test"
     if not folder.exists():
         shutil.copytree(small_data, folder)
         index = json.loads((folder / "dataset.json").read_text())
-        (folder / "a4.mcap").rename(folder / "t4.mcap")
+        recording = read_mcap(folder / "a4.mcap")  # renamed in the file too: an index entry must match its file
+        write_mcap(recording.replace(meta=dataclasses.replace(recording.meta, name="t4")), folder / "t4.mcap")
+        (folder / "a4.mcap").unlink()
         index["recordings"][0].update(name="t4", file="t4.mcap")
         (folder / "dataset.json").write_text(json.dumps(index))
     return folder
@@ -676,3 +693,437 @@ def test_a_changed_metadata_record_is_refused(samples, tmp_path):
     with pytest.raises(ContactbenchError, match="SHA-256") as caught:
         read_mcap(tmp_path / "x.mcap", cache=False)
     _one_line_naming(caught.value, tmp_path / "x.mcap")
+
+
+# ------------------------------------------------ surfaces beyond the readers (issue 20)
+# Kept models with their SHA-256 recomputed, checkpoints, protocol TOML, --config, --param JSON, run folders with
+# symbolic links, bags with hostile label values and dataset.json type confusion. Each input ends as a clean error
+# or is accepted and then used (a model processes a recording, a dataset loads every recording): anything else is
+# counted ("crash", "hang", "bad accept", "outside write") before the property fails.
+HOSTILE_VALUES = st.one_of(
+    st.sampled_from([None, True, False, 0, -1, 1, 2, 7, -3, 2**40, 2**63, 10**30, 0.0, -0.0, 1e-300, 1e308, -1e308,
+                     float("nan"), float("inf"), "", "a", "\x1b[31m", "../x", "<U8", "O", [], {}, [1, 2], [[1]],
+                     {"array": [1], "dtype": "O"}, {"part": "os:system"}, {"decision_tree": {}}]),
+    st.integers(-2**70, 2**70), st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=8),
+    st.lists(st.floats(-1e3, 1e3), max_size=9))
+
+
+@contextlib.contextmanager
+def _no_hang(kind: str, seconds: float = 60.0):
+    """Fail (counted as a hang) when the body runs longer than ``seconds``."""
+    def alarm(*_):
+        raise TimeoutError
+
+    previous = signal.signal(signal.SIGALRM, alarm)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    except TimeoutError:
+        _outcome(kind, "hang")
+        raise AssertionError(f"{kind}: no answer within {seconds} s") from None
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def _judge(kind: str, action) -> object:
+    """Run ``action``: a ContactbenchError of one line is a clean error; an AssertionError inside is a bad accept;
+    any other exception a crash (each counted, the last two failing the property)."""
+    try:
+        with _no_hang(kind):
+            result = action()
+    except ContactbenchError as exc:
+        assert "\n" not in str(exc), str(exc)
+        _outcome(kind, "clean error")
+        return None
+    except AssertionError:
+        _outcome(kind, "bad accept")
+        raise
+    except Exception:
+        _outcome(kind, "crash")
+        raise
+    _outcome(kind, "accepted valid")
+    return result
+
+
+def _paths(value, prefix=()):
+    """Every path (tuple of keys and indices) into a JSON value, the value itself included."""
+    yield prefix
+    if isinstance(value, dict):
+        for key, inner in value.items():
+            yield from _paths(inner, (*prefix, key))
+    elif isinstance(value, list) and len(value) <= 64:
+        for index, inner in enumerate(value):
+            yield from _paths(inner, (*prefix, index))
+
+
+@st.composite
+def edited_json(draw, document):
+    """A JSON document with one value replaced by a hostile one, deleted, or a list shortened or grown."""
+    import copy
+
+    document = copy.deepcopy(document)
+    paths = [p for p in _paths(document) if p]
+    path = draw(st.sampled_from(paths))
+    parent = document
+    for key in path[:-1]:
+        parent = parent[key]
+    key = path[-1]
+    action = draw(st.sampled_from(["replace", "replace", "delete", "shorten", "grow"]))
+    if action == "delete" and isinstance(parent, dict):
+        del parent[key]
+    elif action in ("shorten", "grow") and isinstance(parent[key], list) and parent[key]:
+        parent[key] = parent[key][:-1] if action == "shorten" else [*parent[key], parent[key][-1]]
+    else:
+        parent[key] = draw(HOSTILE_VALUES)
+    return document
+
+
+@pytest.fixture(scope="module")
+def kept_models(tmp_path_factory, gesture_contract_data):
+    from contactbench.compare import registry
+    from contactbench.compare.models import save_model
+
+    train, test = gesture_contract_data
+    folder = tmp_path_factory.mktemp("kept")
+    documents = {}
+    for name in ("momentum-gestures", "franka-threshold"):  # rule, tree and parts; a detector without parts
+        path = save_model(name, registry.make(name).fit(train), folder / f"{name}.json")
+        documents[name] = json.loads(path.read_text())
+    return documents, test.slice(0, 300)
+
+
+def _resealed(document) -> str:
+    import hashlib
+
+    if isinstance(document, dict) and isinstance(document.get("state"), dict):
+        document = {**document, "state_sha256": hashlib.sha256(
+            json.dumps(document["state"], sort_keys=True).encode()).hexdigest()}
+    return json.dumps(document)
+
+
+def test_kept_json_models_with_a_recomputed_sha(kept_models, tmp_path_factory):
+    from contactbench.compare.models import load_model
+
+    documents, recording = kept_models
+    folder = tmp_path_factory.mktemp("kept-fuzz")
+    kind = "kept JSON model, edited, SHA-256 recomputed"
+
+    @FUZZ
+    @given(data=st.data(), name=st.sampled_from(sorted(documents)))
+    def check(data, name):
+        document = data.draw(edited_json(documents[name]))
+        path = folder / "m.json"
+        path.write_text(_resealed(document))
+
+        def use():
+            loaded_name, detector = load_model(path)
+            decisions = detector.process(recording)
+            assert decisions.contact.shape == (recording.n_samples,)
+            assert set(np.unique(decisions.gesture)) <= {-1, 0, 1, 2, 3, 4}  # -1: a detector that does not classify
+        _judge(kind, use)
+
+    check()
+
+
+@pytest.fixture(scope="module")
+def kept_checkpoint(tmp_path_factory, gesture_contract_data, fitted_network):
+    import torch
+
+    from contactbench.learned.checkpoint import save_checkpoint
+
+    _, test = gesture_contract_data
+    path = save_checkpoint(fitted_network, tmp_path_factory.mktemp("ckpt") / "m.pt", name="rt2dcnn")
+    return torch.load(path, weights_only=True), test.slice(0, 200)
+
+
+def test_checkpoints_with_recomputed_digests(kept_checkpoint, tmp_path_factory):
+    import copy
+
+    import torch
+
+    from contactbench.learned.checkpoint import load_checkpoint, weights_digest
+
+    content, recording = kept_checkpoint
+    folder = tmp_path_factory.mktemp("ckpt-fuzz")
+    kind = "checkpoint, edited, digest recomputed"
+    tensors = sorted(content["state_dict"])
+
+    @FUZZ
+    @given(data=st.data(), field=st.sampled_from(["n_channels", "classes", "binary", "representation", "params",
+                                                  "training", "tensor", "tensor", "tensor", "normalisation"]))
+    def check(data, field):
+        edited = copy.deepcopy(content)
+        if field == "tensor":
+            key = data.draw(st.sampled_from(tensors))
+            how = data.draw(st.sampled_from(["non-tensor", "reshape", "float64", "nan", "drop", "extra", "int"]))
+            tensor = edited["state_dict"][key]
+            edited["state_dict"].update({
+                "non-tensor": {key: data.draw(HOSTILE_VALUES)}, "reshape": {key: tensor.reshape(-1)},
+                "float64": {key: tensor.double()}, "nan": {key: tensor.clone().fill_(float("nan"))},
+                "extra": {"extra.weight": torch.zeros(2)}, "int": {key: tensor.to(torch.int64)}, "drop": {},
+            }[how])
+            if how == "drop":
+                del edited["state_dict"][key]
+        elif field == "params":
+            edited["params"][data.draw(st.sampled_from(sorted(edited["params"]) + ["nope"]))] = data.draw(
+                HOSTILE_VALUES)
+        elif field == "training":
+            edited["training"]["detector"] = data.draw(HOSTILE_VALUES)
+        else:
+            edited[field] = data.draw(HOSTILE_VALUES)
+        try:
+            edited["weights_sha256"] = weights_digest(edited["state_dict"])
+        except AttributeError:
+            pass  # a non-tensor: the digest cannot be taken, the loader must refuse it anyway
+        path = folder / "m.pt"
+        torch.save(edited, path)
+
+        def use():
+            detector = load_checkpoint(path)
+            decisions = detector.process(recording)
+            assert decisions.contact.shape == (recording.n_samples,)
+        _judge(kind, use)
+
+    check()
+
+
+@st.composite
+def protocol_texts(draw):
+    """Protocol TOML with hostile names, fold templates and selectors."""
+    import tomli_w
+
+    names = st.one_of(st.sampled_from(["../../../victim", "/etc/x", "a/b", "..", ".", "\x1b[2J", "ok", "x" * 300]),
+                      st.text(max_size=20))
+    content: dict = {"name": draw(names)}
+    if draw(st.booleans()):
+        content["leave_one_out"] = {"by": draw(st.sampled_from(["pose", "trial", "name", "robot", "link", "x"])),
+                                    "fold": draw(st.one_of(st.sampled_from(
+                                        ["{value}", "t{value}", "{value}{0}", "{value}{other}", "{value!r}",
+                                         "{value.__class__}", "{value[0]}", "{value:>9}", "{", "}"]),
+                                        st.text(alphabet="{}value!:.[]0x", max_size=12)))}
+    else:
+        content["fold"] = [{"name": draw(names), "train": {"name": draw(st.lists(st.sampled_from(["a4", "*", "t4"]),
+                                                                                  min_size=1, max_size=2))},
+                            "test": {draw(st.sampled_from(["name", "pose", "link", "contact", "not"])):
+                                     draw(st.one_of(st.lists(st.sampled_from(["t4", "a4", "1"]), max_size=2),
+                                                    st.booleans(), st.just({"name": ["a4"]}), st.just([7])))}}]
+    return tomli_w.dumps(content)
+
+
+def test_protocol_files_with_hostile_names_and_templates(tmp_path_factory, small_data, test_folder):
+    from contactbench.compare.protocols import load_protocol
+    from contactbench.data.dataset import Dataset, combine_datasets
+    from contactbench.data.recording import safe_name
+
+    folder = tmp_path_factory.mktemp("protocols")
+    both = combine_datasets(folder / "both", [Dataset.open(small_data), Dataset.open(test_folder)])
+    kind = "protocol TOML: hostile names, templates, selectors"
+
+    @FUZZ
+    @given(text=protocol_texts())
+    def check(text):
+        path = folder / "p.toml"
+        path.write_text(text)
+
+        def use():
+            protocol = load_protocol(str(path))
+            target = (folder / "reports" / safe_name(protocol.name)).resolve()
+            assert target.parent == (folder / "reports").resolve()
+            for fold in protocol.folds_for(both):  # a template names folds by {value} only
+                assert isinstance(fold.name, str) and "class" not in fold.name
+        _judge(kind, use)
+
+    check()
+
+
+@st.composite
+def config_bytes(draw):
+    """A --config TOML: valid-looking [params] with hostile values, non-UTF-8 bytes or deep nesting."""
+    import tomli_w
+
+    form = draw(st.sampled_from(["params", "params", "params", "bytes", "deep", "digits"]))
+    if form == "bytes":
+        return draw(st.binary(max_size=200))
+    if form == "digits":
+        return b"[params]\nthreshold_scale = " + b"9" * draw(st.integers(1, 6000)) + b"\n"
+    if form == "deep":
+        depth = draw(st.integers(1, 5000))
+        return b"[params]\nthreshold_scale = " + b"[" * depth + b"1" + b"]" * depth + b"\n"
+    names = ["threshold_scale", "dwell", "release", "bias_window", "payload_kg", "rule__k", "rule__floor",
+             "rule__thresholds", "estimator__gain", "estimator__discretization", "nope", "rule"]
+    values = st.one_of(st.floats(allow_nan=False, allow_infinity=False), st.integers(-2**63, 2**63 - 1),
+                       st.booleans(), st.text(max_size=8), st.lists(st.floats(0.01, 2e3), max_size=9),
+                       st.lists(st.lists(st.integers(0, 3), max_size=2), max_size=2))
+    params = draw(st.dictionaries(st.sampled_from(names), values, max_size=3))
+    detector = draw(st.sampled_from(["momentum", "momentum", "kalman", ""]))
+    return tomli_w.dumps({**({"detector": detector} if detector else {}), "params": params}).encode()
+
+
+def test_configs_of_any_content(tmp_path_factory):
+    from contactbench.compare import registry
+    from contactbench.compare.options import read_config
+
+    path = tmp_path_factory.mktemp("config") / "c.toml"
+    kind = "--config TOML: hostile values, non-UTF-8, deep nesting"
+
+    @FUZZ
+    @given(data=config_bytes())
+    def check(data):
+        path.write_bytes(data)
+
+        def use():
+            named, params = read_config(path)
+            detector = registry.make("momentum", **params)
+            detector.check_params()
+            assert 0 < detector.threshold_scale <= 1000
+        _judge(kind, use)
+
+    check()
+
+
+@st.composite
+def param_pairs(draw):
+    name = draw(st.sampled_from(["threshold_scale", "dwell", "release", "bias_window", "payload_kg", "rule__k",
+                                 "rule__thresholds", "estimator__gain", "hand", "nope", ""]))
+    raw = draw(st.one_of(
+        st.sampled_from(["1e32", "1e40", "1e308", "1e400", "-1", "NaN", "Infinity", "[1,2]", "[]", "{}", "null",
+                         "true", "9" * 5000, "[" * 60_000 + "]" * 60_000, "[[[[[[1]]]]]]", '"x"', "0.5", "3"]),
+        st.text(alphabet="0123456789.-+e[]{},:\"naflsetru ", max_size=20)))
+    return f"{name}={raw}"
+
+
+def test_param_values_of_any_json(tmp_path_factory):
+    from contactbench.compare import registry
+    from contactbench.compare.options import parse_params
+
+    kind = "--param JSON: huge numbers, deep nesting, wrong types"
+
+    @FUZZ
+    @given(pair=param_pairs())
+    def check(pair):
+        def use():
+            detector = registry.make("momentum", **parse_params([pair]))
+            detector.check_params()
+            assert 0 < detector.threshold_scale <= 1000 and 1 <= detector.dwell <= 10_000
+        _judge(kind, use)
+
+    check()
+
+
+def test_run_folders_with_symbolic_links(tmp_path_factory, small_data, test_folder):
+    from contactbench.compare.harness import RUN_FILES, RunConfig, run
+
+    folder = tmp_path_factory.mktemp("linked")
+    made = folder / "made"
+    run(RunConfig(detectors=["franka-threshold"], protocol="user-split", data=str(small_data), out=str(made),
+                  train=[str(small_data)], test=[str(test_folder)], target_far=None))
+    victim = folder / "victim"
+    kind = "run folder with symbolic links (report, run)"
+    candidates = sorted(RUN_FILES - {".compare-run.lock"}) + ["jobs/*"]
+
+    @SLOWER
+    @given(links=st.sets(st.sampled_from(candidates), max_size=3), command=st.sampled_from(["report", "run"]))
+    def check(links, command):
+        out = folder / "run"
+        shutil.rmtree(out, ignore_errors=True)
+        shutil.rmtree(victim, ignore_errors=True)
+        shutil.copytree(made, out, symlinks=True)
+        (victim / "jobs").mkdir(parents=True)
+        (victim / "precious.txt").write_text("precious")
+        for name in links:
+            target = next((out / "jobs").glob("*.json")) if name == "jobs/*" else out / name
+            if target.is_dir():
+                shutil.rmtree(target)
+                os.symlink(victim / "jobs", target, target_is_directory=True)
+            else:
+                target.unlink(missing_ok=True)
+                os.symlink(victim / "precious.txt", target)
+        before = sorted(str(p) for p in victim.rglob("*"))
+        args = ["report", str(out)] if command == "report" else [
+            "run", "-d", "franka-threshold", "--train", str(small_data), "--test", str(test_folder), "--out", str(out),
+            "--no-tune"]
+        with _no_hang(kind):
+            result = runner.invoke(app, args)
+        if sorted(str(p) for p in victim.rglob("*")) != before or (victim / "precious.txt").read_text() != "precious":
+            _outcome(kind, "outside write")
+            raise AssertionError((links, command, result.output))
+        if result.exit_code not in (0, 2) or (result.exception and not isinstance(result.exception, SystemExit)):
+            _outcome(kind, "crash")
+            raise AssertionError((links, command, result.output))
+        if links and result.exit_code == 0:
+            _outcome(kind, "bad accept")
+            raise AssertionError((links, command, result.output))
+        _outcome(kind, "clean error" if result.exit_code == 2 else "accepted valid")
+
+    check()
+
+
+def test_bags_with_hostile_label_and_joint_values(tmp_path_factory, real_trials):
+    from bag_writers import write_label_bag
+    from contactbench.data.importers import find_sources
+
+    folder = tmp_path_factory.mktemp("bags")
+    base = real_trials["a4"].slice(0, 40)
+    kind = "bag with hostile label values"
+
+    @SLOWER
+    @given(topic=st.sampled_from(["/contact", "/gesture"]),
+           values=st.tuples(st.integers(-2**63, 2**63 - 1), st.sampled_from([0, 1, 2, 3, 4, -1, 5, 2**40, -2**63]),
+                            st.integers(-5, 5)))
+    def check(topic, values):
+        bag = folder / "bag"
+        shutil.rmtree(bag, ignore_errors=True)
+        write_label_bag(bag, base, topic, values)
+
+        def use():
+            [(source, reader)] = find_sources([bag])
+            for recording in reader(source):
+                assert recording.contact is None or set(np.unique(recording.contact)) <= {0, 1}
+                assert recording.gesture is None or set(np.unique(recording.gesture)) <= {0, 1, 2, 3, 4}
+                allowed = {0, 1} if topic == "/contact" else {0, 1, 2, 3, 4}
+                assert set(values) <= allowed  # accepted only when every label was in range
+        _judge(kind, use)
+
+    check()
+
+
+@st.composite
+def confused_indexes(draw, document):
+    """dataset.json with one field (labels included) of another type or a hostile value."""
+    import copy
+
+    document = copy.deepcopy(document)
+    entry = document["recordings"][0]
+    where = draw(st.sampled_from(["entry", "entry", "labels", "document"]))
+    target = {"entry": entry, "labels": entry["labels"], "document": document}[where]
+    key = draw(st.sampled_from(sorted(target) + ["extra", "gesture_events"]))
+    if draw(st.integers(0, 5)) == 0 and key in target:
+        del target[key]
+    else:
+        target[key] = draw(HOSTILE_VALUES)
+    return document
+
+
+def test_dataset_index_type_confusion(tmp_path_factory, small_data):
+    from contactbench.data.dataset import Dataset
+
+    folder = tmp_path_factory.mktemp("confused")
+    shutil.copytree(small_data, folder / "d")
+    document = json.loads((small_data / "dataset.json").read_text())
+    kind = "dataset.json type confusion (entries, labels)"
+
+    @FUZZ
+    @given(edited=confused_indexes(document))
+    def check(edited):
+        (folder / "d" / "dataset.json").write_text(json.dumps(edited))
+
+        def use():
+            dataset = Dataset.open(folder / "d")
+            for entry in dataset.entries:
+                recording = dataset.load(entry)
+                assert (recording.name, recording.n_samples) == (entry.name, entry.n_samples)
+                assert isinstance(entry.labels.get("contact_events", 0), int)
+        _judge(kind, use)
+
+    check()

@@ -346,3 +346,15 @@ def test_imported_metadata_keeps_the_source_file_name_only(tmp_path):
     assert dataset.load("a4").meta.source == trial_csv("a4").name
     data = (tmp_path / "d" / "a4.mcap").read_bytes() + (tmp_path / "d" / "dataset.json").read_bytes()
     assert str(trial_csv("a4").parent).encode() not in data
+
+
+def test_an_integer_beyond_any_float_is_a_clean_error(tmp_path):
+    """Found by the --config fuzzing: a 330-digit integer in TOML made the range check raise OverflowError."""
+    from contactbench.compare import registry
+
+    with pytest.raises(ContactbenchError, match="threshold_scale .* must be finite"):
+        registry.make("momentum", threshold_scale=10**400)
+    config = tmp_path / "c.toml"
+    config.write_text("[params]\nthreshold_scale = " + "9" * 400 + "\n")
+    refused(["fit", "momentum", "--train", str(tmp_path), "--out", str(tmp_path / "m.json"), "--config", str(config)],
+            "must be finite")
