@@ -896,18 +896,19 @@ def protocol_texts(draw):
     names = st.one_of(st.sampled_from(["../../../victim", "/etc/x", "a/b", "..", ".", "\x1b[2J", "ok", "x" * 300]),
                       st.text(max_size=20))
     content: dict = {"name": draw(names)}
-    if draw(st.booleans()):
-        content["leave_one_out"] = {"by": draw(st.sampled_from(["pose", "trial", "name", "robot", "link", "x"])),
-                                    "fold": draw(st.one_of(st.sampled_from(
+    if draw(st.booleans()):  # by name: one fold per recording (a4, t4), the others make none or an error
+        content["leave_one_out"] = {"by": draw(st.sampled_from(["name", "name", "pose", "trial", "link", "x"])),
+                                    "fold": draw(st.one_of(st.sampled_from(["{value}", "x-{value}-y"]), st.sampled_from(
                                         ["{value}", "t{value}", "{value}{0}", "{value}{other}", "{value!r}",
                                          "{value.__class__}", "{value[0]}", "{value:>9}", "{", "}"]),
                                         st.text(alphabet="{}value!:.[]0x", max_size=12)))}
     else:
         content["fold"] = [{"name": draw(names), "train": {"name": draw(st.lists(st.sampled_from(["a4", "*", "t4"]),
                                                                                   min_size=1, max_size=2))},
-                            "test": {draw(st.sampled_from(["name", "pose", "link", "contact", "not"])):
-                                     draw(st.one_of(st.lists(st.sampled_from(["t4", "a4", "1"]), max_size=2),
-                                                    st.booleans(), st.just({"name": ["a4"]}), st.just([7])))}}]
+                            "test": draw(st.one_of(st.just({"name": ["t4"]}), st.dictionaries(
+                                st.sampled_from(["name", "pose", "link", "contact", "not"]),
+                                st.one_of(st.lists(st.sampled_from(["t4", "a4", "1"]), max_size=2), st.booleans(),
+                                          st.just({"name": ["a4"]}), st.just([7])), min_size=1, max_size=2)))}]
     return tomli_w.dumps(content)
 
 
