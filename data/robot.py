@@ -212,9 +212,39 @@ class RobotModel:
         for inertia in self.model.inertias:
             digest.update(np.asarray(inertia.toDynamicParameters(), dtype=np.float64).tobytes())
         digest.update(np.asarray(self.model.armature).tobytes())
-        if self.friction is not None:
+        if isinstance(self.friction, GazFriction):
             digest.update(np.concatenate([self.friction.p1, self.friction.p2, self.friction.p3]).tobytes())
+        elif self.friction is not None:  # an identified law (`contactbench.data.identified.FrictionLaw`)
+            digest.update(self.friction.digest())
         return digest.hexdigest()
+
+    def with_dynamics(self, identified) -> RobotModel:
+        """A copy on identified link parameters and friction (`contactbench.data.identified.IdentifiedDynamics`).
+
+        Bodies 1..n take the identified dynamic parameters. When this model's hand state differs from
+        the identification's, the nominal hand's parameters are added to (or taken from) the last body,
+        so a file identified without the hand serves recordings with it.
+        """
+        import pinocchio as pin
+
+        from contactbench.data.identified import DynamicsFileError
+
+        if identified.n_joints != self.n_joints:
+            raise DynamicsFileError(
+                f"identified dynamics of {identified.n_joints} joints, model {self.name} has {self.n_joints}")
+        model = copy.deepcopy(self.model)
+        inertias = np.array(identified.inertias)
+        spec = ROBOTS.get(identified.robot)
+        hand = not self.name.split("+")[0].endswith("-nohand")
+        if spec is not None and hand != identified.hand and spec.bare_link:
+            with_hand = RobotModel.for_robot(spec, hand=True, friction=False).model.inertias[self.n_joints]
+            bare = RobotModel.for_robot(spec, hand=False, friction=False).model.inertias[self.n_joints]
+            sign = 1.0 if hand else -1.0
+            inertias[-1] += sign * (with_hand.toDynamicParameters() - bare.toDynamicParameters())
+        for j in range(1, model.njoints):
+            model.inertias[j] = pin.Inertia.FromDynamicParameters(inertias[j - 1])
+        return RobotModel(model, friction=identified.friction, name=f"{self.name}+identified-{identified.sha256[:8]}",
+                          urdf=self.urdf)
 
     def without_friction(self) -> RobotModel:
         """The same rigid body with no friction model."""
@@ -276,6 +306,12 @@ class RobotModel:
             return zeros, zeros, zeros, zeros
         f = self.friction
         return f.p1, f.p2, f.p3, np.asarray(f._offset)
+
+    @cached_property
+    def friction_viscous(self) -> np.ndarray | None:
+        """The viscous coefficients (Nm s/rad) of an identified friction law, None when it has none."""
+        viscous = getattr(self.friction, "viscous", None)
+        return None if viscous is None or not np.any(viscous) else np.asarray(viscous)
 
     def friction_torque(self, dq: np.ndarray) -> np.ndarray:
         """Link-side friction tau_f(dq), zeros without a friction model."""
@@ -389,6 +425,8 @@ def sample_terms(model: RobotModel, q: np.ndarray, dq: np.ndarray, data) -> tupl
     matrix_product(coriolis(model.model, data, q, dq).T, dq, ctdq)
     g = gravity(model.model, data, q)
     gaz_friction(dq, *model.friction_parameters, tau_f)
+    if model.friction_viscous is not None:
+        tau_f += model.friction_viscous * dq
     return M, ctdq, g, tau_f
 
 

@@ -51,6 +51,9 @@ class ObserverDetector(Detector):
         Hysteresis: contact ends when the score drops below this fraction of the threshold.
     dwell : int
         Samples the score must stay above threshold before contact is declared.
+    dynamics : str, optional
+        An identified-dynamics file (``compare identify``) the nominal model is replaced by
+        (`contactbench.data.identified`); None runs on the nominal URDF and friction table.
 
     Attributes
     ----------
@@ -64,13 +67,13 @@ class ObserverDetector(Detector):
     _constraints = {
         "estimator": instance(ResidualEstimator), "rule": instance(DecisionRule), "hand": OPTIONAL_BOOLEAN,
         "payload_kg": number(0.0, none=True), "bias_window": positive(), "threshold_scale": positive(),
-        "release": number(0.0, 1.0, open_low=True), "dwell": number(1, integer=True),
+        "release": number(0.0, 1.0, open_low=True), "dwell": number(1, integer=True), "dynamics": instance(str),
     }
 
     def __init__(
         self, *, estimator: ResidualEstimator | None = None, rule: DecisionRule | None = None,
         hand: bool | None = None, payload_kg: float | None = None, bias_window: float = 0.3,
-        threshold_scale: float = 1.0, release: float = 1.0, dwell: int = 1,
+        threshold_scale: float = 1.0, release: float = 1.0, dwell: int = 1, dynamics: str | None = None,
     ):
         self.estimator = estimator
         self.rule = rule
@@ -80,6 +83,7 @@ class ObserverDetector(Detector):
         self.threshold_scale = threshold_scale
         self.release = release
         self.dwell = dwell
+        self.dynamics = dynamics
 
     @classmethod
     def _test_params(cls) -> dict[str, Any]:
@@ -90,11 +94,18 @@ class ObserverDetector(Detector):
         self.check_params()
 
     def model_for(self, meta: RecordingMeta):
-        """The nominal robot model of a recording (its metadata, with this detector's hand/payload overrides)."""
+        """The robot model of a recording: the nominal one of its metadata (with this detector's hand/payload
+        overrides), on the identified ``dynamics`` file when one is given."""
         from contactbench.data.robot import RobotModel
 
         overrides = {"hand": self.hand, "payload_kg": self.payload_kg}
-        return RobotModel.for_recording(dataclasses.replace(meta, **{k: v for k, v in overrides.items() if v is not None}))
+        given = {k: v for k, v in overrides.items() if v is not None}
+        model = RobotModel.for_recording(dataclasses.replace(meta, **given))
+        if self.dynamics is None:
+            return model
+        from contactbench.data.identified import identified_model
+
+        return identified_model(model, self.dynamics)
 
     def make_estimator(self) -> ResidualEstimator:
         """A fresh, unstarted copy of the estimator (started on a model by its `reset`)."""

@@ -239,6 +239,14 @@ class MomentumObserver(ResidualEstimator):
         # the hot path of streaming: three Pinocchio calls and one compiled step (`run` has its own loop)
         crba, coriolis, gravity, stream_step = _momentum_kernels()
         out = np.empty(len(self._gain))
+        if self.model.friction_viscous is not None:  # an identified law with a viscous term: the shared terms
+            from contactbench.data.robot import sample_terms
+            from contactbench.observers.kernels import momentum_step
+
+            M, ctdq, g, tau_f = sample_terms(self.model, q, dq, self._data)
+            momentum_step(M, ctdq, g, tau_f, np.ascontiguousarray(dq, dtype=np.float64), tau_J, self._use_friction, dt,
+                          self._gain, self._exact, self._state, out)
+            return out
         model, data = self.model.model, self._data
         stream_step(crba(model, data, q), coriolis(model, data, q, dq), gravity(model, data, q), dq, tau_J,
                     self._settings, dt, self._state, out)

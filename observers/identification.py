@@ -1,0 +1,435 @@
+"""Dynamics identification from contact-free recordings with motion.
+
+What a lab does before it trusts a residual (Gaz et al., RA-L 4(4) 2019, on exactly the
+exciting trajectory of their public log; Gautier and Khalil's base parameters): from
+``tau_J = Y(q, dq, ddq) pi + tau_f(dq)``,
+
+1. **signals**: velocity and torque through a zero-phase Butterworth filter (`scipy.signal.filtfilt`,
+   offline as identification is), acceleration as the time derivative of the filtered velocity,
+   on a modest subsample of each recording;
+2. **regressor**: Pinocchio's ``computeJointTorqueRegressor`` stacked over samples, (N n, 10 n);
+3. **base parameters**: the columns a QR decomposition with column pivoting of a regressor at
+   random states keeps (rank from a relative tolerance), beta = pi_b + K pi_d, fitted by least
+   squares together with a Coulomb + viscous + offset friction, with a weak ridge towards the
+   nominal model; the excitation's condition number is that of the data's base regressor;
+4. **feasible link parameters**: per body ``m = exp(a)``, CoM inside a box around the nominal one
+   (``tanh``), rotational inertia about the CoM ``tr(S) I - S`` with ``S = L L^T`` positive definite
+   (the second-moment parametrisation: positive definite and satisfying the triangle inequality by
+   construction), fitted by `scipy.optimize.least_squares` to the base estimate in the base
+   regressor's metric plus a small penalty towards the nominal URDF; the last body's extra mass
+   over the nominal one is reported as the payload;
+5. **friction** per joint on the feasible model's residual torque: the Gaz sigmoid (with a free
+   offset) and Coulomb + viscous + offset, chosen by the error on the last fifth of the fitting part.
+
+`identify` returns an `Identification` with the `IdentifiedDynamics` to keep
+(`contactbench.data.identified`), the friction-only fit and the validation table.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from contactbench.data.errors import ContactbenchError
+from contactbench.data.identified import COULOMB_SLOPE, MIN_INERTIA, FrictionLaw, IdentifiedDynamics
+from contactbench.data.recording import Recording
+from contactbench.data.robot import RobotModel
+
+
+class IdentificationError(ContactbenchError, ValueError):
+    """Recordings that cannot be identified from (too short, no motion, wrong robot)."""
+
+
+@dataclass(frozen=True)
+class Signals:
+    """Filtered signals of one recording part: t (N,), q, dq, ddq, tau (N, n)."""
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    ddq: np.ndarray
+    tau: np.ndarray
+
+    @property
+    def n_samples(self) -> int:
+        return len(self.t)
+
+    def subsample(self, step: int) -> Signals:
+        return Signals(*(a[::step] for a in (self.t, self.q, self.dq, self.ddq, self.tau)))
+
+    @staticmethod
+    def concatenate(parts: list[Signals]) -> Signals:
+        return Signals(*(np.concatenate([getattr(p, f) for p in parts]) for f in ("t", "q", "dq", "ddq", "tau")))
+
+
+def filtered_signals(t: np.ndarray, q: np.ndarray, dq: np.ndarray, tau: np.ndarray, *, cutoff: float = 20.0,
+                     order: int = 4) -> Signals:
+    """Zero-phase filtered q, dq, tau and ddq = d(filtered dq)/dt.
+
+    Parameters
+    ----------
+    t : ndarray (N,)
+        Time, s (irregular steps are fine for the derivative; the filter takes the median rate).
+    cutoff : float
+        Butterworth cut-off, Hz (capped below the Nyquist rate).
+    order : int
+        Filter order (applied forwards and backwards: no lag, twice the roll-off).
+    """
+    from scipy.signal import butter, filtfilt
+
+    fs = 1.0 / float(np.median(np.diff(t)))
+    b, a = butter(order, min(cutoff, 0.45 * fs) / (fs / 2.0))
+    padlen = 3 * max(len(a), len(b))
+    if len(t) <= padlen + 1:
+        raise IdentificationError(f"a part of {len(t)} samples is too short to filter (needs more than {padlen + 1})")
+    q_f, dq_f, tau_f = (filtfilt(b, a, x, axis=0) for x in (q, dq, tau))
+    ddq = np.gradient(dq_f, t, axis=0)
+    return Signals(t=np.asarray(t, dtype=np.float64), q=q_f, dq=dq_f, ddq=ddq, tau=tau_f)
+
+
+def recording_parts(recording: Recording, validate: float, **filter_options) -> tuple[Signals, Signals | None]:
+    """The fitting part (first 1 - ``validate``) and validation part (the rest) of a recording, each filtered."""
+    n = recording.n_samples
+    cut = int(round(n * (1.0 - validate)))
+    parts = []
+    for start, stop in ((0, cut), (cut, n)):
+        if stop - start == 0:
+            parts.append(None)
+            continue
+        parts.append(filtered_signals(recording.t[start:stop], recording.q[start:stop], recording.dq[start:stop],
+                                      recording.tau_J[start:stop], **filter_options))
+    if parts[0] is None:
+        raise IdentificationError(f"recording {recording.name!r}: nothing left to fit on with --validate {validate}")
+    return parts[0], parts[1]
+
+
+# ------------------------------------------------------------------ regressor
+def regressor(model: RobotModel, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
+    """Pinocchio's joint torque regressor stacked over samples, (N n, 10 n): rows sample-major."""
+    import pinocchio as pin
+
+    data = model.create_data()
+    n = model.n_joints
+    out = np.empty((len(q) * n, 10 * n))
+    for k in range(len(q)):
+        out[k * n:(k + 1) * n] = pin.computeJointTorqueRegressor(model.model, data, q[k], dq[k], ddq[k])
+    return out
+
+
+def link_parameters(model: RobotModel) -> np.ndarray:
+    """The model's dynamic parameters of bodies 1..n, (n, 10) (Pinocchio's order)."""
+    return np.array([model.model.inertias[j].toDynamicParameters() for j in range(1, model.model.njoints)])
+
+
+@dataclass(frozen=True)
+class BaseParameters:
+    """Base parameters: ``beta = pi[base] + K pi[dependent]`` (indices into the 10 n stacked parameters)."""
+
+    base: np.ndarray
+    dependent: np.ndarray
+    K: np.ndarray
+
+    @property
+    def rank(self) -> int:
+        return len(self.base)
+
+    def matrix(self, n_parameters: int) -> np.ndarray:
+        """The (rank, 10 n) map from the stacked link parameters to the base parameters."""
+        B = np.zeros((self.rank, n_parameters))
+        B[np.arange(self.rank), self.base] = 1.0
+        B[:, self.dependent] = self.K
+        return B
+
+
+def base_parameters(model: RobotModel, *, samples: int = 60, tolerance: float = 1e-8, seed: int = 0) -> BaseParameters:
+    """The base parameters of a model: QR with column pivoting of its regressor at random states.
+
+    The structure (which combinations of link parameters affect the torques) does not depend on
+    the data, so it is taken at ``samples`` random positions within the joint limits, velocities
+    and accelerations; a column is independent when its pivot exceeds ``tolerance`` times the largest.
+    """
+    from scipy.linalg import qr, solve_triangular
+
+    rng = np.random.default_rng(seed)
+    lower, upper = model.model.lowerPositionLimit, model.model.upperPositionLimit
+    lower = np.where(np.isfinite(lower), lower, -math.pi)
+    upper = np.where(np.isfinite(upper), upper, math.pi)
+    n = model.n_joints
+    q = rng.uniform(lower, upper, (samples, n))
+    W = regressor(model, q, rng.normal(0, 1.5, (samples, n)), rng.normal(0, 5.0, (samples, n)))
+    _, R, P = qr(W, mode="economic", pivoting=True)
+    d = np.abs(np.diag(R))
+    rank = int(np.sum(d > tolerance * d[0]))
+    K = solve_triangular(R[:rank, :rank], R[:rank, rank:])
+    K[np.abs(K) < 1e-10] = 0.0
+    return BaseParameters(base=P[:rank], dependent=P[rank:], K=K)
+
+
+# ------------------------------------------------------------------ friction
+def _sigmoid(x: np.ndarray) -> np.ndarray:
+    return 1.0 / (1.0 + np.exp(np.clip(-x, -700.0, 700.0)))
+
+
+def _coulomb_basis(dq: np.ndarray) -> np.ndarray:
+    """Columns [tanh(dq / 0.02), dq, 1] of one joint, (N, 3)."""
+    return np.column_stack([np.tanh(dq * COULOMB_SLOPE / 2.0), dq, np.ones_like(dq)])
+
+
+def fit_coulomb_viscous(dq: np.ndarray, residual: np.ndarray) -> np.ndarray:
+    """Least-squares (f_c, f_v, f_o) of ``f_c tanh(dq / 0.02) + f_v dq + f_o`` for one joint."""
+    return np.linalg.lstsq(_coulomb_basis(dq), residual, rcond=None)[0]
+
+
+def fit_gaz(dq: np.ndarray, residual: np.ndarray, start: tuple[float, float, float] | None = None) -> np.ndarray:
+    """Least-squares (p1, p2, p3, offset) of ``p1 sigmoid(p2 (dq + p3)) - offset`` for one joint (Gaz et al. 2019)."""
+    from scipy.optimize import least_squares
+
+    p1, p2, p3 = start or (max(float(np.ptp(residual)) / 2.0, 0.1), 10.0, 0.0)
+    p1, p2, p3 = min(max(p1, 1e-3), 49.0), min(max(p2, 0.6), 190.0), min(max(p3, -0.49), 0.49)
+    offset = p1 * float(np.mean(_sigmoid(p2 * (dq + p3)))) - float(np.mean(residual))
+
+    def error(x):
+        return x[0] * _sigmoid(x[1] * (dq + x[2])) - x[3] - residual
+
+    result = least_squares(error, [p1, p2, p3, offset], bounds=([0.0, 0.5, -0.5, -np.inf], [50.0, 200.0, 0.5, np.inf]),
+                           x_scale=[0.5, 10.0, 0.05, 0.5])
+    return result.x
+
+
+def fit_friction(dq: np.ndarray, residual: np.ndarray, *, gaz_start: FrictionLaw | None = None,
+                 select: float = 0.2) -> tuple[FrictionLaw, dict[str, list[float]]]:
+    """Per joint, both friction laws on ``residual`` (N, n) = tau - rigid-body torque; the better on the last
+    ``select`` fraction (fitted on the rest) is refitted on all samples. Returns the law and each law's
+    selection RMS per joint (Nm)."""
+    n_samples, n = dq.shape
+    cut = int(n_samples * (1.0 - select))
+    columns: dict[str, list[float]] = {k: [] for k in ("p1", "p2", "p3", "offset", "viscous")}
+    kinds, errors = [], {"gaz": [], "coulomb-viscous": []}
+    for j in range(n):
+        x, r = dq[:, j], residual[:, j]
+        start = None if gaz_start is None else (gaz_start.p1[j], gaz_start.p2[j], gaz_start.p3[j])
+        gaz = fit_gaz(x[:cut], r[:cut], start)
+        cv = fit_coulomb_viscous(x[:cut], r[:cut])
+        e_gaz = _rms(gaz[0] * _sigmoid(gaz[1] * (x[cut:] + gaz[2])) - gaz[3] - r[cut:])
+        e_cv = _rms(_coulomb_basis(x[cut:]) @ cv - r[cut:])
+        errors["gaz"].append(e_gaz)
+        errors["coulomb-viscous"].append(e_cv)
+        if e_gaz <= e_cv:
+            p1, p2, p3, offset = fit_gaz(x, r, tuple(gaz[:3]))
+            values, kind = (p1, p2, p3, offset, 0.0), "gaz"
+        else:
+            fc, fv, fo = fit_coulomb_viscous(x, r)
+            values, kind = (2.0 * fc, COULOMB_SLOPE, 0.0, fc - fo, fv), "coulomb-viscous"
+        for key, value in zip(columns, values):
+            columns[key].append(float(value))
+        kinds.append(kind)
+    return FrictionLaw(**columns, kinds=tuple(kinds)), errors
+
+
+def _rms(x: np.ndarray, axis=None) -> np.ndarray:
+    return np.sqrt(np.mean(np.square(x), axis=axis))
+
+
+# --------------------------------------------------------------- feasibility
+def _body_parameters(x: np.ndarray, nominal_com: np.ndarray, com_bound: float) -> np.ndarray:
+    """10 dynamic parameters per body, (n, 10), from the unconstrained (log m, u (3), L (6)) of each, x (n, 10)."""
+    m = np.exp(np.clip(x[:, 0], -40.0, 8.0))
+    c = nominal_com + com_bound * np.tanh(x[:, 1:4])
+    L = np.zeros((len(x), 3, 3))
+    diagonal = np.exp(np.clip(x[:, [4, 6, 9]], -40.0, 8.0))
+    L[:, 0, 0], L[:, 1, 1], L[:, 2, 2] = diagonal.T
+    L[:, 1, 0], L[:, 2, 0], L[:, 2, 1] = x[:, 5], x[:, 7], x[:, 8]
+    S = L @ np.swapaxes(L, 1, 2) + MIN_INERTIA * np.eye(3)
+    cc = np.einsum("bi,bj->bij", c, c)
+    eye = np.eye(3)[None]
+    inertia = (np.trace(S, axis1=1, axis2=2)[:, None, None] * eye - S
+               + m[:, None, None] * (np.trace(cc, axis1=1, axis2=2)[:, None, None] * eye - cc))
+    return np.column_stack([m, m[:, None] * c, inertia[:, 0, 0], inertia[:, 0, 1], inertia[:, 1, 1], inertia[:, 0, 2],
+                            inertia[:, 1, 2], inertia[:, 2, 2]])
+
+
+def _body_start(parameters: np.ndarray) -> np.ndarray:
+    """The unconstrained coordinates of a feasible body's parameters (the nominal CoM: u = 0)."""
+    from contactbench.data.identified import rotational_inertia_at_com
+
+    inertia = rotational_inertia_at_com(parameters)
+    S = 0.5 * np.trace(inertia) * np.eye(3) - inertia - MIN_INERTIA * np.eye(3)
+    w, V = np.linalg.eigh(S)
+    S = (V * np.maximum(w, 1e-6)) @ V.T
+    L = np.linalg.cholesky(S)
+    return np.array([math.log(parameters[0]), 0.0, 0.0, 0.0, math.log(L[0, 0]), L[1, 0], math.log(L[1, 1]),
+                     L[2, 0], L[2, 1], math.log(L[2, 2])])
+
+
+def feasible_parameters(nominal: np.ndarray, B: np.ndarray, beta: np.ndarray, metric: np.ndarray, *,
+                        com_bound: float = 0.05, prior: float = 1e-4, max_evaluations: int = 100) -> np.ndarray:
+    """Physically feasible link parameters (n, 10) whose base parameters ``B pi`` come closest to ``beta``.
+
+    Minimises ``|metric (B pi - beta)|^2 + prior |(pi - pi_nominal) / scale|^2`` over the feasible
+    parametrisation (module docstring), from the nominal parameters; ``metric`` is the base regressor's R
+    factor over the square root of its row count, so the first term is the mean squared torque change.
+    """
+    from scipy.optimize import least_squares
+
+    n = nominal.shape[0]
+    coms = nominal[:, 1:4] / nominal[:, :1]
+    scale = np.maximum(np.abs(nominal), np.array([0.1, 0.01, 0.01, 0.01, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3]))
+    flat_nominal = nominal.reshape(-1)
+
+    def parameters(x):
+        return _body_parameters(x.reshape(n, 10), coms, com_bound).reshape(-1)
+
+    top = metric @ B
+    bottom = math.sqrt(prior) / scale.reshape(-1)
+
+    def residual(x):
+        pi = parameters(x)
+        return np.concatenate([top @ pi - metric @ beta, bottom * (pi - flat_nominal)])
+
+    def jacobian(x):
+        # bodies are independent: perturbing coordinate k of every body at once gives d pi / d x block by block
+        x = x.reshape(n, 10)
+        base = _body_parameters(x, coms, com_bound)
+        blocks = np.zeros((n, 10, 10))
+        for k in range(10):
+            h = 1e-7 * max(1.0, float(np.max(np.abs(x[:, k]))))
+            moved = x.copy()
+            moved[:, k] += h
+            blocks[:, :, k] = (_body_parameters(moved, coms, com_bound) - base) / h
+        from scipy.linalg import block_diag
+
+        dpi = block_diag(*blocks)
+        return np.vstack([top @ dpi, bottom[:, None] * dpi])
+
+    x0 = np.concatenate([_body_start(body) for body in nominal])
+    result = least_squares(residual, x0, jac=jacobian, method="trf", max_nfev=max_evaluations)
+    return parameters(result.x).reshape(n, 10)
+
+
+# ---------------------------------------------------------------- the fit
+@dataclass
+class Identification:
+    """The outcome of `identify`: the model to keep, the friction-only fit and the figures."""
+
+    dynamics: IdentifiedDynamics
+    friction_only: FrictionLaw
+    table: dict[str, list[float]]
+    figures: dict[str, Any] = field(default_factory=dict)
+
+
+def predict(model: RobotModel, signals: Signals) -> np.ndarray:
+    """Model torque ``rnea(q, dq, ddq) + tau_f(dq)`` per sample, (N, n) Nm."""
+    data = model.create_data()
+    out = np.array([model.inverse_dynamics(q, dq, ddq, data) for q, dq, ddq in zip(signals.q, signals.dq, signals.ddq)])
+    return out + model.friction_torque(signals.dq)
+
+
+def identify(recordings: list[Recording], *, validate: float = 0.3, max_samples: int = 6000, cutoff: float = 20.0,
+             ridge: float = 1e-6, prior: float = 1e-4, com_bound: float = 0.05, nominal: RobotModel | None = None,
+             seed: int = 0) -> Identification:
+    """Identify a robot's dynamics from contact-free recordings with motion.
+
+    Parameters
+    ----------
+    recordings : list of Recording
+        One robot, one hand state; each is split in time: the first ``1 - validate`` fits, the rest validates.
+    validate : float
+        Held-back fraction of every recording, in [0, 0.9] (0: no validation figures).
+    max_samples : int
+        Samples (over all recordings) the fit uses: each fitting part is subsampled evenly.
+    cutoff : float
+        Zero-phase filter cut-off, Hz (`filtered_signals`).
+    ridge : float
+        Weight of the pull of the base parameters towards the nominal ones (Nm^2 per unit change,
+        relative to the mean squared torque).
+    prior, com_bound
+        `feasible_parameters`.
+    nominal : RobotModel, optional
+        The nominal model (default: the first recording's, with the table's friction).
+    """
+    started = time.process_time()
+    if not recordings:
+        raise IdentificationError("no recordings to identify from")
+    if not 0.0 <= validate <= 0.9:
+        raise IdentificationError(f"validate must be in [0, 0.9], got {validate}")
+    metas = {(r.meta.robot, r.meta.urdf, r.meta.hand, float(r.meta.payload_kg)) for r in recordings}
+    if len(metas) > 1:
+        raise IdentificationError(f"recordings of different robots or hands: {sorted(map(str, metas))}")
+    for recording in recordings:
+        if recording.contact is not None and np.any(recording.contact):
+            raise IdentificationError(f"recording {recording.name!r} has contact: identify needs contact-free motion")
+    nominal = nominal or RobotModel.for_recording(recordings[0].meta)
+    n = nominal.n_joints
+    parts = [recording_parts(r, validate, cutoff=cutoff) for r in recordings]
+    fit_all = Signals.concatenate([p[0] for p in parts])
+    step = max(1, int(math.ceil(fit_all.n_samples / max_samples)))
+    fit = Signals.concatenate([p[0].subsample(step) for p in parts])
+    if np.max(np.abs(fit.dq)) < 0.05:
+        raise IdentificationError("the recordings hardly move (|dq| < 0.05 rad/s): nothing to identify from")
+    nominal_parameters = link_parameters(nominal)
+    structure = base_parameters(nominal, seed=seed)
+    B = structure.matrix(10 * n)
+    W = regressor(nominal, fit.q, fit.dq, fit.ddq)
+    W_b = W[:, structure.base]  # W[:, dependent] = W_b K for every state
+    rows = W_b.shape[0]
+    y = fit.tau.reshape(-1)
+
+    # base parameters with a Coulomb + viscous + offset friction, a weak ridge towards the nominal model
+    F = np.zeros((rows, 3 * n))
+    for j in range(n):
+        F[j::n, 3 * j:3 * j + 3] = _coulomb_basis(fit.dq[:, j])
+    beta_nominal = B @ nominal_parameters.reshape(-1)
+    column_scale = np.maximum(np.linalg.norm(np.hstack([W_b, F]), axis=0) / math.sqrt(rows), 1e-9)
+    A = np.vstack([np.hstack([W_b, F]) / column_scale,
+                   math.sqrt(ridge * rows) * np.eye(structure.rank + 3 * n)[:structure.rank]])
+    target = np.concatenate([y - W_b @ beta_nominal, np.zeros(structure.rank)])
+    solution = np.linalg.lstsq(A, target, rcond=None)[0] / column_scale
+    beta = beta_nominal + solution[:structure.rank]
+    condition = float(np.linalg.cond(W_b / np.maximum(np.linalg.norm(W_b, axis=0), 1e-12)))
+
+    # feasible link parameters in the base regressor's metric
+    from scipy.linalg import qr
+
+    friction_cv = (F @ solution[structure.rank:]).reshape(-1, n)
+    R = qr(W_b, mode="r")[0][:structure.rank]
+    feasible = feasible_parameters(nominal_parameters, B, beta, R / math.sqrt(rows), com_bound=com_bound, prior=prior)
+    rigid_torque = (W @ feasible.reshape(-1)).reshape(-1, n)
+    gaz_start = nominal.friction
+    friction, selection = fit_friction(fit.dq, fit.tau - rigid_torque, gaz_start=gaz_start)
+    nominal_rigid = (W @ nominal_parameters.reshape(-1)).reshape(-1, n)
+    friction_only, selection_only = fit_friction(fit.dq, fit.tau - nominal_rigid, gaz_start=gaz_start)
+
+    last = nominal_parameters[-1]
+    extra = feasible[-1] - last
+    payload = {"kg": float(extra[0]), "com_m": (extra[1:4] / extra[0]).tolist() if abs(extra[0]) > 1e-3 else None}
+    robot, hand = recordings[0].meta.robot, not nominal.name.split("+")[0].endswith("-nohand")
+    models = {
+        "nominal": nominal,
+        "friction-only": nominal.with_dynamics(IdentifiedDynamics(robot, hand, nominal_parameters, friction_only)),
+        "identified": nominal.with_dynamics(IdentifiedDynamics(robot, hand, feasible, friction)),
+    }
+    table: dict[str, list[float]] = {}
+    validation_parts = [p[1] for p in parts if p[1] is not None]
+    if validation_parts:
+        held_back = Signals.concatenate(validation_parts)
+        for name, model in models.items():
+            table[name] = _rms(predict(model, held_back) - held_back.tau, axis=0).tolist()
+    fit_rms = {name: _rms(predict(model, fit) - fit.tau, axis=0).tolist() for name, model in models.items()}
+    base_fit = (W_b @ beta).reshape(-1, n) + friction_cv
+    figures = {
+        "condition_number": condition, "rank": structure.rank, "n_parameters": 10 * n,
+        "fit_samples": fit.n_samples, "subsample_step": step, "cutoff_hz": cutoff, "validate": validate,
+        "validation_rms_nm": table, "fit_rms_nm": fit_rms, "base_fit_rms_nm": _rms(base_fit - fit.tau, axis=0).tolist(),
+        "friction_selection_rms_nm": selection, "friction_only_selection_rms_nm": selection_only,
+        "validation_samples": int(sum(p.n_samples for p in validation_parts)),
+        "cpu_s": time.process_time() - started,
+    }
+    identified = IdentifiedDynamics(
+        robot=robot, hand=hand, inertias=feasible, friction=friction, payload=payload,
+        sources=tuple(r.name for r in recordings), validation=figures,
+    )
+    return Identification(dynamics=identified, friction_only=friction_only, table=table, figures=figures)
+
