@@ -29,6 +29,7 @@ app = typer.Typer(
 
 
 SEED_MAX = 2**32 - 1  # numpy's seeds are unsigned 32-bit
+DYNAMICS_HELP = "model-based detectors: an identified-dynamics file (compare identify)"
 
 
 def one_line(text: str) -> str:
@@ -290,6 +291,7 @@ def score(
     binary: Annotated[bool, typer.Option("--binary", help="learned detectors: train a 2-class contact detector")] = False,
     resample: Annotated[bool, typer.Option("--resample", help="convert recordings whose rate differs from the detector's")] = False,
     json_out: Annotated[Optional[Path], typer.Option("--json", help="also write the figures to this JSON file")] = None,
+    dynamics: Annotated[Optional[Path], typer.Option("--dynamics", help=DYNAMICS_HELP)] = None,
     force: Annotated[bool, typer.Option("--force", help="overwrite --json if it exists")] = False,
 ) -> None:
     """Fit a detector on --train (or leave-one-out over --data) and print its contact metrics."""
@@ -305,7 +307,7 @@ def score(
         raise ContactbenchError("--leave-one-out, --train and --train-poses/--test-poses exclude each other")
     if split and (train_poses is None or test_poses is None):
         raise ContactbenchError("--train-poses and --test-poses go together")
-    params = {**_load_config(config, detector), **_parse_params(param)}
+    params = {**_load_config(config, detector), **_parse_params(param), **_dynamics(detector, dynamics)}
     if binary:
         params["binary"] = True
     model = registry.make(detector, **params)
@@ -339,6 +341,7 @@ def tune(
     config: Annotated[Optional[Path], typer.Option("--config", help="TOML file with [params] to start from")] = None,
     plot: Annotated[Optional[Path], typer.Option(help="PNG of the sweep (default: next to --out)")] = None,
     allowable_delay: Annotated[float, typer.Option("--allowable-delay", help="A in seconds")] = 0.150,
+    dynamics: Annotated[Optional[Path], typer.Option("--dynamics", help=DYNAMICS_HELP)] = None,
     force: Annotated[bool, typer.Option("--force", help="overwrite --out and --plot")] = False,
 ) -> None:
     """Sweep a detector's threshold scale on training recordings and write the chosen operating point."""
@@ -351,7 +354,8 @@ def tune(
     plot = plot or out.with_suffix(".png")
     for option, target in (("--out", out), ("--plot", plot)):
         _check_output_file(option, target, force)
-    model = registry.make(detector, **{**_load_config(config, detector), **_parse_params(param)})
+    model = registry.make(detector, **{**_load_config(config, detector), **_parse_params(param),
+                                       **_dynamics(detector, dynamics)})
     recordings = load_recordings(_resolve_data(data))
     if train_poses:
         poses = _csv(train_poses)
@@ -427,6 +431,7 @@ def run(
     test: Annotated[Optional[list[Path]], typer.Option("--test", help="... and these dataset folders test")] = None,
     resample: Annotated[bool, typer.Option("--resample", help="convert recordings whose rate differs from a detector's")] = False,
     save_models: Annotated[bool, typer.Option("--save-models", help="keep every job's fitted detector under <out>/models/")] = False,
+    dynamics: Annotated[Optional[Path], typer.Option("--dynamics", help=DYNAMICS_HELP)] = None,
     force: Annotated[bool, typer.Option("--force", help="write into --out even if it holds files of other origin")] = False,
 ) -> None:
     """Fit and score detectors under a protocol (or --train/--test folders) and write the report (cached, resumable)."""
@@ -457,6 +462,8 @@ def run(
         folds = spec.folds_for(Dataset.open(root))
     names = expand_detectors(detectors, spec, gesture_labels=training_has_gestures(recording_index(roots), folds))
     params = run_params(names, param, config)
+    for name, value in _run_dynamics(names, dynamics).items():
+        params.setdefault(name, {}).update(value)
     if max_epochs is not None:
         cap_epochs(names, params, max_epochs)
     target = out or Path("reports") / (spec.name if spec else "user-split")
@@ -562,6 +569,7 @@ def fit(
     config: Annotated[Optional[Path], typer.Option("--config", help="TOML file with [params] for the detector")] = None,
     binary: Annotated[bool, typer.Option("--binary", help="learned detectors: train a 2-class contact detector")] = False,
     resample: Annotated[bool, typer.Option("--resample", help="convert recordings whose rate differs from the detector's")] = False,
+    dynamics: Annotated[Optional[Path], typer.Option("--dynamics", help=DYNAMICS_HELP)] = None,
     force: Annotated[bool, typer.Option("--force", help="overwrite --out if it exists")] = False,
 ) -> None:
     """Fit a detector on training recordings and keep it (load it with `compare detect --model`)."""
@@ -571,7 +579,7 @@ def fit(
     from contactbench.data.dataset import load_recordings
 
     _check_output_file("--out", out, force)
-    params = {**_load_config(config, detector), **_parse_params(param)}
+    params = {**_load_config(config, detector), **_parse_params(param), **_dynamics(detector, dynamics)}
     if binary:
         params["binary"] = True
     model = registry.make(detector, **params)
@@ -595,6 +603,7 @@ def detect(
     param: Annotated[Optional[list[str]], typer.Option("--param", "-p", help="DETECTOR.NAME=VALUE for a named detector")] = None,
     resample: Annotated[bool, typer.Option("--resample", help="convert recordings whose rate differs from a detector's")] = False,
     tables: Annotated[bool, typer.Option("--tables/--no-tables", help="also write <name>.parquet and <name>.csv")] = True,
+    dynamics: Annotated[Optional[Path], typer.Option("--dynamics", help=DYNAMICS_HELP)] = None,
     force: Annotated[bool, typer.Option("--force", help="overwrite existing output files")] = False,
 ) -> None:
     """Run detectors on recordings and write their decisions: MCAP for Foxglove, Parquet/CSV for pandas."""
@@ -615,6 +624,8 @@ def detect(
         if not dot or name not in named:
             raise ContactbenchError(f"--param {key}: expected DETECTOR.NAME=VALUE for a named detector")
         params.setdefault(name, {})[field] = value
+    for name, value in _run_dynamics(named, dynamics).items():
+        params.setdefault(name, {}).update(value)
     fitted = {}
     training = load_recordings(train or [])
     for name in named:
@@ -744,6 +755,54 @@ def _print_contact_table(detector: str, results, summary) -> None:
         console.print(f"isolation (pooled, per touch): {_fmt(row['isolation_acc_pct'])} % of "
                       f"{sum(map(sum, summary['isolation']['confusion']))} isolated touches named on the right body "
                       f"({per_link}); {row['isolation_events_missed']} touches not isolated")
+
+
+def _dynamics(detector: str, path: Path | None) -> dict[str, str]:
+    from contactbench.compare.identify import dynamics_params
+
+    return dynamics_params(detector, path)
+
+
+def _run_dynamics(names: list[str], path: Path | None) -> dict[str, dict[str, str]]:
+    from contactbench.compare.identify import run_dynamics_params
+
+    return run_dynamics_params(names, path) if names else {}
+
+
+@app.command()
+@_user_errors
+def identify(
+    data: Annotated[list[Path], typer.Argument(help="contact-free recordings with motion: Gaz log folders, "
+                                                    "dataset folders, .mcap files, bags")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="identified-dynamics file to write (JSON)")],
+    validate: Annotated[float, typer.Option(help="held-back fraction at the end of every recording")] = 0.3,
+    max_samples: Annotated[int, typer.Option(help="samples the fit uses (subsampled evenly)")] = 6000,
+    cutoff: Annotated[float, typer.Option(help="zero-phase low-pass of velocity and torque, Hz")] = 20.0,
+    json_out: Annotated[Optional[Path], typer.Option("--json", help="also write the figures to this JSON file")] = None,
+    force: Annotated[bool, typer.Option("--force", help="overwrite --out and --json")] = False,
+) -> None:
+    """Identify the robot's dynamics (base parameters, feasible links, payload, friction) from free motion."""
+    from contactbench.compare.identify import run_identify, table_lines
+    from contactbench.data.atomic import write_json
+
+    _check_number("--validate", validate, minimum=0.0, maximum=0.9)
+    _check_number("--cutoff", cutoff, minimum=0.0, strict=True)
+    if max_samples < 100:
+        raise ContactbenchError(f"--max-samples {max_samples}: must be at least 100")
+    _check_output_file("--json", json_out, force)
+    result, elapsed = run_identify(data, out, validate=validate, max_samples=max_samples, cutoff=cutoff, force=force)
+    figures = result.figures
+    typer.echo(f"identified {', '.join(result.dynamics.sources)}: base parameters {figures['rank']} of "
+               f"{figures['n_parameters']}, regressor condition number {figures['condition_number']:.1f}, "
+               f"{figures['fit_samples']} samples, friction {', '.join(result.dynamics.friction.kinds)}")
+    payload = result.dynamics.payload
+    typer.echo(f"payload on the last link over the nominal: {payload['kg']:+.3f} kg")
+    for line in table_lines(result):
+        typer.echo(line)
+    if json_out is not None:
+        write_json(json_out, {"out": str(out), "sha256": result.dynamics.sha256, "wall_s": elapsed, **figures},
+                   force=force)
+    typer.echo(f"wrote {out} ({elapsed:.1f} s)")
 
 
 def main() -> None:
