@@ -136,16 +136,16 @@ def test_a_detector_runs_on_an_identified_file(identified, tmp_path, real_trials
 
 
 def test_compare_identify_on_a_slice_of_the_gaz_log(free_motion, real_trials, tmp_path):
-    from typer.testing import CliRunner
-
     from contactbench.compare.cli import app
     from contactbench.data.mcap_io import write_mcap
+    from typer.testing import CliRunner
 
     runner = CliRunner()
     log = tmp_path / "gaz-slice.mcap"
     write_mcap(free_motion.slice(0, 6000), log)
     out, figures = tmp_path / "panda-id.json", tmp_path / "figures.json"
-    result = runner.invoke(app, ["identify", str(log), "--out", str(out), "--max-samples", "600", "--json", str(figures)])
+    result = runner.invoke(app, ["identify", str(log), "--out", str(out), "--max-samples", "600",
+                                 "--json", str(figures)])
     assert result.exit_code == 0, result.output
     assert "full identification" in result.output and "condition number" in result.output
     loaded = IdentifiedDynamics.load(out)
