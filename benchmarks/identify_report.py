@@ -1,0 +1,329 @@
+"""Dynamics identification validated on ground truth (simulator) and on the real Gaz et al. log -> reports/identify/.
+
+    OMP_NUM_THREADS=1 nice .venv/bin/python benchmarks/identify_report.py [--out reports/identify] [--skip-sim]
+        [--skip-detection]
+
+(a) Simulator: the built-in dataset's plant (perturbed from nominal: masses 5 %, CoMs 5 mm, inertias
+    10 %, friction 30 %, `data.sim.builtin._models`); identify from the free-motion recordings of
+    poses 1-3, predict pose 4's (unseen motion); recovery error per parameter group against the plant.
+(b) Real: identify on the first 70 % of the Gaz log, predict the last 30 %: RMS per joint for the
+    nominal URDF + friction table, the friction-only fit and the full identification; one figure of
+    measured against predicted torque per joint.
+(c) Detection: model-based detectors fitted and threshold-tuned (FAR 1 %) on the static real trials
+    a4 b6 c2 d3 f2, nominal vs identified: false alarms per minute on the held-back 30 % of the Gaz
+    log and DFR on the static test trials a5 b8 c3 c12 f3.
+
+Writes report.md, identify.json, the identified model panda-gaz2019.json and figures/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from contactbench.data.identified import IdentifiedDynamics  # noqa: E402
+from contactbench.data.importers import read_gaz_log  # noqa: E402
+from contactbench.data.robot import RobotModel  # noqa: E402
+from contactbench.observers.identification import (  # noqa: E402
+    base_parameters,
+    filtered_signals,
+    identify,
+    link_parameters,
+    predict,
+    recording_parts,
+)
+
+SHARED = ROOT.parent / "shared" / "realdata"
+GAZ = SHARED / "gaz2019_exciting_trajectory"
+STATIC = SHARED / "tactileGestureDetection_configuration1" / "labeled_data"
+TRAIN, TEST = ("a4", "b6", "c2", "d3", "f2"), ("a5", "b8", "c3", "c12", "f3")
+DETECTORS = ("momentum", "momentum-velocity", "momentum-band", "sliding-mode", "kalman")
+ROWS = ("nominal", "friction-only", "identified")
+
+
+def _fmt(values) -> str:
+    return " | ".join(f"{v:.3f}" for v in values)
+
+
+def real_part(out: Path) -> dict:
+    log = read_gaz_log(GAZ)
+    started = time.perf_counter()
+    result = identify([log], validate=0.3)
+    wall = time.perf_counter() - started
+    path = result.dynamics.save(out / "panda-gaz2019.json", force=True)
+    _, held_back = recording_parts(log, 0.3)
+    nominal = RobotModel.for_recording(log.meta)
+    identified = nominal.with_dynamics(IdentifiedDynamics.load(path))
+    measured, nominal_tau, identified_tau = held_back.tau, predict(nominal, held_back), predict(identified, held_back)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(7, 1, figsize=(11, 16), sharex=True)
+    t = held_back.t - held_back.t[0]
+    for j, ax in enumerate(axes):
+        ax.plot(t, measured[:, j], "k", lw=1.0, label="measured tau_J (filtered)")
+        ax.plot(t, nominal_tau[:, j], "tab:orange", lw=0.8, label="nominal URDF + Gaz friction")
+        ax.plot(t, identified_tau[:, j], "tab:blue", lw=0.8, label="identified")
+        ax.set_ylabel(f"j{j + 1} [Nm]")
+    axes[0].legend(loc="upper right", fontsize=8, ncol=3)
+    axes[-1].set_xlabel("s into the held-back 30 % of the Gaz log")
+    fig.tight_layout()
+    (out / "figures").mkdir(parents=True, exist_ok=True)
+    fig.savefig(out / "figures" / "gaz_heldback_torque.png", dpi=90)
+    plt.close(fig)
+    return {"table": result.table, "figures": result.figures, "wall_s": wall, "file": path.name,
+            "payload": result.dynamics.payload, "friction_kinds": list(result.dynamics.friction.kinds)}
+
+
+def _relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(a - b, axis=1) / np.linalg.norm(b, axis=1)
+
+
+def sim_part(out: Path | None = None) -> dict:
+    from contactbench.data.sim.builtin import DatasetSpec, _models, simulate_job
+
+    spec = DatasetSpec()
+    nominal, plant = _models(spec)
+    jobs = [job for job in spec.jobs() if job["kind"] == "free"]
+    recordings = [simulate_job(spec, job, (nominal, plant)) for job in jobs]
+    fit = [r for r in recordings if r.meta.pose != "4"]
+    unseen = [r for r in recordings if r.meta.pose == "4"]
+    started = time.perf_counter()
+    result = identify(fit, validate=0.3, nominal=nominal)
+    wall = time.perf_counter() - started
+    model = nominal.with_dynamics(result.dynamics)
+    if out is not None:
+        result.dynamics.save(out / "panda-sim.json", force=True)
+    friction_only = nominal.with_dynamics(IdentifiedDynamics(
+        "panda", True, link_parameters(nominal), result.friction_only))
+    truth = plant
+    rows = {"nominal": nominal, "friction-only": friction_only, "identified": model, "true plant": truth}
+    unseen_rms = {}
+    for name, m in rows.items():
+        errors = []
+        for recording in unseen:
+            s = filtered_signals(recording.t, recording.q, recording.dq, recording.tau_J)
+            errors.append(predict(m, s) - s.tau)
+        unseen_rms[name] = np.sqrt(np.mean(np.square(np.concatenate(errors)), axis=0)).tolist()
+    # parameter recovery against the plant
+    true_p, nominal_p, id_p = link_parameters(truth), link_parameters(nominal), result.dynamics.inertias
+    structure = base_parameters(nominal)
+    B = structure.matrix(70)
+    beta_true, beta_nominal, beta_id = (B @ p.reshape(-1) for p in (true_p, nominal_p, id_p))
+    perturbation = np.abs(beta_nominal - beta_true)
+    error = np.abs(beta_id - beta_true)
+    relevant = perturbation > 1e-3 * np.max(perturbation)
+    com = lambda p: p[:, 1:4] / p[:, :1]  # noqa: E731
+    groups = {
+        "mass, relative": (np.abs(id_p[:, 0] / true_p[:, 0] - 1), np.abs(nominal_p[:, 0] / true_p[:, 0] - 1)),
+        "CoM, mm": (1e3 * np.linalg.norm(com(id_p) - com(true_p), axis=1),
+                    1e3 * np.linalg.norm(com(nominal_p) - com(true_p), axis=1)),
+        "inertia (origin), relative": (_relative(id_p[:, 4:], true_p[:, 4:]),
+                                       _relative(nominal_p[:, 4:], true_p[:, 4:])),
+    }
+    grid = np.linspace(-1.5, 1.5, 301)[:, None] * np.ones(7)
+
+    def law(m):
+        return m.friction_torque(grid) - m.friction_torque(np.zeros((1, 7)))
+
+    friction_error = {name: np.sqrt(np.mean((law(rows[name]) - law(truth)) ** 2, axis=0)).tolist()
+                      for name in ("nominal", "identified")}
+    return {
+        "fit": [r.name for r in fit], "unseen": [r.name for r in unseen], "wall_s": wall,
+        "validation_rms_nm": result.table, "unseen_rms_nm": unseen_rms, "figures": result.figures,
+        "base": {"rank": structure.rank, "perturbed_base_parameters": int(relevant.sum()),
+                 "median_error_over_perturbation": float(np.median(error[relevant] / perturbation[relevant])),
+                 "share_under_a_third": float(np.mean(error[relevant] < perturbation[relevant] / 3))},
+        "groups": {name: {"identified": a.tolist(), "nominal": b.tolist()} for name, (a, b) in groups.items()},
+        "friction_curve_rms_nm": friction_error,
+    }
+
+
+def _static_trials():
+    from contactbench.data.importers import read_paper_csv
+
+    return ([read_paper_csv(STATIC / f"{n}_labeled_data.csv.gz") for n in TRAIN],
+            [read_paper_csv(STATIC / f"{n}_labeled_data.csv.gz") for n in TEST])
+
+
+def detection_part(out: Path, *, motion_names=("momentum-velocity",)) -> dict:
+    """Static-tuned detectors (every model-based one), then the velocity rule fitted and tuned with the
+    contact-free first 70 % of the Gaz log added to the static training trials (`motion_names`)."""
+    from contactbench.compare import registry
+    from contactbench.compare.evaluate import evaluate, summarize
+    from contactbench.compare.metrics import contact_metrics
+    from contactbench.compare.tuning import threshold_path, tune
+    static_train, test = _static_trials()
+    log = read_gaz_log(GAZ)
+    cut = int(round(log.n_samples * 0.7))
+    held_back = log.slice(cut, None)
+    free = np.zeros(held_back.n_samples, np.int8)
+    rows = []
+    plans = [(name, "static", static_train) for name in DETECTORS]
+    plans += [(name, "static + Gaz first 70 %", static_train + [log.slice(0, cut)]) for name in motion_names]
+    for name, trained_on, train in plans:
+        for label, dynamics in (("nominal", None), ("identified", str(out / "panda-gaz2019.json"))):
+            detector = registry.make(name, **({"dynamics": dynamics} if dynamics else {}))
+            tuned = tune(name, detector, train, target_far=1.0)
+            detector.set_params(**{threshold_path(detector): tuned.chosen.scale})
+            summary = summarize(evaluate(detector, test, train=train))["contact"]["macro"]
+            fitted = detector.clone().fit(train)
+            decisions = fitted.process(held_back)
+            counts = contact_metrics(free, decisions.contact, held_back.t)
+            row = {"detector": name, "model": label, "trained_on": trained_on, "threshold_scale": tuned.chosen.scale,
+                   "gaz_heldback_false_alarms_per_min": counts.false_alarms_per_min,
+                   "gaz_heldback_on_pct": 100.0 * float(decisions.contact.mean()),
+                   "static_dfr_pct": summary.get("dfr_pct"), "static_far_pct": summary.get("far_pct"),
+                   "static_dd_ms": summary.get("dd_ms")}
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    return {"rows": rows}
+
+
+SIM_DETECTORS = ("momentum", "momentum-velocity", "sliding-mode")
+
+
+def sim_detection_part(out: Path) -> dict:
+    """The motion protocol (train static + moving poses 1-3, test pose 4 static and moving) on the built-in
+    dataset, nominal vs the model identified from the free motion of poses 1-3 (`sim_part`'s file)."""
+    from contactbench.compare import registry
+    from contactbench.compare.evaluate import evaluate, summarize
+    from contactbench.compare.protocols import load_protocol
+    from contactbench.compare.tuning import threshold_path, tune
+    from contactbench.data.sim.builtin import default_dataset
+
+    dataset = default_dataset()
+    [fold] = load_protocol("motion").folds_for(dataset)
+    train, test = [dataset.load(n) for n in fold.train], [dataset.load(n) for n in fold.test]
+    rows = []
+    for name in SIM_DETECTORS:
+        for label, dynamics in (("nominal", None), ("identified", str(out / "panda-sim.json"))):
+            detector = registry.make(name, **({"dynamics": dynamics} if dynamics else {}))
+            tuned = tune(name, detector, train, target_far=1.0)
+            detector.set_params(**{threshold_path(detector): tuned.chosen.scale})
+            results = evaluate(detector, test, train=train)
+            row = {"detector": name, "model": label, "threshold_scale": tuned.chosen.scale}
+            for kind in ("static", "moving"):
+                part = [r for r in results if ("-move-" in r.name) == (kind == "moving")]
+                macro = summarize(part)["contact"]["macro"]
+                row[kind] = {k: macro.get(k) for k in ("dfr_pct", "far_pct", "dd_ms", "false_alarms_per_min")}
+                row[kind]["recordings"] = len(part)
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    return {"rows": rows, "train": len(train), "test": len(test)}
+
+
+def write_report(out: Path, results: dict) -> None:
+    lines = ["# Dynamics identification", "",
+             f"Written by `benchmarks/identify_report.py` ({time.strftime('%Y-%m-%d')}).", ""]
+    if "real" in results:
+        real = results["real"]
+        f = real["figures"]
+        lines += ["## Real: the Gaz et al. 2019 log, fit on the first 70 %, predict the last 30 %", "",
+                  f"Base parameters {f['rank']} of {f['n_parameters']}, regressor condition number "
+                  f"{f['condition_number']:.1f} (columns scaled), {f['fit_samples']} fit samples, "
+                  f"filter {f['cutoff_hz']} Hz "
+                  f"zero-phase; friction laws chosen {', '.join(real['friction_kinds'])}; payload over the bare link 7 "
+                  f"{real['payload']['kg']:+.3f} kg; identification {real['wall_s']:.1f} s wall "
+                  f"({f['cpu_s']:.1f} s CPU).", "",
+                  "RMS torque error on the held-back 30 % (Nm, against the zero-phase filtered tau_J):", "",
+                  "| model | j1 | j2 | j3 | j4 | j5 | j6 | j7 |", "|---|---|---|---|---|---|---|---|"]
+        for row in ROWS:
+            lines.append(f"| {row} | {_fmt(real['table'][row])} |")
+        ratio = np.array(real["table"]["nominal"]) / np.array(real["table"]["identified"])
+        lines += [f"| nominal / identified | {' | '.join(f'{r:.2f}' for r in ratio)} |", "",
+                  "![measured vs predicted](figures/gaz_heldback_torque.png)", ""]
+    if "sim" in results:
+        sim = results["sim"]
+        lines += ["## Simulator: identify on free motion of poses 1-3, predict pose 4 (ground truth known)", "",
+                  f"Fit on {', '.join(sim['fit'])}; unseen {', '.join(sim['unseen'])}; {sim['wall_s']:.1f} s wall.", "",
+                  "RMS torque error on the unseen recording (Nm):", "",
+                  "| model | j1 | j2 | j3 | j4 | j5 | j6 | j7 |", "|---|---|---|---|---|---|---|---|"]
+        for row, values in sim["unseen_rms_nm"].items():
+            lines.append(f"| {row} | {_fmt(values)} |")
+        b = sim["base"]
+        lines += ["", f"Base parameters: of the {b['perturbed_base_parameters']} the plant perturbs, "
+                  "the median recovery "
+                  f"error is {b['median_error_over_perturbation']:.2f} of the perturbation; "
+                  f"{100 * b['share_under_a_third']:.0f} % are under a third of it.", "",
+                  "Per link (identified / nominal, against the plant):", "",
+                  "| group | " + " | ".join(f"link {j}" for j in range(1, 8)) + " |", "|---|" + "---|" * 7]
+        for name, pair in sim["groups"].items():
+            cells = (f"{a:.3f} / {c:.3f}" for a, c in zip(pair["identified"], pair["nominal"]))
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
+        fe = sim["friction_curve_rms_nm"]
+        lines += ["", f"Friction curve error over |dq| <= 1.5 rad/s (RMS, Nm): identified {_fmt(fe['identified'])}; "
+                  f"nominal {_fmt(fe['nominal'])}.", ""]
+    if "detection" in results:
+        lines += ["## Detection: fitted and tuned (FAR 1 %) on the real trials a4 b6 c2 d3 f2", "",
+                  "Scored on the held-back 30 % of the Gaz log (false alarms) and the static test trials "
+                  "a5 b8 c3 c12 f3 (DFR, FAR, DD).",
+                  "", "| detector | trained on | model | scale | Gaz held-back FA/min | on % | static DFR % "
+                  "| static FAR % "
+                  "| DD ms |", "|---|---|---|---|---|---|---|---|---|"]
+        for row in results["detection"]["rows"]:
+            lines.append(f"| {row['detector']} | {row['trained_on']} | {row['model']} | {row['threshold_scale']:g} | "
+                         f"{row['gaz_heldback_false_alarms_per_min']:.1f} | {row['gaz_heldback_on_pct']:.1f} | "
+                         f"{row['static_dfr_pct']:.2f} | {row['static_far_pct']:.2f} | {row['static_dd_ms']:.0f} |")
+        lines.append("")
+    if "sim_detection" in results:
+        d = results["sim_detection"]
+        lines += ["## Detection on the simulator: the motion protocol (train static + moving poses 1-3, "
+                  f"{d['train']} recordings; test pose 4, {d['test']})", "",
+                  "Threshold scale tuned to FAR 1 % on the training side; macro averages over test recordings.", "",
+                  "| detector | model | scale | static DFR % | static FAR % | static FA/min | moving DFR % "
+                  "| moving FAR % "
+                  "| moving FA/min |", "|---|---|---|---|---|---|---|---|---|"]
+        for row in d["rows"]:
+            st, mv = row["static"], row["moving"]
+            lines.append(f"| {row['detector']} | {row['model']} | {row['threshold_scale']:g} | {st['dfr_pct']:.2f} | "
+                         f"{st['far_pct']:.2f} | {st['false_alarms_per_min']:.1f} | {mv['dfr_pct']:.2f} | "
+                         f"{mv['far_pct']:.2f} | {mv['false_alarms_per_min']:.1f} |")
+        lines.append("")
+    (out / "report.md").write_text("\n".join(lines) + "\n")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=ROOT / "reports" / "identify")
+    parser.add_argument("--skip-sim", action="store_true")
+    parser.add_argument("--skip-detection", action="store_true")
+    parser.add_argument("--only", choices=("real", "detection", "sim", "sim_detection"),
+                        help="rerun one part, keep the others' figures")
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    kept = args.out / "identify.json"
+    if args.only:
+        results = json.loads(kept.read_text()) if kept.is_file() else {}
+        results[args.only] = {"real": lambda: real_part(args.out), "detection": lambda: detection_part(args.out),
+                              "sim": lambda: sim_part(args.out),
+                              "sim_detection": lambda: sim_detection_part(args.out)}[args.only]()
+        kept.write_text(json.dumps(results, indent=1, default=float))
+        write_report(args.out, results)
+        print(f"wrote {args.out / 'report.md'}")
+        return
+    results = {"real": real_part(args.out)}
+    print(json.dumps(results["real"]["table"]), flush=True)
+    if not args.skip_detection:
+        results["detection"] = detection_part(args.out)
+    if not args.skip_sim:
+        results["sim"] = sim_part(args.out)
+        if not args.skip_detection:
+            results["sim_detection"] = sim_detection_part(args.out)
+    (args.out / "identify.json").write_text(json.dumps(results, indent=1, default=float))
+    write_report(args.out, results)
+    print(f"wrote {args.out / 'report.md'}")
+
+
+if __name__ == "__main__":
+    main()
