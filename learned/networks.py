@@ -13,9 +13,13 @@ parameters (and so checkpoints and parameter counts) are those of plain
   STT3DCNN's second layer drops from 66 M to 7 M multiply-adds per window.
   (It also means only 5 of every 9 kernel weights matter: an observation about
   the paper's architecture, not a change to it.)
-- **Small batches:** a Conv3d with kernel depth d equals a Conv2d over
-  overlapping depth slices stacked as channels; at batch 1 this is 3x faster
-  than PyTorch's Conv3d on a CPU. Large batches keep Conv3d.
+- **Depth slices as channels:** a Conv3d with kernel depth d equals a Conv2d over
+  overlapping depth slices stacked as channels. At batch 1 this is 3x faster
+  than PyTorch's Conv3d on a CPU. In training batches it pays for the first
+  layer (one input channel): there oneDNN's Conv3d weight gradient runs at a
+  fraction of the matrix product's rate on AVX2 (46 ms of a 128 ms STFT3DCNN step,
+  20 ms as a Conv2d: benchmarks/train_step_profile.py); the deeper layers keep
+  Conv3d, which runs near the product's rate there.
 """
 
 from __future__ import annotations
@@ -82,10 +86,11 @@ class ConvClassifier(nn.Module):
 
     def layer(self, conv: nn.Conv3d, h: torch.Tensor) -> torch.Tensor:
         """One convolution and ReLU by the fastest exact path: the Hankel (d, 5) kernel over raw time,
-        depth slices as channels at small batches, else Conv3d."""
+        depth slices as channels at small batches and for a first layer (one input channel), else Conv3d."""
         if self.hankel:
             return torch.relu(F.conv2d(h, _antidiagonal_kernel(conv), conv.bias))
-        return torch.relu(_conv3d_as_2d(h, conv) if h.shape[0] <= SMALL_BATCH else conv(h))
+        as_2d = h.shape[0] <= SMALL_BATCH or conv.in_channels == 1
+        return torch.relu(_conv3d_as_2d(h, conv) if as_2d else conv(h))
 
     def time_extent(self, conv: nn.Conv3d, time_axis: int) -> int:
         """The kernel's extent along time (axis ``time_axis`` of the activations; the Hankel path: 5 raw samples)."""

@@ -98,6 +98,7 @@ def train_network(
 
     if len(X) == 0:
         raise DetectorError("no training windows")
+    keep_freed_memory()
     torch.manual_seed(config.seed)
     generator = torch.Generator().manual_seed(config.seed)
     train_mask, val_mask = split_by_recording(groups, config.validation_fraction, config.seed, strata)
@@ -144,6 +145,41 @@ def train_network(
     network.eval()
     report.seconds = time.perf_counter() - start
     return report
+
+
+#: glibc `mallopt` settings for training (bytes): blocks up to 32 MiB (glibc's largest mmap threshold) come from
+#: the heap, and up to 256 MiB of freed heap stays mapped instead of going back to the kernel.
+MMAP_THRESHOLD, TRIM_THRESHOLD = 32 << 20, 256 << 20
+
+
+def keep_freed_memory() -> bool:
+    """Let the C allocator reuse freed memory across training steps instead of returning it (glibc only).
+
+    A training step allocates and frees the same activation and gradient buffers (megabytes each) every
+    time. By default glibc serves blocks above its dynamic mmap threshold with fresh mappings and trims the
+    heap's freed top, so each step page-faults its buffers in again: 10-25 ms of system time of a
+    100-250 ms STFT3DCNN step on a 2-core AVX2 machine (`benchmarks/train_step_profile.py`). Fixed thresholds
+    (`MMAP_THRESHOLD`, `TRIM_THRESHOLD`) keep them mapped; the process then holds up to 256 MiB it freed.
+    Arithmetic is unchanged. Returns whether the settings took (False off glibc).
+    """
+    import ctypes
+    import ctypes.util
+
+    global _memory_kept
+    if _memory_kept is None:
+        try:
+            libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+            mallopt = libc.mallopt
+        except (OSError, AttributeError):
+            _memory_kept = False
+        else:
+            m_trim_threshold, m_mmap_threshold = -1, -3  # glibc's malloc.h
+            _memory_kept = bool(mallopt(m_mmap_threshold, MMAP_THRESHOLD)) and bool(
+                mallopt(m_trim_threshold, TRIM_THRESHOLD))
+    return _memory_kept
+
+
+_memory_kept: bool | None = None
 
 
 def _validation_loss(network, X, y, loss_fn, batch_size: int) -> float:

@@ -65,6 +65,62 @@ def test_training_gradients_equal_the_plain_conv3d(name):
         assert torch.allclose(fast, plain, atol=1e-6, rtol=1e-4)
 
 
+def _conv_layer_shapes():
+    """(network, layer, input shape at batch 64, weight shape) of every Conv3d of the STFT and RT networks."""
+    cases = []
+    for name, arch in ARCHITECTURES.items():
+        if arch.is_lstm or arch.representation not in ("stft", "rt"):
+            continue
+        net = build_network(name, 4, 7)
+        h = torch.zeros((64, 1, *shapes(7)[arch.representation]))
+        for k, conv in enumerate(net.convs):
+            cases.append((name, k, tuple(h.shape), tuple(conv.weight.shape)))
+            h = conv(h)
+    return cases
+
+
+@pytest.mark.parametrize(("name", "layer", "x_shape", "w_shape"), _conv_layer_shapes())
+def test_depth_slices_as_channels_equal_conv3d_and_its_gradients(name, layer, x_shape, w_shape):
+    """The Conv2d lowering of each network's Conv3d layers: output, input and weight gradients equal
+    torch's conv3d at the layer's exact training shape (float32 rounding: 1e-5 of the largest value)."""
+    from contactbench.learned.networks import _conv3d_as_2d
+
+    generator = torch.Generator().manual_seed(layer)
+    x = torch.randn(x_shape, generator=generator, requires_grad=True)
+    conv = torch.nn.Conv3d(w_shape[1], w_shape[0], kernel_size=w_shape[2:])
+    upstream = torch.randn(torch.nn.functional.conv3d(x, conv.weight, conv.bias).shape, generator=generator)
+    results = []
+    for forward in (lambda: _conv3d_as_2d(x, conv), lambda: conv(x)):
+        y = forward()
+        results.append((y.detach(), *torch.autograd.grad(y, (x, conv.weight, conv.bias), upstream)))
+    for lowered, textbook in zip(*results):
+        assert lowered.shape == textbook.shape
+        assert (lowered - textbook).abs().max() <= 1e-5 * textbook.abs().max()
+
+
+@pytest.mark.parametrize("name", [n for n, a in ARCHITECTURES.items() if a.representation in ("stft", "rt")])
+def test_training_with_the_lowering_follows_the_textbook_network(name):
+    """Two epochs of `train_network` (random windows, six recordings, one held out) through the network's
+    own layers and through the textbook Conv3d ones: the same loss curves to 1e-4 relative, the same weights."""
+    from contactbench.learned.training import TrainingConfig, train_network
+
+    rng = np.random.default_rng(5)
+    X = rng.normal(size=(128, *shapes(7)[ARCHITECTURES[name].representation])).astype(np.float32)
+    y, groups = rng.integers(0, 4, size=128), (np.arange(128) % 6).astype(str)
+    runs = []
+    for textbook in (False, True):
+        torch.manual_seed(0)
+        net = build_network(name, 4, 7)
+        if textbook:
+            net.forward = net.plain_forward
+        report = train_network(net, X, y, groups, TrainingConfig(max_epochs=2, patience=5))
+        runs.append((np.array(report.train_loss + report.validation_loss), net.state_dict()))
+    (fast, fast_state), (plain, plain_state) = runs
+    np.testing.assert_allclose(fast, plain, rtol=1e-4)
+    for key in plain_state:
+        assert torch.allclose(fast_state[key], plain_state[key], rtol=1e-3, atol=1e-5)
+
+
 @pytest.mark.parametrize("name", [n for n in ARCHITECTURES if n != "lstm"])
 def test_hop_one_streaming_equals_the_whole_window(name):
     """Each new slice through StreamingConv, and one sliding pass over the whole signal, give the
