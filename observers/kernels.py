@@ -1,5 +1,5 @@
-"""Compiled steps of the observers (numba): the first-order momentum observer, streaming and batch,
-the Kalman observer's batch run, and the decision rules' scores.
+"""Compiled steps of the observers (numba): the first-order and second-order momentum, sliding-mode and
+energy observers, streaming and batch, the Kalman observer's batch run, and the decision rules' scores.
 
 `momentum_step` is one step from a sample's rigid-body terms; `momentum_stream_step`
 first forms C^T dq and the friction torque from Pinocchio's Coriolis matrix with the
@@ -64,6 +64,83 @@ def momentum_run(M, ctdq, g, tau_f, dq, tau_J, t, use_friction, gain, exact, sta
     for k in range(1, dq.shape[0]):
         momentum_step(M[k], ctdq[k], g[k], tau_f[k], dq[k], tau_J[k], use_friction, t[k] - t[k - 1], gain, exact,
                       state, out[k])
+
+
+@njit(cache=True)
+def observer_input(M, ctdq, g, tau_f, dq, tau_J, use_friction, p, u):
+    """p = M dq and u = tau_J + C^T dq - g (- tau_f), in the order of `ResidualEstimator._terms`."""
+    matrix_product(M, dq, p)
+    for i in range(dq.shape[0]):
+        u[i] = tau_J[i] + ctdq[i] - g[i]
+        if use_friction:
+            u[i] = u[i] - tau_f[i]
+
+
+@njit(cache=True)
+def second_order_step(p, u, dt, k1, k2, state, out):
+    """`SecondOrderMomentumObserver`: state rows I (integral of u + r), integral of the error, r; out = -r."""
+    for i in range(p.shape[0]):
+        state[0, i] = state[0, i] + dt * (u[i] + state[2, i])
+        error = p[i] - state[0, i]
+        state[1, i] = state[1, i] + dt * error
+        state[2, i] = k1[i] * error + k2[i] * state[1, i]
+        out[i] = -state[2, i]
+
+
+@njit(cache=True)
+def sliding_mode_step(p, u, dt, gains, state, out):
+    """`SlidingModeObserver`: ``gains`` = (T1, T2, S1, S2, smoothing), state rows p_hat, sigma; out = -sigma."""
+    t1, t2, s1, s2, smoothing = gains[0], gains[1], gains[2], gains[3], gains[4]
+    for i in range(p.shape[0]):
+        error = state[0, i] - p[i]
+        sign = math.tanh(smoothing * error)
+        state[0, i] = state[0, i] + dt * (u[i] + state[1, i] - t2 * error - t1 * math.sqrt(abs(error)) * sign)
+        state[1, i] = state[1, i] + dt * (-s1 * sign - s2 * error)
+        out[i] = -state[1, i]
+
+
+@njit(cache=True)
+def energy_terms(M, g, tau_f, dq, tau_J, use_friction):
+    """(kinetic energy dq^T M dq / 2, power dq^T (tau_J - g (- tau_f))) of one sample, summed in index order."""
+    n = dq.shape[0]
+    kinetic, power = 0.0, 0.0
+    for i in range(n):
+        row = 0.0
+        for j in range(n):
+            row += M[i, j] * dq[j]
+        kinetic += dq[i] * row
+        torque = tau_J[i] - g[i]
+        if use_friction:
+            torque = torque - tau_f[i]
+        power += dq[i] * torque
+    return 0.5 * kinetic, power
+
+
+@njit(cache=True)
+def energy_step(kinetic, power, dt, gain, state, out):
+    """`EnergyObserver`: state = (integral, sigma); out[0] = -sigma."""
+    state[0] = state[0] + dt * (power + state[1])
+    state[1] = gain * (kinetic - state[0])
+    out[0] = -state[1]
+
+
+@njit(cache=True)
+def observer_run(kind, M, ctdq, g, tau_f, dq, tau_J, t, use_friction, gains, state, out):
+    """A second-order momentum (kind 0), sliding-mode (1) or energy (2) observer over samples 1..N-1 of a
+    recording's terms, the state started on sample 0: the streaming steps above, sample after sample."""
+    n = dq.shape[1]
+    p, u = np.empty(n), np.empty(n)
+    for k in range(1, dq.shape[0]):
+        dt = t[k] - t[k - 1]
+        if kind == 2:
+            kinetic, power = energy_terms(M[k], g[k], tau_f[k], dq[k], tau_J[k], use_friction)
+            energy_step(kinetic, power, dt, gains[0, 0], state[0], out[k])
+            continue
+        observer_input(M[k], ctdq[k], g[k], tau_f[k], dq[k], tau_J[k], use_friction, p, u)
+        if kind == 0:
+            second_order_step(p, u, dt, gains[0], gains[1], state, out[k])
+        else:
+            sliding_mode_step(p, u, dt, gains[0], state, out[k])
 
 
 @njit(cache=True)

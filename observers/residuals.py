@@ -286,22 +286,44 @@ class SecondOrderMomentumObserver(ResidualEstimator):
         self.damping = damping
         self.friction = friction
 
+    #: `observers.kernels.observer_run`'s code for this observer.
+    _kind = 0
+
     def _reset(self, q, dq, tau_J) -> None:
         w = _per_joint(self.bandwidth, self.model.n_joints, "bandwidth")
         zeta = float(self.damping)
         self.k1, self.k2 = 2.0 * zeta * w, w**2
+        self._gains = np.vstack([self.k1, self.k2])
         p, _ = self._terms(q, dq, tau_J)
-        self.integral = p.copy()
-        self.error_integral = np.zeros_like(p)
-        self.r = np.zeros_like(p)
+        self._state = np.zeros((3, len(p)))  # rows: integral, error integral, r (observers.kernels layout)
+        self._state[0] = p
+
+    @property
+    def integral(self) -> np.ndarray:
+        """p_0 + integral of (u + r) (N m s)."""
+        return self._state[0]
+
+    @property
+    def error_integral(self) -> np.ndarray:
+        """Integral of the momentum error s (N m s^2)."""
+        return self._state[1]
+
+    @property
+    def r(self) -> np.ndarray:
+        """Latest residual in De Luca's sign, Nm."""
+        return self._state[2]
 
     def _update(self, dt, q, dq, tau_J) -> np.ndarray:
+        from contactbench.observers.kernels import second_order_step
+
         p, u = self._terms(q, dq, tau_J)
-        self.integral = self.integral + dt * (u + self.r)
-        error = p - self.integral
-        self.error_integral = self.error_integral + dt * error
-        self.r = self.k1 * error + self.k2 * self.error_integral
-        return -self.r
+        out = np.empty(len(p))
+        second_order_step(p, u, dt, self.k1, self.k2, self._state, out)
+        return out
+
+    def run(self, model, recording) -> np.ndarray:
+        """Estimates over a whole recording, one compiled pass over its shared rigid-body terms; equals streaming."""
+        return _compiled_run(self, model, recording)
 
 
 class KalmanObserver(ResidualEstimator):
@@ -408,19 +430,36 @@ class SlidingModeObserver(ResidualEstimator):
         self.smoothing = smoothing
         self.friction = friction
 
+    _kind = 1
+
     def _reset(self, q, dq, tau_J) -> None:
         self.t1, self.t2 = 2.0 * math.sqrt(self.s1), 2.0 * math.sqrt(self.s2)
+        self._gains = np.array([[self.t1, self.t2, float(self.s1), float(self.s2), float(self.smoothing)]])
         p, _ = self._terms(q, dq, tau_J)
-        self.p_hat = p.copy()
-        self.sigma = np.zeros_like(p)
+        self._state = np.zeros((2, len(p)))  # rows: p_hat, sigma (observers.kernels layout)
+        self._state[0] = p
+
+    @property
+    def p_hat(self) -> np.ndarray:
+        """Estimated momentum (N m s)."""
+        return self._state[0]
+
+    @property
+    def sigma(self) -> np.ndarray:
+        """Disturbance estimate in De Luca's sign, Nm."""
+        return self._state[1]
 
     def _update(self, dt, q, dq, tau_J) -> np.ndarray:
+        from contactbench.observers.kernels import sliding_mode_step
+
         p, u = self._terms(q, dq, tau_J)
-        error = self.p_hat - p
-        sign = np.tanh(self.smoothing * error)
-        self.p_hat = self.p_hat + dt * (u + self.sigma - self.t2 * error - self.t1 * np.sqrt(np.abs(error)) * sign)
-        self.sigma = self.sigma + dt * (-self.s1 * sign - self.s2 * error)
-        return -self.sigma.copy()
+        out = np.empty(len(p))
+        sliding_mode_step(p, u, dt, self._gains[0], self._state, out)
+        return out
+
+    def run(self, model, recording) -> np.ndarray:
+        """Estimates over a whole recording, one compiled pass over its shared rigid-body terms; equals streaming."""
+        return _compiled_run(self, model, recording)
 
 
 class EnergyObserver(ResidualEstimator):
@@ -444,23 +483,53 @@ class EnergyObserver(ResidualEstimator):
         self.gain = gain
         self.friction = friction
 
+    _kind = 2
+
     def _energy_terms(self, q, dq, tau_J) -> tuple[float, float]:
+        from contactbench.observers.kernels import energy_terms
+
         M, _, g, tau_f = self._dynamics(q, dq)
-        power = tau_J - g
-        if self.friction:
-            power = power - tau_f
-        return 0.5 * float(dq @ M @ dq), float(dq @ power)
+        return energy_terms(M, g, tau_f, np.asarray(dq, dtype=np.float64), np.asarray(tau_J, dtype=np.float64),
+                            bool(self.friction))
 
     def _reset(self, q, dq, tau_J) -> None:
         kinetic, _ = self._energy_terms(q, dq, tau_J)
-        self.integral = kinetic
-        self.sigma = 0.0
+        self._gains = np.array([[float(self.gain)]])
+        self._state = np.array([[kinetic, 0.0]])  # integral, sigma (observers.kernels layout)
+
+    @property
+    def integral(self) -> float:
+        """T_0 + integral of (power + sigma), J."""
+        return float(self._state[0, 0])
+
+    @property
+    def sigma(self) -> float:
+        """Estimate of dq^T tau_ext (De Luca's sign), W."""
+        return float(self._state[0, 1])
 
     def _update(self, dt, q, dq, tau_J) -> np.ndarray:
+        from contactbench.observers.kernels import energy_step
+
         kinetic, power = self._energy_terms(q, dq, tau_J)
-        self.integral += dt * (power + self.sigma)
-        self.sigma = self.gain * (kinetic - self.integral)
-        return np.array([-self.sigma])
+        out = np.empty(1)
+        energy_step(kinetic, power, dt, self._gains[0, 0], self._state[0], out)
+        return out
+
+    def run(self, model, recording) -> np.ndarray:
+        """Estimates over a whole recording, one compiled pass over its shared rigid-body terms; equals streaming."""
+        return _compiled_run(self, model, recording)
+
+
+def _compiled_run(estimator, model, recording) -> np.ndarray:
+    """`observers.kernels.observer_run` for the second-order momentum, sliding-mode and energy observers."""
+    from contactbench.observers.kernels import observer_run
+
+    terms, t, out = estimator._start_compiled_run(model, recording)
+    observer_run(estimator._kind, terms.M, terms.ctdq, terms.g, terms.friction,
+                 np.ascontiguousarray(recording.dq, dtype=np.float64),
+                 np.ascontiguousarray(recording.tau_J, dtype=np.float64), t, bool(estimator.friction),
+                 estimator._gains, estimator._state, out)
+    return estimator._finish_compiled_run(t, out)
 
 
 class DirectResidual(ResidualEstimator):

@@ -202,7 +202,8 @@ def test_one_dynamics_pass_per_recording_and_model(real_trials):
     other = RobotModel.for_robot("panda", hand=False)
     assert other.key != NOMINAL.key and dynamics_terms(other, rec.q, rec.dq) is not first
     exact = functools.partial(MomentumObserver, discretization="exact")
-    for cls in (MomentumObserver, exact, KalmanObserver, EnergyObserver, DirectResidual):
+    for cls in (MomentumObserver, exact, KalmanObserver, SecondOrderMomentumObserver, SlidingModeObserver,
+                EnergyObserver, DirectResidual):
         estimator = cls()
         streamed = [estimator.reset(NOMINAL, rec.t[0], rec.q[0], rec.dq[0], rec.tau_J[0])]
         streamed += [estimator.update(rec.t[k], rec.q[k], rec.dq[k], rec.tau_J[k]) for k in range(1, rec.n_samples)]
@@ -213,3 +214,52 @@ def test_one_dynamics_pass_per_recording_and_model(real_trials):
             np.testing.assert_allclose(batch.kf.P, estimator.kf.P, rtol=1e-12, atol=1e-15)
         else:
             np.testing.assert_array_equal(batch.run(NOMINAL, rec), np.array(streamed))
+
+
+def _textbook_run(name, rec):
+    """The second-order momentum, sliding-mode and energy observers as numpy equations (§2.2-2.4), per sample."""
+    from contactbench.data.robot import dynamics_terms
+
+    terms = dynamics_terms(NOMINAL, rec.q, rec.dq)
+    p = np.einsum("kij,kj->ki", terms.M, rec.dq)
+    u = rec.tau_J + terms.ctdq - terms.g - terms.friction
+    out = np.zeros((rec.n_samples, 1 if name == "energy" else 7))
+    if name == "momentum2":
+        k1, k2 = 2.0 * 25.0, 25.0**2
+        integral, error_integral, r = p[0].copy(), np.zeros(7), np.zeros(7)
+    elif name == "sliding-mode":
+        t1, t2, s1, s2, smoothing = 2.0 * math.sqrt(200.0), 2.0 * math.sqrt(50.0), 200.0, 50.0, 10.0
+        p_hat, sigma = p[0].copy(), np.zeros(7)
+    else:
+        kinetic = 0.5 * np.einsum("ki,ki->k", rec.dq, p)
+        power = np.einsum("ki,ki->k", rec.dq, rec.tau_J - terms.g - terms.friction)
+        integral, sigma = kinetic[0], 0.0
+    for k in range(1, rec.n_samples):
+        dt = rec.t[k] - rec.t[k - 1]
+        if name == "momentum2":
+            integral = integral + dt * (u[k] + r)
+            error = p[k] - integral
+            error_integral = error_integral + dt * error
+            r = k1 * error + k2 * error_integral
+            out[k] = -r
+        elif name == "sliding-mode":
+            error = p_hat - p[k]
+            sign = np.tanh(smoothing * error)
+            p_hat = p_hat + dt * (u[k] + sigma - t2 * error - t1 * np.sqrt(np.abs(error)) * sign)
+            sigma = sigma + dt * (-s1 * sign - s2 * error)
+            out[k] = -sigma
+        else:
+            integral += dt * (power[k] + sigma)
+            sigma = 25.0 * (kinetic[k] - integral)
+            out[k] = -sigma
+    return out
+
+
+@pytest.mark.parametrize("name", ["momentum2", "sliding-mode", "energy"])
+def test_compiled_observers_equal_their_equations(name, real_trials):
+    """The compiled runs (observers.kernels.observer_run) are the observers' equations: equal to a numpy
+    loop of them up to summation order (1e-9 of the signal), on a real trial and a simulated push."""
+    for rec in (real_trials["b6"].slice(0, 600), step_recording(fs=200.0)):
+        expected = _textbook_run(name, rec)
+        got = ESTIMATORS[name]().run(NOMINAL, rec)
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9 * max(1.0, np.abs(expected).max()))
