@@ -237,10 +237,10 @@ def simulate(scenario: Scenario, robot: RobotSpec, nominal, plant, config: Simul
 def _touch_torque(touch: Touch, index: int, magnitude: float, q, dq, plant, data, state):
     """External joint torque and net force of one touch (plant kinematics, De Luca sign)."""
     site = touch.site
-    direction = np.asarray(DIRECTIONS[touch.direction])
     if index not in state:
         state[index] = _contact_points(touch, q, plant, data)
     entry = state[index]
+    direction = entry["direction"]
     positions, jacobians = plant.point_jacobians(q, site.joint, entry["points"], data)
     if touch.gesture != "G":
         force = magnitude * direction
@@ -251,7 +251,7 @@ def _touch_torque(touch: Touch, index: int, magnitude: float, q, dq, plant, data
     squeeze = magnitude * side  # presses the near side in, the far side back: no net force
     # the wrapped hand twists about the link axis: a couple of tangential forces at the two sides
     # (moment 2 r f along the axis, no net force), so a grab loads the joint along that axis
-    tangent = np.cross(entry["axis"], side)
+    tangent = entry["twist_axis"]
     couple = grip * p["twist"] / (2.0 * touch.site.radius) * tangent
     # the holding hand: a net pull, part of its own weight, and a spring-damper about where the
     # grab began (the arm's impedance), all fading with the grip
@@ -280,9 +280,10 @@ def _contact_points(touch: Touch, q, plant, data) -> dict[str, Any]:
     side = _unit(side) if np.linalg.norm(side) > 1e-6 else _unit(np.cross(axis, [1.0, 0.0, 0.0]))
     tangent = _unit(np.cross(axis, side)) * touch.params["tangent"]
     points = [center + site.radius * side + tangent]
-    entry: dict[str, Any] = {}
+    entry: dict[str, Any] = {"direction": direction}
     if touch.gesture == "G":
         points += [center - site.radius * side + tangent, center]
-        entry.update(squeeze_axis=side, axis=axis.copy(), rest=center.copy())
+        # the couple's direction, fixed with the contact (computed here once, not per 1 kHz step)
+        entry.update(squeeze_axis=side, axis=axis.copy(), rest=center.copy(), twist_axis=np.cross(axis, side))
     entry["points"] = np.array([placement.actInv(p) for p in points])
     return entry
