@@ -169,7 +169,7 @@ def run_job(job: Job) -> JobResult:
         if timeline is None:
             timeline = Timeline(recording.name, tuple(decisions.contact.astype(int).tolist()),
                                 tuple(decisions.gesture.astype(int).tolist()))
-    latencies = _stream_latency(detector, test[0])
+    latencies, cpu = _stream_latency(detector, test[0])
     return JobResult(
         key=job.key(), detector=job.detector, family=detector.get_tag("family"),
         classifies_gestures=bool(detector.get_tag("classifies_gestures")), window=int(detector.get_tag("window")),
@@ -178,22 +178,30 @@ def run_job(job: Job) -> JobResult:
         recording_seconds=duration, real_time_factor=seconds / duration if duration else None,
         stream_latency_median_us=float(np.median(latencies)) * 1e6,
         stream_latency_p99_us=float(np.percentile(latencies, 99)) * 1e6,
+        stream_cpu_median_us=float(np.median(cpu)) * 1e6, stream_cpu_p99_us=float(np.percentile(cpu, 99)) * 1e6,
         recordings=tuple(recordings), timeline=timeline,
     )
 
 
-def _stream_latency(detector, recording) -> np.ndarray:
-    """Per-update wall time over the first samples after a detector's warm-up."""
+def _stream_latency(detector, recording) -> tuple[np.ndarray, np.ndarray]:
+    """Per-update wall and CPU time (s) of ``update()`` alone over the first samples after a detector's warm-up.
+
+    The first min(N/2, 100) updates are left out (first calls load compiled code and fill caches). Wall
+    time includes whatever else the machine runs: on 2 cores shared with other jobs, a descheduled update
+    reads 5-20 ms at the p99 where its CPU time (the process's, all threads) is 0.3-0.8 ms.
+    """
     detector.reset(recording.meta)
-    times = []
+    wall, cpu = [], []
     for k, sample in enumerate(recording.samples()):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter_ns(), time.process_time_ns()
         detector.update(sample)
+        end_cpu, end = time.process_time_ns(), time.perf_counter_ns()
         if k >= min(recording.n_samples // 2, 100):
-            times.append(time.perf_counter() - start)
-        if len(times) >= STREAM_SAMPLES:
+            wall.append(end - start)
+            cpu.append(end_cpu - start_cpu)
+        if len(wall) >= STREAM_SAMPLES:
             break
-    return np.array(times)
+    return np.array(wall) * 1e-9, np.array(cpu) * 1e-9
 
 
 def recording_index(roots: Sequence[str]) -> dict[str, tuple[Dataset, Any]]:

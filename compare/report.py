@@ -159,6 +159,7 @@ def summarise(results: Sequence[JobResult], seed: int = 0) -> list[dict[str, Any
                 "real_time_factor": sum(j.process_seconds for j in jobs) / total_seconds if total_seconds else None,
                 "stream_latency_median_us": float(np.median([j.stream_latency_median_us for j in jobs])),
                 "stream_latency_p99_us": float(np.max([j.stream_latency_p99_us for j in jobs])),
+                **_cpu_latency(jobs),
                 "window": jobs[0].window,
             },
             "allowable_delay_s": contact[0].allowable_delay,
@@ -363,6 +364,28 @@ def figure_timeline(results, data_roots: Sequence[str]) -> bytes | None:
 
 
 # ------------------------------------------------------------------ documents
+COST_NOTE = (
+    "Real-time factor: process() seconds per second of test recording (wall time; below 1 is faster than real "
+    "time). Update latency: one update() call alone, over up to 300 updates of a test recording after "
+    "min(N/2, 100) warm-up updates (compilation and first-call caches left out), median and p99; CPU time is "
+    "the process's (all threads), wall time also counts whatever else the machine ran meanwhile, so on a shared "
+    "machine its p99 is scheduling, not the detector (`compare bench` measures on an idle one). Several folds: "
+    "medians of medians, the largest p99.")
+
+
+def _cpu_latency(jobs) -> dict[str, float]:
+    """The update CPU-time figures of a detector's jobs (left out when a cached job predates them)."""
+    if any(j.stream_cpu_p99_us is None for j in jobs):
+        return {}
+    return {"stream_cpu_median_us": float(np.median([j.stream_cpu_median_us for j in jobs])),
+            "stream_cpu_p99_us": float(np.max([j.stream_cpu_p99_us for j in jobs]))}
+
+
+def _factor(value: float | None) -> str:
+    """A real-time factor with three significant digits (an observer's is about 1e-3: '0.00' would hide it)."""
+    return "-" if value is None or math.isnan(value) else f"{value:.3g}"
+
+
 def _fmt(value: Any) -> str:
     if isinstance(value, (float, np.floating)):
         return "-" if math.isnan(value) else f"{value:.2f}"
@@ -536,7 +559,8 @@ def write_report(out: Path, results, config, code: str | None = None) -> None:
              f"{len({r.fold for r in results})} fold(s); A = {allowance:.0f} ms; figures pooled over all test "
              "recordings (gesture figures over samples in true and predicted contact).")
     cost = "\n".join(
-        f"| {_md(r['detector'])} | {r['cost']['fit_seconds']:.1f} | {_fmt(r['cost']['real_time_factor'] or math.nan)} | "
+        f"| {_md(r['detector'])} | {r['cost']['fit_seconds']:.1f} | {_factor(r['cost']['real_time_factor'])} | "
+        f"{r['cost'].get('stream_cpu_median_us', math.nan):.0f} | {r['cost'].get('stream_cpu_p99_us', math.nan):.0f} | "
         f"{r['cost']['stream_latency_median_us']:.0f} | {r['cost']['stream_latency_p99_us']:.0f} |" for r in rows)
     intervals = "\n".join(
         f"| {_md(r['detector'])} | " + " | ".join(
@@ -553,7 +577,8 @@ def write_report(out: Path, results, config, code: str | None = None) -> None:
          "| detector | " + " | ".join(INTERVALS.values()) + " |\n|" + "---|" * (len(INTERVALS) + 1)
          + "\n" + intervals, ""),
         ("Compute cost",
-         "| detector | fit s | real-time factor | update median us | update p99 us |\n|---|---|---|---|---|\n" + cost, ""),
+         "| detector | fit s | real-time factor | update CPU median us | update CPU p99 us | update wall median us "
+         "| update wall p99 us |\n|---|---|---|---|---|---|---|\n" + cost, COST_NOTE),
         ("Settings", settings_markdown(results, config, code), ""),
     ]
     markdown = [f"# contactbench report: {_md(config.protocol)}", "", intro, ""]

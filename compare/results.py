@@ -157,6 +157,9 @@ class JobResult:
     stream_latency_p99_us: float
     recordings: tuple[RecordingScore, ...]
     timeline: Timeline | None = None
+    #: CPU time of the same updates (None in results cached before it was measured).
+    stream_cpu_median_us: float | None = None
+    stream_cpu_p99_us: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON form (the job cache file)."""
@@ -204,4 +207,6 @@ class JobResult:
             stream_latency_median_us=_number(content, "stream_latency_median_us", where),
             stream_latency_p99_us=_number(content, "stream_latency_p99_us", where),
             recordings=recordings, timeline=timeline,
+            stream_cpu_median_us=_number(content, "stream_cpu_median_us", where, optional=True),
+            stream_cpu_p99_us=_number(content, "stream_cpu_p99_us", where, optional=True),
         )

@@ -58,6 +58,20 @@ def test_run_writes_every_report_file(serial_run):
     assert low <= momentum["figures"]["acc_pct"] <= high
 
 
+def test_compute_table_shows_update_cpu_time_and_a_readable_real_time_factor(serial_run):
+    """The report's cost figures: update CPU time beside wall time (a single-threaded observer's CPU time
+    cannot exceed its wall time), and real-time factors with three significant digits, never '0.00'."""
+    metrics = json.loads((serial_run / "metrics.json").read_text())
+    momentum = next(d for d in metrics["detectors"] if d["detector"] == "momentum")["cost"]
+    assert 0 < momentum["stream_cpu_median_us"] <= momentum["stream_latency_median_us"] * 1.05 + 1
+    assert momentum["stream_cpu_median_us"] <= momentum["stream_cpu_p99_us"]
+    report = (serial_run / "report.md").read_text()
+    assert "| update CPU median us | update CPU p99 us | update wall median us |" in report
+    row = next(line for line in report.splitlines() if line.startswith("| momentum | ") and line.count("|") == 8)
+    factor = row.split("|")[3].strip()
+    assert float(factor) == pytest.approx(momentum["real_time_factor"], rel=5e-3) and factor != "0.00"
+
+
 def test_rerun_uses_the_cache_and_resumes(serial_run, tiny):
     jobs = sorted((serial_run / "jobs").glob("*.json"))
     stamps = {p.name: p.stat().st_mtime_ns for p in jobs}
