@@ -111,6 +111,13 @@ def main() -> None:
     parser.add_argument("--ops", action="store_true", help="list the profiler's convolution ops")
     args = parser.parse_args()
     torch.set_num_threads(1)
+    try:  # as `train_network` does (absent before it did)
+        from contactbench.learned.training import keep_freed_memory
+    except ImportError:
+        kept = False
+    else:
+        kept = keep_freed_memory()
+    print(f"freed memory kept mapped: {kept}")
     print(f"torch {torch.__version__}, capability {torch.backends.cpu.get_cpu_capability()}, "
           f"mkldnn available {torch.backends.mkldnn.is_available()}, one thread, batch {BATCH}, CPU seconds")
     print(f"{'network':15s} {'data':>7s} {'fwd':>7s} {'bwd':>7s} {'adam':>7s} {'step ms':>8s} {'FTZ ms':>7s} "
