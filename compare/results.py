@@ -179,6 +179,9 @@ class JobResult:
     operating: dict[str, Any] | None = None
     #: the test-side operating curve (`compare.operating.OperatingCurve`), if the detector has a threshold
     curve: OperatingCurve | None = None
+    #: CPU time of the same updates (None in results cached before it was measured).
+    stream_cpu_median_us: float | None = None
+    stream_cpu_p99_us: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON form (the job cache file)."""
@@ -232,4 +235,6 @@ class JobResult:
             stream_latency_median_us=_number(content, "stream_latency_median_us", where),
             stream_latency_p99_us=_number(content, "stream_latency_p99_us", where),
             recordings=recordings, timeline=timeline, operating=operating, curve=curve,
+            stream_cpu_median_us=_number(content, "stream_cpu_median_us", where, optional=True),
+            stream_cpu_p99_us=_number(content, "stream_cpu_p99_us", where, optional=True),
         )
