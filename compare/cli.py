@@ -491,7 +491,7 @@ def study(
     jobs: Annotated[int, typer.Option("--jobs", "-j", help="parallel jobs and simulation processes")] = 2,
     seed: Annotated[int, typer.Option(help="seeds the data, the random poses and every detector", min=0, max=SEED_MAX)] = 0,
     size: Annotated[str, typer.Option(help="full, or small (a few recordings per part: a quick check)")] = "full",
-    realdata: Annotated[Optional[Path], typer.Option(help="folder of the real recordings (default ../shared/realdata beside the checkout)")] = None,
+    realdata: Annotated[Optional[Path], typer.Option(help="folder of the real recordings (default: the Makefile's REALDATA folder)")] = None,
 ) -> None:
     """Run generalisation studies (cached, resumable) and write <out>/index.html with a computed answer per question."""
     from contactbench.compare import registry

@@ -1,4 +1,4 @@
-"""Contact and gesture metrics, exactly as DESIGN.md ("Metrics") defines them.
+"""Contact and gesture metrics, as docs/metrics.md defines them.
 
 Contact detection is scored per sample inside ground-truth segments (runs of
 constant ``contact``), with an allowable delay A (default 150 ms, as Song et al.
@@ -15,7 +15,7 @@ constant ``contact``), with an allowable delay A (default 150 ms, as Song et al.
   (no-contact segments after a contact). Missed onsets/releases are counted apart.
 
 The allowances apply to every segment, a recording's first and last included
-(DESIGN.md; the paper's notebook does the same): a detector's warm-up at the start
+(docs/metrics.md; the paper's notebook does the same): a detector's warm-up at the start
 is forgiven for up to A, as is a decision that changes up to A before the end.
 A recording that starts in contact counts that segment as an onset (its delay
 enters DD); a first no-contact segment is no release (it follows no contact).

@@ -1,7 +1,7 @@
 """Importers for real robot logs: the paper's labelled CSV and the Gaz et al. text logs.
 
 - Song et al. 2025 / Rezayati's 73-column CSV (``labeled_data.csv``, gzip accepted),
-  200 Hz, static pose, glove contact label (``paper_code_notes.md`` §1.1). The trial
+  200 Hz, static pose, glove contact label (docs/paper_notes.md §1.1). The trial
   name's letter is the touched link: a = link 7 ... g = link 1.
 - Gaz et al. 2019 exciting-trajectory log: four one-number-per-line text files
   (time, then q, dq, tau_J sample-major), about 1 kHz, free motion without the

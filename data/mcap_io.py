@@ -1,6 +1,6 @@
 """Recordings as MCAP files that ROS 2 tools read as they are.
 
-Layout (DESIGN.md, "File format"): profile ``ros2``, CDR messages with their
+Layout (docs/architecture.md, "Files"): profile ``ros2``, CDR messages with their
 ``ros2msg`` schema embedded, one message per sample per topic, franka_ros2 topic
 names:
 

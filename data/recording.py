@@ -1,6 +1,6 @@
 """The `Recording`: one trial of one robot at one pose, as immutable arrays.
 
-Units and conventions (see DESIGN.md, "Data model"):
+Units and conventions (docs/architecture.md, "Data model"):
 
 - ``t`` seconds from the start of the recording, strictly increasing. It is held
   at 1 ns resolution (ROS time), so that it round-trips bit-exactly through the

@@ -1,6 +1,6 @@
 """Rigid-body dynamics of a torque-sensing arm, built with Pinocchio.
 
-Conventions (observers_background.md §1): link-side dynamics
+Conventions (docs/observers.md §1): link-side dynamics
 
     M(q) ddq + C(q, dq) dq + g(q) = tau_J - tau_f(dq) + tau_ext,
 
@@ -187,7 +187,7 @@ class RobotModel:
         Per link: mass x (1 + N(0, ``mass``)), CoM + N(0, ``com``) m per axis, rotational
         inertia about the CoM x (1 + N(0, ``inertia``)) (a positive scale keeps it physical);
         friction saturation x (1 + N(0, ``friction``)), clipped at 0.3. Spreads follow
-        observers_background.md §6.1.
+        docs/observers.md §5.1.
         """
         import pinocchio as pin
 

@@ -1,4 +1,4 @@
-"""The networks of Song et al. 2025, as their public code builds them (paper_code_notes.md §3).
+"""The networks of Song et al. 2025, as their public code builds them (docs/paper_notes.md §3).
 
 Every CNN is a Conv3d stack over (1, channels, H, W) inputs — a kernel as deep as
 the input spans all of it (28 channels on the Panda), so the "2D" models are true
@@ -64,7 +64,7 @@ ARCHITECTURES: dict[str, Architecture] = {
     "lstm": Architecture("lstm", hidden=50),
 }
 
-#: Trainable parameters of the 4-class networks, by hand from the paper's code (paper_code_notes §3);
+#: Trainable parameters of the 4-class networks, by hand from the paper's code (docs/paper_notes.md §3);
 #: the 7+1 networks by the same arithmetic: 16 (7 9 + 1) + 32 (16 9 + 1) + 4 (32 + 1).
 PAPER_PARAMETERS = {
     "stft2dcnn": 8_820, "stt2dcnn": 8_820, "stft3dcnn-4+7": 33_012, "stt3dcnn": 33_012,

@@ -1,6 +1,6 @@
 """Training of the paper's networks: Adam, cross-entropy, early stopping on validation loss.
 
-Settings of Song et al.'s code (paper_code_notes.md §3): Adam lr 1e-3, batch 64,
+Settings of Song et al.'s code (docs/paper_notes.md §3): Adam lr 1e-3, batch 64,
 shuffled, cross-entropy, early stopping on the validation loss with patience 10
 and min_delta 1e-4, best weights restored, at most 150 epochs. Unlike their code,
 the validation set is whole recordings: overlapping windows of one recording never

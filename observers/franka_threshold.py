@@ -2,7 +2,7 @@
 
 A Franka reports ``tau_ext_hat_filtered``, its own low-pass filtered external-torque
 estimate (tau_J minus its model torque). Its static bias at a pose is a few tenths of
-Nm (franka_ros issue #404; observers_background.md §3.4), so the bias is taken as
+Nm (franka_ros issue #404; docs/observers.md §4.3), so the bias is taken as
 the mean over the first ``bias_window`` seconds of each recording, which must be
 free of contact, and removed. Contact is declared where any joint's unbiased
 estimate exceeds its threshold. Every report compares against this detector.

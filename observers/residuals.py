@@ -15,7 +15,7 @@ actual time steps, and its state stays inspectable (``residual`` after every ste
 plus filter-specific diagnostics). `run` is the batch path; it calls the same step
 code, so streaming and batch agree exactly.
 
-Equations: observers_background.md §2.1-2.5 (De Luca and Mattone 2005;
+Equations: docs/observers.md §2 (De Luca and Mattone 2005;
 Haddadin, De Luca and Albu-Schaeffer, T-RO 2017; Garofalo et al., ICRA 2019;
 Hu and Xiong, TIE 2018).
 """
@@ -189,7 +189,7 @@ class MomentumObserver(ResidualEstimator):
     Parameters
     ----------
     gain : float or sequence
-        K in 1/s, per joint or one for all (typical 10-100; §2.1).
+        K in 1/s, per joint or one for all (typical 10-100; docs/observers.md §2.1).
     discretization : {"euler", "exact"}
         ``"euler"``: r_k = K (p_k - I_k), I_k = I_{k-1} + dt (u_k + r_{k-1}), I_0 = p_0.
         ``"exact"``: the zero-order-hold filter r_k = g r_{k-1} + (1 - g)((p_k - p_{k-1})/dt - u_k),
@@ -428,7 +428,7 @@ class EnergyObserver(ResidualEstimator):
 
     sigma = k (T - T_0 - integral(dq^T (tau_J - tau_f - g) + sigma)), T = dq^T M dq / 2.
     Cheap, but **blind at rest and whenever dq is orthogonal to tau_ext**: a push on
-    a robot that holds still is invisible until the arm yields (§2.3).
+    a robot that holds still is invisible until the arm yields (docs/observers.md §2.3).
 
     Parameters
     ----------

@@ -7,7 +7,7 @@ recordings (state ending in ``_``), `reset` starts a recording with a threshold
 sample; ``score > 1`` means the rule fires before hysteresis and dwell. Any
 residual estimator combines with any rule.
 
-Rules (observers_background.md §2.7):
+Rules (docs/observers.md §3):
 
 - `KSigma`: |r_j| > theta_j, theta given (Nm) or k x the no-contact std.
 - `VelocityRule`: theta_j grows with |dq_j| (Sotoudehnejad et al., ICRA 2012):

@@ -4,7 +4,7 @@ Input: windows (W, 4 n, 28) = (windows, channels, time) for n joints. Outputs (p
 window; the paper's Panda has n = 7, so 4 n = 28 channels):
 
 ==============  ================  ===============================================================
-name            shape             what (paper_code_notes.md §2)
+name            shape             what (docs/paper_notes.md §2)
 ==============  ================  ===============================================================
 ``stft``        (4n, 9, 13)       |STFT|: scipy.signal.stft semantics, fs 200, nperseg 16, noverlap 15,
                                   Hamming, boundary None ("BoundNone"), padded, scaling "spectrum"

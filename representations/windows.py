@@ -1,6 +1,6 @@
 """Windows of joint signals, as Song et al. 2025 feed their models.
 
-Channels are joint-major, ``[e, de, tau_J, tau_ext]`` per joint (paper_code_notes.md
+Channels are joint-major, ``[e, de, tau_J, tau_ext]`` per joint (docs/paper_notes.md
 §2): channel 4 j + f for joint j and feature f, 4 n channels for n joints (28 on the
 paper's Panda). A window
 holds the 28 newest samples (140 ms at 200 Hz); the paper trains on windows every

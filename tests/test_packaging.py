@@ -15,7 +15,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 PIP = [sys.executable, "-m", "pip", "--disable-pip-version-check", "-q"]
 
-#: Layers of the architecture (DESIGN.md): a package may import its own layer's package or lower layers only.
+#: Layers of the architecture (docs/architecture.md): a package may import its own layer's package or lower layers only.
 LAYERS = {"data": 0, "observers": 1, "representations": 1, "learned": 2, "compare": 3, "testing": 4}
 
 

@@ -3,7 +3,7 @@
 The plant is a Pinocchio model of a robot of the table (the Panda by default:
 example-robot-data URDF, fingers locked, hand on) integrated at 1 kHz under a joint
 impedance controller. It is deliberately *not*
-the detectors' model (DESIGN.md, "Simulator"; observers_background.md §6):
+the detectors' model (docs/observers.md §5):
 
 - perturbed inertial parameters (per link mass, CoM, inertia) and Gaz friction
   with spread, optionally a payload the nominal model does not know;
@@ -27,7 +27,7 @@ joint impedance (Panda)       k = 3000..2000 Nm/rad, the internal joint impedanc
                               setDefaultBehavior (examples/examples_common.cpp), which holds a static pose
                               as in the real trials; d critically damps pose 1 with the rotor inertia (assumed)
 rotor inertia                 0.4..0.1 kg m^2 reflected motor inertia before the link-side sensor (assumed)
-tau_J noise                   chosen so std(diff tau_J)/sqrt 2 matches the real trials (DESIGN.md) after stale samples
+tau_J noise                   chosen so std(diff tau_J)/sqrt 2 matches the real trials (docs/observers.md §4.3) after stale samples
 stale samples                 55 %: 60 % of consecutive tau_J samples are equal in the real 200 Hz trials
 tau_ext low-pass              6 Hz: the real tau_ext lags tau_J by 30 ms (6 samples) at gain 0.9
 gesture ranges                docs/gesture_physics.md: every range with its source (`GestureRanges`)

@@ -3,7 +3,7 @@
 Sites come from the robot table (`contactbench.data.robots.RobotSpec.sites`); body
 n + 1 is the hand, which rides on the last joint. A touch is a force pointing away
 from the side the human comes from; gestures and their ranges (`GestureRanges`)
-follow observers_background.md §6.2.
+follow docs/observers.md §5.2 and docs/gesture_physics.md.
 """
 
 from __future__ import annotations
@@ -74,7 +74,7 @@ class GestureRanges:
     double_tap_gap: tuple[float, float] = (0.10, 0.25)  # s between the two taps
     push_ramp: tuple[float, float] = (0.10, 0.30)  # s up and down
     push_hold: tuple[float, float] = (0.25, 1.2)  # s
-    push_force: tuple[float, float] = (4.0, 16.0)  # N sustained; real trials' peak torques (DESIGN.md) bound it
+    push_force: tuple[float, float] = (4.0, 16.0)  # N sustained; real trials' peak torques (docs/observers.md §5.3) bound it
     tremor_freq: tuple[float, float] = (8.0, 12.0)  # Hz, physiological tremor
     tremor_amp: tuple[float, float] = (0.02, 0.05)  # fraction of the level
     grab_squeeze: tuple[float, float] = (10.0, 40.0)  # N per side, opposing

@@ -1,0 +1,74 @@
+"""README "Extending contactbench": an observer added the way the table says works end to end.
+
+The table's steps for an observer: a `ResidualEstimator` subclass, its name exported by
+``observers/__init__.py`` (the registry's ``_observer("Name")`` looks it up there), one
+``register(...)`` line in ``compare/registry.py``. Here the registry is a test-local copy, so the
+real one is untouched.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from contactbench import observers
+from contactbench.compare import registry
+from contactbench.data.errors import DetectorError
+from contactbench.data.params import positive
+from contactbench.observers.residuals import ResidualEstimator
+from contactbench.testing import CHECKS, check_detector
+
+
+class SmoothedDirect(ResidualEstimator):
+    """First-order low-pass of the quasi-static residual tau_J - g(q) - tau_f(dq) (Franka sign, Nm).
+
+    Parameters
+    ----------
+    cutoff : float
+        Corner frequency of the low-pass, Hz.
+    """
+
+    _constraints = {"cutoff": positive()}
+
+    def __init__(self, *, cutoff: float = 20.0, friction: bool = True):
+        self.cutoff = cutoff
+        self.friction = friction
+
+    def _raw(self, q, dq, tau_J) -> np.ndarray:
+        _, _, g, tau_f = self._dynamics(q, dq)
+        return tau_J - g - tau_f if self.friction else tau_J - g
+
+    def _reset(self, q, dq, tau_J) -> None:
+        self._level = self._raw(q, dq, tau_J)
+
+    def _update(self, dt, q, dq, tau_J) -> np.ndarray:
+        keep = np.exp(-2.0 * np.pi * self.cutoff * dt)
+        self._level = keep * self._level + (1.0 - keep) * self._raw(q, dq, tau_J)
+        return self._level.copy()
+
+
+@pytest.fixture
+def local_registry(monkeypatch):
+    """A copy of the registry that the test may extend."""
+    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._registry()))
+    return registry
+
+
+def test_an_observer_added_as_the_readme_says(local_registry, monkeypatch, real_contract_data):
+    local_registry.register("smoothed-direct", local_registry._observer("SmoothedDirect"),
+                            "low-passed quasi-static residual + k-sigma thresholds")
+    # without the observers/__init__.py step the preset cannot find its estimator
+    with pytest.raises(AttributeError, match="SmoothedDirect"):
+        local_registry.make("smoothed-direct")
+    monkeypatch.setattr(observers, "SmoothedDirect", SmoothedDirect, raising=False)  # the __init__.py step
+
+    assert "smoothed-direct" in local_registry.names()
+    detector = local_registry.make("smoothed-direct", estimator__cutoff=10.0, bias_window=0.2)
+    assert detector.get_params()["estimator__cutoff"] == 10.0
+    with pytest.raises(DetectorError, match="cutoff"):
+        local_registry.make("smoothed-direct", estimator__cutoff=-1.0)
+
+    train, test = real_contract_data
+    assert check_detector(detector, train=train, test=test) == [c.__name__ for c in CHECKS]
+    decisions = detector.clone().fit(train).process(test)
+    assert decisions.contact[test.contact == 1].mean() > 0.5  # it finds the real touches
