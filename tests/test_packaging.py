@@ -133,7 +133,10 @@ def test_readme_python_api_runs_as_written():
     readme = (REPO / "README.md").read_text()
     section = readme.split("## Python API", 1)[1].split("\n## ", 1)[0]
     [code] = re.findall(r"```python\n(.*?)```", section, flags=re.S)
-    result = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=600)
+    from conftest import REALDATA
+
+    env = dict(os.environ, REALDATA=str(REALDATA))  # the README reads the trials' folder from $REALDATA
+    result = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=600, env=env)
     assert result.returncode == 0, result.stderr
     assert "ACC" in result.stdout
 
