@@ -31,6 +31,8 @@ import numpy as np
 from contactbench.compare import registry
 from contactbench.compare.evaluate import score_recording
 from contactbench.compare.protocols import Fold, Protocol, load_protocol
+from contactbench.compare.provenance import code_version, recording_index
+from contactbench.compare.report import write_report
 from contactbench.compare.results import JobResult, Timeline
 from contactbench.compare.tuning import threshold_path, tune
 from contactbench.data.atomic import plain, write_json
@@ -41,22 +43,6 @@ from contactbench.data.recording import safe_name
 STREAM_SAMPLES = 300
 LOCK = ".compare-run.lock"
 JOB_KEY = re.compile(r"[0-9a-f]{20}")
-#: Folders of the installed package whose files define the results (code and shipped protocols).
-SOURCE_FOLDERS = (".", "data", "data/sim", "observers", "representations", "learned", "compare",
-                  "compare/protocol_files")
-
-
-def code_version() -> str:
-    """Hash of the toolkit's source (and protocol) files: results are recomputed whenever the code changes."""
-    import contactbench
-
-    root = Path(contactbench.__path__[0])
-    digest = hashlib.sha256()
-    for folder in SOURCE_FOLDERS:
-        for path in sorted([*(root / folder).glob("*.py"), *(root / folder).glob("*.toml")]):
-            digest.update(str(path.relative_to(root)).encode())
-            digest.update(path.read_bytes())
-    return digest.hexdigest()[:16]
 
 
 @dataclass(frozen=True)
@@ -194,18 +180,6 @@ def _stream_latency(detector, recording) -> np.ndarray:
         if len(times) >= STREAM_SAMPLES:
             break
     return np.array(times)
-
-
-def recording_index(roots: Sequence[str]) -> dict[str, tuple[Dataset, Any]]:
-    """{recording name: (its dataset, its index entry)} over several dataset folders; a name twice is refused."""
-    index: dict[str, tuple[Dataset, Any]] = {}
-    for root in roots:
-        dataset = Dataset.open(root)
-        for entry in dataset.entries:
-            if entry.name in index:
-                raise ContactbenchError(f"recording {entry.name!r} is in both {index[entry.name][0].root} and {root}")
-            index[entry.name] = (dataset, entry)
-    return index
 
 
 def user_split(config: RunConfig) -> tuple[list[str], Fold]:
@@ -439,8 +413,6 @@ def _alive(pid: int) -> bool:
 
 def run(config: RunConfig, *, progress=None, force: bool = False) -> Path:
     """Execute a run and write its report folder; returns the folder."""
-    from contactbench.compare.report import write_report
-
     out = Path(config.out)
     check_run_folder(out, force=force)
     created = not out.exists()

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from contactbench.compare.metrics import ContactCounts, GestureCounts, IsolationCounts, mean_ms, pool
+from contactbench.compare.provenance import code_version, recording_index
 from contactbench.compare.results import JobResult, RecordingScore
 from contactbench.data.atomic import atomic_output, write_json
 from contactbench.data.recording import GESTURES
@@ -211,7 +212,6 @@ def figure_tradeoff(rows) -> bytes:
 
 def oracle_bound(results, data_roots: Sequence[str], seed: int = 0) -> list[float] | None:
     """Mean over folds of the truth oracle's accuracy since onset (`compare.oracle`), None without sim truth."""
-    from contactbench.compare.harness import recording_index
     from contactbench.compare.oracle import oracle_since_onset
     from contactbench.data.errors import ContactbenchError
 
@@ -323,7 +323,6 @@ def figure_confusions(rows, key: str = "confusion", labels: dict[int, str] | Non
 
 def figure_timeline(results, data_roots: Sequence[str]) -> bytes | None:
     """One test recording: joint torques, true contact and gesture, every detector's decisions."""
-    from contactbench.compare.harness import recording_index
 
     lines = [r for r in results if r.timeline is not None]
     if not lines:
@@ -509,8 +508,6 @@ def write_metrics(out: Path, rows, results) -> None:
 def write_report(out: Path, results, config, code: str | None = None) -> None:
     """All report files of a run into ``out``; ``code`` is the code version that ran it (default: this one)."""
     if code is None:
-        from contactbench.compare.harness import code_version
-
         code = code_version()
     rows = summarise(results, seed=config.seed)
     write_metrics(out, rows, results)

@@ -52,6 +52,106 @@ def test_the_import_walk_sees_an_upward_import(tmp_path):
     assert _imports(bad) == {"compare"}
 
 
+def _module_files(root: Path) -> dict[str, Path]:
+    """Every module of the package rooted at ``root`` (the repository), by its dotted name."""
+    files = [root / "__init__.py", root / "testing.py"]
+    files += [path for package in LAYERS if package != "testing" for path in sorted((root / package).rglob("*.py"))]
+    modules = {}
+    for path in files:
+        if path.is_file():
+            parts = ["contactbench", *path.relative_to(root).with_suffix("").parts]
+            modules[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+    return modules
+
+
+def _lazy_exports(path: Path) -> dict[str, str]:
+    """A package root's ``_NAMES`` (public name -> submodule), which it imports on first use."""
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Assign) and any(getattr(t, "id", None) == "_NAMES" for t in node.targets):
+            return ast.literal_eval(node.value)
+    return {}
+
+
+def _import_graph(root: Path) -> dict[str, set[str]]:
+    """Module -> the contactbench modules it imports: module level, inside functions and under TYPE_CHECKING.
+
+    ``from package import name`` points at the submodule ``name`` when there is one, at the submodule
+    a lazy package root takes ``name`` from, and at the package otherwise.
+    """
+    modules = _module_files(root)
+    lazy = {name: _lazy_exports(path) for name, path in modules.items() if path.name == "__init__.py"}
+    graph: dict[str, set[str]] = {name: set() for name in modules}
+    for name, path in modules.items():
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        for node in ast.walk(ast.parse(path.read_text())):
+            targets = []
+            if isinstance(node, ast.Import):
+                targets = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    parts = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    base = ".".join([*parts, base] if base else parts)
+                for alias in node.names:
+                    if f"{base}.{alias.name}" in modules:
+                        targets.append(f"{base}.{alias.name}")
+                    elif alias.name in lazy.get(base, {}):
+                        targets.append(f"{base}.{lazy[base][alias.name]}")
+                    else:
+                        targets.append(base)
+            for target in targets:
+                while target and target not in modules:
+                    target = target.rpartition(".")[0]
+                if target and target != name:
+                    graph[name].add(target)
+    return graph
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The import cycles: strongly connected components of more than one module (Tarjan), sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    found = []
+
+    def visit(node: str) -> None:
+        index[node] = low[node] = len(index)
+        stack.append(node)
+        for target in sorted(graph[node]):
+            if target not in index:
+                visit(target)
+                low[node] = min(low[node], low[target])
+            elif target in stack:
+                low[node] = min(low[node], index[target])
+        if low[node] == index[node]:
+            component = []
+            while not component or component[-1] != node:
+                component.append(stack.pop())
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for node in sorted(graph):
+        if node not in index:
+            visit(node)
+    return sorted(found)
+
+
+def test_no_import_cycle():
+    cycles = _cycles(_import_graph(REPO))
+    assert not cycles, "import cycles: " + "; ".join(" <-> ".join(c) for c in cycles)
+
+
+def test_the_cycle_check_sees_a_cycle_hidden_in_functions(tmp_path):
+    """A cycle made of function-level and lazy imports is still a cycle."""
+    (tmp_path / "__init__.py").write_text("")
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data" / "__init__.py").write_text('_NAMES = {"Thing": "b"}\n')
+    (tmp_path / "data" / "a.py").write_text("def f():\n    from contactbench.data import Thing\n")
+    (tmp_path / "data" / "b.py").write_text("from . import c\n")
+    (tmp_path / "data" / "c.py").write_text("def g():\n    import contactbench.data.a\n")
+    assert _cycles(_import_graph(tmp_path)) == [["contactbench.data.a", "contactbench.data.b", "contactbench.data.c"]]
+
+
 def _source_copy(source: Path, target: Path) -> Path:
     """A copy of a source tree without build outputs, so that building never writes into the repository."""
     skip = shutil.ignore_patterns(".venv", ".git", "build", "dist", "reports", "*.egg-info", "__pycache__", ".pytest_cache")

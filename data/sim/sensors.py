@@ -8,17 +8,33 @@ few (dropped), and stamps them with jitter; the contact label is the glove's vie
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from contactbench.data.recording import GESTURE_IDS, Recording, RecordingMeta, Truth
 
 if TYPE_CHECKING:
-    from contactbench.data.sim.plant import SimulationConfig
     from contactbench.data.sim.scenarios import Scenario, Trajectory
 
 SIMULATOR_VERSION = "2"  # 2: grabs twist about the link axis and rest part of the hand's weight on it
+
+
+class LoggerSettings(Protocol):
+    """What the logger reads of a simulation's settings (`contactbench.data.sim.plant.SimulationConfig` has it)."""
+
+    @property
+    def fs_sim(self) -> float: ...  # Hz, the plant's integration rate
+    @property
+    def fs_record(self) -> float: ...  # Hz, the logger's rate
+    @property
+    def drop_probability(self) -> float: ...  # share of logged samples lost
+    @property
+    def stale_probability(self) -> float: ...  # share of logged samples that repeat the previous state
+    @property
+    def stamp_jitter(self) -> float: ...  # s, standard deviation of the stamp noise
+    @property
+    def glove_threshold(self) -> float: ...  # N, applied force above which the glove reports contact
 
 
 @dataclass(frozen=True)
@@ -43,7 +59,7 @@ class PlantTrace:
     true_force: np.ndarray
 
 
-def record(scenario: Scenario, trace: PlantTrace, config: SimulationConfig, rng: np.random.Generator) -> Recording:
+def record(scenario: Scenario, trace: PlantTrace, config: LoggerSettings, rng: np.random.Generator) -> Recording:
     """Down-sample the 1 kHz trace to the logger: stale repeats, drops, jitter, labels."""
     t = trace.t
     step = int(round(config.fs_sim / config.fs_record))
