@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test bench fuzz studies chromium clean-venv
+.PHONY: demo test lint bench fuzz studies chromium clean-venv
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -37,6 +37,14 @@ demo: $(STAMP)
 
 test: $(STAMP) chromium
 	$(BIN)/python -m pytest -q
+
+# Lint and type check (pyproject.toml: [tool.ruff], [tool.mypy]); mypy finds the package through a link named
+# contactbench, since the repository root is the package
+TYPECHECK := build/typecheck
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	mkdir -p $(TYPECHECK) && ln -sfn $(CURDIR) $(TYPECHECK)/contactbench
+	$(BIN)/mypy
 
 # Debian's Chromium renders report.html in a test (the HTML report must really display)
 chromium:

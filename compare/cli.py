@@ -269,10 +269,12 @@ def list_(
         for name, value, doc in rows:
             typer.echo(f"  {name:<{width}}  {value!s:<14}  {doc}")
         return
-    width = max(len(name) for name in registry.names())
-    for name in registry.names():
-        school = registry.entry(name).load().get_tag("family")
-        typer.echo(f"{name:<{width}}  {school:<11}  {registry.summary(name)}")
+    rows, broken = registry.listing()
+    width = max(len(name) for name, _, _ in rows)
+    for name, school, summary in rows:
+        typer.echo(f"{name:<{width}}  {school:<11}  {summary}")
+    for problem in broken:
+        typer.echo(f"warning: {problem}; left out", err=True)
 
 
 @app.command()

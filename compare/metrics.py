@@ -46,6 +46,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 
@@ -107,7 +108,7 @@ class ContactCounts:
     def __add__(self, other: ContactCounts) -> ContactCounts:
         if not math.isclose(self.allowable_delay, other.allowable_delay):
             raise ValueError("cannot pool counts scored with different allowable delays")
-        values = {}
+        values: dict[str, Any] = {}
         for f in fields(self):
             if f.name == "allowable_delay":
                 values[f.name] = self.allowable_delay
@@ -351,7 +352,7 @@ def pool(counts: Sequence[ContactCounts] | Sequence[GestureCounts]):
     """Sum counts over recordings (pooled figures: every sample weighs the same)."""
     if not counts:
         raise ValueError("nothing to pool")
-    total = counts[0]
+    total: Any = counts[0]  # either kind, as the caller passed it
     for item in counts[1:]:
         total = total + item
     return total

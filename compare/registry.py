@@ -111,6 +111,22 @@ def make(name: str, **params: Any) -> Detector:
     return detector
 
 
+def listing() -> tuple[list[tuple[str, str, str]], list[str]]:
+    """What `compare list` shows: (name, school, summary) of every detector that builds, and one line
+    per plugin that does not (a broken plugin must not hide the others; a broken built-in is a bug and raises)."""
+    rows, broken = [], []
+    for name in names():
+        item = entry(name)
+        try:
+            rows.append((name, item.load().get_tag("family"), summary(name)))
+        except Exception as exc:  # a plugin's import or constructor may fail in any way
+            if item.source == "contactbench":
+                raise
+            message = " ".join(str(exc).split()) or type(exc).__name__
+            broken.append(message if name in message else f"plugin detector {name!r} ({item.source}): {message}")
+    return rows, broken
+
+
 def summary(name: str) -> str:
     """The one-line summary of a name (a plugin's class docstring where it has one)."""
     item = entry(name)

@@ -70,7 +70,8 @@ class Decisions:
     gesture: np.ndarray
     score: np.ndarray
     diagnostics: dict[str, np.ndarray] = field(default_factory=dict)
-    link: np.ndarray | None = None  # the named body per sample, -1 where none (all -1 when left out)
+    #: The named body per sample, -1 where none; left out (None), `__post_init__` fills it with -1.
+    link: np.ndarray = None  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
         if self.link is None:

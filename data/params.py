@@ -14,7 +14,7 @@ import copy
 import inspect
 import math
 from collections.abc import Callable
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Self
 
 import numpy as np
 
@@ -137,7 +137,7 @@ class Params:
         """`get_params(deep=True)` without the nested objects themselves: plain values only (for TOML and JSON)."""
         return {k: v for k, v in self.get_params(deep=True).items() if not isinstance(v, Params)}
 
-    def set_params(self, **params: Any) -> Params:
+    def set_params(self, **params: Any) -> Self:
         """Change hyper-parameters, nested ones as ``part__name``; returns self."""
         valid = set(self._param_names())
         nested: dict[str, dict[str, Any]] = {}
@@ -164,7 +164,7 @@ class Params:
         for name in [n for n in vars(self) if n.endswith("_") and not n.startswith("_")]:
             delattr(self, name)
 
-    def clone(self) -> Params:
+    def clone(self) -> Self:
         """An unfitted copy with the same hyper-parameters; nested parts are cloned too."""
         return type(self)(**{
             name: value.clone() if isinstance(value, Params) else copy.deepcopy(value)

@@ -415,7 +415,7 @@ class Recording:
         truth = None
         if self.truth is not None:
             truth = Truth(tau_ext=self.truth.tau_ext[part], link=self.truth.link[part], force=self.truth.force[part])
-        arrays = {name: cut(getattr(self, name)) for name in (*JOINT_SIGNALS, "t", "contact", "gesture")}
+        arrays: dict[str, Any] = {name: cut(getattr(self, name)) for name in (*JOINT_SIGNALS, "t", "contact", "gesture")}
         return Recording(**arrays, truth=truth, meta=self.meta)
 
     def to_pandas(self):
@@ -453,11 +453,14 @@ class Recording:
             names.sort(key=lambda c: int(str(c)[len(prefix) + 1:]))
             return frame[names].to_numpy(dtype=np.float64)
 
-        signals = {name: block(name) for name in JOINT_SIGNALS}
+        signals: dict[str, Any] = {name: block(name) for name in JOINT_SIGNALS}
         labels = {name: frame[name].to_numpy() for name in ("contact", "gesture") if name in frame.columns}
         truth = None
         if "truth_link" in frame.columns:
-            truth = Truth(tau_ext=block("truth_tau_ext"), link=frame["truth_link"].to_numpy(),
+            truth_tau_ext = block("truth_tau_ext")
+            if truth_tau_ext is None:
+                raise RecordingError(f"recording {meta.name!r}: the DataFrame has truth_link but no truth_tau_ext_<k> columns")
+            truth = Truth(tau_ext=truth_tau_ext, link=frame["truth_link"].to_numpy(),
                           force=frame[[f"truth_force_{a}" for a in "xyz"]].to_numpy(dtype=np.float64))
         return cls(t=frame["t"].to_numpy(dtype=np.float64), meta=meta, truth=truth, **signals, **labels)
 

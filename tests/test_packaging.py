@@ -218,6 +218,25 @@ def test_plugin_detector_joins_list_and_run(tmp_path):
     assert "| tauj-step | baseline |" in (out / "report.md").read_text()
 
 
+def test_a_broken_plugin_is_a_warning_in_the_list(tmp_path):
+    """`compare list` lists the built-ins and the working plugins, one warning line per broken one, exit 0."""
+    info = tmp_path / "broken_plugins-1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: broken-plugins\nVersion: 1.0\n")
+    (info / "entry_points.txt").write_text("[contactbench.detectors]\nmissing-module = no_such_module:Detector\n"
+                                           "not-a-detector = os:getcwd\n")
+    path = os.pathsep.join(p for p in (str(tmp_path), os.environ.get("PYTHONPATH")) if p)
+    listed = subprocess.run([sys.executable, "-m", "contactbench.compare.cli", "list"], capture_output=True, text=True,
+                            env={**os.environ, "PYTHONPATH": path})
+    assert listed.returncode == 0, listed.stderr
+    assert "momentum " in listed.stdout and "franka-threshold" in listed.stdout
+    assert "missing-module" not in listed.stdout and "not-a-detector" not in listed.stdout
+    warnings = [line for line in listed.stderr.splitlines() if line.startswith("warning:")]
+    assert len(warnings) == 2, listed.stderr
+    assert any("missing-module" in w and "no_such_module" in w for w in warnings)
+    assert any("not-a-detector" in w and "did not return a Detector" in w for w in warnings)
+
+
 def test_plugin_class_passes_the_contract(tmp_path):
     sys.path.insert(0, str(REPO / "tests" / "plugin_example"))
     try:
