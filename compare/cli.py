@@ -25,6 +25,8 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # plain help: flags take no value, and [params] is text, not markup
+    context_settings={"max_content_width": 120},
 )
 
 
@@ -296,7 +298,7 @@ def score(
 ) -> None:
     """Fit a detector on --train (or leave-one-out over --data) and print its contact metrics."""
     from contactbench.compare import registry
-    from contactbench.compare.evaluate import conform_rate, evaluate, leave_one_out as loo, summarize
+    from contactbench.compare.evaluate import check_recordings, conform_rate, evaluate, leave_one_out as loo, summarize
     from contactbench.data.atomic import write_json
     from contactbench.data.dataset import load_recordings
 
@@ -311,8 +313,10 @@ def score(
     if binary:
         params["binary"] = True
     model = registry.make(detector, **params)
-    test = conform_rate(model, load_recordings(_resolve_data(data)), resample=resample)
-    training = conform_rate(model, load_recordings(train or []), resample=resample)
+    test, training = load_recordings(_resolve_data(data)), load_recordings(train or [])
+    needs_labels = bool(model.get_tag("requires_fit"))
+    check_recordings(model, {"--train": (training, needs_labels), "--data": (test, True)}, resample=resample)
+    test, training = conform_rate(model, test, resample=resample), conform_rate(model, training, resample=resample)
     if split:
         training, test = _split_by_pose(test, _csv(train_poses), _csv(test_poses))
     if leave_one_out:
@@ -568,7 +572,7 @@ def fit(
 ) -> None:
     """Fit a detector on training recordings and keep it (load it with `compare detect --model`)."""
     from contactbench.compare import registry
-    from contactbench.compare.evaluate import conform_rate
+    from contactbench.compare.evaluate import check_recordings, conform_rate
     from contactbench.compare.models import save_model
     from contactbench.data.dataset import load_recordings
 
@@ -577,10 +581,9 @@ def fit(
     if binary:
         params["binary"] = True
     model = registry.make(detector, **params)
-    recordings = conform_rate(model, load_recordings(train), resample=resample)
-    unlabelled = [r.name for r in recordings if r.contact is None]
-    if unlabelled and model.get_tag("requires_fit"):
-        raise ContactbenchError(f"--train: recordings without labels cannot train: {', '.join(unlabelled[:5])}")
+    recordings = load_recordings(train)
+    check_recordings(model, {"--train": (recordings, bool(model.get_tag("requires_fit")))}, resample=resample)
+    recordings = conform_rate(model, recordings, resample=resample)
     model.fit(recordings)
     save_model(detector, model, out, force=force)
     typer.echo(f"{detector}: fitted on {len(recordings)} recordings, kept in {out}")

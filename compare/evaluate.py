@@ -6,7 +6,7 @@ under several splits without state leaking between them.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from contactbench.compare.metrics import (
@@ -44,6 +44,48 @@ def conform_rate(detector: Detector, recordings: Sequence[Recording], *, resampl
                 f"{type(detector).__name__} expects {expected:g} Hz: add --resample (or import with --rate {expected:g})"
             )
     return out
+
+
+def _names(recordings: Sequence[Recording], limit: int = 5) -> str:
+    names = [r.name for r in recordings]
+    return ", ".join(names[:limit]) + (f" and {len(names) - limit} more" if len(names) > limit else "")
+
+
+def check_recordings(
+    detector: Detector, sides: Mapping[str, tuple[Sequence[Recording], bool]], *, resample: bool = False,
+) -> None:
+    """Refuse recordings a detector cannot use, in one error that names every problem at once.
+
+    Parameters
+    ----------
+    sides : mapping
+        Option name (``"--train"``, ``"--data"``) -> (its recordings, whether they must carry contact labels).
+    resample : bool
+        Recordings at another rate than the detector's ``sample_rate`` tag will be converted (no problem then).
+
+    Raises
+    ------
+    DetectorError
+        Listing, per option, the recordings more than 1 % off the detector's rate and those without labels.
+    """
+    from contactbench.data.resample import rate_matches
+
+    expected = detector.get_tag("sample_rate")
+    problems = []
+    for option, (recordings, labels) in sides.items():
+        if not resample:
+            by_rate: dict[float, list[Recording]] = {}
+            for recording in recordings:
+                if not rate_matches(recording.fs, expected):
+                    by_rate.setdefault(round(recording.fs, 1), []).append(recording)
+            for rate, off in by_rate.items():
+                problems.append(f"{option}: {_names(off)} at {rate:.1f} Hz, {type(detector).__name__} expects "
+                                f"{expected:g} Hz (add --resample, or import with --rate {expected:g})")
+        unlabelled = [r for r in recordings if r.contact is None]
+        if labels and unlabelled:
+            problems.append(f"{option}: {_names(unlabelled)} without labels (label them with `compare label`)")
+    if problems:
+        raise DetectorError("; ".join(problems))
 
 
 def score_recording(

@@ -13,6 +13,7 @@ function returning a detector; they appear in `names` after the built-in ones.
 
 from __future__ import annotations
 
+import difflib
 import inspect
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -96,7 +97,9 @@ def entry(name: str) -> Entry:
     try:
         return _registry()[name]
     except KeyError:
-        raise DetectorError(f"unknown detector {name!r} (known: {', '.join(_registry())})") from None
+        close = difflib.get_close_matches(str(name), list(_registry()), n=3)
+        hint = f"; did you mean {' or '.join(map(repr, close))}?" if close else ""
+        raise DetectorError(f"unknown detector {name!r}{hint} (known: {', '.join(_registry())})") from None
 
 
 def make(name: str, **params: Any) -> Detector:
