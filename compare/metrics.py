@@ -1,4 +1,4 @@
-"""Contact and gesture metrics, exactly as DESIGN.md ("Metrics") defines them.
+"""Contact and gesture metrics, as docs/metrics.md defines them.
 
 Contact detection is scored per sample inside ground-truth segments (runs of
 constant ``contact``), with an allowable delay A (default 150 ms, as Song et al.
@@ -15,7 +15,7 @@ constant ``contact``), with an allowable delay A (default 150 ms, as Song et al.
   (no-contact segments after a contact). Missed onsets/releases are counted apart.
 
 The allowances apply to every segment, a recording's first and last included
-(DESIGN.md; the paper's notebook does the same): a detector's warm-up at the start
+(docs/metrics.md; the paper's notebook does the same): a detector's warm-up at the start
 is forgiven for up to A, as is a decision that changes up to A before the end.
 A recording that starts in contact counts that segment as an onset (its delay
 enters DD); a first no-contact segment is no release (it follows no contact).
@@ -46,6 +46,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 
@@ -107,7 +108,7 @@ class ContactCounts:
     def __add__(self, other: ContactCounts) -> ContactCounts:
         if not math.isclose(self.allowable_delay, other.allowable_delay):
             raise ValueError("cannot pool counts scored with different allowable delays")
-        values = {}
+        values: dict[str, Any] = {}
         for f in fields(self):
             if f.name == "allowable_delay":
                 values[f.name] = self.allowable_delay
@@ -351,7 +352,7 @@ def pool(counts: Sequence[ContactCounts] | Sequence[GestureCounts]):
     """Sum counts over recordings (pooled figures: every sample weighs the same)."""
     if not counts:
         raise ValueError("nothing to pool")
-    total = counts[0]
+    total: Any = counts[0]  # either kind, as the caller passed it
     for item in counts[1:]:
         total = total + item
     return total

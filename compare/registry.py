@@ -13,6 +13,7 @@ function returning a detector; they appear in `names` after the built-in ones.
 
 from __future__ import annotations
 
+import difflib
 import inspect
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -96,7 +97,9 @@ def entry(name: str) -> Entry:
     try:
         return _registry()[name]
     except KeyError:
-        raise DetectorError(f"unknown detector {name!r} (known: {', '.join(_registry())})") from None
+        close = difflib.get_close_matches(str(name), list(_registry()), n=3)
+        hint = f"; did you mean {' or '.join(map(repr, close))}?" if close else ""
+        raise DetectorError(f"unknown detector {name!r}{hint} (known: {', '.join(_registry())})") from None
 
 
 def make(name: str, **params: Any) -> Detector:
@@ -109,6 +112,22 @@ def make(name: str, **params: Any) -> Detector:
     except DetectorError as exc:
         raise DetectorError(f"detector {name!r}: {exc}") from None
     return detector
+
+
+def listing() -> tuple[list[tuple[str, str, str]], list[str]]:
+    """What `compare list` shows: (name, school, summary) of every detector that builds, and one line
+    per plugin that does not (a broken plugin must not hide the others; a broken built-in is a bug and raises)."""
+    rows, broken = [], []
+    for name in names():
+        item = entry(name)
+        try:
+            rows.append((name, item.load().get_tag("family"), summary(name)))
+        except Exception as exc:  # a plugin's import or constructor may fail in any way
+            if item.source == "contactbench":
+                raise
+            message = " ".join(str(exc).split()) or type(exc).__name__
+            broken.append(message if name in message else f"plugin detector {name!r} ({item.source}): {message}")
+    return rows, broken
 
 
 def summary(name: str) -> str:

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from contactbench.compare.metrics import ContactCounts, GestureCounts, IsolationCounts, pool
+from contactbench.compare.provenance import code_version, recording_index
 from contactbench.compare.results import JobResult, RecordingScore
 from contactbench.compare.statistics import INTERVALS, bootstrap_intervals
 from contactbench.data.atomic import atomic_output, write_json
@@ -270,7 +271,6 @@ def figure_det(rows, target_far: float | None = None) -> bytes | None:
 
 def oracle_bound(results, data_roots: Sequence[str], seed: int = 0) -> list[float] | None:
     """Mean over folds of the truth oracle's accuracy since onset (`compare.oracle`), None without sim truth."""
-    from contactbench.compare.harness import recording_index
     from contactbench.compare.oracle import oracle_since_onset
     from contactbench.data.errors import ContactbenchError
 
@@ -382,7 +382,6 @@ def figure_confusions(rows, key: str = "confusion", labels: dict[int, str] | Non
 
 def figure_timeline(results, data_roots: Sequence[str]) -> bytes | None:
     """One test recording: joint torques, true contact and gesture, every detector's decisions."""
-    from contactbench.compare.harness import recording_index
 
     lines = [r for r in results if r.timeline is not None]
     if not lines:
@@ -602,8 +601,6 @@ def write_metrics(out: Path, rows, results) -> None:
 def write_report(out: Path, results, config, code: str | None = None) -> None:
     """All report files of a run into ``out``; ``code`` is the code version that ran it (default: this one)."""
     if code is None:
-        from contactbench.compare.harness import code_version
-
         code = code_version()
     rows = summarise(results, seed=config.seed, target_far=config.target_far)
     write_metrics(out, rows, results)

@@ -15,7 +15,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 PIP = [sys.executable, "-m", "pip", "--disable-pip-version-check", "-q"]
 
-#: Layers of the architecture (DESIGN.md): a package may import its own layer's package or lower layers only.
+#: Layers of the architecture (docs/architecture.md): a package may import its own layer's package or lower layers only.
 LAYERS = {"data": 0, "observers": 1, "representations": 1, "learned": 2, "compare": 3, "testing": 4}
 
 
@@ -50,6 +50,106 @@ def test_the_import_walk_sees_an_upward_import(tmp_path):
     bad = tmp_path / "bad.py"
     bad.write_text("def f():\n    from contactbench.compare.registry import make\n")
     assert _imports(bad) == {"compare"}
+
+
+def _module_files(root: Path) -> dict[str, Path]:
+    """Every module of the package rooted at ``root`` (the repository), by its dotted name."""
+    files = [root / "__init__.py", root / "testing.py"]
+    files += [path for package in LAYERS if package != "testing" for path in sorted((root / package).rglob("*.py"))]
+    modules = {}
+    for path in files:
+        if path.is_file():
+            parts = ["contactbench", *path.relative_to(root).with_suffix("").parts]
+            modules[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+    return modules
+
+
+def _lazy_exports(path: Path) -> dict[str, str]:
+    """A package root's ``_NAMES`` (public name -> submodule), which it imports on first use."""
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Assign) and any(getattr(t, "id", None) == "_NAMES" for t in node.targets):
+            return ast.literal_eval(node.value)
+    return {}
+
+
+def _import_graph(root: Path) -> dict[str, set[str]]:
+    """Module -> the contactbench modules it imports: module level, inside functions and under TYPE_CHECKING.
+
+    ``from package import name`` points at the submodule ``name`` when there is one, at the submodule
+    a lazy package root takes ``name`` from, and at the package otherwise.
+    """
+    modules = _module_files(root)
+    lazy = {name: _lazy_exports(path) for name, path in modules.items() if path.name == "__init__.py"}
+    graph: dict[str, set[str]] = {name: set() for name in modules}
+    for name, path in modules.items():
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        for node in ast.walk(ast.parse(path.read_text())):
+            targets = []
+            if isinstance(node, ast.Import):
+                targets = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    parts = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    base = ".".join([*parts, base] if base else parts)
+                for alias in node.names:
+                    if f"{base}.{alias.name}" in modules:
+                        targets.append(f"{base}.{alias.name}")
+                    elif alias.name in lazy.get(base, {}):
+                        targets.append(f"{base}.{lazy[base][alias.name]}")
+                    else:
+                        targets.append(base)
+            for target in targets:
+                while target and target not in modules:
+                    target = target.rpartition(".")[0]
+                if target and target != name:
+                    graph[name].add(target)
+    return graph
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The import cycles: strongly connected components of more than one module (Tarjan), sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    found = []
+
+    def visit(node: str) -> None:
+        index[node] = low[node] = len(index)
+        stack.append(node)
+        for target in sorted(graph[node]):
+            if target not in index:
+                visit(target)
+                low[node] = min(low[node], low[target])
+            elif target in stack:
+                low[node] = min(low[node], index[target])
+        if low[node] == index[node]:
+            component = []
+            while not component or component[-1] != node:
+                component.append(stack.pop())
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for node in sorted(graph):
+        if node not in index:
+            visit(node)
+    return sorted(found)
+
+
+def test_no_import_cycle():
+    cycles = _cycles(_import_graph(REPO))
+    assert not cycles, "import cycles: " + "; ".join(" <-> ".join(c) for c in cycles)
+
+
+def test_the_cycle_check_sees_a_cycle_hidden_in_functions(tmp_path):
+    """A cycle made of function-level and lazy imports is still a cycle."""
+    (tmp_path / "__init__.py").write_text("")
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data" / "__init__.py").write_text('_NAMES = {"Thing": "b"}\n')
+    (tmp_path / "data" / "a.py").write_text("def f():\n    from contactbench.data import Thing\n")
+    (tmp_path / "data" / "b.py").write_text("from . import c\n")
+    (tmp_path / "data" / "c.py").write_text("def g():\n    import contactbench.data.a\n")
+    assert _cycles(_import_graph(tmp_path)) == [["contactbench.data.a", "contactbench.data.b", "contactbench.data.c"]]
 
 
 def _source_copy(source: Path, target: Path) -> Path:
@@ -118,6 +218,25 @@ def test_plugin_detector_joins_list_and_run(tmp_path):
     assert "| tauj-step | baseline |" in (out / "report.md").read_text()
 
 
+def test_a_broken_plugin_is_a_warning_in_the_list(tmp_path):
+    """`compare list` lists the built-ins and the working plugins, one warning line per broken one, exit 0."""
+    info = tmp_path / "broken_plugins-1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: broken-plugins\nVersion: 1.0\n")
+    (info / "entry_points.txt").write_text("[contactbench.detectors]\nmissing-module = no_such_module:Detector\n"
+                                           "not-a-detector = os:getcwd\n")
+    path = os.pathsep.join(p for p in (str(tmp_path), os.environ.get("PYTHONPATH")) if p)
+    listed = subprocess.run([sys.executable, "-m", "contactbench.compare.cli", "list"], capture_output=True, text=True,
+                            env={**os.environ, "PYTHONPATH": path})
+    assert listed.returncode == 0, listed.stderr
+    assert "momentum " in listed.stdout and "franka-threshold" in listed.stdout
+    assert "missing-module" not in listed.stdout and "not-a-detector" not in listed.stdout
+    warnings = [line for line in listed.stderr.splitlines() if line.startswith("warning:")]
+    assert len(warnings) == 2, listed.stderr
+    assert any("missing-module" in w and "no_such_module" in w for w in warnings)
+    assert any("not-a-detector" in w and "did not return a Detector" in w for w in warnings)
+
+
 def test_plugin_class_passes_the_contract(tmp_path):
     sys.path.insert(0, str(REPO / "tests" / "plugin_example"))
     try:
@@ -133,7 +252,10 @@ def test_readme_python_api_runs_as_written():
     readme = (REPO / "README.md").read_text()
     section = readme.split("## Python API", 1)[1].split("\n## ", 1)[0]
     [code] = re.findall(r"```python\n(.*?)```", section, flags=re.S)
-    result = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=600)
+    from conftest import REALDATA
+
+    env = dict(os.environ, REALDATA=str(REALDATA))  # the README reads the trials' folder from $REALDATA
+    result = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=600, env=env)
     assert result.returncode == 0, result.stderr
     assert "ACC" in result.stdout
 
