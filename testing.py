@@ -23,8 +23,14 @@ def contract_recordings(seed: int = 5):
     """Small simulated recordings with gesture labels: (training recordings, one test recording)."""
     from contactbench.data.sim import DatasetSpec, simulate_job
 
-    spec = DatasetSpec(moving_recordings_per_gesture=0, seed=seed, poses=("1",), recordings_per_gesture=2, touches_per_recording=4,
-                       free_motion_recordings=0)
+    spec = DatasetSpec(
+        moving_recordings_per_gesture=0,
+        seed=seed,
+        poses=("1",),
+        recordings_per_gesture=2,
+        touches_per_recording=4,
+        free_motion_recordings=0,
+    )
     recordings = [simulate_job(spec, job) for job in spec.jobs()]
     train = [r for r in recordings if r.name.endswith("-01")]
     test = [r for r in recordings if r.name.endswith("-02")]

@@ -22,6 +22,7 @@ sys.path[:0] = [str(ROOT / "tests")]
 
 from bag_writers import write_ros1_bag, write_ros2_bag  # noqa: E402
 from conftest import trial_csv  # noqa: E402
+
 from contactbench.data.bags import BagOptions, gap_count, read_bag  # noqa: E402
 from contactbench.data.importers import read_paper_csv  # noqa: E402
 
@@ -38,17 +39,48 @@ def main() -> None:
     rows = []
     jobs = []
     for storage in ("sqlite3", "mcap"):
-        jobs.append((f"fr3-robot_state-{storage}", "franka_ros2 robot_state, /fr3", storage, lambda p, s=storage: write_ros2_bag(
-            p, trial, layout="robot_state", storage=s, namespace="/fr3", names=fr3, labels=True), BagOptions()))
-        jobs.append((f"panda-topics-{storage}", "franka_ros2 joint-state topics, 1 % dropped", storage, lambda p, s=storage: write_ros2_bag(
-            p, trial, layout="convenience", storage=s, names=[f"panda_joint{j}" for j in range(1, 8)],
-            drop={"desired_joint_states": dropped}, labels=True), BagOptions()))
+        jobs.append(
+            (
+                f"fr3-robot_state-{storage}",
+                "franka_ros2 robot_state, /fr3",
+                storage,
+                lambda p, s=storage: write_ros2_bag(
+                    p, trial, layout="robot_state", storage=s, namespace="/fr3", names=fr3, labels=True
+                ),
+                BagOptions(),
+            )
+        )
+        jobs.append(
+            (
+                f"panda-topics-{storage}",
+                "franka_ros2 joint-state topics, 1 % dropped",
+                storage,
+                lambda p, s=storage: write_ros2_bag(
+                    p,
+                    trial,
+                    layout="convenience",
+                    storage=s,
+                    names=[f"panda_joint{j}" for j in range(1, 8)],
+                    drop={"desired_joint_states": dropped},
+                    labels=True,
+                ),
+                BagOptions(),
+            )
+        )
     jobs.append(("panda-franka_states.bag", "franka_ros FrankaState (ROS 1)", "rosbag1",
                  lambda p: write_ros1_bag(p, trial), BagOptions()))
     from contactbench.data.sim import DatasetSpec, SimulationConfig, simulate_job
 
-    spec = DatasetSpec(moving_recordings_per_gesture=0, seed=4, poses=("1",), gestures=("P",), recordings_per_gesture=1, touches_per_recording=4,
-                       free_motion_recordings=0, config=SimulationConfig(fs_record=1000.0))
+    spec = DatasetSpec(
+        moving_recordings_per_gesture=0,
+        seed=4,
+        poses=("1",),
+        gestures=("P",),
+        recordings_per_gesture=1,
+        touches_per_recording=4,
+        free_motion_recordings=0,
+        config=SimulationConfig(fs_record=1000.0),
+    )
     khz = simulate_job(spec, spec.jobs()[0])
     jobs.append(("sim-joint_states-1khz", "plain /joint_states, 1 kHz simulator", "mcap", lambda p: write_ros2_bag(
         p, khz, layout="joint_states", storage="mcap", names=[f"panda_joint{j}" for j in range(1, 8)]), BagOptions()))

@@ -47,8 +47,13 @@ def main() -> None:
             detector = registry.make(name).fit(train)
             decisions = detector.process(log)
             counts = contact_metrics(free, decisions.contact, log.t)
-            row = {"detector": name, "trained_on": protocol, "false_alarms": counts.false_alarms,
-                   "false_alarms_per_min": counts.false_alarms_per_min, "on_pct": 100.0 * float(decisions.contact.mean())}
+            row = {
+                "detector": name,
+                "trained_on": protocol,
+                "false_alarms": counts.false_alarms,
+                "false_alarms_per_min": counts.false_alarms_per_min,
+                "on_pct": 100.0 * float(decisions.contact.mean()),
+            }
             rows.append(row)
             print(json.dumps(row), flush=True)
     if args.json:

@@ -63,8 +63,11 @@ def main() -> None:
     lines = ["| protocol | signal | prefix | all % | ST % | P % | G % | touches |", "|---|---|---|---|---|---|---|---|"]
     for row in results:
         prefix = "whole touch" if row["prefix_ms"] is None else f"{row['prefix_ms']} ms"
-        lines.append(f"| {row['protocol']} | {row['source']} | {prefix} | {row['all']:.1f} | "
-                     + " | ".join(f"{row.get(g, float('nan')):.1f}" for g in ("ST", "P", "G")) + f" | {row['touches']} |")
+        lines.append(
+            f"| {row['protocol']} | {row['source']} | {prefix} | {row['all']:.1f} | "
+            + " | ".join(f"{row.get(g, float('nan')):.1f}" for g in ("ST", "P", "G"))
+            + f" | {row['touches']} |"
+        )
     (args.out / "identifiability.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

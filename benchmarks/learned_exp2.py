@@ -25,8 +25,8 @@ sys.path.insert(0, str(ROOT))
 from contactbench.compare import registry  # noqa: E402
 from contactbench.compare.evaluate import evaluate, score_recording, summarize  # noqa: E402
 from contactbench.compare.harness import cap_epochs  # noqa: E402
-from contactbench.data.sim.builtin import default_dataset  # noqa: E402
 from contactbench.data.importers import read_paper_csv  # noqa: E402
+from contactbench.data.sim.builtin import default_dataset  # noqa: E402
 from contactbench.representations.windows import window_ends, windows  # noqa: E402
 
 REAL = ROOT.parent / "shared" / "realdata" / "tactileGestureDetection_configuration1" / "labeled_data"
@@ -71,21 +71,32 @@ def main() -> None:
         real = summarize(evaluate(registry.make(name, **extra), real_test, train=real_train))
         report = getattr(detector, "training_report_", None)
         rows[name] = {
-            "parameters": sum(p.numel() for p in detector.network_.parameters()) if hasattr(detector, "network_") else None,
-            "fit_s": fit_seconds, "epochs": report.epochs if report else None,
+            "parameters": sum(p.numel() for p in detector.network_.parameters())
+            if hasattr(detector, "network_")
+            else None,
+            "fit_s": fit_seconds,
+            "epochs": report.epochs if report else None,
             "best_epoch": report.best_epoch if report else None,
-            "latency_ms": per_window * 1e3, "windows_per_s": throughput,
-            "exp2_contact": summary["contact"]["pooled"], "exp2_gesture": summary.get("gesture", {}).get("pooled"),
+            "latency_ms": per_window * 1e3,
+            "windows_per_s": throughput,
+            "exp2_contact": summary["contact"]["pooled"],
+            "exp2_gesture": summary.get("gesture", {}).get("pooled"),
             "exp2_gesture_macro": summary.get("gesture", {}).get("macro"),
             "real_binary_contact": real["contact"]["pooled"],
         }
         c, g, rb = rows[name]["exp2_contact"], rows[name]["exp2_gesture"] or {}, rows[name]["real_binary_contact"]
-        print(f"{name}: params {rows[name]['parameters']} fit {fit_seconds:.0f} s ({rows[name]['epochs']} epochs), "
-              f"latency {per_window * 1e3:.3f} ms, {throughput:.0f} windows/s | exp2 ACC {c['acc_pct']:.2f} DFR {c['dfr_pct']:.2f} "
-              f"FAR {c['far_pct']:.2f} DD {c['dd_ms']:.1f} RD {c['rd_ms']:.1f} | gesture ACC {g.get('gesture_acc_pct', float('nan')):.2f} "
-              f"ST {g.get('gesture_error_ST_pct', float('nan')):.1f} P {g.get('gesture_error_P_pct', float('nan')):.1f} "
-              f"G {g.get('gesture_error_G_pct', float('nan')):.1f} | real binary ACC {rb['acc_pct']:.2f} DFR {rb['dfr_pct']:.2f} "
-              f"FAR {rb['far_pct']:.2f} DD {rb['dd_ms']:.1f}", flush=True)
+        print(
+            f"{name}: params {rows[name]['parameters']} fit {fit_seconds:.0f} s ({rows[name]['epochs']} epochs), "
+            f"latency {per_window * 1e3:.3f} ms, {throughput:.0f} windows/s | "
+            f"exp2 ACC {c['acc_pct']:.2f} DFR {c['dfr_pct']:.2f} "
+            f"FAR {c['far_pct']:.2f} DD {c['dd_ms']:.1f} RD {c['rd_ms']:.1f} | "
+            f"gesture ACC {g.get('gesture_acc_pct', float('nan')):.2f} "
+            f"ST {g.get('gesture_error_ST_pct', float('nan')):.1f} P {g.get('gesture_error_P_pct', float('nan')):.1f} "
+            f"G {g.get('gesture_error_G_pct', float('nan')):.1f} | "
+            f"real binary ACC {rb['acc_pct']:.2f} DFR {rb['dfr_pct']:.2f} "
+            f"FAR {rb['far_pct']:.2f} DD {rb['dd_ms']:.1f}",
+            flush=True,
+        )
         if args.json:
             args.json.write_text(json.dumps(rows, indent=2, default=float))
 

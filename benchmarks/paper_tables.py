@@ -71,7 +71,9 @@ def _fmt(value) -> str:
     return "-" if value is None or value != value else f"{value:.2f}"
 
 
-def cells_needed(options: list[str], experiments: tuple[str, ...] = ("exp1", "exp2", "exp3")) -> list[tuple[str, str, str]]:
+def cells_needed(
+    options: list[str], experiments: tuple[str, ...] = ("exp1", "exp2", "exp3")
+) -> list[tuple[str, str, str]]:
     """(network, option, split) of every table cell of the chosen experiments."""
     needed = []
     for option in options:

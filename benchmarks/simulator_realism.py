@@ -15,11 +15,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
 from conftest import FREE_MOTION, TRIALS, trial_csv  # noqa: E402
-from contactbench.data.sim.builtin import default_dataset  # noqa: E402
+from test_simulate import push_peaks, tau_ext_noise, tau_J_step_noise  # noqa: E402
+
 from contactbench.data.importers import read_gaz_log, read_paper_csv  # noqa: E402
 from contactbench.data.robot import RobotModel  # noqa: E402
+from contactbench.data.sim.builtin import default_dataset  # noqa: E402
 from contactbench.observers.residuals import MomentumObserver  # noqa: E402
-from test_simulate import push_peaks, tau_ext_noise, tau_J_step_noise  # noqa: E402
 
 
 def p99(recording, model) -> np.ndarray:

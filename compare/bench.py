@@ -123,7 +123,9 @@ def observer_row(root: str) -> dict[str, Any]:
     return _timing_row(OBSERVER, times, batch)
 
 
-def bench(names: Sequence[str], root, *, progress: Callable[[Iterable, int], Iterable] | None = None) -> list[dict[str, Any]]:
+def bench(
+    names: Sequence[str], root, *, progress: Callable[[Iterable, int], Iterable] | None = None
+) -> list[dict[str, Any]]:
     """`bench_one` for every name, in order; a detector that cannot run on the data gets a row saying why
     (e.g. a learned detector on unlabelled recordings, which it cannot be trained on)."""
     def one(name: str) -> dict[str, Any]:
@@ -133,7 +135,9 @@ def bench(names: Sequence[str], root, *, progress: Callable[[Iterable, int], Ite
             return {"detector": name, "skipped": str(exc)}
 
     items = (one(name) for name in names)
-    rows = [pinocchio_reference(str(root)), observer_row(str(root))] + list(progress(items, len(names)) if progress else items)
+    rows = [pinocchio_reference(str(root)), observer_row(str(root))] + list(
+        progress(items, len(names)) if progress else items
+    )
     reference = rows[0]["median_us"]
     for row in rows[1:]:
         if "median_us" in row:

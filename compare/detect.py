@@ -89,8 +89,13 @@ def foxglove_layout(detectors: Iterable[str] | None = None, n_joints: int = 7) -
     plots["Plot!decisions"] = _plot("labels and decisions (contact 0/1)", [
         ("/contactbench/labels.contact", "label: contact"), ("/contactbench/labels.gesture", "label: gesture"),
         *((f"/contactbench/detections/{name}.contact", name) for name in names)])
-    plots["Plot!gestures"] = _plot("gestures (0 NC, 1 ST, 2 P, 3 G, 4 DT)", [
-        ("/contactbench/labels.gesture", "label"), *((f"/contactbench/detections/{name}.gesture", name) for name in names)])
+    plots["Plot!gestures"] = _plot(
+        "gestures (0 NC, 1 ST, 2 P, 3 G, 4 DT)",
+        [
+            ("/contactbench/labels.gesture", "label"),
+            *((f"/contactbench/detections/{name}.gesture", name) for name in names),
+        ],
+    )
     isolating = [name for name in names if registry.entry(name).load().get_tag("isolates")]
     if isolating:
         plots["Plot!links"] = _plot("touched body (truth; named by isolating detectors; -1 none)", [
@@ -99,7 +104,12 @@ def foxglove_layout(detectors: Iterable[str] | None = None, n_joints: int = 7) -
     order = list(plots)
     layout: dict | str = order[-1]
     for key in reversed(order[:-1]):
-        layout = {"direction": "column", "first": key, "second": layout, "splitPercentage": 100 / (len(order) - order.index(key))}
+        layout = {
+            "direction": "column",
+            "first": key,
+            "second": layout,
+            "splitPercentage": 100 / (len(order) - order.index(key)),
+        }
     return json.dumps({"configById": plots, "globalVariables": {}, "userNodes": {}, "playbackConfig": {"speed": 1.0},
                        "layout": layout}, indent=2) + "\n"
 

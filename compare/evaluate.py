@@ -30,7 +30,8 @@ def conform_rate(detector: Detector, recordings: Sequence[Recording], *, resampl
     A recording more than 1 % off is converted when ``resample`` is true, and refused
     otherwise, with an error that names it and says how to convert.
     """
-    from contactbench.data.resample import rate_matches, resample as convert
+    from contactbench.data.resample import rate_matches
+    from contactbench.data.resample import resample as convert
 
     expected = detector.get_tag("sample_rate")
     out = []
@@ -42,7 +43,8 @@ def conform_rate(detector: Detector, recordings: Sequence[Recording], *, resampl
         else:
             raise DetectorError(
                 f"recording {recording.name!r} ({recording.meta.source or 'no source'}) is at {recording.fs:.1f} Hz, "
-                f"{type(detector).__name__} expects {expected:g} Hz: add --resample (or import with --rate {expected:g})"
+                f"{type(detector).__name__} expects {expected:g} Hz: "
+                f"add --resample (or import with --rate {expected:g})"
             )
     return out
 

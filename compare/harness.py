@@ -445,7 +445,9 @@ def check_run_folder(out: Path, *, force: bool = False, config: RunConfig | None
         check_same_run(out, config)
     if force or not out.exists() or ours:
         return
-    foreign = sorted(p.name for p in out.iterdir() if p.name not in RUN_FILES or p.name in ("report.md", "metrics.json"))
+    foreign = sorted(
+        p.name for p in out.iterdir() if p.name not in RUN_FILES or p.name in ("report.md", "metrics.json")
+    )
     if foreign:
         raise ContactbenchError(f"--out {out}: holds files that are not a contactbench run ({', '.join(foreign[:4])}); "
                                 "choose another folder or use --force to write there")
@@ -552,7 +554,11 @@ def load_results(out: str | os.PathLike) -> tuple[RunConfig, list[JobResult]]:
         config = RunConfig(**meta)
     except TypeError as exc:
         raise FormatError(f"{index}: malformed run settings ({exc})") from None
-    if not isinstance(config.detectors, list) or not isinstance(config.protocol, str) or not isinstance(config.seed, int):
+    if (
+        not isinstance(config.detectors, list)
+        or not isinstance(config.protocol, str)
+        or not isinstance(config.seed, int)
+    ):
         raise FormatError(f"{index}: malformed run settings")
     results = []
     for key in keys:

@@ -407,7 +407,10 @@ class IsolationCounts:
         return {int(b): _percent(self.confusion[b, b], rows[b]) for b in range(LINK_CLASSES) if rows[b]}
 
     def summary(self) -> dict[str, float]:
-        out: dict[str, float] = {"isolation_acc_pct": self.acc, "isolation_events_missed": int(self.events_missed.sum())}
+        out: dict[str, float] = {
+            "isolation_acc_pct": self.acc,
+            "isolation_events_missed": int(self.events_missed.sum()),
+        }
         out.update({f"isolation_link{b}_pct": v for b, v in self.per_link_acc().items()})
         return out
 

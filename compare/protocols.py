@@ -169,7 +169,9 @@ def load_protocol(name_or_path: str | Path) -> Protocol:
     except FileNotFoundError:
         raise ProtocolError(f"{path}: protocol file not found") from None
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError) as exc:
-        raise ProtocolError(f"{path}: not a readable TOML protocol ({type(exc).__name__}: {exc})".splitlines()[0]) from None
+        raise ProtocolError(
+            f"{path}: not a readable TOML protocol ({type(exc).__name__}: {exc})".splitlines()[0]
+        ) from None
     return parse_protocol(content, source=str(path))
 
 

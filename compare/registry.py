@@ -192,7 +192,9 @@ def _minirocket() -> Detector:
 
 register("franka-threshold", _franka_threshold,
          "vendor baseline: per-joint threshold on the robot's own bias-removed tau_ext")
-register("momentum", _observer("MomentumObserver"), "first-order momentum observer (K = 25/s, Euler) + k-sigma thresholds")
+register(
+    "momentum", _observer("MomentumObserver"), "first-order momentum observer (K = 25/s, Euler) + k-sigma thresholds"
+)
 register("momentum-exact", _observer("MomentumObserver", discretization="exact"),
          "first-order momentum observer, exact discretisation + k-sigma thresholds")
 register("momentum2", _observer("SecondOrderMomentumObserver"),

@@ -41,7 +41,8 @@ STUDIES = ("motion", "poses", "locations", "robots")
 QUESTIONS = {
     "motion": "Do the detectors still work when the robot moves while it is touched?",
     "poses": "How far from its training poses does each detector keep working?",
-    "locations": "Does a detector trained on touches on link 7 and the hand find touches on other links, and name them?",
+    "locations": ("Does a detector trained on touches on link 7 and the hand find touches on other links, "
+                  "and name them?"),
     "robots": "Do the detectors carry over to another robot?",
 }
 #: A cross-section of both schools and the vendor baseline; `--detectors` takes any.
@@ -168,7 +169,12 @@ def _real_trials(settings: StudySettings):
 def _run(settings: StudySettings, study: str, part: str, protocol: str, data, progress=None):
     """One harness run under ``<out>/<study>/<part>``; its results and folder."""
     from contactbench.compare.harness import (
-        RunConfig, cap_epochs, expand_detectors, load_results, run, training_has_gestures,
+        RunConfig,
+        cap_epochs,
+        expand_detectors,
+        load_results,
+        run,
+        training_has_gestures,
     )
     from contactbench.compare.protocols import load_protocol
 
@@ -250,7 +256,12 @@ def study_motion(settings: StudySettings, progress=None) -> StudyResult:
     results, folder = _run(settings, "motion", "motion", "motion", data, progress)
     rows, families = _rows(results), _families(results)
     groups = {name: group_figures(recordings, motion_group) for name, recordings in _by_detector(results).items()}
-    keys = (("dfr_pct", "DFR %"), ("far_pct", "FAR %"), ("dd_ms", "DD ms"), ("gesture_event_acc_pct", "gesture per touch %"))
+    keys = (
+        ("dfr_pct", "DFR %"),
+        ("far_pct", "FAR %"),
+        ("dd_ms", "DD ms"),
+        ("gesture_event_acc_pct", "gesture per touch %"),
+    )
     table = _group_table(rows, families, groups, [(g, k, f"{t} {g}") for k, t in keys for g in ("static", "moving")])
     gaz = gaz_false_alarms(settings, data, results)
     sentences = []
@@ -261,8 +272,10 @@ def study_motion(settings: StudySettings, progress=None) -> StudyResult:
         g = groups[best]
         sentences.append(
             f"{school} (best on moving recordings: {best}) DFR goes from {_f(_value(g.get('static'), 'dfr_pct'))} "
-            f"static to {_f(_value(g.get('moving'), 'dfr_pct'))} moving, FAR from {_f(_value(g.get('static'), 'far_pct'))} "
-            f"to {_f(_value(g.get('moving'), 'far_pct'))}")
+            f"static to {_f(_value(g.get('moving'), 'dfr_pct'))} moving, "
+            f"FAR from {_f(_value(g.get('static'), 'far_pct'))} "
+            f"to {_f(_value(g.get('moving'), 'far_pct'))}"
+        )
     tables = [("Static against moving test recordings (trained on static + moving poses 1-3)", table)]
     if gaz:
         tables.append(("False alarms on the real free-motion log (Gaz et al. 2019, no contact)", _table(
@@ -342,7 +355,9 @@ def study_poses(settings: StudySettings, progress=None) -> StudyResult:
         return _bin_label(k)
 
     per_bin = {name: group_figures(recs, bin_of, by_name=False) for name, recs in _by_detector(results).items()}
-    per_pose = {name: group_figures(recs, lambda rec: rec.pose, by_name=False) for name, recs in _by_detector(results).items()}
+    per_pose = {
+        name: group_figures(recs, lambda rec: rec.pose, by_name=False) for name, recs in _by_detector(results).items()
+    }
     labels = [_bin_label(k) for k in range(len(POSE_BINS) - 1)
               if any(_bin_label(k) in bins for bins in per_bin.values())]
     keys = (("dfr_pct", "DFR %"), ("far_pct", "FAR %"), ("gesture_event_acc_pct", "gesture per touch %"))
@@ -417,8 +432,12 @@ def study_locations(settings: StudySettings, progress=None) -> StudyResult:
     per_link = {name: group_figures(recs, link_of) for name, recs in _by_detector(results).items()}
     labels = [f"link{link}" for link in links]
     keys = (("dfr_pct", "DFR %"), ("event_recall_pct", "recall %"), ("isolation_acc_pct", "isolation %"))
-    tables = [("Simulated: trained on link 7 and the hand, per test link",
-               _group_table(rows, families, per_link, [(label, k, f"{label} {t}") for label in labels for k, t in keys]))]
+    tables = [
+        (
+            "Simulated: trained on link 7 and the hand, per test link",
+            _group_table(rows, families, per_link, [(label, k, f"{label} {t}") for label in labels for k, t in keys]),
+        )
+    ]
     runs = [str(folder)]
     sentences = []
     for school in SCHOOLS:
@@ -427,8 +446,10 @@ def study_locations(settings: StudySettings, progress=None) -> StudyResult:
             continue
         dfr = {label: _value(per_link[best].get(label), "dfr_pct") for label in labels}
         worst = max(dfr, key=lambda k: -math.inf if math.isnan(dfr[k]) else dfr[k])
-        sentences.append(f"{school} (best: {best}) DFR on links 2-6 {_f(rows[best]['figures'].get('dfr_pct', math.nan))}"
-                         f", worst on {worst} ({_f(dfr[worst])})")
+        sentences.append(
+            f"{school} (best: {best}) DFR on links 2-6 {_f(rows[best]['figures'].get('dfr_pct', math.nan))}"
+            f", worst on {worst} ({_f(dfr[worst])})"
+        )
     isolating = [name for name in rows if not math.isnan(rows[name]["figures"].get("isolation_acc_pct", math.nan))]
     for name in isolating:
         sentences.append(f"{name} names the touched link for "
@@ -447,7 +468,9 @@ def study_locations(settings: StudySettings, progress=None) -> StudyResult:
                        _group_table(real_rows, real_families, per_real,
                                     [(label, k, f"{label} {t}") for label in real_labels for k, t in keys])))
         for school in SCHOOLS:
-            best = _best_of(real_rows, real_families, school, lambda n: real_rows[n]["figures"].get("acc_pct", math.nan))
+            best = _best_of(
+                real_rows, real_families, school, lambda n: real_rows[n]["figures"].get("acc_pct", math.nan)
+            )
             if best is not None:
                 figures = real_rows[best]["figures"]
                 sentences.append(f"on the real trials c-f the best {school} detector ({best}) reaches ACC "
@@ -478,7 +501,11 @@ def study_robots(settings: StudySettings, progress=None) -> StudyResult:
         best = _best_of(rows, families, school, lambda n: rows[n]["figures"].get("acc_pct", math.nan))
         if best is not None:
             figures = rows[best]["figures"]
-            how = "unchanged, thresholds tuned on its training recordings" if school == "model-based" else "retrained on it"
+            how = (
+                "unchanged, thresholds tuned on its training recordings"
+                if school == "model-based"
+                else "retrained on it"
+            )
             sentences.append(f"{school} ({how}), best {best}: ACC {_f(figures.get('acc_pct', math.nan))}, DFR "
                              f"{_f(figures.get('dfr_pct', math.nan))}, FAR {_f(figures.get('far_pct', math.nan))}")
     refused = [r for r in carried if r["refused"]]
@@ -564,10 +591,12 @@ def _settings_line(settings: StudySettings, seconds: float) -> str:
 
 
 def _page_head(title: str) -> str:
-    return ("<!doctype html><html><head><meta charset='utf-8'>"
-            f"<title>{html.escape(title)}</title><style>body{{font-family:sans-serif;margin:2em;max-width:1200px}}"
-            " table{border-collapse:collapse;font-size:13px} td,th{border:1px solid #ccc;padding:3px 6px;"
-            "text-align:right} th{background:#f3f3f3} td:first-child,th:first-child{text-align:left}</style></head><body>")
+    return (
+        "<!doctype html><html><head><meta charset='utf-8'>"
+        f"<title>{html.escape(title)}</title><style>body{{font-family:sans-serif;margin:2em;max-width:1200px}}"
+        " table{border-collapse:collapse;font-size:13px} td,th{border:1px solid #ccc;padding:3px 6px;"
+        "text-align:right} th{background:#f3f3f3} td:first-child,th:first-child{text-align:left}</style></head><body>"
+    )
 
 
 def write_index(settings: StudySettings, results: Sequence[StudyResult]) -> Path:

@@ -4,15 +4,15 @@ Read with rosbags, whatever the container: a ROS 2 bag folder (``metadata.yaml``
 with sqlite3 ``.db3`` or ``.mcap`` storage), a bare ``.db3`` or ``.mcap`` file, or a
 ROS 1 ``.bag``. The message layouts recognised, by topic (any namespace in front):
 
-=======================================================  =====================================  ==========================================
-topic                                                    type                                   signals
-=======================================================  =====================================  ==========================================
-``.../franka_robot_state_broadcaster/robot_state``       franka_msgs/msg/FrankaRobotState       measured/desired joint state, tau_ext_hat_filtered
-``.../franka_robot_state_broadcaster/measured_joint_states`` (+ ``desired_joint_states``, ``external_joint_torques``)  sensor_msgs/msg/JointState  the broadcaster's convenience topics
-``.../franka_state_controller/franka_states``            franka_msgs/FrankaState (ROS 1)        flat q, dq, q_d, dq_d, tau_J, tau_J_d, tau_ext_hat_filtered
-``.../joint_states``                                     sensor_msgs/msg/JointState             q, dq, tau_J only (other robots)
-``.../contactbench/labels``, ``.../contact``, ``.../gesture``  contactbench or std_msgs integers/bools  labels, where present
-=======================================================  =====================================  ==========================================
+- ``.../franka_robot_state_broadcaster/robot_state``: franka_msgs/msg/FrankaRobotState (measured/desired joint
+  state, tau_ext_hat_filtered);
+- ``.../franka_robot_state_broadcaster/measured_joint_states`` (+ ``desired_joint_states``,
+  ``external_joint_torques``): sensor_msgs/msg/JointState, the broadcaster's convenience topics;
+- ``.../franka_state_controller/franka_states``: franka_msgs/FrankaState (ROS 1; flat q, dq, q_d, dq_d, tau_J,
+  tau_J_d, tau_ext_hat_filtered);
+- ``.../joint_states``: sensor_msgs/msg/JointState (q, dq, tau_J only: other robots);
+- ``.../contactbench/labels``, ``.../contact``, ``.../gesture``: contactbench or std_msgs integers/bools (labels,
+  where present).
 
 Samples are aligned by header stamp (the log time where a message has no header).
 A sample is kept only where every signal topic has a message at its stamp: a
@@ -70,7 +70,8 @@ _ERRORS_FIELDS = (
     "cartesian_motion_generator_velocity_limits_violation cartesian_motion_generator_velocity_discontinuity "
     "cartesian_motion_generator_acceleration_discontinuity cartesian_motion_generator_elbow_sign_inconsistent "
     "cartesian_motion_generator_start_elbow_invalid cartesian_motion_generator_joint_position_limits_violation "
-    "cartesian_motion_generator_joint_velocity_limits_violation cartesian_motion_generator_joint_velocity_discontinuity "
+    "cartesian_motion_generator_joint_velocity_limits_violation "
+    "cartesian_motion_generator_joint_velocity_discontinuity "
     "cartesian_motion_generator_joint_acceleration_discontinuity cartesian_position_motion_generator_invalid_frame "
     "force_controller_desired_force_tolerance_violation controller_torque_discontinuity start_elbow_sign_inconsistent "
     "communication_constraints_violation power_limit_violation joint_p2p_insufficient_torque_for_planning "
@@ -154,7 +155,9 @@ class BagOptions:
 
 def is_bag(path: Path) -> bool:
     """A ROS 2 bag folder, a ROS 1 ``.bag`` or a bare ``.db3`` (a bare ``.mcap`` is told apart by `read_mcap`)."""
-    return (path.is_dir() and (path / "metadata.yaml").is_file()) or (path.is_file() and path.suffix in (".bag", ".db3"))
+    return (path.is_dir() and (path / "metadata.yaml").is_file()) or (
+        path.is_file() and path.suffix in (".bag", ".db3")
+    )
 
 
 def read_bag(path: str | Path, options: BagOptions = BagOptions()) -> list[Recording]:
@@ -318,7 +321,9 @@ def _by_prefix(names: tuple[str, ...]) -> RobotSpec | None:
     return None
 
 
-def _columns(path: Path, rows: list[dict[str, Any]], key: str, order: list[int] | None, topic: str) -> np.ndarray | None:
+def _columns(
+    path: Path, rows: list[dict[str, Any]], key: str, order: list[int] | None, topic: str
+) -> np.ndarray | None:
     values = [row[key] for row in rows]
     lengths = {v.size for v in values}
     if lengths == {0}:
@@ -400,10 +405,15 @@ def _recordings(path: Path, layout: str, namespace: str, streams, options: BagOp
         part = slice(lo, hi)
         inner = dt[lo:hi - 1]
         extra = {
-            "format": "bag", "bag_layout": layout, "namespace": namespace or "/", "joint_names": list(names or spec.joints),
-            "start_time_ns": int(stamps[lo]), "gaps": int(gaps[lo:hi - 1].sum()),
+            "format": "bag",
+            "bag_layout": layout,
+            "namespace": namespace or "/",
+            "joint_names": list(names or spec.joints),
+            "start_time_ns": int(stamps[lo]),
+            "gaps": int(gaps[lo : hi - 1].sum()),
             "missing_samples": int(np.maximum(np.round(inner / step) - 1, 0).sum()),
-            "incomplete_samples_dropped": missing if k == 0 else 0, "duplicate_stamps_dropped": duplicates if k == 0 else 0,
+            "incomplete_samples_dropped": missing if k == 0 else 0,
+            "duplicate_stamps_dropped": duplicates if k == 0 else 0,
         }
         if len(bounds) > 2:
             extra["segment"] = k + 1

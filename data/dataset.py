@@ -161,7 +161,9 @@ class Dataset:
             seen.add(entry.name)
             target = (root / entry.file).resolve()
             if Path(entry.file).is_absolute() or not target.is_relative_to(inside):
-                raise FormatError(f"{index}: recording {entry.name!r} names file {entry.file!r} outside the dataset folder")
+                raise FormatError(
+                    f"{index}: recording {entry.name!r} names file {entry.file!r} outside the dataset folder"
+                )
             if not target.is_file():
                 raise FormatError(f"{index}: recording {entry.name!r} names missing file {entry.file}")
         return cls(root=root, entries=entries, pending=pending)

@@ -54,11 +54,19 @@ def _describe_one(path: Path, recording: Recording) -> str:
         f"max {dt.max() * 1e3:.3f} ms",
         f"  gaps        {gap_count(recording)} steps over 1.5 periods"
         + (f", {extra['missing_samples']} samples missing" if "missing_samples" in extra else "")
-        + (f", {extra['incomplete_samples_dropped']} incomplete samples dropped" if extra.get("incomplete_samples_dropped") else ""),
+        + (
+            f", {extra['incomplete_samples_dropped']} incomplete samples dropped"
+            if extra.get("incomplete_samples_dropped")
+            else ""
+        ),
         f"  joints      {recording.n_joints}" + (f" ({', '.join(names)})" if names else ""),
-        "  signals     " + ", ".join(
-            name for name in ("q", "dq", "q_d", "dq_d", "tau_J", "tau_J_d", "tau_ext") if getattr(recording, name) is not None
-        ) + (", truth" if recording.truth is not None else ""),
+        "  signals     "
+        + ", ".join(
+            name
+            for name in ("q", "dq", "q_d", "dq_d", "tau_J", "tau_J_d", "tau_ext")
+            if getattr(recording, name) is not None
+        )
+        + (", truth" if recording.truth is not None else ""),
     ]
     if "start_time_ns" in extra and extra["start_time_ns"]:
         lines.append(f"  starts at   {extra['start_time_ns'] / 1e9:.6f} s (epoch stamp of the first sample)")
@@ -79,7 +87,11 @@ def _describe_one(path: Path, recording: Recording) -> str:
         )
         lines.append(
             f"  contact events  {len(events)}"
-            + (f", length median {np.median(lengths):.3f} s (min {min(lengths):.3f}, max {max(lengths):.3f})" if events else "")
+            + (
+                f", length median {np.median(lengths):.3f} s (min {min(lengths):.3f}, max {max(lengths):.3f})"
+                if events
+                else ""
+            )
         )
         if recording.gesture is not None:
             per_sample = np.bincount(recording.gesture.astype(int), minlength=len(GESTURES))

@@ -260,7 +260,9 @@ class Detector(Params, ABC):
         self.reset(recording.meta)
         decisions = self._process(recording)
         if len(decisions) != recording.n_samples:
-            raise DetectorError(f"{type(self).__name__}: produced {len(decisions)} decisions for {recording.n_samples} samples")
+            raise DetectorError(
+                f"{type(self).__name__}: produced {len(decisions)} decisions for {recording.n_samples} samples"
+            )
         return decisions
 
     def _process(self, recording: Recording) -> Decisions:

@@ -11,9 +11,9 @@
 from __future__ import annotations
 
 import gzip
-import zlib
 import re
 import warnings
+import zlib
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
@@ -179,7 +179,8 @@ def read_gaz_log(folder: str | Path) -> Recording:
         values = arrays[key]
         if values.size != n * N_JOINTS:
             raise FormatError(
-                f"{_gaz_file(folder, GAZ_FILES[key])}: holds {values.size} numbers, expected {n} samples x {N_JOINTS} joints"
+                f"{_gaz_file(folder, GAZ_FILES[key])}: holds {values.size} numbers, "
+                f"expected {n} samples x {N_JOINTS} joints"
             )
         arrays[key] = values.reshape(n, N_JOINTS)
     meta = RecordingMeta(

@@ -4,15 +4,12 @@ Layout (docs/architecture.md, "Files"): profile ``ros2``, CDR messages with thei
 ``ros2msg`` schema embedded, one message per sample per topic, franka_ros2 topic
 names:
 
-====================================================  ===============================  =========================
-topic                                                 type                             fields
-====================================================  ===============================  =========================
-``/franka_robot_state_broadcaster/measured_joint_states``  sensor_msgs/JointState       position q, velocity dq, effort tau_J
-``/franka_robot_state_broadcaster/desired_joint_states``   sensor_msgs/JointState       q_d, dq_d, tau_J_d (optional)
-``/franka_robot_state_broadcaster/external_joint_torques`` sensor_msgs/JointState       effort tau_ext (optional)
-``/contactbench/labels``                              contactbench_msgs/ContactLabel   contact, gesture (optional)
-``/contactbench/sim_truth``                           contactbench_msgs/SimTruth       true tau_ext, link, force (sim)
-====================================================  ===============================  =========================
+- ``/franka_robot_state_broadcaster/measured_joint_states``: sensor_msgs/JointState, position q, velocity dq,
+  effort tau_J;
+- ``/franka_robot_state_broadcaster/desired_joint_states``: sensor_msgs/JointState, q_d, dq_d, tau_J_d (optional);
+- ``/franka_robot_state_broadcaster/external_joint_torques``: sensor_msgs/JointState, effort tau_ext (optional);
+- ``/contactbench/labels``: contactbench_msgs/ContactLabel, contact, gesture (optional);
+- ``/contactbench/sim_truth``: contactbench_msgs/SimTruth, true tau_ext, link, force (sim).
 
 Labels live on their own topic so that re-labelling never touches sensor data.
 The `RecordingMeta` goes into an MCAP metadata record named ``contactbench``.
@@ -173,7 +170,12 @@ def write_mcap(recording: Recording, path: str | os.PathLike, *, force: bool = F
 
         def truths():
             for k, stamp in enumerate(stamps):
-                yield stamp, SimTruthMsg(header=header(stamp), tau_ext=truth.tau_ext[k], link=int(truth.link[k]), force=truth.force[k])
+                yield (
+                    stamp,
+                    SimTruthMsg(
+                        header=header(stamp), tau_ext=truth.tau_ext[k], link=int(truth.link[k]), force=truth.force[k]
+                    ),
+                )
 
         streams.append((TRUTH_TOPIC, SIM_TRUTH, truths()))
     Detection = store.types[DETECTION]
@@ -238,7 +240,9 @@ def read_metadata(path: str | os.PathLike) -> dict[str, str]:
                     return dict(record.metadata)
             summary = reader.get_summary()
             schemas = [s.name for s in summary.schemas.values()] if summary is not None else []
-            ours = reader.get_header().library == "contactbench" or any(s.startswith("contactbench_msgs/") for s in schemas)
+            ours = reader.get_header().library == "contactbench" or any(
+                s.startswith("contactbench_msgs/") for s in schemas
+            )
     except FileNotFoundError:
         raise FormatError(f"{path}: file not found") from None
     except Exception as exc:  # mcap raises several types for damaged files
@@ -384,8 +388,11 @@ def read_mcap(path: str | os.PathLike, *, cache: bool = True) -> Recording:
         signals["gesture"] = gesture if stored.get("gesture_labels", "false") == "true" else None
     if TRUTH_TOPIC in columns:
         truth = columns[TRUTH_TOPIC]
-        signals["truth"] = Truth(tau_ext=_stack(path, TRUTH_TOPIC, "tau_ext", truth["tau_ext"]),
-                                 link=np.asarray(truth["link"]), force=_stack(path, TRUTH_TOPIC, "force", truth["force"]))
+        signals["truth"] = Truth(
+            tau_ext=_stack(path, TRUTH_TOPIC, "tau_ext", truth["tau_ext"]),
+            link=np.asarray(truth["link"]),
+            force=_stack(path, TRUTH_TOPIC, "force", truth["force"]),
+        )
     try:
         return Recording(t=t, meta=meta, **signals)
     except ContactbenchError as exc:  # inconsistent arrays, an unknown robot: name the file

@@ -304,7 +304,8 @@ class Recording:
             if not np.all(np.isfinite(array)):
                 bad = np.argwhere(~np.isfinite(array))[0]
                 raise RecordingError(
-                    f"recording {name!r}: field {signal!r} holds a non-finite value at sample {bad[0]}, joint {bad[1] + 1}"
+                    f"recording {name!r}: field {signal!r} holds a non-finite value at sample {bad[0]}, "
+                    f"joint {bad[1] + 1}"
                 )
             self._check_magnitude(signal, array)
             object.__setattr__(self, signal, _frozen(array, np.float64))
@@ -336,7 +337,9 @@ class Recording:
                 continue
             array = np.asarray(values)
             if array.shape != (n_samples,):
-                raise RecordingError(f"recording {name!r}: field {label!r} must have shape ({n_samples},), got {array.shape}")
+                raise RecordingError(
+                    f"recording {name!r}: field {label!r} must have shape ({n_samples},), got {array.shape}"
+                )
             if not np.issubdtype(array.dtype, np.number) and array.dtype != bool:
                 raise RecordingError(f"recording {name!r}: field {label!r} must be numeric, got {array.dtype}")
             if np.issubdtype(array.dtype, np.floating) and not np.all(np.isfinite(array)):
@@ -371,7 +374,9 @@ class Recording:
         for key, shape in shapes.items():
             array = np.asarray(getattr(self.truth, key))
             if array.shape != shape:
-                raise RecordingError(f"recording {name!r}: field 'truth.{key}' must have shape {shape}, got {array.shape}")
+                raise RecordingError(
+                    f"recording {name!r}: field 'truth.{key}' must have shape {shape}, got {array.shape}"
+                )
             if not np.all(np.isfinite(array)):
                 raise RecordingError(f"recording {name!r}: field 'truth.{key}' holds non-finite values")
             values[key] = _frozen(array, np.int16 if key == "link" else np.float64)
@@ -456,7 +461,9 @@ class Recording:
         truth = None
         if self.truth is not None:
             truth = Truth(tau_ext=self.truth.tau_ext[part], link=self.truth.link[part], force=self.truth.force[part])
-        arrays: dict[str, Any] = {name: cut(getattr(self, name)) for name in (*JOINT_SIGNALS, "t", "contact", "gesture")}
+        arrays: dict[str, Any] = {
+            name: cut(getattr(self, name)) for name in (*JOINT_SIGNALS, "t", "contact", "gesture")
+        }
         return Recording(**arrays, truth=truth, meta=self.meta)
 
     def to_pandas(self):
@@ -500,7 +507,9 @@ class Recording:
         if "truth_link" in frame.columns:
             truth_tau_ext = block("truth_tau_ext")
             if truth_tau_ext is None:
-                raise RecordingError(f"recording {meta.name!r}: the DataFrame has truth_link but no truth_tau_ext_<k> columns")
+                raise RecordingError(
+                    f"recording {meta.name!r}: the DataFrame has truth_link but no truth_tau_ext_<k> columns"
+                )
             truth = Truth(tau_ext=truth_tau_ext, link=frame["truth_link"].to_numpy(),
                           force=frame[[f"truth_force_{a}" for a in "xyz"]].to_numpy(dtype=np.float64))
         return cls(t=frame["t"].to_numpy(dtype=np.float64), meta=meta, truth=truth, **signals, **labels)

@@ -20,8 +20,8 @@ from __future__ import annotations
 import copy
 import re
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
 from collections import OrderedDict
+from dataclasses import dataclass
 from functools import cached_property, lru_cache
 from pathlib import Path
 
@@ -160,7 +160,9 @@ class RobotModel:
         return cls(model, friction=model_friction, name=name, urdf=urdf)
 
     @classmethod
-    def from_urdf(cls, path: str | Path, *, lock: tuple[str, ...] = (), friction: GazFriction | None = None) -> RobotModel:
+    def from_urdf(
+        cls, path: str | Path, *, lock: tuple[str, ...] = (), friction: GazFriction | None = None
+    ) -> RobotModel:
         """Any URDF, with the named joints locked at their neutral position."""
         path = Path(path)
         if not path.is_file():
@@ -342,7 +344,9 @@ class RobotModel:
         fid = self.model.getFrameId(frame)
         return pin.computeFrameJacobian(self.model, data, q, fid, pin.LOCAL_WORLD_ALIGNED).copy()
 
-    def point_jacobian(self, q: np.ndarray, joint: str | int, point: np.ndarray, data=None) -> tuple[np.ndarray, np.ndarray]:
+    def point_jacobian(
+        self, q: np.ndarray, joint: str | int, point: np.ndarray, data=None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """World position and (3, n) linear Jacobian of a point fixed to a joint's body.
 
         Parameters
@@ -361,7 +365,9 @@ class RobotModel:
         positions, jacobians = self.point_jacobians(q, joint, np.asarray(point, dtype=np.float64)[None, :], data)
         return positions[0], jacobians[0]
 
-    def point_jacobians(self, q: np.ndarray, joint: str | int, points: np.ndarray, data=None) -> tuple[np.ndarray, np.ndarray]:
+    def point_jacobians(
+        self, q: np.ndarray, joint: str | int, points: np.ndarray, data=None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """`point_jacobian` for several points (k, 3) on one body: positions (k, 3), Jacobians (k, 3, n)."""
         import pinocchio as pin
 

@@ -162,7 +162,9 @@ class RobotSpec:
             candidate = root / EXAMPLE_ROBOT_DATA / path
             if candidate.is_file():
                 return candidate
-        raise UnknownRobotError(f"robot {self.name!r}: example-robot-data is not installed (no {path} in site-packages)")
+        raise UnknownRobotError(
+            f"robot {self.name!r}: example-robot-data is not installed (no {path} in site-packages)"
+        )
 
 
 _PANDA_SITES = {

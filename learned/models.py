@@ -88,7 +88,9 @@ def build_network(name: str, n_classes: int, n_joints: int):
     for d, h, w in arch.kernels:
         d = depth if d == FULL else d
         if d > depth:
-            raise DetectorError(f"network {name!r}: a kernel of depth {d} does not fit {depth} channels ({n_joints} joints)")
+            raise DetectorError(
+                f"network {name!r}: a kernel of depth {d} does not fit {depth} channels ({n_joints} joints)"
+            )
         kernels.append((d, h, w))
         depth = depth - d + 1
     return ConvClassifier(kernels=tuple(kernels), filters=arch.filters, n_classes=n_classes,

@@ -33,7 +33,6 @@ import numpy as np
 
 from contactbench.data.errors import DetectorError
 
-
 MIN_RECORDINGS_FOR_VALIDATION = 5
 #: How the training windows are split (`TrainingConfig.split`): whole recordings, or the paper's leaky shuffle.
 SPLITS = ("recording", "leaky-random-windows")
@@ -186,7 +185,12 @@ def train_network(
         report.validation_loss.append(monitored)
         report.epochs = epoch + 1
         if monitored < best_loss - config.min_delta:
-            best_loss, best_state, waited, report.best_epoch = monitored, copy.deepcopy(network.state_dict()), 0, epoch + 1
+            best_loss, best_state, waited, report.best_epoch = (
+                monitored,
+                copy.deepcopy(network.state_dict()),
+                0,
+                epoch + 1,
+            )
         else:
             waited += 1
             if waited >= config.patience:

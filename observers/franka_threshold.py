@@ -86,7 +86,8 @@ class FrankaThreshold(Detector):
         n_bias = self._bias_samples(recording.t)
         if n_bias < 1 or n_bias >= recording.n_samples:
             raise DetectorError(
-                f"recording {recording.name!r}: bias_window {self.bias_window} s does not fit its {recording.duration:.3f} s"
+                f"recording {recording.name!r}: bias_window {self.bias_window} s "
+                f"does not fit its {recording.duration:.3f} s"
             )
         return recording.tau_ext - ordered_mean(recording.tau_ext[:n_bias]), n_bias
 

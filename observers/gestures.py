@@ -147,7 +147,9 @@ class GestureRuleDetector(Detector):
             y.append(recording.gesture[index][labelled])
         X, y = np.concatenate(X), np.concatenate(y)
         if y.size == 0:
-            raise DetectorError(f"{type(self).__name__}: no training touch was detected, nothing to learn gestures from")
+            raise DetectorError(
+                f"{type(self).__name__}: no training touch was detected, nothing to learn gestures from"
+            )
         self.tree_ = DecisionTreeClassifier(
             max_depth=self.max_depth, min_samples_leaf=self.min_samples_leaf, random_state=self.random_state
         ).fit(X, y)

@@ -8,8 +8,8 @@ weighted by the residual's noise, and names the body whose best point leaves the
 smallest weighted error, preferring the nearer body to the base unless a farther one
 fits better by more than ``margin`` (a farther body can also produce every torque
 pattern of a nearer one by pushing through the joints between; on the real trials this
-raises the share of touches named on the right link from 35 % to 65 %) (Haddadin, De Luca, Albu-Schäffer, "Robot Collisions: A
-Survey on Detection, Isolation, and Identification", IEEE T-RO 33(6), 2017, §V;
+raises the share of touches named on the right link from 35 % to 65 %) (Haddadin, De Luca,
+Albu-Schäffer, "Robot Collisions: A Survey on Detection, Isolation, and Identification", IEEE T-RO 33(6), 2017, §V;
 Manuelli and Tedrake, "Localizing external contact using proprioceptive sensors",
 IROS 2016, fit J_c^T F to the residual over candidate surface points the same way).
 

@@ -392,8 +392,18 @@ class KalmanObserver(ResidualEstimator):
         P = np.empty((n, 2, 2))
         for a, b, rows, columns in blocks:
             P[:, a, b] = np.diag(self.kf.P[rows, columns])
-        kalman_run(terms.M, np.ascontiguousarray(recording.dq, dtype=np.float64), np.ascontiguousarray(u, dtype=np.float64),
-                   t, float(self.q_momentum), float(self.q_disturbance), float(self.r_momentum), x, P, out)
+        kalman_run(
+            terms.M,
+            np.ascontiguousarray(recording.dq, dtype=np.float64),
+            np.ascontiguousarray(u, dtype=np.float64),
+            t,
+            float(self.q_momentum),
+            float(self.q_disturbance),
+            float(self.r_momentum),
+            x,
+            P,
+            out,
+        )
         self.kf.x = x.reshape(-1).copy()
         for a, b, rows, columns in blocks:
             self.kf.P[rows, columns] = np.diag(P[:, a, b])

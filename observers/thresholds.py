@@ -216,7 +216,9 @@ class CusumRule(DecisionRule):
     def scores(self, residual, dq) -> np.ndarray:
         from contactbench.observers.kernels import cusum_scores
 
-        x = np.ascontiguousarray(residual / np.maximum(self.noise_std_, self.floor / max(self.k, 1e-9)), dtype=np.float64)
+        x = np.ascontiguousarray(
+            residual / np.maximum(self.noise_std_, self.floor / max(self.k, 1e-9)), dtype=np.float64
+        )
         if self.up is None:
             self.up = np.zeros(x.shape[1])
             self.down = np.zeros(x.shape[1])

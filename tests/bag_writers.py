@@ -105,9 +105,12 @@ def _robot_state(store, Message, stamp, names, recording, k):
 
     message = zero_message(store, Message.__msgtype__)
     return dataclasses.replace(
-        message, header=_header(store, stamp),
+        message,
+        header=_header(store, stamp),
         measured_joint_state=_joint_state(store, stamp, names, recording.q[k], recording.dq[k], recording.tau_J[k]),
-        desired_joint_state=_joint_state(store, stamp, names, recording.q_d[k], recording.dq_d[k], recording.tau_J_d[k]),
+        desired_joint_state=_joint_state(
+            store, stamp, names, recording.q_d[k], recording.dq_d[k], recording.tau_J_d[k]
+        ),
         tau_ext_hat_filtered=_joint_state(store, stamp, names, None, None, recording.tau_ext[k]),
     )
 

@@ -65,7 +65,14 @@ def gesture_contract_data():
     """Small simulated recordings with gesture labels (pose 1, seed 5), for detectors that classify."""
     from contactbench.data.sim.builtin import DatasetSpec, simulate_job
 
-    spec = DatasetSpec(moving_recordings_per_gesture=0, seed=5, poses=("1",), recordings_per_gesture=2, touches_per_recording=4, free_motion_recordings=0)
+    spec = DatasetSpec(
+        moving_recordings_per_gesture=0,
+        seed=5,
+        poses=("1",),
+        recordings_per_gesture=2,
+        touches_per_recording=4,
+        free_motion_recordings=0,
+    )
     recordings = [simulate_job(spec, job) for job in spec.jobs()]
     test = [r for r in recordings if r.name.endswith("-02")]
     train = [r for r in recordings if r.name.endswith("-01")]

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from bag_writers import EPOCH, write_ros1_bag, write_ros2_bag
+
 from contactbench.data.bags import BagOptions, gap_count, read_bag
 from contactbench.data.errors import FormatError, UnknownRobotError
 
@@ -61,8 +61,16 @@ def test_ros1_franka_state_bag_takes_the_same_path(tmp_path, a4):
 def test_one_khz_joint_states_of_another_robot(tmp_path):
     from contactbench.data.sim import DatasetSpec, SimulationConfig, simulate_job
 
-    spec = DatasetSpec(moving_recordings_per_gesture=0, seed=4, poses=("1",), gestures=("P",), recordings_per_gesture=1, touches_per_recording=2,
-                       free_motion_recordings=0, config=SimulationConfig(fs_record=1000.0))
+    spec = DatasetSpec(
+        moving_recordings_per_gesture=0,
+        seed=4,
+        poses=("1",),
+        gestures=("P",),
+        recordings_per_gesture=1,
+        touches_per_recording=2,
+        free_motion_recordings=0,
+        config=SimulationConfig(fs_record=1000.0),
+    )
     source = simulate_job(spec, spec.jobs()[0])
     names = [f"j2s6s200_joint_{j}" for j in range(1, 8)]  # a 7-name list the table does not know
     bag = write_ros2_bag(tmp_path / "khz", source, layout="joint_states", storage="mcap", names=names)
@@ -86,9 +94,9 @@ def test_a_long_gap_splits_and_several_robots_need_a_namespace(tmp_path, a4):
 
 def test_compare_import_and_score_match_the_csv_path(tmp_path, real_trials):
     """The bag path gives the figures of the CSV path on the same real trials."""
+    from conftest import trial_csv
     from typer.testing import CliRunner
 
-    from conftest import trial_csv
     from contactbench.compare.cli import app
 
     runner = CliRunner()

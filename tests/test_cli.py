@@ -3,10 +3,10 @@ import re
 import subprocess
 import sys
 
+from conftest import REPO, trial_csv
 from typer.testing import CliRunner
 
 from contactbench.compare.cli import app
-from conftest import REPO, trial_csv
 
 runner = CliRunner()
 
@@ -25,7 +25,9 @@ def test_help_is_light():
 
 def test_import_inspect_score(tmp_path):
     out = tmp_path / "ds"
-    result = runner.invoke(app, ["import", str(trial_csv("a4")), str(trial_csv("c2")), str(trial_csv("d3")), "--out", str(out)])
+    result = runner.invoke(
+        app, ["import", str(trial_csv("a4")), str(trial_csv("c2")), str(trial_csv("d3")), "--out", str(out)]
+    )
     assert result.exit_code == 0, result.output
     assert (out / "dataset.json").is_file()
 
@@ -35,7 +37,9 @@ def test_import_inspect_score(tmp_path):
     assert "200.0 Hz" in result.output
 
     report = tmp_path / "score.json"
-    result = runner.invoke(app, ["score", "franka-threshold", "--data", str(out), "--leave-one-out", "--json", str(report)])
+    result = runner.invoke(
+        app, ["score", "franka-threshold", "--data", str(out), "--leave-one-out", "--json", str(report)]
+    )
     assert result.exit_code == 0, result.output
     content = json.loads(report.read_text())
     assert set(content["recordings"]) == {"a4", "c2", "d3"}
@@ -45,7 +49,9 @@ def test_import_inspect_score(tmp_path):
 def test_list_shows_the_baseline():
     result = runner.invoke(app, ["list"])
     assert result.exit_code == 0 and "franka-threshold" in result.output
-    assert re.search(r"momentum-gestures +model-based", result.output) and re.search(r"stft2dcnn +learned", result.output)
+    assert re.search(r"momentum-gestures +model-based", result.output) and re.search(
+        r"stft2dcnn +learned", result.output
+    )
 
 
 def test_list_params_shows_nested_parameters_with_their_meaning():

@@ -2,8 +2,8 @@ import pickle
 
 import numpy as np
 import pytest
-
 from conftest import TRIALS
+
 from contactbench.data.robot import GazFriction, ModelError, RobotModel
 
 POSE1 = np.array([0.062, 0.688, -0.079, -1.621, 0.028, 2.288, 0.847])
@@ -30,7 +30,9 @@ def test_mdot_equals_c_plus_ct(panda):
 
 def test_coriolis_and_gravity_make_nonlinear_effects(panda):
     for q, dq in states():
-        np.testing.assert_allclose(panda.coriolis(q, dq) @ dq + panda.gravity(q), panda.nonlinear_effects(q, dq), atol=1e-10)
+        np.testing.assert_allclose(
+            panda.coriolis(q, dq) @ dq + panda.gravity(q), panda.nonlinear_effects(q, dq), atol=1e-10
+        )
 
 
 def test_mass_matrix_is_symmetric_positive_definite(panda):

@@ -20,11 +20,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import FREE_MOTION, trial_csv
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
-from conftest import FREE_MOTION, trial_csv
 from contactbench.compare.cli import app
 from contactbench.data.errors import ContactbenchError
 
@@ -287,7 +287,9 @@ def test_checkpoint_with_flipped_bits_is_refused(tmp_path, fitted_network):
 
     with zipfile.ZipFile(path) as archive:
         data_entry = max((i for i in archive.infolist() if "/data/" in i.filename), key=lambda i: i.file_size)
-    name_length, extra_length = struct.unpack("<HH", original[data_entry.header_offset + 26:data_entry.header_offset + 30])
+    name_length, extra_length = struct.unpack(
+        "<HH", original[data_entry.header_offset + 26 : data_entry.header_offset + 30]
+    )
     offset = data_entry.header_offset + 30 + name_length + extra_length  # the stored tensor bytes start here
     damaged = bytearray(original)
     damaged[offset + 17] ^= 0x10  # a weight changes, the zip CRC is not checked by torch
@@ -317,18 +319,32 @@ def test_checkpoint_with_flipped_bits_is_refused(tmp_path, fitted_network):
 
 # --------------------------------------------------------------------- CLI
 BAD_OPTIONS = [
-    ["score", "momentum", "--param", "threshold_scale=abc"], ["score", "momentum", "--param", "estimator__gain=abc"],
-    ["score", "momentum", "--param", "release=2"], ["score", "momentum", "--param", "dwell=0"],
-    ["score", "momentum", "--param", "rule__thresholds=[1,2]"], ["score", "momentum", "--param", "payload_kg=abc"],
-    ["score", "momentum", "--param", "threshold_scale=Infinity"], ["score", "momentum", "--param", "estimator__gain=NaN"],
-    ["score", "momentum", "--param", "estimator__gain=-5"], ["score", "momentum", "--allowable-delay", "nan"],
-    ["score", "momentum", "--allowable-delay", "-1"], ["tune", "momentum", "--out", "{out}/t.toml", "--target-far", "-1"],
+    ["score", "momentum", "--param", "threshold_scale=abc"],
+    ["score", "momentum", "--param", "estimator__gain=abc"],
+    ["score", "momentum", "--param", "release=2"],
+    ["score", "momentum", "--param", "dwell=0"],
+    ["score", "momentum", "--param", "rule__thresholds=[1,2]"],
+    ["score", "momentum", "--param", "payload_kg=abc"],
+    ["score", "momentum", "--param", "threshold_scale=Infinity"],
+    ["score", "momentum", "--param", "estimator__gain=NaN"],
+    ["score", "momentum", "--param", "estimator__gain=-5"],
+    ["score", "momentum", "--allowable-delay", "nan"],
+    ["score", "momentum", "--allowable-delay", "-1"],
+    ["tune", "momentum", "--out", "{out}/t.toml", "--target-far", "-1"],
     ["tune", "momentum", "--out", "{out}/t.toml", "--target-far", "nan"],
-    ["tune", "momentum", "--out", "{out}/t.toml", "--target-far", "101"], ["run", "--jobs", "0"], ["run", "--jobs", "-1"],
-    ["run", "--max-epochs", "-1"], ["simulate", "--recordings-per-gesture", "0", "-o", "{out}/s"],
-    ["simulate", "--touches-per-recording", "-3", "-o", "{out}/s"], ["import", "{out}/missing.csv", "--out", "{out}/d"],
-    ["inspect", "{out}"], ["report", "{out}"], ["score", "no-such-detector"], ["list", "--params", "nope"],
-    ["run", "--protocol", "nope"], ["fit", "momentum", "--train", "{out}/none", "--out", "{out}/m.json"],
+    ["tune", "momentum", "--out", "{out}/t.toml", "--target-far", "101"],
+    ["run", "--jobs", "0"],
+    ["run", "--jobs", "-1"],
+    ["run", "--max-epochs", "-1"],
+    ["simulate", "--recordings-per-gesture", "0", "-o", "{out}/s"],
+    ["simulate", "--touches-per-recording", "-3", "-o", "{out}/s"],
+    ["import", "{out}/missing.csv", "--out", "{out}/d"],
+    ["inspect", "{out}"],
+    ["report", "{out}"],
+    ["score", "no-such-detector"],
+    ["list", "--params", "nope"],
+    ["run", "--protocol", "nope"],
+    ["fit", "momentum", "--train", "{out}/none", "--out", "{out}/m.json"],
     ["import", "{data}", "--out", "{data}/a4.mcap"],
 ]
 

@@ -12,8 +12,8 @@ from contactbench.compare.cli import app
 from contactbench.compare.harness import RunConfig, execute, expand_detectors, run
 from contactbench.compare.protocols import ProtocolError, builtin_protocols, folds, load_protocol
 from contactbench.compare.report import summarise
-from contactbench.data.sim.builtin import DatasetSpec, generate_dataset
 from contactbench.data.dataset import Dataset, DatasetEntry
+from contactbench.data.sim.builtin import DatasetSpec, generate_dataset
 
 DETECTORS = ["franka-threshold", "momentum", "momentum-gestures", "knn"]
 PARAMS = {"knn": {"max_k": 3, "hop": 4}}
@@ -21,7 +21,13 @@ PARAMS = {"knn": {"max_k": 3, "hop": 4}}
 
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
-    spec = DatasetSpec(moving_recordings_per_gesture=0, seed=2, recordings_per_gesture=1, touches_per_recording=3, free_motion_recordings=0)
+    spec = DatasetSpec(
+        moving_recordings_per_gesture=0,
+        seed=2,
+        recordings_per_gesture=1,
+        touches_per_recording=3,
+        free_motion_recordings=0,
+    )
     return generate_dataset(tmp_path_factory.mktemp("tiny") / "sim", spec, n_jobs=2).root
 
 
@@ -120,7 +126,9 @@ def test_report_rebuilds_from_the_run_folder(serial_run):
     html_before = (serial_run / "report.html").read_text()
     result = CliRunner().invoke(app, ["report", str(serial_run)])
     assert result.exit_code == 0, result.output
-    assert (serial_run / "report.html").read_text().count("data:image/png;base64,") == html_before.count("data:image/png;base64,")
+    assert (serial_run / "report.html").read_text().count("data:image/png;base64,") == html_before.count(
+        "data:image/png;base64,"
+    )
 
 
 def test_html_renders_in_headless_chromium(serial_run, tmp_path):
@@ -171,8 +179,19 @@ def test_protocol_folds():
 
 
 def test_builtin_protocols_are_shipped_files():
-    assert set(builtin_protocols()) == {"exp1", "exp2", "exp3", "lopo", "motion", "real-contact", "real-locations", "real-loto",
-                                        "poses", "locations", "robots"}
+    assert set(builtin_protocols()) == {
+        "exp1",
+        "exp2",
+        "exp3",
+        "lopo",
+        "motion",
+        "real-contact",
+        "real-locations",
+        "real-loto",
+        "poses",
+        "locations",
+        "robots",
+    }
     for name in builtin_protocols():
         assert load_protocol(name).name == name
 
@@ -181,8 +200,10 @@ def test_user_protocol_file_selects_by_metadata(tmp_path):
     names = [(f"pose{p}-{g}-0{i}", p) for p in "1234" for g in ("ST", "P") for i in range(1, 6)]
     dataset = _fake(names)
     split = tmp_path / "my_split.toml"
-    split.write_text('name = "mine"\n[[fold]]\nname = "st-only"\n'
-                     'train = { pose = ["1", "2"], name = ["*-ST-*"] }\ntest = { pose = ["3"], not = { name = ["*-05"] } }\n')
+    split.write_text(
+        'name = "mine"\n[[fold]]\nname = "st-only"\n'
+        'train = { pose = ["1", "2"], name = ["*-ST-*"] }\ntest = { pose = ["3"], not = { name = ["*-05"] } }\n'
+    )
     [fold] = folds(str(split), dataset)
     assert fold.name == "st-only" and len(fold.train) == 10 and all("-ST-" in n for n in fold.train)
     assert len(fold.test) == 8 and not any(n.endswith("-05") for n in fold.test)
@@ -223,6 +244,7 @@ def test_contact_only_training_side_leaves_out_gesture_learners():
 
 def test_real_contact_protocol_trains_learned_detectors_in_binary_mode(tmp_path):
     from conftest import trial_csv
+
     from contactbench.data.dataset import import_sources
 
     data = tmp_path / "real"
@@ -304,11 +326,30 @@ def test_report_splits_static_and_moving_test_recordings():
     from contactbench.compare.report import motion_group, motion_markdown
 
     assert motion_group("pose4-P-move-02") == "moving" and motion_group("pose4-P-02") == "static"
-    row = {"detector": "momentum", "family": "model-based", "motion_groups": {
-        "static": {"dfr_pct": 1.0, "event_recall_pct": 100.0, "far_pct": 0.5, "dd_ms": 40.0, "false_alarms_per_min": 0.0},
-        "moving": {"dfr_pct": 9.0, "event_recall_pct": 90.0, "far_pct": 4.0, "dd_ms": 60.0, "false_alarms_per_min": 3.0}}}
+    row = {
+        "detector": "momentum",
+        "family": "model-based",
+        "motion_groups": {
+            "static": {
+                "dfr_pct": 1.0,
+                "event_recall_pct": 100.0,
+                "far_pct": 0.5,
+                "dd_ms": 40.0,
+                "false_alarms_per_min": 0.0,
+            },
+            "moving": {
+                "dfr_pct": 9.0,
+                "event_recall_pct": 90.0,
+                "far_pct": 4.0,
+                "dd_ms": 60.0,
+                "false_alarms_per_min": 3.0,
+            },
+        },
+    }
     table = motion_markdown([row])
-    assert "| momentum | model-based | 1.00 | 9.00 | 100.00 | 90.00 | 0.50 | 4.00 | 40.00 | 60.00 | 0.00 | 3.00 |" in table
+    assert (
+        "| momentum | model-based | 1.00 | 9.00 | 100.00 | 90.00 | 0.50 | 4.00 | 40.00 | 60.00 | 0.00 | 3.00 |" in table
+    )
     assert motion_markdown([{**row, "motion_groups": None}]) == ""
 
 

@@ -4,8 +4,8 @@ import shutil
 
 import numpy as np
 import pytest
-
 from conftest import FREE_MOTION, STATIC, TRIALS, trial_csv
+
 from contactbench.data.dataset import Dataset, import_sources
 from contactbench.data.errors import FormatError, OutputExistsError
 from contactbench.data.importers import TRIAL_LINK, read_paper_csv

@@ -5,8 +5,8 @@ import pytest
 
 from contactbench.compare import registry
 from contactbench.compare.evaluate import evaluate, summarize
-from contactbench.data.recording import touched_bodies
 from contactbench.compare.metrics import isolation_metrics
+from contactbench.data.recording import touched_bodies
 from contactbench.data.robot import RobotModel
 from contactbench.data.robots import PANDA
 from contactbench.data.sim import SimulationConfig, gesture_scenario, simulate, touch_sites

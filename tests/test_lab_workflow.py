@@ -7,9 +7,9 @@ import json
 
 import numpy as np
 import pytest
+from conftest import REPO, trial_csv
 from typer.testing import CliRunner
 
-from conftest import REPO, trial_csv
 from contactbench.compare.cli import app
 
 runner = CliRunner()
@@ -83,7 +83,11 @@ def test_detect_writes_mcap_parquet_and_csv_that_tools_open(real, tmp_path):
     from contactbench.data.mcap_io import read_mcap
 
     source = read_mcap(real / "test" / "c2.mcap")
-    assert counts["/contactbench/detections/momentum"] == counts["/contactbench/detections/franka-threshold"] == source.n_samples
+    assert (
+        counts["/contactbench/detections/momentum"]
+        == counts["/contactbench/detections/franka-threshold"]
+        == source.n_samples
+    )
     assert counts["/franka_robot_state_broadcaster/measured_joint_states"] == source.n_samples
     from rosbags.highlevel import AnyReader  # and rosbags, from the schemas in the file
 
@@ -140,8 +144,15 @@ def test_run_on_folders_of_my_own_and_load_run(real, tmp_path):
 def test_a_detector_refuses_a_recording_at_another_rate(tmp_path):
     from contactbench.data.sim import DatasetSpec, SimulationConfig, generate_dataset
 
-    spec = DatasetSpec(moving_recordings_per_gesture=0, seed=6, poses=("1",), recordings_per_gesture=1, touches_per_recording=3,
-                       free_motion_recordings=0, config=SimulationConfig(fs_record=1000.0))
+    spec = DatasetSpec(
+        moving_recordings_per_gesture=0,
+        seed=6,
+        poses=("1",),
+        recordings_per_gesture=1,
+        touches_per_recording=3,
+        free_motion_recordings=0,
+        config=SimulationConfig(fs_record=1000.0),
+    )
     data = generate_dataset(tmp_path / "khz", spec).root
     args = ["score", "lstm", "--param", "max_epochs=1", "--leave-one-out", "--data", str(data)]
     refused = runner.invoke(app, args)

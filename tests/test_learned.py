@@ -21,7 +21,14 @@ def small_sim():
     """Pose 1, seed 3: 3 recordings of 6 touches per gesture; the -03 ones are the test side."""
     from contactbench.data.sim.builtin import DatasetSpec, simulate_job
 
-    spec = DatasetSpec(moving_recordings_per_gesture=0, seed=3, poses=("1",), recordings_per_gesture=3, touches_per_recording=6, free_motion_recordings=0)
+    spec = DatasetSpec(
+        moving_recordings_per_gesture=0,
+        seed=3,
+        poses=("1",),
+        recordings_per_gesture=3,
+        touches_per_recording=6,
+        free_motion_recordings=0,
+    )
     recordings = [simulate_job(spec, job) for job in spec.jobs()]
     return [r for r in recordings if not r.name.endswith("-03")], [r for r in recordings if r.name.endswith("-03")]
 
@@ -189,7 +196,10 @@ def test_knn_grid_search_from_one_neighbour_query_equals_gridsearchcv():
     from contactbench.learned.detector import KNNDetector
 
     rng = np.random.default_rng(0)
-    grid = {"kneighborsclassifier__n_neighbors": list(range(1, 13)), "kneighborsclassifier__weights": ["uniform", "distance"]}
+    grid = {
+        "kneighborsclassifier__n_neighbors": list(range(1, 13)),
+        "kneighborsclassifier__weights": ["uniform", "distance"],
+    }
     for trial in range(4):
         X = rng.normal(size=(600, 30)).astype(np.float32)
         y = (X[:, 0] + rng.normal(scale=0.8, size=600) > 0).astype(int) + 2 * (X[:, 1] > 1.2)

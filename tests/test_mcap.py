@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
-
 from conftest import make_recording
+
 from contactbench.data.errors import FormatError, OutputExistsError
 from contactbench.data.mcap_io import (
     DESIRED_TOPIC,
@@ -153,8 +153,9 @@ def test_not_an_mcap_and_missing_file(tmp_path):
 
 
 def test_missing_measured_topic(tmp_path):
-    from contactbench.data.mcap_io import typestore
     from mcap.writer import Writer
+
+    from contactbench.data.mcap_io import typestore
 
     store = typestore()
     path = tmp_path / "other.mcap"

@@ -76,7 +76,9 @@ def test_every_joint_estimator_settles_on_a_step(name):
 
 def test_starts_correctly_when_already_moving():
     """Integrals start at p(0): no start-up transient on an arm in mid-motion."""
-    spec = DatasetSpec(moving_recordings_per_gesture=0, poses=("2",), recordings_per_gesture=0, config=SimulationConfig.ideal())
+    spec = DatasetSpec(
+        moving_recordings_per_gesture=0, poses=("2",), recordings_per_gesture=0, config=SimulationConfig.ideal()
+    )
     rec = simulate_job(spec, spec.jobs()[0])
     moving = int(np.argmax(np.abs(rec.dq).max(axis=1) > 0.5))
     part = rec.slice(moving, moving + 400)

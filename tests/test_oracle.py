@@ -12,7 +12,14 @@ def sim():
     """Pose 1, seed 5: 3 recordings of 6 touches per gesture; the -03 ones test."""
     from contactbench.data.sim.builtin import DatasetSpec, simulate_job
 
-    spec = DatasetSpec(moving_recordings_per_gesture=0, seed=5, poses=("1",), recordings_per_gesture=3, touches_per_recording=6, free_motion_recordings=0)
+    spec = DatasetSpec(
+        moving_recordings_per_gesture=0,
+        seed=5,
+        poses=("1",),
+        recordings_per_gesture=3,
+        touches_per_recording=6,
+        free_motion_recordings=0,
+    )
     recordings = [simulate_job(spec, job) for job in spec.jobs()]
     return [r for r in recordings if not r.name.endswith("-03")], [r for r in recordings if r.name.endswith("-03")]
 

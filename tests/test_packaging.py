@@ -154,7 +154,9 @@ def test_the_cycle_check_sees_a_cycle_hidden_in_functions(tmp_path):
 
 def _source_copy(source: Path, target: Path) -> Path:
     """A copy of a source tree without build outputs, so that building never writes into the repository."""
-    skip = shutil.ignore_patterns(".venv", ".git", "build", "dist", "reports", "*.egg-info", "__pycache__", ".pytest_cache")
+    skip = shutil.ignore_patterns(
+        ".venv", ".git", "build", "dist", "reports", "*.egg-info", "__pycache__", ".pytest_cache"
+    )
     shutil.copytree(source, target, ignore=skip)
     return target
 
@@ -177,8 +179,14 @@ def test_wheel_installs_beside_a_hostile_data_package(wheel, tmp_path):
     assert not any(n.startswith(("data/", "compare/", "tests/")) for n in names), "top-level packages leaked"
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
-    site = Path(subprocess.run([str(venv / "bin" / "python"), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-                               check=True, capture_output=True, text=True).stdout.strip())
+    site = Path(
+        subprocess.run(
+            [str(venv / "bin" / "python"), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout.strip()
+    )
     subprocess.run([*PIP, "install", "--no-deps", "--no-index", "--target", str(site), str(wheel)], check=True)
     # the dependencies (numpy, ...) come from this venv's site-packages, appended after the wheel's
     ours = sysconfig.get_paths()["purelib"]
@@ -189,10 +197,15 @@ def test_wheel_installs_beside_a_hostile_data_package(wheel, tmp_path):
     code = ("import contactbench.data.recording as r, contactbench.compare.protocols as p, data; "
             "print(r.__file__); print(sorted(p.builtin_protocols()))")
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    result = subprocess.run([str(venv / "bin" / "python"), "-c", code], cwd=work, capture_output=True, text=True, env=env)
+    result = subprocess.run(
+        [str(venv / "bin" / "python"), "-c", code], cwd=work, capture_output=True, text=True, env=env
+    )
     assert "the user data package was imported" in result.stderr  # the user's `data` is theirs ...
-    code = "import contactbench.data.recording as r, contactbench.compare.protocols as p; print(r.__file__); print(sorted(p.builtin_protocols()))"
-    result = subprocess.run([str(venv / "bin" / "python"), "-c", code], cwd=work, capture_output=True, text=True, env=env)
+    code = ("import contactbench.data.recording as r, contactbench.compare.protocols as p; print(r.__file__); "
+            "print(sorted(p.builtin_protocols()))")
+    result = subprocess.run(
+        [str(venv / "bin" / "python"), "-c", code], cwd=work, capture_output=True, text=True, env=env
+    )
     assert result.returncode == 0, result.stderr
     location, protocols = result.stdout.splitlines()
     assert location.startswith(str(site)) and "exp2" in protocols  # ... and ours is the wheel's
@@ -209,11 +222,35 @@ def test_plugin_detector_joins_list_and_run(tmp_path):
     compare = [sys.executable, "-m", "contactbench.compare.cli"]
     listed = subprocess.run([*compare, "list"], capture_output=True, text=True, env=env)
     assert listed.returncode == 0 and "tauj-step" in listed.stdout, listed.stderr
-    spec = DatasetSpec(moving_recordings_per_gesture=0, seed=3, recordings_per_gesture=1, touches_per_recording=3, free_motion_recordings=0)
+    spec = DatasetSpec(
+        moving_recordings_per_gesture=0,
+        seed=3,
+        recordings_per_gesture=1,
+        touches_per_recording=3,
+        free_motion_recordings=0,
+    )
     data = generate_dataset(tmp_path / "sim", spec, n_jobs=1).root
     out = tmp_path / "run"
-    ran = subprocess.run([*compare, "run", "-d", "tauj-step", "-d", "momentum", "--protocol", "exp2", "--data", str(data),
-                          "--out", str(out), "--no-tune"], capture_output=True, text=True, env=env)
+    ran = subprocess.run(
+        [
+            *compare,
+            "run",
+            "-d",
+            "tauj-step",
+            "-d",
+            "momentum",
+            "--protocol",
+            "exp2",
+            "--data",
+            str(data),
+            "--out",
+            str(out),
+            "--no-tune",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+    )
     assert ran.returncode == 0, ran.stderr
     assert "| tauj-step | baseline |" in (out / "report.md").read_text()
 
@@ -241,6 +278,7 @@ def test_plugin_class_passes_the_contract(tmp_path):
     sys.path.insert(0, str(REPO / "tests" / "plugin_example"))
     try:
         from cb_example_plugin import TauJStep
+
         from contactbench.testing import check_detector
 
         assert "check_stream_equals_batch" in check_detector(TauJStep)
@@ -255,7 +293,9 @@ def test_readme_python_api_runs_as_written():
     from conftest import REALDATA
 
     env = dict(os.environ, REALDATA=str(REALDATA))  # the README reads the trials' folder from $REALDATA
-    result = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=600, env=env)
+    result = subprocess.run(
+        [sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=600, env=env
+    )
     assert result.returncode == 0, result.stderr
     assert "ACC" in result.stdout
 

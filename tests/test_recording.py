@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
-
 from conftest import make_recording
+
 from contactbench.data.errors import ContactbenchError, RecordingError, UnknownRobotError
 from contactbench.data.recording import Recording, RecordingMeta, Truth, label_runs, quantize_time
 

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from contactbench.representations.spectral import REPRESENTATIONS, shapes, flat, lstm, rt, stft, stt
+from contactbench.representations.spectral import REPRESENTATIONS, flat, lstm, rt, shapes, stft, stt
 from contactbench.representations.windows import channel_matrix, window_ends, window_labels, windows
 
 
@@ -47,7 +47,9 @@ def test_shapes_and_layouts(real_windows):
     x = w[0]
     np.testing.assert_array_equal(stt(w)[0, 5, :, 3], x[5, 3:19])  # column i = x[i:i+16]
     np.testing.assert_array_equal(rt(w)[0, 10, 2, 1], x[4 * 2 + 1, 10])  # (time, joint, feature)
-    np.testing.assert_array_equal(lstm(w)[0, 3, :8], [x[12, 0], x[13, 0], x[14, 0], x[15, 0], x[12, 1], x[13, 1], x[14, 1], x[15, 1]])
+    np.testing.assert_array_equal(
+        lstm(w)[0, 3, :8], [x[12, 0], x[13, 0], x[14, 0], x[15, 0], x[12, 1], x[13, 1], x[14, 1], x[15, 1]]
+    )
     np.testing.assert_array_equal(flat(w)[0], lstm(w)[0].ravel())
 
 

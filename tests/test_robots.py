@@ -39,6 +39,7 @@ def test_robots_are_recognised_by_joint_names_and_unknown_ones_refused():
 
 def test_a_recording_must_have_its_robots_joint_count():
     from conftest import make_recording
+
     from contactbench.data.recording import RecordingMeta
 
     with pytest.raises(RecordingError, match="has 6"):
@@ -49,8 +50,15 @@ def test_a_recording_must_have_its_robots_joint_count():
 def jaco():
     from contactbench.data.sim import DatasetSpec, simulate_job
 
-    spec = DatasetSpec(moving_recordings_per_gesture=0, robot="kinova-jaco2", seed=1, poses=("1",), recordings_per_gesture=2, touches_per_recording=3,
-                       free_motion_recordings=0)
+    spec = DatasetSpec(
+        moving_recordings_per_gesture=0,
+        robot="kinova-jaco2",
+        seed=1,
+        poses=("1",),
+        recordings_per_gesture=2,
+        touches_per_recording=3,
+        free_motion_recordings=0,
+    )
     recordings = [simulate_job(spec, job) for job in spec.jobs()]
     return [r for r in recordings if r.name.endswith("-01")], [r for r in recordings if r.name.endswith("-02")]
 

@@ -30,7 +30,9 @@ def pose1():
     spec = DatasetSpec(poses=("1",))
     jobs = spec.jobs()
     assert [j["name"] for j in jobs] == [j["name"] for j in DEFAULT.jobs() if j["pose"] == "1"]
-    picked = [j for j in jobs if j["kind"] == "free" or (j["kind"] == "gestures" and j["name"].endswith(("-01", "-02")))]
+    picked = [
+        j for j in jobs if j["kind"] == "free" or (j["kind"] == "gestures" and j["name"].endswith(("-01", "-02")))
+    ]
     recordings = {j["name"]: simulate_job(spec, j) for j in picked}
     return recordings
 
@@ -120,7 +122,9 @@ def test_ideal_plant_holds_still_without_touch():
     rec = simulate(scenario, PANDA, nominal, nominal, SimulationConfig.ideal(), rng)
     np.testing.assert_allclose(rec.q, np.broadcast_to(PANDA.poses["3"], rec.q.shape), atol=1e-12)
     np.testing.assert_allclose(rec.tau_ext, 0.0, atol=1e-9)
-    np.testing.assert_allclose(rec.tau_J, np.broadcast_to(nominal.gravity(np.array(PANDA.poses["3"])), rec.q.shape), atol=1e-9)
+    np.testing.assert_allclose(
+        rec.tau_J, np.broadcast_to(nominal.gravity(np.array(PANDA.poses["3"])), rec.q.shape), atol=1e-9
+    )
 
 
 def test_gesture_profiles():

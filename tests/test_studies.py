@@ -7,9 +7,9 @@ import re
 
 import numpy as np
 import pytest
+from conftest import REALDATA
 from typer.testing import CliRunner
 
-from conftest import REALDATA
 from contactbench.compare.cli import app
 from contactbench.data.errors import ContactbenchError
 from contactbench.data.robots import PANDA
@@ -26,7 +26,9 @@ def test_workspace_poses_are_seeded_clear_and_within_limits():
     training = np.array(list(PANDA.poses.values()))
     distances = [np.min(np.linalg.norm(training - np.array(q), axis=1)) for _, q in near]
     # each pose lies at its radius from one training pose (never farther; nearer only to another one)
-    assert np.all(np.array(distances) <= np.linspace(0.3, 0.9, 4) + 1e-3) and distances[0] == pytest.approx(0.3, abs=1e-3)
+    assert np.all(np.array(distances) <= np.linspace(0.3, 0.9, 4) + 1e-3) and distances[0] == pytest.approx(
+        0.3, abs=1e-3
+    )
 
 
 def test_extra_poses_and_prefix_shape_names_and_key_but_not_the_builtin_key():
@@ -68,7 +70,9 @@ def test_a_small_poses_study_answers_from_its_own_table(tmp_path):
                              realdata=str(REALDATA))
     for name, answer in (("motion", "An earlier motion answer."), ("robots", 42)):  # the second is not ours
         (tmp_path / "studies" / name).mkdir(parents=True)
-        (tmp_path / "studies" / name / "study.json").write_text(json.dumps({"name": name, "answer": answer, "seconds": 1}))
+        (tmp_path / "studies" / name / "study.json").write_text(
+            json.dumps({"name": name, "answer": answer, "seconds": 1})
+        )
     index = run_studies(["poses"], settings, echo=lambda text: None)
     text = index.read_text()
     assert "An earlier motion answer." in text and "robots/study.html" not in text
@@ -87,12 +91,16 @@ def test_a_small_poses_study_answers_from_its_own_table(tmp_path):
 
 def test_study_command_refuses_bad_options_with_one_line(tmp_path):
     runner = CliRunner()
-    for args, message in ((["study", "nowhere"], "one of motion"), (["study", "poses", "--size", "huge"], "full or small"),
-                          (["study", "poses", "--max-epochs", "0"], "at least 1"),
-                          (["study", "poses", "--detectors", "nope"], "nope"),
-                          (["study", "poses", "--seed", "-1"], "--seed"), (["run", "--seed", "-1"], "--seed"),
-                          (["simulate", "--seed", str(2**32)], "--seed"),
-                          (["study", "poses", "--realdata", str(tmp_path / "nowhere")], "no such folder")):
+    for args, message in (
+        (["study", "nowhere"], "one of motion"),
+        (["study", "poses", "--size", "huge"], "full or small"),
+        (["study", "poses", "--max-epochs", "0"], "at least 1"),
+        (["study", "poses", "--detectors", "nope"], "nope"),
+        (["study", "poses", "--seed", "-1"], "--seed"),
+        (["run", "--seed", "-1"], "--seed"),
+        (["simulate", "--seed", str(2**32)], "--seed"),
+        (["study", "poses", "--realdata", str(tmp_path / "nowhere")], "no such folder"),
+    ):
         result = runner.invoke(app, [*args, "--out", str(tmp_path / "s")])
         assert result.exit_code != 0 and message in result.output and "Traceback" not in result.output
     assert not (tmp_path / "s").exists()

@@ -1,13 +1,13 @@
 import tomllib
 
 import pytest
+from conftest import trial_csv
 from typer.testing import CliRunner
 
 from contactbench.compare import registry
 from contactbench.compare.cli import app
 from contactbench.compare.evaluate import evaluate, summarize
 from contactbench.compare.tuning import SweepPoint, choose, sweep, tune, write_config
-from conftest import trial_csv
 
 TRAIN = ("a4", "b6", "c2", "d3", "f2")
 TEST = ("a5", "b8", "c3", "c12", "f3")
@@ -23,8 +23,15 @@ def test_sweep_trades_false_alarms_for_failures(real_trials):
 
 
 def test_choose_by_target_and_by_accuracy():
-    points = [SweepPoint(s, acc, dfr, far, dd, 0, 0.0) for s, acc, dfr, far, dd in (
-        (0.5, 90.0, 0.0, 8.0, 20.0), (1.0, 97.0, 1.0, 0.8, 40.0), (2.0, 98.0, 1.0, 0.1, 60.0), (4.0, 95.0, 9.0, 0.0, 90.0))]
+    points = [
+        SweepPoint(s, acc, dfr, far, dd, 0, 0.0)
+        for s, acc, dfr, far, dd in (
+            (0.5, 90.0, 0.0, 8.0, 20.0),
+            (1.0, 97.0, 1.0, 0.8, 40.0),
+            (2.0, 98.0, 1.0, 0.1, 60.0),
+            (4.0, 95.0, 9.0, 0.0, 90.0),
+        )
+    ]
     chosen, why = choose(points, target_far=1.0)
     assert chosen.scale == 1.0 and "FAR <= 1.0" in why  # lowest DFR, then the shorter delay
     assert choose(points, target_far=0.05)[0].scale == 4.0
@@ -59,9 +66,13 @@ def test_tune_and_score_from_the_command_line(tmp_path):
     assert again.exit_code == 2 and "already exists" in again.output
     held_out = tmp_path / "test"
     runner.invoke(app, ["import", str(trial_csv("b8")), "--out", str(held_out)])
-    scored = runner.invoke(app, ["score", "direct", "--train", str(data), "--data", str(held_out), "--config", str(out)])
+    scored = runner.invoke(
+        app, ["score", "direct", "--train", str(data), "--data", str(held_out), "--config", str(out)]
+    )
     assert scored.exit_code == 0 and "b8" in scored.output
-    wrong = runner.invoke(app, ["score", "momentum", "--train", str(data), "--data", str(held_out), "--config", str(out)])
+    wrong = runner.invoke(
+        app, ["score", "momentum", "--train", str(data), "--data", str(held_out), "--config", str(out)]
+    )
     assert wrong.exit_code == 2 and "configures detector 'direct'" in wrong.output
 
 

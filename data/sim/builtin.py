@@ -105,7 +105,9 @@ class DatasetSpec:
             q = np.asarray(q, dtype=float)
             if q.shape != (table.n_joints,) or not np.all(np.isfinite(q)) \
                     or np.any(q < np.asarray(table.lower)) or np.any(q > np.asarray(table.upper)):
-                raise ContactbenchError(f"extra pose {name!r}: needs {table.n_joints} finite angles within the joint limits")
+                raise ContactbenchError(
+                    f"extra pose {name!r}: needs {table.n_joints} finite angles within the joint limits"
+                )
         poses = self.robot_spec.poses
         if self.poses is None:
             object.__setattr__(self, "poses", tuple(poses))
@@ -153,9 +155,13 @@ class DatasetSpec:
                     order = np.random.default_rng([self.seed, p_index, g_index, order_tag]).permutation(len(combos))
                     for r in range(count):
                         picks = [combos[order[(r * per + i) % len(combos)]] for i in range(per)]
-                        job = {"name": f"{self.prefix}pose{pose}-{gesture}-{infix}{r + 1:02d}", "pose": pose, "kind": kind,
-                               "plan": [(gesture, site, direction) for site, direction in picks],
-                               "seed": [self.seed, p_index, g_index, r, seed_tag]}
+                        job = {
+                            "name": f"{self.prefix}pose{pose}-{gesture}-{infix}{r + 1:02d}",
+                            "pose": pose,
+                            "kind": kind,
+                            "plan": [(gesture, site, direction) for site, direction in picks],
+                            "seed": [self.seed, p_index, g_index, r, seed_tag],
+                        }
                         if kind == "moving":
                             job["style"] = MOTION_STYLES[r % len(MOTION_STYLES)]
                         jobs.append(job)

@@ -27,7 +27,7 @@ joint impedance (Panda)       k = 3000..2000 Nm/rad, the internal joint impedanc
                               setDefaultBehavior (examples/examples_common.cpp), which holds a static pose
                               as in the real trials; d critically damps pose 1 with the rotor inertia (assumed)
 rotor inertia                 0.4..0.1 kg m^2 reflected motor inertia before the link-side sensor (assumed)
-tau_J noise                   chosen so std(diff tau_J)/sqrt 2 matches the real trials (docs/observers.md §4.3) after stale samples
+tau_J noise                   std(diff tau_J)/sqrt 2 as in the real trials, after stale samples (docs/observers.md §4.3)
 stale samples                 55 %: 60 % of consecutive tau_J samples are equal in the real 200 Hz trials
 tau_ext low-pass              6 Hz: the real tau_ext lags tau_J by 30 ms (6 samples) at gain 0.9
 gesture ranges                docs/gesture_physics.md: every range with its source (`GestureRanges`)
@@ -48,6 +48,7 @@ from contactbench.data.robots import RobotSpec
 from contactbench.data.sim.scenarios import Scenario, desired_trajectory
 from contactbench.data.sim.sensors import PlantTrace, record
 from contactbench.data.sim.touches import DIRECTIONS, Touch, force_profile
+
 
 @dataclass(frozen=True)
 class SimulationConfig:
@@ -105,9 +106,20 @@ class SimulationConfig:
         """Perfect model, no noise, no error, no timing artefacts (for correctness tests)."""
         zero = 0.0
         values = dict(
-            mass_spread=0.0, com_spread=0.0, inertia_spread=0.0, friction_spread=0.0, model_error_rest=zero,
-            model_error_motion=zero, tau_noise=zero, tau_offset_walk=0.0, dq_noise=zero, dq_noise_motion=0.0, q_noise=0.0,
-            stale_probability=0.0, drop_probability=0.0, stamp_jitter=0.0,
+            mass_spread=0.0,
+            com_spread=0.0,
+            inertia_spread=0.0,
+            friction_spread=0.0,
+            model_error_rest=zero,
+            model_error_motion=zero,
+            tau_noise=zero,
+            tau_offset_walk=0.0,
+            dq_noise=zero,
+            dq_noise_motion=0.0,
+            q_noise=0.0,
+            stale_probability=0.0,
+            drop_probability=0.0,
+            stamp_jitter=0.0,
         )
         values.update(changes)
         return cls(**values)
@@ -189,9 +201,9 @@ def simulate(scenario: Scenario, robot: RobotSpec, nominal, plant, config: Simul
     q = q + (plant.gravity(q) - nominal.gravity(q)) / Kp
     tau_ext_filtered = plant.gravity(q) - nominal.gravity(q)
 
-    rec_q = np.empty((n, joints)); rec_dq = np.empty((n, joints)); rec_tau = np.empty((n, joints))
-    rec_taud = np.empty((n, joints)); rec_ext = np.empty((n, joints))
-    true_ext = np.zeros((n, joints)); true_force = np.zeros((n, 3)); true_link = np.zeros(n, np.int16)
+    rec_q, rec_dq, rec_tau = np.empty((n, joints)), np.empty((n, joints)), np.empty((n, joints))
+    rec_taud, rec_ext = np.empty((n, joints)), np.empty((n, joints))
+    true_ext, true_force, true_link = np.zeros((n, joints)), np.zeros((n, 3)), np.zeros(n, np.int16)
     touch_state: dict[int, dict[str, Any]] = {}
     zero = np.zeros(joints)
 

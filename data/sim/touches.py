@@ -74,7 +74,10 @@ class GestureRanges:
     double_tap_gap: tuple[float, float] = (0.10, 0.25)  # s between the two taps
     push_ramp: tuple[float, float] = (0.10, 0.30)  # s up and down
     push_hold: tuple[float, float] = (0.25, 1.2)  # s
-    push_force: tuple[float, float] = (4.0, 16.0)  # N sustained; real trials' peak torques (docs/observers.md §5.3) bound it
+    push_force: tuple[float, float] = (
+        4.0,
+        16.0,
+    )  # N sustained; real trials' peak torques (docs/observers.md §5.3) bound it
     tremor_freq: tuple[float, float] = (8.0, 12.0)  # Hz, physiological tremor
     tremor_amp: tuple[float, float] = (0.02, 0.05)  # fraction of the level
     grab_squeeze: tuple[float, float] = (10.0, 40.0)  # N per side, opposing
