@@ -13,7 +13,6 @@ force-direction errors. Prints one block per method and the bound per body and p
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -24,8 +23,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from contactbench.compare import registry  # noqa: E402
-from contactbench.compare.metrics import IsolationCounts, isolation_metrics  # noqa: E402
 from contactbench.compare.localisation import LocalisationErrors, localisation_errors  # noqa: E402
+from contactbench.compare.metrics import IsolationCounts, isolation_metrics  # noqa: E402
 from contactbench.data.sim.builtin import DatasetSpec, simulate_job  # noqa: E402
 
 

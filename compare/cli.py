@@ -297,7 +297,8 @@ def score(
 ) -> None:
     """Fit a detector on --train (or leave-one-out over --data) and print its contact metrics."""
     from contactbench.compare import registry
-    from contactbench.compare.evaluate import check_recordings, conform_rate, evaluate, leave_one_out as loo, summarize
+    from contactbench.compare.evaluate import check_recordings, conform_rate, evaluate, summarize
+    from contactbench.compare.evaluate import leave_one_out as loo
     from contactbench.data.atomic import write_json
     from contactbench.data.dataset import load_recordings
 
@@ -349,7 +350,8 @@ def tune(
 ) -> None:
     """Sweep a detector's threshold scale on training recordings and write the chosen operating point."""
     from contactbench.compare import registry
-    from contactbench.compare.tuning import plot_sweep, tune as run_tune, write_config
+    from contactbench.compare.tuning import plot_sweep, write_config
+    from contactbench.compare.tuning import tune as run_tune
     from contactbench.data.dataset import load_recordings
 
     _check_number("--target-far", target_far, minimum=0.0, maximum=100.0)
@@ -442,8 +444,14 @@ def run(
     """Fit and score detectors under a protocol (or --train/--test folders) and write the report (cached, resumable)."""
     from contactbench.compare import registry
     from contactbench.compare.harness import (
-        RunConfig, cap_epochs, expand_detectors, recording_index, run as run_all, training_has_gestures, user_split,
+        RunConfig,
+        cap_epochs,
+        expand_detectors,
+        recording_index,
+        training_has_gestures,
+        user_split,
     )
+    from contactbench.compare.harness import run as run_all
     from contactbench.compare.options import check_scheduler
     from contactbench.compare.protocols import load_protocol
     from contactbench.data.recording import safe_name

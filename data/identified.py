@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from contactbench.data.errors import ContactbenchError
 
 FORMAT = "contactbench-dynamics"

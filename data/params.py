@@ -20,7 +20,6 @@ import numpy as np
 
 from contactbench.data.errors import DetectorError
 
-
 # ------------------------------------------------------------------ bounds
 # Ranges that make physical sense, so that a typo (1e32) is refused rather than run as a detector that never fires.
 #: Largest seed (numpy's seeds are unsigned 32-bit).

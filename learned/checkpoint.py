@@ -36,11 +36,10 @@ def weights_digest(state_dict) -> str:
 
 def _versions() -> dict[str, str]:
     import platform
+    from importlib.metadata import PackageNotFoundError, version
 
     import numpy
     import torch
-
-    from importlib.metadata import PackageNotFoundError, version
 
     try:
         ours = version("contactbench")

@@ -38,9 +38,9 @@ import numpy as np
 from contactbench.data.detector import Decision, Decisions, Detector
 from contactbench.data.errors import DetectorError
 from contactbench.data.params import BOOLEAN, OPTIONAL_BOOLEAN, SEED_MAX, number, one_of
+from contactbench.data.recording import Recording, RecordingMeta, Sample, touched_bodies
 from contactbench.learned.models import ARCHITECTURES
 from contactbench.learned.training import SPLITS
-from contactbench.data.recording import Recording, RecordingMeta, Sample, touched_bodies
 from contactbench.representations.spectral import NPERSEG, REPRESENTATIONS
 from contactbench.representations.windows import (
     LEVEL_MODES,
@@ -51,7 +51,6 @@ from contactbench.representations.windows import (
     window_ends,
     windows,
 )
-
 
 #: Windows per batch in `process`: small enough to stay in cache (big batches pay for page faults).
 BATCH = 256

@@ -20,7 +20,14 @@ import numpy as np
 from contactbench.data.detector import Decision, Decisions, Detector
 from contactbench.data.errors import DetectorError
 from contactbench.data.params import (
-    MAX_BIAS_WINDOW, MAX_DWELL, MAX_PAYLOAD_KG, MAX_THRESHOLD_SCALE, OPTIONAL_BOOLEAN, instance, number, positive,
+    MAX_BIAS_WINDOW,
+    MAX_DWELL,
+    MAX_PAYLOAD_KG,
+    MAX_THRESHOLD_SCALE,
+    OPTIONAL_BOOLEAN,
+    instance,
+    number,
+    positive,
 )
 from contactbench.data.recording import Recording, RecordingMeta, Sample
 from contactbench.observers.residuals import MomentumObserver, ResidualEstimator

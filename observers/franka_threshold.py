@@ -17,7 +17,13 @@ import numpy as np
 from contactbench.data.detector import Decision, Decisions, Detector
 from contactbench.data.errors import DetectorError
 from contactbench.data.params import (
-    MAX_BIAS_WINDOW, MAX_K, MAX_THRESHOLD, MAX_THRESHOLD_SCALE, number, per_joint, positive,
+    MAX_BIAS_WINDOW,
+    MAX_K,
+    MAX_THRESHOLD,
+    MAX_THRESHOLD_SCALE,
+    number,
+    per_joint,
+    positive,
 )
 from contactbench.data.recording import Recording, RecordingMeta, Sample
 from contactbench.observers.thresholds import k_sigma_thresholds, ordered_mean, threshold_score

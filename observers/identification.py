@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
 from contactbench.data.errors import ContactbenchError
 from contactbench.data.identified import COULOMB_SLOPE, MIN_INERTIA, FrictionLaw, IdentifiedDynamics
 from contactbench.data.recording import Recording

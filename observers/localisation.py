@@ -26,7 +26,6 @@ import numpy as np
 
 from contactbench.data.params import Params, number
 
-
 #: Margins (per-sample noise variances) a detector chooses from on its training side.
 MARGINS = (0.0, 0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0)
 

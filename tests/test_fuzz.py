@@ -1078,6 +1078,7 @@ def test_run_folders_with_symbolic_links(tmp_path_factory, small_data, test_fold
 
 def test_bags_with_hostile_label_and_joint_values(tmp_path_factory, real_trials):
     from bag_writers import write_label_bag
+
     from contactbench.data.importers import find_sources
 
     folder = tmp_path_factory.mktemp("bags")

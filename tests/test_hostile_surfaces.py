@@ -13,9 +13,9 @@ import shutil
 
 import numpy as np
 import pytest
+from bag_writers import write_label_bag
 from typer.testing import CliRunner
 
-from bag_writers import write_label_bag
 from contactbench.compare.cli import app
 from contactbench.data.errors import ContactbenchError
 
@@ -337,6 +337,7 @@ def test_inspect_escapes_terminal_escapes_in_names(real_trials, tmp_path):
 
 def test_imported_metadata_keeps_the_source_file_name_only(tmp_path):
     from conftest import trial_csv
+
     from contactbench.data.dataset import Dataset
 
     result = runner.invoke(app, ["import", str(trial_csv("a4")), "--out", str(tmp_path / "d")])

@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+
 from contactbench.data.identified import (
     DynamicsFileError,
     FrictionLaw,
@@ -136,9 +137,10 @@ def test_a_detector_runs_on_an_identified_file(identified, tmp_path, real_trials
 
 
 def test_compare_identify_on_a_slice_of_the_gaz_log(free_motion, real_trials, tmp_path):
+    from typer.testing import CliRunner
+
     from contactbench.compare.cli import app
     from contactbench.data.mcap_io import write_mcap
-    from typer.testing import CliRunner
 
     runner = CliRunner()
     log = tmp_path / "gaz-slice.mcap"
