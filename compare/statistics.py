@@ -326,6 +326,8 @@ def paired_answer(rows: Sequence[dict[str, Any]], results, *, target_far: float 
                     chosen[school] = {"detector": pick["detector"], "training": None, "criterion": f"best {key}"}
         present = [m for m in metrics if any(not math.isnan(by_name[c["detector"]]["figures"].get(m[0], math.nan))
                                              for c in chosen.values())]
+        if not present:  # no representative has a figure of this group (e.g. recordings without touches)
+            continue
         values = {school: {m[0]: by_name[c["detector"]]["figures"].get(m[0], math.nan) for m in present}
                   for school, c in chosen.items()}
         entry: dict[str, Any] = {"representatives": chosen, "selection": selection, "values": values,
