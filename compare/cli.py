@@ -91,17 +91,23 @@ def _fmt(value: Any) -> str:
 @app.command("import")
 @_user_errors
 def import_(
-    sources: Annotated[list[Path], typer.Argument(help="paper CSVs, Gaz log folders, MCAP files, ROS 2 bag folders, .db3 or ROS 1 .bag files, or folders of them")],
+    sources: Annotated[list[Path], typer.Argument(
+        help="paper CSVs, Gaz log folders, MCAP files, ROS 2 bag folders, .db3 or ROS 1 .bag files, or folders of "
+        "them")],
     out: Annotated[Path, typer.Option("--out", "-o", help="dataset folder to write (MCAP files + dataset.json)")],
-    namespace: Annotated[Optional[str], typer.Option(help="bags: the robot's topic namespace when a bag holds several (e.g. /fr3)")] = None,
-    robot: Annotated[Optional[str], typer.Option(help="bags: robot of the table (panda, fr3, kinova-jaco2); default from the joint names")] = None,
+    namespace: Annotated[Optional[str], typer.Option(
+        help="bags: the robot's topic namespace when a bag holds several (e.g. /fr3)")] = None,
+    robot: Annotated[Optional[str], typer.Option(
+        help="bags: robot of the table (panda, fr3, kinova-jaco2); default from the joint names")] = None,
     urdf: Annotated[Optional[Path], typer.Option(help="bags: the URDF of a robot the table does not know")] = None,
-    hand: Annotated[Optional[bool], typer.Option("--hand/--no-hand", help="bags: whether a hand is mounted (default: the robot's)")] = None,
+    hand: Annotated[Optional[bool], typer.Option(
+        "--hand/--no-hand", help="bags: whether a hand is mounted (default: the robot's)")] = None,
     payload: Annotated[float, typer.Option(help="bags: payload beyond the hand, kg")] = 0.0,
     pose: Annotated[Optional[str], typer.Option(help="bags: pose id of the recordings")] = None,
     trial: Annotated[Optional[str], typer.Option(help="bags: trial id of the recordings")] = None,
     max_gap: Annotated[float, typer.Option(help="bags: a gap longer than this many seconds splits a recording")] = 0.05,
-    rate: Annotated[Optional[float], typer.Option(help="resample every recording to this many Hz (anti-aliased)")] = None,
+    rate: Annotated[Optional[float], typer.Option(
+        help="resample every recording to this many Hz (anti-aliased)")] = None,
     force: Annotated[bool, typer.Option("--force", help="replace recordings that already exist")] = False,
 ) -> None:
     """Convert real robot logs into MCAP recordings plus a dataset.json index."""
@@ -168,15 +174,18 @@ def _csv(value: str | None) -> tuple[str, ...] | None:
 @app.command()
 @_user_errors
 def simulate(
-    out: Annotated[Optional[Path], typer.Option("--out", "-o", help="dataset folder (default: the built-in dataset's cache folder)")] = None,
+    out: Annotated[Optional[Path], typer.Option(
+        "--out", "-o", help="dataset folder (default: the built-in dataset's cache folder)")] = None,
     seed: Annotated[int, typer.Option(help="seeds the plant and every recording", min=0, max=SEED_MAX)] = 0,
     robot: Annotated[str, typer.Option(help="robot of the table: panda, fr3, kinova-jaco2")] = "panda",
     poses: Annotated[Optional[str], typer.Option(help="comma-separated pose ids (default: all of the robot's)")] = None,
-    gestures: Annotated[Optional[str], typer.Option(help="comma-separated gestures among ST,DT,P,G (default ST,P,G)")] = None,
+    gestures: Annotated[Optional[str], typer.Option(
+        help="comma-separated gestures among ST,DT,P,G (default ST,P,G)")] = None,
     recordings_per_gesture: Annotated[int, typer.Option(help="recordings per gesture and pose")] = 5,
     touches_per_recording: Annotated[int, typer.Option(help="touches in each recording")] = 10,
     free_motion: Annotated[int, typer.Option(help="free-motion recordings per pose")] = 1,
-    links: Annotated[Optional[str], typer.Option(help="touched bodies, comma-separated: 1..n links, n + 1 the hand (Panda: 7, 8 by default)")] = None,
+    links: Annotated[Optional[str], typer.Option(
+        help="touched bodies, comma-separated: 1..n links, n + 1 the hand (Panda: 7, 8 by default)")] = None,
     fs: Annotated[float, typer.Option(help="recording rate in Hz: 200 (default) or 1000")] = 200.0,
     jobs: Annotated[int, typer.Option("--jobs", "-j", help="parallel processes")] = 2,
     force: Annotated[bool, typer.Option("--force", help="replace an existing dataset folder")] = False,
@@ -194,8 +203,9 @@ def simulate(
         if value < least:
             raise ContactbenchError(f"{option} {value}: must be at least {least}")
     spec_args: dict[str, Any] = dict(
-        seed=seed, robot=robot, recordings_per_gesture=recordings_per_gesture, touches_per_recording=touches_per_recording,
-        free_motion_recordings=free_motion, config=SimulationConfig(fs_record=fs),
+        seed=seed, robot=robot, recordings_per_gesture=recordings_per_gesture,
+        touches_per_recording=touches_per_recording, free_motion_recordings=free_motion,
+        config=SimulationConfig(fs_record=fs),
     )
     if poses:
         spec_args["poses"] = _csv(poses)
@@ -247,14 +257,16 @@ def _resolve_data(paths: list[Path] | None) -> list[Path]:
     from contactbench.data.sim.builtin import DatasetSpec, default_dataset
 
     spec = DatasetSpec()
-    dataset = default_dataset(spec, progress=lambda items: _progress_n(items, len(spec.jobs()), "simulating the built-in dataset"))
+    dataset = default_dataset(
+        spec, progress=lambda items: _progress_n(items, len(spec.jobs()), "simulating the built-in dataset"))
     return [dataset.root]
 
 
 @app.command("list")
 @_user_errors
 def list_(
-    params: Annotated[Optional[str], typer.Option("--params", help="print every parameter of this detector, with its default and meaning")] = None,
+    params: Annotated[Optional[str], typer.Option(
+        "--params", help="print every parameter of this detector, with its default and meaning")] = None,
 ) -> None:
     """List every registered detector (and, with --params, one detector's parameters)."""
     from contactbench.compare import registry
@@ -281,16 +293,24 @@ def list_(
 @_user_errors
 def score(
     detector: Annotated[str, typer.Argument(help="registered detector name (see `compare list`)")],
-    data: Annotated[Optional[list[Path]], typer.Option("--data", "-d", help="test recordings: dataset folder(s) or .mcap files (default: the built-in dataset)")] = None,
-    train: Annotated[Optional[list[Path]], typer.Option("--train", "-t", help="training recordings (never scored)")] = None,
-    leave_one_out: Annotated[bool, typer.Option("--leave-one-out", help="score each --data recording by a fit on the others")] = False,
-    train_poses: Annotated[Optional[str], typer.Option(help="split --data by pose: fit on these poses (comma-separated)")] = None,
+    data: Annotated[Optional[list[Path]], typer.Option(
+        "--data", "-d", help="test recordings: dataset folder(s) or .mcap files (default: the built-in "
+        "dataset)")] = None,
+    train: Annotated[Optional[list[Path]], typer.Option(
+        "--train", "-t", help="training recordings (never scored)")] = None,
+    leave_one_out: Annotated[bool, typer.Option(
+        "--leave-one-out", help="score each --data recording by a fit on the others")] = False,
+    train_poses: Annotated[Optional[str], typer.Option(
+        help="split --data by pose: fit on these poses (comma-separated)")] = None,
     test_poses: Annotated[Optional[str], typer.Option(help="split --data by pose: score these poses")] = None,
-    param: Annotated[Optional[list[str]], typer.Option("--param", "-p", help="detector parameter NAME=VALUE (JSON value)")] = None,
+    param: Annotated[Optional[list[str]], typer.Option(
+        "--param", "-p", help="detector parameter NAME=VALUE (JSON value)")] = None,
     config: Annotated[Optional[Path], typer.Option("--config", help="TOML file with [params] for the detector")] = None,
     allowable_delay: Annotated[float, typer.Option("--allowable-delay", help="A in seconds")] = 0.150,
-    binary: Annotated[bool, typer.Option("--binary", help="learned detectors: train a 2-class contact detector")] = False,
-    resample: Annotated[bool, typer.Option("--resample", help="convert recordings whose rate differs from the detector's")] = False,
+    binary: Annotated[bool, typer.Option(
+        "--binary", help="learned detectors: train a 2-class contact detector")] = False,
+    resample: Annotated[bool, typer.Option(
+        "--resample", help="convert recordings whose rate differs from the detector's")] = False,
     json_out: Annotated[Optional[Path], typer.Option("--json", help="also write the figures to this JSON file")] = None,
     dynamics: Annotated[Optional[Path], typer.Option("--dynamics", help=DYNAMICS_HELP)] = None,
     force: Annotated[bool, typer.Option("--force", help="overwrite --json if it exists")] = False,
@@ -337,11 +357,14 @@ def score(
 def tune(
     detector: Annotated[str, typer.Argument(help="a detector with a threshold scale (model-based ones)")],
     out: Annotated[Path, typer.Option("--out", "-o", help="TOML file to write the chosen parameters to")],
-    data: Annotated[Optional[list[Path]], typer.Option("--data", "-d", help="training recordings (default: the built-in dataset)")] = None,
+    data: Annotated[Optional[list[Path]], typer.Option(
+        "--data", "-d", help="training recordings (default: the built-in dataset)")] = None,
     train_poses: Annotated[Optional[str], typer.Option(help="use only these poses of --data (comma-separated)")] = None,
     target_far: Annotated[float, typer.Option(help="false-alarm target in %: lowest DFR with FAR at most this")] = 1.0,
-    maximize: Annotated[Optional[str], typer.Option(help="'acc': pick the best accuracy instead of a FAR target")] = None,
-    param: Annotated[Optional[list[str]], typer.Option("--param", "-p", help="detector parameter NAME=VALUE (JSON value)")] = None,
+    maximize: Annotated[Optional[str], typer.Option(
+        help="'acc': pick the best accuracy instead of a FAR target")] = None,
+    param: Annotated[Optional[list[str]], typer.Option(
+        "--param", "-p", help="detector parameter NAME=VALUE (JSON value)")] = None,
     config: Annotated[Optional[Path], typer.Option("--config", help="TOML file with [params] to start from")] = None,
     plot: Annotated[Optional[Path], typer.Option(help="PNG of the sweep (default: next to --out)")] = None,
     allowable_delay: Annotated[float, typer.Option("--allowable-delay", help="A in seconds")] = 0.150,
@@ -386,7 +409,8 @@ def tune(
     typer.echo(f"wrote {out} and {plot}")
 
 
-def run_params(names: list[str], param: list[str] | None, config: list[Path] | None = None) -> dict[str, dict[str, Any]]:
+def run_params(names: list[str], param: list[str] | None,
+               config: list[Path] | None = None) -> dict[str, dict[str, Any]]:
     """Per-detector parameters of a run from ``--config`` files and ``--param DETECTOR.NAME=VALUE``.
 
     ``learned.NAME=VALUE`` sets NAME on every learned detector of the run that has it.
@@ -420,26 +444,46 @@ def run_params(names: list[str], param: list[str] | None, config: list[Path] | N
 @app.command()
 @_user_errors
 def run(
-    detectors: Annotated[list[str], typer.Option("--detectors", "-d", help="detector names or 'all' (repeatable)")] = ["all"],
-    protocol: Annotated[str, typer.Option(help="built-in exp1, exp2, exp3, lopo, motion, real-contact, real-loto, real-locations, poses, locations, robots, or a protocol .toml file")] = "exp2",
+    detectors: Annotated[list[str], typer.Option(
+        "--detectors", "-d", help="detector names or 'all' (repeatable)")] = ["all"],
+    protocol: Annotated[str, typer.Option(
+        help="built-in exp1, exp2, exp3, lopo, motion, real-contact, real-loto, real-locations, poses, locations, "
+        "robots, or a protocol .toml file")] = "exp2",
     data: Annotated[Optional[Path], typer.Option(help="dataset folder (default: the built-in dataset)")] = None,
-    out: Annotated[Optional[Path], typer.Option("--out", "-o", help="report folder (default reports/<protocol>)")] = None,
+    out: Annotated[Optional[Path], typer.Option(
+        "--out", "-o", help="report folder (default reports/<protocol>)")] = None,
     seed: Annotated[int, typer.Option(help="seeds every detector that takes one", min=0, max=SEED_MAX)] = 0,
-    seeds: Annotated[Optional[str], typer.Option(help="training seeds, e.g. 0,1,2: every detector with a random part runs once per seed (figures: mean, sd, min-max over seeds)")] = None,
+    seeds: Annotated[Optional[str], typer.Option(
+        help="training seeds, e.g. 0,1,2: every detector with a random part runs once per seed (figures: mean, sd, "
+        "min-max over seeds)")] = None,
     jobs: Annotated[int, typer.Option("--jobs", "-j", help="parallel worker processes (joblib)")] = 1,
     scheduler: Annotated[Optional[str], typer.Option(help="address of a Dask scheduler to run the jobs on")] = None,
-    param: Annotated[Optional[list[str]], typer.Option("--param", "-p", help="DETECTOR.NAME=VALUE (JSON value); learned.NAME=VALUE sets it on every learned detector")] = None,
-    config: Annotated[Optional[list[Path]], typer.Option("--config", help="tuned TOML files (compare tune --out)")] = None,
-    max_epochs: Annotated[Optional[int], typer.Option(help="cap the training epochs of every learned detector (paper: 150)")] = None,
-    target_far: Annotated[float, typer.Option(help="both schools choose their threshold on the training side to this FAR % (model-based: the threshold scale; learned: the contact probability)")] = 1.0,
-    no_tune: Annotated[bool, typer.Option("--no-tune", help="keep the default decisions: model-based default thresholds, learned argmax (the paper's)")] = False,
-    criterion: Annotated[str, typer.Option(help="how each school's representative is chosen on the training side: dfr (lowest DFR at the target FAR) or dd (shortest delay there)")] = "dfr",
-    train: Annotated[Optional[list[Path]], typer.Option("--train", "-t", help="a split of your own: these dataset folders train (with --test)")] = None,
+    param: Annotated[Optional[list[str]], typer.Option(
+        "--param", "-p", help="DETECTOR.NAME=VALUE (JSON value); learned.NAME=VALUE sets it on every learned "
+        "detector")] = None,
+    config: Annotated[Optional[list[Path]], typer.Option(
+        "--config", help="tuned TOML files (compare tune --out)")] = None,
+    max_epochs: Annotated[Optional[int], typer.Option(
+        help="cap the training epochs of every learned detector (paper: 150)")] = None,
+    target_far: Annotated[float, typer.Option(
+        help="both schools choose their threshold on the training side to this FAR % (model-based: the threshold "
+        "scale; learned: the contact probability)")] = 1.0,
+    no_tune: Annotated[bool, typer.Option(
+        "--no-tune", help="keep the default decisions: model-based default thresholds, learned argmax "
+        "(the paper's)")] = False,
+    criterion: Annotated[str, typer.Option(
+        help="how each school's representative is chosen on the training side: dfr (lowest DFR at the target FAR) or "
+        "dd (shortest delay there)")] = "dfr",
+    train: Annotated[Optional[list[Path]], typer.Option(
+        "--train", "-t", help="a split of your own: these dataset folders train (with --test)")] = None,
     test: Annotated[Optional[list[Path]], typer.Option("--test", help="... and these dataset folders test")] = None,
-    resample: Annotated[bool, typer.Option("--resample", help="convert recordings whose rate differs from a detector's")] = False,
-    save_models: Annotated[bool, typer.Option("--save-models", help="keep every job's fitted detector under <out>/models/")] = False,
+    resample: Annotated[bool, typer.Option(
+        "--resample", help="convert recordings whose rate differs from a detector's")] = False,
+    save_models: Annotated[bool, typer.Option(
+        "--save-models", help="keep every job's fitted detector under <out>/models/")] = False,
     dynamics: Annotated[Optional[Path], typer.Option("--dynamics", help=DYNAMICS_HELP)] = None,
-    force: Annotated[bool, typer.Option("--force", help="write into --out even if it holds files of other origin")] = False,
+    force: Annotated[bool, typer.Option(
+        "--force", help="write into --out even if it holds files of other origin")] = False,
 ) -> None:
     """Fit and score detectors under a protocol (or --train/--test folders) and write the report (cached, resumable)."""
     from contactbench.compare import registry
@@ -533,12 +577,16 @@ def report(run_dir: Annotated[Path, typer.Argument(help="a `compare run` output 
 def study(
     names: Annotated[list[str], typer.Argument(help="motion, poses, locations, robots, or all", metavar="STUDY")],
     out: Annotated[Path, typer.Option("--out", "-o", help="folder of the study pages")] = Path("reports/studies"),
-    detectors: Annotated[Optional[str], typer.Option("--detectors", "-d", help="comma-separated detector names (default: a cross-section of both schools)")] = None,
-    max_epochs: Annotated[Optional[int], typer.Option(help="training cap of every learned detector (default 30)")] = None,
+    detectors: Annotated[Optional[str], typer.Option(
+        "--detectors", "-d", help="comma-separated detector names (default: a cross-section of both schools)")] = None,
+    max_epochs: Annotated[Optional[int], typer.Option(
+        help="training cap of every learned detector (default 30)")] = None,
     jobs: Annotated[int, typer.Option("--jobs", "-j", help="parallel jobs and simulation processes")] = 2,
-    seed: Annotated[int, typer.Option(help="seeds the data, the random poses and every detector", min=0, max=SEED_MAX)] = 0,
+    seed: Annotated[int, typer.Option(
+        help="seeds the data, the random poses and every detector", min=0, max=SEED_MAX)] = 0,
     size: Annotated[str, typer.Option(help="full, or small (a few recordings per part: a quick check)")] = "full",
-    realdata: Annotated[Optional[Path], typer.Option(help="folder of the real recordings (default: the Makefile's REALDATA folder)")] = None,
+    realdata: Annotated[Optional[Path], typer.Option(
+        help="folder of the real recordings (default: the Makefile's REALDATA folder)")] = None,
 ) -> None:
     """Run generalisation studies (cached, resumable) and write <out>/index.html with a computed answer per question."""
     from contactbench.compare import registry
@@ -579,7 +627,8 @@ def bench(
                         "pinocchio = the bare crba, Coriolis and gravity calls of one observer step; "
                         "momentum observer = MomentumObserver.update alone; batch = process() with the recording's "
                         "rigid-body terms shared")
-    for column in ("detector", "update median us", "x pinocchio", "update p99 us", "batch samples/s", "200 Hz", "1 kHz"):
+    for column in ("detector", "update median us", "x pinocchio", "update p99 us", "batch samples/s", "200 Hz",
+                   "1 kHz"):
         table.add_column(column, justify="left" if column == "detector" else "right")
     for row in rows:
         if "skipped" in row:
@@ -603,12 +652,18 @@ def bench(
 @_user_errors
 def fit(
     detector: Annotated[str, typer.Argument(help="registered detector name (see `compare list`)")],
-    train: Annotated[list[Path], typer.Option("--train", "-t", help="training recordings: dataset folder(s) or .mcap files")],
-    out: Annotated[Path, typer.Option("--out", "-o", help="model file: MODEL.pt for network detectors, MODEL.skops for knn and minirocket, MODEL.json otherwise")],
-    param: Annotated[Optional[list[str]], typer.Option("--param", "-p", help="detector parameter NAME=VALUE (JSON value)")] = None,
+    train: Annotated[list[Path], typer.Option(
+        "--train", "-t", help="training recordings: dataset folder(s) or .mcap files")],
+    out: Annotated[Path, typer.Option(
+        "--out", "-o", help="model file: MODEL.pt for network detectors, MODEL.skops for knn and minirocket, "
+        "MODEL.json otherwise")],
+    param: Annotated[Optional[list[str]], typer.Option(
+        "--param", "-p", help="detector parameter NAME=VALUE (JSON value)")] = None,
     config: Annotated[Optional[Path], typer.Option("--config", help="TOML file with [params] for the detector")] = None,
-    binary: Annotated[bool, typer.Option("--binary", help="learned detectors: train a 2-class contact detector")] = False,
-    resample: Annotated[bool, typer.Option("--resample", help="convert recordings whose rate differs from the detector's")] = False,
+    binary: Annotated[bool, typer.Option(
+        "--binary", help="learned detectors: train a 2-class contact detector")] = False,
+    resample: Annotated[bool, typer.Option(
+        "--resample", help="convert recordings whose rate differs from the detector's")] = False,
     dynamics: Annotated[Optional[Path], typer.Option("--dynamics", help=DYNAMICS_HELP)] = None,
     force: Annotated[bool, typer.Option("--force", help="overwrite --out if it exists")] = False,
 ) -> None:
@@ -634,14 +689,22 @@ def fit(
 @app.command()
 @_user_errors
 def detect(
-    detectors: Annotated[Optional[list[str]], typer.Argument(help="registered detector names, fitted on --train")] = None,
-    data: Annotated[list[Path], typer.Option("--data", "-d", help="recordings to run on: dataset folder(s) or .mcap files (labels not needed)")] = ...,
-    out: Annotated[Path, typer.Option("--out", "-o", help="folder for one MCAP (+ Parquet and CSV) per recording")] = ...,
-    model: Annotated[Optional[list[Path]], typer.Option("--model", "-m", help="a model file from `compare fit` (repeatable)")] = None,
-    train: Annotated[Optional[list[Path]], typer.Option("--train", "-t", help="training recordings for the named detectors")] = None,
-    param: Annotated[Optional[list[str]], typer.Option("--param", "-p", help="DETECTOR.NAME=VALUE for a named detector")] = None,
-    resample: Annotated[bool, typer.Option("--resample", help="convert recordings whose rate differs from a detector's")] = False,
-    tables: Annotated[bool, typer.Option("--tables/--no-tables", help="also write <name>.parquet and <name>.csv")] = True,
+    detectors: Annotated[Optional[list[str]], typer.Argument(
+        help="registered detector names, fitted on --train")] = None,
+    data: Annotated[list[Path], typer.Option(
+        "--data", "-d", help="recordings to run on: dataset folder(s) or .mcap files (labels not needed)")] = ...,
+    out: Annotated[Path, typer.Option(
+        "--out", "-o", help="folder for one MCAP (+ Parquet and CSV) per recording")] = ...,
+    model: Annotated[Optional[list[Path]], typer.Option(
+        "--model", "-m", help="a model file from `compare fit` (repeatable)")] = None,
+    train: Annotated[Optional[list[Path]], typer.Option(
+        "--train", "-t", help="training recordings for the named detectors")] = None,
+    param: Annotated[Optional[list[str]], typer.Option(
+        "--param", "-p", help="DETECTOR.NAME=VALUE for a named detector")] = None,
+    resample: Annotated[bool, typer.Option(
+        "--resample", help="convert recordings whose rate differs from a detector's")] = False,
+    tables: Annotated[bool, typer.Option(
+        "--tables/--no-tables", help="also write <name>.parquet and <name>.csv")] = True,
     dynamics: Annotated[Optional[Path], typer.Option("--dynamics", help=DYNAMICS_HELP)] = None,
     force: Annotated[bool, typer.Option("--force", help="overwrite existing output files")] = False,
 ) -> None:
@@ -687,8 +750,10 @@ def detect(
 def label(
     recording: Annotated[Path, typer.Argument(help="an .mcap recording")],
     intervals: Annotated[Path, typer.Option(help="CSV with columns start_s, end_s, gesture (ST, P, G, DT or 1..4)")],
-    out: Annotated[Optional[Path], typer.Option("--out", "-o", help="labelled copy (default: replace the recording, with --force)")] = None,
-    absolute: Annotated[bool, typer.Option("--absolute", help="stamps are absolute (epoch) seconds, not seconds from the start")] = False,
+    out: Annotated[Optional[Path], typer.Option(
+        "--out", "-o", help="labelled copy (default: replace the recording, with --force)")] = None,
+    absolute: Annotated[bool, typer.Option(
+        "--absolute", help="stamps are absolute (epoch) seconds, not seconds from the start")] = False,
     force: Annotated[bool, typer.Option("--force", help="overwrite the output (or the recording itself)")] = False,
 ) -> None:
     """Write contact and gesture labels into a recording from a CSV of touch intervals."""
@@ -729,7 +794,8 @@ def _split_by_pose(recordings, train_poses, test_poses):
     for label, chosen, wanted in (("--train-poses", train, train_poses), ("--test-poses", test, test_poses)):
         if not chosen:
             found = sorted({str(r.meta.pose) for r in recordings})
-            raise ContactbenchError(f"{label} {','.join(wanted)}: no such recordings (poses present: {', '.join(found)})")
+            raise ContactbenchError(
+                f"{label} {','.join(wanted)}: no such recordings (poses present: {', '.join(found)})")
     return train, test
 
 
@@ -789,9 +855,9 @@ def _print_contact_table(detector: str, results, summary) -> None:
                       f"{[row[1:9] for row in summary['isolation']['confusion'][1:9]]}")
     if "localisation" in summary:
         row = summary["localisation"]
-        console.print(f"localisation (simulated touches): contact point {_fmt(row['point_error_median_cm'])} cm median, "
-                      f"{_fmt(row['point_error_p90_cm'])} cm p90 over {row['point_error_touches']} touches named on "
-                      f"their body; force direction {_fmt(row['direction_error_median_deg'])} deg median, "
+        console.print(f"localisation (simulated touches): contact point {_fmt(row['point_error_median_cm'])} cm "
+                      f"median, {_fmt(row['point_error_p90_cm'])} cm p90 over {row['point_error_touches']} touches "
+                      f"named on their body; force direction {_fmt(row['direction_error_median_deg'])} deg median, "
                       f"{_fmt(row['direction_error_p90_deg'])} deg p90")
 
 

@@ -359,7 +359,8 @@ def figure_confusions(rows, key: str = "confusion", labels: dict[int, str] | Non
     plt = _pyplot()
     columns = min(4, len(classified))
     lines = math.ceil(len(classified) / columns)
-    fig, axes = plt.subplots(lines, columns, figsize=(3.2 * columns, 3.0 * lines), constrained_layout=True, squeeze=False)
+    fig, axes = plt.subplots(lines, columns, figsize=(3.2 * columns, 3.0 * lines), constrained_layout=True,
+                             squeeze=False)
     for ax in axes.ravel():
         ax.axis("off")
     for ax, row in zip(axes.ravel(), classified):
@@ -392,11 +393,13 @@ def figure_timeline(results, data_roots: Sequence[str]) -> bytes | None:
     recording = dataset.load(name)
     plt = _pyplot()
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(10, 3 + 0.22 * len(lines)), sharex=True,
-                                      gridspec_kw={"height_ratios": [2, 1 + 0.12 * len(lines)]}, constrained_layout=True)
+                                      gridspec_kw={"height_ratios": [2, 1 + 0.12 * len(lines)]},
+                                      constrained_layout=True)
     signal = recording.tau_ext if recording.tau_ext is not None else recording.tau_J - recording.tau_J[0]
     for joint in range(min(4, recording.n_joints)):
         top.plot(recording.t, signal[:, joint], lw=0.8, label=f"tau_ext j{joint + 1}")
-    top.fill_between(recording.t, *top.get_ylim(), where=recording.contact == 1, color="grey", alpha=0.2, label="true contact")
+    top.fill_between(recording.t, *top.get_ylim(), where=recording.contact == 1, color="grey", alpha=0.2,
+                     label="true contact")
     top.set_ylabel("Nm")
     top.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
     top.set_title(f"{name}: true contact (shaded) and each detector's decisions (gesture colour)")
@@ -513,7 +516,8 @@ def _answer_markdown(result: dict[str, Any]) -> tuple[str, str]:
             base = entry["values"]["baseline"][key]
             beaten = [_md(reps[s]["detector"]) for s in ("model-based", "learned") if s in reps
                       and not math.isnan(entry["values"][s][key]) and not math.isnan(base)
-                      and ((base > entry["values"][s][key]) == (better == "higher")) and base != entry["values"][s][key]]
+                      and ((base > entry["values"][s][key]) == (better == "higher"))
+                      and base != entry["values"][s][key]]
             verdict = (f"better than {' and '.join(beaten)}" if beaten
                        else "not better than any representative")
             sentences.append(f"The vendor baseline {_md(reps['baseline']['detector'])} has {title} "
@@ -642,8 +646,9 @@ def write_report(out: Path, results, config, code: str | None = None) -> None:
         ("Answer", table, verdict + " One representative per school, chosen before the test side is seen "
          "(degenerate detectors left out); a difference is that of the two pooled figures, its 95 % interval a "
          "paired bootstrap (the test recordings resampled together for both), with the Wilcoxon signed-rank "
-         "test of the per-recording differences and Holm's correction over the headline metrics; 'separated' needs both the corrected p < 0.05 and an interval without 0. The best per "
-         "metric is in bold in the results table."),
+         "test of the per-recording differences and Holm's correction over the headline metrics; 'separated' "
+         "needs both the corrected p < 0.05 and an interval without 0. The best per metric is in bold in the "
+         "results table."),
         ("Operating points", operating_markdown(rows, config.target_far), _OPERATING_NOTE),
         ("Results", table_markdown(rows), _degenerate_note(rows)),
         ("Static against moving test recordings", motion_markdown(rows),

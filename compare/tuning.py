@@ -112,7 +112,8 @@ def scale_decider(model: Detector, recordings: Sequence[Recording], *, fit_on: S
     return decisions
 
 
-def choose(points: Sequence[SweepPoint], *, target_far: float | None = 1.0, maximize: str | None = None) -> tuple[SweepPoint, str]:
+def choose(points: Sequence[SweepPoint], *, target_far: float | None = 1.0,
+           maximize: str | None = None) -> tuple[SweepPoint, str]:
     """The operating point: lowest DFR with FAR <= target (ties: shorter delay), or the best ACC."""
     if maximize is not None:
         if maximize != "acc":
@@ -143,7 +144,8 @@ def tune(
     return TuningResult(name, points, chosen, criterion, params, tuple(r.name for r in recordings))
 
 
-def write_config(result: TuningResult, path, *, force: bool = False, allowable_delay: float = DEFAULT_ALLOWABLE_DELAY) -> None:
+def write_config(result: TuningResult, path, *, force: bool = False,
+                 allowable_delay: float = DEFAULT_ALLOWABLE_DELAY) -> None:
     """Write the chosen parameters as TOML (``detector``, ``[params]``, ``[tuning]``), atomically."""
     import tomli_w
 
@@ -177,7 +179,8 @@ def plot_sweep(result: TuningResult, path, *, force: bool = False) -> None:
     fig, (left, right) = plt.subplots(1, 2, figsize=(9, 3.6), constrained_layout=True)
     left.plot(far, [p.dfr for p in result.points], "o-", ms=3)
     right.plot(far, [p.dd for p in result.points], "o-", ms=3)
-    for axis, value, label in ((left, result.chosen.dfr, "DFR (%)"), (right, result.chosen.dd, "mean detection delay (ms)")):
+    for axis, value, label in ((left, result.chosen.dfr, "DFR (%)"),
+                               (right, result.chosen.dd, "mean detection delay (ms)")):
         axis.plot([result.chosen.far], [value], "r*", ms=12, label=f"chosen: scale {result.chosen.scale:g}")
         axis.set_xlabel("FAR (%)")
         axis.set_ylabel(label)

@@ -97,7 +97,10 @@ def _surface(key: tuple, spacing: float, hand: bool) -> Surface:
     body, joint, points, normals = [], [], [], []
     for b, j, triangles, outward in patches:
         p, nrm = _sample(triangles, outward, spacing, rng)
-        body.append(np.full(len(p), b)); joint.append(np.full(len(p), j)); points.append(p); normals.append(-nrm)
+        body.append(np.full(len(p), b))
+        joint.append(np.full(len(p), j))
+        points.append(p)
+        normals.append(-nrm)
     out = Surface(body=np.concatenate(body), joint=np.concatenate(joint), points=np.concatenate(points),
                   normals=np.concatenate(normals), source=source)
     for array in (out.body, out.joint, out.points, out.normals):

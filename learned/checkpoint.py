@@ -119,7 +119,8 @@ def load_checkpoint(path: str | os.PathLike, *, representation: str | None = Non
         raise DetectorError(f"{path}: checkpoint field 'state_dict' must map names to tensors")
     if content.get("weights_sha256") != weights_digest(state):
         raise DetectorError(f"{path}: the weights do not match their SHA-256 (damaged or edited checkpoint)")
-    required = {"params": dict, "classes": list, "binary": bool, "representation": str, "n_channels": int, "training": dict}
+    required = {"params": dict, "classes": list, "binary": bool, "representation": str, "n_channels": int,
+                "training": dict}
     for key, kind in required.items():
         if not isinstance(content.get(key), kind):
             raise DetectorError(f"{path}: checkpoint field {key!r} is missing or malformed")
@@ -137,9 +138,11 @@ def load_checkpoint(path: str | os.PathLike, *, representation: str | None = Non
         detector = NetworkDetector(**content["params"])
         detector.check_params()
     except (TypeError, DetectorError) as exc:
-        raise DetectorError(f"{path}: checkpoint parameters are not valid ({' '.join(str(exc).split())[:200]})") from None
+        raise DetectorError(
+            f"{path}: checkpoint parameters are not valid ({' '.join(str(exc).split())[:200]})") from None
     if detector.representation != content["representation"]:
-        raise DetectorError(f"{path}: network {detector.network!r} does not use representation {content['representation']!r}")
+        raise DetectorError(
+            f"{path}: network {detector.network!r} does not use representation {content['representation']!r}")
     n_joints = int(content["n_channels"]) // 4
     detector.network_ = _restored(path, detector.network, len(content["classes"]), n_joints, content["state_dict"])
     detector.classes_ = np.asarray(content["classes"])
@@ -154,7 +157,8 @@ def load_checkpoint(path: str | os.PathLike, *, representation: str | None = Non
         if (not link_classes or not all(type(c) is int and 1 <= c <= MAX_JOINTS for c in link_classes)
                 or link_classes != sorted(set(link_classes))):
             raise DetectorError(f"{path}: checkpoint field 'link_classes' must be distinct bodies 1..{MAX_JOINTS}")
-        detector.link_network_ = _restored(path, detector.network, len(link_classes), n_joints, link_state, "link-network ")
+        detector.link_network_ = _restored(path, detector.network, len(link_classes), n_joints, link_state,
+                                           "link-network ")
         detector.link_classes_ = np.asarray(link_classes, dtype=np.int64)
     if detector.standardize:
         scaling = content.get("normalisation")

@@ -168,7 +168,8 @@ class WindowedDetector(Detector):
         fitted = getattr(self, "n_joints_", None)
         if fitted is not None and recording.n_joints != fitted:
             raise DetectorError(
-                f"recording {recording.name!r}: {recording.n_joints} joints, {type(self).__name__} was trained on {fitted}"
+                f"recording {recording.name!r}: {recording.n_joints} joints, "
+                f"{type(self).__name__} was trained on {fitted}"
             )
         if self.tau_ext_source == "robot":
             matrix = channel_matrix(recording)
@@ -214,7 +215,8 @@ class WindowedDetector(Detector):
         X, y, groups = windows_and_labels(
             recordings, self._represent, hop=TRAIN_HOP, label_mode=self.label_mode, binary=self.binary_,
             channels=lambda r: self._standardized(raw[r.name]),
-            name=f"{type(self)._represent.__qualname__}/{self.representation}",  # shared by every detector of this transform
+            # shared by every detector of this transform
+            name=f"{type(self)._represent.__qualname__}/{self.representation}",
         )
         #: each recording's gesture (its most frequent touch class; 0 without touches), for stratified validation
         self._strata = {r.name: _dominant_gesture(r) for r in recordings}
@@ -367,7 +369,8 @@ class WindowedDetector(Detector):
         if k < WINDOW - 1 or (k - (WINDOW - 1)) % self.hop:
             return None
         if self._seen == 1 and sample.q.size != self.n_joints_:
-            raise DetectorError(f"sample has {sample.q.size} joints, {type(self).__name__} was trained on {self.n_joints_}")
+            raise DetectorError(
+                f"sample has {sample.q.size} joints, {type(self).__name__} was trained on {self.n_joints_}")
         proba = self._window_proba()
         label = int(self._labels(proba)[0])
         self._history.append(label)
@@ -722,7 +725,8 @@ class MiniRocketDetector(WindowedDetector):
     Parameters
     ----------
     n_kernels : int
-        Convolution kernels (aeon default 10,000; 2,000 fits about 3x faster: most of the fit is the ridge classifier on the features).
+        Convolution kernels (aeon default 10,000; 2,000 fits about 3x faster).
+        Most of the fit is the ridge classifier on the features.
     """
 
     representation = "raw"

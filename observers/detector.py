@@ -141,7 +141,8 @@ class ObserverDetector(Detector):
         start, stop = self.bias_slices(recording.t)
         if stop >= recording.n_samples or stop <= start:
             raise DetectorError(
-                f"recording {recording.name!r}: bias_window {self.bias_window} s does not fit its {recording.duration:.3f} s"
+                f"recording {recording.name!r}: bias_window {self.bias_window} s does not fit its "
+                f"{recording.duration:.3f} s"
             )
         return estimate - ordered_mean(estimate[start:stop]), stop
 

@@ -364,9 +364,11 @@ def test_seeds_run_seeded_detectors_once_per_seed_and_report_the_spread(tiny, tm
     metrics = json.loads((out / "metrics.json").read_text())
     knn = next(d for d in metrics["detectors"] if d["detector"] == "knn")
     per_seed = [knn["seeds"][s]["acc_pct"] for s in ("0", "1")]
-    assert knn["figures"]["acc_pct"] == pytest.approx(sum(per_seed) / 2) == pytest.approx(knn["figures"]["acc_pct_mean"])
+    assert (knn["figures"]["acc_pct"] == pytest.approx(sum(per_seed) / 2)
+            == pytest.approx(knn["figures"]["acc_pct_mean"]))
     assert knn["figures"]["acc_pct_min"] == min(per_seed) and knn["figures"]["acc_pct_max"] == max(per_seed)
-    assert "dfr_at_far1_pct_sd" in knn["figures"] and set(knn["curve"]) == {"train123-test4/seed0", "train123-test4/seed1"}
+    assert "dfr_at_far1_pct_sd" in knn["figures"]
+    assert set(knn["curve"]) == {"train123-test4/seed0", "train123-test4/seed1"}
     low, high = knn["interval95"]["acc_pct"]
     assert low <= knn["figures"]["acc_pct"] <= high
     rows = (out / "metrics.csv").read_text().splitlines()

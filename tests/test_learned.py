@@ -247,7 +247,8 @@ def test_leaky_split_is_an_option_of_the_network_detector(small_sim):
     leaky = registry.make("rt3dcnn", max_epochs=1, split="leaky-random-windows").fit(train)
     plain = registry.make("rt3dcnn", max_epochs=1).fit(train)
     assert plain.training_report_.held_out_test is None and not hasattr(plain, "leaky_test_windows_")
-    assert plain.training_summary_["split"] == "recording" and leaky.training_summary_["split"] == "leaky-random-windows"
+    assert plain.training_summary_["split"] == "recording"
+    assert leaky.training_summary_["split"] == "leaky-random-windows"
     held = leaky.leaky_test_windows_
     windows = leaky.training_summary_["windows"]
     assert len(held["labels"]) == len(held["predicted"]) == leaky.training_report_.held_out_test.size
