@@ -68,7 +68,14 @@ def test_a_network_learns_to_name_the_touched_link(real_trials):
     assert set(np.unique(decisions.link[decisions.contact])) <= {2, 4, 5, 6, 7}
     assert np.all(decisions.link[~decisions.contact] == -1)
     detector.reset(test[1].meta)
-    assert stream(detector, test[1]).equals(decisions, atol=1e-5)
+    streamed = stream(detector, test[1])
+    assert np.allclose(streamed.score, decisions.score, rtol=0.0, atol=1e-5)
+    # the streaming and batch passes agree to 1e-5, so a window scored within that of the 0.5 tie may
+    # decide either way; every other decision (and the vote it enters) must be the same
+    ties = np.flatnonzero(np.abs(decisions.score - 0.5) < 1e-5)
+    reach = detector.vote * detector.hop
+    differ = np.flatnonzero((streamed.contact != decisions.contact) | (streamed.link != decisions.link))
+    assert all(np.any((ties <= i) & (ties > i - 2 * reach)) for i in differ), differ
     summary = summarize(evaluate(detector, test, train=train))
     assert summary["isolation"]["pooled"]["isolation_acc_pct"] >= 0  # scored (its size is for the benchmark)
     with pytest.raises(Exception, match="two bodies or more"):
