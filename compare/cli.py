@@ -193,6 +193,9 @@ def simulate(
                                  ("--free-motion", free_motion, 0), ("--jobs", jobs, 1)):
         if value < least:
             raise ContactbenchError(f"{option} {value}: must be at least {least}")
+    from contactbench.compare.options import check_jobs
+
+    check_jobs(jobs)
     spec_args: dict[str, Any] = dict(
         seed=seed, robot=robot, recordings_per_gesture=recordings_per_gesture, touches_per_recording=touches_per_recording,
         free_motion_recordings=free_motion, config=SimulationConfig(fs_record=fs),
@@ -452,12 +455,11 @@ def run(
         user_split,
     )
     from contactbench.compare.harness import run as run_all
-    from contactbench.compare.options import check_scheduler
+    from contactbench.compare.options import check_jobs, check_scheduler
     from contactbench.compare.protocols import load_protocol
     from contactbench.data.recording import safe_name
 
-    if jobs < 1:
-        raise ContactbenchError(f"--jobs {jobs}: must be at least 1")
+    check_jobs(jobs)
     if max_epochs is not None and max_epochs < 1:
         raise ContactbenchError(f"--max-epochs {max_epochs}: must be at least 1")
     check_scheduler(scheduler)
@@ -508,7 +510,7 @@ def _seed_list(text: str | None) -> list[int]:
     if text is None:
         return []
     parts = [p.strip() for p in text.split(",") if p.strip()]
-    if not parts or not all(p.isdigit() and int(p) <= SEED_MAX for p in parts):
+    if not parts or not all(p.isascii() and p.isdigit() and len(p) <= 10 and int(p) <= SEED_MAX for p in parts):
         raise ContactbenchError(f"--seeds {text!r}: give whole numbers 0..{SEED_MAX} separated by commas, e.g. 0,1,2")
     values = [int(p) for p in parts]
     if len(set(values)) != len(values):
@@ -824,7 +826,9 @@ def identify(
     from contactbench.data.atomic import write_json
 
     _check_number("--validate", validate, minimum=0.0, maximum=0.9)
-    _check_number("--cutoff", cutoff, minimum=0.0, strict=True)
+    from contactbench.data.resample import RATE_BOUNDS
+
+    _check_number("--cutoff", cutoff, minimum=0.0, maximum=RATE_BOUNDS[1] / 2, strict=True)  # Nyquist of any rate read
     if max_samples < 100:
         raise ContactbenchError(f"--max-samples {max_samples}: must be at least 100")
     _check_output_file("--json", json_out, force)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -55,7 +56,8 @@ def parse_param(pair: str, option: str = "--param") -> tuple[str, Any]:
     except RecursionError:
         raise ContactbenchError(f"{where}: nested deeper than {MAX_DEPTH} levels") from None
     except ValueError as exc:  # Python's int-digit limit, NaN/Infinity
-        raise ContactbenchError(f"{where}: not a usable number ({' '.join(str(exc).split())[:100]})") from None
+        problem = "more digits than any number a parameter takes" if "digits" in str(exc) else str(exc)
+        raise ContactbenchError(f"{where}: not a usable number ({' '.join(problem.split())[:100]})") from None
     check_value(where, value)
     return key, value
 
@@ -111,3 +113,22 @@ def check_scheduler(address: str | None) -> None:
                                 f"({' '.join(str(exc).split())[:120]}); e.g. tcp://host:8786") from None
     if not 0 < port < 65536:
         raise ContactbenchError(f"--scheduler {address[:80]!r}: port {port} is not in 1..65535")
+
+
+def max_jobs() -> int:
+    """Most worker processes a command may start: four per CPU core of this machine, and at least 8.
+
+    joblib starts every worker it is asked for at once, so ``--jobs 100000`` would start 100,000
+    processes; beyond the machine's cores more workers only add memory (a worker with torch loaded
+    takes about 300 MB).
+    """
+    return max(8, 4 * (os.cpu_count() or 1))
+
+
+def check_jobs(jobs: int, option: str = "--jobs") -> None:
+    """Refuse a worker count below 1 or above `max_jobs`, in one line naming the option."""
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ContactbenchError(f"{option} {jobs}: must be at least 1")
+    if jobs > max_jobs():
+        raise ContactbenchError(f"{option} {jobs}: at most {max_jobs()} worker processes on this machine "
+                                f"({os.cpu_count()} CPU cores; more only add memory)")

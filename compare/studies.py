@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from contactbench.compare.options import check_jobs
 from contactbench.data.errors import ContactbenchError
 
 STUDIES = ("motion", "poses", "locations", "robots")
@@ -90,8 +91,7 @@ class StudySettings:
             raise ContactbenchError(f"--size {self.size!r}: full or small")
         if not isinstance(self.max_epochs, int) or self.max_epochs < 1:
             raise ContactbenchError(f"--max-epochs {self.max_epochs}: must be at least 1")
-        if not isinstance(self.jobs, int) or self.jobs < 1:
-            raise ContactbenchError(f"--jobs {self.jobs}: must be at least 1")
+        check_jobs(self.jobs)
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**32:
             raise ContactbenchError(f"--seed {self.seed!r}: a whole number from 0 to 2**32 - 1")
         if not self.detectors:

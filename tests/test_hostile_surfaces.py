@@ -359,3 +359,34 @@ def test_an_integer_beyond_any_float_is_a_clean_error(tmp_path):
     config.write_text("[params]\nthreshold_scale = " + "9" * 400 + "\n")
     refused(["fit", "momentum", "--train", str(tmp_path), "--out", str(tmp_path / "m.json"), "--config", str(config)],
             "must be finite")
+
+
+# ------------------------------------------------------------------ options added since (seeds, jobs, identify)
+@pytest.mark.parametrize("seeds", ["\u00b2", "\u0661", "0,\u0663", "9" * 5000, "1" * 11])
+def test_seeds_are_ascii_whole_numbers(tmp_path, seeds):
+    """'²' and a 5,000-digit seed passed str.isdigit and then crashed int(); an Arabic-Indic '١' ran as seed 1."""
+    refused(["run", "-d", "franka-threshold", "--seeds", seeds, "--out", str(tmp_path / "r")], "--seeds")
+    assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize("command", [["run", "-d", "franka-threshold"], ["simulate", "--poses", "1"],
+                                     ["study", "motion"]])
+def test_worker_counts_are_bounded(tmp_path, command):
+    """joblib starts every worker it is asked for at once: --jobs 100000 would start 100,000 processes."""
+    from contactbench.compare.options import max_jobs
+
+    line = refused([*command, "--jobs", "100000", "--out", str(tmp_path / "o")], f"at most {max_jobs()} worker")
+    assert "--jobs 100000" in line
+    refused([*command, "--jobs", "0", "--out", str(tmp_path / "o")], "--jobs 0: must be at least 1")
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("option, value, match", [("--cutoff", "1e308", "must be <= 5000"),
+                                                  ("--cutoff", "nan", "must be finite"),
+                                                  ("--validate", "1", "must be <= 0.9"),
+                                                  ("--max-samples", "10", "must be at least 100")])
+def test_identify_options_are_bounded(tmp_path, option, value, match):
+    """A cut-off of 1e308 Hz was accepted (and silently clamped to the recording's Nyquist rate)."""
+    line = refused(["identify", str(tmp_path / "missing"), "--out", str(tmp_path / "i.json"), option, value], match)
+    assert option in line
+    assert not (tmp_path / "i.json").exists()
