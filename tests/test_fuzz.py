@@ -599,9 +599,12 @@ def option_values(draw):
         ("run", "--max-epochs"), ("run", "--target-far"), ("simulate", "--recordings-per-gesture"),
         ("simulate", "--touches-per-recording"), ("simulate", "--free-motion"), ("simulate", "--fs"),
         ("import", "--max-gap"), ("import", "--rate"), ("import", "--payload"), ("score", "--param"),
+        ("run", "--seeds"), ("simulate", "--jobs"), ("identify", "--validate"), ("identify", "--cutoff"),
+        ("identify", "--max-samples"),
     ]))
     value = draw(st.one_of(
-        st.sampled_from(["nan", "inf", "-inf", "-1", "0", "1e400", "abc", "", "101", "-0.0"]),
+        st.sampled_from(["nan", "inf", "-inf", "-1", "0", "1e400", "abc", "", "101", "-0.0", "\u00b2", "\u0661",
+                         "9" * 5000, "100000", "0,,1", "1,1", "1e308"]),
         st.integers(-10**6, 0).map(str), st.text(alphabet="0123456789.-e+naifNA", min_size=1, max_size=8)))
     if option == "--param":
         value = draw(st.sampled_from(["threshold_scale", "estimator__gain", "release", "dwell", "rule__k",
@@ -620,9 +623,10 @@ def test_hostile_option_values_never_crash(tmp_path_factory, small_data):
         shutil.rmtree(out, ignore_errors=True)
         args = {"score": ["score", "momentum", "--leave-one-out", "--data", str(small_data)],
                 "tune": ["tune", "momentum", "--data", str(small_data), "--out", str(out / "t.toml")],
-                "run": ["run", "-d", "nope"],
+                "run": ["run", "-d", "nope", "--protocol", str(folder / "missing.toml")],
                 "simulate": ["simulate", "-o", str(out / "sim"), "--poses", "9"],
-                "import": ["import", str(small_data / "missing.mcap"), "--out", str(out / "d")]}[command]
+                "import": ["import", str(small_data / "missing.mcap"), "--out", str(out / "d")],
+                "identify": ["identify", str(small_data / "missing"), "--out", str(out / "i.json")]}[command]
         before = _snapshot(small_data)
         result = runner.invoke(app, [*args, f"{option}={value}" if value.startswith("-") else option,
                                      *([] if value.startswith("-") else [value])])
