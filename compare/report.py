@@ -492,6 +492,10 @@ def _answer_markdown(result: dict[str, Any]) -> tuple[str, str]:
                 cells += [f"{c['difference']:+.2f} [{low:+.2f}, {high:+.2f}]", f"{c['p']:.3g}", f"{c['p_holm']:.3g}",
                           "separated" if c["separated"] else "not separated"]
             lines.append(f"| {group}: {title} ({better} is better) | " + " | ".join(cells) + " |")
+        if not reps or not entry["metrics"]:  # e.g. test recordings without a touch: no headline figure at all
+            sentences.append(f"{group.capitalize()}: no detector has a headline figure on this test side, "
+                             "so there is nothing to compare.")
+            continue
         named = [f"{school} {_md(reps[school]['detector'])}" for school in SCHOOLS if school in reps]
         how = (f"chosen on the training side by {result['criterion']}" if entry["selection"] == "training side"
                else f"chosen on the {entry['selection']}: each school's best {entry['metrics'][0][1]}")

@@ -390,3 +390,19 @@ def test_identify_options_are_bounded(tmp_path, option, value, match):
     line = refused(["identify", str(tmp_path / "missing"), "--out", str(tmp_path / "i.json"), option, value], match)
     assert option in line
     assert not (tmp_path / "i.json").exists()
+
+
+def test_a_run_without_any_headline_figure_writes_its_report(real_trials, tmp_path):
+    """Found by ``make fuzz`` (run properties on 120-sample recordings): with no touch in the test recordings no
+    detector has a headline figure, and writing the paired answer raised IndexError (exit 1, a traceback)."""
+    from contactbench.data.mcap_io import write_mcap
+
+    for name in ("a4", "b6"):
+        write_mcap(real_trials[name].slice(0, 120), tmp_path / f"{name}.mcap")
+        result = runner.invoke(app, ["import", str(tmp_path / f"{name}.mcap"), "--out", str(tmp_path / name)])
+        assert result.exit_code == 0, result.output
+    assert real_trials["b6"].slice(0, 120).contact.max() == 0  # the test side holds no touch
+    result = runner.invoke(app, ["run", "-d", "franka-threshold", "--train", str(tmp_path / "a4"), "--test",
+                                 str(tmp_path / "b6"), "--out", str(tmp_path / "run")])
+    assert result.exit_code == 0, result.output
+    assert "no detector has a headline figure on this test side" in (tmp_path / "run" / "report.md").read_text()
