@@ -511,7 +511,8 @@ def _seed_list(text: str | None) -> list[int]:
         return []
     parts = [p.strip() for p in text.split(",") if p.strip()]
     if not parts or not all(p.isascii() and p.isdigit() and len(p) <= 10 and int(p) <= SEED_MAX for p in parts):
-        raise ContactbenchError(f"--seeds {text!r}: give whole numbers 0..{SEED_MAX} separated by commas, e.g. 0,1,2")
+        raise ContactbenchError(f"--seeds {text[:40]!r}: give whole numbers 0..{SEED_MAX} separated by commas, "
+                                "e.g. 0,1,2")
     values = [int(p) for p in parts]
     if len(set(values)) != len(values):
         raise ContactbenchError(f"--seeds {text!r}: a seed is given twice")

@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from contactbench.data.errors import FormatError, UnknownRobotError
+from contactbench.data.errors import FormatError, RecordingError, UnknownRobotError
 from contactbench.data.recording import Recording, RecordingMeta
 from contactbench.data.robots import ROBOTS, RobotSpec, robot_for_joint_names, robot_spec, spec_for_urdf
 
@@ -179,7 +179,10 @@ def read_bag(path: str | Path, options: BagOptions = BagOptions()) -> list[Recor
         raise
     except Exception as exc:  # rosbags raises several types for damaged or foreign files
         raise FormatError(f"{path}: not a readable bag ({type(exc).__name__}: {exc})".splitlines()[0]) from None
-    return _recordings(path, layout, namespace, streams, options)
+    try:
+        return _recordings(path, layout, namespace, streams, options)
+    except RecordingError as exc:  # values beyond the robot, time going back: name the bag
+        raise FormatError(f"{path}: {exc}") from None
 
 
 # --------------------------------------------------------------------- topics

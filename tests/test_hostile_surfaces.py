@@ -307,6 +307,21 @@ def test_bag_labels_outside_their_ranges_are_refused(real_trials, tmp_path, topi
     assert result.exit_code == 0, result.output
 
 
+def test_a_bag_with_an_effort_of_1e308_is_refused_naming_the_bag(real_trials, tmp_path, monkeypatch):
+    """The magnitude check refused it, but the line named the recording only, not the bag it came from."""
+    from contactbench.data.recording import Recording
+
+    with monkeypatch.context() as patch:  # a bag holds whatever its writer put there
+        patch.setattr(Recording, "_check_magnitude", lambda self, signal, array: None)
+        recording = real_trials["a4"].slice(0, 60)
+        tau = np.array(recording.tau_J)
+        tau[30, 2] = 1e308
+        bag = write_label_bag(tmp_path / "bag", recording.replace(tau_J=tau), "/contact", (0, 1, 0))
+    line = refused(["import", str(bag), "--out", str(tmp_path / "d")], "field 'tau_J' is 1e+308")
+    assert str(bag) in line and "beyond what robot 'panda' allows" in line
+    assert not (tmp_path / "d").exists()
+
+
 def test_non_ascii_digits_are_refused_in_label_intervals(tmp_path):
     from contactbench.data.labels import read_intervals
 
@@ -365,7 +380,8 @@ def test_an_integer_beyond_any_float_is_a_clean_error(tmp_path):
 @pytest.mark.parametrize("seeds", ["\u00b2", "\u0661", "0,\u0663", "9" * 5000, "1" * 11])
 def test_seeds_are_ascii_whole_numbers(tmp_path, seeds):
     """'²' and a 5,000-digit seed passed str.isdigit and then crashed int(); an Arabic-Indic '١' ran as seed 1."""
-    refused(["run", "-d", "franka-threshold", "--seeds", seeds, "--out", str(tmp_path / "r")], "--seeds")
+    line = refused(["run", "-d", "franka-threshold", "--seeds", seeds, "--out", str(tmp_path / "r")], "--seeds")
+    assert len(line) < 200
     assert not (tmp_path / "r").exists()
 
 
