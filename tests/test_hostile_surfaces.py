@@ -307,6 +307,21 @@ def test_bag_labels_outside_their_ranges_are_refused(real_trials, tmp_path, topi
     assert result.exit_code == 0, result.output
 
 
+def test_a_bag_with_an_effort_of_1e308_is_refused_naming_the_bag(real_trials, tmp_path, monkeypatch):
+    """The magnitude check refused it, but the line named the recording only, not the bag it came from."""
+    from contactbench.data.recording import Recording
+
+    with monkeypatch.context() as patch:  # a bag holds whatever its writer put there
+        patch.setattr(Recording, "_check_magnitude", lambda self, signal, array: None)
+        recording = real_trials["a4"].slice(0, 60)
+        tau = np.array(recording.tau_J)
+        tau[30, 2] = 1e308
+        bag = write_label_bag(tmp_path / "bag", recording.replace(tau_J=tau), "/contact", (0, 1, 0))
+    line = refused(["import", str(bag), "--out", str(tmp_path / "d")], "field 'tau_J' is 1e+308")
+    assert str(bag) in line and "beyond what robot 'panda' allows" in line
+    assert not (tmp_path / "d").exists()
+
+
 def test_non_ascii_digits_are_refused_in_label_intervals(tmp_path):
     from contactbench.data.labels import read_intervals
 
@@ -359,3 +374,51 @@ def test_an_integer_beyond_any_float_is_a_clean_error(tmp_path):
     config.write_text("[params]\nthreshold_scale = " + "9" * 400 + "\n")
     refused(["fit", "momentum", "--train", str(tmp_path), "--out", str(tmp_path / "m.json"), "--config", str(config)],
             "must be finite")
+
+
+# ------------------------------------------------------------------ options added since (seeds, jobs, identify)
+@pytest.mark.parametrize("seeds", ["\u00b2", "\u0661", "0,\u0663", "9" * 5000, "1" * 11])
+def test_seeds_are_ascii_whole_numbers(tmp_path, seeds):
+    """'²' and a 5,000-digit seed passed str.isdigit and then crashed int(); an Arabic-Indic '١' ran as seed 1."""
+    line = refused(["run", "-d", "franka-threshold", "--seeds", seeds, "--out", str(tmp_path / "r")], "--seeds")
+    assert len(line) < 200
+    assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize("command", [["run", "-d", "franka-threshold"], ["simulate", "--poses", "1"],
+                                     ["study", "motion"]])
+def test_worker_counts_are_bounded(tmp_path, command):
+    """joblib starts every worker it is asked for at once: --jobs 100000 would start 100,000 processes."""
+    from contactbench.compare.options import max_jobs
+
+    line = refused([*command, "--jobs", "100000", "--out", str(tmp_path / "o")], f"at most {max_jobs()} worker")
+    assert "--jobs 100000" in line
+    refused([*command, "--jobs", "0", "--out", str(tmp_path / "o")], "--jobs 0: must be at least 1")
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("option, value, match", [("--cutoff", "1e308", "must be <= 5000"),
+                                                  ("--cutoff", "nan", "must be finite"),
+                                                  ("--validate", "1", "must be <= 0.9"),
+                                                  ("--max-samples", "10", "must be at least 100")])
+def test_identify_options_are_bounded(tmp_path, option, value, match):
+    """A cut-off of 1e308 Hz was accepted (and silently clamped to the recording's Nyquist rate)."""
+    line = refused(["identify", str(tmp_path / "missing"), "--out", str(tmp_path / "i.json"), option, value], match)
+    assert option in line
+    assert not (tmp_path / "i.json").exists()
+
+
+def test_a_run_without_any_headline_figure_writes_its_report(real_trials, tmp_path):
+    """Found by ``make fuzz`` (run properties on 120-sample recordings): with no touch in the test recordings no
+    detector has a headline figure, and writing the paired answer raised IndexError (exit 1, a traceback)."""
+    from contactbench.data.mcap_io import write_mcap
+
+    for name in ("a4", "b6"):
+        write_mcap(real_trials[name].slice(0, 120), tmp_path / f"{name}.mcap")
+        result = runner.invoke(app, ["import", str(tmp_path / f"{name}.mcap"), "--out", str(tmp_path / name)])
+        assert result.exit_code == 0, result.output
+    assert real_trials["b6"].slice(0, 120).contact.max() == 0  # the test side holds no touch
+    result = runner.invoke(app, ["run", "-d", "franka-threshold", "--train", str(tmp_path / "a4"), "--test",
+                                 str(tmp_path / "b6"), "--out", str(tmp_path / "run")])
+    assert result.exit_code == 0, result.output
+    assert "no detector has a headline figure on this test side" in (tmp_path / "run" / "report.md").read_text()
