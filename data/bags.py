@@ -169,6 +169,14 @@ def read_bag(path: str | Path, options: BagOptions = BagOptions()) -> list[Recor
     path = Path(path)
     if not path.exists():
         raise FormatError(f"{path}: no such bag")
+    try:  # whole topics from the MCAP chunks where the bag allows it; anything else, errors included, below
+        with AnyReader([path], default_typestore=bag_typestore()) as reader:
+            layout, namespace, roles = _choose_layout(path, reader.connections, options.namespace)
+            columns = _scan(path, reader, roles)
+    except Exception:
+        columns = None
+    if columns is not None:
+        return _columnar_recordings(path, layout, namespace, columns, options)
     for part in ([path] if path.suffix == ".mcap" else sorted(path.glob("*.mcap")) if path.is_dir() else []):
         verify_crcs(part)
     try:
@@ -265,6 +273,95 @@ def _decode(path: Path, reader, roles: dict[str, Any]) -> dict[str, dict[int, di
         streams[role][stamp] = _fields(role, connection.msgtype, message)
     streams["_duplicates"] = {0: {"count": duplicates}}
     return streams
+
+
+#: Fields of the columnar path per message type: {our name: field path in the message}.
+_COLUMNS = {
+    "sensor_msgs/msg/JointState": {"position": "position", "velocity": "velocity", "effort": "effort"},
+    "franka_msgs/msg/FrankaRobotState": {
+        "q": "measured_joint_state.position", "dq": "measured_joint_state.velocity",
+        "tau_J": "measured_joint_state.effort", "q_d": "desired_joint_state.position",
+        "dq_d": "desired_joint_state.velocity", "tau_J_d": "desired_joint_state.effort",
+        "tau_ext": "tau_ext_hat_filtered.effort"},
+    "contactbench_msgs/msg/ContactLabel": {"contact": "contact", "gesture": "gesture"},
+    **{msgtype: {"data": "data"} for msgtype in STD_LABEL_TYPES},
+}
+_NAMES = {"sensor_msgs/msg/JointState": ("name", "names"),
+          "franka_msgs/msg/FrankaRobotState": ("measured_joint_state.name", "names")}
+
+
+@dataclass
+class _Role:
+    """One role's messages as columns: stamps (sorted, unique; the first message of a repeated stamp kept)."""
+
+    stamps: np.ndarray
+    values: dict[str, np.ndarray]
+    names: tuple[str, ...]
+    desired_names: tuple[str, ...] = ()
+
+
+def _scan(path: Path, reader, roles: dict[str, Any]) -> dict[str, Any] | None:
+    """The chosen connections as `_Role` columns, straight from the MCAP chunks (`data.mcap_columns.scan_mcap`).
+
+    None (the message-by-message `_decode` then reads the bag) unless the bag is MCAP storage whose
+    chosen topics are one connection each, of types `_COLUMNS` knows, every message of a topic one
+    layout, log times increasing, and as many messages as the bag's index counts.
+    """
+    from contactbench.data.mcap_columns import TopicColumns, scan_mcap
+
+    files = [path] if path.suffix == ".mcap" else sorted(path.glob("*.mcap")) if path.is_dir() else []
+    if not files or any(c.msgtype not in _COLUMNS for c in roles.values()):
+        return None
+    topics = [c.topic for c in roles.values()]
+    if len(set(topics)) != len(topics) or sum(c.topic in topics for c in reader.connections) != len(topics):
+        return None
+    decoders = {c.topic: TopicColumns(reader.typestore, c.msgtype) for c in roles.values()}
+    parts: dict[str, list[TopicColumns]] = {topic: [] for topic in topics}
+    for file in files:
+        found = {topic: TopicColumns(reader.typestore, d.msgtype) for topic, d in decoders.items()}
+        if not scan_mcap(file, found):
+            return None
+        for topic, decoder in found.items():
+            if len(decoder):
+                parts[topic].append(decoder)
+    result: dict[str, Any] = {"_duplicates": 0}
+    for role, connection in roles.items():
+        pieces = parts[connection.topic]
+        if sum(map(len, pieces)) != connection.msgcount or any(
+            p.layout.size != pieces[0].layout.size or p.strings != pieces[0].strings for p in pieces):
+            return None
+        if not pieces:
+            result[role] = _Role(np.zeros(0, np.int64), {}, ())
+            continue
+        log_times = np.concatenate([p.times() for p in pieces])
+        if not np.all(np.diff(log_times) > 0):
+            return None  # files out of time order: rosbags merges them
+        column = {name: np.concatenate([p.column(field) for p in pieces])
+                  for name, field in _COLUMNS[connection.msgtype].items()}
+        strings = pieces[0].strings
+        if "header.stamp.sec" in pieces[0].layout.leaves:
+            sec = np.concatenate([p.column("header.stamp.sec") for p in pieces]).astype(np.int64)
+            nanosec = np.concatenate([p.column("header.stamp.nanosec") for p in pieces]).astype(np.int64)
+            stamps = sec * 1_000_000_000 + nanosec
+            stamps = np.where(stamps > 0, stamps, log_times)
+        else:
+            stamps = log_times
+        unique, first = np.unique(stamps, return_index=True)
+        result["_duplicates"] += int(stamps.size - unique.size)
+
+        def names_of(prefix: str, strings=strings) -> tuple[str, ...]:
+            return tuple(strings[key] for key in sorted(
+                (k for k in strings if k.startswith(prefix + "[")), key=lambda k: int(k[len(prefix) + 1 : -1])))
+
+        name_field = _NAMES.get(connection.msgtype, ("", ""))[0]
+        values = {name: v[first] for name, v in column.items()}
+        if connection.msgtype in STD_LABEL_TYPES:
+            values = {role: values["data"].astype(np.int64)}
+        elif role == "labels":
+            values = {name: v.astype(np.int64) for name, v in values.items()}
+        result[role] = _Role(unique, values, names_of(name_field) if name_field else (),
+                             names_of("desired_joint_state.name") if role == "state" else ())
+    return result
 
 
 def _fields(role: str, msgtype: str, message) -> dict[str, Any]:
@@ -382,6 +479,67 @@ def _recordings(path: Path, layout: str, namespace: str, streams, options: BagOp
         if "external" in rows:
             order = _order(path, tuple(rows["external"][0]["names"]), names, "external joint torques")
             signals["tau_ext"] = _columns(path, rows["external"], "effort", order, "external joint torques")
+    labels = {}
+    for role in ("labels", "contact", "gesture"):
+        if role in streams:
+            times = sorted(streams[role])
+            fields = ("contact", "gesture") if role == "labels" else (role,)
+            labels[role] = _Role(np.array(times, dtype=np.int64), {
+                f: np.array([streams[role][t][f] for t in times], dtype=np.int64) for f in fields}, ())
+    return _assemble(path, layout, namespace, stamps, missing, duplicates, names, signals, labels, options)
+
+
+def _columnar_recordings(path: Path, layout: str, namespace: str, roles: dict[str, Any],
+                         options: BagOptions) -> list[Recording]:
+    """`_recordings` from `_Role` columns: the same checks, samples and errors, without a row per message."""
+    duplicates = roles.pop("_duplicates")
+    signal_roles = [r for r in ("state", "measured", "desired", "external") if r in roles]
+    key = "state" if "state" in roles else "measured"
+    if not roles[key].stamps.size:
+        raise FormatError(f"{path}: the robot state topic holds no messages")
+    stamps_all = roles[key].stamps
+    present = np.ones(stamps_all.size, bool)
+    for role in signal_roles:
+        if role != key:
+            present &= np.isin(stamps_all, roles[role].stamps)
+    stamps = stamps_all[present]
+    missing = int((~present).sum())
+    if stamps.size < 2:
+        raise FormatError(f"{path}: fewer than two complete samples")
+    names = roles[key].names
+
+    def column(role: str, field: str, order: list[int] | None) -> np.ndarray | None:
+        rows = np.searchsorted(roles[role].stamps, stamps)
+        values = roles[role].values[field]
+        if values.shape[1] == 0:
+            return None
+        values = values[rows]
+        return values if order is None else values[:, order]
+
+    signals: dict[str, np.ndarray | None] = {}
+    if key == "state":
+        for field in ("q", "dq", "tau_J", "q_d", "dq_d", "tau_J_d", "tau_ext"):
+            signals[field] = column("state", field, None)
+    else:
+        signals["q"] = column("measured", "position", None)
+        signals["dq"] = column("measured", "velocity", None)
+        signals["tau_J"] = column("measured", "effort", None)
+        if "desired" in roles:
+            order = _order(path, roles["desired"].names, names, "desired joint states")
+            signals["q_d"] = column("desired", "position", order)
+            signals["dq_d"] = column("desired", "velocity", order)
+            signals["tau_J_d"] = column("desired", "effort", order)
+        if "external" in roles:
+            order = _order(path, roles["external"].names, names, "external joint torques")
+            signals["tau_ext"] = column("external", "effort", order)
+    labels = {role: roles[role] for role in ("labels", "contact", "gesture") if role in roles}
+    return _assemble(path, layout, namespace, stamps, missing, duplicates, names, signals, labels, options)
+
+
+def _assemble(path: Path, layout: str, namespace: str, stamps: np.ndarray, missing: int, duplicates: int,
+              names: tuple[str, ...], signals: dict[str, np.ndarray | None], labels: dict[str, Any],
+              options: BagOptions) -> list[Recording]:
+    """Recordings from the complete samples' stamps and signals: the robot, labels, gaps and splits."""
     for field in ("q", "dq", "tau_J"):
         if signals.get(field) is None:
             raise FormatError(f"{path}: the robot state carries no {field} values")
@@ -389,8 +547,8 @@ def _recordings(path: Path, layout: str, namespace: str, streams, options: BagOp
         signals["q_d"] = signals["dq_d"] = None
     n_joints = signals["q"].shape[1]
     spec, urdf = _robot(path, names, n_joints, options)
-    _check_label_values(path, streams)
-    contact, gesture = _labels(streams, stamps)
+    _check_label_values(path, labels)
+    contact, gesture = _labels(labels, stamps)
 
     step = float(np.median(np.diff(stamps))) / 1e9
     dt = np.diff(stamps) / 1e9
@@ -438,27 +596,33 @@ def _bag_name(path: Path) -> str:
     return safe_name(path.stem if path.is_file() else path.name)
 
 
-def _check_label_values(path: Path, streams) -> None:
+def _check_label_values(path: Path, labels: dict[str, Any]) -> None:
     """Refuse label messages outside the label ranges: contact 0 or 1, gesture one of `GESTURES` (a -1 or a 2^40
     would otherwise become 0 or wrap when stored)."""
     from contactbench.data.recording import GESTURES
 
     allowed = {"contact": (0, 1), "gesture": tuple(GESTURES)}
     for role, fields in (("labels", ("contact", "gesture")), ("contact", ("contact",)), ("gesture", ("gesture",))):
-        for stamp, message in sorted(streams.get(role, {}).items()):
+        if role not in labels:
+            continue
+        bad = np.zeros(labels[role].stamps.size, bool)
+        for field in fields:
+            bad |= ~np.isin(labels[role].values[field], allowed[field])
+        if bad.any():
+            k = int(np.argmax(bad))
             for field in fields:
-                if message[field] not in allowed[field]:
-                    raise FormatError(f"{path}: {field} label {message[field]!r} at stamp {stamp} ns is not one of "
-                                      f"{', '.join(map(str, allowed[field]))}")
+                value = int(labels[role].values[field][k])
+                if value not in allowed[field]:
+                    raise FormatError(f"{path}: {field} label {value!r} at stamp {int(labels[role].stamps[k])} ns "
+                                      f"is not one of {', '.join(map(str, allowed[field]))}")
 
 
-def _labels(streams, stamps: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
+def _labels(labels: dict[str, Any], stamps: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
     """Labels at each sample: the latest label message at or before it (sample and hold)."""
     def held(role: str, field: str) -> np.ndarray | None:
-        if role not in streams or not streams[role]:
+        if role not in labels or not labels[role].stamps.size:
             return None
-        times = np.array(sorted(streams[role]), dtype=np.int64)
-        values = np.array([streams[role][int(s)][field] for s in times])
+        times, values = labels[role].stamps, labels[role].values[field]
         index = np.searchsorted(times, stamps, side="right") - 1
         return np.where(index >= 0, values[np.maximum(index, 0)], 0)
 

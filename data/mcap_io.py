@@ -116,8 +116,13 @@ def write_mcap(recording: Recording, path: str | os.PathLike, *, force: bool = F
     Path
         The written file.
     """
-    from mcap.writer import CompressionType, Writer
+    return _write(recording, path, force=force, detections=detections, columnar=True)
 
+
+def _write(recording: Recording, path: str | os.PathLike, *, force: bool, detections: dict[str, Any] | None,
+           columnar: bool) -> Path:
+    """`write_mcap`; ``columnar`` writes whole topics at once (`data.mcap_columns`), else message by message
+    through `mcap.writer.Writer` (the same bytes; also where a value does not fit its message field)."""
     path = Path(path)
     store = typestore()
     stamps = _time_ns(recording)
@@ -134,97 +139,127 @@ def write_mcap(recording: Recording, path: str | os.PathLike, *, force: bool = F
     def header(stamp: int):
         return Header(stamp=Time(sec=int(stamp // 1_000_000_000), nanosec=int(stamp % 1_000_000_000)), frame_id="")
 
+    time_columns = {"header.stamp.sec": stamps // 1_000_000_000, "header.stamp.nanosec": stamps % 1_000_000_000}
     JointState = store.types[JOINT_STATE]
     names = joint_names(recording)
     empty = np.zeros(0)
 
     def joint_states(position, velocity, effort):
-        for k, stamp in enumerate(stamps):
-            yield stamp, JointState(
-                header=header(stamp),
+        def make(k: int):
+            return JointState(
+                header=header(stamps[k]),
                 name=names,
                 position=empty if position is None else position[k],
                 velocity=empty if velocity is None else velocity[k],
                 effort=empty if effort is None else effort[k],
             )
 
-    streams: list[tuple[str, str, Any]] = [
-        (MEASURED_TOPIC, JOINT_STATE, joint_states(recording.q, recording.dq, recording.tau_J)),
+        values = {"position": position, "velocity": velocity, "effort": effort}
+        return make, {**time_columns, **{key: v for key, v in values.items() if v is not None}}
+
+    # per topic: (topic, type, message k, {field: values of every message})
+    streams: list[tuple[str, str, Any, dict[str, np.ndarray]]] = [
+        (MEASURED_TOPIC, JOINT_STATE, *joint_states(recording.q, recording.dq, recording.tau_J)),
     ]
     if recording.q_d is not None:
-        streams.append((DESIRED_TOPIC, JOINT_STATE, joint_states(recording.q_d, recording.dq_d, recording.tau_J_d)))
+        streams.append((DESIRED_TOPIC, JOINT_STATE, *joint_states(recording.q_d, recording.dq_d, recording.tau_J_d)))
     if recording.tau_ext is not None:
-        streams.append((EXTERNAL_TOPIC, JOINT_STATE, joint_states(None, None, recording.tau_ext)))
+        streams.append((EXTERNAL_TOPIC, JOINT_STATE, *joint_states(None, None, recording.tau_ext)))
     if recording.contact is not None:
         Label = store.types[CONTACT_LABEL]
         gesture = recording.gesture if recording.gesture is not None else np.zeros(recording.n_samples, np.int8)
 
-        def labels():
-            for k, stamp in enumerate(stamps):
-                yield stamp, Label(header=header(stamp), contact=int(recording.contact[k]), gesture=int(gesture[k]))
+        def label(k: int):
+            return Label(header=header(stamps[k]), contact=int(recording.contact[k]), gesture=int(gesture[k]))
 
-        streams.append((LABEL_TOPIC, CONTACT_LABEL, labels()))
+        streams.append((LABEL_TOPIC, CONTACT_LABEL, label,
+                        {**time_columns, "contact": recording.contact, "gesture": gesture}))
     if recording.truth is not None:
         SimTruthMsg = store.types[SIM_TRUTH]
         truth = recording.truth
 
-        def truths():
-            for k, stamp in enumerate(stamps):
-                yield (
-                    stamp,
-                    SimTruthMsg(
-                        header=header(stamp), tau_ext=truth.tau_ext[k], link=int(truth.link[k]), force=truth.force[k]
-                    ),
-                )
+        def simulated(k: int):
+            return SimTruthMsg(header=header(stamps[k]), tau_ext=truth.tau_ext[k], link=int(truth.link[k]),
+                               force=truth.force[k])
 
-        streams.append((TRUTH_TOPIC, SIM_TRUTH, truths()))
+        streams.append((TRUTH_TOPIC, SIM_TRUTH, simulated,
+                        {**time_columns, "tau_ext": truth.tau_ext, "link": truth.link, "force": truth.force}))
     Detection = store.types[DETECTION]
     for name, decisions in (detections or {}).items():
         residual = decisions.diagnostics.get("residual")
         channels = np.zeros((recording.n_samples, 0)) if residual is None else np.atleast_2d(np.asarray(residual).T).T
 
-        def decided(decisions=decisions, channels=channels):
-            for k, stamp in enumerate(stamps):
-                yield stamp, Detection(header=header(stamp), contact=bool(decisions.contact[k]),
-                                       gesture=int(decisions.gesture[k]), score=float(decisions.score[k]),
-                                       channels=np.asarray(channels[k], dtype=np.float64),
-                                       link=int(decisions.link[k]))
+        def decided(k: int, decisions=decisions, channels=channels):
+            return Detection(header=header(stamps[k]), contact=bool(decisions.contact[k]),
+                             gesture=int(decisions.gesture[k]), score=float(decisions.score[k]),
+                             channels=np.asarray(channels[k], dtype=np.float64), link=int(decisions.link[k]))
 
-        streams.append((f"{DETECTIONS_TOPIC}/{name}", DETECTION, decided()))
+        values = {**time_columns, "contact": decisions.contact, "gesture": decisions.gesture,
+                  "score": np.asarray(decisions.score, dtype=np.float64), "link": decisions.link}
+        if channels.shape[1]:
+            values["channels"] = channels
+        streams.append((f"{DETECTIONS_TOPIC}/{name}", DETECTION, decided, values))
 
+    metadata = {
+        "format_version": FORMAT_VERSION,
+        "meta": recording.meta.to_json(),
+        # the metadata record has no CRC of its own: a digest catches a flipped bit that still parses
+        "meta_sha256": hashlib.sha256(recording.meta.to_json().encode()).hexdigest(),
+        "topics": json.dumps(sorted(topic for topic, _, _, _ in streams)),
+        "gesture_labels": "true" if recording.gesture is not None else "false",
+    }
+    topics = _columnar_topics(store, streams, recording.n_samples) if columnar else None
     with atomic_output(path, force=force) as tmp, open(tmp, "wb") as stream:
-        writer = Writer(stream, compression=CompressionType.ZSTD)
+        if topics is not None:
+            from contactbench.data.mcap_columns import ChunkedWriter
+
+            writer: Any = ChunkedWriter(stream)
+        else:
+            from mcap.writer import CompressionType, Writer
+
+            writer = Writer(stream, compression=CompressionType.ZSTD)
         writer.start(profile="ros2", library="contactbench")
         schema_ids: dict[str, int] = {}
-        channels = []
-        for topic, msgtype, messages in streams:
+        channel_ids = []
+        for topic, msgtype, _, _ in streams:
             if msgtype not in schema_ids:
                 text, _ = store.generate_msgdef(msgtype, ros_version=2)
-                schema_ids[msgtype] = writer.register_schema(
-                    name=msgtype, encoding="ros2msg", data=text.encode()
-                )
-            metadata = {"gesture_map": json.dumps(GESTURES)} if topic == LABEL_TOPIC else {}
-            channel_id = writer.register_channel(
-                topic=topic, message_encoding="cdr", schema_id=schema_ids[msgtype], metadata=metadata
-            )
-            channels.append((channel_id, msgtype, messages))
+                schema_ids[msgtype] = writer.register_schema(name=msgtype, encoding="ros2msg", data=text.encode())
+            channel_ids.append(writer.register_channel(
+                topic=topic, message_encoding="cdr", schema_id=schema_ids[msgtype],
+                metadata={"gesture_map": json.dumps(GESTURES)} if topic == LABEL_TOPIC else {}))
+        if topics is not None:
+            for channel_id, topic in zip(channel_ids, topics):
+                topic.channel_id = channel_id
+            writer.write(stamps, topics, (METADATA_NAME, metadata))
+            return path
         # Interleave the topics sample by sample, as a recorder would write them.
-        for rows in zip(*(messages for _, _, messages in channels)):
-            for (channel_id, msgtype, _), (stamp, message) in zip(channels, rows):
-                data = bytes(store.serialize_cdr(message, msgtype))
+        for k, stamp in enumerate(stamps):
+            for channel_id, (_, msgtype, make, _) in zip(channel_ids, streams):
+                data = bytes(store.serialize_cdr(make(k), msgtype))
                 writer.add_message(channel_id=channel_id, log_time=int(stamp), publish_time=int(stamp), data=data)
-        writer.add_metadata(
-            METADATA_NAME, {
-                "format_version": FORMAT_VERSION,
-                "meta": recording.meta.to_json(),
-                # the metadata record has no CRC of its own: a digest catches a flipped bit that still parses
-                "meta_sha256": hashlib.sha256(recording.meta.to_json().encode()).hexdigest(),
-                "topics": json.dumps(sorted(topic for topic, _, _ in streams)),
-                "gesture_labels": "true" if recording.gesture is not None else "false",
-            }
-        )
+        writer.add_metadata(METADATA_NAME, metadata)
         writer.finish()
     return path
+
+
+def _columnar_topics(store, streams, n: int) -> list | None:
+    """`data.mcap_columns.Topic` per stream (message 0 serialised by rosbags, the rest filled in by column), or
+    None where a stream does not fit (then every message goes through rosbags)."""
+    from contactbench.data.mcap_columns import Topic, encode, fits, layout
+
+    topics = []
+    for _, msgtype, make, values in streams:
+        template = bytes(store.serialize_cdr(make(0), msgtype))
+        found = layout(store, msgtype, template)
+        if found is None or not fits(found, values, n):
+            return None
+
+        def rows(lo: int, hi: int, found=found, template=template, values=values):
+            return encode(found, template, values, lo, hi)
+
+        topics.append(Topic(channel_id=0, size=found.size, rows=rows))
+    return topics
 
 
 def read_metadata(path: str | os.PathLike) -> dict[str, str]:
@@ -293,7 +328,35 @@ def _decode_topics(path: Path) -> dict[str, dict[str, list]]:
     return columns
 
 
-def _stack(path: Path, topic: str, field: str, values: list) -> np.ndarray | None:
+_TOPIC_TYPES = {MEASURED_TOPIC: JOINT_STATE, DESIRED_TOPIC: JOINT_STATE, EXTERNAL_TOPIC: JOINT_STATE,
+                LABEL_TOPIC: CONTACT_LABEL, TRUTH_TOPIC: SIM_TRUTH}
+
+
+def _scan_topics(path: Path) -> dict[str, dict[str, Any]] | None:
+    """`_decode_topics` as whole columns (`data.mcap_columns.scan_mcap`), or None where the file needs rosbags."""
+    from contactbench.data.mcap_columns import TopicColumns, scan_mcap
+
+    store = typestore()
+    decoders = {topic: TopicColumns(store, msgtype) for topic, msgtype in _TOPIC_TYPES.items()}
+    if not scan_mcap(path, decoders):
+        return None
+    columns: dict[str, dict[str, Any]] = {}
+    for topic, decoder in decoders.items():
+        if not len(decoder):
+            continue
+        fields = {LABEL_TOPIC: ("contact", "gesture"), TRUTH_TOPIC: ("tau_ext", "link", "force")}.get(
+            topic, ("position", "velocity", "effort"))
+        stamp = (decoder.column("header.stamp.sec").astype(np.int64) * 1_000_000_000
+                 + decoder.column("header.stamp.nanosec").astype(np.int64))
+        columns[topic] = {"stamp": stamp, **{name: decoder.column(name) for name in fields}}
+        if topic == TRUTH_TOPIC:
+            columns[topic]["link"] = columns[topic]["link"].astype(np.int64)  # as rosbags' Python integers
+    return columns
+
+
+def _stack(path: Path, topic: str, field: str, values: list | np.ndarray) -> np.ndarray | None:
+    if isinstance(values, np.ndarray):  # a whole column already: one length by construction
+        return None if values.shape[1] == 0 else np.asarray(values, dtype=np.float64)
     lengths = {len(v) for v in values}
     if lengths == {0}:
         return None
@@ -328,13 +391,15 @@ def read_mcap(path: str | os.PathLike, *, cache: bool = True) -> Recording:
     stored = read_metadata(path)
     if stored and ("meta" not in stored or "format_version" not in stored):
         raise FormatError(f"{path}: the contactbench metadata record is damaged (fields missing)")
-    verify_crcs(path)
-    try:
-        columns = _decode_topics(path)
-    except FormatError:
-        raise
-    except Exception as exc:
-        raise FormatError(f"{path}: cannot decode ({type(exc).__name__}: {exc})") from None
+    columns = _scan_topics(path)
+    if columns is None:
+        verify_crcs(path)
+        try:
+            columns = _decode_topics(path)
+        except FormatError:
+            raise
+        except Exception as exc:
+            raise FormatError(f"{path}: cannot decode ({type(exc).__name__}: {exc})") from None
     if MEASURED_TOPIC not in columns:
         raise FormatError(f"{path}: missing topic {MEASURED_TOPIC} (the measured joint states)")
     if "topics" in stored:  # the topics it was written with: one lost to damage is an error, not a missing signal
