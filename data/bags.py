@@ -354,7 +354,8 @@ def _scan(path: Path, reader, roles: dict[str, Any]) -> dict[str, Any] | None:
                 (k for k in strings if k.startswith(prefix + "[")), key=lambda k: int(k[len(prefix) + 1 : -1])))
 
         name_field = _NAMES.get(connection.msgtype, ("", ""))[0]
-        values = {name: v[first] for name, v in column.items()}
+        kept = None if first.size == stamps.size else first  # stamps increase already: every message, no copy
+        values = {name: v if kept is None else v[kept] for name, v in column.items()}
         if connection.msgtype in STD_LABEL_TYPES:
             values = {role: values["data"].astype(np.int64)}
         elif role == "labels":
@@ -509,11 +510,11 @@ def _columnar_recordings(path: Path, layout: str, namespace: str, roles: dict[st
     names = roles[key].names
 
     def column(role: str, field: str, order: list[int] | None) -> np.ndarray | None:
-        rows = np.searchsorted(roles[role].stamps, stamps)
         values = roles[role].values[field]
         if values.shape[1] == 0:
             return None
-        values = values[rows]
+        if len(values) != stamps.size:  # unique stamps in order: the same length means every message, no copy
+            values = values[np.searchsorted(roles[role].stamps, stamps)]
         return values if order is None else values[:, order]
 
     signals: dict[str, np.ndarray | None] = {}
