@@ -45,16 +45,30 @@ def repeated(trial: Recording, times: int) -> Recording:
                      **arrays)
 
 
+#: Runs a command and prints its output, then [exit status, CPU s, peak RSS KiB]. It starts the command from a
+#: fresh small interpreter: a child's ru_maxrss counts the memory of the process it was forked from.
+LAUNCHER = """import json, os, subprocess, sys
+process = subprocess.Popen(sys.argv[1:], stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+output = process.stdout.read()
+_, status, usage = os.wait4(process.pid, 0)
+sys.stdout.write(output.decode(errors="replace"))
+print(json.dumps([status, usage.ru_utime + usage.ru_stime, usage.ru_maxrss]))
+"""
+
+
 def run(args: list[str]) -> tuple[float, float, float, str]:
     """Wall s, CPU s (user + system) and peak RSS (MB) of one ``compare`` command in a fresh process."""
+    import json
+
     start = time.perf_counter()
-    process = subprocess.Popen([sys.executable, "-m", "contactbench.compare.cli", *args], stdout=subprocess.PIPE,
-                               stderr=subprocess.STDOUT)
-    output = process.stdout.read().decode()
-    _, status, usage = os.wait4(process.pid, 0)
+    done = subprocess.run([sys.executable, "-c", LAUNCHER, sys.executable, "-m", "contactbench.compare.cli", *args],
+                          capture_output=True, text=True, check=True)
+    wall = time.perf_counter() - start
+    output, _, last = done.stdout.rstrip("\n").rpartition("\n")
+    status, cpu, rss = json.loads(last)
     if status:
         raise SystemExit(f"compare {' '.join(args)} failed:\n{output[-2000:]}")
-    return time.perf_counter() - start, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024, output
+    return wall, cpu, rss / 1024, output
 
 
 def main() -> None:

@@ -75,7 +75,7 @@ def _atomic_table(frame, path: Path) -> Path:
     return path
 
 
-def _write_csv(frame, path: Path, rows: int = 8192) -> bool:
+def _write_csv(frame, path: Path, rows: int = 2048) -> bool:
     """The text of ``frame.to_csv(path, index=False)``, written ``rows`` rows at a time; False (nothing written)
     for a frame this does not cover (NaN, text or other column types, names that need quoting).
 
