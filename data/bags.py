@@ -24,6 +24,10 @@ can (``fr3_joint*`` is the FR3, ``panda_joint*`` or franka_ros2's ``fer_joint*``
 Panda) or from ``robot``/``urdf``; names are kept (``meta.extra["joint_names"]``),
 never renamed.
 
+MCAP storage is read by whole topics (`data.mcap_columns.scan_mcap`, chunk by chunk, no object per
+message) where every message of a topic has one layout; other storage and other bags go through
+rosbags message by message, with the same samples, labels and errors.
+
 franka_msgs definitions are registered from the field lists of franka_ros2 (v2.5.0)
 and franka_ros for bags that do not embed their own; definitions a bag carries
 always win.

@@ -13,7 +13,9 @@ names:
 
 Labels live on their own topic so that re-labelling never touches sensor data.
 The `RecordingMeta` goes into an MCAP metadata record named ``contactbench``.
-Reading decodes with rosbags (numpy out) from the schemas embedded in the file.
+Reading decodes from the schemas embedded in the file. Writing and reading take whole topics at once
+(`data.mcap_columns`: the bytes mcap's Writer writes, the arrays rosbags decodes, with no object per
+message); whatever that does not cover goes through rosbags and mcap message by message.
 """
 
 from __future__ import annotations
