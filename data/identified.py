@@ -8,9 +8,14 @@ model-based detector and the simulator can run on it (``dynamics=FILE``).
 
 File format (JSON, ``format = "contactbench-dynamics"``): the fields of `IdentifiedDynamics` as
 plain lists, with a SHA-256 of them (``sha256``), checked on load as the kept fitted detectors'
-(`contactbench.compare.models`). Loading also checks shapes, finite values and physical
-feasibility (positive mass, positive-definite rotational inertia about the CoM satisfying the
-triangle inequality); any problem is one `DynamicsFileError` naming the file.
+(`contactbench.compare.models`). A file is user input: loading checks it field by field, since
+a file edited with its digest recomputed passes the SHA-256 (size, known fields, types: real
+numbers, not strings or booleans; shapes against the robot's joint count; finite values) and
+holds it to physical ranges: each body a positive mass up to `MAX_BODY_MASS`, its CoM within
+`MAX_COM` of the joint, a positive-definite rotational inertia about the CoM satisfying the
+triangle inequality (`body_problem`); each joint's friction opposing motion, growing with speed
+and within the robot's torque limit over its velocity range (`friction_problem`). Any problem is
+one `DynamicsFileError` naming the file and the field.
 
 Dynamic parameters per body follow Pinocchio's ``Inertia.toDynamicParameters``: in the joint's
 frame, ``[m, m c_x, m c_y, m c_z, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz]`` (kg, kg m, kg m^2; the
@@ -30,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from contactbench.data.errors import ContactbenchError
+from contactbench.data.params import MAX_PAYLOAD_KG
 
 FORMAT = "contactbench-dynamics"
 VERSION = 1
@@ -38,6 +44,22 @@ COULOMB_SLOPE = 100.0
 #: Smallest principal inertia about the CoM (kg m^2) and mass (kg) a feasible body may have.
 MIN_INERTIA = 1e-7
 MIN_MASS = 1e-4
+#: Bounds a file's bodies are held to: mass (kg), CoM distance from the joint frame (m), principal moment
+#: about the CoM (kg m^2); far above any arm link (a Panda link weighs under 5 kg, within 0.4 m of its joint).
+MAX_BODY_MASS = 100.0
+MAX_COM = 1.0
+MAX_BODY_INERTIA = 100.0
+#: Steepest friction sigmoid, s/rad (the Coulomb term's is `COULOMB_SLOPE`; Gaz et al.'s fits reach 190).
+MAX_SLOPE = 1000.0
+#: Limits used where the robot table gives none: rad/s and Nm.
+DEFAULT_VELOCITY_LIMIT = 10.0
+MAX_TORQUE = 1000.0
+MAX_FILE_BYTES = 16 * 2**20
+MAX_SOURCES = 10_000
+MAX_NAME = 1000
+FRICTION_KINDS = ("gaz", "coulomb-viscous")
+FIELDS = {"format", "version", "robot", "hand", "inertias", "friction", "payload", "sources", "validation"}
+FRICTION_FIELDS = {"p1", "p2", "p3", "offset", "viscous", "kinds"}
 
 
 class DynamicsFileError(ContactbenchError, ValueError):
@@ -189,10 +211,13 @@ class IdentifiedDynamics:
         """Read and check a file; any problem is one `DynamicsFileError` naming it."""
         path = Path(path)
         try:
-            stat = path.stat()
+            with open(path, "rb") as handle:
+                raw = handle.read(MAX_FILE_BYTES + 1)
         except OSError as exc:
             raise DynamicsFileError(f"{path}: cannot read the dynamics file ({exc.strerror or exc})") from None
-        return _load(str(path), stat.st_mtime_ns, stat.st_size)
+        if len(raw) > MAX_FILE_BYTES:
+            raise DynamicsFileError(f"{path}: larger than {MAX_FILE_BYTES // 2**20} MiB, not a dynamics file")
+        return _load(str(path), raw)
 
 
 def _plain(value: Any) -> Any:
@@ -213,55 +238,163 @@ def _digest(content: dict[str, Any]) -> str:
     return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()
 
 
-def _array(content: dict, key: str, shape: tuple[int, ...], path: str) -> np.ndarray:
+def _numbers(value: Any, shape: tuple[int, ...], where: str) -> np.ndarray:
+    """A JSON value as a float array of exactly ``shape``: nested lists of real numbers (not booleans or strings)."""
+    def walk(item: Any, depth: int) -> None:
+        if depth == len(shape):
+            if isinstance(item, bool) or not isinstance(item, (int, float)):
+                raise DynamicsFileError(f"{where} holds {type(item).__name__} values, expected numbers")
+            return
+        if not isinstance(item, list) or len(item) != shape[depth]:
+            got = f"a list of {len(item)}" if isinstance(item, list) else type(item).__name__
+            raise DynamicsFileError(f"{where} has the wrong shape ({got} at depth {depth}), expected {shape}")
+        for inner in item:
+            walk(inner, depth + 1)
+
+    walk(value, 0)
     try:
-        array = np.asarray(content[key], dtype=np.float64)
-    except (KeyError, TypeError, ValueError):
-        raise DynamicsFileError(f"{path}: {key} is missing or not numbers") from None
-    if array.shape != shape:
-        raise DynamicsFileError(f"{path}: {key} has shape {array.shape}, expected {shape}")
+        array = np.array(value, dtype=np.float64)
+    except OverflowError:
+        raise DynamicsFileError(f"{where} holds a number too large for a float") from None
     if not np.all(np.isfinite(array)):
-        raise DynamicsFileError(f"{path}: {key} holds non-finite values")
+        raise DynamicsFileError(f"{where} holds non-finite values")
     return array
 
 
-@lru_cache(maxsize=16)
-def _load(path: str, mtime_ns: int, size: int) -> IdentifiedDynamics:
+def _limits(robot: str) -> tuple[np.ndarray, np.ndarray]:
+    """Per-joint velocity (rad/s) and torque (Nm) limits of a robot of the table (defaults where it gives none)."""
     from contactbench.data.robots import ROBOTS
 
+    spec = ROBOTS[robot]
+    n = spec.n_joints
+    velocity = np.asarray(spec.velocity_limit or (DEFAULT_VELOCITY_LIMIT,) * n, dtype=np.float64)
+    torque = np.asarray(spec.torque_limit or (MAX_TORQUE,) * n, dtype=np.float64)
+    return velocity, torque
+
+
+def friction_problem(law: FrictionLaw, velocity_limit: np.ndarray, torque_limit: np.ndarray) -> str | None:
+    """Why a friction law is not physical for a robot's joints, or None.
+
+    Friction opposes motion and grows with speed (``p1 >= 0``, ``0 < p2 <= MAX_SLOPE``, ``viscous >= 0``),
+    its sigmoid is centred within the velocity range (``|p3| <= velocity limit``) and over that range it
+    stays within the joint's torque limit (the law is monotonic, so its ends bound it).
+    """
+    for j in range(len(law.p1)):
+        if not law.p1[j] >= 0.0:
+            return f"joint {j + 1}: p1 {law.p1[j]:.3g} Nm is negative (friction would push along the motion)"
+        if not 0.0 < law.p2[j] <= MAX_SLOPE:
+            return f"joint {j + 1}: p2 {law.p2[j]:.3g} s/rad is outside (0, {MAX_SLOPE:g}]"
+        if not law.viscous[j] >= 0.0:
+            return f"joint {j + 1}: viscous {law.viscous[j]:.3g} Nm s/rad is negative"
+        if not abs(law.p3[j]) <= velocity_limit[j]:
+            return f"joint {j + 1}: p3 {law.p3[j]:.3g} rad/s is beyond the velocity limit {velocity_limit[j]:g}"
+    ends = np.abs(law(np.vstack([-velocity_limit, velocity_limit])))
+    worst = np.max(ends, axis=0)
+    for j in np.flatnonzero(~(worst <= torque_limit)):
+        return (f"joint {j + 1}: friction reaches {worst[j]:.3g} Nm within the velocity limit, beyond the torque "
+                f"limit {torque_limit[j]:g} Nm")
+    return None
+
+
+def body_problem(parameters: np.ndarray) -> str | None:
+    """`feasibility_problem` with the bounds a file is held to: mass up to `MAX_BODY_MASS`, CoM within
+    `MAX_COM` m of the joint, principal moments about the CoM up to `MAX_BODY_INERTIA`."""
+    problem = feasibility_problem(parameters, com_bound=MAX_COM)
+    if problem:
+        return problem
+    if not parameters[0] <= MAX_BODY_MASS:
+        return f"mass {parameters[0]:.3g} kg is beyond {MAX_BODY_MASS:g} kg"
+    largest = float(np.linalg.eigvalsh(rotational_inertia_at_com(parameters))[-1])
+    if not largest <= MAX_BODY_INERTIA:
+        return f"principal moment {largest:.3g} kg m^2 is beyond {MAX_BODY_INERTIA:g} kg m^2"
+    return None
+
+
+def _strings(value: Any, where: str) -> tuple[str, ...]:
+    if not isinstance(value, list) or len(value) > MAX_SOURCES or not all(
+            isinstance(s, str) and len(s) <= MAX_NAME for s in value):
+        raise DynamicsFileError(f"{where} must be a list of at most {MAX_SOURCES} names of at most {MAX_NAME} "
+                                "characters")
+    return tuple(value)
+
+
+def _payload(value: Any, path: str) -> dict[str, Any]:
+    if not isinstance(value, dict) or not set(value) <= {"kg", "com_m"}:
+        raise DynamicsFileError(f"{path}: payload must be an object with kg and com_m")
+    out: dict[str, Any] = {}
+    if "kg" in value:
+        kg = _numbers(value["kg"], (), f"{path}: payload kg")
+        if not abs(kg) <= MAX_PAYLOAD_KG:
+            raise DynamicsFileError(f"{path}: payload kg {float(kg):.3g} is beyond {MAX_PAYLOAD_KG:g} kg")
+        out["kg"] = float(kg)
+    if value.get("com_m") is not None:
+        out["com_m"] = _numbers(value["com_m"], (3,), f"{path}: payload com_m").tolist()
+    elif "com_m" in value:
+        out["com_m"] = None
+    return out
+
+
+def _read_content(path: str, raw: bytes) -> dict[str, Any]:
+    """A file's JSON object, its format, version and SHA-256 checked."""
     try:
-        content = json.loads(Path(path).read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        content = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError, ValueError) as exc:
         raise DynamicsFileError(f"{path}: not a readable dynamics file ({type(exc).__name__})") from None
     if not isinstance(content, dict) or content.get("format") != FORMAT:
         raise DynamicsFileError(f"{path}: not a contactbench dynamics file (compare identify writes them)")
-    if content.get("version") != VERSION:
-        raise DynamicsFileError(f"{path}: dynamics file version {content.get('version')!r}, this reads {VERSION}")
+    version = content.get("version")
+    if isinstance(version, bool) or version != VERSION:
+        raise DynamicsFileError(f"{path}: dynamics file version {version!r:.40}, this reads {VERSION}")
     stated = content.pop("sha256", None)
-    if stated != _digest(content):
+    try:
+        digest = _digest(content)
+    except (ValueError, RecursionError):
+        digest = None
+    if not isinstance(stated, str) or stated != digest:
         raise DynamicsFileError(f"{path}: the parameters do not match their SHA-256 (damaged or edited)")
+    unknown = set(content) - FIELDS
+    if unknown:
+        raise DynamicsFileError(f"{path}: unknown fields {sorted(unknown)!r:.80}")
+    return content
+
+
+@lru_cache(maxsize=16)
+def _load(path: str, raw: bytes) -> IdentifiedDynamics:
+    """The checked dynamics of a file's bytes, cached on them (an edit in place is never served stale)."""
+    from contactbench.data.robots import ROBOTS
+
+    content = _read_content(path, raw)
     robot = content.get("robot")
-    if robot not in ROBOTS:
-        raise DynamicsFileError(f"{path}: robot {robot!r} is not in the robot table")
+    if not isinstance(robot, str) or robot not in ROBOTS:
+        raise DynamicsFileError(f"{path}: robot {robot!r:.40} is not in the robot table")
+    hand = content.get("hand")
+    if not isinstance(hand, bool):
+        raise DynamicsFileError(f"{path}: hand must be true or false")
     n = ROBOTS[robot].n_joints
-    inertias = _array(content, "inertias", (n, 10), path)
-    friction_content = content.get("friction")
-    if not isinstance(friction_content, dict):
-        raise DynamicsFileError(f"{path}: friction is missing")
-    arrays = {key: _array(friction_content, key, (n,), path + " friction")
-              for key in ("p1", "p2", "p3", "offset", "viscous")}
-    if np.any(arrays["p2"] < 0):
-        raise DynamicsFileError(f"{path}: friction p2 must be >= 0")
+    inertias = _numbers(content.get("inertias"), (n, 10), f"{path}: inertias")
     for body, parameters in enumerate(inertias, start=1):
-        problem = feasibility_problem(parameters)
+        problem = body_problem(parameters)
         if problem:
             raise DynamicsFileError(f"{path}: body {body} is not physical: {problem}")
-    kinds = friction_content.get("kinds", [])
+    friction_content = content.get("friction")
+    if not isinstance(friction_content, dict) or not set(friction_content) <= FRICTION_FIELDS:
+        raise DynamicsFileError(f"{path}: friction must be an object of {', '.join(sorted(FRICTION_FIELDS))}")
+    arrays = {key: _numbers(friction_content.get(key), (n,), f"{path}: friction {key}")
+              for key in ("p1", "p2", "p3", "offset", "viscous")}
+    kinds = _strings(friction_content.get("kinds", []), f"{path}: friction kinds")
+    if kinds and (len(kinds) != n or not set(kinds) <= set(FRICTION_KINDS)):
+        raise DynamicsFileError(f"{path}: friction kinds must name {n} laws of {', '.join(FRICTION_KINDS)}")
+    friction = FrictionLaw(**arrays, kinds=kinds)
+    problem = friction_problem(friction, *_limits(robot))
+    if problem:
+        raise DynamicsFileError(f"{path}: friction is not physical: {problem}")
+    validation = content.get("validation", {})
+    if not isinstance(validation, dict):
+        raise DynamicsFileError(f"{path}: validation must be an object")
     return IdentifiedDynamics(
-        robot=robot, hand=bool(content.get("hand")), inertias=inertias,
-        friction=FrictionLaw(**arrays, kinds=tuple(str(k) for k in kinds)),
-        payload=dict(content.get("payload") or {}), sources=tuple(str(s) for s in content.get("sources", [])),
-        validation=dict(content.get("validation") or {}),
+        robot=robot, hand=hand, inertias=inertias, friction=friction,
+        payload=_payload(content.get("payload", {}), path),
+        sources=_strings(content.get("sources", []), f"{path}: sources"), validation=validation,
     )
 
 

@@ -180,8 +180,11 @@ def _coulomb_basis(dq: np.ndarray) -> np.ndarray:
 
 
 def fit_coulomb_viscous(dq: np.ndarray, residual: np.ndarray) -> np.ndarray:
-    """Least-squares (f_c, f_v, f_o) of ``f_c tanh(dq / 0.02) + f_v dq + f_o`` for one joint."""
-    return np.linalg.lstsq(_coulomb_basis(dq), residual, rcond=None)[0]
+    """Least-squares (f_c, f_v, f_o) of ``f_c tanh(dq / 0.02) + f_v dq + f_o`` for one joint, with
+    ``f_c, f_v >= 0`` (friction opposes motion; an unconstrained fit can take a negative slope from noise)."""
+    from scipy.optimize import lsq_linear
+
+    return lsq_linear(_coulomb_basis(dq), residual, bounds=([0.0, 0.0, -np.inf], [np.inf, np.inf, np.inf])).x
 
 
 def fit_gaz(dq: np.ndarray, residual: np.ndarray, start: tuple[float, float, float] | None = None) -> np.ndarray:

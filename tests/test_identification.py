@@ -171,3 +171,161 @@ def test_compare_identify_on_a_slice_of_the_gaz_log(free_motion, real_trials, tm
     from contactbench.compare.models import load_model
 
     assert load_model(tmp_path / "m.json")[1].dynamics == str(out)
+
+
+# ------------------------------------------------------------- hostile files
+def _resealed(content: dict) -> str:
+    """A file's JSON with its SHA-256 recomputed (an edit the digest cannot catch)."""
+    body = {k: v for k, v in content.items() if k != "sha256"}
+    return json.dumps({**body, "sha256": _digest(body)})
+
+
+def _set(content: dict, path: tuple, value) -> dict:
+    import copy
+
+    content = copy.deepcopy(content)
+    parent = content
+    for key in path[:-1]:
+        parent = parent[key]
+    parent[path[-1]] = value
+    return content
+
+
+@pytest.fixture(scope="module")
+def kept_file(identified, tmp_path_factory):
+    _, result = identified
+    path = result.dynamics.save(tmp_path_factory.mktemp("kept-dynamics") / "panda.json")
+    return json.loads(path.read_text())
+
+
+@pytest.mark.parametrize("path, value, match", [
+    (("hand",), "yes", "hand must be true or false"),
+    (("robot",), ["panda"], "not in the robot table"),
+    (("version",), True, "version"),
+    (("inertias", 2, 0), "1.5", "expected numbers"),
+    (("inertias", 2, 0), True, "expected numbers"),
+    (("inertias", 2, 0), 10**400, "too large"),
+    (("inertias", 0, 0), 500.0, "beyond 100 kg"),
+    (("inertias", 6), [1.0, 3.0, 0, 0, 10, 0, 10, 0, 0, 10], "CoM"),
+    (("inertias", 3, 4), -5.0, "not physical"),
+    (("friction", "viscous", 1), -0.2, "viscous .* negative"),
+    (("friction", "p1", 0), -1.0, "p1 .* negative"),
+    (("friction", "p2", 3), 0.0, "p2"),
+    (("friction", "p3", 3), 9.0, "velocity limit"),
+    (("friction", "offset", 5), 40.0, "torque limit 12 Nm"),
+    (("friction", "kinds"), ["gaz"], "friction kinds"),
+    (("friction", "kinds"), 3, "friction kinds"),
+    (("friction", "extra"), 1, "friction must be an object"),
+    (("sources",), "synthetic-0", "sources"),
+    (("payload",), "heavy", "payload"),
+    (("payload", "kg"), 1e9, "payload kg"),
+    (("validation",), [1, 2], "validation must be an object"),
+    (("tool",), "x", "unknown fields"),
+])
+def test_a_resealed_file_is_checked_field_by_field(kept_file, tmp_path, path, value, match):
+    """Edits with a recomputed SHA-256: each refused with one line naming the file and the field."""
+    target = tmp_path / "edited.json"
+    target.write_text(_resealed(_set(kept_file, path, value)))
+    with pytest.raises(DynamicsFileError, match=match) as raised:
+        IdentifiedDynamics.load(target)
+    assert str(target) in str(raised.value) and "\n" not in str(raised.value)
+
+
+def test_deep_or_huge_json_is_one_clean_error(tmp_path):
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(DynamicsFileError, match="not a readable dynamics file"):
+        IdentifiedDynamics.load(deep)
+
+
+def _hostile_values():
+    from hypothesis import strategies as st
+
+    return st.one_of(
+        st.sampled_from([None, True, False, 0, -1, 1, 7, 2**63, 10**30, 0.0, -0.0, 1e-300, 1e308, -1e308,
+                         "", "a", "1.0", [], {}, [1, 2], [[1]], {"p1": [1]}]),
+        st.integers(-2**70, 2**70), st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=6),
+        st.lists(st.floats(-1e3, 1e3), max_size=11))
+
+
+def _paths(value, prefix=()):
+    if isinstance(value, dict):
+        for key, inner in value.items():
+            yield (*prefix, key)
+            yield from _paths(inner, (*prefix, key))
+    elif isinstance(value, list):
+        for index, inner in enumerate(value):
+            yield (*prefix, index)
+            yield from _paths(inner, (*prefix, index))
+
+
+def _physical(loaded: IdentifiedDynamics, panda: RobotModel) -> None:
+    """What an accepted file must give, checked independently of the loader's own checks."""
+    from contactbench.data.robots import ROBOTS
+
+    spec = ROBOTS[loaded.robot]
+    assert loaded.inertias.shape == (spec.n_joints, 10) and np.all(np.isfinite(loaded.inertias))
+    for body in loaded.inertias:
+        mass, com = body[0], body[1:4] / body[0]
+        assert 0 < mass <= 100 and np.linalg.norm(com) <= 1.0
+        ixx, ixy, iyy, ixz, iyz, izz = body[4:]
+        about_com = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]) - mass * (
+            com @ com * np.eye(3) - np.outer(com, com))
+        moments = np.linalg.eigvalsh(about_com)
+        assert moments[0] > 0 and moments[2] <= moments[0] + moments[1] + 1e-9
+    speeds = np.linspace(-1.0, 1.0, 41)[:, None] * np.asarray(spec.velocity_limit)
+    torque = loaded.friction(speeds)
+    assert np.all(np.isfinite(torque)) and np.all(np.abs(torque) <= np.asarray(spec.torque_limit) + 1e-9)
+    assert np.all(np.diff(torque, axis=0) >= -1e-12)  # friction grows with speed
+    model = panda.with_dynamics(loaded)
+    rng = np.random.default_rng(0)
+    tau = model.inverse_dynamics(POSE1, rng.normal(0, 1, 7), rng.normal(0, 3, 7)) + model.friction_torque(
+        rng.normal(0, 1, (1, 7)))
+    assert np.all(np.isfinite(tau))
+
+
+def test_property_any_resealed_edit_is_refused_cleanly_or_physical(kept_file, tmp_path_factory, panda):
+    """Hypothesis: one value of a valid file replaced by a hostile one (or deleted, or a list shortened or grown),
+    the SHA-256 recomputed: loading either refuses with one line naming the file, or gives dynamics that are
+    physical and run."""
+    import copy
+
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+
+    folder = tmp_path_factory.mktemp("dynamics-fuzz")
+    paths = list(_paths(kept_file))
+    outcomes = {"refused": 0, "accepted": 0}
+
+    @settings(max_examples=150, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+    @given(path=st.sampled_from(paths), action=st.sampled_from(["replace", "replace", "delete", "shorten", "grow",
+                                                                "scale"]),
+           value=_hostile_values(), factor=st.floats(-1e3, 1e3))
+    def check(path, action, value, factor):
+        content = copy.deepcopy(kept_file)
+        parent = content
+        for key in path[:-1]:
+            parent = parent[key]
+        key = path[-1]
+        current = parent[key]
+        if action == "delete" and isinstance(parent, dict):
+            del parent[key]
+        elif action in ("shorten", "grow") and isinstance(current, list) and current:
+            parent[key] = current[:-1] if action == "shorten" else [*current, current[-1]]
+        elif action == "scale" and isinstance(current, float):
+            parent[key] = current * factor
+        else:
+            parent[key] = value
+        target = folder / "edited.json"
+        target.write_text(_resealed(content))
+        try:
+            loaded = IdentifiedDynamics.load(target)
+        except DynamicsFileError as exc:
+            assert "\n" not in str(exc) and str(target) in str(exc), str(exc)
+            outcomes["refused"] += 1
+            return
+        _physical(loaded, panda)
+        outcomes["accepted"] += 1
+
+    check()
+    assert outcomes["refused"] > 0 and outcomes["accepted"] > 0, outcomes
