@@ -47,6 +47,8 @@ STATIC = SHARED / "tactileGestureDetection_configuration1" / "labeled_data"
 TRAIN, TEST = ("a4", "b6", "c2", "d3", "f2"), ("a5", "b8", "c3", "c12", "f3")
 DETECTORS = ("momentum", "momentum-velocity", "momentum-band", "sliding-mode", "kalman")
 ROWS = ("nominal", "friction-only", "identified")
+#: The simulator's part fits on every sample of poses 1-3 (pose 4 is the unseen validation), subsampled to 12,000.
+SIM_VALIDATE, SIM_SAMPLES = 0.0, 12_000
 
 
 def _fmt(values) -> str:
@@ -99,7 +101,7 @@ def sim_part(out: Path | None = None) -> dict:
     fit = [r for r in recordings if r.meta.pose != "4"]
     unseen = [r for r in recordings if r.meta.pose == "4"]
     started = time.perf_counter()
-    result = identify(fit, validate=0.3, nominal=nominal)
+    result = identify(fit, validate=SIM_VALIDATE, max_samples=SIM_SAMPLES, nominal=nominal)
     wall = time.perf_counter() - started
     model = nominal.with_dynamics(result.dynamics)
     if out is not None:
@@ -123,6 +125,25 @@ def sim_part(out: Path | None = None) -> dict:
     perturbation = np.abs(beta_nominal - beta_true)
     error = np.abs(beta_id - beta_true)
     relevant = perturbation > 1e-3 * np.max(perturbation)
+    # identifiable, decided before looking at the truth: the fit's standard error (coloured, per-joint residual)
+    # under a sixth of the perturbation the plant's spreads give that base parameter (RMS over 50 draws), so
+    # that two standard errors fit within a third of it
+    config = spec.config
+    draws = np.array([B @ link_parameters(nominal.perturbed(
+        np.random.default_rng([1000, i]), mass=config.mass_spread, com=config.com_spread,
+        inertia=config.inertia_spread, friction=config.friction_spread)).reshape(-1) for i in range(50)])
+    expected = np.sqrt(np.mean((draws - beta_nominal) ** 2, axis=0))
+    standard_error = np.array(result.figures["base_standard_errors"])
+    identifiable = relevant & (standard_error < expected / 6.0)
+    beta_ls = np.array(result.figures["base_parameters"])
+    error_ls = np.abs(beta_ls - beta_true)
+
+    def recovery(err: np.ndarray, chosen: np.ndarray) -> dict:
+        ratio = err[chosen] / perturbation[chosen]
+        return {"count": int(chosen.sum()), "median_error_over_perturbation": float(np.median(ratio)),
+                "share_under_a_third": float(np.mean(ratio < 1.0 / 3.0)),
+                "rms_error_over_rms_perturbation": float(np.sqrt(np.mean(err[chosen] ** 2)
+                                                                 / np.mean(perturbation[chosen] ** 2)))}
     com = lambda p: p[:, 1:4] / p[:, :1]  # noqa: E731
     groups = {
         "mass, relative": (np.abs(id_p[:, 0] / true_p[:, 0] - 1), np.abs(nominal_p[:, 0] / true_p[:, 0] - 1)),
@@ -143,7 +164,10 @@ def sim_part(out: Path | None = None) -> dict:
         "validation_rms_nm": result.table, "unseen_rms_nm": unseen_rms, "figures": result.figures,
         "base": {"rank": structure.rank, "perturbed_base_parameters": int(relevant.sum()),
                  "median_error_over_perturbation": float(np.median(error[relevant] / perturbation[relevant])),
-                 "share_under_a_third": float(np.mean(error[relevant] < perturbation[relevant] / 3))},
+                 "share_under_a_third": float(np.mean(error[relevant] < perturbation[relevant] / 3)),
+                 "identifiable": {"feasible": recovery(error, identifiable), "least_squares": recovery(error_ls,
+                                                                                                        identifiable)},
+                 "all": {"feasible": recovery(error, relevant), "least_squares": recovery(error_ls, relevant)}},
         "groups": {name: {"identified": a.tolist(), "nominal": b.tolist()} for name, (a, b) in groups.items()},
         "friction_curve_rms_nm": friction_error,
     }
@@ -180,7 +204,14 @@ def detection_part(out: Path, *, motion_names=("momentum-velocity",)) -> dict:
             fitted = detector.clone().fit(train)
             decisions = fitted.process(held_back)
             counts = contact_metrics(free, decisions.contact, held_back.t)
+            # why a static-tuned threshold fires while moving: its size against the residual's on the held-back part
+            raw = fitted.estimate(held_back)
+            start, stop = fitted.bias_slices(held_back.t)
+            residual_rms = np.sqrt(np.mean((raw - raw[start:stop].mean(axis=0)) ** 2, axis=0))
+            thresholds = getattr(fitted.rule_, "thresholds_", None)
             row = {"detector": name, "model": label, "trained_on": trained_on, "threshold_scale": tuned.chosen.scale,
+                   "threshold_nm": None if thresholds is None else (tuned.chosen.scale * thresholds).tolist(),
+                   "heldback_residual_rms_nm": residual_rms.tolist(),
                    "gaz_heldback_false_alarms_per_min": counts.false_alarms_per_min,
                    "gaz_heldback_on_pct": 100.0 * float(decisions.contact.mean()),
                    "static_dfr_pct": summary.get("dfr_pct"), "static_far_pct": summary.get("far_pct"),
@@ -252,10 +283,18 @@ def write_report(out: Path, results: dict) -> None:
         for row, values in sim["unseen_rms_nm"].items():
             lines.append(f"| {row} | {_fmt(values)} |")
         b = sim["base"]
-        lines += ["", f"Base parameters: of the {b['perturbed_base_parameters']} the plant perturbs, "
-                  "the median recovery "
-                  f"error is {b['median_error_over_perturbation']:.2f} of the perturbation; "
-                  f"{100 * b['share_under_a_third']:.0f} % are under a third of it.", "",
+        lines += ["", f"Base parameters ({b['rank']}): recovery error |beta - beta_plant| over the plant's "
+                  "perturbation |beta_nominal - beta_plant|. Identifiable: the fit's standard error (per-joint, "
+                  "coloured residual) under a sixth of the perturbation the plant's spreads give that parameter "
+                  "(decided without the truth).", "",
+                  "| base parameters | count | estimate | median error / perturbation | share under a third "
+                  "| RMS error / RMS perturbation |", "|---|---|---|---|---|---|"]
+        for subset, title in (("identifiable", "identifiable"), ("all", "all perturbed")):
+            for estimate, name in (("feasible", "feasible links (the file)"), ("least_squares", "least squares")):
+                r = b[subset][estimate]
+                lines.append(f"| {title} | {r['count']} | {name} | {r['median_error_over_perturbation']:.2f} | "
+                             f"{100 * r['share_under_a_third']:.0f} % | {r['rms_error_over_rms_perturbation']:.2f} |")
+        lines += ["",
                   "Per link (identified / nominal, against the plant):", "",
                   "| group | " + " | ".join(f"link {j}" for j in range(1, 8)) + " |", "|---|" + "---|" * 7]
         for name, pair in sim["groups"].items():
@@ -290,7 +329,58 @@ def write_report(out: Path, results: dict) -> None:
                          f"{st['far_pct']:.2f} | {st['false_alarms_per_min']:.1f} | {mv['dfr_pct']:.2f} | "
                          f"{mv['far_pct']:.2f} | {mv['false_alarms_per_min']:.1f} |")
         lines.append("")
+    lines += targets(results)
     (out / "report.md").write_text("\n".join(lines) + "\n")
+
+
+def targets(results: dict) -> list[str]:
+    """The issue's targets against the figures, each stated met or missed with the numbers."""
+    lines = ["## Targets", ""]
+
+    def verdict(ok: bool) -> str:
+        return "**met**" if ok else "**missed**"
+
+    def nm(values) -> str:
+        return ", ".join(f"{v:.2f}" for v in values)
+
+    if "real" in results:
+        table, f = results["real"]["table"], results["real"]["figures"]
+        ratio = np.array(table["nominal"]) / np.array(table["identified"])
+        lines.append(f"- Gaz held-back torque RMS at least 2x lower than nominal on every joint: "
+                     f"{verdict(bool(np.all(ratio >= 2)))} (ratios {nm(ratio)}). The least-squares fit of the base "
+                     f"parameters and friction on the fitting part itself leaves {nm(f['base_fit_rms_nm'])} Nm; half "
+                     f"the nominal held-back error is {nm(np.array(table['nominal']) / 2)} Nm.")
+    if "detection" in results:
+        rows = {(r["detector"], r["model"], r["trained_on"]): r for r in results["detection"]["rows"]}
+        nominal = rows.get(("momentum", "nominal", "static"))
+        identified = rows.get(("momentum", "identified", "static"))
+        if nominal and identified:
+            before, after = (r["gaz_heldback_false_alarms_per_min"] for r in (nominal, identified))
+            fewer = before / max(after, 1e-9)
+            lines.append(f"- Momentum false alarms per minute on the Gaz held-back part at its static-tuned threshold "
+                         f"at least 10x lower: {verdict(fewer >= 10)} ({before:.0f} -> {after:.0f}, {fewer:.1f}x). "
+                         f"Its static-tuned thresholds on identified dynamics {nm(identified['threshold_nm'] or [])} "
+                         "Nm; "
+                         f"the residual's RMS on the held-back part {nm(identified['heldback_residual_rms_nm'])} Nm.")
+            delta = identified["static_dfr_pct"] - nominal["static_dfr_pct"]
+            lines.append(f"- Momentum static-touch DFR unchanged within 0.2 points: {verdict(abs(delta) <= 0.2)} "
+                         f"({nominal['static_dfr_pct']:.2f} % -> {identified['static_dfr_pct']:.2f} %, static FAR "
+                         f"{nominal['static_far_pct']:.2f} % -> {identified['static_far_pct']:.2f} %).")
+            for (name, model, trained_on), row in rows.items():
+                if model != "identified" or trained_on == "static":
+                    continue
+                after = row["gaz_heldback_false_alarms_per_min"]
+                lines.append(f"- Motion-aware rule {name}, fitted and tuned on {trained_on}, on identified dynamics: "
+                             f"{after:.1f} false alarms per minute ({before / max(after, 1e-9):.0f}x fewer than "
+                             f"static-tuned momentum on the nominal model), static DFR {row['static_dfr_pct']:.2f} % "
+                             f"(nominal momentum {nominal['static_dfr_pct']:.2f} %).")
+    if "sim" in results:
+        b = results["sim"]["base"]["identifiable"]["feasible"]
+        lines.append(f"- Simulator: recovery error under a third of the perturbation for the identifiable base "
+                     f"parameters: {verdict(b['share_under_a_third'] == 1.0)} ({b['count']} identifiable, median "
+                     f"{b['median_error_over_perturbation']:.2f}, {100 * b['share_under_a_third']:.0f} % under a "
+                     f"third; RMS error {b['rms_error_over_rms_perturbation']:.2f} of the RMS perturbation).")
+    return lines + [""]
 
 
 def main() -> None:

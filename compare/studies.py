@@ -166,8 +166,10 @@ def _real_trials(settings: StudySettings):
 
 
 # ------------------------------------------------------------------ runs
-def _run(settings: StudySettings, study: str, part: str, protocol: str, data, progress=None):
-    """One harness run under ``<out>/<study>/<part>``; its results and folder."""
+def _run(settings: StudySettings, study: str, part: str, protocol: str, data, progress=None, *,
+         dynamics: str | None = None):
+    """One harness run under ``<out>/<study>/<part>``; its results and folder. With ``dynamics`` (an
+    identified-dynamics file) only the detectors that run on a robot model take part, on that file."""
     from contactbench.compare.harness import (
         RunConfig,
         cap_epochs,
@@ -182,9 +184,15 @@ def _run(settings: StudySettings, study: str, part: str, protocol: str, data, pr
     folds = spec.folds_for(data)
     names = expand_detectors(list(settings.detectors), spec,
                              gesture_labels=training_has_gestures(data, folds))
+    params: dict[str, dict[str, Any]] = {}
+    if dynamics is not None:
+        from contactbench.compare.identify import run_dynamics_params
+
+        params = run_dynamics_params(names, Path(dynamics))
+        names = [name for name in names if name in params]
     out = Path(settings.out) / study / part
     config = RunConfig(detectors=names, protocol=protocol, data=str(data.root), out=str(out), seed=settings.seed,
-                       jobs=settings.jobs, params=cap_epochs(names, {}, settings.max_epochs))
+                       jobs=settings.jobs, params=cap_epochs(names, params, settings.max_epochs))
     run(config, progress=None if progress is None else (lambda items, total: progress(items, total, "jobs")))
     return load_results(out)[1], out
 
@@ -248,25 +256,37 @@ def _answer(sentences: Sequence[str]) -> str:
 
 # ------------------------------------------------------------------ studies
 def study_motion(settings: StudySettings, progress=None) -> StudyResult:
-    """Static against moving test recordings; false alarms on the real free-motion log."""
+    """Static against moving test recordings, on the nominal and on identified dynamics; false alarms on
+    the real free-motion log."""
     from contactbench.compare.report import group_figures, motion_group
 
-    spec = _base_spec(settings, moving_recordings_per_gesture=1 if settings.size == "small" else 2)
+    sizes = _sizes(settings)
+    spec = _base_spec(settings, moving_recordings_per_gesture=1 if settings.size == "small" else 2,
+                      free_motion_recordings=max(1, sizes["free"]))
     data = _simulated(spec, settings, progress)
     results, folder = _run(settings, "motion", "motion", "motion", data, progress)
+    folders = [str(folder)]
+    dynamics = identify_training_side(settings, data)
+    if dynamics is not None and any(job.family == "model-based" for job in results):
+        identified, identified_folder = _run(settings, "motion", "motion-identified", "motion", data, progress,
+                                             dynamics=str(dynamics))
+        results = [*results, *(_renamed(job, IDENTIFIED) for job in identified)]
+        folders.append(str(identified_folder))
     rows, families = _rows(results), _families(results)
     groups = {name: group_figures(recordings, motion_group) for name, recordings in _by_detector(results).items()}
     keys = (
         ("dfr_pct", "DFR %"),
         ("far_pct", "FAR %"),
         ("dd_ms", "DD ms"),
+        ("false_alarms_per_min", "FA/min"),
         ("gesture_event_acc_pct", "gesture per touch %"),
     )
     table = _group_table(rows, families, groups, [(g, k, f"{t} {g}") for k, t in keys for g in ("static", "moving")])
     gaz = gaz_false_alarms(settings, data, results)
     sentences = []
+    nominal_rows = {name: row for name, row in rows.items() if not name.endswith(IDENTIFIED)}
     for school in SCHOOLS:
-        best = _best_of(rows, families, school, lambda n: -_value(groups[n].get("moving"), "dfr_pct"))
+        best = _best_of(nominal_rows, families, school, lambda n: -_value(groups[n].get("moving"), "dfr_pct"))
         if best is None:
             continue
         g = groups[best]
@@ -276,55 +296,136 @@ def study_motion(settings: StudySettings, progress=None) -> StudyResult:
             f"FAR from {_f(_value(g.get('static'), 'far_pct'))} "
             f"to {_f(_value(g.get('moving'), 'far_pct'))}"
         )
-    tables = [("Static against moving test recordings (trained on static + moving poses 1-3)", table)]
+        if school == "model-based" and best + IDENTIFIED in groups:
+            sentences.append(_identified_sentence(best, groups[best], groups[best + IDENTIFIED]))
+    tables = [("Static against moving test recordings (trained on static + moving poses 1-3; "
+               f"'{IDENTIFIED.strip()}': on dynamics identified from the training side's free motion)", table)]
     if gaz:
         tables.append(("False alarms on the real free-motion log (Gaz et al. 2019, no contact)", _table(
-            ["detector", "trained on", "false alarms / min", "on % of the time"],
-            [[r["detector"], r["trained_on"], r["false_alarms_per_min"], r["on_pct"]] for r in gaz])))
-        best = min((r for r in gaz if r["trained_on"] == "static"), key=lambda r: r["false_alarms_per_min"])
-        moving = next(r for r in gaz if r["detector"] == best["detector"] and r["trained_on"] == "static + moving")
+            ["detector", "trained on", "scored on", "false alarms / min", "on % of the time"],
+            [[r["detector"], r["trained_on"], r["scored_on"], r["false_alarms_per_min"], r["on_pct"]] for r in gaz])))
+        whole = [r for r in gaz if r["scored_on"] == WHOLE_LOG]
+        best = min((r for r in whole if r["trained_on"] == "static"), key=lambda r: r["false_alarms_per_min"])
+        moving = next(r for r in whole if r["detector"] == best["detector"] and r["trained_on"] == "static + moving")
         sentences.append(
             f"on the real free-motion log the best model-based detector fitted on static recordings only "
             f"({best['detector']}) raises {best['false_alarms_per_min']:.1f} false alarms per minute, "
             f"fitted on static + moving ones {moving['false_alarms_per_min']:.1f}")
-    return StudyResult("motion", _answer(sentences), tables, [str(folder)])
+        held = {(r["detector"], r["trained_on"]): r for r in gaz if r["scored_on"] == HELD_BACK}
+        pair = (held.get((best["detector"], "static")), held.get((best["detector"] + IDENTIFIED, "static")))
+        if pair[0] and pair[1]:
+            sentences.append(
+                f"on the log's held-back 30 % it raises {pair[0]['false_alarms_per_min']:.1f} on the nominal model "
+                f"and {pair[1]['false_alarms_per_min']:.1f} on the model identified from the first 70 %")
+    return StudyResult("motion", _answer(sentences), tables, folders)
+
+
+#: Suffix of a detector run on identified dynamics in the motion study's tables.
+IDENTIFIED = " + identified"
+WHOLE_LOG, HELD_BACK = "whole log", "held-back 30 %"
+
+
+def _renamed(job, suffix: str):
+    """A job result under another detector name (the motion study's identified rows)."""
+    import dataclasses
+
+    return dataclasses.replace(job, detector=job.detector + suffix)
+
+
+def _identified_sentence(name: str, nominal: dict, identified: dict) -> str:
+    def pair(key: str, unit: str = " %") -> str:
+        return (f"{_f(_value(nominal.get('moving'), key), unit)} -> "
+                f"{_f(_value(identified.get('moving'), key), unit)}")
+
+    return (f"on dynamics identified from the training side's free motion, {name}'s moving DFR goes "
+            f"{pair('dfr_pct')}, FAR {pair('far_pct')}, false alarms per minute {pair('false_alarms_per_min', '')}"
+            f" (static DFR {_f(_value(nominal.get('static'), 'dfr_pct'))} -> "
+            f"{_f(_value(identified.get('static'), 'dfr_pct'))})")
+
+
+def identify_training_side(settings: StudySettings, data) -> Path | None:
+    """Dynamics identified from the contact-free recordings with motion of the motion fold's training side,
+    kept as ``<out>/motion/dynamics-<sha>.json``; None when the training side has none."""
+    from contactbench.compare.protocols import load_protocol
+    from contactbench.observers.identification import IdentificationError, identify
+
+    [fold] = load_protocol("motion").folds_for(data)
+    free = [r for r in (data.load(name) for name in fold.train)
+            if (r.contact is None or not r.contact.any()) and float(np.max(np.abs(r.dq))) > 0.05]
+    if not free:
+        return None
+    try:
+        result = identify(free, validate=0.3, seed=settings.seed)
+    except IdentificationError:
+        return None
+    target = Path(settings.out) / "motion" / f"dynamics-{result.dynamics.sha256[:12]}.json"
+    if not target.is_file():
+        result.dynamics.save(target, force=True)
+    return target
 
 
 def gaz_false_alarms(settings: StudySettings, data, results) -> list[dict[str, Any]]:
     """False alarms per minute of each model-based detector of a motion run on the real Gaz log.
 
     Each is fitted with the run's tuned threshold scale, once on the fold's static training
-    recordings and once on all of them (static + moving); the log has no contact, so every
-    predicted contact run is a false alarm. Empty when the log is missing.
+    recordings and once on all of them (static + moving), and scored on the whole log; the
+    log has no contact, so every predicted contact run is a false alarm. When the run has
+    detectors on identified dynamics (the `IDENTIFIED` rows), the static fit is also scored on
+    the log's held-back last 30 %: on the nominal model, and on the model identified from the
+    log's first 70 % at the threshold scale of the run on identified dynamics. Empty when the
+    log is missing.
     """
     from contactbench.compare import registry
     from contactbench.compare.metrics import contact_metrics
     from contactbench.compare.report import motion_group
     from contactbench.compare.tuning import threshold_path
     from contactbench.data.importers import read_gaz_log
+    from contactbench.observers.identification import identify
 
     folder = Path(settings.realdata) / GAZ_LOG
     if not folder.is_dir():
         return []
     log = read_gaz_log(folder)
-    free = np.zeros(log.n_samples, np.int8)
-    rows = []
+    held_back = log.slice(int(round(log.n_samples * 0.7)), None)
+    gaz_dynamics = None
+    if any(job.detector.endswith(IDENTIFIED) for job in results):
+        identified = identify([log], validate=0.3, seed=settings.seed).dynamics
+        gaz_dynamics = Path(settings.out) / "motion" / f"gaz-dynamics-{identified.sha256[:12]}.json"
+        if not gaz_dynamics.is_file():
+            identified.save(gaz_dynamics, force=True)
+    rows: list[dict[str, Any]] = []
+
+    def score(label: str, params: dict, names: list[str], trained_on: str, recording, scored_on: str) -> bool:
+        fitted = registry.make(label.removesuffix(IDENTIFIED), **params).fit([data.load(n) for n in names])
+        try:
+            decisions = fitted.process(recording)
+        except ContactbenchError:  # needs a signal the log lacks (desired torques, the robot's tau_ext)
+            return False
+        counts = contact_metrics(np.zeros(recording.n_samples, np.int8), decisions.contact, recording.t)
+        rows.append({"detector": label, "trained_on": trained_on, "scored_on": scored_on,
+                     "false_alarms_per_min": counts.false_alarms_per_min,
+                     "on_pct": 100.0 * float(np.mean(decisions.contact))})
+        return True
+
     for job in results:
         if job.family != "model-based":
             continue
-        path = threshold_path(registry.make(job.detector, **job.params))
-        params = {**job.params, **({path: job.tuned_threshold_scale} if path and job.tuned_threshold_scale else {})}
+        base = job.detector.removesuffix(IDENTIFIED)
+        dynamics_keys = [k for k in job.params if k == "dynamics" or k.endswith("__dynamics")]
+        params = {k: v for k, v in job.params.items() if k not in dynamics_keys}
+        path = threshold_path(registry.make(base, **params))
+        params = {**params, **({path: job.tuned_threshold_scale} if path and job.tuned_threshold_scale else {})}
         static = [name for name in job.trained_on if motion_group(name) == "static"]
-        for trained_on, names in (("static", static), ("static + moving", list(job.trained_on))):
-            fitted = registry.make(job.detector, **params).fit([data.load(name) for name in names])
-            try:
-                decisions = fitted.process(log)
-            except ContactbenchError:  # needs a signal the log lacks (desired torques, the robot's tau_ext)
-                break
-            counts = contact_metrics(free, decisions.contact, log.t)
-            rows.append({"detector": job.detector, "trained_on": trained_on,
-                         "false_alarms_per_min": counts.false_alarms_per_min,
-                         "on_pct": 100.0 * float(np.mean(decisions.contact))})
+        if job.detector.endswith(IDENTIFIED):
+            if gaz_dynamics is not None and dynamics_keys:
+                score(job.detector, {**params, dynamics_keys[0]: str(gaz_dynamics)}, static, "static", held_back,
+                      HELD_BACK)
+            continue
+        if not score(base, params, static, "static", log, WHOLE_LOG):
+            continue
+        score(base, params, list(job.trained_on), "static + moving", log, WHOLE_LOG)
+        if gaz_dynamics is not None:
+            score(base, params, static, "static", held_back, HELD_BACK)
     return rows
 
 

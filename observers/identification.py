@@ -314,6 +314,34 @@ def feasible_parameters(nominal: np.ndarray, B: np.ndarray, beta: np.ndarray, me
 
 
 # ---------------------------------------------------------------- the fit
+def autocorrelation_time(x: np.ndarray, *, max_lag: int = 200) -> float:
+    """Integrated autocorrelation time of a series, samples: ``1 + 2 sum rho_k`` up to the first ``rho_k <= 0``."""
+    x = np.asarray(x, dtype=np.float64) - np.mean(x)
+    variance = float(np.dot(x, x))
+    if variance == 0.0:
+        return 1.0
+    total = 1.0
+    for lag in range(1, min(max_lag, len(x) - 1)):
+        rho = float(np.dot(x[:-lag], x[lag:])) / variance
+        if rho <= 0.0:
+            break
+        total += 2.0 * rho
+    return total
+
+
+def base_standard_errors(A: np.ndarray, rows: int, residual: np.ndarray, n: int) -> np.ndarray:
+    """Standard errors of a least-squares solution of ``A x = y`` (first ``rows`` rows the data, the rest a
+    ridge), with each joint's residual variance (rows are sample-major, ``n`` joints) inflated by its
+    autocorrelation time: the sandwich ``(A^T A)^-1 A_d^T S A_d (A^T A)^-1`` (Gautier's relative standard
+    deviations, for heteroscedastic, coloured residuals)."""
+    per_joint = residual.reshape(-1, n)
+    weights = np.array([np.mean(per_joint[:, j] ** 2) * autocorrelation_time(per_joint[:, j]) for j in range(n)])
+    data = A[:rows]
+    inverse = np.linalg.pinv(A.T @ A)
+    middle = data.T @ (data * np.tile(weights, rows // n)[:, None])
+    return np.sqrt(np.maximum(np.diag(inverse @ middle @ inverse), 0.0))
+
+
 @dataclass
 class Identification:
     """The outcome of `identify`: the model to keep, the friction-only fit and the figures."""
@@ -390,8 +418,11 @@ def identify(recordings: list[Recording], *, validate: float = 0.3, max_samples:
     A = np.vstack([np.hstack([W_b, F]) / column_scale,
                    math.sqrt(ridge * rows) * np.eye(structure.rank + 3 * n)[:structure.rank]])
     target = np.concatenate([y - W_b @ beta_nominal, np.zeros(structure.rank)])
-    solution = np.linalg.lstsq(A, target, rcond=None)[0] / column_scale
+    scaled = np.linalg.lstsq(A, target, rcond=None)[0]
+    solution = scaled / column_scale
     beta = beta_nominal + solution[:structure.rank]
+    errors = base_standard_errors(A, rows, target[:rows] - A[:rows] @ scaled, n)[:structure.rank]
+    errors = errors / column_scale[:structure.rank]
     condition = float(np.linalg.cond(W_b / np.maximum(np.linalg.norm(W_b, axis=0), 1e-12)))
 
     # feasible link parameters in the base regressor's metric
@@ -429,6 +460,8 @@ def identify(recordings: list[Recording], *, validate: float = 0.3, max_samples:
         "validation_rms_nm": table, "fit_rms_nm": fit_rms, "base_fit_rms_nm": _rms(base_fit - fit.tau, axis=0).tolist(),
         "friction_selection_rms_nm": selection, "friction_only_selection_rms_nm": selection_only,
         "validation_samples": int(sum(p.n_samples for p in validation_parts)),
+        "base_parameters": beta.tolist(), "base_standard_errors": errors.tolist(),
+        "base_relative_standard_errors_pct": (100.0 * errors / np.maximum(np.abs(beta), 1e-12)).tolist(),
         "cpu_s": time.process_time() - started,
     }
     identified = IdentifiedDynamics(
