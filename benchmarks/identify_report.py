@@ -226,19 +226,29 @@ SIM_DETECTORS = ("momentum", "momentum-velocity", "sliding-mode")
 
 def sim_detection_part(out: Path) -> dict:
     """The motion protocol (train static + moving poses 1-3, test pose 4 static and moving) on the built-in
-    dataset, nominal vs the model identified from the free motion of poses 1-3 (`sim_part`'s file)."""
+    dataset, nominal vs the model identified from the free motion of poses 1-3 (`sim_part`'s file) vs the
+    plant's own parameters."""
     from contactbench.compare import registry
     from contactbench.compare.evaluate import evaluate, summarize
     from contactbench.compare.protocols import load_protocol
     from contactbench.compare.tuning import threshold_path, tune
-    from contactbench.data.sim.builtin import default_dataset
+    from contactbench.data.identified import FrictionLaw
+    from contactbench.data.sim.builtin import DatasetSpec, _models, default_dataset
 
     dataset = default_dataset()
     [fold] = load_protocol("motion").folds_for(dataset)
     train, test = [dataset.load(n) for n in fold.train], [dataset.load(n) for n in fold.test]
+    # the plant's own parameters as a file: the floor any identification could reach (its unmodelled torque
+    # error and sensor noise remain)
+    _, plant = _models(DatasetSpec())
+    p1, p2, p3, offset = plant.friction_parameters
+    truth = IdentifiedDynamics("panda", True, link_parameters(plant), FrictionLaw(p1, p2, p3, offset, np.zeros(7)),
+                               sources=("simulator plant",))
+    truth_path = truth.save(out / "panda-sim-plant.json", force=True)
     rows = []
     for name in SIM_DETECTORS:
-        for label, dynamics in (("nominal", None), ("identified", str(out / "panda-sim.json"))):
+        for label, dynamics in (("nominal", None), ("identified", str(out / "panda-sim.json")),
+                                ("true plant", str(truth_path))):
             detector = registry.make(name, **({"dynamics": dynamics} if dynamics else {}))
             tuned = tune(name, detector, train, target_far=1.0)
             detector.set_params(**{threshold_path(detector): tuned.chosen.scale})
@@ -363,8 +373,10 @@ def targets(results: dict) -> list[str]:
                          "Nm; "
                          f"the residual's RMS on the held-back part {nm(identified['heldback_residual_rms_nm'])} Nm.")
             delta = identified["static_dfr_pct"] - nominal["static_dfr_pct"]
+            direction = "" if abs(delta) <= 0.2 else ("fewer" if delta < 0 else "more") + " missed touches, "
             lines.append(f"- Momentum static-touch DFR unchanged within 0.2 points: {verdict(abs(delta) <= 0.2)} "
-                         f"({nominal['static_dfr_pct']:.2f} % -> {identified['static_dfr_pct']:.2f} %, static FAR "
+                         f"({nominal['static_dfr_pct']:.2f} % -> {identified['static_dfr_pct']:.2f} %, {direction}"
+                         "static FAR "
                          f"{nominal['static_far_pct']:.2f} % -> {identified['static_far_pct']:.2f} %).")
             for (name, model, trained_on), row in rows.items():
                 if model != "identified" or trained_on == "static":

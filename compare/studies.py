@@ -9,7 +9,9 @@ answers its question from the figures. `write_index` links every study from one 
 
 - ``motion``: touches while the arm moves (built-in dataset, ``motion`` protocol): static
   against moving test recordings, and false alarms per minute on the real free-motion log
-  (Gaz et al. 2019) of the model-based detectors fitted on static only and on static + moving.
+  (Gaz et al. 2019) of the model-based detectors fitted on static only and on static + moving;
+  the model-based detectors also on dynamics identified from the training side's free motion
+  (and, on the log's held-back 30 %, on dynamics identified from its first 70 %).
 - ``poses``: trained on the 4 built-in poses, tested on seeded random poses (half near the
   built-in ones, half anywhere in the workspace), against the joint-space distance to the
   nearest training pose.
