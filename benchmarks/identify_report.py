@@ -49,6 +49,8 @@ DETECTORS = ("momentum", "momentum-velocity", "momentum-band", "sliding-mode", "
 ROWS = ("nominal", "friction-only", "identified")
 #: The simulator's part fits on every sample of poses 1-3 (pose 4 is the unseen validation), subsampled to 12,000.
 SIM_VALIDATE, SIM_SAMPLES = 0.0, 12_000
+#: Fit cut-offs compared on the simulator, Hz.
+CUTOFFS = (20.0, 10.0, 5.0)
 
 
 def _fmt(values) -> str:
@@ -159,7 +161,19 @@ def sim_part(out: Path | None = None) -> dict:
 
     friction_error = {name: np.sqrt(np.mean((law(rows[name]) - law(truth)) ** 2, axis=0)).tolist()
                       for name in ("nominal", "identified")}
+    # the filter's cut-off against the ground truth (the default's reason)
+    sweep = []
+    for cutoff in CUTOFFS:
+        other = identify(fit, validate=SIM_VALIDATE, max_samples=SIM_SAMPLES, nominal=nominal, cutoff=cutoff)
+        found = B @ other.dynamics.inertias.reshape(-1)
+        chosen = relevant & (np.array(other.figures["base_standard_errors"]) < expected / 6.0)
+        unseen_error = np.concatenate([predict(nominal.with_dynamics(other.dynamics), s) - s.tau for s in (
+            filtered_signals(r.t, r.q, r.dq, r.tau_J) for r in unseen)])
+        sweep.append({"cutoff_hz": cutoff, "identifiable": recovery(np.abs(found - beta_true), chosen),
+                      "all": recovery(np.abs(found - beta_true), relevant),
+                      "unseen_rms_nm": np.sqrt(np.mean(unseen_error ** 2, axis=0)).tolist()})
     return {
+        "cutoff_sweep": sweep, "cutoff_hz": result.figures["cutoff_hz"],
         "fit": [r.name for r in fit], "unseen": [r.name for r in unseen], "wall_s": wall,
         "validation_rms_nm": result.table, "unseen_rms_nm": unseen_rms, "figures": result.figures,
         "base": {"rank": structure.rank, "perturbed_base_parameters": int(relevant.sum()),
@@ -277,7 +291,9 @@ def write_report(out: Path, results: dict) -> None:
                   f"zero-phase; friction laws chosen {', '.join(real['friction_kinds'])}; payload over the bare link 7 "
                   f"{real['payload']['kg']:+.3f} kg; identification {real['wall_s']:.1f} s wall "
                   f"({f['cpu_s']:.1f} s CPU).", "",
-                  "RMS torque error on the held-back 30 % (Nm, against the zero-phase filtered tau_J):", "",
+                  "RMS torque error on the held-back 30 % (Nm, against tau_J filtered at "
+                  f"{f.get('validation_cutoff_hz', 20):g} Hz):",
+                  "",
                   "| model | j1 | j2 | j3 | j4 | j5 | j6 | j7 |", "|---|---|---|---|---|---|---|---|"]
         for row in ROWS:
             lines.append(f"| {row} | {_fmt(real['table'][row])} |")
@@ -304,6 +320,15 @@ def write_report(out: Path, results: dict) -> None:
                 r = b[subset][estimate]
                 lines.append(f"| {title} | {r['count']} | {name} | {r['median_error_over_perturbation']:.2f} | "
                              f"{100 * r['share_under_a_third']:.0f} % | {r['rms_error_over_rms_perturbation']:.2f} |")
+        lines += ["", f"Fit filter cut-off against the ground truth (the file above: {sim['cutoff_hz']:g} Hz; "
+                  "unseen RMS against 20 Hz filtered signals):", "",
+                  "| cut-off Hz | identifiable | median error / perturbation | share under a third "
+                  "| all perturbed: median | unseen RMS j1..j7 Nm |", "|---|---|---|---|---|---|"]
+        for row in sim.get("cutoff_sweep", []):
+            i, a = row["identifiable"], row["all"]
+            lines.append(f"| {row['cutoff_hz']:g} | {i['count']} | {i['median_error_over_perturbation']:.2f} | "
+                         f"{100 * i['share_under_a_third']:.0f} % | {a['median_error_over_perturbation']:.2f} | "
+                         f"{', '.join(f'{v:.3f}' for v in row['unseen_rms_nm'])} |")
         lines += ["",
                   "Per link (identified / nominal, against the plant):", "",
                   "| group | " + " | ".join(f"link {j}" for j in range(1, 8)) + " |", "|---|" + "---|" * 7]

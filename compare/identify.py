@@ -40,10 +40,11 @@ def read_motion(paths: list[Path]):
 
 
 def run_identify(paths: list[Path], out: Path, *, validate: float = 0.3, max_samples: int = 6000,
-                 cutoff: float = 20.0, force: bool = False) -> tuple[Any, float]:
-    """Identify from recordings and write the file; returns the `Identification` and the wall time (s)."""
+                 cutoff: float | None = None, force: bool = False) -> tuple[Any, float]:
+    """Identify from recordings and write the file; returns the `Identification` and the wall time (s).
+    ``cutoff`` (Hz) defaults to `contactbench.observers.identification.DEFAULT_CUTOFF`."""
     from contactbench.data.errors import OutputExistsError
-    from contactbench.observers.identification import identify
+    from contactbench.observers.identification import DEFAULT_CUTOFF, identify
 
     if out.exists() and not force:
         raise OutputExistsError(f"{out}: already exists (use --force to overwrite)")
@@ -52,7 +53,8 @@ def run_identify(paths: list[Path], out: Path, *, validate: float = 0.3, max_sam
     moving = [r for r in recordings if r.contact is None or not r.contact.any()]
     if not moving:
         raise ContactbenchError("no contact-free recordings among the data (identify needs free motion)")
-    result = identify(moving, validate=validate, max_samples=max_samples, cutoff=cutoff)
+    result = identify(moving, validate=validate, max_samples=max_samples,
+                      cutoff=DEFAULT_CUTOFF if cutoff is None else cutoff)
     elapsed = time.perf_counter() - started
     result.dynamics.save(out, force=force)
     return result, elapsed

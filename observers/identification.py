@@ -5,8 +5,9 @@ exciting trajectory of their public log; Gautier and Khalil's base parameters): 
 ``tau_J = Y(q, dq, ddq) pi + tau_f(dq)``,
 
 1. **signals**: velocity and torque through a zero-phase Butterworth filter (`scipy.signal.filtfilt`,
-   offline as identification is), acceleration as the time derivative of the filtered velocity,
-   on a modest subsample of each recording;
+   offline as identification is; `DEFAULT_CUTOFF`), acceleration as the time derivative of the filtered
+   velocity, on a modest subsample of each recording; validation figures compare against signals
+   filtered at the fixed `VALIDATION_CUTOFF`;
 2. **regressor**: Pinocchio's ``computeJointTorqueRegressor`` stacked over samples, (N n, 10 n);
 3. **base parameters**: the columns a QR decomposition with column pivoting of a regressor at
    random states keeps (rank from a relative tolerance), beta = pi_b + K pi_d, fitted by least
@@ -39,6 +40,15 @@ from contactbench.data.identified import COULOMB_SLOPE, MIN_INERTIA, FrictionLaw
 from contactbench.data.recording import Recording
 from contactbench.data.robot import RobotModel
 
+#: Zero-phase cut-off of the fitted signals, Hz. On the simulator's 200 Hz recordings (stale samples, coloured
+#: torque error) 20 Hz leaves enough noise in the differentiated acceleration to bias the inertial parameters
+#: towards zero (errors in the regressor): recovery of the identifiable base parameters goes from half the
+#: perturbation at 20 Hz to an eighth at 10 Hz; on the real 1 kHz Gaz log the held-back error moves by 1 %.
+DEFAULT_CUTOFF = 10.0
+#: Cut-off of the signals every validation figure compares against, Hz (fixed, so figures of fits at different
+#: cut-offs compare).
+VALIDATION_CUTOFF = 20.0
+
 
 class IdentificationError(ContactbenchError, ValueError):
     """Recordings that cannot be identified from (too short, no motion, wrong robot)."""
@@ -66,8 +76,8 @@ class Signals:
         return Signals(*(np.concatenate([getattr(p, f) for p in parts]) for f in ("t", "q", "dq", "ddq", "tau")))
 
 
-def filtered_signals(t: np.ndarray, q: np.ndarray, dq: np.ndarray, tau: np.ndarray, *, cutoff: float = 20.0,
-                     order: int = 4) -> Signals:
+def filtered_signals(t: np.ndarray, q: np.ndarray, dq: np.ndarray, tau: np.ndarray, *,
+                     cutoff: float = VALIDATION_CUTOFF, order: int = 4) -> Signals:
     """Zero-phase filtered q, dq, tau and ddq = d(filtered dq)/dt.
 
     Parameters
@@ -91,17 +101,19 @@ def filtered_signals(t: np.ndarray, q: np.ndarray, dq: np.ndarray, tau: np.ndarr
     return Signals(t=np.asarray(t, dtype=np.float64), q=q_f, dq=dq_f, ddq=ddq, tau=tau_f)
 
 
-def recording_parts(recording: Recording, validate: float, **filter_options) -> tuple[Signals, Signals | None]:
-    """The fitting part (first 1 - ``validate``) and validation part (the rest) of a recording, each filtered."""
+def recording_parts(recording: Recording, validate: float, *, cutoff: float = VALIDATION_CUTOFF,
+                    validation_cutoff: float | None = None) -> tuple[Signals, Signals | None]:
+    """The fitting part (first 1 - ``validate``) and validation part (the rest) of a recording, filtered at
+    ``cutoff`` and ``validation_cutoff`` (default: the same) Hz."""
     n = recording.n_samples
     cut = int(round(n * (1.0 - validate)))
     parts = []
-    for start, stop in ((0, cut), (cut, n)):
+    for start, stop, hz in ((0, cut, cutoff), (cut, n, cutoff if validation_cutoff is None else validation_cutoff)):
         if stop - start == 0:
             parts.append(None)
             continue
         parts.append(filtered_signals(recording.t[start:stop], recording.q[start:stop], recording.dq[start:stop],
-                                      recording.tau_J[start:stop], **filter_options))
+                                      recording.tau_J[start:stop], cutoff=hz))
     if parts[0] is None:
         raise IdentificationError(f"recording {recording.name!r}: nothing left to fit on with --validate {validate}")
     return parts[0], parts[1]
@@ -359,7 +371,8 @@ def predict(model: RobotModel, signals: Signals) -> np.ndarray:
     return out + model.friction_torque(signals.dq)
 
 
-def identify(recordings: list[Recording], *, validate: float = 0.3, max_samples: int = 6000, cutoff: float = 20.0,
+def identify(recordings: list[Recording], *, validate: float = 0.3, max_samples: int = 6000,
+             cutoff: float = DEFAULT_CUTOFF,
              ridge: float = 1e-6, prior: float = 1e-4, com_bound: float = 0.05, nominal: RobotModel | None = None,
              seed: int = 0) -> Identification:
     """Identify a robot's dynamics from contact-free recordings with motion.
@@ -395,7 +408,7 @@ def identify(recordings: list[Recording], *, validate: float = 0.3, max_samples:
             raise IdentificationError(f"recording {recording.name!r} has contact: identify needs contact-free motion")
     nominal = nominal or RobotModel.for_recording(recordings[0].meta)
     n = nominal.n_joints
-    parts = [recording_parts(r, validate, cutoff=cutoff) for r in recordings]
+    parts = [recording_parts(r, validate, cutoff=cutoff, validation_cutoff=VALIDATION_CUTOFF) for r in recordings]
     fit_all = Signals.concatenate([p[0] for p in parts])
     step = max(1, int(math.ceil(fit_all.n_samples / max_samples)))
     fit = Signals.concatenate([p[0].subsample(step) for p in parts])
@@ -456,7 +469,8 @@ def identify(recordings: list[Recording], *, validate: float = 0.3, max_samples:
     base_fit = (W_b @ beta).reshape(-1, n) + friction_cv
     figures = {
         "condition_number": condition, "rank": structure.rank, "n_parameters": 10 * n,
-        "fit_samples": fit.n_samples, "subsample_step": step, "cutoff_hz": cutoff, "validate": validate,
+        "fit_samples": fit.n_samples, "subsample_step": step, "cutoff_hz": cutoff,
+        "validation_cutoff_hz": VALIDATION_CUTOFF, "validate": validate,
         "validation_rms_nm": table, "fit_rms_nm": fit_rms, "base_fit_rms_nm": _rms(base_fit - fit.tau, axis=0).tolist(),
         "friction_selection_rms_nm": selection, "friction_only_selection_rms_nm": selection_only,
         "validation_samples": int(sum(p.n_samples for p in validation_parts)),
