@@ -5,8 +5,9 @@ exciting trajectory of their public log; Gautier and Khalil's base parameters): 
 ``tau_J = Y(q, dq, ddq) pi + tau_f(dq)``,
 
 1. **signals**: velocity and torque through a zero-phase Butterworth filter (`scipy.signal.filtfilt`,
-   offline as identification is), acceleration as the time derivative of the filtered velocity,
-   on a modest subsample of each recording;
+   offline as identification is; `DEFAULT_CUTOFF`), acceleration as the time derivative of the filtered
+   velocity, on a modest subsample of each recording; validation figures compare against signals
+   filtered at the fixed `VALIDATION_CUTOFF`;
 2. **regressor**: Pinocchio's ``computeJointTorqueRegressor`` stacked over samples, (N n, 10 n);
 3. **base parameters**: the columns a QR decomposition with column pivoting of a regressor at
    random states keeps (rank from a relative tolerance), beta = pi_b + K pi_d, fitted by least
@@ -39,6 +40,15 @@ from contactbench.data.identified import COULOMB_SLOPE, MIN_INERTIA, FrictionLaw
 from contactbench.data.recording import Recording
 from contactbench.data.robot import RobotModel
 
+#: Zero-phase cut-off of the fitted signals, Hz. On the simulator's 200 Hz recordings (stale samples, coloured
+#: torque error) 20 Hz leaves enough noise in the differentiated acceleration to bias the inertial parameters
+#: towards zero (errors in the regressor): recovery of the identifiable base parameters goes from half the
+#: perturbation at 20 Hz to an eighth at 10 Hz; on the real 1 kHz Gaz log the held-back error moves by 1 %.
+DEFAULT_CUTOFF = 10.0
+#: Cut-off of the signals every validation figure compares against, Hz (fixed, so figures of fits at different
+#: cut-offs compare).
+VALIDATION_CUTOFF = 20.0
+
 
 class IdentificationError(ContactbenchError, ValueError):
     """Recordings that cannot be identified from (too short, no motion, wrong robot)."""
@@ -66,8 +76,8 @@ class Signals:
         return Signals(*(np.concatenate([getattr(p, f) for p in parts]) for f in ("t", "q", "dq", "ddq", "tau")))
 
 
-def filtered_signals(t: np.ndarray, q: np.ndarray, dq: np.ndarray, tau: np.ndarray, *, cutoff: float = 20.0,
-                     order: int = 4) -> Signals:
+def filtered_signals(t: np.ndarray, q: np.ndarray, dq: np.ndarray, tau: np.ndarray, *,
+                     cutoff: float = VALIDATION_CUTOFF, order: int = 4) -> Signals:
     """Zero-phase filtered q, dq, tau and ddq = d(filtered dq)/dt.
 
     Parameters
@@ -91,17 +101,19 @@ def filtered_signals(t: np.ndarray, q: np.ndarray, dq: np.ndarray, tau: np.ndarr
     return Signals(t=np.asarray(t, dtype=np.float64), q=q_f, dq=dq_f, ddq=ddq, tau=tau_f)
 
 
-def recording_parts(recording: Recording, validate: float, **filter_options) -> tuple[Signals, Signals | None]:
-    """The fitting part (first 1 - ``validate``) and validation part (the rest) of a recording, each filtered."""
+def recording_parts(recording: Recording, validate: float, *, cutoff: float = VALIDATION_CUTOFF,
+                    validation_cutoff: float | None = None) -> tuple[Signals, Signals | None]:
+    """The fitting part (first 1 - ``validate``) and validation part (the rest) of a recording, filtered at
+    ``cutoff`` and ``validation_cutoff`` (default: the same) Hz."""
     n = recording.n_samples
     cut = int(round(n * (1.0 - validate)))
     parts = []
-    for start, stop in ((0, cut), (cut, n)):
+    for start, stop, hz in ((0, cut, cutoff), (cut, n, cutoff if validation_cutoff is None else validation_cutoff)):
         if stop - start == 0:
             parts.append(None)
             continue
         parts.append(filtered_signals(recording.t[start:stop], recording.q[start:stop], recording.dq[start:stop],
-                                      recording.tau_J[start:stop], **filter_options))
+                                      recording.tau_J[start:stop], cutoff=hz))
     if parts[0] is None:
         raise IdentificationError(f"recording {recording.name!r}: nothing left to fit on with --validate {validate}")
     return parts[0], parts[1]
@@ -180,8 +192,11 @@ def _coulomb_basis(dq: np.ndarray) -> np.ndarray:
 
 
 def fit_coulomb_viscous(dq: np.ndarray, residual: np.ndarray) -> np.ndarray:
-    """Least-squares (f_c, f_v, f_o) of ``f_c tanh(dq / 0.02) + f_v dq + f_o`` for one joint."""
-    return np.linalg.lstsq(_coulomb_basis(dq), residual, rcond=None)[0]
+    """Least-squares (f_c, f_v, f_o) of ``f_c tanh(dq / 0.02) + f_v dq + f_o`` for one joint, with
+    ``f_c, f_v >= 0`` (friction opposes motion; an unconstrained fit can take a negative slope from noise)."""
+    from scipy.optimize import lsq_linear
+
+    return lsq_linear(_coulomb_basis(dq), residual, bounds=([0.0, 0.0, -np.inf], [np.inf, np.inf, np.inf])).x
 
 
 def fit_gaz(dq: np.ndarray, residual: np.ndarray, start: tuple[float, float, float] | None = None) -> np.ndarray:
@@ -311,6 +326,34 @@ def feasible_parameters(nominal: np.ndarray, B: np.ndarray, beta: np.ndarray, me
 
 
 # ---------------------------------------------------------------- the fit
+def autocorrelation_time(x: np.ndarray, *, max_lag: int = 200) -> float:
+    """Integrated autocorrelation time of a series, samples: ``1 + 2 sum rho_k`` up to the first ``rho_k <= 0``."""
+    x = np.asarray(x, dtype=np.float64) - np.mean(x)
+    variance = float(np.dot(x, x))
+    if variance == 0.0:
+        return 1.0
+    total = 1.0
+    for lag in range(1, min(max_lag, len(x) - 1)):
+        rho = float(np.dot(x[:-lag], x[lag:])) / variance
+        if rho <= 0.0:
+            break
+        total += 2.0 * rho
+    return total
+
+
+def base_standard_errors(A: np.ndarray, rows: int, residual: np.ndarray, n: int) -> np.ndarray:
+    """Standard errors of a least-squares solution of ``A x = y`` (first ``rows`` rows the data, the rest a
+    ridge), with each joint's residual variance (rows are sample-major, ``n`` joints) inflated by its
+    autocorrelation time: the sandwich ``(A^T A)^-1 A_d^T S A_d (A^T A)^-1`` (Gautier's relative standard
+    deviations, for heteroscedastic, coloured residuals)."""
+    per_joint = residual.reshape(-1, n)
+    weights = np.array([np.mean(per_joint[:, j] ** 2) * autocorrelation_time(per_joint[:, j]) for j in range(n)])
+    data = A[:rows]
+    inverse = np.linalg.pinv(A.T @ A)
+    middle = data.T @ (data * np.tile(weights, rows // n)[:, None])
+    return np.sqrt(np.maximum(np.diag(inverse @ middle @ inverse), 0.0))
+
+
 @dataclass
 class Identification:
     """The outcome of `identify`: the model to keep, the friction-only fit and the figures."""
@@ -328,7 +371,8 @@ def predict(model: RobotModel, signals: Signals) -> np.ndarray:
     return out + model.friction_torque(signals.dq)
 
 
-def identify(recordings: list[Recording], *, validate: float = 0.3, max_samples: int = 6000, cutoff: float = 20.0,
+def identify(recordings: list[Recording], *, validate: float = 0.3, max_samples: int = 6000,
+             cutoff: float = DEFAULT_CUTOFF,
              ridge: float = 1e-6, prior: float = 1e-4, com_bound: float = 0.05, nominal: RobotModel | None = None,
              seed: int = 0) -> Identification:
     """Identify a robot's dynamics from contact-free recordings with motion.
@@ -364,7 +408,7 @@ def identify(recordings: list[Recording], *, validate: float = 0.3, max_samples:
             raise IdentificationError(f"recording {recording.name!r} has contact: identify needs contact-free motion")
     nominal = nominal or RobotModel.for_recording(recordings[0].meta)
     n = nominal.n_joints
-    parts = [recording_parts(r, validate, cutoff=cutoff) for r in recordings]
+    parts = [recording_parts(r, validate, cutoff=cutoff, validation_cutoff=VALIDATION_CUTOFF) for r in recordings]
     fit_all = Signals.concatenate([p[0] for p in parts])
     step = max(1, int(math.ceil(fit_all.n_samples / max_samples)))
     fit = Signals.concatenate([p[0].subsample(step) for p in parts])
@@ -387,8 +431,11 @@ def identify(recordings: list[Recording], *, validate: float = 0.3, max_samples:
     A = np.vstack([np.hstack([W_b, F]) / column_scale,
                    math.sqrt(ridge * rows) * np.eye(structure.rank + 3 * n)[:structure.rank]])
     target = np.concatenate([y - W_b @ beta_nominal, np.zeros(structure.rank)])
-    solution = np.linalg.lstsq(A, target, rcond=None)[0] / column_scale
+    scaled = np.linalg.lstsq(A, target, rcond=None)[0]
+    solution = scaled / column_scale
     beta = beta_nominal + solution[:structure.rank]
+    errors = base_standard_errors(A, rows, target[:rows] - A[:rows] @ scaled, n)[:structure.rank]
+    errors = errors / column_scale[:structure.rank]
     condition = float(np.linalg.cond(W_b / np.maximum(np.linalg.norm(W_b, axis=0), 1e-12)))
 
     # feasible link parameters in the base regressor's metric
@@ -422,10 +469,13 @@ def identify(recordings: list[Recording], *, validate: float = 0.3, max_samples:
     base_fit = (W_b @ beta).reshape(-1, n) + friction_cv
     figures = {
         "condition_number": condition, "rank": structure.rank, "n_parameters": 10 * n,
-        "fit_samples": fit.n_samples, "subsample_step": step, "cutoff_hz": cutoff, "validate": validate,
+        "fit_samples": fit.n_samples, "subsample_step": step, "cutoff_hz": cutoff,
+        "validation_cutoff_hz": VALIDATION_CUTOFF, "validate": validate,
         "validation_rms_nm": table, "fit_rms_nm": fit_rms, "base_fit_rms_nm": _rms(base_fit - fit.tau, axis=0).tolist(),
         "friction_selection_rms_nm": selection, "friction_only_selection_rms_nm": selection_only,
         "validation_samples": int(sum(p.n_samples for p in validation_parts)),
+        "base_parameters": beta.tolist(), "base_standard_errors": errors.tolist(),
+        "base_relative_standard_errors_pct": (100.0 * errors / np.maximum(np.abs(beta), 1e-12)).tolist(),
         "cpu_s": time.process_time() - started,
     }
     identified = IdentifiedDynamics(
