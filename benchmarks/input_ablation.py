@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/input_ablation.py [--networks stft2dcnn,lstm] [--max-epochs 150]
         [--jobs 2] [--out build/ablation]
 
-Every option of `learned.detector.WindowedDetector` / `NetworkDetector` against the paper's
+Every option of `learned.windowed.WindowedDetector` / `NetworkDetector` against the paper's
 exact inputs, on the built-in dataset's exp1, exp2 and lopo (pooled over its four folds) and
 on the real Franka trials (real-contact fixed split, binary). Pooled figures, A = 150 ms,
 hop 1, 3-window vote. Each cell is cached as JSON under ``--out/cells`` (a rerun resumes);
@@ -24,12 +24,14 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from contactbench.observers import MomentumObserver  # noqa: E402
+
 OPTIONS = {
     "paper": {},
     "level-start": {"static_level": "start"},
     "level-tracker": {"static_level": "tracker"},
     "start+standardize": {"static_level": "start", "standardize": True},
-    "start+momentum": {"static_level": "start", "tau_ext_source": "momentum"},
+    "start+momentum": {"static_level": "start", "tau_ext_source": MomentumObserver(gain=25.0)},
     "start+stratified": {"static_level": "start", "validation": "stratified"},
     "start+balanced": {"static_level": "start", "class_weight": "balanced"},
 }

@@ -16,7 +16,7 @@ Tables II and III (paper_song2025_tactile_gestures.tex).
 The ``seeds`` table repeats EXP2 for ``--seed-networks`` once per training seed (``--seeds``,
 default 0,1,2) and gives mean +- sd (min-max of gesture ACC) over seeds, then the same networks
 trained on the paper code's offline split (``split="leaky-random-windows"`` of
-`learned.detector.NetworkDetector`: windows of poses 1-3 shuffled across recordings, seed 42,
+`learned.network_detector.NetworkDetector`: windows of poses 1-3 shuffled across recordings, seed 42,
 64/16/20 % train/validation/test), which LEAKS overlapping windows of one recording into
 validation and test. Each leaky network is scored twice: on pose 4 as every other row (what
 leaky early stopping changes), and on its own held-out random windows (what the paper code's

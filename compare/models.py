@@ -29,6 +29,11 @@ from contactbench.data.params import Params
 
 FORMAT = "contactbench-model"
 VERSION = 1
+#: Detector classes of models kept before they moved: the name in the file -> the class's name now.
+MOVED = {
+    "contactbench.learned.detector:KNNDetector": "contactbench.learned.classical:KNNDetector",
+    "contactbench.learned.detector:MiniRocketDetector": "contactbench.learned.classical:MiniRocketDetector",
+}
 #: Types a .skops model may hold beyond the ones skops trusts by default (scikit-learn, numpy).
 TRUSTED_TYPES = (
     "aeon.classification.convolution_based._minirocket.MiniRocketClassifier",
@@ -38,14 +43,14 @@ TRUSTED_TYPES = (
 
 def is_network(detector: Detector) -> bool:
     """Whether the detector is stored as a torch checkpoint."""
-    from contactbench.learned.detector import NetworkDetector
+    from contactbench.learned.network_detector import NetworkDetector
 
     return isinstance(detector, NetworkDetector)
 
 
 def model_suffix(detector: Detector) -> str:
     """The model file suffix of a detector: ``.pt`` (networks), ``.skops`` (KNN, MiniRocket) or ``.json``."""
-    from contactbench.learned.detector import KNNDetector, MiniRocketDetector
+    from contactbench.learned.classical import KNNDetector, MiniRocketDetector
 
     if is_network(detector):
         return ".pt"
@@ -127,7 +132,7 @@ def _preset(path: Path, content: Any) -> tuple[str, Detector, dict[str, Any]]:
         detector = registry.make(name, **params)
     except DetectorError as exc:
         raise FormatError(f"{path}: {exc}") from None
-    if _class_name(detector) != content.get("class"):
+    if _class_name(detector) != MOVED.get(content.get("class"), content.get("class")):
         raise FormatError(f"{path}: {name!r} is a {_class_name(detector)}, the file holds a {content.get('class')!r}")
     for key in state:
         if not (isinstance(key, str) and key.isidentifier() and key.endswith("_") and not key.startswith("_")):

@@ -178,6 +178,13 @@ def _network(network: str, **params: Any) -> Callable[[], Detector]:
     return build
 
 
+def _hybrid() -> Detector:
+    from contactbench.learned import NetworkDetector
+    from contactbench.observers import MomentumObserver
+
+    return NetworkDetector(network="stft2dcnn", tau_ext_source=MomentumObserver(gain=25.0))
+
+
 def _knn() -> Detector:
     from contactbench.learned import KNNDetector
 
@@ -228,7 +235,7 @@ for _name, _summary in (
     ("lstm", "Song et al. 2025 LSTM: 1 layer, hidden 50, sequence over the n joints (112 features each)"),
 ):
     register(_name, _network(_name), _summary)
-register("stft2dcnn-momentum", _network("stft2dcnn", tau_ext_source="momentum"),
+register("stft2dcnn-momentum", _hybrid,
          "hybrid: STFT2DCNN with tau_ext replaced by a momentum-observer residual")
 register("knn", _knn, "Song et al. 2025 KNN on flattened standardised windows (k by grouped CV)")
 register("minirocket", _minirocket, "peer baseline: MiniRocket (aeon) on raw windows")

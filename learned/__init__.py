@@ -7,8 +7,8 @@
 from contactbench.data._lazy import lazy_exports
 
 _NAMES = {
-    "WindowedDetector": "detector", "NetworkDetector": "detector", "KNNDetector": "detector",
-    "MiniRocketDetector": "detector",
+    "WindowedDetector": "windowed", "NetworkDetector": "network_detector", "KNNDetector": "classical",
+    "MiniRocketDetector": "classical",
     "ARCHITECTURES": "models", "Architecture": "models", "build_network": "models",
     "save_checkpoint": "checkpoint", "load_checkpoint": "checkpoint",
     "TrainingConfig": "training", "train_network": "training",

@@ -3,7 +3,10 @@
 A checkpoint is a plain dict of tensors, strings, numbers and lists, so it loads
 with ``torch.load(weights_only=True)`` (no pickled code runs). It holds the
 detector's parameters, the class map, the representation and channel layout, a
-summary of the training data and report, and the versions that produced it.
+summary of the training data and report, and the versions that produced it. A
+parameter that is itself a part (``tau_ext_source=MomentumObserver(gain=25.0)``) is
+kept as ``{"part": class name, "params": its plain parameters}`` and rebuilt from the
+residual estimators of `contactbench.observers` only.
 """
 
 from __future__ import annotations
@@ -61,7 +64,7 @@ def save_checkpoint(detector, path: str | os.PathLike, *, force: bool = False, n
     report = detector.training_report_
     content: dict[str, Any] = {
         "format": FORMAT, "version": VERSION,
-        "params": {k: v for k, v in detector.get_params().items() if v is not None},
+        "params": _stored_params(detector),
         "state_dict": detector.network_.state_dict(),
         "weights_sha256": weights_digest(detector.network_.state_dict()),
         "classes": [int(c) for c in detector.classes_],
@@ -102,7 +105,7 @@ def load_checkpoint(path: str | os.PathLike, *, representation: str | None = Non
     import numpy as np
     import torch
 
-    from contactbench.learned.detector import NetworkDetector
+    from contactbench.learned.network_detector import NetworkDetector
 
     path = Path(path)
     try:
@@ -119,7 +122,8 @@ def load_checkpoint(path: str | os.PathLike, *, representation: str | None = Non
         raise DetectorError(f"{path}: checkpoint field 'state_dict' must map names to tensors")
     if content.get("weights_sha256") != weights_digest(state):
         raise DetectorError(f"{path}: the weights do not match their SHA-256 (damaged or edited checkpoint)")
-    required = {"params": dict, "classes": list, "binary": bool, "representation": str, "n_channels": int, "training": dict}
+    required = {"params": dict, "classes": list, "binary": bool, "representation": str, "n_channels": int,
+                "training": dict}
     for key, kind in required.items():
         if not isinstance(content.get(key), kind):
             raise DetectorError(f"{path}: checkpoint field {key!r} is missing or malformed")
@@ -134,12 +138,14 @@ def load_checkpoint(path: str | os.PathLike, *, representation: str | None = Non
             f"the data has {n_channels} ({n_channels // 4} joints)"
         )
     try:
-        detector = NetworkDetector(**content["params"])
+        detector = NetworkDetector(**_restored_params(content["params"]))
         detector.check_params()
     except (TypeError, DetectorError) as exc:
-        raise DetectorError(f"{path}: checkpoint parameters are not valid ({' '.join(str(exc).split())[:200]})") from None
+        raise DetectorError(f"{path}: checkpoint parameters are not valid ({' '.join(str(exc).split())[:200]})") \
+            from None
     if detector.representation != content["representation"]:
-        raise DetectorError(f"{path}: network {detector.network!r} does not use representation {content['representation']!r}")
+        raise DetectorError(f"{path}: network {detector.network!r} does not use representation "
+                            f"{content['representation']!r}")
     n_joints = int(content["n_channels"]) // 4
     detector.network_ = _restored(path, detector.network, len(content["classes"]), n_joints, content["state_dict"])
     detector.classes_ = np.asarray(content["classes"])
@@ -154,7 +160,8 @@ def load_checkpoint(path: str | os.PathLike, *, representation: str | None = Non
         if (not link_classes or not all(type(c) is int and 1 <= c <= MAX_JOINTS for c in link_classes)
                 or link_classes != sorted(set(link_classes))):
             raise DetectorError(f"{path}: checkpoint field 'link_classes' must be distinct bodies 1..{MAX_JOINTS}")
-        detector.link_network_ = _restored(path, detector.network, len(link_classes), n_joints, link_state, "link-network ")
+        detector.link_network_ = _restored(path, detector.network, len(link_classes), n_joints, link_state,
+                                           "link-network ")
         detector.link_classes_ = np.asarray(link_classes, dtype=np.int64)
     if detector.standardize:
         scaling = content.get("normalisation")
@@ -174,6 +181,41 @@ def load_checkpoint(path: str | os.PathLike, *, representation: str | None = Non
 
 #: Most joints a checkpoint's channel layout may describe (any robot of the table has 6 or 7).
 MAX_JOINTS = 64
+
+
+def _stored_params(detector) -> dict[str, Any]:
+    """The detector's parameters as plain values (None left out), a part as its class name and parameters."""
+    from contactbench.data.atomic import plain
+    from contactbench.data.params import Params
+
+    stored: dict[str, Any] = {}
+    for name, value in detector.get_params(deep=False).items():
+        if isinstance(value, Params):
+            stored[name] = {"part": type(value).__name__, "params": plain(value.leaf_params())}
+        elif value is not None:
+            stored[name] = value
+    return stored
+
+
+def _restored_params(params: dict[str, Any]) -> dict[str, Any]:
+    """`_stored_params` read back: each part rebuilt as the residual estimator of `contactbench.observers` it
+    names. Checkpoints written before the estimator was a part say ``tau_ext_source="momentum"``: the
+    hybrid's ``MomentumObserver(gain=25.0)``."""
+    from contactbench import observers
+    from contactbench.observers.residuals import MomentumObserver, ResidualEstimator
+
+    restored = dict(params)
+    for name, value in params.items():
+        if name == "tau_ext_source" and value == "momentum":
+            restored[name] = MomentumObserver(gain=25.0)
+        elif isinstance(value, dict):
+            kind, values = value.get("part"), value.get("params")
+            part = getattr(observers, kind) if isinstance(kind, str) and kind in observers.__all__ else None
+            if not (isinstance(part, type) and issubclass(part, ResidualEstimator)) or not isinstance(values, dict) \
+                    or set(value) != {"part", "params"}:
+                raise DetectorError(f"parameter {name} names no residual estimator of contactbench.observers")
+            restored[name] = part().set_params(**values)
+    return restored
 
 
 def _tensors(state: Any) -> bool:

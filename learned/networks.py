@@ -24,6 +24,8 @@ parameters (and so checkpoints and parameter counts) are those of plain
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -59,6 +61,9 @@ class ConvClassifier(nn.Module):
     hankel : bool
         The input is an STT pseudo-spectrogram: use the exact Hankel shortcut.
     """
+
+    #: Fast paths (`learned.streaming`): hop-1 windows share their slices (`sliding_logits`, `StreamingConv`).
+    fast_paths: ClassVar[frozenset[str]] = frozenset({"sliding"})
 
     def __init__(self, *, kernels: tuple[tuple[int, int, int], ...], filters: tuple[int, ...], n_classes: int,
                  hankel: bool = False):
@@ -126,6 +131,9 @@ class ConvClassifier(nn.Module):
 
 class LSTMClassifier(nn.Module):
     """One LSTM layer over the joints (``input_size`` = 112 features each); the last step feeds a linear layer."""
+
+    #: Fast paths (`learned.streaming`): one window through the compiled cell `learned.kernels.lstm_logits`.
+    fast_paths: ClassVar[frozenset[str]] = frozenset({"compiled-lstm"})
 
     def __init__(self, *, input_size: int, hidden: int, n_classes: int):
         super().__init__()

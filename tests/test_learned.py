@@ -1,5 +1,6 @@
 """The learned school: the paper's networks, training, checkpoints, binary mode, voting."""
 
+import copy
 import dataclasses
 
 import numpy as np
@@ -10,9 +11,9 @@ from contactbench.compare import registry
 from contactbench.compare.evaluate import evaluate, summarize
 from contactbench.data.errors import DetectorError, OutputExistsError
 from contactbench.learned.checkpoint import load_checkpoint, save_checkpoint
-from contactbench.learned.detector import vote
 from contactbench.learned.models import ARCHITECTURES, PAPER_PARAMETERS, build_network, count_parameters
 from contactbench.learned.training import split_by_recording, split_random_windows
+from contactbench.learned.windowed import vote
 from contactbench.representations.spectral import REPRESENTATIONS, shapes
 
 
@@ -132,8 +133,8 @@ def test_training_with_the_lowering_follows_the_textbook_network(name):
 def test_hop_one_streaming_equals_the_whole_window(name):
     """Each new slice through StreamingConv, and one sliding pass over the whole signal, give the
     logits of every window."""
-    from contactbench.learned.detector import STREAMING_TIME_AXIS
     from contactbench.learned.networks import StreamingConv
+    from contactbench.learned.streaming import STREAMING_TIME_AXIS
     from contactbench.representations.spectral import NPERSEG, newest_slice
 
     torch.manual_seed(0)
@@ -187,13 +188,38 @@ def test_hop_one_detectors_stream_as_they_batch(small_sim):
         assert stream(detector, test[0]).equals(detector.process(test[0]), atol=1e-5)
 
 
+def test_fast_paths_follow_the_capabilities_a_network_declares(small_sim):
+    from contactbench.data.detector import stream
+    from contactbench.learned.networks import ConvClassifier
+    from contactbench.learned.streaming import FAST_PATHS, CompiledLSTMWindow, SlidingStream, window_stream
+
+    for name in ARCHITECTURES:
+        assert type(build_network(name, 4, 7)).fast_paths <= FAST_PATHS, name  # no capability the paths do not know
+    conv, lstm = build_network("stft2dcnn", 4, 7), build_network("lstm", 4, 7)
+    assert isinstance(window_stream(conv, "stft", 1, 1), SlidingStream) and window_stream(conv, "stft", 2, 1) is None
+    assert isinstance(window_stream(lstm, "lstm", 5, 1), CompiledLSTMWindow)
+
+    class PlainConv(ConvClassifier):  # the same network, declaring no fast path
+        fast_paths = frozenset()
+
+    train, test = small_sim
+    fast = registry.make("stft2dcnn", max_epochs=1).fit(train)
+    plain = copy.deepcopy(fast)
+    plain.network_.__class__ = PlainConv
+    assert window_stream(plain.network_, "stft", 1, 1) is None
+    recording = test[0].slice(0, 400)
+    assert plain.process(recording).equals(fast.process(recording), atol=1e-5)
+    plain.reset(recording.meta)
+    assert stream(plain, recording).equals(fast.process(recording), atol=1e-5)
+
+
 def test_knn_grid_search_from_one_neighbour_query_equals_gridsearchcv():
     from sklearn.model_selection import GridSearchCV, GroupKFold
     from sklearn.neighbors import KNeighborsClassifier
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import StandardScaler
 
-    from contactbench.learned.detector import KNNDetector
+    from contactbench.learned.classical import KNNDetector
 
     rng = np.random.default_rng(0)
     grid = {
@@ -247,7 +273,8 @@ def test_leaky_split_is_an_option_of_the_network_detector(small_sim):
     leaky = registry.make("rt3dcnn", max_epochs=1, split="leaky-random-windows").fit(train)
     plain = registry.make("rt3dcnn", max_epochs=1).fit(train)
     assert plain.training_report_.held_out_test is None and not hasattr(plain, "leaky_test_windows_")
-    assert plain.training_summary_["split"] == "recording" and leaky.training_summary_["split"] == "leaky-random-windows"
+    assert plain.training_summary_["split"] == "recording"
+    assert leaky.training_summary_["split"] == "leaky-random-windows"
     held = leaky.leaky_test_windows_
     windows = leaky.training_summary_["windows"]
     assert len(held["labels"]) == len(held["predicted"]) == leaky.training_report_.held_out_test.size
@@ -301,7 +328,7 @@ def test_detectors_sharing_a_representation_share_its_training_tensors(small_sim
     first = registry.make("stft2dcnn", max_epochs=1).fit(train)
     assert len(training._tensor_memo) == 1
     registry.make("stft3dcnn", max_epochs=1).fit(train)  # same STFT windows: no second entry
-    registry.make("stft2dcnn", max_epochs=1, tau_ext_source="momentum").fit(train)  # other channels: own entry
+    registry.make("stft2dcnn-momentum", max_epochs=1).fit(train)  # other channels: own entry
     registry.make("rt2dcnn", max_epochs=1).fit(train)
     assert len(training._tensor_memo) == 3
     (X, y, groups), = [t for t in training._tensor_memo.values() if t[0].ndim == 4 and t[0].shape[2] == 9][:1]
@@ -374,6 +401,43 @@ def test_hybrid_channel_is_the_momentum_residual(small_sim):
     assert not np.allclose(robot[:, 3], model[:, 3])  # the tau_ext channel differs
     # and it tracks the robot's estimate (same sign, same touches)
     assert np.corrcoef(robot[:, 3], model[:, 3])[0, 1] > 0.8
+
+
+def test_hybrid_estimator_is_a_nested_part(small_sim, tmp_path):
+    from contactbench.observers import EnergyObserver, MomentumObserver
+
+    train, test = small_sim
+    hybrid = registry.make("stft2dcnn-momentum")
+    assert isinstance(hybrid.tau_ext_source, MomentumObserver) and hybrid.get_params()["tau_ext_source__gain"] == 25.0
+    stiffer = registry.make("stft2dcnn-momentum", tau_ext_source__gain=60.0)
+    assert stiffer.tau_ext_source.gain == 60.0 and registry.make("stft2dcnn-momentum").tau_ext_source.gain == 25.0
+    np.testing.assert_array_equal(stiffer._channels(test[0])[:, :3], hybrid._channels(test[0])[:, :3])
+    assert not np.allclose(stiffer._channels(test[0])[:, 3], hybrid._channels(test[0])[:, 3])  # the gain reaches it
+    twin = stiffer.clone()
+    assert twin.tau_ext_source is not stiffer.tau_ext_source and twin.tau_ext_source.gain == 60.0
+    for value, message in (("momentum", "must be 'robot' or a residual estimator"),
+                           (EnergyObserver(), "one residual per joint, EnergyObserver gives 1")):
+        with pytest.raises(DetectorError, match=f"parameter tau_ext_source .*{message}"):
+            registry.make("stft2dcnn", max_epochs=1, tau_ext_source=value).fit(train)
+    with pytest.raises(DetectorError, match="tau_ext_source__gain"):
+        registry.make("stft2dcnn-momentum", tau_ext_source__gain=-1.0).fit(train)
+    # a checkpoint keeps the part as its class and parameters, and streams as it batches after loading
+    fitted = registry.make("stft2dcnn-momentum", hop=4, max_epochs=1, tau_ext_source__gain=60.0).fit(train)
+    path = save_checkpoint(fitted, tmp_path / "hybrid.pt")
+    stored = torch.load(path, weights_only=True)
+    assert stored["params"]["tau_ext_source"] == {"part": "MomentumObserver",
+                                                  "params": {"discretization": "euler", "friction": True, "gain": 60.0}}
+    restored = load_checkpoint(path)
+    assert repr(restored.get_params()) == repr(fitted.get_params())
+    assert restored.process(test[0]).equals(fitted.process(test[0]))
+    # a checkpoint written when the hybrid was tau_ext_source="momentum" loads as its MomentumObserver(gain=25.0)
+    stored["params"]["tau_ext_source"] = "momentum"
+    torch.save(stored, tmp_path / "old.pt")
+    assert load_checkpoint(tmp_path / "old.pt").tau_ext_source.gain == 25.0
+    stored["params"]["tau_ext_source"] = {"part": "KSigma", "params": {}}  # a part that is no residual estimator
+    torch.save(stored, tmp_path / "bad.pt")
+    with pytest.raises(DetectorError, match="bad.pt: checkpoint parameters are not valid.*no residual estimator"):
+        load_checkpoint(tmp_path / "bad.pt")
 
 
 def test_needs_desired_signals(free_motion):
