@@ -440,6 +440,17 @@ def test_hybrid_estimator_is_a_nested_part(small_sim, tmp_path):
         load_checkpoint(tmp_path / "bad.pt")
 
 
+def test_compare_list_shows_the_hybrid_estimator_parameters():
+    from typer.testing import CliRunner
+
+    from contactbench.compare.cli import app
+
+    result = CliRunner().invoke(app, ["list", "--params", "stft2dcnn-momentum"])
+    assert result.exit_code == 0, result.output
+    rows = {line.split()[0]: line for line in result.output.splitlines() if line.split()}
+    assert "MomentumObserver" in rows["tau_ext_source"] and "25.0" in rows["tau_ext_source__gain"]
+
+
 def test_needs_desired_signals(free_motion):
     with pytest.raises(DetectorError, match="q_d"):
         registry.make("knn").fit([free_motion])
