@@ -153,7 +153,8 @@ def load_checkpoint(path: str | os.PathLike, *, representation: str | None = Non
     detector.n_joints_ = n_joints
     detector.training_summary_ = content["training"]
     if detector.isolate:
-        link_state, link_classes = content.get("link_state_dict"), content.get("link_classes")
+        link_state: Any = content.get("link_state_dict")
+        link_classes: Any = content.get("link_classes")
         if (not _tensors(link_state) or not isinstance(link_classes, list)
                 or content.get("link_weights_sha256") != weights_digest(link_state)):
             raise DetectorError(f"{path}: an isolating model without intact link-network weights")
@@ -164,7 +165,7 @@ def load_checkpoint(path: str | os.PathLike, *, representation: str | None = Non
                                            "link-network ")
         detector.link_classes_ = np.asarray(link_classes, dtype=np.int64)
     if detector.standardize:
-        scaling = content.get("normalisation")
+        scaling: Any = content.get("normalisation")
         try:
             mean = np.asarray(scaling["mean"], dtype=np.float64)
             scale = np.asarray(scaling["scale"], dtype=np.float64)

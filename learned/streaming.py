@@ -20,12 +20,15 @@ from __future__ import annotations
 import itertools
 from collections import deque
 from collections.abc import Callable
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from contactbench.representations.spectral import NPERSEG
 from contactbench.representations.windows import WINDOW
+
+if TYPE_CHECKING:
+    from contactbench.learned.networks import StreamingConv
 
 #: Capability: consecutive hop-1 windows share all but their newest time slice.
 SLIDING = "sliding"
@@ -109,7 +112,7 @@ class SlidingStream:
 
     def __init__(self, network, representation: str, threads: int):
         self.network, self.representation, self.threads = network, representation, threads
-        self._streamer = None
+        self._streamer: StreamingConv | None = None
 
     def proba(self, buffer: deque[np.ndarray], represent: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
         import torch
@@ -133,7 +136,7 @@ class CompiledLSTMWindow:
 
     def __init__(self, network):
         self.network = network
-        self._weights = None
+        self._weights: tuple[np.ndarray, ...] | None = None
 
     def proba(self, buffer: deque[np.ndarray], represent: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
         from contactbench.learned.kernels import lstm_logits

@@ -156,6 +156,16 @@ class WindowedDetector(Detector):
     _tags = {"requires_fit": True, "classifies_gestures": True, "window": WINDOW, "hop": 1, "family": "learned",
              "score_atol": 1e-5, "sample_rate": 200.0}
     representation: str = "flat"
+    # the parameters above, which every subclass's __init__ takes and stores
+    hop: int
+    vote: int
+    contact_threshold: float | None
+    binary: bool | None
+    label_mode: str
+    tau_ext_source: str | ResidualEstimator
+    static_level: str
+    standardize: bool
+    seed: int
     _constraints = {
         "hop": number(1, 1000, integer=True), "vote": number(1, 1000, integer=True), "binary": OPTIONAL_BOOLEAN,
         "contact_threshold": number(0.0, 1.0, open_low=True, none=True),
@@ -319,7 +329,7 @@ class WindowedDetector(Detector):
 
     def _contact_score(self, proba: np.ndarray) -> np.ndarray:
         no_contact = np.flatnonzero(self.classes_ == 0)
-        return 1.0 - (proba[:, no_contact[0]] if no_contact.size else 0.0)
+        return 1.0 - proba[:, no_contact[0]] if no_contact.size else np.ones(len(proba))
 
     def _decision(self, t: float, label: int, score: float, link: int = -1) -> Decision:
         gesture = -1 if self.binary_ else int(label)
@@ -343,7 +353,7 @@ class WindowedDetector(Detector):
         self._buffer: deque[np.ndarray] = deque(maxlen=WINDOW)
         self._history: deque[int] = deque(maxlen=self.vote)
         self._seen = 0
-        self._stream_level = None
+        self._stream_level: StaticLevel | None = None
         self._stream_estimator = self._residual_estimator()
         if self._stream_estimator is not None:
             if meta is None:
