@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/paper_tables.py [--option paper] [--option level-start ...]
         [--experiments exp1,exp2,exp3,seeds] [--seeds 0,1,2] [--leaky stt3dcnn,stft2dcnn] [--leaky-seeds 0]
-        [--max-epochs 150] [--jobs 2] [--out build/ablation]
+        [--max-epochs 150] [--jobs 2] [--out build/ablation] [--cached-only]
 
 For each input option (`input_ablation.OPTIONS`; ``paper`` = the paper's exact inputs), the
 paper's seven models on EXP1 (pose 1, disjoint recordings) and EXP2 (train poses 1-3, test
@@ -21,6 +21,9 @@ trained on the paper code's offline split (``split="leaky-random-windows"`` of
 validation and test. Each leaky network is scored twice: on pose 4 as every other row (what
 leaky early stopping changes), and on its own held-out random windows (what the paper code's
 offline test measures). Rows marked LEAKY never measure generalisation to new recordings.
+
+``--cached-only`` trains nothing: the tables are rendered from the cells already under
+``--out/cells`` (a missing cell stays '-', a seeds row counts only the seeds it has).
 """
 
 from __future__ import annotations
@@ -205,15 +208,20 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--real", type=Path, default=ROOT / "build" / "real-static")
     parser.add_argument("--out", type=Path, default=ROOT / "build" / "ablation")
+    parser.add_argument("--cached-only", action="store_true",
+                        help="train nothing: render the tables from the cells already under --out/cells")
     args = parser.parse_args()
     options = args.option or ["paper"]
     experiments = tuple(args.experiments.split(","))
     seeds = [int(s) for s in args.seeds.split(",")]
     leaky_seeds = seeds if args.leaky_seeds is None else [int(s) for s in args.leaky_seeds.split(",")]
     networks, leaky = args.seed_networks.split(","), [n for n in args.leaky.split(",") if n]
-    _datasets(args.real)
     cells = args.out / "cells"
-    cells.mkdir(parents=True, exist_ok=True)
+    if args.cached_only and not cells.is_dir():
+        parser.error(f"--cached-only: {cells} holds no cells (run without --cached-only first)")
+    if not args.cached_only:
+        _datasets(args.real)
+        cells.mkdir(parents=True, exist_ok=True)
     rows, todo, seeded, seeded_todo = {}, [], {}, []
     for network, option, split in cells_needed(options, experiments):
         path = cells / f"{network}-{option}-{split}-{args.max_epochs}.json"
@@ -228,6 +236,11 @@ def main() -> None:
                 seeded[(network, mode, seed)] = json.loads(path.read_text())
             elif not any(t[-1] == str(path) for t in todo):
                 seeded_todo.append((network, mode, seed, args.max_epochs, str(args.real), str(path)))
+    if args.cached_only:
+        missing = [Path(t[-1]).name for t in (*todo, *seeded_todo)]
+        print(f"{len(rows) + len(seeded)} cells cached; --cached-only leaves out {len(missing)}"
+              + (f": {', '.join(missing)}" if missing else ""), flush=True)
+        todo, seeded_todo = [], []
     print(f"{len(rows) + len(seeded)} cells cached, {len(todo) + len(seeded_todo)} to run on {args.jobs} processes",
           flush=True)
     seeded_todo.sort(key=lambda cell: cell[2])  # seed by seed: an interrupted run leaves whole seeds
