@@ -240,14 +240,14 @@ def partial_auc(points: Sequence[dict[str, float]], max_far: float = PAUC_FAR) -
 
 
 def curve_summary(points: Sequence[dict[str, float]], target_far: float | None = None) -> dict[str, float]:
-    """The named figures of a curve: ``dfr_at_far<x>_pct`` at `FAR_LEVELS`, ``dd_at_far1_ms``, ``pauc_far2``
-    and, with ``target_far``, the oracle point ``oracle_dfr_pct`` / ``oracle_dd_ms`` there."""
+    """The named figures of a curve: ``dfr_at_far<x>_pct`` (%) and ``dd_at_far<x>_ms`` (ms) at every FAR
+    of `FAR_LEVELS` (``x`` its name: 0.1, 0.5, 1, 2), ``pauc_far2`` and, with ``target_far``, the oracle
+    point ``oracle_dfr_pct`` / ``oracle_dd_ms`` there."""
     out = {}
     for far, name in FAR_LEVELS.items():
         at = figures_at_far(points, far)
         out[f"dfr_at_far{name}_pct"] = at["dfr_pct"]
-        if far == 1.0:
-            out["dd_at_far1_ms"] = at["dd_ms"]
+        out[f"dd_at_far{name}_ms"] = at["dd_ms"]
     out["pauc_far2"] = partial_auc(points)
     if target_far is not None:
         at = figures_at_far(points, target_far)

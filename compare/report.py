@@ -359,7 +359,8 @@ def figure_confusions(rows, key: str = "confusion", labels: dict[int, str] | Non
     plt = _pyplot()
     columns = min(4, len(classified))
     lines = math.ceil(len(classified) / columns)
-    fig, axes = plt.subplots(lines, columns, figsize=(3.2 * columns, 3.0 * lines), constrained_layout=True, squeeze=False)
+    fig, axes = plt.subplots(lines, columns, figsize=(3.2 * columns, 3.0 * lines), constrained_layout=True,
+                             squeeze=False)
     for ax in axes.ravel():
         ax.axis("off")
     for ax, row in zip(axes.ravel(), classified):
@@ -392,11 +393,13 @@ def figure_timeline(results, data_roots: Sequence[str]) -> bytes | None:
     recording = dataset.load(name)
     plt = _pyplot()
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(10, 3 + 0.22 * len(lines)), sharex=True,
-                                      gridspec_kw={"height_ratios": [2, 1 + 0.12 * len(lines)]}, constrained_layout=True)
+                                      gridspec_kw={"height_ratios": [2, 1 + 0.12 * len(lines)]},
+                                      constrained_layout=True)
     signal = recording.tau_ext if recording.tau_ext is not None else recording.tau_J - recording.tau_J[0]
     for joint in range(min(4, recording.n_joints)):
         top.plot(recording.t, signal[:, joint], lw=0.8, label=f"tau_ext j{joint + 1}")
-    top.fill_between(recording.t, *top.get_ylim(), where=recording.contact == 1, color="grey", alpha=0.2, label="true contact")
+    top.fill_between(recording.t, *top.get_ylim(), where=recording.contact == 1, color="grey", alpha=0.2,
+                     label="true contact")
     top.set_ylabel("Nm")
     top.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
     top.set_title(f"{name}: true contact (shaded) and each detector's decisions (gesture colour)")
@@ -493,8 +496,10 @@ def _answer_markdown(result: dict[str, Any]) -> tuple[str, str]:
                           "separated" if c["separated"] else "not separated"]
             lines.append(f"| {group}: {title} ({better} is better) | " + " | ".join(cells) + " |")
         named = [f"{school} {_md(reps[school]['detector'])}" for school in SCHOOLS if school in reps]
+        _, first, first_better, _ = entry["metrics"][0]
         how = (f"chosen on the training side by {result['criterion']}" if entry["selection"] == "training side"
-               else f"chosen on the {entry['selection']}: each school's best {entry['metrics'][0][1]}")
+               else f"chosen on the {entry['selection']}: each school's detector with the "
+                    f"{'highest' if first_better == 'higher' else 'lowest'} {first} there, an optimistic pick")
         sentences.append(f"{group.capitalize()}: the representatives are {', '.join(named)} ({how}).")
         a, b = reps.get("model-based"), reps.get("learned")
         if a and b:
@@ -509,15 +514,7 @@ def _answer_markdown(result: dict[str, Any]) -> tuple[str, str]:
                                  f"({_md(only['detector'])}: {title} {_value(entry['values'][school][key], unit)}); "
                                  "nothing to compare it with.")
         if "baseline" in reps and entry["metrics"]:
-            key, title, better, unit = entry["metrics"][0]
-            base = entry["values"]["baseline"][key]
-            beaten = [_md(reps[s]["detector"]) for s in ("model-based", "learned") if s in reps
-                      and not math.isnan(entry["values"][s][key]) and not math.isnan(base)
-                      and ((base > entry["values"][s][key]) == (better == "higher")) and base != entry["values"][s][key]]
-            verdict = (f"better than {' and '.join(beaten)}" if beaten
-                       else "not better than any representative")
-            sentences.append(f"The vendor baseline {_md(reps['baseline']['detector'])} has {title} "
-                             f"{_value(base, unit)}: {verdict}.")
+            sentences.append(_baseline_sentence(reps, entry))
     levels = result.get("far_levels")
     if levels:
         contact = result["groups"]["contact"]["representatives"]
@@ -532,6 +529,38 @@ def _answer_markdown(result: dict[str, Any]) -> tuple[str, str]:
             sentences.append(f"On the test-side curves (oracle operating points, pooled) the lower DFR is "
                              f"{'; '.join(words)}: {change}.")
     return "\n".join(lines), " ".join(sentences)
+
+
+def _beaten_by(value: float, others: dict[str, float], better: str) -> list[str]:
+    """The names in ``others`` whose figure ``value`` beats (strictly; NaN beats and is beaten by nothing)."""
+    return [name for name, other in others.items() if not math.isnan(value) and not math.isnan(other)
+            and value != other and (value > other) == (better == "higher")]
+
+
+def _baseline_sentence(reps: dict[str, Any], entry: dict[str, Any]) -> str:
+    """The vendor baseline beside the schools' representatives on every headline metric: which it beats.
+
+    The representatives are never called best: where the baseline beats both on the first headline
+    metric, the sentence says that neither school beats the vendor's own detector there.
+    """
+    name = _md(reps["baseline"]["detector"])
+    schools = [s for s in ("model-based", "learned") if s in reps]
+    parts, first_beaten = [], []
+    for i, (key, title, better, unit) in enumerate(entry["metrics"]):
+        base = entry["values"]["baseline"][key]
+        if math.isnan(base):
+            continue
+        beaten = _beaten_by(base, {_md(reps[s]["detector"]): entry["values"][s][key] for s in schools}, better)
+        parts.append(f"{title} {_value(base, unit)}" + (f" (better than {' and '.join(beaten)})" if beaten else ""))
+        if i == 0:
+            first_beaten = beaten
+    if not parts:
+        return f"The vendor baseline {name} has no headline figure here."
+    text = f"The vendor baseline {name}: {'; '.join(parts)}."
+    if schools and len(first_beaten) == len(schools):
+        text += (f" On {entry['metrics'][0][1]} no school's representative beats the vendor's own detector "
+                 "on these recordings.")
+    return text
 
 
 def _md(text: Any) -> str:
@@ -642,10 +671,14 @@ def write_report(out: Path, results, config, code: str | None = None) -> None:
         ("Answer", table, verdict + " One representative per school, chosen before the test side is seen "
          "(degenerate detectors left out); a difference is that of the two pooled figures, its 95 % interval a "
          "paired bootstrap (the test recordings resampled together for both), with the Wilcoxon signed-rank "
-         "test of the per-recording differences and Holm's correction over the headline metrics; 'separated' needs both the corrected p < 0.05 and an interval without 0. The best per "
+         "test of the per-recording differences and Holm's correction over the headline metrics; 'separated' "
+         "needs both the corrected p < 0.05 and an interval without 0. The best per "
          "metric is in bold in the results table."),
         ("Operating points", operating_markdown(rows, config.target_far), _OPERATING_NOTE),
         ("Results", table_markdown(rows), _degenerate_note(rows)),
+        ("Over training seeds", seeds_markdown(rows),
+         "Each figure of a detector with a random part: mean +- sample standard deviation [min, max] over its "
+         "training seeds (the other tables show the mean; their 95 % intervals resample seeds, then recordings)."),
         ("Static against moving test recordings", motion_markdown(rows),
          "Test recordings whose name holds '-move-' are touched while the arm moves (the motion protocol)."),
         ("95 % bootstrap intervals over test recordings",
@@ -685,21 +718,53 @@ def operating_markdown(rows, target_far: float | None) -> str:
     curved = [r for r in rows if r.get("det_curve")]
     if not curved:
         return ""
+    from contactbench.compare.operating import FAR_LEVELS
+
+    levels = [f"| DFR@{name} % | DD@{name} % ms " for name in FAR_LEVELS.values()]
     head = ("| detector | family | chosen threshold | chosen on | train FAR % | train DFR % | test FAR % | test DFR % "
-            "| DFR@0.1 % | DFR@0.5 % | DFR@1 % | DFR@2 % | DD@1 % ms | pAUC FAR<=2 % | oracle DFR % | oracle DD ms |")
-    lines = [head, "|" + "---|" * 16]
+            "| test DD ms " + "".join(levels) + "| pAUC FAR<=2 % | oracle DFR % | oracle DD ms |")
+    lines = [head, "|" + "---|" * (12 + 2 * len(FAR_LEVELS))]
     for row in sorted(curved, key=lambda r: (r["family"], r["detector"])):
         f = row["figures"]
         points = [p for p in (row.get("operating") or {}).values() if p]
         threshold = "; ".join(f"{p['parameter'].split('__')[-1]} {p['threshold']:.4g}" for p in points) or "default"
         where = "; ".join(str(p["chosen_on"]).split(":")[0] for p in points) or "-"
         train = [_fmt(float(np.mean([p[k] for p in points]))) if points else "-" for k in ("far_pct", "dfr_pct")]
-        cells = [threshold, where, *train] + [_fmt(f.get(k, math.nan)) for k in (
-            "far_pct", "dfr_pct", "dfr_at_far0.1_pct", "dfr_at_far0.5_pct", "dfr_at_far1_pct", "dfr_at_far2_pct",
-            "dd_at_far1_ms", "pauc_far2", "oracle_dfr_pct", "oracle_dd_ms")]
+        keys = ("far_pct", "dfr_pct", "dd_ms",
+                *(f"{kind}_at_far{name}_{unit}" for name in FAR_LEVELS.values()
+                  for kind, unit in (("dfr", "pct"), ("dd", "ms"))),
+                "pauc_far2", "oracle_dfr_pct", "oracle_dd_ms")
+        cells = [threshold, where, *train] + [_fmt(f.get(k, math.nan)) for k in keys]
         if target_far is None:
             cells[-2:] = ["-", "-"]
         lines.append(f"| {_md(row['detector'])} | {_md(row['family'])} | " + " | ".join(_md(c) for c in cells) + " |")
+    return "\n".join(lines)
+
+
+#: Figures of the training-seeds table: (key, title).
+SEED_FIGURES = (("acc_pct", "ACC %"), ("dfr_pct", "DFR %"), ("far_pct", "FAR %"), ("dd_ms", "DD ms"),
+                ("dfr_at_far1_pct", "DFR@1 % FAR"), ("dd_at_far1_ms", "DD@1 % FAR ms"), ("pauc_far2", "pAUC FAR<=2 %"),
+                ("gesture_acc_pct", "gesture ACC %"), ("gesture_event_acc_pct", "per-touch ACC %"))
+
+
+def seeds_markdown(rows) -> str:
+    """Per detector trained once per seed: each figure's mean +- sample sd and [min, max] over the seeds."""
+    seeded = [r for r in rows if r.get("training_seeds")]
+    if not seeded:
+        return ""
+    shown = [(k, t) for k, t in SEED_FIGURES if any(not math.isnan(r["figures"].get(f"{k}_mean", math.nan))
+                                                      for r in seeded)]
+    lines = ["| detector | family | seeds | " + " | ".join(t for _, t in shown) + " |",
+             "|" + "---|" * (3 + len(shown))]
+    for row in sorted(seeded, key=lambda r: (r["family"], r["detector"])):
+        f = row["figures"]
+        cells = []
+        for key, _ in shown:
+            mean, sd = f.get(f"{key}_mean", math.nan), f.get(f"{key}_sd", math.nan)
+            cells.append("-" if math.isnan(mean) else
+                         f"{mean:.2f} +- {_fmt(sd)} [{_fmt(f[f'{key}_min'])}, {_fmt(f[f'{key}_max'])}]")
+        lines.append(f"| {_md(row['detector'])} | {_md(row['family'])} | "
+                     f"{', '.join(map(str, row['training_seeds']))} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

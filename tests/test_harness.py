@@ -67,8 +67,8 @@ def test_run_writes_every_report_file(serial_run):
         assert curve[0]["threshold"] is None and len(curve) >= 2  # the never-on anchor and the sweep
         assert {"threshold", "dfr_pct", "event_recall_pct", "far_pct", "false_alarms_per_min", "dd_ms"} <= set(curve[1])
         for figures in (row["figures"], row["folds"]["train123-test4"]):
-            assert {"dfr_at_far0.1_pct", "dfr_at_far0.5_pct", "dfr_at_far1_pct", "dfr_at_far2_pct", "dd_at_far1_ms",
-                    "pauc_far2"} <= set(figures)
+            assert {"dfr_at_far0.1_pct", "dfr_at_far0.5_pct", "dfr_at_far1_pct", "dfr_at_far2_pct", "dd_at_far0.1_ms",
+                    "dd_at_far0.5_ms", "dd_at_far1_ms", "dd_at_far2_ms", "pauc_far2"} <= set(figures)
         assert row["operating"]["train123-test4"]["far_pct"] >= 0  # chosen on the training side, both schools
     assert any(r.startswith("knn,train123-test4,dfr_at_far1_pct,") for r in rows)
     knn = next(d for d in metrics["detectors"] if d["detector"] == "knn")["operating"]["train123-test4"]
@@ -242,9 +242,10 @@ def test_contact_only_training_side_leaves_out_gesture_learners():
     assert "momentum-gestures" in expand_detectors(["all"], "exp2", gesture_labels=True)
 
 
-def test_real_contact_protocol_trains_learned_detectors_in_binary_mode(tmp_path):
+def test_real_contact_protocol_trains_learned_detectors_in_binary_mode(tmp_path, monkeypatch):
     from conftest import trial_csv
 
+    from contactbench.compare.report import figure_timeline
     from contactbench.data.dataset import import_sources
 
     data = tmp_path / "real"
@@ -255,6 +256,57 @@ def test_real_contact_protocol_trains_learned_detectors_in_binary_mode(tmp_path)
     assert all(rec.gesture is None for rec in knn.recordings)  # binary: no gesture table
     rows = figures(results)
     assert rows["momentum"]["acc_pct"] > 95 and rows["knn"]["acc_pct"] > 80
+    # the timeline of a recording without gesture labels: the truth row and every decision read "contact"
+    [drawn] = drawn_figures(monkeypatch, lambda: figure_timeline(results, [str(data)]))
+    assert drawn["yticks"][-1] == ["truth", "momentum", "knn"] and drawn["legends"][-1]["texts"] == ["contact"]
+    assert not any("ST" in legend["texts"] for legend in drawn["legends"])
+
+
+def drawn_figures(monkeypatch, draw) -> list[dict]:
+    """Run ``draw`` (report figure functions) and describe every figure it renders: per axes its data
+    area and tick labels, per legend its texts and area (display pixels), as the PNG shows them."""
+    from contactbench.compare import report
+
+    drawn, render = [], report._png
+
+    def describe(fig):
+        fig.canvas.draw()
+        axes = [ax for ax in fig.axes if ax.get_visible() and ax.axison]
+        legends = [legend for ax in fig.axes if (legend := ax.get_legend()) is not None]
+        drawn.append({"axes": [ax.get_window_extent() for ax in axes],
+                      "yticks": [[t.get_text() for t in ax.get_yticklabels()] for ax in axes],
+                      "legends": [{"box": legend.get_window_extent(),
+                                   "texts": [t.get_text() for t in legend.get_texts()]} for legend in legends]})
+        return render(fig)
+
+    monkeypatch.setattr(report, "_png", describe)
+    draw()
+    return drawn
+
+
+def test_legends_never_cover_data_and_det_replaces_the_scatter(serial_run, monkeypatch):
+    """Every figure with a legend keeps it outside every axes' data area (it can hide no point or trace)."""
+    from matplotlib.transforms import Bbox
+
+    from contactbench.compare import report
+    from contactbench.compare.harness import load_results
+
+    settings, results = load_results(serial_run)
+    rows = summarise(results, target_far=settings.target_far)
+    drawn = drawn_figures(monkeypatch, lambda: [
+        report.figure_det(rows, settings.target_far), report.figure_delays(rows), report.figure_latency(rows),
+        report.figure_since_onset(rows, [50.0] * 6), report.figure_timeline(results, [settings.data])])
+    assert len(drawn) == 5 and all(figure["legends"] for figure in drawn)
+    for figure in drawn:
+        for legend in figure["legends"]:
+            for area in figure["axes"]:
+                overlap = Bbox.intersection(legend["box"], area)
+                assert overlap is None or overlap.width * overlap.height < 1.0, legend["texts"]
+    det = drawn[0]["legends"][0]["texts"]
+    assert any("(model-based)" in t for t in det) and any("(learned)" in t for t in det)
+    assert "at the training-chosen threshold" in det
+    assert {p.stem for p in (serial_run / "figures").glob("*.png")} >= {"det", "timeline"}
+    assert not (serial_run / "figures" / "tradeoff.png").exists()
 
 
 def test_cli_errors(tmp_path):
@@ -364,9 +416,11 @@ def test_seeds_run_seeded_detectors_once_per_seed_and_report_the_spread(tiny, tm
     metrics = json.loads((out / "metrics.json").read_text())
     knn = next(d for d in metrics["detectors"] if d["detector"] == "knn")
     per_seed = [knn["seeds"][s]["acc_pct"] for s in ("0", "1")]
-    assert knn["figures"]["acc_pct"] == pytest.approx(sum(per_seed) / 2) == pytest.approx(knn["figures"]["acc_pct_mean"])
+    mean = knn["figures"]["acc_pct_mean"]
+    assert knn["figures"]["acc_pct"] == pytest.approx(sum(per_seed) / 2) == pytest.approx(mean)
     assert knn["figures"]["acc_pct_min"] == min(per_seed) and knn["figures"]["acc_pct_max"] == max(per_seed)
-    assert "dfr_at_far1_pct_sd" in knn["figures"] and set(knn["curve"]) == {"train123-test4/seed0", "train123-test4/seed1"}
+    assert "dfr_at_far1_pct_sd" in knn["figures"]
+    assert set(knn["curve"]) == {"train123-test4/seed0", "train123-test4/seed1"}
     low, high = knn["interval95"]["acc_pct"]
     assert low <= knn["figures"]["acc_pct"] <= high
     rows = (out / "metrics.csv").read_text().splitlines()

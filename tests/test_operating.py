@@ -63,7 +63,8 @@ def test_curve_and_far_figures_match_the_construction():
     assert figures_at_far(points, 2.0)["dfr_pct"] == 0.0
     summary = curve_summary(points, target_far=full / 2)
     assert summary["oracle_dfr_pct"] == pytest.approx(dfr_half / 2)
-    assert summary["dd_at_far1_ms"] == pytest.approx(0.0)  # every detected onset is immediate
+    for name in ("0.1", "0.5", "1", "2"):  # every detected onset is immediate, at every FAR
+        assert summary[f"dd_at_far{name}_ms"] == pytest.approx(0.0)
     # area of 100 - DFR over [0, 2] %: a triangle missing below `full`, then full height
     expected_auc = (2.0 * 100 - full * dfr_half / 2) / 200.0
     assert summary["pauc_far2"] == pytest.approx(expected_auc)
@@ -77,6 +78,9 @@ def test_far_figures_interpolate_over_the_pareto_front_only():
     at_one = figures_at_far(points, 1.0)
     assert at_one["dfr_pct"] == pytest.approx(25.0) and at_one["dd_ms"] == pytest.approx(70.0)
     assert figures_at_far(points, 5.0)["dfr_pct"] == 0.0
+    summary = curve_summary(points)  # DD read where DFR is: the never-on end has none, the far end its own
+    assert summary["dd_at_far0.1_ms"] == pytest.approx(80.0) and summary["dd_at_far1_ms"] == pytest.approx(70.0)
+    assert summary["dd_at_far0.5_ms"] == pytest.approx(80.0)
     at_two = 10 + (0 - 10) * 0.5 / 1.5  # the dominated (2 %, 30 %) point is never read
     assert figures_at_far(points, 2.0)["dfr_pct"] == pytest.approx(at_two)
     area = 0.5 * 30 + 1.0 * 75 + 0.5 * (90 + 100 - at_two) / 2

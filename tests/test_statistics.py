@@ -116,3 +116,73 @@ def test_two_level_bootstrap_reduces_to_the_recording_bootstrap_for_identical_se
     spread = two_level_intervals([(contact, gesture), (worse, gesture)], seed=4)
     assert spread["dfr_pct"][1] - spread["dfr_pct"][0] > single["dfr_pct"][1] - single["dfr_pct"][0]
     assert seed_spread([1.0, 3.0, float("nan")]) == {"mean": 2.0, "sd": pytest.approx(2 ** 0.5), "min": 1.0, "max": 3.0}
+
+
+def _answer_jobs(operating=True):
+    """Three real-valued detectors on three identical recordings (100 Hz; touches at 5-9 s and 20-24 s).
+
+    ``a`` (model-based) finds the first touch at no false alarm but needs 40 false-alarm samples for the
+    second; ``b`` (learned) finds both after 8 false-alarm samples (80 % of each at its chosen threshold):
+    on their test-side curves ``a`` has the lower DFR at FAR 0.1 %, ``b`` at 0.5 and 1 %. ``base`` (the
+    vendor baseline) decides the truth.
+    """
+    from conftest import make_recording
+
+    from contactbench.compare.metrics import contact_metrics
+    from contactbench.compare.operating import curve_from_decisions
+    from contactbench.compare.results import JobResult, RecordingScore
+    from contactbench.data.recording import RecordingMeta
+
+    n = 4000
+    truth = np.zeros(n, np.int8)
+    truth[500:900] = truth[2000:2400] = 1
+    quiet = np.r_[100:400, 1100:1800, 2600:3900]
+    a, b = np.zeros(n), np.zeros(n)
+    a[500:900], a[2000:2400], a[quiet[::40][:40]] = 0.9, 0.3, 0.35
+    b[500:820], b[820:900], b[2000:2320], b[2320:2400], b[quiet[::100][:8]] = 0.6, 0.5, 0.6, 0.5, 0.7
+    recordings = [make_recording(n=n, fs=100.0, contact=truth, meta=RecordingMeta(name=f"r{i}", fs=100.0))
+                  for i in range(3)]
+    jobs = []
+    for name, family, score, thresholds, chosen, point in (
+            ("a", "model-based", a, [0.95, 0.8, 0.33, 0.25], 0.33, (0.9, 10.0)),
+            ("b", "learned", b, [0.75, 0.55, 0.45], 0.55, (0.8, 12.0)),
+            ("base", "baseline", truth.astype(float), [], 0.5, (0.0, 0.0))):
+        curve = curve_from_decisions("contact_threshold", recordings, thresholds,
+                                     lambda k, s=score, t=thresholds: [s >= t[k]] * 3) if thresholds else None
+        scores = tuple(RecordingScore(r.name, None, contact_metrics(truth, score >= chosen, r.t), None)
+                       for r in recordings)
+        at = {"parameter": "contact_threshold", "threshold": chosen, "far_pct": point[0], "dfr_pct": point[1],
+              "dd_ms": 50.0, "chosen_on": "training recordings", "criterion": "lowest DFR"} if operating else None
+        jobs.append(JobResult(key=name, detector=name, family=family, classifies_gestures=False, window=1, params={},
+                              fold="f", trained_on=("t",), tuned_threshold_scale=None, fit_seconds=0.0,
+                              process_seconds=0.0, samples=3 * n, recording_seconds=3 * n / 100.0,
+                              real_time_factor=None, stream_latency_median_us=1.0, stream_latency_p99_us=1.0,
+                              recordings=scores, operating=at, curve=curve))
+    return jobs
+
+
+def _answer(jobs, target_far=1.0):
+    from contactbench.compare.report import _answer_markdown, summarise
+    from contactbench.compare.statistics import paired_answer
+
+    rows = summarise(jobs, target_far=target_far)
+    result = paired_answer(rows, jobs, target_far=target_far)
+    return result, _answer_markdown(result)[1]
+
+
+def test_the_answer_says_where_it_changes_with_the_far_and_never_calls_a_detector_best_the_vendor_beats():
+    jobs = _answer_jobs()
+    result, text = _answer(jobs)
+    lower = {level["far_pct"]: level["lower"] for level in result["far_levels"]}
+    assert lower[0.1] == "model-based" and lower[0.5] == lower[1.0] == "learned" and result["far_levels_change"]
+    assert "a's at FAR 0.1 %; b's at FAR 0.5, 1 %: the answer changes between FAR 0.1 % and 2 %" in text
+    assert "the representatives are model-based a, learned b, baseline base" in text
+    assert "The vendor baseline base: DFR 0.00 % (better than a and b)" in text
+    assert "On DFR no school's representative beats the vendor's own detector" in text
+    assert "a's DFR is 31.17 [31.17, 31.17] points higher than b's at FAR 1 %" in text  # 48.05 - 16.88 pooled
+    assert "best" not in text.lower()
+    _, alone = _answer([j for j in jobs if j.detector != "b"])  # one school only: named, never "best"
+    assert "Only the model-based school has a detector for contact here (a: DFR" in alone
+    assert "(better than a)" in alone and "best" not in alone.lower()
+    _, untuned = _answer(_answer_jobs(operating=False), target_far=None)  # no training side: said, never "best"
+    assert "chosen on the test side" in untuned and "an optimistic pick" in untuned and "best" not in untuned.lower()
