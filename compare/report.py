@@ -476,7 +476,7 @@ def _answer_markdown(result: dict[str, Any]) -> tuple[str, str]:
     from contactbench.compare.statistics import comparison_sentence
 
     target = result["target_far"]
-    at = (f"at FAR {target:g} % (each at its threshold chosen on its training side)" if target is not None
+    at = (f"at target FAR {target:g} % (each at its threshold chosen on its training side)" if target is not None
           else "at their default operating points (argmax, default scales)")
     lines = ["| metric | model-based | learned | vendor baseline | model-based - learned [95 %] | Wilcoxon p | "
              "Holm p | paired verdict |", "|" + "---|" * 8]

@@ -179,7 +179,7 @@ def test_the_answer_says_where_it_changes_with_the_far_and_never_calls_a_detecto
     assert "the representatives are model-based a, learned b, baseline base" in text
     assert "The vendor baseline base: DFR 0.00 % (better than a and b)" in text
     assert "On DFR no school's representative beats the vendor's own detector" in text
-    assert "a's DFR is 31.17 [31.17, 31.17] points higher than b's at FAR 1 %" in text  # 48.05 - 16.88 pooled
+    assert "a's DFR is 31.17 [31.17, 31.17] points higher than b's at target FAR 1 %" in text  # 48.05 - 16.88 pooled
     assert "best" not in text.lower()
     _, alone = _answer([j for j in jobs if j.detector != "b"])  # one school only: named, never "best"
     assert "Only the model-based school has a detector for contact here (a: DFR" in alone
