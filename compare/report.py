@@ -603,13 +603,18 @@ def settings_markdown(results, config, code: str) -> str:
     chosen = [r for r in results if r.operating and r.operating.get("parameter") == "contact_threshold"]
     if chosen:
         lines.append("| learned contact thresholds (chosen on the training side) | " + "; ".join(
-            f"{_md(r.detector)} ({_md(r.fold)}) {r.operating['threshold']:.4g}" for r in chosen) + " |")
+            f"{_md(r.detector)} ({_md(r.fold)}{_seed_label(r)}) {r.operating['threshold']:.4g}" for r in chosen) + " |")
     lines.append(f"| school representatives chosen by | {_md(getattr(config, 'criterion', 'dfr'))} |")
     tuned = [r for r in results if r.tuned_threshold_scale is not None]
     if tuned:
         lines.append("| tuned threshold scales | " + "; ".join(
             f"{_md(r.detector)} ({_md(r.fold)}) {r.tuned_threshold_scale:.3g}" for r in tuned) + " |")
     return "\n".join(lines)
+
+
+def _seed_label(result) -> str:
+    """", seed N" for a job of a detector with a training seed, else ""."""
+    return f", seed {result.params['seed']}" if "seed" in result.params else ""
 
 
 def write_metrics(out: Path, rows, results) -> None:

@@ -427,3 +427,10 @@ def test_seeds_run_seeded_detectors_once_per_seed_and_report_the_spread(tiny, tm
     assert any(r.startswith("knn,all,acc_pct_sd,") for r in rows)
     momentum = next(d for d in metrics["detectors"] if d["detector"] == "momentum")
     assert "seeds" not in momentum  # no random part: run once
+    report = (out / "report.md").read_text()
+    spread = report[report.index("## Over training seeds"):]
+    acc = knn["figures"]
+    assert (f"| knn | learned | 0, 1 | {acc['acc_pct_mean']:.2f} +- {acc['acc_pct_sd']:.2f} "
+            f"[{acc['acc_pct_min']:.2f}, {acc['acc_pct_max']:.2f}] |") in spread
+    assert "| momentum |" not in spread.split("\n\n")[1]  # the seeds table holds seeded detectors only
+    assert "knn (train123-test4, seed 1)" in report[report.index("## Settings"):]
