@@ -232,7 +232,7 @@ def detection_part(out: Path, *, motion_names=("momentum-velocity",)) -> dict:
                    "static_dd_ms": summary.get("dd_ms")}
             rows.append(row)
             print(json.dumps(row), flush=True)
-    return {"rows": rows}
+    return {"rows": rows, "heldback_s": float(held_back.t[-1] - held_back.t[0])}
 
 
 SIM_DETECTORS = ("momentum", "momentum-velocity", "sliding-mode")
@@ -339,9 +339,12 @@ def write_report(out: Path, results: dict) -> None:
         lines += ["", f"Friction curve error over |dq| <= 1.5 rad/s (RMS, Nm): identified {_fmt(fe['identified'])}; "
                   f"nominal {_fmt(fe['nominal'])}.", ""]
     if "detection" in results:
+        seconds = results["detection"].get("heldback_s")
+        length = (f" The held-back part lasts {seconds:.1f} s: one false alarm there is {60 / seconds:.1f} per "
+                  "minute." if seconds else "")
         lines += ["## Detection: fitted and tuned (FAR 1 %) on the real trials a4 b6 c2 d3 f2", "",
                   "Scored on the held-back 30 % of the Gaz log (false alarms) and the static test trials "
-                  "a5 b8 c3 c12 f3 (DFR, FAR, DD).",
+                  f"a5 b8 c3 c12 f3 (DFR, FAR, DD).{length}",
                   "", "| detector | trained on | model | scale | Gaz held-back FA/min | on % | static DFR % "
                   "| static FAR % "
                   "| DD ms |", "|---|---|---|---|---|---|---|---|---|"]
@@ -383,8 +386,9 @@ def targets(results: dict) -> list[str]:
         ratio = np.array(table["nominal"]) / np.array(table["identified"])
         lines.append(f"- Gaz held-back torque RMS at least 2x lower than nominal on every joint: "
                      f"{verdict(bool(np.all(ratio >= 2)))} (ratios {nm(ratio)}). The least-squares fit of the base "
-                     f"parameters and friction on the fitting part itself leaves {nm(f['base_fit_rms_nm'])} Nm; half "
-                     f"the nominal held-back error is {nm(np.array(table['nominal']) / 2)} Nm.")
+                     f"parameters and friction on the fitting part itself leaves {nm(f['base_fit_rms_nm'])} Nm "
+                     f"(against its own {f['cutoff_hz']:g} Hz filtered torque); half the nominal held-back error is "
+                     f"{nm(np.array(table['nominal']) / 2)} Nm.")
     if "detection" in results:
         rows = {(r["detector"], r["model"], r["trained_on"]): r for r in results["detection"]["rows"]}
         nominal = rows.get(("momentum", "nominal", "static"))
@@ -413,8 +417,9 @@ def targets(results: dict) -> list[str]:
                              f"(nominal momentum {nominal['static_dfr_pct']:.2f} %).")
     if "sim" in results:
         b = results["sim"]["base"]["identifiable"]["feasible"]
+        under = round(b["share_under_a_third"] * b["count"])
         lines.append(f"- Simulator: recovery error under a third of the perturbation for the identifiable base "
-                     f"parameters: {verdict(b['share_under_a_third'] == 1.0)} ({b['count']} identifiable, median "
+                     f"parameters: {verdict(b['share_under_a_third'] == 1.0)} ({under} of {b['count']}; median "
                      f"{b['median_error_over_perturbation']:.2f}, {100 * b['share_under_a_third']:.0f} % under a "
                      f"third; RMS error {b['rms_error_over_rms_perturbation']:.2f} of the RMS perturbation).")
     return lines + [""]
