@@ -200,10 +200,29 @@ class IdentifiedDynamics:
     def sha256(self) -> str:
         return _digest(self.content())
 
+    def physical_problem(self) -> str | None:
+        """Why these dynamics are not physical for their robot (`body_problem`, `friction_problem`), or None."""
+        from contactbench.data.robots import ROBOTS
+
+        if self.robot not in ROBOTS:
+            return f"robot {self.robot!r} is not in the robot table"
+        if self.inertias.shape != (ROBOTS[self.robot].n_joints, 10) or not np.all(np.isfinite(self.inertias)):
+            return f"inertias of shape {self.inertias.shape} (or not finite) for the {self.robot}"
+        for body, parameters in enumerate(self.inertias, start=1):
+            problem = body_problem(parameters)
+            if problem:
+                return f"body {body} is not physical: {problem}"
+        problem = friction_problem(self.friction, *_limits(self.robot))
+        return None if problem is None else f"friction is not physical: {problem}"
+
     def save(self, path: str | os.PathLike, *, force: bool = False) -> Path:
-        """Write the file (atomically; an existing file only with ``force``)."""
+        """Write the file (atomically; an existing file only with ``force``); dynamics that `load` would refuse
+        are refused here, before anything is written."""
         from contactbench.data.atomic import write_json
 
+        problem = self.physical_problem()
+        if problem:
+            raise DynamicsFileError(f"{path}: not written: {problem}")
         return write_json(path, {**self.content(), "sha256": self.sha256}, force=force)
 
     @classmethod
@@ -372,10 +391,6 @@ def _load(path: str, raw: bytes) -> IdentifiedDynamics:
         raise DynamicsFileError(f"{path}: hand must be true or false")
     n = ROBOTS[robot].n_joints
     inertias = _numbers(content.get("inertias"), (n, 10), f"{path}: inertias")
-    for body, parameters in enumerate(inertias, start=1):
-        problem = body_problem(parameters)
-        if problem:
-            raise DynamicsFileError(f"{path}: body {body} is not physical: {problem}")
     friction_content = content.get("friction")
     if not isinstance(friction_content, dict) or not set(friction_content) <= FRICTION_FIELDS:
         raise DynamicsFileError(f"{path}: friction must be an object of {', '.join(sorted(FRICTION_FIELDS))}")
@@ -384,18 +399,18 @@ def _load(path: str, raw: bytes) -> IdentifiedDynamics:
     kinds = _strings(friction_content.get("kinds", []), f"{path}: friction kinds")
     if kinds and (len(kinds) != n or not set(kinds) <= set(FRICTION_KINDS)):
         raise DynamicsFileError(f"{path}: friction kinds must name {n} laws of {', '.join(FRICTION_KINDS)}")
-    friction = FrictionLaw(**arrays, kinds=kinds)
-    problem = friction_problem(friction, *_limits(robot))
-    if problem:
-        raise DynamicsFileError(f"{path}: friction is not physical: {problem}")
     validation = content.get("validation", {})
     if not isinstance(validation, dict):
         raise DynamicsFileError(f"{path}: validation must be an object")
-    return IdentifiedDynamics(
-        robot=robot, hand=hand, inertias=inertias, friction=friction,
+    loaded = IdentifiedDynamics(
+        robot=robot, hand=hand, inertias=inertias, friction=FrictionLaw(**arrays, kinds=kinds),
         payload=_payload(content.get("payload", {}), path),
         sources=_strings(content.get("sources", []), f"{path}: sources"), validation=validation,
     )
+    problem = loaded.physical_problem()
+    if problem:
+        raise DynamicsFileError(f"{path}: {problem}")
+    return loaded
 
 
 def identified_model(nominal, path: str | os.PathLike):

@@ -97,8 +97,13 @@ def test_file_round_trips_and_refuses_tampering(identified, tmp_path, panda):
     bad = np.array(result.dynamics.inertias)
     bad[1, 0] = -1.0
     infeasible = IdentifiedDynamics("panda", True, bad, result.dynamics.friction)
+    with pytest.raises(DynamicsFileError, match="infeasible.json: not written: body 2 is not physical"):
+        infeasible.save(tmp_path / "infeasible.json")
+    assert not (tmp_path / "infeasible.json").exists()
+    content_bad = dict(content, inertias=bad.tolist())
+    (tmp_path / "infeasible.json").write_text(_resealed(content_bad))
     with pytest.raises(DynamicsFileError, match="body 2 is not physical"):
-        IdentifiedDynamics.load(infeasible.save(tmp_path / "infeasible.json"))
+        IdentifiedDynamics.load(tmp_path / "infeasible.json")
     short = dict(content, inertias=content["inertias"][:6])
     short["sha256"] = _digest({k: v for k, v in short.items() if k != "sha256"})
     (tmp_path / "short.json").write_text(json.dumps(short))
