@@ -884,7 +884,8 @@ def identify(
     out: Annotated[Path, typer.Option("--out", "-o", help="identified-dynamics file to write (JSON)")],
     validate: Annotated[float, typer.Option(help="held-back fraction at the end of every recording")] = 0.3,
     max_samples: Annotated[int, typer.Option(help="samples the fit uses (subsampled evenly)")] = 6000,
-    cutoff: Annotated[float, typer.Option(help="zero-phase low-pass of velocity and torque, Hz")] = 20.0,
+    cutoff: Annotated[Optional[float], typer.Option(
+        help="zero-phase low-pass of velocity and torque, Hz (default 10: the fit; validation always at 20)")] = None,
     json_out: Annotated[Optional[Path], typer.Option("--json", help="also write the figures to this JSON file")] = None,
     force: Annotated[bool, typer.Option("--force", help="overwrite --out and --json")] = False,
 ) -> None:
@@ -895,7 +896,8 @@ def identify(
     _check_number("--validate", validate, minimum=0.0, maximum=0.9)
     from contactbench.data.resample import RATE_BOUNDS
 
-    _check_number("--cutoff", cutoff, minimum=0.0, maximum=RATE_BOUNDS[1] / 2, strict=True)  # Nyquist of any rate read
+    if cutoff is not None:  # at most the Nyquist frequency of any rate read
+        _check_number("--cutoff", cutoff, minimum=0.0, maximum=RATE_BOUNDS[1] / 2, strict=True)
     if max_samples < 100:
         raise ContactbenchError(f"--max-samples {max_samples}: must be at least 100")
     _check_output_file("--json", json_out, force)
