@@ -319,10 +319,11 @@ def _scan(path: Path, reader, roles: dict[str, Any]) -> dict[str, Any] | None:
     topics = [c.topic for c in roles.values()]
     if len(set(topics)) != len(topics) or sum(c.topic in topics for c in reader.connections) != len(topics):
         return None
-    decoders = {c.topic: TopicColumns(reader.typestore, c.msgtype) for c in roles.values()}
+    counts = {c.topic: c.msgcount if len(files) == 1 else None for c in roles.values()}
+    types = {c.topic: c.msgtype for c in roles.values()}
     parts: dict[str, list[TopicColumns]] = {topic: [] for topic in topics}
     for file in files:
-        found = {topic: TopicColumns(reader.typestore, d.msgtype) for topic, d in decoders.items()}
+        found = {topic: TopicColumns(reader.typestore, types[topic], counts[topic]) for topic in topics}
         if not scan_mcap(file, found):
             return None
         for topic, decoder in found.items():
@@ -337,16 +338,17 @@ def _scan(path: Path, reader, roles: dict[str, Any]) -> dict[str, Any] | None:
         if not pieces:
             result[role] = _Role(np.zeros(0, np.int64), {}, ())
             continue
+        def joined(field: str, pieces=pieces) -> np.ndarray:
+            return pieces[0].column(field) if len(pieces) == 1 else np.concatenate([p.column(field) for p in pieces])
+
         log_times = np.concatenate([p.times() for p in pieces])
         if not np.all(np.diff(log_times) > 0):
             return None  # files out of time order: rosbags merges them
-        column = {name: np.concatenate([p.column(field) for p in pieces])
-                  for name, field in _COLUMNS[connection.msgtype].items()}
+        column = {name: joined(field) for name, field in _COLUMNS[connection.msgtype].items()}
         strings = pieces[0].strings
         if "header.stamp.sec" in pieces[0].layout.leaves:
-            sec = np.concatenate([p.column("header.stamp.sec") for p in pieces]).astype(np.int64)
-            nanosec = np.concatenate([p.column("header.stamp.nanosec") for p in pieces]).astype(np.int64)
-            stamps = sec * 1_000_000_000 + nanosec
+            stamps = joined("header.stamp.sec").astype(np.int64) * 1_000_000_000
+            stamps += joined("header.stamp.nanosec")
             stamps = np.where(stamps > 0, stamps, log_times)
         else:
             stamps = log_times

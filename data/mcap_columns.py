@@ -356,12 +356,14 @@ class ChunkedWriter:
 class TopicColumns:
     """One topic's messages decoded chunk by chunk into numeric columns (no message kept as bytes or objects)."""
 
-    def __init__(self, store, msgtype: str) -> None:
+    def __init__(self, store, msgtype: str, expected: int | None = None) -> None:
         self.store, self.msgtype = store, msgtype
         self.layout: Layout | None = None
         self.reference: bytes | None = None
         self.parts: dict[str, list[np.ndarray]] = {}
         self.log_times: list[np.ndarray] = []
+        self.expected = expected  # messages the file's index counts: columns allocated once, filled chunk by chunk
+        self.filled = 0
 
     def add(self, log_times: np.ndarray, payloads: np.ndarray) -> None:
         if self.layout is None:
@@ -371,8 +373,18 @@ class TopicColumns:
                 raise _Unusual
         if not same_layout(self.layout, payloads, self.reference):
             raise _Unusual
+        n = len(payloads)
+        if self.expected is not None and self.filled + n > self.expected:  # more than counted: collect parts
+            self.parts = {path: [whole[: self.filled]] for path, [whole] in self.parts.items()}
+            self.expected = None
         for path, values in columns(self.layout, payloads).items():
-            self.parts.setdefault(path, []).append(values)
+            if self.expected is None:
+                self.parts.setdefault(path, []).append(values)
+                continue
+            if path not in self.parts:
+                self.parts[path] = [np.empty((self.expected, *values.shape[1:]), values.dtype)]
+            self.parts[path][0][self.filled : self.filled + n] = values
+        self.filled += n
         self.log_times.append(log_times)
 
     @property
@@ -382,6 +394,8 @@ class TopicColumns:
     def column(self, path: str) -> np.ndarray:
         """All messages' values of one field, in file order."""
         parts = self.parts[path]
+        if self.expected is not None:
+            return parts[0][: self.filled]
         return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
     def times(self) -> np.ndarray:

@@ -151,3 +151,15 @@ def test_detection_tables_are_pandas_text(long_trial, decisions, tmp_path):
     assert (tmp_path / "ours.csv").read_bytes() == (tmp_path / "pandas.csv").read_bytes()
     frame.loc[3, "extremes"] = np.nan  # pandas writes NaN as an empty field: left to pandas
     assert not _write_csv(frame, tmp_path / "nan.csv")
+
+
+@pytest.mark.parametrize("expected", [None, 100, 10**6])
+def test_columns_allocated_from_a_wrong_count_are_still_every_message(long_trial, tmp_path, expected):
+    from contactbench.data.mcap_columns import TopicColumns, scan_mcap
+
+    path = mcap_io.write_mcap(long_trial, tmp_path / "long.mcap")
+    decoder = TopicColumns(mcap_io.typestore(), mcap_io.JOINT_STATE, expected)
+    assert scan_mcap(path, {mcap_io.MEASURED_TOPIC: decoder})
+    assert len(decoder) == long_trial.n_samples
+    assert decoder.column("position").tobytes() == long_trial.q.tobytes()
+    assert decoder.column("effort").tobytes() == long_trial.tau_J.tobytes()
