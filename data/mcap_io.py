@@ -339,7 +339,8 @@ def _scan_topics(path: Path) -> dict[str, dict[str, Any]] | None:
     from contactbench.data.mcap_columns import TopicColumns, scan_mcap
 
     store = typestore()
-    decoders = {topic: TopicColumns(store, msgtype) for topic, msgtype in _TOPIC_TYPES.items()}
+    counts = _message_counts(path)
+    decoders = {topic: TopicColumns(store, msgtype, counts.get(topic)) for topic, msgtype in _TOPIC_TYPES.items()}
     if not scan_mcap(path, decoders):
         return None
     columns: dict[str, dict[str, Any]] = {}
@@ -354,6 +355,21 @@ def _scan_topics(path: Path) -> dict[str, dict[str, Any]] | None:
         if topic == TRUTH_TOPIC:
             columns[topic]["link"] = columns[topic]["link"].astype(np.int64)  # as rosbags' Python integers
     return columns
+
+
+def _message_counts(path: Path) -> dict[str, int]:
+    """{topic: messages} from the file's summary statistics (empty where it has none): columns are allocated once."""
+    from mcap.reader import make_reader
+
+    try:
+        with open(path, "rb") as stream:
+            summary = make_reader(stream).get_summary()
+    except Exception:  # damaged or without a summary: the counts are only a hint
+        return {}
+    if summary is None or summary.statistics is None:
+        return {}
+    topics = {channel_id: channel.topic for channel_id, channel in summary.channels.items()}
+    return {topics[k]: n for k, n in summary.statistics.channel_message_counts.items() if k in topics}
 
 
 def _stack(path: Path, topic: str, field: str, values: list | np.ndarray) -> np.ndarray | None:
