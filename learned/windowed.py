@@ -166,6 +166,8 @@ class WindowedDetector(Detector):
     static_level: str
     standardize: bool
     seed: int
+    #: Also name the touched body (a parameter of the network detector; the classical baselines cannot).
+    isolate: bool = False
     _constraints = {
         "hop": number(1, 1000, integer=True), "vote": number(1, 1000, integer=True), "binary": OPTIONAL_BOOLEAN,
         "contact_threshold": number(0.0, 1.0, open_low=True, none=True),
@@ -245,7 +247,7 @@ class WindowedDetector(Detector):
         }
         self._train(X, index, groups)
         self.__dict__.pop("link_classes_", None)
-        if getattr(self, "isolate", False):
+        if self.isolate:
             self._fit_links(recordings, X, groups)
 
     def _fit_links(self, recordings: list[Recording], X: np.ndarray, groups: np.ndarray) -> None:
@@ -366,6 +368,9 @@ class WindowedDetector(Detector):
     def _update(self, sample: Sample) -> Decision | None:
         if sample.q_d is None or sample.dq_d is None:
             raise DetectorError("learned detectors need the desired signals (q_d, dq_d) for e/de")
+        if self._seen == 0 and sample.q.size != self.n_joints_:
+            raise DetectorError(f"sample has {sample.q.size} joints, {type(self).__name__} was trained on "
+                                f"{self.n_joints_}")
         external = sample.tau_ext
         estimator = self._stream_estimator
         if estimator is not None:
@@ -383,9 +388,6 @@ class WindowedDetector(Detector):
         k = self._seen - 1
         if k < WINDOW - 1 or (k - (WINDOW - 1)) % self.hop:
             return None
-        if self._seen == 1 and sample.q.size != self.n_joints_:
-            raise DetectorError(f"sample has {sample.q.size} joints, {type(self).__name__} was trained on "
-                                f"{self.n_joints_}")
         proba = self._window_proba()
         label = int(self._labels(proba)[0])
         self._history.append(label)

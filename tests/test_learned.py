@@ -451,6 +451,16 @@ def test_compare_list_shows_the_hybrid_estimator_parameters():
     assert "MomentumObserver" in rows["tau_ext_source"] and "25.0" in rows["tau_ext_source__gain"]
 
 
+def test_a_stream_of_another_robot_is_refused_at_its_first_sample(real_trials):
+    from contactbench.data.recording import Sample
+
+    detector = registry.make("knn", max_k=2, hop=5).fit([real_trials[n].slice(0, 600) for n in ("a4", "b6")])
+    detector.reset(None)
+    six = np.zeros(6)
+    with pytest.raises(DetectorError, match="sample has 6 joints, KNNDetector was trained on 7"):
+        detector.update(Sample(t=0.0, q=six, dq=six, tau_J=six, q_d=six, dq_d=six, tau_ext=six))
+
+
 def test_needs_desired_signals(free_motion):
     with pytest.raises(DetectorError, match="q_d"):
         registry.make("knn").fit([free_motion])
