@@ -179,19 +179,20 @@ def read_bag(path: str | Path, options: BagOptions = BagOptions()) -> list[Recor
             columns = _scan(path, reader, roles)
     except Exception:
         columns = None
-    if columns is not None:
-        return _columnar_recordings(path, layout, namespace, columns, options)
-    for part in ([path] if path.suffix == ".mcap" else sorted(path.glob("*.mcap")) if path.is_dir() else []):
-        verify_crcs(part)
+    if columns is None:
+        for part in ([path] if path.suffix == ".mcap" else sorted(path.glob("*.mcap")) if path.is_dir() else []):
+            verify_crcs(part)
+        try:
+            with AnyReader([path], default_typestore=bag_typestore()) as reader:
+                layout, namespace, roles = _choose_layout(path, reader.connections, options.namespace)
+                streams = _decode(path, reader, roles)
+        except (FormatError, UnknownRobotError):
+            raise
+        except Exception as exc:  # rosbags raises several types for damaged or foreign files
+            raise FormatError(f"{path}: not a readable bag ({type(exc).__name__}: {exc})".splitlines()[0]) from None
     try:
-        with AnyReader([path], default_typestore=bag_typestore()) as reader:
-            layout, namespace, roles = _choose_layout(path, reader.connections, options.namespace)
-            streams = _decode(path, reader, roles)
-    except (FormatError, UnknownRobotError):
-        raise
-    except Exception as exc:  # rosbags raises several types for damaged or foreign files
-        raise FormatError(f"{path}: not a readable bag ({type(exc).__name__}: {exc})".splitlines()[0]) from None
-    try:
+        if columns is not None:
+            return _columnar_recordings(path, layout, namespace, columns, options)
         return _recordings(path, layout, namespace, streams, options)
     except RecordingError as exc:  # values beyond the robot, time going back: name the bag
         raise FormatError(f"{path}: {exc}") from None
