@@ -425,7 +425,11 @@ def read_mcap(path: str | os.PathLike, *, cache: bool = True) -> Recording:
             written = json.loads(stored["topics"])
         except (json.JSONDecodeError, RecursionError):
             raise FormatError(f"{path}: the contactbench metadata record is damaged (topics)") from None
-        lost = sorted(set(written) - set(columns)) if isinstance(written, list) else ["?"]
+        # detection topics (`compare detect`'s output) are written beside the recording, never read back into it
+        if isinstance(written, list):
+            lost = sorted(set(t for t in written if not str(t).startswith(DETECTIONS_TOPIC + "/")) - set(columns))
+        else:
+            lost = ["?"]
         if lost:
             raise FormatError(f"{path}: topic {lost[0]} is missing or damaged")
 

@@ -66,6 +66,9 @@ def test_columnar_writer_writes_the_bytes_of_mcaps_writer(long_trial, decisions,
     data = ours.read_bytes()
     assert data.count(b"zstd") > 3  # several chunks, so their boundaries and indexes are compared too
     assert data == theirs.read_bytes()
+    # a file with detections reads back as the recording it was written from (its detections left aside)
+    again = mcap_io.read_mcap(ours, cache=False)
+    assert np.array_equal(again.tau_J, long_trial.tau_J) and again.n_samples == long_trial.n_samples
 
 
 def test_a_value_outside_its_message_field_takes_rosbags_path(real_trials, tmp_path):
