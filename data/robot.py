@@ -403,6 +403,10 @@ class DynamicsTerms:
     g: np.ndarray
     friction: np.ndarray
 
+    def row(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Sample ``k``'s (M, C^T dq, g, tau_f), as `sample_terms` returns them for one sample."""
+        return self.M[k], self.ctdq[k], self.g[k], self.friction[k]
+
 
 _TERMS: OrderedDict[tuple[str, str], DynamicsTerms] = OrderedDict()
 TERMS_CACHE_SIZE = 96  # recordings; about 1.2 MB each at 3,000 samples of a 7-joint arm

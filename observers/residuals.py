@@ -12,8 +12,12 @@ the robot arrives with `reset` (the Pinocchio split: an immutable `RobotModel`, 
 per-run workspace), which starts it on a recording's first sample (an arm already
 moving is fine: integrals start at p(0)). `update` advances it with the recording's
 actual time steps, and its state stays inspectable (``residual`` after every step,
-plus filter-specific diagnostics). `run` is the batch path; it calls the same step
-code, so streaming and batch agree exactly.
+plus filter-specific diagnostics). `run` is the batch path: like filterpy's
+``batch_filter``, which takes the per-step matrices, it takes the recording's
+rigid-body terms (`contactbench.data.robot.DynamicsTerms`, computed once and shared
+when not given) and calls the same step code, so streaming and batch agree exactly.
+The steps receive each sample's terms as an argument: streaming computes them with
+Pinocchio, `run` reads them from the shared array; there is no hidden mode.
 
 Equations: docs/observers.md §2 (De Luca and Mattone 2005;
 Haddadin, De Luca and Albu-Schaeffer, T-RO 2017; Garofalo et al., ICRA 2019;
@@ -25,11 +29,14 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from functools import lru_cache
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from contactbench.data.params import BOOLEAN, Params, one_of, per_joint, positive
+
+if TYPE_CHECKING:
+    from contactbench.data.robot import DynamicsTerms
 
 
 class ResidualEstimator(Params, ABC):
@@ -51,9 +58,6 @@ class ResidualEstimator(Params, ABC):
     #: Number of output channels: None = one per joint, 1 for scalar observers.
     channels: ClassVar[int | None] = None
     _constraints = {"friction": BOOLEAN}
-    #: In `run`: the recording's rigid-body terms, computed once and shared (`data.robot.dynamics_terms`).
-    _precomputed = None
-    _cursor = 0
 
     def __init__(self, *, friction: bool = True):
         self.friction = friction
@@ -73,25 +77,21 @@ class ResidualEstimator(Params, ABC):
         return self.channels or model.n_joints
 
     # shared model terms (this is the hot path)
-    def _dynamics(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """M(q), C(q, dq)^T dq, g(q) and tau_f(dq) at the current sample.
+    def _sample_terms(self, q: np.ndarray, dq: np.ndarray) -> SampleTerms:
+        """M(q), C(q, dq)^T dq, g(q) and tau_f(dq) at one sample, computed with Pinocchio.
 
-        Streaming computes them with Pinocchio; `run` reads the recording's terms, computed
-        once by the same calls (so batch equals streaming bit for bit) and shared by every
-        estimator run on that recording and model.
+        The same calls as `contactbench.data.robot.dynamics_terms`, whose rows `run` passes
+        instead, so batch equals streaming bit for bit.
         """
-        if self._precomputed is not None:
-            k, terms = self._cursor, self._precomputed
-            return terms.M[k], terms.ctdq[k], terms.g[k], terms.friction[k]
         from contactbench.data.robot import sample_terms
 
         return sample_terms(self.model, q, dq, self._data)
 
-    def _terms(self, q: np.ndarray, dq: np.ndarray, tau_J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Momentum p = M dq and observer input u = tau_J - tau_f + C^T dq - g."""
+    def _terms(self, dq: np.ndarray, tau_J: np.ndarray, terms: SampleTerms) -> tuple[np.ndarray, np.ndarray]:
+        """Momentum p = M dq and observer input u = tau_J - tau_f + C^T dq - g, from a sample's ``terms``."""
         from contactbench.data.kernels import matrix_product
 
-        M, ctdq, g, tau_f = self._dynamics(q, dq)
+        M, ctdq, g, tau_f = terms
         u = tau_J + ctdq - g
         if self.friction:
             u = u - tau_f
@@ -99,60 +99,68 @@ class ResidualEstimator(Params, ABC):
         matrix_product(M, np.ascontiguousarray(dq, dtype=np.float64), p)
         return p, u
 
-    def reset(self, model, t: float, q: np.ndarray, dq: np.ndarray, tau_J: np.ndarray) -> np.ndarray:
-        """Start a run on ``model`` at a recording's first sample; the residual starts at zero."""
+    def reset(self, model, t: float, q: np.ndarray, dq: np.ndarray, tau_J: np.ndarray,
+              terms: SampleTerms | None = None) -> np.ndarray:
+        """Start a run on ``model`` at a recording's first sample; the residual starts at zero.
+
+        ``terms`` are the sample's (M, C^T dq, g, tau_f), computed here when not given.
+        """
         self.check_params()  # the declared constraints; gain/bandwidth shapes are checked where they are used
         self.model = model
         self._data = model.create_data()
         self.t = t
         self.residual = np.zeros(self.n_channels(model))
-        self._reset(q, dq, tau_J)
+        self._reset(q, dq, tau_J, self._sample_terms(q, dq) if terms is None else terms)
         return self.residual
 
-    def update(self, t: float, q: np.ndarray, dq: np.ndarray, tau_J: np.ndarray) -> np.ndarray:
-        """Advance to time ``t`` (s); returns the estimate (Franka sign, Nm)."""
+    def update(self, t: float, q: np.ndarray, dq: np.ndarray, tau_J: np.ndarray,
+               terms: SampleTerms | None = None) -> np.ndarray:
+        """Advance to time ``t`` (s); returns the estimate (Franka sign, Nm).
+
+        ``terms`` are the sample's (M, C^T dq, g, tau_f), computed here when not given.
+        """
+        dt = self._advance(t)
+        self.residual = self._update(dt, q, dq, tau_J, self._sample_terms(q, dq) if terms is None else terms)
+        return self.residual
+
+    def _advance(self, t: float) -> float:
+        """Move the clock to ``t`` (s); the step dt (s), checked to be positive."""
         dt = t - self.t
         if not dt > 0:
             raise ValueError(f"time must increase: {self.t} s then {t} s")
         self.t = t
-        self.residual = self._update(dt, q, dq, tau_J)
-        return self.residual
+        return dt
 
-    def run(self, model, recording) -> np.ndarray:
+    def run(self, model, recording, terms: DynamicsTerms | None = None) -> np.ndarray:
         """Estimates over a whole recording on ``model``, shape (N, channels); equals streaming.
 
-        The rigid-body terms come from `contactbench.data.robot.dynamics_terms`: one Pinocchio
-        pass per (recording, model), shared by every estimator and detector in the process.
+        Parameters
+        ----------
+        model : contactbench.data.robot.RobotModel
+            The robot model of the run.
+        recording : contactbench.data.recording.Recording
+            The samples (t in s, q in rad, dq in rad/s, tau_J in Nm).
+        terms : contactbench.data.robot.DynamicsTerms, optional
+            The recording's rigid-body terms on ``model``; by default
+            `contactbench.data.robot.dynamics_terms`: one Pinocchio pass per (recording, model),
+            shared by every estimator and detector in the process.
         """
-        from contactbench.data.robot import dynamics_terms
-
+        terms = _recording_terms(model, recording, terms)
         out = np.empty((recording.n_samples, self.n_channels(model)))
-        self._precomputed = dynamics_terms(model, recording.q, recording.dq)
-        try:
-            self._cursor = 0
-            out[0] = self.reset(model, recording.t[0], recording.q[0], recording.dq[0], recording.tau_J[0])
-            for k in range(1, recording.n_samples):
-                self._cursor = k
-                out[k] = self.update(recording.t[k], recording.q[k], recording.dq[k], recording.tau_J[k])
-        finally:
-            self._precomputed = None
+        out[0] = self.reset(model, recording.t[0], recording.q[0], recording.dq[0], recording.tau_J[0], terms.row(0))
+        for k in range(1, recording.n_samples):
+            out[k] = self.update(recording.t[k], recording.q[k], recording.dq[k], recording.tau_J[k], terms.row(k))
         return out
 
-    def _start_compiled_run(self, model, recording) -> tuple[Any, np.ndarray, np.ndarray]:
-        """For a compiled `run`: the recording's shared rigid-body terms, its time (s, checked to
-        increase) and the output array, row 0 filled by `reset` on those terms."""
-        from contactbench.data.robot import dynamics_terms
-
+    def _start_compiled_run(self, model, recording, terms: DynamicsTerms | None) -> tuple[Any, np.ndarray, np.ndarray]:
+        """For a compiled `run`: the recording's rigid-body terms (shared ones when ``terms`` is None),
+        its time (s, checked to increase) and the output array, row 0 filled by `reset` on those terms."""
         t = np.ascontiguousarray(recording.t, dtype=np.float64)
         if np.any(np.diff(t) <= 0):
             raise ValueError(f"recording {recording.name!r}: time must increase")
-        terms = dynamics_terms(model, recording.q, recording.dq)
+        terms = _recording_terms(model, recording, terms)
         out = np.empty((recording.n_samples, self.n_channels(model)))
-        self._precomputed, self._cursor = terms, 0
-        try:
-            out[0] = self.reset(model, t[0], recording.q[0], recording.dq[0], recording.tau_J[0])
-        finally:
-            self._precomputed = None
+        out[0] = self.reset(model, t[0], recording.q[0], recording.dq[0], recording.tau_J[0], terms.row(0))
         return terms, t, out
 
     def _finish_compiled_run(self, t: np.ndarray, out: np.ndarray) -> np.ndarray:
@@ -162,12 +170,27 @@ class ResidualEstimator(Params, ABC):
         return out
 
     @abstractmethod
-    def _reset(self, q, dq, tau_J) -> None:
-        """Initialise the filter state."""
+    def _reset(self, q, dq, tau_J, terms: SampleTerms) -> None:
+        """Initialise the filter state; ``terms`` = the sample's (M, C^T dq, g, tau_f)."""
 
     @abstractmethod
-    def _update(self, dt, q, dq, tau_J) -> np.ndarray:
-        """One step; return the estimate in the Franka sign."""
+    def _update(self, dt, q, dq, tau_J, terms: SampleTerms) -> np.ndarray:
+        """One step of ``dt`` s on the sample's ``terms``; return the estimate in the Franka sign."""
+
+
+#: One sample's rigid-body terms: M(q) (n, n), C(q, dq)^T dq, g(q) and tau_f(dq) (n,), Nm and kg m^2.
+SampleTerms = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def _recording_terms(model, recording, terms):
+    """``terms`` checked to cover the recording, or the shared ones (`data.robot.dynamics_terms`)."""
+    from contactbench.data.robot import dynamics_terms
+
+    if terms is None:
+        return dynamics_terms(model, recording.q, recording.dq)
+    if len(terms.M) != recording.n_samples:
+        raise ValueError(f"recording {recording.name!r}: {recording.n_samples} samples but terms for {len(terms.M)}")
+    return terms
 
 
 class MomentumObserver(ResidualEstimator):
@@ -190,13 +213,13 @@ class MomentumObserver(ResidualEstimator):
         self.discretization = discretization
         self.friction = friction
 
-    def _reset(self, q, dq, tau_J) -> None:
+    def _reset(self, q, dq, tau_J, terms) -> None:
         from contactbench.data.errors import DetectorError
 
         if self.discretization not in ("euler", "exact"):
             raise DetectorError(f"discretization must be 'euler' or 'exact', got {self.discretization!r}")
         self._gain = per_joint(self.gain, self.model.n_joints, "gain")
-        p, _ = self._terms(q, dq, tau_J)
+        p, _ = self._terms(dq, tau_J, terms)
         # one state array for the compiled step (observers.kernels); its rows stay readable here
         self._state = np.zeros((5, self.model.n_joints))
         self._state[0] = p  # Euler: I_0 = p_0, so r_0 = 0 at any initial velocity
@@ -222,28 +245,40 @@ class MomentumObserver(ResidualEstimator):
         """Latest residual in De Luca's sign (the torque applied to the robot), Nm."""
         return self._state[2]
 
-    def _update(self, dt, q, dq, tau_J) -> np.ndarray:
-        # the hot path of streaming: three Pinocchio calls and one compiled step (`run` has its own loop)
+    def update(self, t: float, q: np.ndarray, dq: np.ndarray, tau_J: np.ndarray,
+               terms: SampleTerms | None = None) -> np.ndarray:
+        """Advance to time ``t`` (s); returns the estimate (Franka sign, Nm).
+
+        Without ``terms``, the hot path of streaming: three Pinocchio calls and one compiled
+        step that forms C^T dq and the friction torque itself (the same operations as
+        `contactbench.data.robot.sample_terms`).
+        """
+        if terms is not None or self.model.friction_viscous is not None:  # an identified viscous law: shared terms
+            return super().update(t, q, dq, tau_J, terms)
+        dt = self._advance(t)
         crba, coriolis, gravity, stream_step = _momentum_kernels()
         out = np.empty(len(self._gain))
-        if self.model.friction_viscous is not None:  # an identified law with a viscous term: the shared terms
-            from contactbench.data.robot import sample_terms
-            from contactbench.observers.kernels import momentum_step
-
-            M, ctdq, g, tau_f = sample_terms(self.model, q, dq, self._data)
-            momentum_step(M, ctdq, g, tau_f, np.ascontiguousarray(dq, dtype=np.float64), tau_J, self._use_friction, dt,
-                          self._gain, self._exact, self._state, out)
-            return out
         model, data = self.model.model, self._data
         stream_step(crba(model, data, q), coriolis(model, data, q, dq), gravity(model, data, q), dq, tau_J,
                     self._settings, dt, self._state, out)
+        self.residual = out
         return out
 
-    def run(self, model, recording) -> np.ndarray:
-        """Estimates over a whole recording, one compiled pass over its shared rigid-body terms; equals streaming."""
+    def _update(self, dt, q, dq, tau_J, terms) -> np.ndarray:
+        from contactbench.observers.kernels import momentum_step
+
+        M, ctdq, g, tau_f = terms
+        out = np.empty(len(self._gain))
+        momentum_step(M, ctdq, g, tau_f, np.ascontiguousarray(dq, dtype=np.float64), tau_J, self._use_friction, dt,
+                      self._gain, self._exact, self._state, out)
+        return out
+
+    def run(self, model, recording, terms: DynamicsTerms | None = None) -> np.ndarray:
+        """Estimates over a whole recording, one compiled pass over its rigid-body ``terms`` (the shared
+        ones by default, as in `ResidualEstimator.run`); equals streaming."""
         from contactbench.observers.kernels import momentum_run
 
-        terms, t, out = self._start_compiled_run(model, recording)
+        terms, t, out = self._start_compiled_run(model, recording, terms)
         momentum_run(terms.M, terms.ctdq, terms.g, terms.friction, np.ascontiguousarray(recording.dq, dtype=np.float64),
                      np.ascontiguousarray(recording.tau_J, dtype=np.float64), t, self._use_friction, self._gain,
                      self._exact, self._state, out)
@@ -284,12 +319,12 @@ class SecondOrderMomentumObserver(ResidualEstimator):
     #: `observers.kernels.observer_run`'s code for this observer.
     _kind = 0
 
-    def _reset(self, q, dq, tau_J) -> None:
+    def _reset(self, q, dq, tau_J, terms) -> None:
         w = per_joint(self.bandwidth, self.model.n_joints, "bandwidth")
         zeta = float(self.damping)
         self.k1, self.k2 = 2.0 * zeta * w, w**2
         self._gains = np.vstack([self.k1, self.k2])
-        p, _ = self._terms(q, dq, tau_J)
+        p, _ = self._terms(dq, tau_J, terms)
         self._state = np.zeros((3, len(p)))  # rows: integral, error integral, r (observers.kernels layout)
         self._state[0] = p
 
@@ -308,17 +343,18 @@ class SecondOrderMomentumObserver(ResidualEstimator):
         """Latest residual in De Luca's sign, Nm."""
         return self._state[2]
 
-    def _update(self, dt, q, dq, tau_J) -> np.ndarray:
+    def _update(self, dt, q, dq, tau_J, terms) -> np.ndarray:
         from contactbench.observers.kernels import second_order_step
 
-        p, u = self._terms(q, dq, tau_J)
+        p, u = self._terms(dq, tau_J, terms)
         out = np.empty(len(p))
         second_order_step(p, u, dt, self.k1, self.k2, self._state, out)
         return out
 
-    def run(self, model, recording) -> np.ndarray:
-        """Estimates over a whole recording, one compiled pass over its shared rigid-body terms; equals streaming."""
-        return _compiled_run(self, model, recording)
+    def run(self, model, recording, terms: DynamicsTerms | None = None) -> np.ndarray:
+        """Estimates over a whole recording, one compiled pass over its rigid-body ``terms`` (the shared
+        ones by default, as in `ResidualEstimator.run`); equals streaming."""
+        return _compiled_run(self, model, recording, terms)
 
 
 class KalmanObserver(ResidualEstimator):
@@ -352,11 +388,11 @@ class KalmanObserver(ResidualEstimator):
         self.r_momentum = r_momentum
         self.friction = friction
 
-    def _reset(self, q, dq, tau_J) -> None:
+    def _reset(self, q, dq, tau_J, terms) -> None:
         from filterpy.kalman import KalmanFilter
 
         n = self.model.n_joints
-        p, _ = self._terms(q, dq, tau_J)
+        p, _ = self._terms(dq, tau_J, terms)
         kf = KalmanFilter(dim_x=2 * n, dim_z=n, dim_u=n)
         kf.x = np.concatenate([p, np.zeros(n)])
         kf.P = np.diag(np.r_[np.full(n, self.r_momentum), np.full(n, 1e-6)])
@@ -365,9 +401,9 @@ class KalmanObserver(ResidualEstimator):
         self.kf = kf
         self._eye = np.eye(n)
 
-    def _update(self, dt, q, dq, tau_J) -> np.ndarray:
+    def _update(self, dt, q, dq, tau_J, terms) -> np.ndarray:
         n = self.model.n_joints
-        p, u = self._terms(q, dq, tau_J)
+        p, u = self._terms(dq, tau_J, terms)
         F = np.eye(2 * n)
         F[:n, n:] = self._eye * dt
         B = np.vstack([self._eye * dt, np.zeros((n, n))])
@@ -376,13 +412,13 @@ class KalmanObserver(ResidualEstimator):
         self.kf.update(p)
         return -self.kf.x[n:].copy()
 
-    def run(self, model, recording) -> np.ndarray:
-        """Estimates over a whole recording: one compiled pass (`observers.kernels.kalman_run`) over the
-        shared rigid-body terms, equal to streaming through filterpy up to rounding; ``kf`` ends in the
-        state streaming would leave (its ``x`` and ``P``)."""
+    def run(self, model, recording, terms: DynamicsTerms | None = None) -> np.ndarray:
+        """Estimates over a whole recording: one compiled pass (`observers.kernels.kalman_run`) over its
+        rigid-body ``terms`` (the shared ones by default), equal to streaming through filterpy up to
+        rounding; ``kf`` ends in the state streaming would leave (its ``x`` and ``P``)."""
         from contactbench.observers.kernels import kalman_run
 
-        terms, t, out = self._start_compiled_run(model, recording)
+        terms, t, out = self._start_compiled_run(model, recording, terms)
         n = model.n_joints
         u = recording.tau_J + terms.ctdq - terms.g
         if self.friction:
@@ -438,10 +474,10 @@ class SlidingModeObserver(ResidualEstimator):
 
     _kind = 1
 
-    def _reset(self, q, dq, tau_J) -> None:
+    def _reset(self, q, dq, tau_J, terms) -> None:
         self.t1, self.t2 = 2.0 * math.sqrt(self.s1), 2.0 * math.sqrt(self.s2)
         self._gains = np.array([[self.t1, self.t2, float(self.s1), float(self.s2), float(self.smoothing)]])
-        p, _ = self._terms(q, dq, tau_J)
+        p, _ = self._terms(dq, tau_J, terms)
         self._state = np.zeros((2, len(p)))  # rows: p_hat, sigma (observers.kernels layout)
         self._state[0] = p
 
@@ -455,17 +491,18 @@ class SlidingModeObserver(ResidualEstimator):
         """Disturbance estimate in De Luca's sign, Nm."""
         return self._state[1]
 
-    def _update(self, dt, q, dq, tau_J) -> np.ndarray:
+    def _update(self, dt, q, dq, tau_J, terms) -> np.ndarray:
         from contactbench.observers.kernels import sliding_mode_step
 
-        p, u = self._terms(q, dq, tau_J)
+        p, u = self._terms(dq, tau_J, terms)
         out = np.empty(len(p))
         sliding_mode_step(p, u, dt, self._gains[0], self._state, out)
         return out
 
-    def run(self, model, recording) -> np.ndarray:
-        """Estimates over a whole recording, one compiled pass over its shared rigid-body terms; equals streaming."""
-        return _compiled_run(self, model, recording)
+    def run(self, model, recording, terms: DynamicsTerms | None = None) -> np.ndarray:
+        """Estimates over a whole recording, one compiled pass over its rigid-body ``terms`` (the shared
+        ones by default, as in `ResidualEstimator.run`); equals streaming."""
+        return _compiled_run(self, model, recording, terms)
 
 
 class EnergyObserver(ResidualEstimator):
@@ -491,15 +528,15 @@ class EnergyObserver(ResidualEstimator):
 
     _kind = 2
 
-    def _energy_terms(self, q, dq, tau_J) -> tuple[float, float]:
+    def _energy_terms(self, dq, tau_J, terms) -> tuple[float, float]:
         from contactbench.observers.kernels import energy_terms
 
-        M, _, g, tau_f = self._dynamics(q, dq)
+        M, _, g, tau_f = terms
         return energy_terms(M, g, tau_f, np.asarray(dq, dtype=np.float64), np.asarray(tau_J, dtype=np.float64),
                             bool(self.friction))
 
-    def _reset(self, q, dq, tau_J) -> None:
-        kinetic, _ = self._energy_terms(q, dq, tau_J)
+    def _reset(self, q, dq, tau_J, terms) -> None:
+        kinetic, _ = self._energy_terms(dq, tau_J, terms)
         self._gains = np.array([[float(self.gain)]])
         self._state = np.array([[kinetic, 0.0]])  # integral, sigma (observers.kernels layout)
 
@@ -513,24 +550,25 @@ class EnergyObserver(ResidualEstimator):
         """Estimate of dq^T tau_ext (De Luca's sign), W."""
         return float(self._state[0, 1])
 
-    def _update(self, dt, q, dq, tau_J) -> np.ndarray:
+    def _update(self, dt, q, dq, tau_J, terms) -> np.ndarray:
         from contactbench.observers.kernels import energy_step
 
-        kinetic, power = self._energy_terms(q, dq, tau_J)
+        kinetic, power = self._energy_terms(dq, tau_J, terms)
         out = np.empty(1)
         energy_step(kinetic, power, dt, self._gains[0, 0], self._state[0], out)
         return out
 
-    def run(self, model, recording) -> np.ndarray:
-        """Estimates over a whole recording, one compiled pass over its shared rigid-body terms; equals streaming."""
-        return _compiled_run(self, model, recording)
+    def run(self, model, recording, terms: DynamicsTerms | None = None) -> np.ndarray:
+        """Estimates over a whole recording, one compiled pass over its rigid-body ``terms`` (the shared
+        ones by default, as in `ResidualEstimator.run`); equals streaming."""
+        return _compiled_run(self, model, recording, terms)
 
 
-def _compiled_run(estimator, model, recording) -> np.ndarray:
+def _compiled_run(estimator, model, recording, terms) -> np.ndarray:
     """`observers.kernels.observer_run` for the second-order momentum, sliding-mode and energy observers."""
     from contactbench.observers.kernels import observer_run
 
-    terms, t, out = estimator._start_compiled_run(model, recording)
+    terms, t, out = estimator._start_compiled_run(model, recording, terms)
     observer_run(estimator._kind, terms.M, terms.ctdq, terms.g, terms.friction,
                  np.ascontiguousarray(recording.dq, dtype=np.float64),
                  np.ascontiguousarray(recording.tau_J, dtype=np.float64), t, bool(estimator.friction),
@@ -545,17 +583,12 @@ class DirectResidual(ResidualEstimator):
     it already has the Franka sign, and ignores M ddq + C dq, so it errs in motion.
     """
 
-    def _reset(self, q, dq, tau_J) -> None:
-        pass
+    def _reset(self, q, dq, tau_J, terms) -> None:
+        self.residual = self._update(1.0, q, dq, tau_J, terms)  # instantaneous: valid from the first sample
 
-    def _update(self, dt, q, dq, tau_J) -> np.ndarray:
-        _, _, g, tau_f = self._dynamics(q, dq)
+    def _update(self, dt, q, dq, tau_J, terms) -> np.ndarray:
+        _, _, g, tau_f = terms
         estimate = tau_J - g
         if self.friction:
             estimate = estimate - tau_f
         return estimate
-
-    def reset(self, model, t, q, dq, tau_J) -> np.ndarray:
-        super().reset(model, t, q, dq, tau_J)
-        self.residual = self._update(1.0, q, dq, tau_J)  # instantaneous: valid from the first sample
-        return self.residual

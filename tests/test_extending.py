@@ -34,16 +34,16 @@ class SmoothedDirect(ResidualEstimator):
         self.cutoff = cutoff
         self.friction = friction
 
-    def _raw(self, q, dq, tau_J) -> np.ndarray:
-        _, _, g, tau_f = self._dynamics(q, dq)
+    def _raw(self, tau_J, terms) -> np.ndarray:
+        _, _, g, tau_f = terms
         return tau_J - g - tau_f if self.friction else tau_J - g
 
-    def _reset(self, q, dq, tau_J) -> None:
-        self._level = self._raw(q, dq, tau_J)
+    def _reset(self, q, dq, tau_J, terms) -> None:
+        self._level = self._raw(tau_J, terms)
 
-    def _update(self, dt, q, dq, tau_J) -> np.ndarray:
+    def _update(self, dt, q, dq, tau_J, terms) -> np.ndarray:
         keep = np.exp(-2.0 * np.pi * self.cutoff * dt)
-        self._level = keep * self._level + (1.0 - keep) * self._raw(q, dq, tau_J)
+        self._level = keep * self._level + (1.0 - keep) * self._raw(tau_J, terms)
         return self._level.copy()
 
 

@@ -265,3 +265,30 @@ def test_compiled_observers_equal_their_equations(name, real_trials):
         expected = _textbook_run(name, rec)
         got = ESTIMATORS[name]().run(NOMINAL, rec)
         np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9 * max(1.0, np.abs(expected).max()))
+
+
+def test_batch_takes_the_rigid_body_terms_as_an_argument(real_trials):
+    """`run(model, recording, terms)` uses the terms it is given (as filterpy's batch_filter takes its matrices):
+    the shared ones give the default run bit for bit, other terms give another answer, and the step code
+    (`ResidualEstimator.run`, `update(..., terms)`) equals the compiled pass; no estimator class holds run state."""
+    from dataclasses import replace
+
+    from contactbench.data.robot import dynamics_terms
+    from contactbench.observers.residuals import ResidualEstimator
+
+    rec = real_trials["c2"].slice(0, 300)
+    terms = dynamics_terms(NOMINAL, rec.q, rec.dq)
+    heavier = replace(terms, g=terms.g * 1.1)
+    for cls in (MomentumObserver, SecondOrderMomentumObserver, SlidingModeObserver, EnergyObserver, DirectResidual):
+        default = cls().run(NOMINAL, rec)
+        np.testing.assert_array_equal(cls().run(NOMINAL, rec, terms), default)
+        np.testing.assert_array_equal(ResidualEstimator.run(cls(), NOMINAL, rec, terms), default)
+        assert not np.array_equal(cls().run(NOMINAL, rec, heavier), default)
+        stepped = cls()
+        rows = [stepped.reset(NOMINAL, rec.t[0], rec.q[0], rec.dq[0], rec.tau_J[0], heavier.row(0)).copy()]
+        rows += [stepped.update(rec.t[k], rec.q[k], rec.dq[k], rec.tau_J[k], heavier.row(k)).copy()
+                 for k in range(1, rec.n_samples)]
+        np.testing.assert_array_equal(np.array(rows), cls().run(NOMINAL, rec, heavier))
+        assert not {"_precomputed", "_cursor"} & (set(vars(cls)) | set(vars(ResidualEstimator)))
+    with pytest.raises(ValueError, match="300 samples but terms for 299"):
+        MomentumObserver().run(NOMINAL, rec, replace(terms, M=terms.M[1:]))
