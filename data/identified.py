@@ -88,7 +88,6 @@ class FrictionLaw:
     def __post_init__(self) -> None:
         for name in ("p1", "p2", "p3", "offset", "viscous"):
             object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=np.float64))
-        object.__setattr__(self, "_offset", self.offset)  # what `RobotModel.friction_parameters` reads
 
     @classmethod
     def coulomb_viscous(cls, coulomb, viscous, offset) -> FrictionLaw:
@@ -113,6 +112,10 @@ class FrictionLaw:
     def digest(self) -> bytes:
         """The bytes of every parameter (for `RobotModel.key`)."""
         return np.concatenate([self.p1, self.p2, self.p3, self.offset, self.viscous]).tobytes()
+
+    def kernel_arrays(self) -> np.ndarray:
+        """The law as (5, n) rows p1, p2, p3, offset, viscous (`contactbench.data.robot.FRICTION_ROWS`)."""
+        return np.vstack([self.p1, self.p2, self.p3, self.offset, self.viscous])
 
     def as_dict(self) -> dict[str, Any]:
         return {name: getattr(self, name).tolist() for name in ("p1", "p2", "p3", "offset", "viscous")} | {

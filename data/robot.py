@@ -35,11 +35,21 @@ class ModelError(ContactbenchError, ValueError):
     """A URDF that cannot be found or built, or a bad model option."""
 
 
+#: Rows of a friction law's `kernel_arrays`: tau_f = p1 / (1 + exp(-p2 (dq + p3))) - offset + viscous dq.
+FRICTION_ROWS = ("p1", "p2", "p3", "offset", "viscous")
+
+
 @dataclass(frozen=True)
 class GazFriction:
     """Smooth, asymmetric link-side friction per joint (Gaz et al. 2019), Nm.
 
     ``tau_f(0) = 0`` and it saturates at 0.12-0.70 Nm by about 0.2-0.5 rad/s.
+
+    A friction law is one class with this interface: ``__call__(dq)`` (the torque, Nm),
+    ``scaled(factors)`` (a plant with more or less friction), ``digest()`` (bytes for
+    `RobotModel.key`) and ``kernel_arrays()``, the per-joint parameters in the form the
+    compiled kernels evaluate (`FRICTION_ROWS`; `contactbench.data.kernels.gaz_friction`
+    plus ``viscous dq``). `contactbench.data.identified.FrictionLaw` is the other one.
     """
 
     p1: tuple[float, ...] = GAZ_PANDA_FRICTION[0]
@@ -49,15 +59,24 @@ class GazFriction:
     def __post_init__(self) -> None:
         for name in ("p1", "p2", "p3"):
             object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=np.float64))
-        object.__setattr__(self, "_offset", self.p1 / (1.0 + np.exp(-self.p2 * self.p3)))
+        # the sigmoid's value at rest, so that tau_f(0) = 0, Nm
+        object.__setattr__(self, "offset", self.p1 / (1.0 + np.exp(-self.p2 * self.p3)))
 
     def __call__(self, dq: np.ndarray) -> np.ndarray:
         """Friction torque for joint velocities ``dq`` (rad/s), shape (n,) or (N, n)."""
-        return self.p1 / (1.0 + np.exp(-self.p2 * (dq + self.p3))) - self._offset
+        return self.p1 / (1.0 + np.exp(-self.p2 * (dq + self.p3))) - self.offset
 
     def scaled(self, factors: np.ndarray) -> GazFriction:
         """Friction with every joint's saturation level ``p1`` scaled (a plant with more or less friction)."""
         return GazFriction(p1=tuple(self.p1 * factors), p2=tuple(self.p2), p3=tuple(self.p3))
+
+    def digest(self) -> bytes:
+        """The bytes of the parameters (for `RobotModel.key`)."""
+        return np.concatenate([self.p1, self.p2, self.p3]).tobytes()
+
+    def kernel_arrays(self) -> np.ndarray:
+        """The law as (5, n) rows `FRICTION_ROWS` (p1 Nm, p2 s/rad, p3 rad/s, offset Nm, viscous 0)."""
+        return np.vstack([self.p1, self.p2, self.p3, self.offset, np.zeros_like(self.p1)])
 
 
 def _link_inertia(urdf: Path, link: str):
@@ -108,7 +127,8 @@ class RobotModel:
     Attributes
     ----------
     model : pinocchio.Model
-    friction : GazFriction or None
+    friction : GazFriction, contactbench.data.identified.FrictionLaw or None
+        The link-side friction law (see `GazFriction` for the interface a law implements).
     name : str
     """
 
@@ -214,9 +234,7 @@ class RobotModel:
         for inertia in self.model.inertias:
             digest.update(np.asarray(inertia.toDynamicParameters(), dtype=np.float64).tobytes())
         digest.update(np.asarray(self.model.armature).tobytes())
-        if isinstance(self.friction, GazFriction):
-            digest.update(np.concatenate([self.friction.p1, self.friction.p2, self.friction.p3]).tobytes())
-        elif self.friction is not None:  # an identified law (`contactbench.data.identified.FrictionLaw`)
+        if self.friction is not None:
             digest.update(self.friction.digest())
         return digest.hexdigest()
 
@@ -301,19 +319,27 @@ class RobotModel:
         return pin.aba(self.model, data or self._data, q, dq, tau).copy()
 
     @cached_property
-    def friction_parameters(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(p1, p2, p3, offset) of the friction model for `contactbench.data.kernels.gaz_friction` (zeros: none)."""
+    def friction_arrays(self) -> np.ndarray:
+        """The friction law's `kernel_arrays`, (5, n) rows `FRICTION_ROWS`; zeros without a law."""
         if self.friction is None:
-            zeros = np.zeros(self.n_joints)
-            return zeros, zeros, zeros, zeros
-        f = self.friction
-        return f.p1, f.p2, f.p3, np.asarray(f._offset)
+            return np.zeros((len(FRICTION_ROWS), self.n_joints))
+        arrays = np.ascontiguousarray(self.friction.kernel_arrays(), dtype=np.float64)
+        if arrays.shape != (len(FRICTION_ROWS), self.n_joints):
+            raise ModelError(f"{type(self.friction).__name__}.kernel_arrays(): shape {arrays.shape}, "
+                             f"expected {(len(FRICTION_ROWS), self.n_joints)}")
+        return arrays
+
+    @property
+    def friction_parameters(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(p1, p2, p3, offset) of the friction law for `contactbench.data.kernels.gaz_friction` (zeros: none)."""
+        p1, p2, p3, offset, _ = self.friction_arrays
+        return p1, p2, p3, offset
 
     @cached_property
     def friction_viscous(self) -> np.ndarray | None:
-        """The viscous coefficients (Nm s/rad) of an identified friction law, None when it has none."""
-        viscous = getattr(self.friction, "viscous", None)
-        return None if viscous is None or not np.any(viscous) else np.asarray(viscous)
+        """The viscous coefficients (Nm s/rad) of the friction law, None when they are all zero."""
+        viscous = self.friction_arrays[4]
+        return viscous if np.any(viscous) else None
 
     def friction_torque(self, dq: np.ndarray) -> np.ndarray:
         """Link-side friction tau_f(dq), zeros without a friction model."""
@@ -434,9 +460,10 @@ def sample_terms(model: RobotModel, q: np.ndarray, dq: np.ndarray, data) -> tupl
     M = crba(model.model, data, q)
     matrix_product(coriolis(model.model, data, q, dq).T, dq, ctdq)
     g = gravity(model.model, data, q)
-    gaz_friction(dq, *model.friction_parameters, tau_f)
+    p1, p2, p3, offset, viscous = model.friction_arrays  # any law, by its arrays (`GazFriction.kernel_arrays`)
+    gaz_friction(dq, p1, p2, p3, offset, tau_f)
     if model.friction_viscous is not None:
-        tau_f += model.friction_viscous * dq
+        tau_f += viscous * dq
     return M, ctdq, g, tau_f
 
 

@@ -45,16 +45,27 @@ def momentum_step(M, ctdq, g, tau_f, dq, tau_J, use_friction, dt, gain, exact, s
 
 
 @njit(cache=True)
-def momentum_stream_step(M, C, g, dq, tau_J, settings, dt, state, out):
-    """`momentum_step` from Pinocchio's M, C (Coriolis matrix) and g.
+def link_friction(dq, friction, viscous, out):
+    """A friction law's torque from its `contactbench.data.robot.RobotModel.friction_arrays` (rows p1, p2, p3,
+    offset, viscous), Nm: `gaz_friction`, then ``+ viscous dq`` when ``viscous`` (as `data.robot.sample_terms`)."""
+    gaz_friction(dq, friction[0], friction[1], friction[2], friction[3], out)
+    if viscous:
+        for i in range(dq.shape[0]):
+            out[i] = out[i] + friction[4, i] * dq[i]
 
-    ``settings`` rows (one array, so a streaming call passes few arguments): the friction
-    model's p1, p2, p3 and offset, the gain K, then in row 5 a code: 1 (subtract friction) + 2 (exact).
+
+@njit(cache=True)
+def momentum_stream_step(M, C, g, dq, tau_J, friction, settings, dt, state, out):
+    """`momentum_step` from Pinocchio's M, C (Coriolis matrix) and g and the friction law's arrays.
+
+    ``friction``: `contactbench.data.robot.RobotModel.friction_arrays` (any law: rows p1, p2, p3,
+    offset, viscous). ``settings`` rows (one array, so a streaming call passes few arguments):
+    the gain K, then in row 1 a code: 1 (subtract friction) + 2 (exact) + 4 (a viscous term).
     """
     matrix_product(C.T, dq, state[CTDQ])
-    gaz_friction(dq, settings[0], settings[1], settings[2], settings[3], state[FRICTION])
-    code = int(settings[5, 0])
-    momentum_step(M, state[CTDQ], g, state[FRICTION], dq, tau_J, (code & 1) != 0, dt, settings[4], (code & 2) != 0,
+    code = int(settings[1, 0])
+    link_friction(dq, friction, (code & 4) != 0, state[FRICTION])
+    momentum_step(M, state[CTDQ], g, state[FRICTION], dq, tau_J, (code & 1) != 0, dt, settings[0], (code & 2) != 0,
                   state, out)
 
 

@@ -227,8 +227,8 @@ class MomentumObserver(ResidualEstimator):
         self._use_friction = bool(self.friction)
         self._exact = self.discretization == "exact"
         code = np.zeros(self.model.n_joints)
-        code[0] = int(self._use_friction) + 2 * int(self._exact)
-        self._settings = np.vstack([*self.model.friction_parameters, self._gain, code])  # observers.kernels layout
+        code[0] = int(self._use_friction) + 2 * int(self._exact) + 4 * int(self.model.friction_viscous is not None)
+        self._settings = np.vstack([self._gain, code])  # observers.kernels.momentum_stream_step's layout
 
     @property
     def integral(self) -> np.ndarray:
@@ -250,17 +250,18 @@ class MomentumObserver(ResidualEstimator):
         """Advance to time ``t`` (s); returns the estimate (Franka sign, Nm).
 
         Without ``terms``, the hot path of streaming: three Pinocchio calls and one compiled
-        step that forms C^T dq and the friction torque itself (the same operations as
+        step that forms C^T dq and the friction torque itself from the law's arrays
+        (`contactbench.data.robot.RobotModel.friction_arrays`; the same operations as
         `contactbench.data.robot.sample_terms`).
         """
-        if terms is not None or self.model.friction_viscous is not None:  # an identified viscous law: shared terms
+        if terms is not None:
             return super().update(t, q, dq, tau_J, terms)
         dt = self._advance(t)
         crba, coriolis, gravity, stream_step = _momentum_kernels()
         out = np.empty(len(self._gain))
         model, data = self.model.model, self._data
         stream_step(crba(model, data, q), coriolis(model, data, q, dq), gravity(model, data, q), dq, tau_J,
-                    self._settings, dt, self._state, out)
+                    self.model.friction_arrays, self._settings, dt, self._state, out)
         self.residual = out
         return out
 

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from contactbench.data.robot import RobotModel
+from contactbench.data.robot import ModelError, RobotModel
 from contactbench.data.robots import PANDA
 from contactbench.data.sim import DatasetSpec, SimulationConfig, Touch, simulate, simulate_job, touch_sites
 from contactbench.observers.detector import ObserverDetector
@@ -292,3 +292,50 @@ def test_batch_takes_the_rigid_body_terms_as_an_argument(real_trials):
         assert not {"_precomputed", "_cursor"} & (set(vars(cls)) | set(vars(ResidualEstimator)))
     with pytest.raises(ValueError, match="300 samples but terms for 299"):
         MomentumObserver().run(NOMINAL, rec, replace(terms, M=terms.M[1:]))
+
+
+class _ViscousOnly:
+    """A friction law written as one class: tau_f = b dq (Nm), by its kernel arrays."""
+
+    def __init__(self, b):
+        self.b = np.asarray(b, dtype=np.float64)
+
+    def __call__(self, dq):
+        return self.b * dq
+
+    def scaled(self, factors):
+        return _ViscousOnly(self.b * factors)
+
+    def digest(self):
+        return b"viscous-only" + self.b.tobytes()
+
+    def kernel_arrays(self):
+        zeros = np.zeros_like(self.b)
+        return np.vstack([zeros, zeros, zeros, zeros, self.b])
+
+
+def test_a_friction_law_is_one_class_the_compiled_kernels_take_by_its_arrays(real_trials):
+    """A law with `kernel_arrays` reaches the shared terms, the compiled streaming step and the batch run."""
+    rec = real_trials["b8"].slice(0, 200)
+    law = _ViscousOnly(np.linspace(0.5, 2.0, 7))
+    model = RobotModel(NOMINAL.model, friction=law, name="panda-viscous", urdf=NOMINAL.urdf)
+    assert model.key != NOMINAL.key
+    from contactbench.data.robot import dynamics_terms
+
+    np.testing.assert_allclose(dynamics_terms(model, rec.q, rec.dq).friction, law(rec.dq), rtol=1e-12, atol=1e-15)
+    batch = MomentumObserver().run(model, rec)
+    stream = MomentumObserver()
+    out = [stream.reset(model, rec.t[0], rec.q[0], rec.dq[0], rec.tau_J[0]).copy()]
+    out += [stream.update(rec.t[k], rec.q[k], rec.dq[k], rec.tau_J[k]).copy() for k in range(1, rec.n_samples)]
+    np.testing.assert_array_equal(np.array(out), batch)
+    assert not np.array_equal(batch, MomentumObserver().run(NOMINAL.without_friction(), rec))
+    np.testing.assert_array_equal(MomentumObserver(friction=False).run(model, rec),
+                                  MomentumObserver().run(NOMINAL.without_friction(), rec))
+
+    class Wrong(_ViscousOnly):
+        def kernel_arrays(self):
+            return super().kernel_arrays()[:4]
+
+    broken = RobotModel(NOMINAL.model, friction=Wrong(np.ones(7)), name="broken", urdf=NOMINAL.urdf)
+    with pytest.raises(ModelError, match=r"Wrong.kernel_arrays\(\): shape \(4, 7\), expected \(5, 7\)"):
+        MomentumObserver().run(broken, rec)
