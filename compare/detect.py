@@ -19,6 +19,7 @@ from contactbench.compare.evaluate import conform_rate
 from contactbench.data.detector import Detector
 from contactbench.data.errors import ContactbenchError, OutputExistsError
 from contactbench.data.recording import Recording, safe_name
+from contactbench.data.robots import DEFAULT_ROBOT, robot_spec
 
 SIGNAL_TOPICS = {
     "tau_J (Nm)": ("/franka_robot_state_broadcaster/measured_joint_states", "effort"),
@@ -101,10 +102,19 @@ def _write_csv(frame, path: Path, rows: int = 2048) -> bool:
     return True
 
 
-def foxglove_layout(detectors: Iterable[str] | None = None, n_joints: int = 7) -> str:
-    """A Foxglove layout (JSON text): tau_J, tau_ext, residuals and decisions against the labels, one plot each."""
+def foxglove_layout(detectors: Iterable[str] | None = None, robot: str = DEFAULT_ROBOT) -> str:
+    """A Foxglove layout (JSON text): tau_J, tau_ext, residuals and decisions against the labels, one plot each.
+
+    Parameters
+    ----------
+    detectors : iterable of str, optional
+        Registry names whose decisions it plots (default: every registered detector).
+    robot : str
+        Robot-table name (`contactbench.data.robots`): one series per joint of it.
+    """
     from contactbench.compare import registry
 
+    n_joints = robot_spec(robot).n_joints
     names = list(detectors) if detectors is not None else registry.names()
     plots = {}
     for k, (title, (topic, field)) in enumerate(SIGNAL_TOPICS.items(), start=1):

@@ -44,7 +44,7 @@ import numpy as np
 
 from contactbench.data.errors import FormatError, RecordingError, UnknownRobotError
 from contactbench.data.recording import Recording, RecordingMeta
-from contactbench.data.robots import ROBOTS, RobotSpec, robot_for_joint_names, robot_spec, spec_for_urdf
+from contactbench.data.robots import DEFAULT_ROBOT, ROBOTS, RobotSpec, robot_for_joint_names, robot_spec, spec_for_urdf
 
 ROBOT_STATE = "franka_robot_state_broadcaster/robot_state"
 MEASURED = "franka_robot_state_broadcaster/measured_joint_states"
@@ -56,9 +56,6 @@ LABELS = "contactbench/labels"
 LABEL_ENDINGS = {"contact": "contact", "contact_label": "contact", "gesture": "gesture", "gesture_label": "gesture"}
 STD_LABEL_TYPES = ("std_msgs/msg/Bool", "std_msgs/msg/UInt8", "std_msgs/msg/Int8", "std_msgs/msg/Int32",
                    "std_msgs/msg/UInt32", "std_msgs/msg/Int64")
-
-#: Joint-name prefixes a Franka publishes (franka_ros2 names the Panda "fer").
-NAME_PREFIXES = {"fr3_joint": "fr3", "panda_joint": "panda", "fer_joint": "panda"}
 
 DEFAULT_MAX_GAP = 0.05  # s
 
@@ -408,24 +405,15 @@ def _robot(path: Path, names: tuple[str, ...], n_joints: int, options: BagOption
     if options.robot:
         spec = robot_spec(options.robot)
     elif names:
-        spec = robot_for_joint_names(names) or _by_prefix(names)
+        spec = robot_for_joint_names(names)
         if spec is None:
             raise UnknownRobotError(f"{path}: cannot tell the robot from joint names {', '.join(names)}; "
                                     f"give --robot ({', '.join(ROBOTS)}) or --urdf FILE")
     else:
-        spec = robot_spec("panda")  # franka_ros's FrankaState carries no names; a Panda unless --robot says
+        spec = robot_spec(DEFAULT_ROBOT)  # franka_ros's FrankaState carries no names; a Panda unless --robot says
     if spec.n_joints != n_joints:
         raise UnknownRobotError(f"{path}: {n_joints} joints in the bag, robot {spec.name!r} has {spec.n_joints}")
     return spec, None
-
-
-def _by_prefix(names: tuple[str, ...]) -> RobotSpec | None:
-    for prefix, robot in NAME_PREFIXES.items():
-        expected = tuple(f"{prefix}{j}" for j in range(1, len(names) + 1))
-        # an arm prefix in front ("left_fr3_joint1") is fine: the names end the same way
-        if all(name.endswith(want) for name, want in zip(names, expected)) and len(names) == ROBOTS[robot].n_joints:
-            return ROBOTS[robot]
-    return None
 
 
 def _columns(

@@ -90,6 +90,9 @@ class RobotSpec:
         Table key (``RecordingMeta.robot``).
     joints : tuple of str
         Arm joint names as the robot publishes them (e.g. on ``/joint_states``), base to tip.
+    name_prefixes : tuple of str
+        Other stems its joint names are published with: joint j is ``<prefix><j>``, possibly behind
+        an arm's own prefix (``left_fr3_joint1``); `robot_for_joint_names` matches them.
     urdf : str
         URDF path, relative to example-robot-data's ``robots`` folder or absolute.
     locked_joints : tuple of str
@@ -124,6 +127,7 @@ class RobotSpec:
     name: str
     joints: tuple[str, ...]
     urdf: str
+    name_prefixes: tuple[str, ...] = ()
     locked_joints: tuple[str, ...] = ()
     bare_link: str | None = None
     hand: bool = True
@@ -194,6 +198,7 @@ PANDA = RobotSpec(
     name="panda",
     joints=tuple(f"panda_joint{j}" for j in range(1, 8)),
     urdf="panda_description/urdf/panda.urdf",
+    name_prefixes=("panda_joint", "fer_joint"),  # franka_ros2 names the Panda "fer"
     locked_joints=("panda_finger_joint1", "panda_finger_joint2"),
     bare_link="panda_link7",
     hand=True,
@@ -214,6 +219,7 @@ FR3 = RobotSpec(
     name="fr3",
     joints=tuple(f"fr3_joint{j}" for j in range(1, 8)),
     urdf=PANDA.urdf,
+    name_prefixes=("fr3_joint",),
     locked_joints=PANDA.locked_joints,
     bare_link=PANDA.bare_link,
     hand=True,
@@ -277,10 +283,20 @@ def robot_spec(name: str) -> RobotSpec:
 
 
 def robot_for_joint_names(names: list[str] | tuple[str, ...]) -> RobotSpec | None:
-    """The table robot whose joint names are exactly ``names`` (in order), if any."""
+    """The table robot whose joint names are ``names`` (in order), if any.
+
+    Exactly its `RobotSpec.joints` first; otherwise one of its `RobotSpec.name_prefixes` numbered
+    1..n for all its n joints, each name possibly behind an arm's prefix (``left_fr3_joint1``).
+    """
+    names = tuple(names)
     for spec in ROBOTS.values():
-        if tuple(names) == spec.joints:
+        if names == spec.joints:
             return spec
+    for spec in ROBOTS.values():
+        for prefix in spec.name_prefixes:
+            expected = [f"{prefix}{j}" for j in range(1, spec.n_joints + 1)]
+            if len(names) == spec.n_joints and all(name.endswith(want) for name, want in zip(names, expected)):
+                return spec
     return None
 
 

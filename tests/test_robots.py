@@ -33,6 +33,11 @@ def test_continuous_joints_get_one_angle_each():
 def test_robots_are_recognised_by_joint_names_and_unknown_ones_refused():
     assert robot_for_joint_names(FR3.joints) is FR3 and robot_for_joint_names(PANDA.joints) is PANDA
     assert robot_for_joint_names(("a", "b")) is None
+    # the stems a robot publishes with are table entries: franka_ros2's "fer" Panda, an arm prefix in front
+    assert robot_for_joint_names([f"fer_joint{j}" for j in range(1, 8)]) is PANDA
+    assert robot_for_joint_names([f"left_fr3_joint{j}" for j in range(1, 8)]) is FR3
+    assert robot_for_joint_names([f"fr3_joint{j}" for j in range(1, 7)]) is None  # one joint short
+    assert robot_for_joint_names([f"fer_joint{j}" for j in (1, 2, 3, 4, 5, 7, 6)]) is None  # out of order
     with pytest.raises(UnknownRobotError, match="ur5"):
         robot_spec("ur5")
 
@@ -81,3 +86,15 @@ def test_detectors_run_end_to_end_on_the_jaco2(jaco, name, params):
         assert len(out) == recording.n_samples
         if name == "momentum":
             assert out.contact[recording.contact == 1].mean() > 0.5  # the observer finds the touches
+
+
+def test_the_foxglove_layout_has_a_series_per_joint_of_the_robot():
+    import json
+
+    from contactbench.compare.detect import foxglove_layout
+
+    for spec in (PANDA, KINOVA_JACO2):
+        plots = json.loads(foxglove_layout(["momentum"], robot=spec.name))["configById"]
+        assert len(plots["Plot!residual"]["paths"]) == spec.n_joints
+    with pytest.raises(UnknownRobotError, match="ur5"):
+        foxglove_layout(["momentum"], robot="ur5")
