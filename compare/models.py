@@ -34,6 +34,8 @@ MOVED = {
     "contactbench.learned.detector:KNNDetector": "contactbench.learned.classical:KNNDetector",
     "contactbench.learned.detector:MiniRocketDetector": "contactbench.learned.classical:MiniRocketDetector",
 }
+#: Parameters of models kept before they were renamed: (class in the file, old name) -> the name now.
+RENAMED = {("contactbench.observers.gestures:GestureRuleDetector", "random_state"): "seed"}
 #: Types a .skops model may hold beyond the ones skops trusts by default (scikit-learn, numpy).
 TRUSTED_TYPES = (
     "aeon.classification.convolution_based._minirocket.MiniRocketClassifier",
@@ -128,6 +130,7 @@ def _preset(path: Path, content: Any) -> tuple[str, Detector, dict[str, Any]]:
     name, params, state = content.get("detector"), content.get("params"), content.get("state")
     if not isinstance(name, str) or not isinstance(params, dict) or not isinstance(state, dict):
         raise FormatError(f"{path}: model fields 'detector', 'params' and 'state' are malformed")
+    params = {RENAMED.get((content.get("class"), key), key): value for key, value in params.items()}
     try:
         detector = registry.make(name, **params)
     except DetectorError as exc:

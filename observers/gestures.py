@@ -84,8 +84,8 @@ class GestureRuleDetector(Detector):
         Depth of the decision tree.
     min_samples_leaf : int
         Smallest leaf of the tree (samples).
-    random_state : int
-        Seed of the tree's tie-breaking.
+    seed : int
+        Seed of the tree's tie-breaking (a run's ``--seed`` reaches it, as every detector's ``seed``).
 
     Attributes
     ----------
@@ -99,14 +99,14 @@ class GestureRuleDetector(Detector):
              "family": "model-based"}
     _constraints = {"contact": instance(ObserverDetector), "max_depth": number(1, 64, integer=True),
                     "min_samples_leaf": number(1, 10**6, integer=True),
-                    "random_state": number(0, SEED_MAX, integer=True)}
+                    "seed": number(0, SEED_MAX, integer=True)}
 
     def __init__(self, *, contact: ObserverDetector | None = None, max_depth: int = 4, min_samples_leaf: int = 20,
-                 random_state: int = 0):
+                 seed: int = 0):
         self.contact = contact
         self.max_depth = max_depth
         self.min_samples_leaf = min_samples_leaf
-        self.random_state = random_state
+        self.seed = seed
 
     @classmethod
     def _test_params(cls) -> dict[str, Any]:
@@ -151,7 +151,7 @@ class GestureRuleDetector(Detector):
                 f"{type(self).__name__}: no training touch was detected, nothing to learn gestures from"
             )
         self.tree_ = DecisionTreeClassifier(
-            max_depth=self.max_depth, min_samples_leaf=self.min_samples_leaf, random_state=self.random_state
+            max_depth=self.max_depth, min_samples_leaf=self.min_samples_leaf, random_state=self.seed
         ).fit(X, y)
 
     # --------------------------------------------------------------- streaming

@@ -45,3 +45,24 @@ def test_single_row_prediction_matches_scikit_learn(gesture_contract_data):
 def test_needs_gesture_labels(real_trials):
     with pytest.raises(DetectorError, match="gesture labels"):
         registry.make("momentum-gestures").fit([real_trials["a4"]])
+
+
+def test_the_tree_seed_is_named_seed_and_models_kept_with_random_state_still_load(gesture_contract_data, tmp_path):
+    """``seed`` (the name a run's seed reaches) sets the tree's tie-breaking; a model file written when the
+    parameter was called ``random_state`` loads with that value as ``seed``."""
+    import json
+
+    from contactbench.compare.models import load_model, save_model
+
+    train, test = gesture_contract_data
+    rules = registry.make("momentum-gestures", seed=7).fit(train)
+    assert rules.tree_.random_state == 7 and "random_state" not in rules.get_params()
+    path = save_model("momentum-gestures", rules, tmp_path / "rules.json")
+    content = json.loads(path.read_text())
+    content["params"]["random_state"] = content["params"].pop("seed")  # as the file of an earlier version
+    path.write_text(json.dumps(content))
+    name, loaded = load_model(path)
+    assert name == "momentum-gestures" and loaded.seed == 7
+    assert loaded.process(test).equals(rules.process(test))
+    with pytest.raises(DetectorError, match="random_state"):
+        registry.make("momentum-gestures", random_state=1)
