@@ -218,3 +218,18 @@ def cusum_scores(x, drift, level, up, down, out):
             down[i] = min(max(0.0, down[i] - x[k, i] - drift), 2 * level)
             largest = max(largest, up[i], down[i])
         out[k] = largest / level
+
+
+@njit(cache=True)
+def hysteresis_steps(scores, release, dwell, active, run, out):
+    """`thresholds.Hysteresis` over consecutive scores: contact starts after ``dwell`` samples with a score
+    above 1 and ends at a score below ``release``; out[k] = contact; returns the state (active, run)."""
+    for k in range(scores.shape[0]):
+        if active:
+            active = scores[k] >= release
+            run = 0
+        else:
+            run = run + 1 if scores[k] > 1.0 else 0
+            active = run >= dwell
+        out[k] = active
+    return active, run

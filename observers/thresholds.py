@@ -248,26 +248,17 @@ class Hysteresis:
         self.run = 0
 
     def step(self, score: float) -> bool:
-        if self.active:
-            self.active = score >= self.release
-            self.run = 0
-        else:
-            self.run = self.run + 1 if score > 1.0 else 0
-            if self.run >= self.dwell:
-                self.active = True
-        return self.active
+        """Contact after one more score (`steps`, one sample long)."""
+        return bool(self.steps(np.array([score], dtype=np.float64))[0])
 
     def steps(self, scores: np.ndarray) -> np.ndarray:
-        """`step` over consecutive scores, as a boolean array (the state carries on after it)."""
+        """Contact after each of consecutive scores, as a boolean array (the state carries on after it).
+
+        One compiled loop (`contactbench.observers.kernels.hysteresis_steps`), which `step` also runs.
+        """
+        from contactbench.observers.kernels import hysteresis_steps
+
         out = np.empty(len(scores), dtype=bool)
-        active, run, release, dwell = self.active, self.run, self.release, self.dwell
-        for k, score in enumerate(scores.tolist()):
-            if active:
-                active = score >= release
-                run = 0
-            else:
-                run = run + 1 if score > 1.0 else 0
-                active = run >= dwell
-            out[k] = active
-        self.active, self.run = active, run
+        self.active, self.run = hysteresis_steps(np.ascontiguousarray(scores, dtype=np.float64), float(self.release),
+                                                 int(self.dwell), bool(self.active), int(self.run), out)
         return out

@@ -164,6 +164,22 @@ def test_hysteresis_and_dwell():
     assert out == [False, False, False, True, True, True, False, False]
 
 
+def test_hysteresis_step_and_steps_are_one_state_machine():
+    """Sample by sample, in pieces, or at once: the same decisions and the same state after them."""
+    scores = np.random.default_rng(3).uniform(0.0, 1.6, 2000)
+    scores[::97] = np.nan  # a missing score neither starts nor holds contact
+    whole = Hysteresis(release=0.7, dwell=3)
+    at_once = whole.steps(scores)
+    single = Hysteresis(release=0.7, dwell=3)
+    one_by_one = np.array([single.step(s) for s in scores])
+    pieces = Hysteresis(release=0.7, dwell=3)
+    pieced = np.concatenate([pieces.steps(part) for part in np.array_split(scores, 7)])
+    np.testing.assert_array_equal(one_by_one, at_once)
+    np.testing.assert_array_equal(pieced, at_once)
+    assert (single.active, single.run) == (pieces.active, pieces.run) == (whole.active, whole.run)
+    assert 0.05 < at_once.mean() < 0.95  # both states occur
+
+
 def test_dynamics_terms_are_shared_across_processes_through_the_cache(real_trials):
     """A fresh process reads the stored terms (equal to a new pass); a damaged file is recomputed."""
     from contactbench.data import robot as robot_module
