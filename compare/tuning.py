@@ -96,10 +96,11 @@ def contact_part(detector: Detector) -> Detector:
 def scale_decider(model: Detector, recordings: Sequence[Recording], *, fit_on: Sequence[Recording]):
     """A function of a threshold scale giving the fitted ``model``'s contact decisions on ``recordings``.
 
-    A detector with ``estimate``/``decide`` (the observers) estimates each recording once and
-    decides at every scale; any other is refitted per scale on ``fit_on`` (its training side).
+    A detector tagged ``reusable_estimate`` (the observers: ``estimate``/``decide``) estimates each
+    recording once and decides at every scale; any other is refitted per scale on ``fit_on`` (its
+    training side).
     """
-    if hasattr(model, "estimate") and hasattr(model, "decide"):
+    if model.get_tag("reusable_estimate"):
         # one estimate per recording, reused for every scale (the costly part is the dynamics)
         estimates = [model.estimate(r) for r in recordings]
 

@@ -144,6 +144,10 @@ class Detector(Params, ABC):
     ``isolates``
         ``link`` names the touched body during contact (contact isolation); a detector
         whose isolation is optional says so with an ``isolate`` parameter instead.
+    ``reusable_estimate``
+        ``estimate(recording)`` computes the costly part (the residual) once and
+        ``decide(recording, estimate, threshold_scale)`` the decisions at any threshold
+        scale, equal to `process` at that scale (the observers; threshold tuning uses it).
     """
 
     _tags: ClassVar[dict[str, Any]] = {
@@ -156,6 +160,7 @@ class Detector(Params, ABC):
         "family": "model-based",
         "sample_rate": None,
         "isolates": False,
+        "reusable_estimate": False,
     }
 
     _ready: bool = False

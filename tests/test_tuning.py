@@ -85,3 +85,25 @@ def test_detectors_without_a_scale_cannot_be_tuned(real_trials):
 
     with pytest.raises(DetectorError, match="no threshold_scale"):
         sweep(Fixed(), [real_trials["a4"]])
+
+
+def test_the_reused_estimate_is_chosen_by_tag_and_equals_refitting_per_scale(real_trials):
+    """Detectors tagged ``reusable_estimate`` decide every scale from one estimate; that equals a refit."""
+    import numpy as np
+
+    from contactbench.compare.tuning import scale_decider
+
+    fit_on, recordings = [real_trials["a4"].slice(0, 1500)], [real_trials["c2"].slice(0, 1500)]
+    tagged = {name for name in registry.names() if registry.entry(name).load().get_tag("reusable_estimate")}
+    assert {"momentum", "kalman", "energy", "momentum-cusum"} <= tagged
+    assert not tagged & {"momentum-gestures", "franka-threshold", "stft2dcnn", "knn"}
+    model = registry.make("momentum").fit(fit_on)
+    reused = scale_decider(model, recordings, fit_on=fit_on)
+
+    class Untagged(type(model)):
+        _tags = {"reusable_estimate": False}
+
+    refitted = scale_decider(Untagged(**model.get_params(deep=False)).fit(fit_on), recordings, fit_on=fit_on)
+    for scale in (0.5, 1.0, 2.0):
+        for a, b in zip(reused(scale), refitted(scale)):
+            np.testing.assert_array_equal(a, b)
