@@ -221,15 +221,19 @@ def cusum_scores(x, drift, level, up, down, out):
 
 
 @njit(cache=True)
+def hysteresis_step(active, run, score, release, dwell):
+    """`thresholds.Hysteresis`'s state machine, one score: contact starts after ``dwell`` scores above 1
+    in a row and ends at a score below ``release``; returns the new (active, run)."""
+    if active:
+        return score >= release, 0
+    run = run + 1 if score > 1.0 else 0
+    return run >= dwell, run
+
+
+@njit(cache=True)
 def hysteresis_steps(scores, release, dwell, active, run, out):
-    """`thresholds.Hysteresis` over consecutive scores: contact starts after ``dwell`` samples with a score
-    above 1 and ends at a score below ``release``; out[k] = contact; returns the state (active, run)."""
+    """`hysteresis_step` over consecutive scores, out[k] = contact; returns the state (active, run)."""
     for k in range(scores.shape[0]):
-        if active:
-            active = scores[k] >= release
-            run = 0
-        else:
-            run = run + 1 if scores[k] > 1.0 else 0
-            active = run >= dwell
+        active, run = hysteresis_step(active, run, scores[k], release, dwell)
         out[k] = active
     return active, run

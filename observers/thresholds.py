@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -248,13 +249,16 @@ class Hysteresis:
         self.run = 0
 
     def step(self, score: float) -> bool:
-        """Contact after one more score (`steps`, one sample long)."""
-        return bool(self.steps(np.array([score], dtype=np.float64))[0])
+        """Contact after one more score (the compiled `contactbench.observers.kernels.hysteresis_step`)."""
+        self.active, self.run = _hysteresis_step()(self.active, self.run, float(score), float(self.release),
+                                                   self.dwell)
+        return self.active
 
     def steps(self, scores: np.ndarray) -> np.ndarray:
         """Contact after each of consecutive scores, as a boolean array (the state carries on after it).
 
-        One compiled loop (`contactbench.observers.kernels.hysteresis_steps`), which `step` also runs.
+        One compiled loop (`contactbench.observers.kernels.hysteresis_steps`) of the same
+        `hysteresis_step` that `step` runs.
         """
         from contactbench.observers.kernels import hysteresis_steps
 
@@ -262,3 +266,11 @@ class Hysteresis:
         self.active, self.run = hysteresis_steps(np.ascontiguousarray(scores, dtype=np.float64), float(self.release),
                                                  int(self.dwell), bool(self.active), int(self.run), out)
         return out
+
+
+@lru_cache(maxsize=1)
+def _hysteresis_step():
+    """`contactbench.observers.kernels.hysteresis_step`, imported once (`Hysteresis.step` runs per sample)."""
+    from contactbench.observers.kernels import hysteresis_step
+
+    return hysteresis_step
