@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -248,26 +249,28 @@ class Hysteresis:
         self.run = 0
 
     def step(self, score: float) -> bool:
-        if self.active:
-            self.active = score >= self.release
-            self.run = 0
-        else:
-            self.run = self.run + 1 if score > 1.0 else 0
-            if self.run >= self.dwell:
-                self.active = True
+        """Contact after one more score (the compiled `contactbench.observers.kernels.hysteresis_step`)."""
+        self.active, self.run = _hysteresis_step()(self.active, self.run, float(score), float(self.release),
+                                                   self.dwell)
         return self.active
 
     def steps(self, scores: np.ndarray) -> np.ndarray:
-        """`step` over consecutive scores, as a boolean array (the state carries on after it)."""
+        """Contact after each of consecutive scores, as a boolean array (the state carries on after it).
+
+        One compiled loop (`contactbench.observers.kernels.hysteresis_steps`) of the same
+        `hysteresis_step` that `step` runs.
+        """
+        from contactbench.observers.kernels import hysteresis_steps
+
         out = np.empty(len(scores), dtype=bool)
-        active, run, release, dwell = self.active, self.run, self.release, self.dwell
-        for k, score in enumerate(scores.tolist()):
-            if active:
-                active = score >= release
-                run = 0
-            else:
-                run = run + 1 if score > 1.0 else 0
-                active = run >= dwell
-            out[k] = active
-        self.active, self.run = active, run
+        self.active, self.run = hysteresis_steps(np.ascontiguousarray(scores, dtype=np.float64), float(self.release),
+                                                 int(self.dwell), bool(self.active), int(self.run), out)
         return out
+
+
+@lru_cache(maxsize=1)
+def _hysteresis_step():
+    """`contactbench.observers.kernels.hysteresis_step`, imported once (`Hysteresis.step` runs per sample)."""
+    from contactbench.observers.kernels import hysteresis_step
+
+    return hysteresis_step

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from contactbench.data.robot import RobotModel
+from contactbench.data.robot import ModelError, RobotModel
 from contactbench.data.robots import PANDA
 from contactbench.data.sim import DatasetSpec, SimulationConfig, Touch, simulate, simulate_job, touch_sites
 from contactbench.observers.detector import ObserverDetector
@@ -164,6 +164,22 @@ def test_hysteresis_and_dwell():
     assert out == [False, False, False, True, True, True, False, False]
 
 
+def test_hysteresis_step_and_steps_are_one_state_machine():
+    """Sample by sample, in pieces, or at once: the same decisions and the same state after them."""
+    scores = np.random.default_rng(3).uniform(0.0, 1.6, 2000)
+    scores[::97] = np.nan  # a missing score neither starts nor holds contact
+    whole = Hysteresis(release=0.7, dwell=3)
+    at_once = whole.steps(scores)
+    single = Hysteresis(release=0.7, dwell=3)
+    one_by_one = np.array([single.step(s) for s in scores])
+    pieces = Hysteresis(release=0.7, dwell=3)
+    pieced = np.concatenate([pieces.steps(part) for part in np.array_split(scores, 7)])
+    np.testing.assert_array_equal(one_by_one, at_once)
+    np.testing.assert_array_equal(pieced, at_once)
+    assert (single.active, single.run) == (pieces.active, pieces.run) == (whole.active, whole.run)
+    assert 0.05 < at_once.mean() < 0.95  # both states occur
+
+
 def test_dynamics_terms_are_shared_across_processes_through_the_cache(real_trials):
     """A fresh process reads the stored terms (equal to a new pass); a damaged file is recomputed."""
     from contactbench.data import robot as robot_module
@@ -265,3 +281,77 @@ def test_compiled_observers_equal_their_equations(name, real_trials):
         expected = _textbook_run(name, rec)
         got = ESTIMATORS[name]().run(NOMINAL, rec)
         np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9 * max(1.0, np.abs(expected).max()))
+
+
+def test_batch_takes_the_rigid_body_terms_as_an_argument(real_trials):
+    """`run(model, recording, terms)` uses the terms it is given (as filterpy's batch_filter takes its matrices):
+    the shared ones give the default run bit for bit, other terms give another answer, and the step code
+    (`ResidualEstimator.run`, `update(..., terms)`) equals the compiled pass; no estimator class holds run state."""
+    from dataclasses import replace
+
+    from contactbench.data.robot import dynamics_terms
+    from contactbench.observers.residuals import ResidualEstimator
+
+    rec = real_trials["c2"].slice(0, 300)
+    terms = dynamics_terms(NOMINAL, rec.q, rec.dq)
+    heavier = replace(terms, g=terms.g * 1.1)
+    for cls in (MomentumObserver, SecondOrderMomentumObserver, SlidingModeObserver, EnergyObserver, DirectResidual):
+        default = cls().run(NOMINAL, rec)
+        np.testing.assert_array_equal(cls().run(NOMINAL, rec, terms), default)
+        np.testing.assert_array_equal(ResidualEstimator.run(cls(), NOMINAL, rec, terms), default)
+        assert not np.array_equal(cls().run(NOMINAL, rec, heavier), default)
+        stepped = cls()
+        rows = [stepped.reset(NOMINAL, rec.t[0], rec.q[0], rec.dq[0], rec.tau_J[0], heavier.row(0)).copy()]
+        rows += [stepped.update(rec.t[k], rec.q[k], rec.dq[k], rec.tau_J[k], heavier.row(k)).copy()
+                 for k in range(1, rec.n_samples)]
+        np.testing.assert_array_equal(np.array(rows), cls().run(NOMINAL, rec, heavier))
+        assert not {"_precomputed", "_cursor"} & (set(vars(cls)) | set(vars(ResidualEstimator)))
+    with pytest.raises(ValueError, match="300 samples but terms for 299"):
+        MomentumObserver().run(NOMINAL, rec, replace(terms, M=terms.M[1:]))
+
+
+class _ViscousOnly:
+    """A friction law written as one class: tau_f = b dq (Nm), by its kernel arrays."""
+
+    def __init__(self, b):
+        self.b = np.asarray(b, dtype=np.float64)
+
+    def __call__(self, dq):
+        return self.b * dq
+
+    def scaled(self, factors):
+        return _ViscousOnly(self.b * factors)
+
+    def digest(self):
+        return b"viscous-only" + self.b.tobytes()
+
+    def kernel_arrays(self):
+        zeros = np.zeros_like(self.b)
+        return np.vstack([zeros, zeros, zeros, zeros, self.b])
+
+
+def test_a_friction_law_is_one_class_the_compiled_kernels_take_by_its_arrays(real_trials):
+    """A law with `kernel_arrays` reaches the shared terms, the compiled streaming step and the batch run."""
+    rec = real_trials["b8"].slice(0, 200)
+    law = _ViscousOnly(np.linspace(0.5, 2.0, 7))
+    model = RobotModel(NOMINAL.model, friction=law, name="panda-viscous", urdf=NOMINAL.urdf)
+    assert model.key != NOMINAL.key
+    from contactbench.data.robot import dynamics_terms
+
+    np.testing.assert_allclose(dynamics_terms(model, rec.q, rec.dq).friction, law(rec.dq), rtol=1e-12, atol=1e-15)
+    batch = MomentumObserver().run(model, rec)
+    stream = MomentumObserver()
+    out = [stream.reset(model, rec.t[0], rec.q[0], rec.dq[0], rec.tau_J[0]).copy()]
+    out += [stream.update(rec.t[k], rec.q[k], rec.dq[k], rec.tau_J[k]).copy() for k in range(1, rec.n_samples)]
+    np.testing.assert_array_equal(np.array(out), batch)
+    assert not np.array_equal(batch, MomentumObserver().run(NOMINAL.without_friction(), rec))
+    np.testing.assert_array_equal(MomentumObserver(friction=False).run(model, rec),
+                                  MomentumObserver().run(NOMINAL.without_friction(), rec))
+
+    class Wrong(_ViscousOnly):
+        def kernel_arrays(self):
+            return super().kernel_arrays()[:4]
+
+    broken = RobotModel(NOMINAL.model, friction=Wrong(np.ones(7)), name="broken", urdf=NOMINAL.urdf)
+    with pytest.raises(ModelError, match=r"Wrong.kernel_arrays\(\): shape \(4, 7\), expected \(5, 7\)"):
+        MomentumObserver().run(broken, rec)
