@@ -61,8 +61,8 @@ def real_contract_data(real_trials):
 
 
 @pytest.fixture(scope="session")
-def gesture_contract_data():
-    """Small simulated recordings with gesture labels (pose 1, seed 5), for detectors that classify."""
+def gesture_recordings():
+    """Small simulated recordings with gesture labels (pose 1, seed 5): training ``-01``, test ``-02``."""
     from contactbench.data.sim.builtin import DatasetSpec, simulate_job
 
     spec = DatasetSpec(
@@ -74,8 +74,15 @@ def gesture_contract_data():
         free_motion_recordings=0,
     )
     recordings = [simulate_job(spec, job) for job in spec.jobs()]
-    test = [r for r in recordings if r.name.endswith("-02")]
     train = [r for r in recordings if r.name.endswith("-01")]
+    test = [r for r in recordings if r.name.endswith("-02")]
+    return train, test
+
+
+@pytest.fixture(scope="session")
+def gesture_contract_data(gesture_recordings):
+    """The contract's data for detectors that classify: the training recordings and one test recording."""
+    train, test = gesture_recordings
     return train, test[1]
 
 

@@ -7,19 +7,8 @@ from contactbench.data.errors import DetectorError
 from contactbench.observers.gestures import FEATURES, _predict_one
 
 
-def test_gesture_rules_beat_chance(gesture_contract_data):
-    train, _ = gesture_contract_data
-    from contactbench.data.sim.builtin import DatasetSpec, simulate_job
-
-    spec = DatasetSpec(
-        moving_recordings_per_gesture=0,
-        seed=5,
-        poses=("1",),
-        recordings_per_gesture=2,
-        touches_per_recording=4,
-        free_motion_recordings=0,
-    )
-    test = [simulate_job(spec, job) for job in spec.jobs() if job["name"].endswith("-02")]
+def test_gesture_rules_beat_chance(gesture_recordings):
+    train, test = gesture_recordings
     summary = summarize(evaluate(registry.make("momentum-gestures"), test, train=train))
     assert summary["gesture"]["pooled"]["gesture_acc_pct"] > 45.0  # three classes: chance is 33 %
 
