@@ -183,16 +183,25 @@ def simulate(
 ) -> None:
     """Simulate labelled recordings (the defaults build the built-in dataset)."""
 
-    from contactbench.data.sim.builtin import DatasetSpec, default_dataset_path, generate_dataset
+    from contactbench.data.sim.builtin import (
+        MAX_RECORDINGS_PER_GESTURE,
+        MAX_TOUCHES_PER_RECORDING,
+        DatasetSpec,
+        default_dataset_path,
+        generate_dataset,
+    )
     from contactbench.data.sim.plant import SimulationConfig
 
     if fs not in (200.0, 1000.0):
         raise ContactbenchError(f"--fs {fs:g}: the simulator records at 200 or 1000 Hz")
-    for option, value, least in (("--recordings-per-gesture", recordings_per_gesture, 1),
-                                 ("--touches-per-recording", touches_per_recording, 1),
-                                 ("--free-motion", free_motion, 0), ("--jobs", jobs, 1)):
+    counts = (("--recordings-per-gesture", recordings_per_gesture, 1, MAX_RECORDINGS_PER_GESTURE),
+              ("--touches-per-recording", touches_per_recording, 1, MAX_TOUCHES_PER_RECORDING),
+              ("--free-motion", free_motion, 0, MAX_RECORDINGS_PER_GESTURE))
+    for option, value, least, most in counts:
         if value < least:
             raise ContactbenchError(f"{option} {value}: must be at least {least}")
+        if value > most:
+            raise ContactbenchError(f"{option} {value}: at most {most}")
     from contactbench.compare.options import check_jobs
 
     check_jobs(jobs)
@@ -205,10 +214,10 @@ def simulate(
     if gestures:
         spec_args["gestures"] = _csv(gestures)
     if links:
-        try:
-            spec_args["links"] = tuple(int(v) for v in _csv(links))
-        except ValueError:
-            raise ContactbenchError(f"--links {links!r}: expected comma-separated link numbers") from None
+        numbers = _csv(links) or ()
+        if not numbers or not all(v.isascii() and v.isdigit() and len(v) <= 3 for v in numbers):
+            raise ContactbenchError(f"--links {links[:40]!r}: expected comma-separated link numbers (ASCII digits)")
+        spec_args["links"] = tuple(int(v) for v in numbers)
     spec = DatasetSpec(**spec_args)
     target = out or default_dataset_path(spec)
     if out is None and (target / "dataset.json").is_file() and not force:

@@ -422,3 +422,16 @@ def test_a_run_without_any_headline_figure_writes_its_report(real_trials, tmp_pa
                                  str(tmp_path / "b6"), "--out", str(tmp_path / "run")])
     assert result.exit_code == 0, result.output
     assert "no detector has a headline figure on this test side" in (tmp_path / "run" / "report.md").read_text()
+
+
+@pytest.mark.parametrize("option, value, match", [
+    ("--touches-per-recording", "1000000000", "--touches-per-recording 1000000000: at most 200"),
+    ("--recordings-per-gesture", "1000000000", "--recordings-per-gesture 1000000000: at most 1000"),
+    ("--free-motion", "1000000000", "--free-motion 1000000000: at most 1000"),
+    ("--links", "\u0663", "--links '\u0663': expected comma-separated link numbers"),
+    ("--links", "3_0", "expected comma-separated link numbers"), ("--links", ",", "expected comma-separated"),
+])
+def test_simulate_counts_are_bounded(tmp_path, option, value, match):
+    """A billion touches in one recording ran until the machine ran out of memory; '٣' was read as link 3."""
+    refused(["simulate", "--out", str(tmp_path / "s"), "--poses", "1", option, value], match)
+    assert not (tmp_path / "s").exists()

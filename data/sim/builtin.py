@@ -39,6 +39,10 @@ from contactbench.data.sim.touches import DIRECTIONS, GestureRanges, touch_sites
 
 #: Motion of the moving recordings, in turn: quintic moves with rests, and continuous sums of sines.
 MOTION_STYLES = ("rest-to-rest", "continuous")
+#: Most touches in one simulated recording (about 2.5 s each with the pause after it: 200 last about 8 min).
+MAX_TOUCHES_PER_RECORDING = 200
+#: Most simulated recordings per gesture type and pose (and free-motion recordings per pose).
+MAX_RECORDINGS_PER_GESTURE = 1000
 
 
 @dataclass(frozen=True)
