@@ -244,6 +244,8 @@ def _decode(value: Any, path: Path, owner: Any) -> Any:
 
 def _decode_part(value: dict[str, Any], path: Path, owner: Any) -> Params:
     """A fitted part (a rule, a nested detector): the owner's own part of that class, refitted from the state."""
+    if not isinstance(value["part"], str):
+        raise FormatError(f"{path}: a part of the model names no class ('part' is {str(value['part'])[:40]!r})")
     candidates = [v for v in vars(owner).values() if isinstance(v, Params)] if isinstance(owner, Params) else []
     for candidate in candidates:
         if _class_name(candidate) == value["part"]:

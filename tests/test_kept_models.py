@@ -74,13 +74,16 @@ def _edit(case, content):
         _rule(content)["thresholds_"]["array"][0] = float(case.split()[1])
     elif case == "a part parameter out of range":
         content["state"]["contact_"]["state"]["rule_"]["params"]["k"] = 1e308
+    elif case.startswith("a part class of "):  # found by make fuzz at 2,000 examples: None raised AttributeError
+        content["state"]["contact_"]["state"]["rule_"]["part"] = json.loads(case.removeprefix("a part class of "))
     return content
 
 
 CASES = ["child index out of range", "a node its own child", "a child before its parent", "10^12 nodes",
          "leaf values NaN", "feature out of range", "thresholds of the wrong length", "string dtype", "object dtype",
          "a deleted fitted attribute", "an unknown fitted attribute", "threshold nan", "threshold -1",
-         "threshold 1e308", "a part parameter out of range"]
+         "threshold 1e308", "a part parameter out of range", "a part class of null", "a part class of 7",
+         'a part class of ["x"]', 'a part class of "os:system"']
 
 
 @pytest.mark.parametrize("case", CASES)
