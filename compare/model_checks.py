@@ -22,6 +22,9 @@ from contactbench.data.errors import FormatError
 #: Largest residual threshold or noise level kept (Nm; W for the energy observer). The robots of the table
 #: have torque limits of at most 87 Nm (`data.robots`): a threshold above this can never be reached.
 MAX_RESIDUAL = 1e4
+#: Smallest noise level a rule keeps (Nm; the fit clamps its pooled standard deviation there, `observers.thresholds`):
+#: a kept 1e-300 scaled the gesture features of a residual to infinity.
+MIN_NOISE_STD = 1e-9
 #: Most output channels of a kept rule (joints of any robot; 1 for a scalar observer).
 MAX_CHANNELS = 64
 #: Smallest number of bytes one tree node takes in a JSON model (eight fields of at least one digit and a comma).
@@ -60,9 +63,9 @@ def check_fitted(obj: Any, path: Path) -> None:
     flag = True
     if isinstance(obj, DecisionRule):
         flag = False
-        arrays = {"noise_std_": (0.0, True), "thresholds_": (0.0, True)}
+        arrays = {"noise_std_": (MIN_NOISE_STD, False), "thresholds_": (0.0, True)}
         if isinstance(obj, VelocityRule):
-            arrays.update(rest_std_=(0.0, True), slope_=(0.0, False))
+            arrays.update(rest_std_=(MIN_NOISE_STD, False), slope_=(0.0, False))
     elif isinstance(obj, FrankaThreshold):
         arrays = {} if obj.thresholds is not None else {"noise_std_": (0.0, False), "thresholds_": (0.0, True)}
     elif isinstance(obj, ObserverDetector):

@@ -74,6 +74,8 @@ def _edit(case, content):
         _rule(content)["thresholds_"]["array"][0] = float(case.split()[1])
     elif case == "a part parameter out of range":
         content["state"]["contact_"]["state"]["rule_"]["params"]["k"] = 1e308
+    elif case == "a noise level of 1e-300":  # found by make fuzz at 10,000 examples: gesture features overflowed
+        _rule(content)["noise_std_"]["array"][0] = 1e-300
     elif case.startswith("a part class of "):  # found by make fuzz at 2,000 examples: None raised AttributeError
         content["state"]["contact_"]["state"]["rule_"]["part"] = json.loads(case.removeprefix("a part class of "))
     return content
@@ -83,7 +85,7 @@ CASES = ["child index out of range", "a node its own child", "a child before its
          "leaf values NaN", "feature out of range", "thresholds of the wrong length", "string dtype", "object dtype",
          "a deleted fitted attribute", "an unknown fitted attribute", "threshold nan", "threshold -1",
          "threshold 1e308", "a part parameter out of range", "a part class of null", "a part class of 7",
-         'a part class of ["x"]', 'a part class of "os:system"']
+         'a part class of ["x"]', 'a part class of "os:system"', "a noise level of 1e-300"]
 
 
 @pytest.mark.parametrize("case", CASES)
