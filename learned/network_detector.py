@@ -36,7 +36,8 @@ class NetworkDetector(WindowedDetector):
         same share of each gesture's recordings (at least one each where a gesture has
         two or more), so that no gesture is validated on alone or never.
     class_weight : {None, "balanced"}
-        None as the paper (plain cross-entropy).
+        None as the paper (plain cross-entropy); "balanced" weighs each class by the inverse of
+        its share of training windows, for the gesture head and (with ``isolate``) the link head.
     threads : int
         torch threads for training and inference.
     precision : {"float32", "bfloat16", "auto"}
@@ -157,10 +158,11 @@ class NetworkDetector(WindowedDetector):
         return tuple(report.validation_recordings) if report is not None else ()
 
     def _train_links(self, X, y, groups) -> None:
-        from contactbench.learned.training import train_network
+        from contactbench.learned.training import balanced_weights, train_network
 
         self.link_network_, config = self._fresh_network(len(self.link_classes_), self.seed + 1)
-        self.link_training_report_ = train_network(self.link_network_, X, y, groups, config)
+        weights = balanced_weights(y, len(self.link_classes_)) if self.class_weight == "balanced" else None
+        self.link_training_report_ = train_network(self.link_network_, X, y, groups, config, class_weights=weights)
 
     @staticmethod
     def _softmax(network, X: np.ndarray, threads: int) -> np.ndarray:

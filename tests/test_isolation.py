@@ -91,3 +91,15 @@ def test_an_isolating_checkpoint_keeps_its_link_network(real_trials, tmp_path):
     restored = load_checkpoint(save_checkpoint(detector, tmp_path / "iso.pt"))
     assert list(restored.link_classes_) == [5, 6, 7]
     assert restored.process(real_trials["b8"]).equals(detector.process(real_trials["b8"]))
+
+
+def test_balanced_class_weights_reach_the_link_head(real_trials):
+    # same seed and windows: the link head's first-epoch loss differs only if its classes are weighted
+    train = [real_trials[n] for n in ("a4", "b6", "c2")]
+    plain, balanced = (registry.make("rt2dcnn", hop=2, max_epochs=1, isolate=True, class_weight=weights).fit(train)
+                       for weights in (None, "balanced"))
+    assert len(plain.link_classes_) >= 2
+    first = [d.link_training_report_.train_loss[0] for d in (plain, balanced)]
+    assert first[0] != first[1]
+    again = registry.make("rt2dcnn", hop=2, max_epochs=1, isolate=True).fit(train)
+    assert again.link_training_report_.train_loss[0] == first[0]  # unweighted: the same loss again
