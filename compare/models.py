@@ -43,20 +43,21 @@ TRUSTED_TYPES = (
 )
 
 
-def is_network(detector: Detector) -> bool:
-    """Whether the detector is stored as a torch checkpoint."""
-    from contactbench.learned.network_detector import NetworkDetector
+#: Model file suffix per ``model_format`` tag (`contactbench.data.detector.Detector`).
+SUFFIXES = {"torch": ".pt", "skops": ".skops", "json": ".json"}
 
-    return isinstance(detector, NetworkDetector)
+
+def is_network(detector: Detector) -> bool:
+    """Whether the detector is stored as a torch checkpoint (its ``model_format`` tag is ``"torch"``)."""
+    return detector.get_tag("model_format") == "torch"
 
 
 def model_suffix(detector: Detector) -> str:
-    """The model file suffix of a detector: ``.pt`` (networks), ``.skops`` (KNN, MiniRocket) or ``.json``."""
-    from contactbench.learned.classical import KNNDetector, MiniRocketDetector
-
-    if is_network(detector):
-        return ".pt"
-    return ".skops" if isinstance(detector, (KNNDetector, MiniRocketDetector)) else ".json"
+    """The model file suffix of a detector by its ``model_format`` tag: ``.pt``, ``.skops`` or ``.json``."""
+    fmt = detector.get_tag("model_format")
+    if fmt not in SUFFIXES:
+        raise DetectorError(f"{type(detector).__name__}: model_format tag {fmt!r} is not one of {sorted(SUFFIXES)}")
+    return SUFFIXES[fmt]
 
 
 def save_model(name: str, detector: Detector, path: str | os.PathLike, *, force: bool = False) -> Path:

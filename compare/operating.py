@@ -105,7 +105,7 @@ def sweepable(detector: Detector) -> str | None:
     """What a curve of ``detector`` sweeps (``contact_threshold`` or ``threshold_scale``), or None."""
     from contactbench.compare.tuning import threshold_path
 
-    if hasattr(detector, "contact_at_thresholds"):
+    if detector.get_tag("sweeps_contact_threshold"):
         return "contact_threshold"
     return "threshold_scale" if threshold_path(detector) is not None else None
 

@@ -148,6 +148,14 @@ class Detector(Params, ABC):
         ``estimate(recording)`` computes the costly part (the residual) once and
         ``decide(recording, estimate, threshold_scale)`` the decisions at any threshold
         scale, equal to `process` at that scale (the observers; threshold tuning uses it).
+    ``sweeps_contact_threshold``
+        ``window_probabilities(recording)`` classifies every window once and
+        ``contact_at_thresholds(recording, thresholds, windows)`` gives the contact at any
+        probability threshold from them (the window classifiers; operating curves use it).
+    ``model_format``
+        How `contactbench.compare.models.save_model` keeps the fitted detector: ``"json"``
+        (parameters and fitted arrays), ``"torch"`` (a weights-only checkpoint of a
+        network detector) or ``"skops"`` (a fitted scikit-learn / aeon estimator).
     """
 
     _tags: ClassVar[dict[str, Any]] = {
@@ -161,6 +169,8 @@ class Detector(Params, ABC):
         "sample_rate": None,
         "isolates": False,
         "reusable_estimate": False,
+        "sweeps_contact_threshold": False,
+        "model_format": "json",
     }
 
     _ready: bool = False

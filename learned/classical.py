@@ -20,6 +20,7 @@ class KNNDetector(WindowedDetector):
     """
 
     representation = "flat"
+    _tags = {"model_format": "skops"}  # the fitted scikit-learn / aeon estimator, kept with skops
     _constraints = {"max_k": number(1, 1000, integer=True)}
 
     def __init__(self, *, hop: int = 1, vote: int = 3, contact_threshold: float | None = None,
@@ -104,6 +105,7 @@ class MiniRocketDetector(WindowedDetector):
     """
 
     representation = "raw"
+    _tags = {"model_format": "skops"}  # the fitted scikit-learn / aeon estimator, kept with skops
     _constraints = {"n_kernels": number(84, 10**5, integer=True)}  # MiniRocket's 84 kernels at least once
 
     def __init__(self, *, hop: int = 1, vote: int = 3, contact_threshold: float | None = None,

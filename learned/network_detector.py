@@ -68,6 +68,8 @@ class NetworkDetector(WindowedDetector):
         ``recordings`` (name) of each held-out window (step `TRAIN_HOP`, the paper's labels).
     """
 
+    _tags = {"model_format": "torch"}  # kept as a weights-only checkpoint (`learned.checkpoint`)
+
     _constraints = {
         "network": one_of(*ARCHITECTURES), "max_epochs": number(1, 10**5, integer=True),
         "patience": number(1, 10**5, integer=True),

@@ -154,7 +154,7 @@ class WindowedDetector(Detector):
 
     # Song et al. 2025 record at 200 Hz: a 28-sample window is 140 ms, the STFT assumes fs = 200
     _tags = {"requires_fit": True, "classifies_gestures": True, "window": WINDOW, "hop": 1, "family": "learned",
-             "score_atol": 1e-5, "sample_rate": 200.0}
+             "score_atol": 1e-5, "sample_rate": 200.0, "sweeps_contact_threshold": True}
     representation: str = "flat"
     # the parameters above, which every subclass's __init__ takes and stores
     hop: int

@@ -72,3 +72,30 @@ def test_an_observer_added_as_the_readme_says(local_registry, monkeypatch, real_
     assert check_detector(detector, train=train, test=test) == [c.__name__ for c in CHECKS]
     decisions = detector.clone().fit(train).process(test)
     assert decisions.contact[test.contact == 1].mean() > 0.5  # it finds the real touches
+
+
+def test_a_plugin_declares_how_it_is_kept_and_swept_by_tags(real_contract_data):
+    """`compare.models` and `compare.operating` read a detector's class tags, never its class: a plugin
+    detector that declares ``model_format`` / ``sweeps_contact_threshold`` is treated as declared."""
+    from contactbench.compare.models import is_network, model_suffix, save_model
+    from contactbench.compare.operating import sweepable
+    from contactbench.learned import KNNDetector, NetworkDetector
+
+    observer = registry.make("direct")  # plugins built on the observer detector, with their own tags
+    plain = type("PlainPlugin", (type(observer),), {})
+    torch_like = type("TorchPlugin", (type(observer),), {"_tags": {"model_format": "torch"}})
+    skops_like = type("SkopsPlugin", (type(observer),), {"_tags": {"model_format": "skops"}})
+    odd = type("OddPlugin", (type(observer),), {"_tags": {"model_format": "pickle"}})
+    params = observer.get_params(deep=False)
+    assert (model_suffix(plain(**params)), is_network(plain(**params))) == (".json", False)
+    assert (model_suffix(torch_like(**params)), is_network(torch_like(**params))) == (".pt", True)
+    assert model_suffix(skops_like(**params)) == ".skops"
+    with pytest.raises(DetectorError, match="OddPlugin: model_format tag 'pickle'"):
+        model_suffix(odd(**params))
+    assert model_suffix(NetworkDetector(network="lstm")) == ".pt" and model_suffix(KNNDetector()) == ".skops"
+    assert sweepable(plain(**params)) == "threshold_scale" and sweepable(KNNDetector()) == "contact_threshold"
+
+    train, _ = real_contract_data
+    fitted = skops_like(**params).fit(train)
+    with pytest.raises(DetectorError, match=r"kept as a skops file: name the file \*\.skops"):
+        save_model("skops-like", fitted, "model.json")
