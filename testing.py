@@ -19,8 +19,13 @@ import numpy as np
 TAG_KEYS = ("requires_fit", "classifies_gestures", "window", "hop", "needs_model", "family")
 
 
-def contract_recordings(seed: int = 5):
-    """Small simulated recordings with gesture labels: (training recordings, one test recording)."""
+def contract_dataset(seed: int = 5):
+    """The contract's simulated recordings with gesture labels: (training recordings, test recordings).
+
+    Pose 1 of the Panda, two recordings per gesture of four touches each, no free motion:
+    the ``-01`` recording of each gesture trains, the ``-02`` one tests. Seeded, so every
+    call (the contract, the project's own tests) gives the same recordings.
+    """
     from contactbench.data.sim import DatasetSpec, simulate_job
 
     spec = DatasetSpec(
@@ -34,6 +39,15 @@ def contract_recordings(seed: int = 5):
     recordings = [simulate_job(spec, job) for job in spec.jobs()]
     train = [r for r in recordings if r.name.endswith("-01")]
     test = [r for r in recordings if r.name.endswith("-02")]
+    return train, test
+
+
+def contract_recordings(seed: int = 5, *, dataset=None):
+    """The data `check_detector` uses by default: `contract_dataset`'s training recordings and one test recording.
+
+    ``dataset``: the (train, test) of `contract_dataset` when already simulated, to reuse it.
+    """
+    train, test = contract_dataset(seed) if dataset is None else dataset
     return train, test[1]
 
 

@@ -62,28 +62,18 @@ def real_contract_data(real_trials):
 
 @pytest.fixture(scope="session")
 def gesture_recordings():
-    """Small simulated recordings with gesture labels (pose 1, seed 5): training ``-01``, test ``-02``."""
-    from contactbench.data.sim.builtin import DatasetSpec, simulate_job
+    """The contract's simulated recordings with gesture labels (`contactbench.testing.contract_dataset`)."""
+    from contactbench.testing import contract_dataset
 
-    spec = DatasetSpec(
-        moving_recordings_per_gesture=0,
-        seed=5,
-        poses=("1",),
-        recordings_per_gesture=2,
-        touches_per_recording=4,
-        free_motion_recordings=0,
-    )
-    recordings = [simulate_job(spec, job) for job in spec.jobs()]
-    train = [r for r in recordings if r.name.endswith("-01")]
-    test = [r for r in recordings if r.name.endswith("-02")]
-    return train, test
+    return contract_dataset()
 
 
 @pytest.fixture(scope="session")
 def gesture_contract_data(gesture_recordings):
-    """The contract's data for detectors that classify: the training recordings and one test recording."""
-    train, test = gesture_recordings
-    return train, test[1]
+    """The contract's data for detectors that classify: `contactbench.testing.contract_recordings`."""
+    from contactbench.testing import contract_recordings
+
+    return contract_recordings(dataset=gesture_recordings)
 
 
 def make_recording(n=50, joints=7, fs=100.0, **overrides):
