@@ -212,7 +212,7 @@ register("momentum-band", _observer("MomentumObserver", "BandRule"),
          "momentum observer + band rule around a slow tracker (high-pass)")
 register("momentum-cusum", _observer("MomentumObserver", "CusumRule"), "momentum observer + two-sided CUSUM")
 register("kalman", _observer("KalmanObserver"),
-         "Kalman disturbance observer on [p; tau_ext] (filterpy) + k-sigma thresholds")
+         "Kalman disturbance observer on [p; tau_ext] (filterpy's filter, compiled) + k-sigma thresholds")
 register("sliding-mode", _observer("SlidingModeObserver"),
          "super-twisting sliding-mode momentum observer + k-sigma thresholds")
 register("energy", _observer("EnergyObserver"), "scalar energy observer (blind at rest) + k-sigma threshold")

@@ -1,5 +1,5 @@
-"""Compiled steps of the observers (numba): the first-order and second-order momentum, sliding-mode and
-energy observers, streaming and batch, the Kalman observer's batch run, and the decision rules' scores.
+"""Compiled steps of the observers (numba): the first-order and second-order momentum, Kalman, sliding-mode
+and energy observers, streaming and batch, and the decision rules' scores.
 
 `momentum_step` is one step from a sample's rigid-body terms; `momentum_stream_step`
 first forms C^T dq and the friction torque from Pinocchio's Coriolis matrix with the
@@ -155,43 +155,49 @@ def observer_run(kind, M, ctdq, g, tau_f, dq, tau_J, t, use_friction, gains, sta
 
 
 @njit(cache=True)
-def kalman_run(M, dq, u, t, q_momentum, q_disturbance, r_momentum, x, P, out):
-    """`KalmanObserver` over a whole recording: filterpy's predict and update (Joseph form), per joint.
+def kalman_step(p, u, dt, q_momentum, q_disturbance, r_momentum, x, P, out):
+    """`KalmanObserver`, one step of ``dt`` s: filterpy's predict and update (Joseph form), per joint.
 
     F = [[I, dt I], [0, I]], B = [dt I; 0], H = [I 0] and Q, R, P_0 diagonal couple each joint's
     momentum only with its own disturbance, so the 2n-state filter is n independent 2-state
     filters: the products of filterpy's 2n x 2n matrices reduce to these scalar ones (the other
-    terms are exact zeros). ``x`` (2, n) holds [p_hat; tau_d] and ``P`` (n, 2, 2) the covariance
-    blocks, both updated in place; out[k] = -tau_d from k = 1 on (row 0 is left as given). The
-    measurement p = M dq is formed as streaming forms it (`contactbench.data.kernels.matrix_product`).
+    terms are exact zeros). ``p`` is the measured momentum M dq (N m s), ``u`` the input
+    tau_J + C^T dq - g (- tau_f) (Nm); ``x`` (2, n) holds [p_hat; tau_d] and ``P`` (n, 2, 2) the
+    covariance blocks, both updated in place; out = -tau_d (Franka sign).
     """
-    n = dq.shape[1]
-    p = np.empty(n)
+    for i in range(p.shape[0]):
+        # predict: x = F x + B u, P = F P F^T + Q
+        x[0, i] = (x[0, i] + dt * x[1, i]) + dt * u[i]
+        p11, p12, p21, p22 = P[i, 0, 0], P[i, 0, 1], P[i, 1, 0], P[i, 1, 1]
+        a11, a12 = p11 + dt * p21, p12 + dt * p22  # F P
+        p11 = (a11 + a12 * dt) + q_momentum * dt
+        p12 = a12
+        p21 = p21 + p22 * dt
+        p22 = p22 + q_disturbance * dt
+        # update with z = p: K = P H^T / (H P H^T + R), Joseph form for P
+        y = p[i] - x[0, i]
+        s = p11 + r_momentum
+        k1, k2 = p11 * (1.0 / s), p21 * (1.0 / s)
+        x[0, i] = x[0, i] + k1 * y
+        x[1, i] = x[1, i] + k2 * y
+        b11, b12 = (1.0 - k1) * p11, (1.0 - k1) * p12  # (I - K H) P
+        b21, b22 = -k2 * p11 + p21, -k2 * p12 + p22
+        P[i, 0, 0] = b11 * (1.0 - k1) + r_momentum * k1 * k1
+        P[i, 0, 1] = b11 * -k2 + b12 + r_momentum * k1 * k2
+        P[i, 1, 0] = b21 * (1.0 - k1) + r_momentum * k2 * k1
+        P[i, 1, 1] = b21 * -k2 + b22 + r_momentum * k2 * k2
+        out[i] = -x[1, i]
+
+
+@njit(cache=True)
+def kalman_run(M, dq, u, t, q_momentum, q_disturbance, r_momentum, x, P, out):
+    """`kalman_step` over samples 1..N-1 of a recording (the state started on sample 0; row 0 of ``out``
+    is left as given), the measurement p = M dq formed as streaming forms it
+    (`contactbench.data.kernels.matrix_product`)."""
+    p = np.empty(dq.shape[1])
     for k in range(1, dq.shape[0]):
-        dt = t[k] - t[k - 1]
         matrix_product(M[k], dq[k], p)
-        for i in range(n):
-            # predict: x = F x + B u, P = F P F^T + Q
-            x[0, i] = (x[0, i] + dt * x[1, i]) + dt * u[k, i]
-            p11, p12, p21, p22 = P[i, 0, 0], P[i, 0, 1], P[i, 1, 0], P[i, 1, 1]
-            a11, a12 = p11 + dt * p21, p12 + dt * p22  # F P
-            p11 = (a11 + a12 * dt) + q_momentum * dt
-            p12 = a12
-            p21 = p21 + p22 * dt
-            p22 = p22 + q_disturbance * dt
-            # update with z = p: K = P H^T / (H P H^T + R), Joseph form for P
-            y = p[i] - x[0, i]
-            s = p11 + r_momentum
-            k1, k2 = p11 * (1.0 / s), p21 * (1.0 / s)
-            x[0, i] = x[0, i] + k1 * y
-            x[1, i] = x[1, i] + k2 * y
-            b11, b12 = (1.0 - k1) * p11, (1.0 - k1) * p12  # (I - K H) P
-            b21, b22 = -k2 * p11 + p21, -k2 * p12 + p22
-            P[i, 0, 0] = b11 * (1.0 - k1) + r_momentum * k1 * k1
-            P[i, 0, 1] = b11 * -k2 + b12 + r_momentum * k1 * k2
-            P[i, 1, 0] = b21 * (1.0 - k1) + r_momentum * k2 * k1
-            P[i, 1, 1] = b21 * -k2 + b22 + r_momentum * k2 * k2
-            out[k, i] = -x[1, i]
+        kalman_step(p, u[k], t[k] - t[k - 1], q_momentum, q_disturbance, r_momentum, x, P, out[k])
 
 
 @njit(cache=True)

@@ -359,10 +359,13 @@ class SecondOrderMomentumObserver(ResidualEstimator):
 
 
 class KalmanObserver(ResidualEstimator):
-    """Kalman filter on x = [p; tau_d] with a random-walk disturbance (Hu and Xiong 2018), on filterpy.
+    """Kalman filter on x = [p; tau_d] with a random-walk disturbance (Hu and Xiong 2018).
 
     dp/dt = u + tau_d, d tau_d/dt = w; the measurement is p = M(q) dq. With a fixed
-    gain this is the first-order momentum observer; Q/R set its bandwidth.
+    gain this is the first-order momentum observer; Q/R set its bandwidth. The filter is
+    filterpy's ``KalmanFilter`` predict and update (Joseph form) with F = [[I, dt I], [0, I]],
+    B = [dt I; 0], H = [I 0] and diagonal Q, R, P_0: n independent 2-state filters, one
+    compiled step (`observers.kernels.kalman_step`) that streaming and `run` share.
 
     Parameters
     ----------
@@ -375,8 +378,10 @@ class KalmanObserver(ResidualEstimator):
 
     Attributes
     ----------
-    kf : filterpy.kalman.KalmanFilter
-        Its ``y`` (innovation), ``K`` (gain) and ``P`` stay inspectable after each step.
+    x : ndarray, shape (2n,)
+        The state [p_hat (N m s); tau_d (Nm, De Luca's sign)] after the latest step (filterpy's ``x``).
+    P : ndarray, shape (2n, 2n)
+        Its covariance (filterpy's ``P``).
     """
 
     _constraints = {"q_momentum": positive(high=1e8), "q_disturbance": positive(high=1e8),
@@ -390,60 +395,49 @@ class KalmanObserver(ResidualEstimator):
         self.friction = friction
 
     def _reset(self, q, dq, tau_J, terms) -> None:
-        from filterpy.kalman import KalmanFilter
-
         n = self.model.n_joints
         p, _ = self._terms(dq, tau_J, terms)
-        kf = KalmanFilter(dim_x=2 * n, dim_z=n, dim_u=n)
-        kf.x = np.concatenate([p, np.zeros(n)])
-        kf.P = np.diag(np.r_[np.full(n, self.r_momentum), np.full(n, 1e-6)])
-        kf.H = np.hstack([np.eye(n), np.zeros((n, n))])
-        kf.R = np.eye(n) * self.r_momentum
-        self.kf = kf
-        self._eye = np.eye(n)
+        self._x = np.vstack([p, np.zeros(n)])  # rows p_hat, tau_d (observers.kernels layout)
+        self._P = np.zeros((n, 2, 2))  # per joint [[P_pp, P_pd], [P_dp, P_dd]]
+        self._P[:, 0, 0] = self.r_momentum
+        self._P[:, 1, 1] = 1e-6
+
+    @property
+    def x(self) -> np.ndarray:
+        """[p_hat; tau_d] of the latest step, shape (2n,): N m s, then Nm in De Luca's sign."""
+        return self._x.reshape(-1).copy()
+
+    @property
+    def P(self) -> np.ndarray:
+        """The state covariance, shape (2n, 2n), in the layout of `x`."""
+        n = self._x.shape[1]
+        full = np.zeros((2 * n, 2 * n))
+        for a in range(2):
+            for b in range(2):
+                full[a * n:(a + 1) * n, b * n:(b + 1) * n] = np.diag(self._P[:, a, b])
+        return full
 
     def _update(self, dt, q, dq, tau_J, terms) -> np.ndarray:
-        n = self.model.n_joints
+        from contactbench.observers.kernels import kalman_step
+
         p, u = self._terms(dq, tau_J, terms)
-        F = np.eye(2 * n)
-        F[:n, n:] = self._eye * dt
-        B = np.vstack([self._eye * dt, np.zeros((n, n))])
-        Q = np.diag(np.r_[np.full(n, self.q_momentum * dt), np.full(n, self.q_disturbance * dt)])
-        self.kf.predict(u=u, B=B, F=F, Q=Q)
-        self.kf.update(p)
-        return -self.kf.x[n:].copy()
+        out = np.empty(len(p))
+        kalman_step(p, np.ascontiguousarray(u, dtype=np.float64), dt, float(self.q_momentum),
+                    float(self.q_disturbance), float(self.r_momentum), self._x, self._P, out)
+        return out
 
     def run(self, model, recording, terms: DynamicsTerms | None = None) -> np.ndarray:
-        """Estimates over a whole recording: one compiled pass (`observers.kernels.kalman_run`) over its
-        rigid-body ``terms`` (the shared ones by default), equal to streaming through filterpy up to
-        rounding; ``kf`` ends in the state streaming would leave (its ``x`` and ``P``)."""
+        """Estimates over a whole recording, one compiled pass (`observers.kernels.kalman_run`) over its
+        rigid-body ``terms`` (the shared ones by default, as in `ResidualEstimator.run`); equals streaming."""
         from contactbench.observers.kernels import kalman_run
 
         terms, t, out = self._start_compiled_run(model, recording, terms)
-        n = model.n_joints
         u = recording.tau_J + terms.ctdq - terms.g
         if self.friction:
             u = u - terms.friction
-        x = np.vstack([self.kf.x[:n], self.kf.x[n:]])
-        blocks = [(a, b, slice(a * n, (a + 1) * n), slice(b * n, (b + 1) * n)) for a in range(2) for b in range(2)]
-        P = np.empty((n, 2, 2))
-        for a, b, rows, columns in blocks:
-            P[:, a, b] = np.diag(self.kf.P[rows, columns])
-        kalman_run(
-            terms.M,
-            np.ascontiguousarray(recording.dq, dtype=np.float64),
-            np.ascontiguousarray(u, dtype=np.float64),
-            t,
-            float(self.q_momentum),
-            float(self.q_disturbance),
-            float(self.r_momentum),
-            x,
-            P,
-            out,
-        )
-        self.kf.x = x.reshape(-1).copy()
-        for a, b, rows, columns in blocks:
-            self.kf.P[rows, columns] = np.diag(P[:, a, b])
+        kalman_run(terms.M, np.ascontiguousarray(recording.dq, dtype=np.float64),
+                   np.ascontiguousarray(u, dtype=np.float64), t, float(self.q_momentum),
+                   float(self.q_disturbance), float(self.r_momentum), self._x, self._P, out)
         return self._finish_compiled_run(t, out)
 
 

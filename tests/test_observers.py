@@ -226,12 +226,44 @@ def test_one_dynamics_pass_per_recording_and_model(real_trials):
         streamed = [estimator.reset(NOMINAL, rec.t[0], rec.q[0], rec.dq[0], rec.tau_J[0])]
         streamed += [estimator.update(rec.t[k], rec.q[k], rec.dq[k], rec.tau_J[k]) for k in range(1, rec.n_samples)]
         batch = cls()
-        if cls is KalmanObserver:  # compiled scalar filters against filterpy's BLAS products: rounding apart
-            np.testing.assert_allclose(batch.run(NOMINAL, rec), np.array(streamed), rtol=0, atol=1e-12)
-            np.testing.assert_allclose(batch.kf.x, estimator.kf.x, rtol=1e-12, atol=1e-12)
-            np.testing.assert_allclose(batch.kf.P, estimator.kf.P, rtol=1e-12, atol=1e-15)
-        else:
-            np.testing.assert_array_equal(batch.run(NOMINAL, rec), np.array(streamed))
+        np.testing.assert_array_equal(batch.run(NOMINAL, rec), np.array(streamed))
+        if cls is KalmanObserver:  # and the filter ends in the state streaming leaves
+            np.testing.assert_array_equal(batch.x, estimator.x)
+            np.testing.assert_array_equal(batch.P, estimator.P)
+
+
+def test_kalman_observer_is_filterpys_filter(real_trials):
+    """The compiled Kalman step is filterpy's `KalmanFilter` on x = [p; tau_d] (docs/observers.md §2.5), the
+    2n x 2n products reduced to n 2-state filters: equal up to BLAS rounding, state and covariance too."""
+    from filterpy.kalman import KalmanFilter
+
+    from contactbench.data.robot import dynamics_terms
+
+    rec = real_trials["d3"].slice(0, 400)
+    observer = KalmanObserver()
+    got = observer.run(NOMINAL, rec)
+    terms = dynamics_terms(NOMINAL, rec.q, rec.dq)
+    p = np.einsum("kij,kj->ki", terms.M, rec.dq)
+    u = rec.tau_J + terms.ctdq - terms.g - terms.friction
+    n, eye = 7, np.eye(7)
+    kf = KalmanFilter(dim_x=2 * n, dim_z=n, dim_u=n)
+    kf.x = np.concatenate([p[0], np.zeros(n)])
+    kf.P = np.diag(np.r_[np.full(n, 1e-4), np.full(n, 1e-6)])
+    kf.H = np.hstack([eye, np.zeros((n, n))])
+    kf.R = eye * 1e-4
+    expected = np.zeros_like(got)
+    for k in range(1, rec.n_samples):
+        dt = rec.t[k] - rec.t[k - 1]
+        F = np.eye(2 * n)
+        F[:n, n:] = eye * dt
+        Q = np.diag(np.r_[np.full(n, 1e-3 * dt), np.full(n, 300.0 * dt)])
+        kf.predict(u=u[k], B=np.vstack([eye * dt, np.zeros((n, n))]), F=F, Q=Q)
+        kf.update(p[k])
+        expected[k] = -kf.x[n:]
+    assert np.abs(expected).max() > 1.0  # a real signal, not zeros on both sides
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(observer.x, kf.x, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(observer.P, kf.P, rtol=1e-12, atol=1e-15)
 
 
 def _textbook_run(name, rec):
@@ -295,7 +327,8 @@ def test_batch_takes_the_rigid_body_terms_as_an_argument(real_trials):
     rec = real_trials["c2"].slice(0, 300)
     terms = dynamics_terms(NOMINAL, rec.q, rec.dq)
     heavier = replace(terms, g=terms.g * 1.1)
-    for cls in (MomentumObserver, SecondOrderMomentumObserver, SlidingModeObserver, EnergyObserver, DirectResidual):
+    for cls in (MomentumObserver, SecondOrderMomentumObserver, KalmanObserver, SlidingModeObserver, EnergyObserver,
+                DirectResidual):
         default = cls().run(NOMINAL, rec)
         np.testing.assert_array_equal(cls().run(NOMINAL, rec, terms), default)
         np.testing.assert_array_equal(ResidualEstimator.run(cls(), NOMINAL, rec, terms), default)
