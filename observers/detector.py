@@ -208,9 +208,9 @@ class ObserverDetector(Detector):
         rule = self._fresh_rule(_nominal_dt(recording.meta), threshold_scale, channels=residual.shape[1])
         hysteresis = Hysteresis(release=self.release, dwell=self.dwell)
         out = Decisions.empty(recording.n_samples)
-        scores = rule.scores(residual[stop:], recording.dq[stop:])
+        scores = rule.run(residual[stop:], recording.dq[stop:])
         out.score[stop:] = scores
-        out.contact[stop:] = hysteresis.steps(scores)
+        out.contact[stop:] = hysteresis.run(scores)
         residual[:stop] = 0.0
         out.diagnostics["residual"] = residual
         return out

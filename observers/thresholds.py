@@ -109,7 +109,7 @@ class DecisionRule(Params, ABC):
     def step(self, residual: np.ndarray, dq: np.ndarray) -> float:
         """Score of one sample; > 1 means contact."""
 
-    def scores(self, residual: np.ndarray, dq: np.ndarray) -> np.ndarray:
+    def run(self, residual: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Scores of consecutive samples (N, c) and (N, n), equal to `step` on each in turn.
 
         Memoryless rules compute them in one array operation, stateful ones in one compiled
@@ -124,7 +124,7 @@ class KSigma(DecisionRule):
     def step(self, residual, dq) -> float:
         return float(threshold_score(residual, self.scale * self.thresholds_))
 
-    def scores(self, residual, dq) -> np.ndarray:
+    def run(self, residual, dq) -> np.ndarray:
         return threshold_score(residual, self.scale * self.thresholds_)
 
 
@@ -145,9 +145,9 @@ class VelocityRule(DecisionRule):
         self.slope_ = np.maximum((excess * v).sum(0) / np.maximum((v * v).sum(0), 1e-12), 0.0)
 
     def step(self, residual, dq) -> float:
-        return float(self.scores(residual[None], dq[None])[0])
+        return float(self.run(residual[None], dq[None])[0])
 
-    def scores(self, residual, dq) -> np.ndarray:
+    def run(self, residual, dq) -> np.ndarray:
         speed = np.abs(dq) if residual.shape == dq.shape else np.abs(dq).max(axis=-1, keepdims=True)
         theta = self.scale * np.maximum(self.k * (self.rest_std_ + self.slope_ * speed), self.floor)
         return np.max(np.abs(residual) / theta, axis=-1)
@@ -173,9 +173,9 @@ class BandRule(DecisionRule):
         self.track = None
 
     def step(self, residual, dq) -> float:
-        return float(self.scores(np.asarray(residual, dtype=np.float64)[None], dq)[0])
+        return float(self.run(np.asarray(residual, dtype=np.float64)[None], dq)[0])
 
-    def scores(self, residual, dq) -> np.ndarray:
+    def run(self, residual, dq) -> np.ndarray:
         from contactbench.observers.kernels import band_scores
 
         residual = np.ascontiguousarray(residual, dtype=np.float64)
@@ -212,9 +212,9 @@ class CusumRule(DecisionRule):
         self.down = None
 
     def step(self, residual, dq) -> float:
-        return float(self.scores(np.asarray(residual, dtype=np.float64)[None], dq)[0])
+        return float(self.run(np.asarray(residual, dtype=np.float64)[None], dq)[0])
 
-    def scores(self, residual, dq) -> np.ndarray:
+    def run(self, residual, dq) -> np.ndarray:
         from contactbench.observers.kernels import cusum_scores
 
         x = np.ascontiguousarray(
@@ -245,16 +245,17 @@ class Hysteresis:
         self.reset()
 
     def reset(self) -> None:
+        """Start a recording: no contact, no score above 1 yet."""
         self.active = False
-        self.run = 0
+        self.streak = 0
 
     def step(self, score: float) -> bool:
         """Contact after one more score (the compiled `contactbench.observers.kernels.hysteresis_step`)."""
-        self.active, self.run = _hysteresis_step()(self.active, self.run, float(score), float(self.release),
-                                                   self.dwell)
+        self.active, self.streak = _hysteresis_step()(self.active, self.streak, float(score), float(self.release),
+                                                      self.dwell)
         return self.active
 
-    def steps(self, scores: np.ndarray) -> np.ndarray:
+    def run(self, scores: np.ndarray) -> np.ndarray:
         """Contact after each of consecutive scores, as a boolean array (the state carries on after it).
 
         One compiled loop (`contactbench.observers.kernels.hysteresis_steps`) of the same
@@ -263,8 +264,9 @@ class Hysteresis:
         from contactbench.observers.kernels import hysteresis_steps
 
         out = np.empty(len(scores), dtype=bool)
-        self.active, self.run = hysteresis_steps(np.ascontiguousarray(scores, dtype=np.float64), float(self.release),
-                                                 int(self.dwell), bool(self.active), int(self.run), out)
+        self.active, self.streak = hysteresis_steps(np.ascontiguousarray(scores, dtype=np.float64),
+                                                    float(self.release), int(self.dwell), bool(self.active),
+                                                    int(self.streak), out)
         return out
 
 

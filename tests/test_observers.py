@@ -164,19 +164,19 @@ def test_hysteresis_and_dwell():
     assert out == [False, False, False, True, True, True, False, False]
 
 
-def test_hysteresis_step_and_steps_are_one_state_machine():
+def test_hysteresis_step_and_run_are_one_state_machine():
     """Sample by sample, in pieces, or at once: the same decisions and the same state after them."""
     scores = np.random.default_rng(3).uniform(0.0, 1.6, 2000)
     scores[::97] = np.nan  # a missing score neither starts nor holds contact
     whole = Hysteresis(release=0.7, dwell=3)
-    at_once = whole.steps(scores)
+    at_once = whole.run(scores)
     single = Hysteresis(release=0.7, dwell=3)
     one_by_one = np.array([single.step(s) for s in scores])
     pieces = Hysteresis(release=0.7, dwell=3)
-    pieced = np.concatenate([pieces.steps(part) for part in np.array_split(scores, 7)])
+    pieced = np.concatenate([pieces.run(part) for part in np.array_split(scores, 7)])
     np.testing.assert_array_equal(one_by_one, at_once)
     np.testing.assert_array_equal(pieced, at_once)
-    assert (single.active, single.run) == (pieces.active, pieces.run) == (whole.active, whole.run)
+    assert (single.active, single.streak) == (pieces.active, pieces.streak) == (whole.active, whole.streak)
     assert 0.05 < at_once.mean() < 0.95  # both states occur
 
 
