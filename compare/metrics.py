@@ -348,7 +348,7 @@ def gesture_metrics(
                          onset_correct=onset_correct, onset_total=onset_total)
 
 
-def pool(counts: Sequence[ContactCounts] | Sequence[GestureCounts]):
+def pool(counts: Sequence[ContactCounts] | Sequence[GestureCounts] | Sequence[IsolationCounts]):
     """Sum counts over recordings (pooled figures: every sample weighs the same)."""
     if not counts:
         raise ValueError("nothing to pool")

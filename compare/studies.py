@@ -36,7 +36,10 @@ from typing import Any
 
 import numpy as np
 
+from contactbench.compare import plots
 from contactbench.compare.options import check_jobs
+from contactbench.compare.rendering import escape_md, format_rounded, markdown_table, markdown_table_html, page_head
+from contactbench.compare.summary import SCHOOLS, figure_of, group_figures, motion_group, summarise
 from contactbench.data.errors import ContactbenchError
 
 STUDIES = ("motion", "poses", "locations", "robots")
@@ -52,7 +55,6 @@ QUESTIONS = {
 STUDY_DETECTORS = ("franka-threshold", "momentum", "momentum-velocity", "sliding-mode", "momentum-isolation",
                    "stft2dcnn", "lstm")
 STUDY_EPOCHS = 30  # the studies' training cap (the paper trains up to 150 with early stopping)
-SCHOOLS = ("model-based", "learned")
 REALDATA = Path(__file__).resolve().parents[2] / "shared" / "realdata"
 REAL_TRIALS = "tactileGestureDetection_configuration1"
 GAZ_LOG = "gaz2019_exciting_trajectory"
@@ -200,8 +202,6 @@ def _run(settings: StudySettings, study: str, part: str, protocol: str, data, pr
 
 
 def _rows(results) -> dict[str, dict[str, Any]]:
-    from contactbench.compare.report import summarise
-
     return {row["detector"]: row for row in summarise(results)}
 
 
@@ -216,23 +216,11 @@ def _families(results) -> dict[str, str]:
     return {job.detector: job.family for job in results}
 
 
-def _value(figures: dict[str, float] | None, key: str) -> float:
-    return math.nan if figures is None else float(figures.get(key, math.nan))
-
-
-def _table(head: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
-    from contactbench.compare.report import _fmt, _md
-
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    lines += ["| " + " | ".join(_md(_fmt(cell)) for cell in row) + " |" for row in rows]
-    return "\n".join(lines)
-
-
 def _group_table(rows, families: dict[str, str], groups: dict[str, dict[str, dict[str, float]]],
                  columns: Sequence[tuple[str, str, str]]) -> str:
     """One row per detector of its figures per group; ``columns`` are (group, figure key, title) in order."""
-    return _table(["detector", "family", *(title for _, _, title in columns)],
-                  [[name, families[name], *(_value(groups[name].get(group), key) for group, key, _ in columns)]
+    return markdown_table(["detector", "family", *(title for _, _, title in columns)],
+                  [[name, families[name], *(figure_of(groups[name].get(group), key) for group, key, _ in columns)]
                    for name in rows])
 
 
@@ -242,10 +230,6 @@ def _best_of(rows: dict[str, dict[str, Any]], families: dict[str, str], school: 
     scored = [(score(name), name) for name in rows if families[name] == school and not rows[name].get("degenerate")]
     scored = [(value, name) for value, name in scored if not math.isnan(value)]
     return max(scored)[1] if scored else None
-
-
-def _f(value: float, unit: str = " %") -> str:
-    return "n/a" if math.isnan(value) else f"{value:.1f}{unit}"
 
 
 def _answer(sentences: Sequence[str]) -> str:
@@ -260,8 +244,6 @@ def _answer(sentences: Sequence[str]) -> str:
 def study_motion(settings: StudySettings, progress=None) -> StudyResult:
     """Static against moving test recordings, on the nominal and on identified dynamics; false alarms on
     the real free-motion log."""
-    from contactbench.compare.report import group_figures, motion_group
-
     sizes = _sizes(settings)
     spec = _base_spec(settings, moving_recordings_per_gesture=1 if settings.size == "small" else 2,
                       free_motion_recordings=max(1, sizes["free"]))
@@ -288,33 +270,34 @@ def study_motion(settings: StudySettings, progress=None) -> StudyResult:
     sentences = []
     nominal_rows = {name: row for name, row in rows.items() if not name.endswith(IDENTIFIED)}
     for school in SCHOOLS:
-        best = _best_of(nominal_rows, families, school, lambda n: -_value(groups[n].get("moving"), "dfr_pct"))
+        best = _best_of(nominal_rows, families, school, lambda n: -figure_of(groups[n].get("moving"), "dfr_pct"))
         if best is None:
             continue
         g = groups[best]
         sentences.append(
-            f"{school} (best on moving recordings: {best}) DFR goes from {_f(_value(g.get('static'), 'dfr_pct'))} "
-            f"static to {_f(_value(g.get('moving'), 'dfr_pct'))} moving, "
-            f"FAR from {_f(_value(g.get('static'), 'far_pct'))} "
-            f"to {_f(_value(g.get('moving'), 'far_pct'))}"
+            f"{school} (best on moving recordings: {best}) DFR goes from "
+            f"{format_rounded(figure_of(g.get('static'), 'dfr_pct'))} static to "
+            f"{format_rounded(figure_of(g.get('moving'), 'dfr_pct'))} moving, "
+            f"FAR from {format_rounded(figure_of(g.get('static'), 'far_pct'))} "
+            f"to {format_rounded(figure_of(g.get('moving'), 'far_pct'))}"
         )
         if school == "model-based" and best + IDENTIFIED in groups:
             sentences.append(_identified_sentence(best, groups[best], groups[best + IDENTIFIED]))
     tables = [("Static against moving test recordings (trained on static + moving poses 1-3; "
                f"'{IDENTIFIED.strip()}': on dynamics identified from the training side's free motion)", table)]
     if gaz:
-        tables.append(("False alarms on the real free-motion log (Gaz et al. 2019, no contact)", _table(
+        tables.append(("False alarms on the real free-motion log (Gaz et al. 2019, no contact)", markdown_table(
             ["detector", "trained on", "scored on", "false alarms / min", "on % of the time"],
             [[r["detector"], r["trained_on"], r["scored_on"], r["false_alarms_per_min"], r["on_pct"]] for r in gaz])))
         whole = [r for r in gaz if r["scored_on"] == WHOLE_LOG]
-        best = min((r for r in whole if r["trained_on"] == "static"), key=lambda r: r["false_alarms_per_min"])
-        moving = next(r for r in whole if r["detector"] == best["detector"] and r["trained_on"] == "static + moving")
+        fewest = min((r for r in whole if r["trained_on"] == "static"), key=lambda r: r["false_alarms_per_min"])
+        moving = next(r for r in whole if r["detector"] == fewest["detector"] and r["trained_on"] == "static + moving")
         sentences.append(
             f"on the real free-motion log the best model-based detector fitted on static recordings only "
-            f"({best['detector']}) raises {best['false_alarms_per_min']:.1f} false alarms per minute, "
+            f"({fewest['detector']}) raises {fewest['false_alarms_per_min']:.1f} false alarms per minute, "
             f"fitted on static + moving ones {moving['false_alarms_per_min']:.1f}")
         held = {(r["detector"], r["trained_on"]): r for r in gaz if r["scored_on"] == HELD_BACK}
-        pair = (held.get((best["detector"], "static")), held.get((best["detector"] + IDENTIFIED, "static")))
+        pair = (held.get((fewest["detector"], "static")), held.get((fewest["detector"] + IDENTIFIED, "static")))
         if pair[0] and pair[1]:
             sentences.append(
                 f"on the log's held-back 30 % it raises {pair[0]['false_alarms_per_min']:.1f} on the nominal model "
@@ -336,13 +319,13 @@ def _renamed(job, suffix: str):
 
 def _identified_sentence(name: str, nominal: dict, identified: dict) -> str:
     def pair(key: str, unit: str = " %") -> str:
-        return (f"{_f(_value(nominal.get('moving'), key), unit)} -> "
-                f"{_f(_value(identified.get('moving'), key), unit)}")
+        return (f"{format_rounded(figure_of(nominal.get('moving'), key), unit)} -> "
+                f"{format_rounded(figure_of(identified.get('moving'), key), unit)}")
 
     return (f"on dynamics identified from the training side's free motion, {name}'s moving DFR goes "
             f"{pair('dfr_pct')}, FAR {pair('far_pct')}, false alarms per minute {pair('false_alarms_per_min', '')}"
-            f" (static DFR {_f(_value(nominal.get('static'), 'dfr_pct'))} -> "
-            f"{_f(_value(identified.get('static'), 'dfr_pct'))})")
+            f" (static DFR {format_rounded(figure_of(nominal.get('static'), 'dfr_pct'))} -> "
+            f"{format_rounded(figure_of(identified.get('static'), 'dfr_pct'))})")
 
 
 def identify_training_side(settings: StudySettings, data) -> Path | None:
@@ -379,7 +362,6 @@ def gaz_false_alarms(settings: StudySettings, data, results) -> list[dict[str, A
     """
     from contactbench.compare import registry
     from contactbench.compare.metrics import contact_metrics
-    from contactbench.compare.report import motion_group
     from contactbench.compare.tuning import threshold_path
     from contactbench.data.importers import read_gaz_log
     from contactbench.observers.identification import identify
@@ -433,7 +415,6 @@ def gaz_false_alarms(settings: StudySettings, data, results) -> list[dict[str, A
 
 def study_poses(settings: StudySettings, progress=None) -> StudyResult:
     """Trained on the built-in poses; figures per random test pose against the distance to them."""
-    from contactbench.compare.report import group_figures
     from contactbench.data.robots import PANDA
     from contactbench.data.sim.builtin import workspace_poses
 
@@ -465,25 +446,25 @@ def study_poses(settings: StudySettings, progress=None) -> StudyResult:
               if any(_bin_label(k) in bins for bins in per_bin.values())]
     keys = (("dfr_pct", "DFR %"), ("far_pct", "FAR %"), ("gesture_event_acc_pct", "gesture per touch %"))
     table = _group_table(rows, families, per_bin, [(b, k, f"{t} {b}") for k, t in keys for b in labels])
-    poses = _table(["pose", "distance rad", *(f"{name} DFR %" for name in rows)],
-                   [[pose, distance[pose], *(_value(per_pose[name].get(pose), "dfr_pct") for name in rows)]
-                    for pose in sorted(distance, key=distance.get)])
+    poses = markdown_table(["pose", "distance rad", *(f"{name} DFR %" for name in rows)],
+                   [[pose, distance[pose], *(figure_of(per_pose[name].get(pose), "dfr_pct") for name in rows)]
+                    for pose in sorted(distance, key=lambda pose: distance[pose])])
     sentences = []
     for school in SCHOOLS:
         best = _best_of(rows, families, school, lambda n: -rows[n]["figures"].get("dfr_pct", math.nan))
         if best is None or len(labels) < 1:
             continue
         first, last = per_bin[best].get(labels[0]), per_bin[best].get(labels[-1])
-        text = (f"{school} (best: {best}) DFR {_f(_value(first, 'dfr_pct'))} at {labels[0]} from the nearest "
-                f"training pose and {_f(_value(last, 'dfr_pct'))} at {labels[-1]}")
-        if not math.isnan(_value(first, "gesture_event_acc_pct")):
-            text += (f", gestures per touch {_f(_value(first, 'gesture_event_acc_pct'))} and "
-                     f"{_f(_value(last, 'gesture_event_acc_pct'))}")
+        text = (f"{school} (best: {best}) DFR {format_rounded(figure_of(first, 'dfr_pct'))} at {labels[0]} "
+                f"from the nearest training pose and {format_rounded(figure_of(last, 'dfr_pct'))} at {labels[-1]}")
+        if not math.isnan(figure_of(first, "gesture_event_acc_pct")):
+            text += (f", gestures per touch {format_rounded(figure_of(first, 'gesture_event_acc_pct'))} and "
+                     f"{format_rounded(figure_of(last, 'gesture_event_acc_pct'))}")
         sentences.append(text)
     return StudyResult("poses", _answer(sentences),
                        [("Figures by joint-space distance to the nearest training pose", table),
                         ("DFR per test pose", poses)],
-                       [str(folder)], figure=_pose_figure(rows, families, per_pose, distance))
+                       [str(folder)], figure=plots.figure_poses(list(rows), families, per_pose, distance))
 
 
 def _bin_label(k: int) -> str:
@@ -491,34 +472,8 @@ def _bin_label(k: int) -> str:
     return f"{low:.1f}+ rad" if math.isinf(high) else f"{low:.1f}-{high:.1f} rad"
 
 
-def _pose_figure(rows, families, per_pose, distance) -> bytes | None:
-    from contactbench.compare.report import _png, _pyplot
-
-    plt = _pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    order = sorted(distance, key=distance.get)
-    for index, name in enumerate(rows):
-        style = "-o" if families[name] == "learned" else "--s"
-        x = [distance[p] for p in order]
-        for axis, key in zip(axes, ("dfr_pct", "gesture_event_acc_pct")):
-            y = [_value(per_pose[name].get(p), key) for p in order]
-            if not all(math.isnan(v) for v in y):  # one colour per detector on both axes
-                axis.plot(x, y, style, ms=4, label=name, color=f"C{index % 10}")
-    for axis, title in zip(axes, ("DFR % (lower is better)", "gesture accuracy per touch % (higher is better)")):
-        axis.set_xlabel("joint-space distance to the nearest training pose (rad)")
-        axis.set_title(title)
-        axis.grid(alpha=0.3)
-    for axis in axes:
-        if axis.lines:
-            axis.legend(fontsize=7)
-    fig.tight_layout()
-    return _png(fig)
-
-
 def study_locations(settings: StudySettings, progress=None) -> StudyResult:
     """Trained on link 7 and the hand; tested per link 2-6 (simulated) and on the real trials c-f."""
-    from contactbench.compare.report import group_figures
-
     links = (2, 3, 4, 5, 6)
     base = _base_spec(settings)
     parts = [_base_spec(settings, links=(link,), prefix=f"link{link}-", poses=("1", "4"),
@@ -547,16 +502,16 @@ def study_locations(settings: StudySettings, progress=None) -> StudyResult:
         best = _best_of(rows, families, school, lambda n: -rows[n]["figures"].get("dfr_pct", math.nan))
         if best is None:
             continue
-        dfr = {label: _value(per_link[best].get(label), "dfr_pct") for label in labels}
+        dfr = {label: figure_of(per_link[best].get(label), "dfr_pct") for label in labels}
         worst = max(dfr, key=lambda k: -math.inf if math.isnan(dfr[k]) else dfr[k])
         sentences.append(
-            f"{school} (best: {best}) DFR on links 2-6 {_f(rows[best]['figures'].get('dfr_pct', math.nan))}"
-            f", worst on {worst} ({_f(dfr[worst])})"
+            f"{school} (best: {best}) DFR on links 2-6 {format_rounded(rows[best]['figures'].get('dfr_pct', math.nan))}"
+            f", worst on {worst} ({format_rounded(dfr[worst])})"
         )
     isolating = [name for name in rows if not math.isnan(rows[name]["figures"].get("isolation_acc_pct", math.nan))]
     for name in isolating:
         sentences.append(f"{name} names the touched link for "
-                         f"{_f(rows[name]['figures']['isolation_acc_pct'])} of the touches on links 2-6")
+                         f"{format_rounded(rows[name]['figures']['isolation_acc_pct'])} of the touches on links 2-6")
     real = _real_trials(settings)
     if real is not None:
         real_results, real_folder = _run(settings, "locations", "real", "real-locations", real, progress)
@@ -577,11 +532,12 @@ def study_locations(settings: StudySettings, progress=None) -> StudyResult:
             if best is not None:
                 figures = real_rows[best]["figures"]
                 sentences.append(f"on the real trials c-f the best {school} detector ({best}) reaches ACC "
-                                 f"{_f(figures.get('acc_pct', math.nan))}, DFR {_f(figures.get('dfr_pct', math.nan))}")
+                                 f"{format_rounded(figures.get('acc_pct', math.nan))}, "
+                                 f"DFR {format_rounded(figures.get('dfr_pct', math.nan))}")
         for name in real_rows:
             value = real_rows[name]["figures"].get("isolation_acc_pct", math.nan)
             if not math.isnan(value):
-                sentences.append(f"{name} names the real touched link for {_f(value)}")
+                sentences.append(f"{name} names the real touched link for {format_rounded(value)}")
     return StudyResult("locations", _answer(sentences), tables, runs)
 
 
@@ -592,13 +548,13 @@ def study_robots(settings: StudySettings, progress=None) -> StudyResult:
     rows, families = _rows(results), _families(results)
     keys = (("acc_pct", "ACC %"), ("dfr_pct", "DFR %"), ("far_pct", "FAR %"), ("dd_ms", "DD ms"),
             ("gesture_event_acc_pct", "gesture per touch %"))
-    tables = [("Kinova arm (6 joints): fitted on its pose 1, tested on its pose 2", _table(
+    tables = [("Kinova arm (6 joints): fitted on its pose 1, tested on its pose 2", markdown_table(
         ["detector", "family", *(t for _, t in keys)],
         [[name, families[name], *(rows[name]["figures"].get(k, math.nan) for k, _ in keys)] for name in rows]))]
     carried = panda_networks_on(settings, data, [name for name in rows if families[name] == "learned"])
     if carried:
         tables.append(("Learned detectors trained on the Panda, run on the Kinova arm as they are",
-                       _table(["detector", "outcome"], [[r["detector"], r["outcome"]] for r in carried])))
+                       markdown_table(["detector", "outcome"], [[r["detector"], r["outcome"]] for r in carried])))
     sentences = []
     for school in SCHOOLS:
         best = _best_of(rows, families, school, lambda n: rows[n]["figures"].get("acc_pct", math.nan))
@@ -609,8 +565,9 @@ def study_robots(settings: StudySettings, progress=None) -> StudyResult:
                 if school == "model-based"
                 else "retrained on it"
             )
-            sentences.append(f"{school} ({how}), best {best}: ACC {_f(figures.get('acc_pct', math.nan))}, DFR "
-                             f"{_f(figures.get('dfr_pct', math.nan))}, FAR {_f(figures.get('far_pct', math.nan))}")
+            sentences.append(f"{school} ({how}), best {best}: ACC {format_rounded(figures.get('acc_pct', math.nan))}, "
+                             f"DFR {format_rounded(figures.get('dfr_pct', math.nan))}, "
+                             f"FAR {format_rounded(figures.get('far_pct', math.nan))}")
     refused = [r for r in carried if r["refused"]]
     if carried:
         sentences.append(f"{len(refused)} of {len(carried)} networks trained on the Panda refuse the Kinova recordings "
@@ -659,16 +616,15 @@ def run_study(name: str, settings: StudySettings, progress=None) -> StudyResult:
 
 
 def _write_page(folder: Path, result: StudyResult, settings: StudySettings) -> None:
-    from contactbench.compare.report import _markdown_table_html, _md
     from contactbench.data.atomic import atomic_output, write_json
 
     links = [Path(run).relative_to(folder).as_posix() for run in result.runs]
-    markdown = [f"# Study: {result.name}", "", f"**{QUESTIONS[result.name]}**", "", _md(result.answer), ""]
-    parts = [_page_head(f"Study: {result.name}"), f"<h1>Study: {html.escape(result.name)}</h1>",
+    markdown = [f"# Study: {result.name}", "", f"**{QUESTIONS[result.name]}**", "", escape_md(result.answer), ""]
+    parts = [page_head(f"Study: {result.name}"), f"<h1>Study: {html.escape(result.name)}</h1>",
              f"<p><b>{html.escape(QUESTIONS[result.name])}</b></p><p>{html.escape(result.answer)}</p>"]
     for title, table in result.tables:
         markdown += [f"## {title}", "", table, ""]
-        parts.append(f"<h2>{html.escape(title)}</h2>{_markdown_table_html(table)}")
+        parts.append(f"<h2>{html.escape(title)}</h2>{markdown_table_html(table)}")
     if result.figure is not None:
         with atomic_output(folder / "figure.png") as tmp:
             tmp.write_bytes(result.figure)
@@ -693,29 +649,19 @@ def _settings_line(settings: StudySettings, seconds: float) -> str:
             f"epochs; seed {settings.seed}; size {settings.size}; {settings.jobs} job(s); wall time {seconds:.0f} s.")
 
 
-def _page_head(title: str) -> str:
-    return (
-        "<!doctype html><html><head><meta charset='utf-8'>"
-        f"<title>{html.escape(title)}</title><style>body{{font-family:sans-serif;margin:2em;max-width:1200px}}"
-        " table{border-collapse:collapse;font-size:13px} td,th{border:1px solid #ccc;padding:3px 6px;"
-        "text-align:right} th{background:#f3f3f3} td:first-child,th:first-child{text-align:left}</style></head><body>"
-    )
-
-
 def write_index(settings: StudySettings, results: Sequence[StudyResult]) -> Path:
     """``<out>/index.html`` (and ``index.md``): one question and its computed answer per study, linked."""
-    from contactbench.compare.report import _md
     from contactbench.data.atomic import atomic_output
 
     out = Path(settings.out)
     out.mkdir(parents=True, exist_ok=True)
     total = sum(r.seconds for r in results)
-    parts = [_page_head("contactbench studies"), "<h1>contactbench generalisation studies</h1>"]
+    parts = [page_head("contactbench studies"), "<h1>contactbench generalisation studies</h1>"]
     markdown = ["# contactbench generalisation studies", ""]
     for result in results:
         parts.append(f"<h2><a href='{result.name}/study.html'>{html.escape(QUESTIONS[result.name])}</a></h2>"
                      f"<p>{html.escape(result.answer)}</p>")
-        markdown += [f"## [{QUESTIONS[result.name]}]({result.name}/study.md)", "", _md(result.answer), ""]
+        markdown += [f"## [{QUESTIONS[result.name]}]({result.name}/study.md)", "", escape_md(result.answer), ""]
     line = _settings_line(settings, total)
     parts.append(f"<p>{html.escape(line)}</p></body></html>")
     markdown.append(line)

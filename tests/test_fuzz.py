@@ -491,9 +491,9 @@ def test_a_file_left_pending_by_a_killed_import_is_rewritten_by_the_next(tmp_pat
 
 
 def test_report_markdown_escapes_html(tmp_path):
-    from contactbench.compare.report import _md
+    from contactbench.compare.rendering import escape_md
 
-    assert _md("<script>alert(1)</script>|x") == "&lt;script&gt;alert(1)&lt;/script&gt;&#124;x"
+    assert escape_md("<script>alert(1)</script>|x") == "&lt;script&gt;alert(1)&lt;/script&gt;&#124;x"
 
 
 # ------------------------------------------------------------- kill and resume

@@ -11,7 +11,7 @@ from typer.testing import CliRunner
 from contactbench.compare.cli import app
 from contactbench.compare.harness import RunConfig, execute, expand_detectors, run
 from contactbench.compare.protocols import ProtocolError, builtin_protocols, folds, load_protocol
-from contactbench.compare.report import summarise
+from contactbench.compare.summary import summarise
 from contactbench.data.dataset import Dataset, DatasetEntry
 from contactbench.data.sim.builtin import DatasetSpec, generate_dataset
 
@@ -245,7 +245,8 @@ def test_contact_only_training_side_leaves_out_gesture_learners():
 def test_real_contact_protocol_trains_learned_detectors_in_binary_mode(tmp_path, monkeypatch):
     from conftest import trial_csv
 
-    from contactbench.compare.report import figure_timeline
+    from contactbench.compare.plots import figure_timeline
+    from contactbench.compare.summary import timeline_inputs
     from contactbench.data.dataset import import_sources
 
     data = tmp_path / "real"
@@ -257,17 +258,17 @@ def test_real_contact_protocol_trains_learned_detectors_in_binary_mode(tmp_path,
     rows = figures(results)
     assert rows["momentum"]["acc_pct"] > 95 and rows["knn"]["acc_pct"] > 80
     # the timeline of a recording without gesture labels: the truth row and every decision read "contact"
-    [drawn] = drawn_figures(monkeypatch, lambda: figure_timeline(results, [str(data)]))
+    [drawn] = drawn_figures(monkeypatch, lambda: figure_timeline(*timeline_inputs(results, [str(data)])))
     assert drawn["yticks"][-1] == ["truth", "momentum", "knn"] and drawn["legends"][-1]["texts"] == ["contact"]
     assert not any("ST" in legend["texts"] for legend in drawn["legends"])
 
 
 def drawn_figures(monkeypatch, draw) -> list[dict]:
-    """Run ``draw`` (report figure functions) and describe every figure it renders: per axes its data
+    """Run ``draw`` (figure functions of `compare.plots`) and describe every figure it renders: per axes its data
     area and tick labels, per legend its texts and area (display pixels), as the PNG shows them."""
-    from contactbench.compare import report
+    from contactbench.compare import plots
 
-    drawn, render = [], report._png
+    drawn, render = [], plots.png
 
     def describe(fig):
         fig.canvas.draw()
@@ -279,7 +280,7 @@ def drawn_figures(monkeypatch, draw) -> list[dict]:
                                    "texts": [t.get_text() for t in legend.get_texts()]} for legend in legends]})
         return render(fig)
 
-    monkeypatch.setattr(report, "_png", describe)
+    monkeypatch.setattr(plots, "png", describe)
     draw()
     return drawn
 
@@ -288,14 +289,15 @@ def test_legends_never_cover_data_and_det_replaces_the_scatter(serial_run, monke
     """Every figure with a legend keeps it outside every axes' data area (it can hide no point or trace)."""
     from matplotlib.transforms import Bbox
 
-    from contactbench.compare import report
+    from contactbench.compare import plots
     from contactbench.compare.harness import load_results
+    from contactbench.compare.summary import timeline_inputs
 
     settings, results = load_results(serial_run)
     rows = summarise(results, target_far=settings.target_far)
     drawn = drawn_figures(monkeypatch, lambda: [
-        report.figure_det(rows, settings.target_far), report.figure_delays(rows), report.figure_latency(rows),
-        report.figure_since_onset(rows, [50.0] * 6), report.figure_timeline(results, [settings.data])])
+        plots.figure_det(rows, settings.target_far), plots.figure_delays(rows), plots.figure_latency(rows),
+        plots.figure_since_onset(rows, [50.0] * 6), plots.figure_timeline(*timeline_inputs(results, [settings.data]))])
     assert len(drawn) == 5 and all(figure["legends"] for figure in drawn)
     for figure in drawn:
         for legend in figure["legends"]:
@@ -352,7 +354,8 @@ def _row(name, family, acc, interval, degenerate=None):
 
 def test_degenerate_detectors_are_marked_and_never_bold():
     from contactbench.compare.metrics import ContactCounts
-    from contactbench.compare.report import degenerate, table_markdown
+    from contactbench.compare.report import table_markdown
+    from contactbench.compare.summary import degenerate
 
     assert degenerate(ContactCounts(tn=100, fn=20, n_events=2)) == "never on"
     assert "no-contact time" in degenerate(ContactCounts(tp=20, fp=80, tn=20, events_detected=2))
@@ -375,7 +378,8 @@ def test_the_paper_protocols_leave_the_moving_recordings_out_and_motion_tests_bo
 
 
 def test_report_splits_static_and_moving_test_recordings():
-    from contactbench.compare.report import motion_group, motion_markdown
+    from contactbench.compare.report import motion_markdown
+    from contactbench.compare.summary import motion_group
 
     assert motion_group("pose4-P-move-02") == "moving" and motion_group("pose4-P-02") == "static"
     row = {

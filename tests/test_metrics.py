@@ -212,8 +212,8 @@ def test_gesture_counts_round_trip_and_damage_is_refused():
 
 def test_bootstrap_intervals_equal_pooling_every_resample():
     """The report's array bootstrap gives the figures `pool` + summary give for each resample."""
-    from contactbench.compare.report import _figures
     from contactbench.compare.statistics import BOOTSTRAP, INTERVALS, bootstrap_intervals
+    from contactbench.compare.summary import pooled_figures
 
     rng = np.random.default_rng(5)
     t = np.arange(400) / 200.0
@@ -234,7 +234,7 @@ def test_bootstrap_intervals_equal_pooling_every_resample():
     samples = {key: [] for key in INTERVALS}
     for _ in range(BOOTSTRAP):
         pick = draws.integers(0, len(contact), len(contact))
-        row = _figures([contact[i] for i in pick], [gesture[i] for i in pick if gesture[i] is not None])
+        row = pooled_figures([contact[i] for i in pick], [gesture[i] for i in pick if gesture[i] is not None])
         for key in INTERVALS:
             samples[key].append(row.get(key, math.nan))
     assert set(intervals) == set(INTERVALS)

@@ -152,6 +152,30 @@ def test_the_cycle_check_sees_a_cycle_hidden_in_functions(tmp_path):
     assert _cycles(_import_graph(tmp_path)) == [["contactbench.data.a", "contactbench.data.b", "contactbench.data.c"]]
 
 
+def _private_imports(root: Path, package: str = "contactbench") -> list[str]:
+    """``module imports other._name`` for every private name a module of ``package`` takes from another module."""
+    found = []
+    for name, path in _module_files(root).items():
+        if name != package and not name.startswith(package + "."):
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module != name:
+                found += [f"{name} imports {node.module}.{alias.name}" for alias in node.names
+                          if alias.name.startswith("_") and not alias.name.startswith("__")]
+    return sorted(found)
+
+
+def test_no_compare_module_imports_another_modules_private_names(tmp_path):
+    """The report's and the studies' shared helpers are public (`compare.rendering`, `compare.plots`,
+    `compare.summary`): no module of compare reaches into another's ``_name``; the check sees a private
+    name imported inside a function."""
+    found = _private_imports(REPO, "contactbench.compare")
+    assert not found, "; ".join(found)
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data" / "a.py").write_text("def f():\n    from contactbench.data.b import _helper, public\n")
+    assert _private_imports(tmp_path) == ["contactbench.data.a imports contactbench.data.b._helper"]
+
+
 def _source_copy(source: Path, target: Path) -> Path:
     """A copy of a source tree without build outputs, so that building never writes into the repository."""
     skip = shutil.ignore_patterns(

@@ -162,12 +162,13 @@ def _answer_jobs(operating=True):
 
 
 def _answer(jobs, target_far=1.0):
-    from contactbench.compare.report import _answer_markdown, summarise
+    from contactbench.compare.report import answer_markdown
     from contactbench.compare.statistics import paired_answer
+    from contactbench.compare.summary import summarise
 
     rows = summarise(jobs, target_far=target_far)
     result = paired_answer(rows, jobs, target_far=target_far)
-    return result, _answer_markdown(result)[1]
+    return result, answer_markdown(result)[1]
 
 
 def test_the_answer_says_where_it_changes_with_the_far_and_never_calls_a_detector_best_the_vendor_beats():
