@@ -198,7 +198,7 @@ def detection_part(out: Path, *, motion_names=("momentum-velocity",)) -> dict:
     """Static-tuned detectors (every model-based one), then the velocity rule fitted and tuned with the
     contact-free first 70 % of the Gaz log added to the static training trials (`motion_names`)."""
     from contactbench.compare import registry
-    from contactbench.compare.evaluate import evaluate, summarize
+    from contactbench.compare.evaluate import evaluate, summarise
     from contactbench.compare.metrics import contact_metrics
     from contactbench.compare.tuning import threshold_path, tune
     static_train, test = _static_trials()
@@ -214,7 +214,7 @@ def detection_part(out: Path, *, motion_names=("momentum-velocity",)) -> dict:
             detector = registry.make(name, **({"dynamics": dynamics} if dynamics else {}))
             tuned = tune(name, detector, train, target_far=1.0)
             detector.set_params(**{threshold_path(detector): tuned.chosen.scale})
-            summary = summarize(evaluate(detector, test, train=train))["contact"]["macro"]
+            summary = summarise(evaluate(detector, test, train=train))["contact"]["macro"]
             fitted = detector.clone().fit(train)
             decisions = fitted.process(held_back)
             counts = contact_metrics(free, decisions.contact, held_back.t)
@@ -243,7 +243,7 @@ def sim_detection_part(out: Path) -> dict:
     dataset, nominal vs the model identified from the free motion of poses 1-3 (`sim_part`'s file) vs the
     plant's own parameters."""
     from contactbench.compare import registry
-    from contactbench.compare.evaluate import evaluate, summarize
+    from contactbench.compare.evaluate import evaluate, summarise
     from contactbench.compare.protocols import load_protocol
     from contactbench.compare.tuning import threshold_path, tune
     from contactbench.data.identified import FrictionLaw
@@ -270,7 +270,7 @@ def sim_detection_part(out: Path) -> dict:
             row = {"detector": name, "model": label, "threshold_scale": tuned.chosen.scale}
             for kind in ("static", "moving"):
                 part = [r for r in results if ("-move-" in r.name) == (kind == "moving")]
-                macro = summarize(part)["contact"]["macro"]
+                macro = summarise(part)["contact"]["macro"]
                 row[kind] = {k: macro.get(k) for k in ("dfr_pct", "far_pct", "dd_ms", "false_alarms_per_min")}
                 row[kind]["recordings"] = len(part)
             rows.append(row)

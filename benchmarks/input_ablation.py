@@ -61,7 +61,7 @@ def run_cell(network: str, option: str, split: str, max_epochs: int, real_folder
     ``leaky_windows``: window-level figures on its held-out random windows (`window_figures`).
     """
     from contactbench.compare import registry
-    from contactbench.compare.evaluate import score_recording, summarize
+    from contactbench.compare.evaluate import score_recording, summarise
     from contactbench.compare.protocols import load_protocol
 
     sim, real = _datasets(Path(real_folder))
@@ -79,7 +79,7 @@ def run_cell(network: str, option: str, split: str, max_epochs: int, real_folder
             scores.append(score_recording(recording, decisions))
             code_scores.append(score_recording(recording, decisions, allowable_delay=PAPER_CODE_ALLOWABLE_DELAY))
         held.append(getattr(fitted, "leaky_test_windows_", None))
-    summary, code = summarize(scores), summarize(code_scores)
+    summary, code = summarise(scores), summarise(code_scores)
     row = {"network": network, "option": option, "split": split, "epochs": epochs,
            "seconds": time.perf_counter() - start, **summary["contact"]["pooled"], **(extra or {}),
            "paper_code": {**code["contact"]["macro"], **code.get("gesture", {}).get("macro", {})},

@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from contactbench.compare import registry  # noqa: E402
-from contactbench.compare.evaluate import evaluate, score_recording, summarize  # noqa: E402
+from contactbench.compare.evaluate import evaluate, score_recording, summarise  # noqa: E402
 from contactbench.compare.harness import cap_epochs  # noqa: E402
 from contactbench.data.importers import read_paper_csv  # noqa: E402
 from contactbench.data.sim.builtin import default_dataset  # noqa: E402
@@ -67,8 +67,8 @@ def main() -> None:
         detector.fit(train)
         fit_seconds = time.perf_counter() - start
         per_window, throughput = latency(detector, test[0])
-        summary = summarize([score_recording(r, detector.process(r)) for r in test])
-        real = summarize(evaluate(registry.make(name, **extra), real_test, train=real_train))
+        summary = summarise([score_recording(r, detector.process(r)) for r in test])
+        real = summarise(evaluate(registry.make(name, **extra), real_test, train=real_train))
         report = getattr(detector, "training_report_", None)
         rows[name] = {
             "parameters": sum(p.numel() for p in detector.network_.parameters())

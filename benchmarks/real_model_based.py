@@ -17,7 +17,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from contactbench.compare import registry  # noqa: E402
-from contactbench.compare.evaluate import evaluate, summarize  # noqa: E402
+from contactbench.compare.evaluate import evaluate, summarise  # noqa: E402
 from contactbench.compare.tuning import tune  # noqa: E402
 from contactbench.data.importers import read_gaz_log, read_paper_csv  # noqa: E402
 
@@ -43,11 +43,11 @@ def main() -> None:
             continue
         result = tune(name, detector, train, target_far=args.target_far)
         tuned = registry.make(name, **result.params)
-        pooled = summarize(evaluate(tuned, test, train=train))["contact"]["pooled"]
+        pooled = summarise(evaluate(tuned, test, train=train))["contact"]["pooled"]
         if name == "franka-threshold":
             free_fa = free_far = math.nan  # the Gaz log carries no tau_ext
         else:
-            moving = summarize(evaluate(tuned, [free], train=train))["contact"]["pooled"]
+            moving = summarise(evaluate(tuned, [free], train=train))["contact"]["pooled"]
             free_fa, free_far = moving["false_alarms_per_min"], moving["far_pct"]
         print(f"| {name} | {result.chosen.scale:g} | {result.chosen.far:.2f} | {pooled['acc_pct']:.2f} | "
               f"{pooled['dfr_pct']:.2f} | {pooled['far_pct']:.2f} | {pooled['dd_ms']:.1f} | {pooled['rd_ms']:.1f} | "

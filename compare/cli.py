@@ -329,7 +329,7 @@ def score(
 ) -> None:
     """Fit a detector on --train (or leave-one-out over --data) and print its contact metrics."""
     from contactbench.compare import registry
-    from contactbench.compare.evaluate import check_recordings, conform_rate, evaluate, summarize
+    from contactbench.compare.evaluate import check_recordings, conform_rate, evaluate, summarise
     from contactbench.compare.evaluate import leave_one_out as loo
     from contactbench.data.atomic import write_json
     from contactbench.data.dataset import load_recordings
@@ -355,7 +355,7 @@ def score(
         results = loo(model, test, allowable_delay=allowable_delay)
     else:
         results = evaluate(model, test, train=training, allowable_delay=allowable_delay)
-    summary = summarize(results)
+    summary = summarise(results)
     _print_contact_table(detector, results, summary)
     if json_out is not None:
         write_json(json_out, {

@@ -152,7 +152,7 @@ def leave_one_out(
     return results
 
 
-def summarize(results: Sequence[RecordingScore]) -> dict[str, Any]:
+def summarise(results: Sequence[RecordingScore]) -> dict[str, Any]:
     """Macro average over recordings (the paper's) and pooled counts, for contact and gesture."""
     contact = [r.contact for r in results]
     out: dict[str, Any] = {

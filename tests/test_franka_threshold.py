@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from contactbench.compare.evaluate import evaluate, leave_one_out, summarize
+from contactbench.compare.evaluate import evaluate, leave_one_out, summarise
 from contactbench.data.errors import DetectorError
 from contactbench.observers.franka_threshold import FrankaThreshold
 
@@ -33,8 +33,8 @@ def test_given_thresholds_need_no_fit(real_trials):
 def test_higher_k_trades_detections_for_false_alarms(real_trials):
     train = [real_trials[n] for n in ("a4", "b6", "c2", "d3", "f2")]
     test = [real_trials[n] for n in ("a5", "b8", "c3", "c12", "f3")]
-    low = summarize(evaluate(FrankaThreshold(k=2.0), test, train=train))["contact"]["pooled"]
-    high = summarize(evaluate(FrankaThreshold(k=15.0), test, train=train))["contact"]["pooled"]
+    low = summarise(evaluate(FrankaThreshold(k=2.0), test, train=train))["contact"]["pooled"]
+    high = summarise(evaluate(FrankaThreshold(k=15.0), test, train=train))["contact"]["pooled"]
     assert low["far_pct"] > high["far_pct"]
     assert low["dfr_pct"] < high["dfr_pct"]
     assert low["dd_ms"] < high["dd_ms"]
@@ -43,7 +43,7 @@ def test_higher_k_trades_detections_for_false_alarms(real_trials):
 def test_leave_one_trial_out_on_real_data(real_trials):
     """The vendor baseline is strong at a static pose: the bar every detector must meet."""
     results = leave_one_out(FrankaThreshold(), list(real_trials.values()))
-    pooled = summarize(results)["contact"]["pooled"]
+    pooled = summarise(results)["contact"]["pooled"]
     assert pooled["acc_pct"] > 98.0 and pooled["far_pct"] < 1.0
     assert all(r.trained_on and r.name not in r.trained_on for r in results)
 

@@ -2,14 +2,14 @@ import numpy as np
 import pytest
 
 from contactbench.compare import registry
-from contactbench.compare.evaluate import evaluate, summarize
+from contactbench.compare.evaluate import evaluate, summarise
 from contactbench.data.errors import DetectorError
 from contactbench.observers.gestures import FEATURES, _predict_one
 
 
 def test_gesture_rules_beat_chance(gesture_recordings):
     train, test = gesture_recordings
-    summary = summarize(evaluate(registry.make("momentum-gestures"), test, train=train))
+    summary = summarise(evaluate(registry.make("momentum-gestures"), test, train=train))
     assert summary["gesture"]["pooled"]["gesture_acc_pct"] > 45.0  # three classes: chance is 33 %
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from contactbench.compare import registry
-from contactbench.compare.evaluate import evaluate, summarize
+from contactbench.compare.evaluate import evaluate, summarise
 from contactbench.compare.metrics import isolation_metrics
 from contactbench.data.recording import touched_bodies
 from contactbench.data.robot import RobotModel
@@ -49,7 +49,7 @@ def test_real_trials_are_isolated_better_than_the_naive_rule(real_trials):
     train = [real_trials[n] for n in ("a4", "b6", "c2", "d3", "f2")]
     test = [real_trials[n] for n in ("a5", "b8", "c3", "f3")]
     assert touched_bodies(test[0])[0].max() == 7 and touched_bodies(test[0])[1] == 8  # trial letter a = link 7
-    summary = summarize(evaluate(registry.make("momentum-isolation"), test, train=train))
+    summary = summarise(evaluate(registry.make("momentum-isolation"), test, train=train))
     isolation = summary["isolation"]["pooled"]
     # the highest joint above 8 sigma names the link of 46 % of the real touches (issue notes)
     assert isolation["isolation_acc_pct"] > 55, isolation
@@ -76,7 +76,7 @@ def test_a_network_learns_to_name_the_touched_link(real_trials):
     reach = detector.vote * detector.hop
     differ = np.flatnonzero((streamed.contact != decisions.contact) | (streamed.link != decisions.link))
     assert all(np.any((ties <= i) & (ties > i - 2 * reach)) for i in differ), differ
-    summary = summarize(evaluate(detector, test, train=train))
+    summary = summarise(evaluate(detector, test, train=train))
     assert summary["isolation"]["pooled"]["isolation_acc_pct"] >= 0  # scored (its size is for the benchmark)
     with pytest.raises(Exception, match="two bodies or more"):
         registry.make("rt2dcnn", max_epochs=1, isolate=True).fit([real_trials["a4"], real_trials["a5"]])

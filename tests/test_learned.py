@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from contactbench.compare import registry
-from contactbench.compare.evaluate import evaluate, summarize
+from contactbench.compare.evaluate import evaluate, summarise
 from contactbench.data.errors import DetectorError, OutputExistsError
 from contactbench.learned.checkpoint import load_checkpoint, save_checkpoint
 from contactbench.learned.models import ARCHITECTURES, PAPER_PARAMETERS, build_network, count_parameters
@@ -287,7 +287,7 @@ def test_networks_learn_gestures(small_sim):
     train, test = small_sim
     for name in ("lstm", "stft2dcnn"):
         detector = registry.make(name, hop=2, max_epochs=40)
-        summary = summarize(evaluate(detector, test, train=train))
+        summary = summarise(evaluate(detector, test, train=train))
         contact, gesture = summary["contact"]["pooled"], summary["gesture"]["pooled"]
         # 18 test touches: 70 % recall leaves room for 5 misses of a 40-epoch network (chance finds none)
         assert contact["event_recall_pct"] > 70 and contact["far_pct"] < 20, (name, contact)
@@ -297,7 +297,7 @@ def test_networks_learn_gestures(small_sim):
 def test_knn_and_minirocket_learn(small_sim):
     train, test = small_sim
     for name, params in (("knn", {"max_k": 7}), ("minirocket", {"n_kernels": 500})):
-        summary = summarize(evaluate(registry.make(name, hop=2, **params), test, train=train))
+        summary = summarise(evaluate(registry.make(name, hop=2, **params), test, train=train))
         assert summary["contact"]["pooled"]["event_recall_pct"] > 80, name
         assert summary["gesture"]["pooled"]["gesture_acc_pct"] > 45, name
 
@@ -308,7 +308,7 @@ def test_binary_mode_is_automatic_on_real_trials(real_trials):
     assert detector.binary_ and list(detector.classes_) == [0, 1]
     out = detector.process(real_trials["a5"])
     assert set(np.unique(out.gesture)) == {-1}  # binary: no gesture
-    pooled = summarize(evaluate(detector, [real_trials["a5"]], train=train))["contact"]["pooled"]
+    pooled = summarise(evaluate(detector, [real_trials["a5"]], train=train))["contact"]["pooled"]
     assert pooled["acc_pct"] > 85, pooled
 
 

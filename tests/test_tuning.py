@@ -6,7 +6,7 @@ from typer.testing import CliRunner
 
 from contactbench.compare import registry
 from contactbench.compare.cli import app
-from contactbench.compare.evaluate import evaluate, summarize
+from contactbench.compare.evaluate import evaluate, summarise
 from contactbench.compare.tuning import SweepPoint, choose, sweep, tune, write_config
 
 TRAIN = ("a4", "b6", "c2", "d3", "f2")
@@ -49,7 +49,7 @@ def test_tuned_momentum_on_held_out_real_trials(real_trials, tmp_path):
     content = tomllib.loads(path.read_text())
     assert content["detector"] == "momentum" and content["params"]["threshold_scale"] == result.chosen.scale
     detector = registry.make("momentum", **content["params"])
-    pooled = summarize(evaluate(detector, [real_trials[n] for n in TEST], train=train))["contact"]["pooled"]
+    pooled = summarise(evaluate(detector, [real_trials[n] for n in TEST], train=train))["contact"]["pooled"]
     assert pooled["acc_pct"] >= 98.0 and pooled["dfr_pct"] <= 5.0, pooled
 
 
