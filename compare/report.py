@@ -44,6 +44,7 @@ from contactbench.compare.summary import (
 )
 from contactbench.data.atomic import atomic_output, write_json
 
+#: The results table's columns: (figure key, title, `max` or `min`: which value is the best, in bold).
 TABLE_COLUMNS = (
     ("acc_pct", "ACC %", max), ("dfr_pct", "DFR %", min), ("event_recall_pct", "recall %", max),
     ("missed_onsets", "missed", min), ("far_pct", "FAR %", min), ("dd_ms", "DD ms", min),
@@ -52,8 +53,6 @@ TABLE_COLUMNS = (
     ("gesture_error_ST_pct", "ST err %", min), ("gesture_error_P_pct", "P err %", min),
     ("gesture_error_G_pct", "G err %", min), ("isolation_acc_pct", "isolation %", max),
 )
-
-
 COST_NOTE = (
     "Real-time factor: process() seconds per second of test recording (wall time; below 1 is faster than real "
     "time). Update latency: one update() call alone, over up to 300 updates of a test recording after "
