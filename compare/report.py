@@ -32,10 +32,7 @@ from contactbench.compare.rendering import (
 )
 from contactbench.compare.statistics import INTERVALS, comparison_sentence, paired_answer
 from contactbench.compare.summary import (
-    BASELINE,
     DEGENERATE_FAR,
-    FAMILIES,
-    SCHOOLS,
     localisation_figures,
     oracle_bound,
     summarise,
@@ -43,6 +40,7 @@ from contactbench.compare.summary import (
     training_mean,
 )
 from contactbench.data.atomic import atomic_output, write_json
+from contactbench.data.detector import BASELINE, FAMILIES, SCHOOLS
 
 #: The results table's columns: (figure key, title, `max` or `min`: which value is the best, in bold).
 TABLE_COLUMNS = (

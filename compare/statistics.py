@@ -1,4 +1,5 @@
-"""The statistics behind a report's figures and answer (no plotting: `compare.report` renders).
+"""The statistics behind a report's figures and answer (no plotting: `compare.report` assembles them,
+`compare.rendering` and `compare.plots` render).
 
 - `bootstrap_intervals`: 95 % percentile intervals of the pooled figures over resampled test
   recordings (a seeded bootstrap of `BOOTSTRAP` draws).
@@ -23,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from contactbench.compare.metrics import ContactCounts, GestureCounts, mean_ms
+from contactbench.data.detector import FAMILIES
 
 BOOTSTRAP = 1000
 #: Figures with a bootstrap interval (key: title).
@@ -231,7 +233,7 @@ def training_point(row: dict[str, Any]) -> dict[str, float] | None:
 
 
 def representatives(rows: Sequence[dict[str, Any]], target_far: float | None, criterion: str = "dfr",
-                    schools: Sequence[str] = ("model-based", "learned", "baseline")) -> dict[str, dict[str, Any]]:
+                    schools: Sequence[str] = FAMILIES) -> dict[str, dict[str, Any]]:
     """Each school's representative, chosen on the training side only (``CRITERIA[criterion]``).
 
     Candidates: non-degenerate detectors with a training-side operating point; those whose point
@@ -318,7 +320,7 @@ def paired_answer(rows: Sequence[dict[str, Any]], results, *, target_far: float 
         if "model-based" not in chosen and "learned" not in chosen:
             selection = "test side (no training-side operating point in this run)"
             key, _, better, _ = metrics[0]
-            for school in ("model-based", "learned", "baseline"):
+            for school in FAMILIES:
                 candidates = [r for r in members if r["family"] == school and not r.get("degenerate")
                               and not math.isnan(r["figures"].get(key, math.nan))]
                 if candidates:

@@ -39,7 +39,8 @@ import numpy as np
 from contactbench.compare import plots
 from contactbench.compare.options import check_jobs
 from contactbench.compare.rendering import escape_md, format_rounded, markdown_table, markdown_table_html, page_head
-from contactbench.compare.summary import SCHOOLS, figure_of, group_figures, motion_group, summarise
+from contactbench.compare.summary import figure_of, group_figures, motion_group, summarise
+from contactbench.data.detector import SCHOOLS
 from contactbench.data.errors import ContactbenchError
 
 STUDIES = ("motion", "poses", "locations", "robots")

@@ -25,10 +25,6 @@ from contactbench.compare.statistics import bootstrap_intervals, seed_spread, tw
 from contactbench.data.errors import ContactbenchError
 from contactbench.data.recording import Recording
 
-#: The two schools a report compares (a detector's ``family`` tag), and the vendor's own detector beside them.
-SCHOOLS = ("model-based", "learned")
-BASELINE = "baseline"
-FAMILIES = (*SCHOOLS, BASELINE)
 #: A detector on for more than this share of the scored no-contact time (FAR, %) is degenerate.
 DEGENERATE_FAR = 50.0
 

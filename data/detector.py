@@ -121,6 +121,13 @@ class Decisions:
         )
 
 
+#: The two schools a comparison sets side by side (the ``family`` tag of a detector), and the
+#: vendor's own detector beside them.
+SCHOOLS = ("model-based", "learned")
+BASELINE = "baseline"
+FAMILIES = (*SCHOOLS, BASELINE)
+
+
 class Detector(Params, ABC):
     """Base class of every contact detector.
 
