@@ -36,7 +36,7 @@ from contactbench.compare.provenance import code_version, recording_index
 from contactbench.compare.report import write_report
 from contactbench.compare.results import JobResult, Timeline
 from contactbench.compare.tuning import threshold_path, tune
-from contactbench.data.atomic import plain, write_json
+from contactbench.data.atomic import plain, read_json, write_json
 from contactbench.data.dataset import Dataset
 from contactbench.data.errors import ContactbenchError, FormatError
 from contactbench.data.recording import safe_name
@@ -292,10 +292,7 @@ def write_job(path: Path, result: JobResult) -> None:
 
 def read_job(path: Path) -> JobResult:
     """A cached job result; `FormatError` naming the file if it is damaged."""
-    try:
-        content = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
-        raise FormatError(f"{path}: not a readable job result ({type(exc).__name__})") from None
+    content = read_json(path, "not a readable job result")
     if not isinstance(content, dict) or content.pop("sha256", None) != _digest(content):
         raise FormatError(f"{path}: the job result does not match its SHA-256 (damaged or edited)")
     return JobResult.from_dict(content, where=str(path))
@@ -411,8 +408,8 @@ def _same_place(a: Any, b: Any) -> bool:
 def check_same_run(out: Path, config: RunConfig) -> None:
     """Refuse to replace a finished run of another protocol, data or detector set (one line naming what differs)."""
     try:
-        earlier = json.loads((out / "run.json").read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError):
+        earlier = read_json(out / "run.json")
+    except FormatError:
         return  # no readable run.json: an unfinished run, resumed
     if not isinstance(earlier, dict):
         return
@@ -525,8 +522,8 @@ def run(config: RunConfig, *, progress=None, force: bool = False) -> Path:
 def recorded_code_version(out: str | os.PathLike) -> str | None:
     """The code version a finished run recorded in its ``run.json`` (None when it has none)."""
     try:
-        meta = json.loads((Path(out) / "run.json").read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError):
+        meta = read_json(Path(out) / "run.json")
+    except FormatError:
         return None
     version = meta.get("code_version") if isinstance(meta, dict) else None
     return version if isinstance(version, str) else None
@@ -537,12 +534,9 @@ def load_results(out: str | os.PathLike) -> tuple[RunConfig, list[JobResult]]:
     out = Path(out)
     check_no_links(out)  # `report` writes its files into this folder
     index = out / "run.json"
-    try:
-        meta = json.loads(index.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ContactbenchError(f"{out}: not a run folder (no run.json)") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
-        raise FormatError(f"{index}: not valid JSON ({type(exc).__name__})") from None
+    if not index.exists():
+        raise ContactbenchError(f"{out}: not a run folder (no run.json)")
+    meta = read_json(index)
     if not isinstance(meta, dict) or not isinstance(meta.get("jobs"), list):
         raise FormatError(f"{index}: not a contactbench run (no 'jobs' list)")
     keys = meta.pop("jobs")

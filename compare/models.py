@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from contactbench.compare import registry
+from contactbench.data.atomic import read_json
 from contactbench.data.detector import Detector
 from contactbench.data.errors import DetectorError, FormatError
 from contactbench.data.params import Params
@@ -109,10 +110,7 @@ def load_model(path: str | os.PathLike) -> tuple[str, Detector]:
 
         detector = load_checkpoint(path)
         return detector.training_summary_.get("detector") or detector.network, detector
-    try:
-        content = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
-        raise FormatError(f"{path}: not a contactbench model ({type(exc).__name__})") from None
+    content = read_json(path, "not a contactbench model")
     name, detector, state = _preset(path, content)
     digest = hashlib.sha256(json.dumps(state, sort_keys=True).encode()).hexdigest()
     if digest != content.get("state_sha256"):

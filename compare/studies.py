@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from contactbench.compare.options import check_jobs
+from contactbench.data.atomic import read_json
 from contactbench.data.errors import ContactbenchError
 
 STUDIES = ("motion", "poses", "locations", "robots")
@@ -768,8 +769,8 @@ def run_studies(names: Sequence[str], settings: StudySettings, progress=None,
 def _earlier_result(path: Path) -> StudyResult | None:
     """The answer an earlier `compare study` wrote (None when the file is missing or not one of ours)."""
     try:
-        content = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError):
+        content = read_json(path)
+    except ContactbenchError:
         return None
     if not isinstance(content, dict) or content.get("name") not in STUDIES or path.parent.name != content["name"] \
             or not isinstance(content.get("answer"), str) or not isinstance(content.get("seconds"), (int, float)):

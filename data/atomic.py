@@ -1,4 +1,5 @@
-"""Atomic, non-clobbering output: write a temporary file (or folder), then rename it."""
+"""Files the project writes and reads back: atomic, non-clobbering output (a temporary file or folder, then a
+rename) and `read_json`, the one reader of a JSON file a user or a run wrote."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from contactbench.data.errors import OutputExistsError
+from contactbench.data.errors import ContactbenchError, FormatError, OutputExistsError
 
 
 @contextmanager
@@ -86,3 +87,45 @@ def write_json(path: str | os.PathLike, content: Any, *, force: bool = True) -> 
     with atomic_output(path, force=force) as tmp:
         tmp.write_text(json.dumps(content, indent=2) + "\n")
     return Path(path)
+
+
+def parse_json(text: str | bytes, where: str | os.PathLike, what: str,
+               error: type[ContactbenchError] = FormatError) -> Any:
+    """The JSON value of ``text`` (UTF-8 when bytes), or ``error`` as one line ``WHERE: WHAT (why)``.
+
+    Parameters
+    ----------
+    text : str or bytes
+        The document.
+    where : str or path-like
+        The file (or record of a file) it was read from, named first in the message.
+    what : str
+        What the reader expected, as the message words it: ``"not valid JSON"``, ``"not a contactbench model"``.
+    error : type
+        The `ContactbenchError` subclass raised.
+    """
+    try:
+        return json.loads(text.decode("utf-8") if isinstance(text, bytes) else text)
+    except UnicodeDecodeError as exc:
+        why = f"not UTF-8 text, byte {exc.start}"
+    except json.JSONDecodeError as exc:
+        why = f"invalid JSON at line {exc.lineno} column {exc.colno}: {exc.msg}"
+    except RecursionError:
+        why = "nested too deeply"
+    except ValueError as exc:  # Python's limit on the digits of an integer
+        why = (str(exc).splitlines() or [type(exc).__name__])[0][:120]
+    raise error(f"{where}: {what} ({why})")
+
+
+def read_json(path: str | os.PathLike, what: str = "not valid JSON",
+              error: type[ContactbenchError] = FormatError) -> Any:
+    """The JSON value of the file ``path``; ``error`` as one line naming the file and what is wrong.
+
+    A file that cannot be read (missing, a folder, no permission) is refused the same way, with the system's
+    reason: ``PATH: WHAT (No such file or directory)``. See `parse_json` for the parameters.
+    """
+    try:
+        raw = Path(path).read_bytes()
+    except OSError as exc:
+        raise error(f"{path}: {what} ({exc.strerror or type(exc).__name__})") from None
+    return parse_json(raw, path, what, error)

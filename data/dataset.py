@@ -7,7 +7,6 @@ summary) so that protocols can split by pose or trial without decoding files.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import os
 from collections.abc import Callable, Iterable, Sequence
@@ -15,7 +14,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from contactbench.data.atomic import write_json
+from contactbench.data.atomic import read_json, write_json
 from contactbench.data.errors import FormatError, OutputExistsError
 from contactbench.data.recording import Recording, safe_name
 
@@ -136,10 +135,7 @@ class Dataset:
         index = root / INDEX_NAME
         if not index.is_file():
             raise FormatError(f"{root}: not a dataset folder (no {INDEX_NAME})")
-        try:
-            content = json.loads(index.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
-            raise FormatError(f"{index}: not valid JSON ({type(exc).__name__})") from None
+        content = read_json(index)
         if not isinstance(content, dict) or content.get("format") != INDEX_FORMAT:
             raise FormatError(f"{index}: not a contactbench dataset index (field 'format' is not {INDEX_FORMAT!r})")
         version = content.get("version")

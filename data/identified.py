@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from contactbench.data.atomic import parse_json
 from contactbench.data.errors import ContactbenchError
 from contactbench.data.params import MAX_PAYLOAD_KG
 
@@ -358,10 +359,7 @@ def _payload(value: Any, path: str) -> dict[str, Any]:
 
 def _read_content(path: str, raw: bytes) -> dict[str, Any]:
     """A file's JSON object, its format, version and SHA-256 checked."""
-    try:
-        content = json.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError, ValueError) as exc:
-        raise DynamicsFileError(f"{path}: not a readable dynamics file ({type(exc).__name__})") from None
+    content = parse_json(raw, path, "not a readable dynamics file", DynamicsFileError)
     if not isinstance(content, dict) or content.get("format") != FORMAT:
         raise DynamicsFileError(f"{path}: not a contactbench dynamics file (compare identify writes them)")
     version = content.get("version")

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from contactbench.data.atomic import atomic_output
+from contactbench.data.atomic import atomic_output, parse_json
 from contactbench.data.errors import ContactbenchError, FormatError, RecordingError
 from contactbench.data.recording import GESTURES, Recording, RecordingMeta, Truth
 from contactbench.data.robots import ROBOTS
@@ -421,10 +421,7 @@ def read_mcap(path: str | os.PathLike, *, cache: bool = True) -> Recording:
     if MEASURED_TOPIC not in columns:
         raise FormatError(f"{path}: missing topic {MEASURED_TOPIC} (the measured joint states)")
     if "topics" in stored:  # the topics it was written with: one lost to damage is an error, not a missing signal
-        try:
-            written = json.loads(stored["topics"])
-        except (json.JSONDecodeError, RecursionError):
-            raise FormatError(f"{path}: the contactbench metadata record is damaged (topics)") from None
+        written = parse_json(stored["topics"], path, "the contactbench metadata record is damaged: topics")
         # detection topics (`compare detect`'s output) are written beside the recording, never read back into it
         if isinstance(written, list):
             lost = sorted(set(t for t in written if not str(t).startswith(DETECTIONS_TOPIC + "/")) - set(columns))
@@ -437,9 +434,10 @@ def read_mcap(path: str | os.PathLike, *, cache: bool = True) -> Recording:
         digest = stored.get("meta_sha256")
         if digest is not None and digest != hashlib.sha256(stored["meta"].encode()).hexdigest():
             raise FormatError(f"{path}: the metadata record does not match its SHA-256 (damaged or edited)")
+        document = parse_json(stored["meta"], path, "the contactbench metadata record is damaged: meta")
         try:
-            meta = RecordingMeta.from_dict(json.loads(stored["meta"]))
-        except (json.JSONDecodeError, RecursionError, RecordingError) as exc:
+            meta = RecordingMeta.from_dict(document)
+        except RecordingError as exc:
             raise FormatError(f"{path}: damaged metadata record ({one_line_error(exc)})") from None
     else:
         meta = RecordingMeta(name=path.stem, source=path.name)
