@@ -1,9 +1,11 @@
-"""One validation path for what a user types or points at: ``--param``, ``--config`` files and number options.
+"""One validation path for what a user types or points at: ``--param``, ``--config`` files and the options.
 
 Every value reaches a detector through `registry.make`, whose ``check_params`` holds each
 parameter's range (`data.params`, shown by ``compare list --params``); this module makes sure
 what arrives there is a plain value: JSON or TOML of bounded nesting and size, no
-unreadable file, no number of thousands of digits. Each mistake is one line naming the
+unreadable file, no number of thousands of digits. The CLI's own options are held by the same
+constraints (`option_constraints`, checked by `check_options` before a command runs), and so are
+the study settings (`JOBS`, `SEED`, `EPOCHS`, `STUDY_SIZE`). Each mistake is one line naming the
 option, the parameter or the file the user typed.
 """
 
@@ -12,10 +14,13 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Mapping
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 from contactbench.data.errors import ContactbenchError
+from contactbench.data.params import SEED_MAX, Constraint, check_values, number, one_of
 
 #: Deepest nesting of a parameter value (a list of per-joint lists is 2 deep).
 MAX_DEPTH = 4
@@ -115,6 +120,57 @@ def check_scheduler(address: str | None) -> None:
         raise ContactbenchError(f"--scheduler {address[:80]!r}: port {port} is not in 1..65535")
 
 
+def load_config(path: Path | None, detector: str) -> dict[str, Any]:
+    """The [params] of a ``--config`` file for ``detector`` (empty without a file)."""
+    if path is None:
+        return {}
+    named, params = read_config(path)
+    if named is not None and named != detector:
+        raise ContactbenchError(f"{path}: configures detector {named!r}, not {detector!r}")
+    return params
+
+
+def detector_params(detector: str, pairs: list[str] | None, config: Path | None = None,
+                    dynamics: Path | None = None) -> dict[str, Any]:
+    """The parameters of one detector: its ``--config`` file, then ``--param NAME=VALUE``, then ``--dynamics``."""
+    from contactbench.compare.identify import dynamics_params
+
+    return {**load_config(config, detector), **parse_params(pairs), **dynamics_params(detector, dynamics)}
+
+
+def run_params(names: list[str], pairs: list[str] | None,
+               config: list[Path] | None = None) -> dict[str, dict[str, Any]]:
+    """Per-detector parameters of several detectors from ``--config`` files and ``--param DETECTOR.NAME=VALUE``.
+
+    ``learned.NAME=VALUE`` sets NAME on every learned detector among ``names`` that has it.
+    """
+    from contactbench.compare import registry
+
+    params: dict[str, dict[str, Any]] = {}
+    for path in config or []:
+        named, tuned = read_config(path)
+        if named not in names:
+            raise ContactbenchError(f"{path}: configures {named!r}, which this run does not include")
+        params.setdefault(named, {}).update(tuned)
+    for key, value in parse_params(pairs).items():
+        name, dot, field = key.partition(".")
+        if dot and name == "learned":  # every learned detector of the run that has this parameter
+            classes = {n: registry.entry(n).load() for n in names}
+            chosen = [n for n, cls in classes.items()
+                      if cls.get_tag("family") == "learned" and field in cls._param_names()]
+            if not chosen:
+                raise ContactbenchError(f"--param {key}: no learned detector of this run has a parameter {field!r}")
+            for n in chosen:
+                params.setdefault(n, {})[field] = value
+            continue
+        if not dot or name not in names:
+            raise ContactbenchError(f"--param {key}: expected DETECTOR.NAME=VALUE (or learned.NAME=VALUE) "
+                                    "for a detector of this run")
+        params.setdefault(name, {})[field] = value
+    return params
+
+
+# ------------------------------------------------------------------ options
 def max_jobs() -> int:
     """Most worker processes a command may start: four per CPU core of this machine, and at least 8.
 
@@ -125,10 +181,62 @@ def max_jobs() -> int:
     return max(8, 4 * (os.cpu_count() or 1))
 
 
-def check_jobs(jobs: int, option: str = "--jobs") -> None:
-    """Refuse a worker count below 1 or above `max_jobs`, in one line naming the option."""
-    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
-        raise ContactbenchError(f"{option} {jobs}: must be at least 1")
-    if jobs > max_jobs():
-        raise ContactbenchError(f"{option} {jobs}: at most {max_jobs()} worker processes on this machine "
-                                f"({os.cpu_count()} CPU cores; more only add memory)")
+_AT_LEAST_ONE = number(1, None, integer=True)
+
+
+def _worker_count(value: Any) -> str | None:
+    """A worker count: a whole number from 1 to `max_jobs` (the machine's own bound)."""
+    problem = _AT_LEAST_ONE(value)
+    if problem is None and value > max_jobs():
+        return (f"must be at most {max_jobs()} worker processes on this machine ({os.cpu_count()} CPU cores; "
+                "more only add memory)")
+    return problem
+
+
+_worker_count.allowed = "whole number from 1 to four per CPU core"  # type: ignore[attr-defined]
+
+#: Worker processes of a run, a study or a simulation.
+JOBS: Constraint = _worker_count
+#: A seed (numpy's seeds are unsigned 32-bit).
+SEED = number(0, SEED_MAX, integer=True)
+#: A cap on the training epochs of every learned detector.
+EPOCHS = number(1, None, integer=True)
+#: How large a study runs.
+STUDY_SIZE = one_of("full", "small")
+#: Longest allowable delay A, s: the paper's A is 0.15 s; a delay beyond 10 s is no detection.
+MAX_ALLOWABLE_DELAY = 10.0
+
+
+@lru_cache(maxsize=1)
+def option_constraints() -> dict[str, Constraint]:
+    """The constraint of every numeric or choice option of the CLI, by the option's name (the same in every
+    command that has it)."""
+    from contactbench.compare.statistics import CRITERIA
+    from contactbench.data.params import MAX_PAYLOAD_KG
+    from contactbench.data.resample import RATE_BOUNDS
+    from contactbench.data.sim.builtin import MAX_RECORDINGS_PER_GESTURE, MAX_TOUCHES_PER_RECORDING
+
+    return {
+        "--jobs": JOBS, "--seed": SEED, "--max-epochs": EPOCHS, "--size": STUDY_SIZE,
+        "--allowable-delay": number(0.0, MAX_ALLOWABLE_DELAY), "--target-far": number(0.0, 100.0),
+        "--criterion": one_of(*CRITERIA),
+        # import
+        "--payload": number(0.0, MAX_PAYLOAD_KG), "--max-gap": number(0.0, 3600.0, open_low=True),
+        "--rate": number(*RATE_BOUNDS),
+        # simulate
+        "--fs": one_of(200.0, 1000.0),
+        "--recordings-per-gesture": number(1, MAX_RECORDINGS_PER_GESTURE, integer=True),
+        "--touches-per-recording": number(1, MAX_TOUCHES_PER_RECORDING, integer=True),
+        "--free-motion": number(0, MAX_RECORDINGS_PER_GESTURE, integer=True),
+        # identify (a cut-off at most the Nyquist frequency of any rate read)
+        "--validate": number(0.0, 0.9), "--cutoff": number(0.0, RATE_BOUNDS[1] / 2, open_low=True),
+        "--max-samples": number(100, None, integer=True),
+    }
+
+
+def check_options(values: Mapping[str, Any]) -> None:
+    """Refuse the first option (``"--jobs"`` -> value) that breaks its `option_constraints`, in one line naming
+    the option: ``--jobs must be >= 1, got 0``. Options without a constraint pass, and so does None (an
+    optional option not given)."""
+    check_values({option: value for option, value in values.items() if value is not None}, option_constraints(),
+                 error=ContactbenchError)

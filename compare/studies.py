@@ -32,13 +32,14 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
-from contactbench.compare.options import check_jobs
+from contactbench.compare.options import EPOCHS, JOBS, SEED, STUDY_SIZE
 from contactbench.data.atomic import read_json
 from contactbench.data.errors import ContactbenchError
+from contactbench.data.params import Constraint, check_values
 
 STUDIES = ("motion", "poses", "locations", "robots")
 #: What each study asks.
@@ -58,6 +59,13 @@ REALDATA = Path(__file__).resolve().parents[2] / "shared" / "realdata"
 REAL_TRIALS = "tactileGestureDetection_configuration1"
 GAZ_LOG = "gaz2019_exciting_trajectory"
 POSE_BINS = (0.0, 0.6, 1.2, 1.8, math.inf)  # rad, joint-space distance to the nearest training pose
+
+
+def _detector_names(value: Any) -> str | None:
+    """The studies' detectors: a non-empty tuple of names."""
+    if isinstance(value, tuple) and value and all(isinstance(name, str) for name in value):
+        return None
+    return "must name at least one detector"
 
 
 @dataclass(frozen=True)
@@ -89,16 +97,12 @@ class StudySettings:
     size: str = "full"
     realdata: str = str(REALDATA)
 
+    _constraints: ClassVar[dict[str, Constraint]] = {
+        "size": STUDY_SIZE, "max_epochs": EPOCHS, "jobs": JOBS, "seed": SEED, "detectors": _detector_names}
+
     def __post_init__(self) -> None:
-        if self.size not in ("full", "small"):
-            raise ContactbenchError(f"--size {self.size!r}: full or small")
-        if not isinstance(self.max_epochs, int) or self.max_epochs < 1:
-            raise ContactbenchError(f"--max-epochs {self.max_epochs}: must be at least 1")
-        check_jobs(self.jobs)
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**32:
-            raise ContactbenchError(f"--seed {self.seed!r}: a whole number from 0 to 2**32 - 1")
-        if not self.detectors:
-            raise ContactbenchError("--detectors: name at least one detector")
+        check_values({name: getattr(self, name) for name in self._constraints}, self._constraints,
+                     label=lambda name: f"study setting {name}", error=ContactbenchError)
 
 
 @dataclass

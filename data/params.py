@@ -13,12 +13,12 @@ from __future__ import annotations
 import copy
 import inspect
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any, ClassVar, Self
 
 import numpy as np
 
-from contactbench.data.errors import DetectorError
+from contactbench.data.errors import ContactbenchError, DetectorError
 
 # ------------------------------------------------------------------ bounds
 # Ranges that make physical sense, so that a typo (1e32) is refused rather than run as a detector that never fires.
@@ -116,6 +116,33 @@ def per_joint(value: Any, n: int, name: str) -> np.ndarray:
     return array
 
 
+def check_values(values: Mapping[str, Any], constraints: Mapping[str, Constraint], *,
+                 label: Callable[[str], str] = str, error: type[ContactbenchError] = DetectorError) -> None:
+    """Raise ``error`` for the first value that breaks its constraint, as one line ``LABEL PROBLEM, got VALUE``.
+
+    The one check of every value a user gives: detector parameters (`Params.check_params`), CLI options
+    (``compare.options.check_options``, labelled by the option typed) and study settings.
+
+    Parameters
+    ----------
+    values : mapping
+        Name -> value; a name without a constraint is not checked, a constraint without a value is skipped.
+    constraints : mapping
+        Name -> `Constraint`.
+    label : callable
+        The name as the message shows it (``"--jobs"``, ``"parameter dwell (ObserverDetector)"``).
+    error : type
+        The `ContactbenchError` subclass raised.
+    """
+    for name, constraint in constraints.items():
+        if name not in values:
+            continue
+        problem = constraint(values[name])
+        if problem:
+            shown = repr(values[name])
+            raise error(f"{label(name)} {problem}, got {shown if len(shown) <= 100 else shown[:100] + '...'}")
+
+
 BOOLEAN = one_of(True, False)
 OPTIONAL_BOOLEAN = one_of(True, False, None)
 
@@ -140,11 +167,9 @@ class Params:
     def check_params(self, _prefix: str = "") -> None:
         """Raise `DetectorError` for the first parameter (nested ones too, as ``part__name``) that breaks its
         constraint."""
-        for name, constraint in self.constraints().items():
-            value = getattr(self, name)
-            problem = constraint(value)
-            if problem:
-                raise DetectorError(f"parameter {_prefix}{name} ({type(self).__name__}) {problem}, got {value!r}")
+        constraints = self.constraints()
+        check_values({name: getattr(self, name) for name in constraints}, constraints,
+                     label=lambda name: f"parameter {_prefix}{name} ({type(self).__name__})")
         for name in self._param_names():
             value = getattr(self, name)
             if isinstance(value, Params):

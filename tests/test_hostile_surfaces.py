@@ -392,15 +392,15 @@ def test_worker_counts_are_bounded(tmp_path, command):
     from contactbench.compare.options import max_jobs
 
     line = refused([*command, "--jobs", "100000", "--out", str(tmp_path / "o")], f"at most {max_jobs()} worker")
-    assert "--jobs 100000" in line
-    refused([*command, "--jobs", "0", "--out", str(tmp_path / "o")], "--jobs 0: must be at least 1")
+    assert line.startswith("compare: error: --jobs must be") and line.endswith(", got 100000")
+    refused([*command, "--jobs", "0", "--out", str(tmp_path / "o")], "--jobs must be >= 1, got 0")
     assert not (tmp_path / "o").exists()
 
 
 @pytest.mark.parametrize("option, value, match", [("--cutoff", "1e308", "must be <= 5000"),
                                                   ("--cutoff", "nan", "must be finite"),
                                                   ("--validate", "1", "must be <= 0.9"),
-                                                  ("--max-samples", "10", "must be at least 100")])
+                                                  ("--max-samples", "10", "--max-samples must be >= 100, got 10")])
 def test_identify_options_are_bounded(tmp_path, option, value, match):
     """A cut-off of 1e308 Hz was accepted (and silently clamped to the recording's Nyquist rate)."""
     line = refused(["identify", str(tmp_path / "missing"), "--out", str(tmp_path / "i.json"), option, value], match)
@@ -425,9 +425,9 @@ def test_a_run_without_any_headline_figure_writes_its_report(real_trials, tmp_pa
 
 
 @pytest.mark.parametrize("option, value, match", [
-    ("--touches-per-recording", "1000000000", "--touches-per-recording 1000000000: at most 200"),
-    ("--recordings-per-gesture", "1000000000", "--recordings-per-gesture 1000000000: at most 1000"),
-    ("--free-motion", "1000000000", "--free-motion 1000000000: at most 1000"),
+    ("--touches-per-recording", "1000000000", "--touches-per-recording must be <= 200, got 1000000000"),
+    ("--recordings-per-gesture", "1000000000", "--recordings-per-gesture must be <= 1000, got 1000000000"),
+    ("--free-motion", "1000000000", "--free-motion must be <= 1000, got 1000000000"),
     ("--links", "\u0663", "--links '\u0663': expected comma-separated link numbers"),
     ("--links", "3_0", "expected comma-separated link numbers"), ("--links", ",", "expected comma-separated"),
 ])

@@ -93,8 +93,8 @@ def test_study_command_refuses_bad_options_with_one_line(tmp_path):
     runner = CliRunner()
     for args, message in (
         (["study", "nowhere"], "one of motion"),
-        (["study", "poses", "--size", "huge"], "full or small"),
-        (["study", "poses", "--max-epochs", "0"], "at least 1"),
+        (["study", "poses", "--size", "huge"], "--size must be one of 'full', 'small', got 'huge'"),
+        (["study", "poses", "--max-epochs", "0"], "--max-epochs must be >= 1, got 0"),
         (["study", "poses", "--detectors", "nope"], "nope"),
         (["study", "poses", "--seed", "-1"], "--seed"),
         (["run", "--seed", "-1"], "--seed"),

@@ -1,0 +1,1 @@
+"""The commands of the ``compare`` CLI, one module per group; `compare.cli` registers them on its typer app."""
