@@ -1,12 +1,15 @@
 import json
+import math
 import re
 import subprocess
 import sys
 
+import pytest
 from conftest import REPO, trial_csv
 from typer.testing import CliRunner
 
 from contactbench.compare.cli import app
+from contactbench.compare.commands._common import options_of
 
 runner = CliRunner()
 
@@ -121,3 +124,55 @@ def test_progress_is_one_line_per_item_when_stderr_is_not_a_terminal(tmp_path):
     assert result.exit_code == 0, result.output
     lines = [line for line in result.stderr.splitlines() if re.search(r": \d+/2 \(\d+ s\)$", line)]
     assert [line.split(": ")[-1].split(" ")[0] for line in lines] == ["1/2", "2/2"], result.stderr
+
+
+def _commands():
+    """(name, callback) of every subcommand."""
+    return [(c.name or c.callback.__name__, c.callback) for c in app.registered_commands]
+
+
+def _required_inputs(callback, missing: str) -> list[str]:
+    """The command line a command needs beyond its options with defaults: a missing path for each."""
+    import inspect
+
+    options = options_of(callback)
+    needed = [name for name, p in inspect.signature(callback).parameters.items() if p.default in (p.empty, ...)]
+    return [f"{options[name][0]}={missing}" if name in options else missing for name in needed]
+
+
+NUMERIC_OPTIONS = [(name, option, kind is int) for name, callback in _commands()
+                   for option, kind in options_of(callback).values() if kind in (int, float)]
+
+
+def test_every_numeric_option_has_a_constraint():
+    from contactbench.compare.options import option_constraints
+
+    assert len(NUMERIC_OPTIONS) >= 20  # the walk finds the options (simulate alone has seven)
+    unchecked = [(command, option) for command, option, _ in NUMERIC_OPTIONS if option not in option_constraints()]
+    assert not unchecked, unchecked
+
+
+@pytest.mark.parametrize("command, option, integer", NUMERIC_OPTIONS, ids=[f"{c} {o}" for c, o, _ in NUMERIC_OPTIONS])
+def test_numeric_options_refuse_a_bad_value_in_one_line_naming_the_option(tmp_path, command, option, integer):
+    """Below every option's range (all start at 0 or above) or not finite: one line ``--OPTION must ..., got V``,
+    before the command reads or writes anything (its required inputs are missing paths)."""
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    from contactbench.compare.options import option_constraints
+
+    required = _required_inputs(dict(_commands())[command], str(tmp_path / "missing"))
+    bad = st.integers(max_value=-1) if integer else st.one_of(
+        st.sampled_from([math.nan, math.inf, -math.inf]), st.floats(max_value=-1e-9, allow_infinity=False))
+
+    @settings(max_examples=4, deadline=None, derandomize=True)
+    @given(value=bad)
+    def check(value):
+        assert option_constraints()[option](value)  # the table refuses it
+        result = runner.invoke(app, [command, *required, f"{option}={value}"])
+        lines = [line for line in result.output.splitlines() if line.strip()]
+        assert result.exit_code == 2 and len(lines) == 1, (value, result.output)
+        assert lines[0].startswith(f"compare: error: {option} must ") and f", got {value!r}" in lines[0], lines[0]
+
+    check()
+    assert list(tmp_path.iterdir()) == []

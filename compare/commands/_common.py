@@ -1,7 +1,7 @@
 """What every command shares: the `command` wrapper (options checked, a user's mistake as one line), progress
 bars, the built-in dataset as default data, output-file checks and small formatting helpers.
 
-Only the standard library, typer and click are imported here: the heavy modules are imported inside the
+Only the standard library and typer are imported here: the heavy modules are imported inside the
 functions that need them, so ``compare --help`` stays instant.
 """
 
@@ -11,11 +11,13 @@ import functools
 import math
 import sys
 import time
+import types
+import typing
 from pathlib import Path
 from typing import Any
 
-import click
 import typer
+import typer.models
 
 from contactbench.data.errors import ContactbenchError
 
@@ -32,25 +34,34 @@ def one_line(text: object) -> str:
     return printable(" ".join(str(text).split()))
 
 
-def _typed_options(values: dict[str, Any]) -> dict[str, Any]:
-    """The values of a command's options by the option's long name (``--max-epochs``), as the user typed it."""
-    context = click.get_current_context(silent=True)
-    if context is None:  # called as a function: the option of each parameter by typer's default spelling
-        return {"--" + name.replace("_", "-"): value for name, value in values.items()}
-    return {max(param.opts, key=len): values[param.name] for param in context.command.params
-            if isinstance(param, click.Option) and param.name in values}
+def options_of(function) -> dict[str, tuple[str, Any]]:
+    """{parameter: (the option's long name, its value type)} of a command's options, read from its annotations
+    (``max_epochs: Annotated[Optional[int], typer.Option(...)]`` -> ``("--max-epochs", int)``)."""
+    options = {}
+    for name, hint in typing.get_type_hints(function, include_extras=True).items():
+        info = next((m for m in getattr(hint, "__metadata__", ()) if isinstance(m, typer.models.OptionInfo)), None)
+        if info is None:
+            continue
+        declared = [d.split("/")[0] for d in info.param_decls or () if d.startswith("--")]  # "--hand/--no-hand"
+        kind = typing.get_args(hint)[0]
+        if typing.get_origin(kind) in (typing.Union, types.UnionType):  # Optional[int] -> int
+            kind = next(k for k in typing.get_args(kind) if k is not type(None))
+        options[name] = (max(declared, key=len) if declared else "--" + name.replace("_", "-"), kind)
+    return options
 
 
 def command(function):
     """A CLI command: every option checked against `compare.options.option_constraints` before it runs, and a
     user's mistake (a ContactbenchError, or a file the system refuses) turned into one line and exit status 2."""
 
+    options = {name: option for name, (option, _) in options_of(function).items()}
+
     @functools.wraps(function)
     def wrapper(*args, **kwargs):
         try:
             from contactbench.compare.options import check_options
 
-            check_options(_typed_options(kwargs))
+            check_options({option: kwargs[name] for name, option in options.items() if name in kwargs})
             return function(*args, **kwargs)
         except ContactbenchError as exc:
             typer.echo(f"compare: error: {one_line(exc)}", err=True)

@@ -205,7 +205,7 @@ def tune(
     model = registry.make(detector, **detector_params(detector, param, config, dynamics))
     recordings = load_recordings(resolve_data(data))
     if train_poses:
-        poses = csv(train_poses)
+        poses = csv(train_poses) or ()
         recordings = [r for r in recordings if r.meta.pose in poses]
         if not recordings:
             raise ContactbenchError(f"--train-poses {train_poses}: no such recordings")
@@ -270,9 +270,9 @@ def detect(
     detectors: Annotated[Optional[list[str]], typer.Argument(
         help="registered detector names, fitted on --train")] = None,
     data: Annotated[list[Path], typer.Option(
-        "--data", "-d", help="recordings to run on: dataset folder(s) or .mcap files (labels not needed)")] = ...,
+        "--data", "-d", help="recordings to run on: dataset folder(s) or .mcap files (labels not needed)")] = ...,  # type: ignore[assignment]
     out: Annotated[Path, typer.Option(
-        "--out", "-o", help="folder for one MCAP (+ Parquet and CSV) per recording")] = ...,
+        "--out", "-o", help="folder for one MCAP (+ Parquet and CSV) per recording")] = ...,  # type: ignore[assignment]
     model: Annotated[Optional[list[Path]], typer.Option(
         "--model", "-m", help="a model file from `compare fit` (repeatable)")] = None,
     train: Annotated[Optional[list[Path]], typer.Option(

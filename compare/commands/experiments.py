@@ -96,7 +96,7 @@ def run(
         spec = load_protocol(protocol)
         if data is None and spec.requires_data:
             raise ContactbenchError(f"--protocol {protocol} needs --data: {spec.requires_data}")
-        root = resolve_data([data] if data else None)[0]
+        root = str(resolve_data([data] if data else None)[0])
         roots = [root]
         from contactbench.data.dataset import Dataset
 
