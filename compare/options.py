@@ -5,7 +5,7 @@ parameter's range (`data.params`, shown by ``compare list --params``); this modu
 what arrives there is a plain value: JSON or TOML of bounded nesting and size, no
 unreadable file, no number of thousands of digits. The CLI's own options are held by the same
 constraints (`option_constraints`, checked by `check_options` before a command runs), and so are
-the study settings (`JOBS`, `SEED`, `EPOCHS`, `STUDY_SIZE`). Each mistake is one line naming the
+the study settings (`JOBS`, `EPOCHS`, `STUDY_SIZE`, `data.params.SEED`). Each mistake is one line naming the
 option, the parameter or the file the user typed.
 """
 
@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from contactbench.data.errors import ContactbenchError
-from contactbench.data.params import SEED_MAX, Constraint, check_values, number, one_of
+from contactbench.data.params import SEED, Constraint, check_values, number, one_of
 
 #: Deepest nesting of a parameter value (a list of per-joint lists is 2 deep).
 MAX_DEPTH = 4
@@ -197,8 +197,6 @@ _worker_count.allowed = "whole number from 1 to four per CPU core"  # type: igno
 
 #: Worker processes of a run, a study or a simulation.
 JOBS: Constraint = _worker_count
-#: A seed (numpy's seeds are unsigned 32-bit).
-SEED = number(0, SEED_MAX, integer=True)
 #: A cap on the training epochs of every learned detector.
 EPOCHS = number(1, None, integer=True)
 #: How large a study runs.

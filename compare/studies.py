@@ -36,10 +36,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from contactbench.compare.options import EPOCHS, JOBS, SEED, STUDY_SIZE
+from contactbench.compare.options import EPOCHS, JOBS, STUDY_SIZE
 from contactbench.data.atomic import read_json
 from contactbench.data.errors import ContactbenchError
-from contactbench.data.params import Constraint, check_values
+from contactbench.data.params import SEED, Constraint, check_values
 
 STUDIES = ("motion", "poses", "locations", "robots")
 #: What each study asks.

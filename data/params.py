@@ -144,6 +144,8 @@ def check_values(values: Mapping[str, Any], constraints: Mapping[str, Constraint
 
 
 BOOLEAN = one_of(True, False)
+#: A seed (numpy's seeds are unsigned 32-bit).
+SEED = number(0, SEED_MAX, integer=True)
 OPTIONAL_BOOLEAN = one_of(True, False, None)
 
 

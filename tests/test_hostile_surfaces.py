@@ -435,3 +435,32 @@ def test_simulate_counts_are_bounded(tmp_path, option, value, match):
     """A billion touches in one recording ran until the machine ran out of memory; '٣' was read as link 3."""
     refused(["simulate", "--out", str(tmp_path / "s"), "--poses", "1", option, value], match)
     assert not (tmp_path / "s").exists()
+
+
+# ------------------------------------------------------------------ the one JSON reader
+@pytest.mark.parametrize("content, why", [
+    (None, "No such file or directory"), ("folder", "Is a directory"), (b"\xff{}", "not UTF-8 text, byte 0"),
+    (b'{"a": 1,', "invalid JSON at line 1 column 9"), (b"[" * 100_000 + b"]" * 100_000, "nested too deeply"),
+    (b"1" * 5000, "digits"),
+])
+def test_read_json_names_the_file_and_what_is_wrong(tmp_path, content, why):
+    """Every reader of a JSON file a user or a run wrote (dataset index, run.json, job results, kept models,
+    dynamics files, study answers) refuses through `read_json`: one line, the file first, the reason last."""
+    from contactbench.data.atomic import read_json
+    from contactbench.data.errors import FormatError
+    from contactbench.data.identified import DynamicsFileError
+
+    path = tmp_path / "x.json"
+    if content == "folder":
+        path.mkdir()
+    elif content is not None:
+        path.write_bytes(content)
+    with pytest.raises(FormatError) as caught:
+        read_json(path, "not a contactbench model")
+    message = str(caught.value)
+    assert message.startswith(f"{path}: not a contactbench model (") and why in message and "\n" not in message
+    with pytest.raises(DynamicsFileError, match="not a readable dynamics file"):
+        read_json(path, "not a readable dynamics file", DynamicsFileError)
+    if content is None:
+        (tmp_path / "x.json").write_text('{"ok": [1, 2.5, null]}')
+        assert read_json(path) == {"ok": [1, 2.5, None]}

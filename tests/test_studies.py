@@ -109,3 +109,16 @@ def test_study_command_refuses_bad_options_with_one_line(tmp_path):
     result = runner.invoke(app, ["study", "poses", "--out", str(tmp_path / "mine")])
     assert result.exit_code != 0 and "not contactbench studies" in result.output
     assert [p.name for p in (tmp_path / "mine").iterdir()] == ["thesis.tex"]
+
+
+def test_study_settings_name_the_setting_not_a_cli_option():
+    """The settings are a library object: their errors name the field; the CLI names its own options."""
+    from contactbench.compare.studies import StudySettings
+
+    for field, value, problem in (("jobs", 0, "must be >= 1"), ("seed", -1, "must be >= 0"),
+                                  ("size", "huge", "must be one of 'full', 'small'"),
+                                  ("max_epochs", 0, "must be >= 1"), ("detectors", (), "must name at least one")):
+        with pytest.raises(ContactbenchError) as caught:
+            StudySettings(**{field: value})
+        assert str(caught.value).startswith(f"study setting {field} {problem}") and "--" not in str(caught.value)
+    assert StudySettings(jobs=1, seed=2**32 - 1, size="small").size == "small"
