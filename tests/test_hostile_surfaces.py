@@ -392,15 +392,15 @@ def test_worker_counts_are_bounded(tmp_path, command):
     from contactbench.compare.options import max_jobs
 
     line = refused([*command, "--jobs", "100000", "--out", str(tmp_path / "o")], f"at most {max_jobs()} worker")
-    assert "--jobs 100000" in line
-    refused([*command, "--jobs", "0", "--out", str(tmp_path / "o")], "--jobs 0: must be at least 1")
+    assert line.startswith("compare: error: --jobs must be") and line.endswith(", got 100000")
+    refused([*command, "--jobs", "0", "--out", str(tmp_path / "o")], "--jobs must be >= 1, got 0")
     assert not (tmp_path / "o").exists()
 
 
 @pytest.mark.parametrize("option, value, match", [("--cutoff", "1e308", "must be <= 5000"),
                                                   ("--cutoff", "nan", "must be finite"),
                                                   ("--validate", "1", "must be <= 0.9"),
-                                                  ("--max-samples", "10", "must be at least 100")])
+                                                  ("--max-samples", "10", "--max-samples must be >= 100, got 10")])
 def test_identify_options_are_bounded(tmp_path, option, value, match):
     """A cut-off of 1e308 Hz was accepted (and silently clamped to the recording's Nyquist rate)."""
     line = refused(["identify", str(tmp_path / "missing"), "--out", str(tmp_path / "i.json"), option, value], match)
@@ -425,9 +425,9 @@ def test_a_run_without_any_headline_figure_writes_its_report(real_trials, tmp_pa
 
 
 @pytest.mark.parametrize("option, value, match", [
-    ("--touches-per-recording", "1000000000", "--touches-per-recording 1000000000: at most 200"),
-    ("--recordings-per-gesture", "1000000000", "--recordings-per-gesture 1000000000: at most 1000"),
-    ("--free-motion", "1000000000", "--free-motion 1000000000: at most 1000"),
+    ("--touches-per-recording", "1000000000", "--touches-per-recording must be <= 200, got 1000000000"),
+    ("--recordings-per-gesture", "1000000000", "--recordings-per-gesture must be <= 1000, got 1000000000"),
+    ("--free-motion", "1000000000", "--free-motion must be <= 1000, got 1000000000"),
     ("--links", "\u0663", "--links '\u0663': expected comma-separated link numbers"),
     ("--links", "3_0", "expected comma-separated link numbers"), ("--links", ",", "expected comma-separated"),
 ])
@@ -435,3 +435,32 @@ def test_simulate_counts_are_bounded(tmp_path, option, value, match):
     """A billion touches in one recording ran until the machine ran out of memory; '٣' was read as link 3."""
     refused(["simulate", "--out", str(tmp_path / "s"), "--poses", "1", option, value], match)
     assert not (tmp_path / "s").exists()
+
+
+# ------------------------------------------------------------------ the one JSON reader
+@pytest.mark.parametrize("content, why", [
+    (None, "No such file or directory"), ("folder", "Is a directory"), (b"\xff{}", "not UTF-8 text, byte 0"),
+    (b'{"a": 1,', "invalid JSON at line 1 column 9"), (b"[" * 100_000 + b"]" * 100_000, "nested too deeply"),
+    (b"1" * 5000, "digits"),
+])
+def test_read_json_names_the_file_and_what_is_wrong(tmp_path, content, why):
+    """Every reader of a JSON file a user or a run wrote (dataset index, run.json, job results, kept models,
+    dynamics files, study answers) refuses through `read_json`: one line, the file first, the reason last."""
+    from contactbench.data.atomic import read_json
+    from contactbench.data.errors import FormatError
+    from contactbench.data.identified import DynamicsFileError
+
+    path = tmp_path / "x.json"
+    if content == "folder":
+        path.mkdir()
+    elif content is not None:
+        path.write_bytes(content)
+    with pytest.raises(FormatError) as caught:
+        read_json(path, "not a contactbench model")
+    message = str(caught.value)
+    assert message.startswith(f"{path}: not a contactbench model (") and why in message and "\n" not in message
+    with pytest.raises(DynamicsFileError, match="not a readable dynamics file"):
+        read_json(path, "not a readable dynamics file", DynamicsFileError)
+    if content is None:
+        (tmp_path / "x.json").write_text('{"ok": [1, 2.5, null]}')
+        assert read_json(path) == {"ok": [1, 2.5, None]}
