@@ -37,7 +37,7 @@ import numpy as np
 
 from contactbench.data.detector import Decision, Decisions, Detector
 from contactbench.data.errors import DetectorError
-from contactbench.data.params import BOOLEAN, OPTIONAL_BOOLEAN, SEED_MAX, number, one_of
+from contactbench.data.params import BOOLEAN, OPTIONAL_BOOLEAN, SEED, number, one_of
 from contactbench.data.recording import Recording, RecordingMeta, Sample, touched_bodies
 from contactbench.observers.residuals import ResidualEstimator
 from contactbench.representations.spectral import REPRESENTATIONS
@@ -172,7 +172,7 @@ class WindowedDetector(Detector):
         "hop": number(1, 1000, integer=True), "vote": number(1, 1000, integer=True), "binary": OPTIONAL_BOOLEAN,
         "contact_threshold": number(0.0, 1.0, open_low=True, none=True),
         "label_mode": one_of("paper", "causal"), "tau_ext_source": residual_source,
-        "static_level": one_of(*LEVEL_MODES), "standardize": BOOLEAN, "seed": number(0, SEED_MAX, integer=True),
+        "static_level": one_of(*LEVEL_MODES), "standardize": BOOLEAN, "seed": SEED,
     }
 
     # ------------------------------------------------------------ channels
@@ -215,8 +215,6 @@ class WindowedDetector(Detector):
     def _fit(self, recordings: list[Recording]) -> None:
         from contactbench.learned.training import windows_and_labels
 
-        if self.hop < 1 or self.vote < 1:
-            raise DetectorError("hop and vote must be >= 1")
         joints = sorted({r.n_joints for r in recordings})
         if len(joints) > 1:
             raise DetectorError(f"{type(self).__name__}: training recordings mix robots of {joints} joints")

@@ -26,7 +26,7 @@ import numpy as np
 
 from contactbench.data.detector import Decision, Decisions, Detector
 from contactbench.data.errors import DetectorError
-from contactbench.data.params import SEED_MAX, instance, number
+from contactbench.data.params import SEED, instance, number
 from contactbench.data.recording import Recording, RecordingMeta, Sample
 from contactbench.observers.detector import ObserverDetector
 
@@ -99,7 +99,7 @@ class GestureRuleDetector(Detector):
              "family": "model-based"}
     _constraints = {"contact": instance(ObserverDetector), "max_depth": number(1, 64, integer=True),
                     "min_samples_leaf": number(1, 10**6, integer=True),
-                    "seed": number(0, SEED_MAX, integer=True)}
+                    "seed": SEED}
 
     def __init__(self, *, contact: ObserverDetector | None = None, max_depth: int = 4, min_samples_leaf: int = 20,
                  seed: int = 0):

@@ -30,6 +30,7 @@ from contactbench.data.atomic import atomic_folder
 from contactbench.data.cache import cache_root
 from contactbench.data.dataset import Dataset, DatasetEntry
 from contactbench.data.errors import ContactbenchError
+from contactbench.data.params import SEED, check_values
 from contactbench.data.recording import safe_name
 from contactbench.data.robots import ROBOTS, RobotSpec
 from contactbench.data.sim.plant import SimulationConfig, simulate
@@ -95,8 +96,7 @@ class DatasetSpec:
     extra_poses: tuple[tuple[str, tuple[float, ...]], ...] = ()
 
     def __post_init__(self) -> None:
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or not 0 <= self.seed < 2**32:
-            raise ContactbenchError(f"seed {self.seed!r}: a whole number from 0 to 2**32 - 1")
+        check_values({"seed": self.seed}, {"seed": SEED}, error=ContactbenchError)
         if self.robot not in ROBOTS or ROBOTS[self.robot].sim is None:
             known = [name for name, spec in ROBOTS.items() if spec.sim is not None]
             raise ContactbenchError(f"robot {self.robot!r}: the simulator knows {', '.join(known)}")
