@@ -863,6 +863,9 @@ def _print_contact_table(detector: str, results, summary) -> None:
         console.print(f"isolation (pooled, per touch): {_fmt(row['isolation_acc_pct'])} % of "
                       f"{sum(map(sum, summary['isolation']['confusion']))} isolated touches named on the right body "
                       f"({per_link}); {row['isolation_events_missed']} touches not isolated")
+        if row.get("isolation_unseen_touches"):
+            console.print(f"isolation on the bodies the detector could name: {_fmt(row['isolation_seen_acc_pct'])} %; "
+                          f"{row['isolation_unseen_touches']} touches on bodies its training side never touched")
         console.print(f"isolation confusion (rows true body 1-9, columns named): "
                       f"{[row[1:9] for row in summary['isolation']['confusion'][1:9]]}")
     if "localisation" in summary:

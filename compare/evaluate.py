@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from contactbench.compare.localisation import localisation_errors
+from contactbench.compare.localisation import localisation_errors, nameable_bodies
 from contactbench.compare.metrics import (
     DEFAULT_ALLOWABLE_DELAY,
     contact_metrics,
@@ -93,9 +93,13 @@ def check_recordings(
 
 def score_recording(
     recording: Recording, decisions: Decisions, *, allowable_delay: float = DEFAULT_ALLOWABLE_DELAY,
-    trained_on: Sequence[str] = (),
+    trained_on: Sequence[str] = (), nameable: Sequence[int] | None = None,
 ) -> RecordingScore:
-    """Contact (and, where both sides have gestures, gesture) counts of one recording."""
+    """Contact (and, where both sides have gestures, gesture) counts of one recording.
+
+    ``nameable``: the bodies the detector can name (`compare.localisation.nameable_bodies`; None:
+    every body); touches on others are counted apart in the isolation counts.
+    """
     if recording.contact is None:
         raise DetectorError(f"recording {recording.name!r}: has no contact labels to score against")
     contact = contact_metrics(recording.contact, decisions.contact, recording.t, allowable_delay=allowable_delay)
@@ -108,7 +112,8 @@ def score_recording(
     isolation = None
     links = touched_bodies(recording) if decisions.isolates else None
     if links is not None:
-        isolation = isolation_metrics(recording.contact, links[0], decisions.contact, decisions.link, hand=links[1])
+        isolation = isolation_metrics(recording.contact, links[0], decisions.contact, decisions.link, hand=links[1],
+                                      nameable=nameable)
     localisation = None
     if recording.truth is not None and "contact_point" in decisions.diagnostics:
         localisation = localisation_errors(recording, decisions)
@@ -135,7 +140,8 @@ def evaluate(
         raise DetectorError(f"{type(model).__name__} needs training recordings (--train) before scoring")
     names = tuple(r.name for r in train)
     return [
-        score_recording(r, model.process(r), allowable_delay=allowable_delay, trained_on=names) for r in test
+        score_recording(r, model.process(r), allowable_delay=allowable_delay, trained_on=names,
+                        nameable=nameable_bodies(model)) for r in test
     ]
 
 

@@ -30,6 +30,7 @@ import numpy as np
 
 from contactbench.compare import registry
 from contactbench.compare.evaluate import score_recording
+from contactbench.compare.localisation import nameable_bodies
 from contactbench.compare.operating import choose_on_training_side, operating_curve, sweepable
 from contactbench.compare.protocols import Fold, Protocol, load_protocol
 from contactbench.compare.provenance import code_version, recording_index
@@ -163,7 +164,8 @@ def run_job(job: Job) -> JobResult:
         seconds += time.perf_counter() - start
         samples += recording.n_samples
         duration += recording.duration
-        recordings.append(score_recording(recording, decisions, trained_on=job.fold.train))
+        recordings.append(score_recording(recording, decisions, trained_on=job.fold.train,
+                                          nameable=nameable_bodies(detector)))
         if timeline is None:
             timeline = Timeline(recording.name, tuple(decisions.contact.astype(int).tolist()),
                                 tuple(decisions.gesture.astype(int).tolist()))

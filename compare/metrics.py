@@ -387,19 +387,40 @@ class IsolationCounts:
     the majority of the detector's named bodies over the touch's detected samples
     (ties: the lowest id). Touches detected without any body named, or not detected,
     count in ``events_missed`` by their true body.
+
+    A detector that can name only some bodies (a learned link head names the bodies its
+    training side touched, ``link_classes_``) cannot name a touch on another: such touches
+    count in ``confusion`` / ``events_missed`` as any other, and again in ``unseen_confusion``
+    / ``unseen_missed``, so that the accuracy on the bodies it could name and the number of
+    touches it could not stay apart (`seen_acc`, ``isolation_unseen_touches``).
     """
 
     confusion: np.ndarray = field(default_factory=lambda: _zeros(LINK_CLASSES, LINK_CLASSES))
     events_missed: np.ndarray = field(default_factory=lambda: _zeros(LINK_CLASSES))
+    unseen_confusion: np.ndarray = field(default_factory=lambda: _zeros(LINK_CLASSES, LINK_CLASSES))
+    unseen_missed: np.ndarray = field(default_factory=lambda: _zeros(LINK_CLASSES))
 
     def __add__(self, other: IsolationCounts) -> IsolationCounts:
         return IsolationCounts(confusion=self.confusion + other.confusion,
-                               events_missed=self.events_missed + other.events_missed)
+                               events_missed=self.events_missed + other.events_missed,
+                               unseen_confusion=self.unseen_confusion + other.unseen_confusion,
+                               unseen_missed=self.unseen_missed + other.unseen_missed)
 
     @property
     def acc(self) -> float:
         """Share of isolated touches named on the right body, %."""
         return _percent(np.trace(self.confusion), self.confusion.sum())
+
+    @property
+    def seen_acc(self) -> float:
+        """Share of isolated touches named right among those on bodies the detector could name, %."""
+        seen = self.confusion - self.unseen_confusion
+        return _percent(np.trace(seen), seen.sum())
+
+    @property
+    def unseen_touches(self) -> int:
+        """Touches (isolated or not) on bodies the detector could not name."""
+        return int(self.unseen_confusion.sum() + self.unseen_missed.sum())
 
     def per_link_acc(self) -> dict[int, float]:
         """Isolation accuracy per true body with support, %."""
@@ -410,13 +431,16 @@ class IsolationCounts:
         out: dict[str, float] = {
             "isolation_acc_pct": self.acc,
             "isolation_events_missed": int(self.events_missed.sum()),
+            "isolation_seen_acc_pct": self.seen_acc,
+            "isolation_unseen_touches": self.unseen_touches,
         }
         out.update({f"isolation_link{b}_pct": v for b, v in self.per_link_acc().items()})
         return out
 
 
 def isolation_metrics(contact_true: np.ndarray, link_true: np.ndarray, contact_pred: np.ndarray,
-                      link_pred: np.ndarray, *, hand: int | None = None) -> IsolationCounts:
+                      link_pred: np.ndarray, *, hand: int | None = None,
+                      nameable: Sequence[int] | None = None) -> IsolationCounts:
     """Isolation counts of one recording (see `IsolationCounts`).
 
     Parameters
@@ -430,6 +454,9 @@ def isolation_metrics(contact_true: np.ndarray, link_true: np.ndarray, contact_p
         The hand's body id (n + 1) when the labels do not tell the hand from the last link
         (the real trials: "link 7" is the whole wrist body): naming the hand then counts as
         naming link n, the same rigid body.
+    nameable : sequence of int, optional
+        The bodies the detector can name at all (None: every body); touches on others also
+        count as unseen (see `IsolationCounts`). With ``hand``, a nameable hand names link n.
     """
     y = np.asarray(contact_true).astype(np.int8)
     p = np.asarray(contact_pred) == 1
@@ -440,12 +467,23 @@ def isolation_metrics(contact_true: np.ndarray, link_true: np.ndarray, contact_p
         raise ValueError(f"body ids must lie in 0..{LINK_CLASSES - 1}")
     if hand is not None:
         named = np.where(named == hand, hand - 1, named)
+    known = None
+    if nameable is not None:
+        known = {int(b) for b in nameable}
+        if hand is not None and hand in known:
+            known.add(hand - 1)
     confusion, missed = _zeros(LINK_CLASSES, LINK_CLASSES), _zeros(LINK_CLASSES)
+    unseen_confusion, unseen_missed = _zeros(LINK_CLASSES, LINK_CLASSES), _zeros(LINK_CLASSES)
     for s, e in label_runs(y, value=1):
         body = majority(truth[s:e], LINK_CLASSES)
         votes = named[s:e][p[s:e] & (named[s:e] >= 0)]
+        unseen = known is not None and body not in known
         if votes.size == 0:
             missed[body] += 1
+            unseen_missed[body] += unseen
         else:
-            confusion[body, majority(votes, LINK_CLASSES)] += 1
-    return IsolationCounts(confusion=confusion, events_missed=missed)
+            choice = majority(votes, LINK_CLASSES)
+            confusion[body, choice] += 1
+            unseen_confusion[body, choice] += unseen
+    return IsolationCounts(confusion=confusion, events_missed=missed, unseen_confusion=unseen_confusion,
+                           unseen_missed=unseen_missed)

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from contactbench.compare.localisation import localisation_markdown
 from contactbench.compare.metrics import ContactCounts, GestureCounts, IsolationCounts, pool
 from contactbench.compare.provenance import code_version, recording_index
 from contactbench.compare.results import JobResult, RecordingScore
@@ -696,9 +697,11 @@ def write_report(out: Path, results, config, code: str | None = None) -> None:
         ("Compute cost",
          "| detector | fit s | real-time factor | update CPU median us | update CPU p99 us | update wall median us "
          "| update wall p99 us |\n|---|---|---|---|---|---|---|\n" + cost, COST_NOTE),
-        ("Where on the body: contact point and force direction", localisation_markdown(results),
-         "Per touch, the last decision inside it against the simulator's truth; points only where the named body "
-         "rides on the true body's joint."),
+        ("Where on the body: touched body, contact point and force direction", localisation_markdown(results),
+         "Body: one named body per touch (the majority of its decisions); a learned link head can name only the "
+         "bodies its training side touched, scored apart. Point and direction: per simulated touch, the last "
+         "decision inside it against the simulator's truth; points only where the named body rides on the true "
+         "body's joint."),
         ("Settings", settings_markdown(results, config, code), ""),
     ]
     markdown = [f"# contactbench report: {_md(config.protocol)}", "", intro, ""]
@@ -838,19 +841,3 @@ def _html(config, intro, sections, figures) -> str:
     return "\n".join(parts)
 
 
-def localisation_markdown(results) -> str:
-    """Contact-point and force-direction errors per detector that localises (simulated test touches only)."""
-    lines = []
-    for name in dict.fromkeys(r.detector for r in results):
-        errors = [rec.localisation for job in results if job.detector == name for rec in job.recordings
-                  if rec.localisation is not None]
-        if not errors:
-            continue
-        row = sum(errors[1:], errors[0]).summary()
-        lines.append(f"| {_md(name)} | {_fmt(row['point_error_median_cm'])} | {_fmt(row['point_error_p90_cm'])} | "
-                     f"{row['point_error_touches']} | {_fmt(row['direction_error_median_deg'])} | "
-                     f"{_fmt(row['direction_error_p90_deg'])} | {row['direction_error_touches']} |")
-    if not lines:
-        return ""
-    return ("| detector | point median cm | point p90 cm | touches | direction median deg | direction p90 deg | "
-            "touches |\n|---|---|---|---|---|---|---|\n" + "\n".join(lines))

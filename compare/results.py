@@ -91,8 +91,12 @@ def isolation_counts_from_dict(content: Any, where: str) -> IsolationCounts | No
     """`IsolationCounts` from its JSON form (None stays None)."""
     if content is None:
         return None
-    return IsolationCounts(confusion=_int_array(content, "confusion", (LINK_CLASSES, LINK_CLASSES), where),
-                           events_missed=_int_array(content, "events_missed", (LINK_CLASSES,), where))
+    counts = {"confusion": _int_array(content, "confusion", (LINK_CLASSES, LINK_CLASSES), where),
+              "events_missed": _int_array(content, "events_missed", (LINK_CLASSES,), where)}
+    if "unseen_confusion" in content or "unseen_missed" in content:  # results of detectors that name some bodies
+        counts["unseen_confusion"] = _int_array(content, "unseen_confusion", (LINK_CLASSES, LINK_CLASSES), where)
+        counts["unseen_missed"] = _int_array(content, "unseen_missed", (LINK_CLASSES,), where)
+    return IsolationCounts(**counts)
 
 
 @dataclass(frozen=True)
@@ -112,8 +116,13 @@ class RecordingScore:
         gesture = None
         if self.gesture is not None:
             gesture = {f.name: getattr(self.gesture, f.name).tolist() for f in fields(self.gesture)}
-        isolation = None if self.isolation is None else {
-            "confusion": self.isolation.confusion.tolist(), "events_missed": self.isolation.events_missed.tolist()}
+        isolation = None
+        if self.isolation is not None:
+            isolation = {"confusion": self.isolation.confusion.tolist(),
+                         "events_missed": self.isolation.events_missed.tolist()}
+            if self.isolation.unseen_touches:
+                isolation.update(unseen_confusion=self.isolation.unseen_confusion.tolist(),
+                                 unseen_missed=self.isolation.unseen_missed.tolist())
         out = {"name": self.name, "pose": self.pose, "contact": asdict(self.contact), "gesture": gesture,
                "isolation": isolation}
         if self.localisation is not None:

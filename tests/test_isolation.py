@@ -1,12 +1,14 @@
 """Contact isolation: the touched body named by least squares of J_c^T F against the residual."""
 
+import json
+
 import numpy as np
 import pytest
 
 from contactbench.compare import registry
 from contactbench.compare.evaluate import evaluate, summarize
 from contactbench.compare.metrics import isolation_metrics
-from contactbench.data.recording import touched_bodies
+from contactbench.data.recording import label_runs, touched_bodies
 from contactbench.data.robot import RobotModel
 from contactbench.data.robots import PANDA
 from contactbench.data.sim import SimulationConfig, gesture_scenario, simulate, touch_sites
@@ -43,6 +45,26 @@ def test_naming_the_hand_counts_as_link_7_when_labels_do_not_tell_them_apart():
     assert isolation_metrics(y, truth, p, named).acc == 0.0
     merged = isolation_metrics(y, truth, p, named, hand=8)
     assert merged.acc == 100.0 and merged.confusion[7, 7] == 1 and merged.events_missed[7] == 1
+
+
+def test_touches_on_bodies_a_detector_cannot_name_are_counted_apart():
+    from contactbench.compare.metrics import ContactCounts
+    from contactbench.compare.results import RecordingScore
+
+    y = np.r_[np.zeros(5), np.ones(10), np.zeros(5), np.ones(10), np.zeros(5), np.ones(10)].astype(int)
+    truth = y * np.repeat([4, 6, 6], [15, 15, 15])  # touches on links 4, 6, 6
+    named = np.where(y == 1, 6, -1)
+    named[35:45] = -1  # the third touch is never named
+    counts = isolation_metrics(y, truth, y, named, nameable=[5, 6, 7])
+    assert counts.acc == 50.0 and counts.seen_acc == 100.0 and counts.unseen_touches == 1
+    assert counts.summary()["isolation_unseen_touches"] == 1 and counts.unseen_confusion[4, 6] == 1
+    every = isolation_metrics(y, truth, y, named)
+    assert every.unseen_touches == 0 and every.seen_acc == every.acc
+    # with labels that fold the hand into link 7, a head that names the hand can name link 7
+    assert isolation_metrics(y, y * 7, y, named, hand=8, nameable=[8]).unseen_touches == 0
+    score = RecordingScore("r", None, ContactCounts(), None, isolation=counts + every)
+    again = RecordingScore.from_dict(json.loads(json.dumps(score.to_dict())), where="test").isolation
+    assert again.unseen_touches == 1 and np.array_equal(again.unseen_confusion, counts.unseen_confusion)
 
 
 def test_real_trials_are_isolated_better_than_the_naive_rule(real_trials):
@@ -91,6 +113,20 @@ def test_an_isolating_checkpoint_keeps_its_link_network(real_trials, tmp_path):
     restored = load_checkpoint(save_checkpoint(detector, tmp_path / "iso.pt"))
     assert list(restored.link_classes_) == [5, 6, 7]
     assert restored.process(real_trials["b8"]).equals(detector.process(real_trials["b8"]))
+    # a touch on link 4 (trial d3) is one it cannot name: scored apart from those on links 5-7
+    from contactbench.compare.evaluate import score_recording, summarize
+    from contactbench.compare.localisation import nameable_bodies
+
+    assert nameable_bodies(restored) == (5, 6, 7) and nameable_bodies(registry.make("momentum-isolation")) is None
+    summary = summarize([score_recording(real_trials[n], restored.process(real_trials[n]),
+                                         nameable=nameable_bodies(restored)) for n in ("b8", "d3")])
+    isolation = summary["isolation"]["pooled"]
+    d3_touches = len(label_runs(real_trials["d3"].contact.astype(np.int8), value=1))
+    assert isolation["isolation_unseen_touches"] == d3_touches > 0
+    b8 = real_trials["b8"]
+    decisions = restored.process(b8)
+    alone = isolation_metrics(b8.contact, touched_bodies(b8)[0], decisions.contact, decisions.link, hand=8)
+    assert isolation["isolation_seen_acc_pct"] == pytest.approx(alone.acc, nan_ok=True)  # NaN: none detected
 
 
 def test_balanced_class_weights_reach_the_link_head(real_trials):
