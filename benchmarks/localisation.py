@@ -1,13 +1,19 @@
 """Contact localisation on the robot's surface (issue 23): body accuracy, point and direction errors, the bound.
 
-    .venv/bin/python benchmarks/localisation.py [--touches 6] [--seed 1]
+    .venv/bin/python benchmarks/localisation.py [--touches 14] [--seed 1] [--epochs 30]
 
 Simulated pushes and taps on links 2-8 at poses 1 and 4 (training recordings of another seed
-choose the surface localiser's nearer-body margin), scored for ``momentum-isolation`` with the
-surface localiser (``method=surface``) and the earlier ring isolator (``method=rings``): body
-accuracy per touch, the same over the touches the identifiability bound calls identifiable at
-their pose (`observers.localisation.surface_identifiability`, 'nearest' count), point and
-force-direction errors. Prints one block per method and the bound per body and pose.
+choose the surface localiser's nearer-body margin and train the learned head), scored for
+``momentum-isolation`` with the surface localiser (``method=surface``: its point refined by the
+line-of-action search, and with the earlier neighbour mean, ``localiser__refine=neighbours``),
+the earlier ring isolator (``method=rings``) and a learned link head (``rt2dcnn``,
+``isolate=True``, ``class_weight="balanced"``, ``--epochs`` epochs; its accuracy on the bodies its
+training side touched and the count of touches on others apart): body accuracy per touch, the
+same over the touches the identifiability bound calls identifiable at their pose
+(`observers.localisation.surface_identifiability`, 'nearest' count), point and force-direction
+errors. Then the surface localiser's streaming cost per contact sample on one test recording:
+the update alone and the update with the refined point read (p50, p99, us). Prints one block
+per method and the bound per body and pose.
 """
 
 from __future__ import annotations
@@ -23,7 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from contactbench.compare import registry  # noqa: E402
-from contactbench.compare.localisation import LocalisationErrors, localisation_errors  # noqa: E402
+from contactbench.compare.localisation import LocalisationErrors, localisation_errors, nameable_bodies  # noqa: E402
 from contactbench.compare.metrics import IsolationCounts, isolation_metrics  # noqa: E402
 from contactbench.data.sim.builtin import DatasetSpec, simulate_job  # noqa: E402
 
@@ -39,6 +45,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--touches", type=int, default=14)
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--epochs", type=int, default=30, help="training epochs of the learned link head")
     args = parser.parse_args()
     t0 = time.process_time()
     train, test = dataset(args.seed + 100, args.touches), dataset(args.seed, args.touches)
@@ -55,13 +62,20 @@ def main() -> None:
             f"body {b} identifiable {v['identifiable_pct']:.0f} % (nearest-first {v['nearest_pct']:.0f} %, "
             f"rank {v['rank']:.0f}, cond {v['condition']:.2g}, confused with {v['confused_with']})"
             for b, v in bound[pose].items()))
-    for method in ("surface", "rings"):
+    methods = {"surface": ("momentum-isolation", {}),
+               "surface, neighbour mean": ("momentum-isolation", {"localiser__refine": "neighbours"}),
+               "rings": ("momentum-isolation", {"method": "rings"}),
+               f"learned rt2dcnn, {args.epochs} epochs": ("rt2dcnn", {"isolate": True, "class_weight": "balanced",
+                                                                       "hop": 2, "max_epochs": args.epochs})}
+    for method, (name, params) in methods.items():
         t0 = time.process_time()
-        detector = registry.make("momentum-isolation", method=method).fit(train)
+        detector = registry.make(name, **params).fit(train)
+        nameable = nameable_bodies(detector)
         counts, errors, right, total = IsolationCounts(), LocalisationErrors(), 0, 0
         for rec in test:
             decisions = detector.process(rec)
-            counts = counts + isolation_metrics(rec.contact, rec.truth.link, decisions.contact, decisions.link)
+            counts = counts + isolation_metrics(rec.contact, rec.truth.link, decisions.contact, decisions.link,
+                                                nameable=nameable)
             errors = errors + localisation_errors(rec, decisions)
             for s, e in _runs(rec.contact):
                 body = int(np.bincount(rec.truth.link[s:e]).argmax())
@@ -73,10 +87,36 @@ def main() -> None:
         conf = counts.confusion
         acc = 100 * np.trace(conf) / conf.sum()
         per = {b: f"{100 * conf[b, b] / conf[b].sum():.0f}" for b in range(10) if conf[b].sum()}
-        print(f"{method}: {acc:.1f} % of {conf.sum()} touches named right (per body {per}); "
+        seen = "" if nameable is None else (f"; {counts.seen_acc:.1f} % on the bodies it was trained on {nameable}, "
+                                            f"{counts.unseen_touches} touches on others")
+        print(f"{method}: {acc:.1f} % of {conf.sum()} touches named right (per body {per}){seen}; "
               f"{100 * right / max(total, 1):.1f} % of {total} on bodies identifiable at their pose (bound >= 50 %); "
               f"margin {getattr(detector, 'margin_', None)}; {errors.summary()}; {time.process_time() - t0:.0f} s CPU")
         print("  confusion rows true:", {b: conf[b, :9].tolist() for b in range(10) if conf[b].sum()})
+        if method == "surface":
+            surface = detector
+    latency(surface, test[0])
+
+
+def latency(detector, recording) -> None:
+    """Wall time per contact sample of the surface localiser: its update, and the update with the point read."""
+    contact = detector.contact_.process(recording)
+    residual = contact.diagnostics["residual"]
+    samples = np.flatnonzero(contact.contact)
+    contact_samples = set(samples.tolist())
+    for read in (False, True):
+        tracker = detector._tracker(recording.meta)
+        times = []
+        for k in samples:
+            start = time.perf_counter()
+            if tracker.step(True, recording.q[k], residual[k]) >= 0 and read:
+                tracker.localiser.point_
+            times.append(time.perf_counter() - start)
+            if k + 1 not in contact_samples:
+                tracker.step(False, recording.q[k], None)
+        times = np.array(times[1:]) * 1e6
+        print(f"latency per contact sample ({'update and point read' if read else 'update'}, {len(times)} samples): "
+              f"median {np.median(times):.0f} us, p99 {np.percentile(times, 99):.0f} us (1 kHz budget: 1000 us)")
 
 
 def _runs(contact):

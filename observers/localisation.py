@@ -10,10 +10,11 @@ noise-weighted error ||(r - J_c^T D g) / sigma||^2 (`observers._cone`: an exact 
 stacked residual, one force per sample), and names the body whose best candidate leaves the
 least error (Manuelli and Tedrake, "Localizing external contact using proprioceptive
 sensors", IROS 2016, score surface candidates so; Han and Kim 2023 precompute them from the
-mesh). The point is refined as the mean of the named body's candidates near its best one,
-weighted by a tempered likelihood exp(-(e - e_min) / 2) of their per-sample mean errors e (a
-fixed-grid version of the CPF's posterior); the confidence is the runner-up body's error over
-the named body's.
+mesh). The point is then refined off the candidate grid by a continuous local search: the
+point on the best candidate's tangent plane and the one force direction that explain the
+event's residuals best (closed form from their scatter matrix, `SurfaceLocaliser._line_point`),
+and where that line of action enters the body's surface (the torques fix the line, not the
+point on it). The confidence is the runner-up body's error over the named body's.
 
 The robot is static within an event here: the Jacobians and the cone fits' inverse Gram
 matrices are computed once per pose (again when q moves by more than ``requery`` rad), so a
@@ -24,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from contactbench.data.params import Params, number
+from contactbench.data.params import Params, number, one_of
 
 #: Margins (per-sample noise variances) a detector chooses from on its training side.
 MARGINS = (0.0, 0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0)
@@ -48,7 +49,14 @@ class SurfaceLocaliser(Params):
         mimic a nearer one by pushing through the joints between). None: `IsolatingDetector`
         chooses it on its training recordings where they name the touched body (`MARGINS`), else 0.
     radius : float
-        Neighbourhood of the best candidate the point refinement averages over, m.
+        How far from the best candidate the point refinement may move, m (0.08: the least median
+        point error on simulated training touches of links 2-8, seed 101, among 0.05, 0.08 and 0.12;
+        the benchmark tests on seed 1).
+    refine : {"line", "neighbours"}
+        ``"line"``: a continuous search on the best candidate's tangent plane for the point and force
+        direction that explain every sample of the event so far, then the point where that line of
+        action enters the body (`_line_point`); ``"neighbours"``: the likelihood-weighted mean of the
+        candidates near the best one (the earlier refinement, kept for comparison).
     ridge : float
         Relative Tikhonov term of the cone fits.
     requery : float
@@ -72,11 +80,13 @@ class SurfaceLocaliser(Params):
     _constraints = {
         "mu": number(0.0, open_low=True), "generators": number(3, 12, integer=True),
         "spacing": number(0.005, none=True), "margin": number(0.0, none=True), "radius": number(0.0),
-        "ridge": number(0.0), "requery": number(0.0, open_low=True),
+        "ridge": number(0.0), "requery": number(0.0, open_low=True), "refine": one_of("line", "neighbours"),
     }
 
     def __init__(self, *, mu: float = 0.7, generators: int = 4, spacing: float | None = None,
-                 margin: float | None = None, radius: float = 0.05, ridge: float = 1e-6, requery: float = 0.01):
+                 margin: float | None = None, radius: float = 0.08, ridge: float = 1e-6, requery: float = 0.01,
+                 refine: str = "line"):
+        self.refine = refine
         self.mu = mu
         self.generators = generators
         self.spacing = spacing
@@ -93,6 +103,9 @@ class SurfaceLocaliser(Params):
         self._model, self._data = model, model.create_data()
         hand = not model.name.endswith("-nohand") and "-nohand" not in model.name
         self.surface_ = robot_surface(robot, spacing=self.spacing, hand=hand and robot.hand)
+        self._robot, self._hand = robot, hand and robot.hand
+        self._fine: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._fine_spacing = float(robot.surface_spacing if self.spacing is None else self.spacing) / 2.5
         order = np.argsort(self.surface_.body, kind="stable")
         if np.any(order != np.arange(len(order))):
             raise ValueError("surface candidates must be grouped by body")
@@ -110,10 +123,12 @@ class SurfaceLocaliser(Params):
         K, n, G = len(s), self._model.n_joints, self.generators
         jt = np.empty((K, n, 3))
         normal = np.empty((K, 3))
+        frames: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
         for joint in np.unique(s.joint):
             rows = np.flatnonzero(s.joint == joint)
             _, jacobians = self._model.point_jacobians(q, int(joint), s.points[rows], self._data)
             jt[rows] = np.transpose(jacobians, (0, 2, 1))
+            frames[int(joint)] = self._frame(int(joint))
             normal[rows] = s.normals[rows] @ self._data.oMi[int(joint)].rotation.T
         helper = np.where(np.abs(normal[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
         t1 = np.cross(normal, helper)
@@ -139,11 +154,24 @@ class SurfaceLocaliser(Params):
         self._error, self._force = np.empty(K), np.empty((K, 3))
         self._best, self._best_index = np.empty(len(self._starts)), np.empty(len(self._starts), np.int64)
         self._pose, self._sigma = np.array(q, dtype=np.float64), np.array(sigma, dtype=np.float64)
+        self._frames = frames
+
+    def _frame(self, joint: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(rotation, origin, linear (3, n), angular (3, n) Jacobian) of a joint, after `point_jacobians` at q."""
+        import pinocchio as pin
+
+        jid = self._model.joint_id(joint)
+        placement = self._data.oMi[jid]
+        J = pin.getJointJacobian(self._model.model, self._data, jid, pin.LOCAL_WORLD_ALIGNED)
+        return placement.rotation.copy(), placement.translation.copy(), J[:3].copy(), J[3:].copy()
 
     def start(self) -> None:
         """Forget the event: the next `update` begins a new one."""
         self._total = np.zeros(len(self.surface_))
         self._count = 0
+        n = self._model.n_joints
+        self._scatter, self._sum = np.zeros((n, n)), np.zeros(n)  # of the weighted residuals: the line refinement
+        self._refined: tuple[int, int, np.ndarray] | None = None
         self.body_, self.confidence_, self.candidate_ = -1, 0.0, -1
         self.force_ = np.full(3, np.nan)
 
@@ -155,9 +183,11 @@ class SurfaceLocaliser(Params):
         if (self._pose is None or np.max(np.abs(q - self._pose)) > self.requery
                 or not np.array_equal(sigma, self._sigma)):
             self.prepare(q, sigma)
+        b = np.ascontiguousarray(residual / sigma)
         pyramid_fit(self._MT, self._gram_inverse, self._edges, self._faces, self._single, self._pair,
-                    np.ascontiguousarray(residual / sigma), self._error, self._force, self._total, self._starts,
-                    self._best, self._best_index)
+                    b, self._error, self._force, self._total, self._starts, self._best, self._best_index)
+        self._scatter += np.outer(b, b)
+        self._sum += b
         self._count += 1
         best = self._best
         self.errors_ = best
@@ -175,6 +205,15 @@ class SurfaceLocaliser(Params):
         """Contact point in the named body's joint frame (m), refined around its best candidate (NaN before any)."""
         if self.candidate_ < 0:
             return np.full(3, np.nan)
+        if self.refine == "neighbours":
+            return self._neighbours_point()
+        key = (self._count, self.candidate_)
+        if self._refined is None or self._refined[:2] != key:
+            self._refined = (*key, self._line_point())
+        return self._refined[2].copy()
+
+    def _neighbours_point(self) -> np.ndarray:
+        """The likelihood-weighted mean of the named body's candidates within ``radius`` of its best one."""
         chosen, k = self._chosen, self.candidate_
         lo = self._starts[chosen]
         hi = self._starts[chosen + 1] if chosen + 1 < len(self._starts) else len(self._total)
@@ -182,6 +221,96 @@ class SurfaceLocaliser(Params):
         near = np.linalg.norm(points - points[k - lo], axis=1) <= self.radius
         weight = np.exp(-0.5 * (self._total[lo:hi][near] - self._total[k]) / self._count)
         return weight @ points[near] / weight.sum()
+
+    def _line_point(self) -> np.ndarray:
+        """Where the event's line of action enters the named body, from the best candidate by a local search.
+
+        With one force direction d over the event (a push or tap: the magnitude a_t changes, the
+        direction hardly), the residuals are b_t = a_t J_c^T d / sigma + noise, and the least error
+        over the a_t is tr S - v^T S v / v^T v with S = sum_t b_t b_t^T and v = J_c^T d / sigma. At a
+        fixed point c the best d is the top generalised eigenvector of (M^T S M, M^T M), M = J_c^T /
+        sigma, its eigenvalue the explained part. The search evaluates it at once over a grid on the
+        best candidate's tangent plane (``spacing / 2.5`` apart, within ``radius``; directions that
+        would pull are left out) and interpolates the best grid point's neighbours (a parabola per
+        axis). Moving c along d changes nothing (the torques fix the line of action, not where on
+        it the force acts), so the point returned is where that line enters the body's surface
+        (candidates at ``spacing / 2.5``: the first along d whose inward normal faces d), or the
+        plane's point where the line misses the surface.
+        """
+        k, s = self.candidate_, self.surface_
+        rotation, _, linear, angular = self._frames[int(s.joint[k])]
+        p0, n0 = s.points[k], s.normals[k]
+        t1 = np.cross(n0, [1.0, 0.0, 0.0] if abs(n0[0]) < 0.9 else [0.0, 1.0, 0.0])
+        t1 /= np.linalg.norm(t1)
+        plane = np.column_stack([t1, np.cross(n0, t1)])  # (3, 2), joint frame
+        grid, step = self._grid()
+        explained, directions = self._explained((p0 + grid @ plane.T) @ rotation.T, linear, angular, rotation @ n0)
+        g = int(np.argmax(explained))
+        if not np.isfinite(explained[g]):
+            return p0.copy()
+        offset = grid[g].copy()
+        for axis in range(2):  # the parabola through the best grid point and its neighbours along each axis
+            shift = np.zeros(2)
+            shift[axis] = step
+            around = [int(np.flatnonzero(np.all(np.abs(grid - (offset + sign * shift)) < step / 4, axis=1))[0])
+                      if np.any(np.all(np.abs(grid - (offset + sign * shift)) < step / 4, axis=1)) else -1
+                      for sign in (-1, 1)]
+            if min(around) < 0 or not np.all(np.isfinite(explained[around])):
+                continue
+            low, mid, high = explained[around[0]], explained[g], explained[around[1]]
+            curvature = low - 2 * mid + high
+            if curvature < 0:
+                offset[axis] += 0.5 * step * (low - high) / curvature
+        c = p0 + plane @ offset
+        _, direction = self._explained((rotation @ c)[None], linear, angular, rotation @ n0)
+        along_line = rotation.T @ (directions[g] if not np.all(np.isfinite(direction)) else direction[0])
+        points, normals = self._fine_points(int(s.body[k]))
+        relative = points - c
+        along = relative @ along_line
+        apart = np.linalg.norm(relative - along[:, None] * along_line, axis=1)
+        entry = (normals @ along_line > 0) & (apart <= self._fine_spacing)
+        if not entry.any():
+            return c
+        return points[int(np.argmin(np.where(entry, along, np.inf)))].copy()
+
+    def _grid(self) -> tuple[np.ndarray, float]:
+        """Offsets (G, 2) on a tangent plane, ``spacing / 2.5`` apart within ``radius``, m; and that step."""
+        step = self._fine_spacing
+        m = int(self.radius / step)
+        u, v = np.meshgrid(np.arange(-m, m + 1) * step, np.arange(-m, m + 1) * step, indexing="ij")
+        grid = np.column_stack([u.ravel(), v.ravel()])
+        return grid[np.linalg.norm(grid, axis=1) <= self.radius + 1e-12], step
+
+    def _explained(self, offsets: np.ndarray, linear: np.ndarray, angular: np.ndarray,
+                   inward: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per point (offsets (P, 3) from the joint, base frame): the scatter one force direction explains, and d.
+
+        Points whose best direction would pull (d . inward <= 0) explain -inf.
+        """
+        weight = 1.0 / self._sigma
+        M = (linear.T[None] - np.cross(offsets[:, None, :], angular.T[None])) * weight[None, :, None]  # (P, n, 3)
+        A = np.einsum("pni,nm,pmj->pij", M, self._scatter, M)
+        B = np.einsum("pni,pnj->pij", M, M)
+        B = B + 1e-12 * np.trace(B, axis1=1, axis2=2)[:, None, None] * np.eye(3)
+        try:
+            L = np.linalg.inv(np.linalg.cholesky(B))
+        except np.linalg.LinAlgError:
+            return np.full(len(offsets), -np.inf), np.full((len(offsets), 3), np.nan)
+        values, vectors = np.linalg.eigh(L @ A @ np.transpose(L, (0, 2, 1)))
+        d = np.einsum("pji,pj->pi", L, vectors[:, :, -1])
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        d *= np.where(np.einsum("pni,pi,n->p", M, d, self._sum) < 0, -1.0, 1.0)[:, None]
+        return np.where(d @ inward > 0, values[:, -1], -np.inf), d
+
+    def _fine_points(self, body: int) -> tuple[np.ndarray, np.ndarray]:
+        """A body's surface at ``spacing / 2.5`` (joint frame): points and inward normals."""
+        if body not in self._fine:
+            from contactbench.data.surface import robot_surface
+
+            fine = robot_surface(self._robot, spacing=self._fine_spacing, hand=self._hand)
+            rows = fine.body == body
+            self._fine[body] = (fine.points[rows], fine.normals[rows])
+        return self._fine[body]
 
 
 def _choose_one(best: np.ndarray, count: int, joints: np.ndarray, margin: float) -> int:

@@ -77,6 +77,34 @@ def test_a_synthetic_push_is_found_on_its_body_within_a_few_cm(body):
     assert f @ force / (np.linalg.norm(f) * np.linalg.norm(force)) > np.cos(np.radians(35))
 
 
+@pytest.mark.parametrize(("body", "pose", "within"), [(5, "4", 0.03), (6, "4", 0.015), (8, "4", 0.015)])
+def test_the_line_refinement_finds_a_push_between_the_candidates(body, pose, within):
+    # link 5 rides on five joints: one direction of the wrench does not show, the point is looser
+    model = RobotModel.for_robot("panda")
+    q = np.array(PANDA.poses[pose])
+    sigma = np.array(PANDA.sim.tau_noise)
+    localiser = SurfaceLocaliser(margin=0.0).reset(model, PANDA)
+    coarse = localiser.surface_
+    fine = robot_surface(PANDA, spacing=0.005)
+    rows = np.flatnonzero(fine.body == body)
+    rng = np.random.default_rng(body + 10)
+    gap = [np.linalg.norm(coarse.points[coarse.body == body] - fine.points[c], axis=1).min() for c in rows]
+    c = rows[int(np.argmax(np.asarray(gap) > 0.01))]  # a surface point over 1 cm from every candidate
+    point, normal, joint = fine.points[c], fine.normals[c], int(fine.joint[c])
+    _, J = model.point_jacobian(q, joint, point)
+    rotation = model._data.oMi[joint].rotation
+    force = 10.0 * rotation @ normal
+    errors = {}
+    for refine in ("neighbours", "line"):
+        localiser = SurfaceLocaliser(margin=0.0, refine=refine).reset(model, PANDA)
+        rng = np.random.default_rng(body)
+        for level in np.r_[np.linspace(0.2, 1.0, 40), np.ones(60)]:  # a push rising to its level, one direction
+            localiser.update(q, J.T @ (level * force) + rng.normal(0.0, sigma), sigma)
+        errors[refine] = float(np.linalg.norm(localiser.point_ - point))
+    assert localiser.body_ == body or {localiser.body_, body} == {7, 8}
+    assert errors["line"] < within and errors["line"] < errors["neighbours"], errors
+
+
 def test_the_bound_says_a_push_on_link_1_does_not_show():
     model = RobotModel.for_robot("panda")
     bound = surface_identifiability(model, PANDA, np.array(PANDA.poses["1"]), np.array(PANDA.sim.tau_noise),
@@ -109,8 +137,8 @@ def test_the_pyramid_fit_equals_the_fit_over_every_subset_of_edges():
 
 
 @settings(max_examples=15, deadline=None)
-@given(name=st.sampled_from(["mu", "generators", "spacing", "margin", "radius"]),
-       value=st.sampled_from([-1.0, 0.0, 1.5, 2, 100, "x", None]))
+@given(name=st.sampled_from(["mu", "generators", "spacing", "margin", "radius", "refine"]),
+       value=st.sampled_from([-1.0, 0.0, 1.5, 2, 100, "x", None, "line"]))
 def test_bad_localiser_settings_are_refused_at_the_boundary(name, value):
     from contactbench.compare import registry
     from contactbench.data.errors import DetectorError
