@@ -110,7 +110,8 @@ def score_recording(
             allowable_delay=allowable_delay,
         )
     isolation = None
-    links = touched_bodies(recording) if decisions.isolates else None
+    # a detector with a link head (nameable set) is scored on every recording, those where it names nothing too
+    links = touched_bodies(recording) if decisions.isolates or nameable is not None else None
     if links is not None:
         isolation = isolation_metrics(recording.contact, links[0], decisions.contact, decisions.link, hand=links[1],
                                       nameable=nameable)

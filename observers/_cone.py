@@ -202,3 +202,99 @@ def pyramid_fit(MT, gram_inverse, edges, faces, single, pair, b, error, force, t
             if total[k] < best[body]:
                 best[body] = total[k]
                 best_index[body] = k
+
+
+@njit(cache=True)
+def plane_search(linear, angular, weight, scatter, total, offsets, inward, explained, directions):
+    """The scatter one force direction explains at each point of a grid, and that direction (`_line_point`).
+
+    For point p (``offsets[p]``: from the joint's origin, base frame, m) M = J_p^T / sigma (n, 3)
+    with J_p = linear - [r_p]x angular; the explained part is the top eigenvalue of the pencil
+    (M^T S M, M^T M) (S = ``scatter``), found by power iteration on (M^T M)^-1 M^T S M from the
+    least-squares force of the summed residual ``total``; its eigenvector, signed to push along the
+    residual and normalised, goes to ``directions[p]``. A direction that would pull
+    (d . ``inward`` <= 0) explains -inf.
+    """
+    P = offsets.shape[0]
+    n = linear.shape[1]
+    M = np.empty((n, 3))
+    SM = np.empty((n, 3))
+    A = np.empty((3, 3))
+    B = np.empty((3, 3))
+    C = np.empty((3, 3))
+    x = np.empty(3)
+    y = np.empty(3)
+    for p in range(P):
+        r0, r1, r2 = offsets[p, 0], offsets[p, 1], offsets[p, 2]
+        for j in range(n):
+            a0, a1, a2 = angular[0, j], angular[1, j], angular[2, j]
+            M[j, 0] = (linear[0, j] - (r1 * a2 - r2 * a1)) * weight[j]
+            M[j, 1] = (linear[1, j] - (r2 * a0 - r0 * a2)) * weight[j]
+            M[j, 2] = (linear[2, j] - (r0 * a1 - r1 * a0)) * weight[j]
+        for i in range(n):
+            for c in range(3):
+                t = 0.0
+                for j in range(n):
+                    t += scatter[i, j] * M[j, c]
+                SM[i, c] = t
+        trace = 0.0
+        for a in range(3):
+            for b in range(3):
+                ta, tb = 0.0, 0.0
+                for j in range(n):
+                    ta += M[j, a] * SM[j, b]
+                    tb += M[j, a] * M[j, b]
+                A[a, b], B[a, b] = ta, tb
+            trace += B[a, a]
+        for a in range(3):
+            B[a, a] += 1e-12 * trace + 1e-300
+        c00 = B[1, 1] * B[2, 2] - B[1, 2] * B[2, 1]
+        c01 = B[0, 2] * B[2, 1] - B[0, 1] * B[2, 2]
+        c02 = B[0, 1] * B[1, 2] - B[0, 2] * B[1, 1]
+        det = B[0, 0] * c00 + B[1, 0] * c01 + B[2, 0] * c02
+        inverse = np.empty((3, 3))
+        inverse[0, 0], inverse[0, 1], inverse[0, 2] = c00 / det, c01 / det, c02 / det
+        inverse[1, 0] = (B[1, 2] * B[2, 0] - B[1, 0] * B[2, 2]) / det
+        inverse[1, 1] = (B[0, 0] * B[2, 2] - B[0, 2] * B[2, 0]) / det
+        inverse[1, 2] = (B[0, 2] * B[1, 0] - B[0, 0] * B[1, 2]) / det
+        inverse[2, 0] = (B[1, 0] * B[2, 1] - B[1, 1] * B[2, 0]) / det
+        inverse[2, 1] = (B[0, 1] * B[2, 0] - B[0, 0] * B[2, 1]) / det
+        inverse[2, 2] = (B[0, 0] * B[1, 1] - B[0, 1] * B[1, 0]) / det
+        for a in range(3):
+            for b in range(3):
+                C[a, b] = inverse[a, 0] * A[0, b] + inverse[a, 1] * A[1, b] + inverse[a, 2] * A[2, b]
+        for a in range(3):  # the start: the least-squares force of the summed residual
+            t = 0.0
+            for j in range(n):
+                t += M[j, a] * total[j]
+            y[a] = t
+        for a in range(3):
+            x[a] = inverse[a, 0] * y[0] + inverse[a, 1] * y[1] + inverse[a, 2] * y[2]
+        for _ in range(40):
+            norm = np.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2])
+            if norm == 0.0:
+                break
+            for a in range(3):
+                y[a] = (C[a, 0] * x[0] + C[a, 1] * x[1] + C[a, 2] * x[2]) / norm
+            x[0], x[1], x[2] = y[0], y[1], y[2]
+        norm = np.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2])
+        if norm == 0.0 or not np.isfinite(norm):
+            explained[p] = -np.inf
+            directions[p, 0], directions[p, 1], directions[p, 2] = np.nan, np.nan, np.nan
+            continue
+        for a in range(3):
+            x[a] /= norm
+        along = 0.0
+        for j in range(n):
+            along += (M[j, 0] * x[0] + M[j, 1] * x[1] + M[j, 2] * x[2]) * total[j]
+        if along < 0.0:
+            for a in range(3):
+                x[a] = -x[a]
+        numerator, denominator = 0.0, 0.0
+        for a in range(3):
+            for b in range(3):
+                numerator += x[a] * A[a, b] * x[b]
+                denominator += x[a] * B[a, b] * x[b]
+        pushes = x[0] * inward[0] + x[1] * inward[1] + x[2] * inward[2] > 0.0
+        explained[p] = numerator / denominator if pushes else -np.inf
+        directions[p, 0], directions[p, 1], directions[p, 2] = x[0], x[1], x[2]

@@ -105,6 +105,7 @@ class SurfaceLocaliser(Params):
         self.surface_ = robot_surface(robot, spacing=self.spacing, hand=hand and robot.hand)
         self._robot, self._hand = robot, hand and robot.hand
         self._fine: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._grid_cache: tuple[np.ndarray, float, int, np.ndarray] | None = None
         self._fine_spacing = float(robot.surface_spacing if self.spacing is None else self.spacing) / 2.5
         order = np.argsort(self.surface_.body, kind="stable")
         if np.any(order != np.arange(len(order))):
@@ -113,7 +114,7 @@ class SurfaceLocaliser(Params):
         self._joints = np.array([int(self.surface_.joint[s]) for s in self._starts])
         angle = 2 * np.pi * np.arange(self.generators) / self.generators
         self._ring = np.column_stack([np.cos(angle), np.sin(angle)])
-        self._pose = None
+        self._pose: np.ndarray | None = None
         self.start()
         return self
 
@@ -240,26 +241,26 @@ class SurfaceLocaliser(Params):
         k, s = self.candidate_, self.surface_
         rotation, _, linear, angular = self._frames[int(s.joint[k])]
         p0, n0 = s.points[k], s.normals[k]
-        t1 = np.cross(n0, [1.0, 0.0, 0.0] if abs(n0[0]) < 0.9 else [0.0, 1.0, 0.0])
+        t1 = np.array([0.0, n0[2], -n0[1]]) if abs(n0[0]) < 0.9 else np.array([-n0[2], 0.0, n0[0]])  # n0 x e_x|e_y
         t1 /= np.linalg.norm(t1)
-        plane = np.column_stack([t1, np.cross(n0, t1)])  # (3, 2), joint frame
-        grid, step = self._grid()
+        t2 = np.array([n0[1] * t1[2] - n0[2] * t1[1], n0[2] * t1[0] - n0[0] * t1[2], n0[0] * t1[1] - n0[1] * t1[0]])
+        plane = np.column_stack([t1, t2])  # (3, 2), joint frame
+        if self._grid_cache is None:
+            self._grid_cache = self._grid()
+        grid, step, side, inside = self._grid_cache
         explained, directions = self._explained((p0 + grid @ plane.T) @ rotation.T, linear, angular, rotation @ n0)
+        explained[~inside] = -np.inf
         g = int(np.argmax(explained))
         if not np.isfinite(explained[g]):
             return p0.copy()
         offset = grid[g].copy()
-        for axis in range(2):  # the parabola through the best grid point and its neighbours along each axis
-            shift = np.zeros(2)
-            shift[axis] = step
-            around = [int(np.flatnonzero(np.all(np.abs(grid - (offset + sign * shift)) < step / 4, axis=1))[0])
-                      if np.any(np.all(np.abs(grid - (offset + sign * shift)) < step / 4, axis=1)) else -1
-                      for sign in (-1, 1)]
-            if min(around) < 0 or not np.all(np.isfinite(explained[around])):
+        row, column = divmod(g, side)
+        for axis, (at, stride) in enumerate(((row, side), (column, 1))):  # a parabola per axis through the best
+            if not 0 < at < side - 1:
                 continue
-            low, mid, high = explained[around[0]], explained[g], explained[around[1]]
+            low, mid, high = explained[g - stride], explained[g], explained[g + stride]
             curvature = low - 2 * mid + high
-            if curvature < 0:
+            if np.isfinite(low) and np.isfinite(high) and curvature < 0:
                 offset[axis] += 0.5 * step * (low - high) / curvature
         c = p0 + plane @ offset
         _, direction = self._explained((rotation @ c)[None], linear, angular, rotation @ n0)
@@ -273,34 +274,25 @@ class SurfaceLocaliser(Params):
             return c
         return points[int(np.argmin(np.where(entry, along, np.inf)))].copy()
 
-    def _grid(self) -> tuple[np.ndarray, float]:
-        """Offsets (G, 2) on a tangent plane, ``spacing / 2.5`` apart within ``radius``, m; and that step."""
+    def _grid(self) -> tuple[np.ndarray, float, int, np.ndarray]:
+        """A square grid of tangent-plane offsets (G, 2), ``spacing / 2.5`` apart, row-major, m; the step, the
+        side, and which offsets lie within ``radius``."""
         step = self._fine_spacing
         m = int(self.radius / step)
         u, v = np.meshgrid(np.arange(-m, m + 1) * step, np.arange(-m, m + 1) * step, indexing="ij")
         grid = np.column_stack([u.ravel(), v.ravel()])
-        return grid[np.linalg.norm(grid, axis=1) <= self.radius + 1e-12], step
+        return grid, step, 2 * m + 1, np.linalg.norm(grid, axis=1) <= self.radius + 1e-12
 
     def _explained(self, offsets: np.ndarray, linear: np.ndarray, angular: np.ndarray,
                    inward: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Per point (offsets (P, 3) from the joint, base frame): the scatter one force direction explains, and d.
+        """Per point (offsets (P, 3) from the joint, base frame): the scatter one force direction explains, and d
+        (`observers._cone.plane_search`; -inf where the direction would pull)."""
+        from contactbench.observers._cone import plane_search
 
-        Points whose best direction would pull (d . inward <= 0) explain -inf.
-        """
-        weight = 1.0 / self._sigma
-        M = (linear.T[None] - np.cross(offsets[:, None, :], angular.T[None])) * weight[None, :, None]  # (P, n, 3)
-        A = np.einsum("pni,nm,pmj->pij", M, self._scatter, M)
-        B = np.einsum("pni,pnj->pij", M, M)
-        B = B + 1e-12 * np.trace(B, axis1=1, axis2=2)[:, None, None] * np.eye(3)
-        try:
-            L = np.linalg.inv(np.linalg.cholesky(B))
-        except np.linalg.LinAlgError:
-            return np.full(len(offsets), -np.inf), np.full((len(offsets), 3), np.nan)
-        values, vectors = np.linalg.eigh(L @ A @ np.transpose(L, (0, 2, 1)))
-        d = np.einsum("pji,pj->pi", L, vectors[:, :, -1])
-        d /= np.linalg.norm(d, axis=1, keepdims=True)
-        d *= np.where(np.einsum("pni,pi,n->p", M, d, self._sum) < 0, -1.0, 1.0)[:, None]
-        return np.where(d @ inward > 0, values[:, -1], -np.inf), d
+        explained, directions = np.empty(len(offsets)), np.empty((len(offsets), 3))
+        plane_search(np.ascontiguousarray(linear), np.ascontiguousarray(angular), 1.0 / self._sigma, self._scatter,
+                     self._sum, np.ascontiguousarray(offsets), np.ascontiguousarray(inward), explained, directions)
+        return explained, directions
 
     def _fine_points(self, body: int) -> tuple[np.ndarray, np.ndarray]:
         """A body's surface at ``spacing / 2.5`` (joint frame): points and inward normals."""

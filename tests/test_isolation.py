@@ -123,6 +123,14 @@ def test_an_isolating_checkpoint_keeps_its_link_network(real_trials, tmp_path):
     isolation = summary["isolation"]["pooled"]
     d3_touches = len(label_runs(real_trials["d3"].contact.astype(np.int8), value=1))
     assert isolation["isolation_unseen_touches"] == d3_touches > 0
+    # a head that names nothing in a recording is scored there too: its touches count as not named
+    from contactbench.data.detector import Decisions
+
+    n = real_trials["b8"].n_samples
+    silent = Decisions(contact=np.zeros(n, bool), gesture=np.full(n, -1), score=np.zeros(n), link=np.full(n, -1))
+    missed = score_recording(real_trials["b8"], silent, nameable=(5, 6, 7)).isolation
+    assert missed.events_missed.sum() == len(label_runs(real_trials["b8"].contact.astype(np.int8), value=1))
+    assert score_recording(real_trials["b8"], silent).isolation is None  # no head: nothing to score
     b8 = real_trials["b8"]
     decisions = restored.process(b8)
     alone = isolation_metrics(b8.contact, touched_bodies(b8)[0], decisions.contact, decisions.link, hand=8)
