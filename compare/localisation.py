@@ -6,6 +6,11 @@ truth: the contact point the plant applied the force at (``meta.extra["touches"]
 in the touched body's joint frame) and the true net force's direction at that sample (base
 frame). A point error is scored only where the named body rides on the true body's joint (the
 same frame); touches without a named body or without a stated point are left out.
+
+A detector that can name only the bodies its training side touched (a learned link head's
+``link_classes_``) is scored on those apart: `nameable_bodies` states them, and
+the report gives its accuracy on the bodies it could name beside the number of
+touches on bodies it never saw.
 """
 
 from __future__ import annotations
@@ -63,3 +68,9 @@ def localisation_errors(recording, decisions, *, n_joints: int | None = None) ->
         if touch is not None and min(int(decisions.link[k]), n) == min(body, n):
             out.point_cm.append(100.0 * float(np.linalg.norm(point[k] - np.asarray(touch["point"]))))
     return out
+
+
+def nameable_bodies(detector) -> tuple[int, ...] | None:
+    """The bodies a fitted detector can name at all: a learned link head's training bodies, or None (any)."""
+    classes = getattr(detector, "link_classes_", None)
+    return None if classes is None else tuple(int(c) for c in classes)

@@ -33,6 +33,7 @@ from contactbench.compare.rendering import (
 from contactbench.compare.statistics import INTERVALS, comparison_sentence, paired_answer
 from contactbench.compare.summary import (
     DEGENERATE_FAR,
+    isolation_figures,
     localisation_figures,
     oracle_bound,
     summarise,
@@ -290,9 +291,11 @@ def write_report(out: Path, results, config, code: str | None = None) -> None:
         ("Compute cost",
          "| detector | fit s | real-time factor | update CPU median us | update CPU p99 us | update wall median us "
          "| update wall p99 us |\n|---|---|---|---|---|---|---|\n" + cost, COST_NOTE),
-        ("Where on the body: contact point and force direction", localisation_markdown(results),
-         "Per touch, the last decision inside it against the simulator's truth; points only where the named body "
-         "rides on the true body's joint."),
+        ("Where on the body: touched body, contact point and force direction", localisation_markdown(results),
+         "Body: one named body per touch (the majority of its decisions); a learned link head can name only the "
+         "bodies its training side touched, scored apart. Point and direction: per simulated touch, the last "
+         "decision inside it against the simulator's truth; points only where the named body rides on the true "
+         "body's joint."),
         ("Settings", settings_markdown(results, config, code), ""),
     ]
     markdown = [f"# contactbench report: {escape_md(config.protocol)}", "", intro, ""]
@@ -415,12 +418,25 @@ def _html(config, intro, sections, figures) -> str:
 
 
 def localisation_markdown(results) -> str:
-    """Contact-point and force-direction errors per detector that localises (simulated test touches only)."""
-    lines = [f"| {escape_md(name)} | {format_value(row['point_error_median_cm'])} | "
-             f"{format_value(row['point_error_p90_cm'])} | {row['point_error_touches']} | "
-             f"{format_value(row['direction_error_median_deg'])} | {format_value(row['direction_error_p90_deg'])} | "
-             f"{row['direction_error_touches']} |" for name, row in localisation_figures(results).items()]
-    if not lines:
-        return ""
-    return ("| detector | point median cm | point p90 cm | touches | direction median deg | direction p90 deg | "
-            "touches |\n|---|---|---|---|---|---|---|\n" + "\n".join(lines))
+    """The localisation section: body per touch per detector that isolates, and point and direction errors per
+    detector that localises (simulated touches only).
+
+    "On bodies it could name" leaves out the touches on bodies the detector never saw in training (counted in
+    the next column; 0 for the model-based localisers, which can name every body).
+    """
+    body_lines = [f"| {escape_md(name)} | {int(counts.confusion.sum())} | {format_value(counts.acc)} | "
+                  f"{format_value(counts.seen_acc)} | {counts.unseen_touches} | {int(counts.events_missed.sum())} |"
+                  for name, counts in isolation_figures(results).items()]
+    error_lines = [f"| {escape_md(name)} | {format_value(row['point_error_median_cm'])} | "
+                   f"{format_value(row['point_error_p90_cm'])} | {row['point_error_touches']} | "
+                   f"{format_value(row['direction_error_median_deg'])} | "
+                   f"{format_value(row['direction_error_p90_deg'])} | {row['direction_error_touches']} |"
+                   for name, row in localisation_figures(results).items()]
+    parts = []
+    if body_lines:
+        parts.append("| detector | touches named | body % | on bodies it could name % | touches on bodies never "
+                     "trained on | touches not named |\n|---|---|---|---|---|---|\n" + "\n".join(body_lines))
+    if error_lines:
+        parts.append("| detector | point median cm | point p90 cm | touches | direction median deg | direction p90 deg "
+                     "| touches |\n|---|---|---|---|---|---|---|\n" + "\n".join(error_lines))
+    return "\n\n".join(parts)

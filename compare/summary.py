@@ -235,6 +235,18 @@ def localisation_figures(results: Sequence[JobResult]) -> dict[str, dict[str, An
     return out
 
 
+def isolation_figures(results: Sequence[JobResult]) -> dict[str, IsolationCounts]:
+    """Pooled isolation counts (body per touch) per detector that isolates, over every test recording that names
+    touched bodies (real trials and the simulator); detectors in first-seen order."""
+    out = {}
+    for name in dict.fromkeys(r.detector for r in results):
+        isolated = [rec.isolation for job in results if job.detector == name for rec in job.recordings
+                    if rec.isolation is not None]
+        if isolated:
+            out[name] = pool(isolated)
+    return out
+
+
 def training_mean(points: Sequence[dict[str, Any]], key: str) -> float:
     """The mean of a figure over a detector's training-side operating points (one per fold and seed)."""
     return float(np.mean([p[key] for p in points]))
