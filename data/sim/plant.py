@@ -45,6 +45,7 @@ import numpy as np
 
 from contactbench.data.recording import Recording
 from contactbench.data.robots import RobotSpec
+from contactbench.data.sim import kernels
 from contactbench.data.sim.scenarios import Scenario, desired_trajectory
 from contactbench.data.sim.sensors import PlantTrace, record
 from contactbench.data.sim.touches import DIRECTIONS, Touch, force_profile
@@ -189,90 +190,126 @@ def simulate(scenario: Scenario, robot: RobotSpec, nominal, plant, config: Simul
     model_n = nominal.model
     drive = plant.model.copy()  # link plus rotor: what the motor torque accelerates
     drive.armature = rotor
-    nominal_data, plant_data, drive_data = nominal.create_data(), plant.create_data(), drive.createData()
-    rnea, gravity, aba = pin.rnea, pin.computeGeneralizedGravity, pin.aba
-    friction = plant.friction_torque
+    nominal_data, drive_data = nominal.create_data(), drive.createData()
     alpha = 1.0 - math.exp(-2 * math.pi * config.tau_ext_cutoff * T)
     moving = desired.moving
 
     q = scenario.q_home.astype(np.float64).copy()
-    dq = np.zeros(joints)
     # start in equilibrium: the impedance spring holds the plant's gravity error
     q = q + (plant.gravity(q) - nominal.gravity(q)) / Kp
-    tau_ext_filtered = plant.gravity(q) - nominal.gravity(q)
+    friction = plant.friction_arrays
+    viscous = bool(np.any(friction[4]))
 
-    rec_q, rec_dq, rec_tau = np.empty((n, joints)), np.empty((n, joints)), np.empty((n, joints))
-    rec_taud, rec_ext = np.empty((n, joints)), np.empty((n, joints))
-    true_ext, true_force, true_link = np.zeros((n, joints)), np.zeros((n, 3)), np.zeros(n, np.int16)
-    touch_state: dict[int, dict[str, Any]] = {}
-    zero = np.zeros(joints)
+    # the loop's state and constants, its inputs and outputs, in the compiled kernels' layout
+    state = np.zeros((len(kernels.STATE_ROWS), joints))
+    state[kernels.Q] = q
+    state[kernels.TAU_EXT] = plant.gravity(q) - nominal.gravity(q)
+    state[[kernels.KP, kernels.KD, kernels.ROTOR]] = Kp, Kd, rotor
+    state[kernels.P1:kernels.VISCOUS + 1] = friction
+    series = np.stack([q_noise, dq_noise, q_d, dq_d, ddq_d, model_error, tau_noise, offset])
+    outputs = np.empty((len(kernels.OUTPUTS), n, joints))
+    loads = _TouchLoads(scenario.touches, profiles, plant, state, n)
+    # the touches active at each step (indices into scenario.touches), None where none is
+    touching: list[tuple[int, ...] | None] = [None] * n
+    for i, (lo, hi) in enumerate(spans):
+        for k in range(lo, hi):
+            touching[k] = (touching[k] or ()) + (i,)
+    q, dq, q_m, dq_m, tau_in = (state[row] for row in (kernels.Q, kernels.DQ, kernels.QM, kernels.DQM,
+                                                        kernels.TAU_IN))
+    rnea, gravity, aba = pin.rnea, pin.computeGeneralizedGravity, pin.aba
+    sense, command, advance = kernels.sense, kernels.command, kernels.advance
 
-    for k in range(n):
-        q_m = q + q_noise[k]
-        dq_m = dq + dq_noise[k]
+    sense(0, state, series)
+    for k, (active_touches, dq_d_k, ddq_d_k) in enumerate(zip(touching, dq_d, ddq_d)):
         # Franka torque interface: the user law excludes gravity; the robot adds its nominal gravity
-        g_nom = gravity(model_n, nominal_data, q_m).copy()
-        tau_user = Kp * (q_d[k] - q_m) + Kd * (dq_d[k] - dq_m)
-        if moving:
-            tau_user += rnea(model_n, nominal_data, q_m, dq_d[k], ddq_d[k]) - g_nom
-        tau_motor = tau_user + g_nom
+        g_nom = gravity(model_n, nominal_data, q_m)
+        feed_forward = rnea(model_n, nominal_data, q_m, dq_d_k, ddq_d_k) if moving else g_nom
+        model_torque = rnea(model_n, nominal_data, q_m, dq_m, ddq_d_k)
+        if active_touches:
+            loads(k, active_touches)
+        command(k, state, series, g_nom, feed_forward, moving, viscous)
+        ddq = aba(drive, drive_data, q, dq, tau_in)
+        advance(k, state, series, outputs, ddq, model_torque, T, alpha)
 
-        ext = zero
-        for i, touch in enumerate(scenario.touches):
-            lo, hi = spans[i]
-            if lo <= k < hi:
-                ext_i, force_i = _touch_torque(touch, i, profiles[i][k], q, dq, plant, plant_data, touch_state)
-                ext = ext + ext_i
-                true_force[k] += force_i
-                true_link[k] = touch.site.link
-        true_ext[k] = ext
-
-        ddq = aba(drive, drive_data, q, dq, tau_motor + model_error[k] - friction(dq) + ext)
-        tau_J = tau_motor - rotor * ddq  # what reaches the link, measured by the joint torque sensor
-        tau_J_meas = tau_J + tau_noise[k] + offset[k]
-        model_torque = rnea(model_n, nominal_data, q_m, dq_m, ddq_d[k])
-        tau_ext_filtered = tau_ext_filtered + alpha * (tau_J_meas - model_torque - tau_ext_filtered)
-
-        rec_q[k] = q_m
-        rec_dq[k] = dq_m
-        rec_tau[k] = tau_J_meas
-        rec_taud[k] = tau_user
-        rec_ext[k] = tau_ext_filtered
-        dq = dq + ddq * T
-        q = q + dq * T
-
-    trace = PlantTrace(t=t, desired=desired, q=rec_q, dq=rec_dq, tau_J=rec_tau, tau_J_d=rec_taud, tau_ext=rec_ext,
-                       applied=applied, true_ext=true_ext, true_link=true_link, true_force=true_force,
-                       touch_points={i: entry["points"][0] for i, entry in touch_state.items()})
+    trace = PlantTrace(t=t, desired=desired, q=outputs[kernels.OUT_Q], dq=outputs[kernels.OUT_DQ],
+                       tau_J=outputs[kernels.OUT_TAU_J], tau_J_d=outputs[kernels.OUT_TAU_J_D],
+                       tau_ext=outputs[kernels.OUT_TAU_EXT], applied=applied,
+                       true_ext=outputs[kernels.OUT_TRUE_EXT], true_link=loads.true_link, true_force=loads.true_force,
+                       touch_points={i: contact.points[0] for i, contact in loads.contacts.items()})
     return record(scenario, trace, config, rng)
 
 
-def _touch_torque(touch: Touch, index: int, magnitude: float, q, dq, plant, data, state):
-    """External joint torque and net force of one touch (plant kinematics, De Luca sign)."""
-    site = touch.site
-    if index not in state:
-        state[index] = _contact_points(touch, q, plant, data)
-    entry = state[index]
-    direction = entry["direction"]
-    positions, jacobians = plant.point_jacobians(q, site.joint, entry["points"], data)
-    if touch.gesture != "G":
-        force = magnitude * direction
-        return jacobians[0].T @ force, force
-    p = touch.params
-    grip = magnitude / p["level"]
-    side = entry["squeeze_axis"]  # points to the human, across the link axis
-    squeeze = magnitude * side  # presses the near side in, the far side back: no net force
-    # the wrapped hand twists about the link axis: a couple of tangential forces at the two sides
-    # (moment 2 r f along the axis, no net force), so a grab loads the joint along that axis
-    tangent = entry["twist_axis"]
-    couple = grip * p["twist"] / (2.0 * touch.site.radius) * tangent
-    # the holding hand: a net pull, part of its own weight, and a spring-damper about where the
-    # grab began (the arm's impedance), all fading with the grip
-    velocity = jacobians[2] @ dq
-    net = grip * (p["net"] * direction - p["hand_load"] * np.array([0.0, 0.0, 1.0])
-                  - p["stiffness"] * (positions[2] - entry["rest"]) - p["damping"] * velocity)
-    torque = jacobians[0].T @ (couple - squeeze) + jacobians[1].T @ (squeeze - couple) + jacobians[2].T @ net
-    return torque, net
+@dataclass
+class _Contact:
+    """A touch's contact, fixed at first contact: its points in the body frame (m) and the loads' axes."""
+
+    joint: int  # Pinocchio joint id of the touched body
+    points: np.ndarray  # (k, 3): the contact point; a grab's far point and the hand's anchor follow
+    axes: np.ndarray  # (4, 3): the pull's direction, and a grab's squeeze and twist axes and anchor (world, m)
+    params: np.ndarray  # a grab's `kernels.grab_load` parameters
+    positions: np.ndarray  # (k, 3) scratch: the points in the world frame
+    jacobians: np.ndarray  # (k, 3, n) scratch: their linear Jacobians
+    scratch: np.ndarray  # (7, n) scratch of the load kernels
+    grab: bool
+    anchor_jacobian: np.ndarray  # (3, n): a grab's hand anchor's row of ``jacobians`` (a view)
+
+
+class _TouchLoads:
+    """The touches' loads on the plant, step by step (plant kinematics, De Luca sign).
+
+    Calling it with a step and the touches active at that step adds their joint torques to
+    the state's external torque row (`kernels.EXT`) and records the true net force and
+    touched link of the step; each touch's contact is fixed at its first active step.
+    """
+
+    def __init__(self, touches: list[Touch], profiles: list[np.ndarray], plant, state: np.ndarray, n: int):
+        import pinocchio as pin
+
+        self.touches, self.profiles, self.plant, self.state = touches, profiles, plant, state
+        self.data = plant.create_data()
+        self.contacts: dict[int, _Contact] = {}
+        self.true_force, self.true_link = np.zeros((n, 3)), np.zeros(n, np.int16)
+        self._joint_jacobians, self._joint_jacobian = pin.computeJointJacobians, pin.getJointJacobian
+        self._frame = pin.LOCAL_WORLD_ALIGNED
+        self._q, self._dq = state[kernels.Q], state[kernels.DQ]
+
+    def __call__(self, k: int, active: tuple[int, ...]) -> None:
+        model, data, q = self.plant.model, self.data, self._q
+        self._joint_jacobians(model, data, q)
+        for i in active:
+            touch = self.touches[i]
+            contact = self.contacts.get(i)
+            if contact is None:
+                contact = self.contacts[i] = _contact(touch, q, self.plant, data)
+            placement = data.oMi[contact.joint]
+            J = self._joint_jacobian(model, data, contact.joint, self._frame)
+            kernels.point_jacobians(contact.points @ placement.rotation.T, placement.translation, J,
+                                    contact.positions, contact.jacobians)
+            if contact.grab:
+                velocity = contact.anchor_jacobian @ self._dq
+                kernels.grab_load(self.profiles[i][k], contact.axes, contact.params, contact.positions,
+                                  contact.jacobians, velocity, self.state, self.true_force[k], contact.scratch)
+            else:
+                kernels.push_load(self.profiles[i][k], contact.axes[0], contact.jacobians, self.state,
+                                  self.true_force[k], contact.scratch)
+            self.true_link[k] = touch.site.link
+
+
+def _contact(touch: Touch, q, plant, data) -> _Contact:
+    """A touch's `_Contact` from its `_contact_points`."""
+    entry = _contact_points(touch, q, plant, data)
+    points = entry["points"]
+    axes = np.zeros((4, 3))
+    axes[0] = entry["direction"]
+    params = np.zeros(7)
+    if touch.gesture == "G":
+        axes[1:] = entry["squeeze_axis"], entry["twist_axis"], entry["rest"]
+        p = touch.params
+        params[:] = p["level"], p["twist"], touch.site.radius, p["net"], p["hand_load"], p["stiffness"], p["damping"]
+    jacobians = np.empty((len(points), 3, plant.n_joints))
+    return _Contact(joint=plant.joint_id(touch.site.joint), points=points, axes=axes, params=params,
+                    positions=np.empty(points.shape), jacobians=jacobians, scratch=np.empty((7, plant.n_joints)),
+                    grab=touch.gesture == "G", anchor_jacobian=jacobians[-1])
 
 
 def _contact_points(touch: Touch, q, plant, data) -> dict[str, Any]:
