@@ -250,3 +250,87 @@ def test_touches_while_the_arm_moves(style):
     speeds = [np.abs(rec.dq_d[s:e]).max() for s, e in rec.contact_events()]
     assert sum(v > 0.05 for v in speeds) >= (4 if style == "continuous" else 1)  # touched during motion
     assert np.abs(rec.q - rec.q_d).max() < 0.1  # the impedance controller tracks the motion
+
+
+class NumpyPlantSteps:
+    """The plant loop's steps in plain numpy (the formulation before the loop was compiled)."""
+
+    def __init__(self, kernels):
+        self.k = kernels
+
+    def sense(self, k, state, series):
+        K = self.k
+        state[K.QM] = state[K.Q] + series[K.Q_NOISE, k]
+        state[K.DQM] = state[K.DQ] + series[K.DQ_NOISE, k]
+
+    def command(self, k, state, series, g, feed_forward, moving, viscous):
+        K = self.k
+        tau_user = state[K.KP] * (series[K.Q_D, k] - state[K.QM]) + state[K.KD] * (series[K.DQ_D, k] - state[K.DQM])
+        if moving:
+            tau_user = tau_user + (feed_forward - g)
+        tau_motor = tau_user + g
+        dq = state[K.DQ]
+        friction = state[K.P1] / (1.0 + np.exp(-state[K.P2] * (dq + state[K.P3]))) - state[K.OFFSET]
+        if viscous:
+            friction = friction + state[K.VISCOUS] * dq
+        state[K.TAU_USER], state[K.TAU_MOTOR] = tau_user, tau_motor
+        state[K.TAU_IN] = tau_motor + series[K.MODEL_ERROR, k] - friction + state[K.EXT]
+
+    def advance(self, k, state, series, outputs, ddq, model_torque, dt, alpha):
+        K = self.k
+        measured = state[K.TAU_MOTOR] - state[K.ROTOR] * ddq + series[K.TAU_NOISE, k] + series[K.TAU_OFFSET, k]
+        state[K.TAU_EXT] = state[K.TAU_EXT] + alpha * (measured - model_torque - state[K.TAU_EXT])
+        outputs[:, k] = state[K.QM], state[K.DQM], measured, state[K.TAU_USER], state[K.TAU_EXT], state[K.EXT]
+        state[K.DQ] = state[K.DQ] + ddq * dt
+        state[K.Q] = state[K.Q] + state[K.DQ] * dt
+        state[K.EXT] = 0.0
+        if k + 1 < series.shape[1]:
+            self.sense(k + 1, state, series)
+
+    def point_jacobians(self, rotated, translation, J, positions, jacobians):
+        positions[:] = rotated + translation
+        r, angular = positions - translation, J[3:]
+        cross = np.stack([r[:, 1, None] * angular[2] - r[:, 2, None] * angular[1],
+                          r[:, 2, None] * angular[0] - r[:, 0, None] * angular[2],
+                          r[:, 0, None] * angular[1] - r[:, 1, None] * angular[0]], axis=1)
+        jacobians[:] = J[None, :3] - cross
+
+    def push_load(self, magnitude, direction, jacobians, state, force, scratch):
+        f = magnitude * direction
+        state[self.k.EXT] = state[self.k.EXT] + jacobians[0].T @ f
+        force += f
+
+    def grab_load(self, magnitude, axes, params, positions, jacobians, velocity, state, force, scratch):
+        level, twist, radius, pull, hand_load, stiffness, damping = params
+        grip = magnitude / level
+        squeeze, couple = magnitude * axes[1], grip * twist / (2.0 * radius) * axes[2]
+        net = grip * (pull * axes[0] - hand_load * np.array([0.0, 0.0, 1.0]) - stiffness * (positions[2] - axes[3])
+                      - damping * velocity)
+        torque = jacobians[0].T @ (couple - squeeze) + jacobians[1].T @ (squeeze - couple) + jacobians[2].T @ net
+        state[self.k.EXT] = state[self.k.EXT] + torque
+        force += net
+
+
+def test_compiled_plant_loop_matches_its_numpy_formulation(monkeypatch):
+    """Pushes, taps and grabs while the arm moves, through the compiled kernels and through plain numpy."""
+    from contactbench.data.sim import kernels
+    from contactbench.data.sim.builtin import _models
+
+    spec = DatasetSpec(poses=("1",), gestures=("ST", "P", "G"), touches_per_recording=2, recordings_per_gesture=1,
+                       moving_recordings_per_gesture=1, free_motion_recordings=0)
+    jobs = [j for j in spec.jobs() if j["kind"] == "moving"]
+    models = _models(spec)
+    compiled = [simulate_job(spec, job, models) for job in jobs]
+    steps = NumpyPlantSteps(kernels)
+    for name in ("sense", "command", "advance", "point_jacobians", "push_load", "grab_load"):
+        monkeypatch.setattr(kernels, name, getattr(steps, name))
+    reference = [simulate_job(spec, job, models) for job in jobs]
+    for a, b in zip(compiled, reference):
+        assert a.truth.link.any() and np.array_equal(a.contact, b.contact) and np.array_equal(a.t, b.t)
+        assert np.array_equal(a.truth.link, b.truth.link)
+        # bit for bit where numpy's exp and small matrix-vector products sum as a plain loop does (AVX2 machines);
+        # a SIMD exp (AVX-512) may differ in the last bit, which the stable closed loop keeps at that level
+        for field in ("q", "dq", "tau_J", "tau_J_d", "tau_ext"):
+            np.testing.assert_allclose(getattr(a, field), getattr(b, field), rtol=1e-12, atol=1e-12, err_msg=field)
+        for field in ("tau_ext", "force"):
+            np.testing.assert_allclose(getattr(a.truth, field), getattr(b.truth, field), rtol=1e-12, atol=1e-12)

@@ -3,6 +3,7 @@
 ``touches``    where and how a human touches (sites, sides, gesture force profiles)
 ``scenarios``  what a recording holds (a held pose or moves, and the touches on it)
 ``plant``      the 1 kHz Pinocchio plant under joint impedance, with its model errors
+``kernels``    the plant loop's compiled arithmetic between its Pinocchio calls
 ``sensors``    the logger: stale, dropped and jittered samples, glove labels
 ``builtin``    the built-in dataset every command falls back to
 """

@@ -5,10 +5,13 @@ inverse dynamics, the drive's forward dynamics, the touched body's Jacobian) in 
 and hands everything between them to these kernels, which read and write one state
 array (rows `STATE_ROWS`), the recording's per-step inputs (`SERIES`) and its per-step
 outputs (`OUTPUTS`). They repeat the operations of the plain numpy loop in its order,
-one element at a time and without fused multiply-adds, so the recordings stay bit for
-bit those of that loop; the two small matrix products whose BLAS summation order a
-plain loop does not repeat (a touch's contact points rotated into the world frame, a
-grab's point velocity) stay numpy's, in the caller.
+one element at a time and without fused multiply-adds; the two small matrix products
+whose BLAS summation order a plain loop does not repeat (a touch's contact points
+rotated into the world frame, a grab's point velocity) stay numpy's, in the caller. So
+the recordings are bit for bit those of the numpy loop where numpy's float64 exp is the
+C library's and its (n, 3) matrix times vector sums in index order, as on an AVX2 x86-64
+(checked on an AMD EPYC); where numpy runs its own AVX-512 exp they may differ in the
+last bit (tests/test_simulate.py checks the loop against its numpy formulation).
 """
 
 from __future__ import annotations

@@ -2,7 +2,8 @@
 
 The plant is a Pinocchio model of a robot of the table (the Panda by default:
 example-robot-data URDF, fingers locked, hand on) integrated at 1 kHz under a joint
-impedance controller. It is deliberately *not*
+impedance controller; the loop's arithmetic between its Pinocchio calls runs in compiled
+kernels (`contactbench.data.sim.kernels`). It is deliberately *not*
 the detectors' model (docs/observers.md §5):
 
 - perturbed inertial parameters (per link mass, CoM, inertia) and Gaz friction
@@ -45,7 +46,6 @@ import numpy as np
 
 from contactbench.data.recording import Recording
 from contactbench.data.robots import RobotSpec
-from contactbench.data.sim import kernels
 from contactbench.data.sim.scenarios import Scenario, desired_trajectory
 from contactbench.data.sim.sensors import PlantTrace, record
 from contactbench.data.sim.touches import DIRECTIONS, Touch, force_profile
@@ -159,6 +159,8 @@ def simulate(scenario: Scenario, robot: RobotSpec, nominal, plant, config: Simul
     """
     import pinocchio as pin
 
+    from contactbench.data.sim import kernels
+
     T = 1.0 / config.fs_sim
     n = int(round(scenario.duration * config.fs_sim))
     t = np.arange(n) * T
@@ -246,7 +248,7 @@ class _Contact:
     joint: int  # Pinocchio joint id of the touched body
     points: np.ndarray  # (k, 3): the contact point; a grab's far point and the hand's anchor follow
     axes: np.ndarray  # (4, 3): the pull's direction, and a grab's squeeze and twist axes and anchor (world, m)
-    params: np.ndarray  # a grab's `kernels.grab_load` parameters
+    params: np.ndarray  # a grab's `contactbench.data.sim.kernels.grab_load` parameters
     positions: np.ndarray  # (k, 3) scratch: the points in the world frame
     jacobians: np.ndarray  # (k, 3, n) scratch: their linear Jacobians
     scratch: np.ndarray  # (7, n) scratch of the load kernels
@@ -258,13 +260,16 @@ class _TouchLoads:
     """The touches' loads on the plant, step by step (plant kinematics, De Luca sign).
 
     Calling it with a step and the touches active at that step adds their joint torques to
-    the state's external torque row (`kernels.EXT`) and records the true net force and
+    the state's external torque row (`contactbench.data.sim.kernels.EXT`) and records the true net force and
     touched link of the step; each touch's contact is fixed at its first active step.
     """
 
     def __init__(self, touches: list[Touch], profiles: list[np.ndarray], plant, state: np.ndarray, n: int):
         import pinocchio as pin
 
+        from contactbench.data.sim import kernels
+
+        self.kernels = kernels
         self.touches, self.profiles, self.plant, self.state = touches, profiles, plant, state
         self.data = plant.create_data()
         self.contacts: dict[int, _Contact] = {}
@@ -274,7 +279,7 @@ class _TouchLoads:
         self._q, self._dq = state[kernels.Q], state[kernels.DQ]
 
     def __call__(self, k: int, active: tuple[int, ...]) -> None:
-        model, data, q = self.plant.model, self.data, self._q
+        model, data, q, kernels = self.plant.model, self.data, self._q, self.kernels
         self._joint_jacobians(model, data, q)
         for i in active:
             touch = self.touches[i]
