@@ -334,3 +334,16 @@ def test_compiled_plant_loop_matches_its_numpy_formulation(monkeypatch):
             np.testing.assert_allclose(getattr(a, field), getattr(b, field), rtol=1e-12, atol=1e-12, err_msg=field)
         for field in ("tau_ext", "force"):
             np.testing.assert_allclose(getattr(a.truth, field), getattr(b.truth, field), rtol=1e-12, atol=1e-12)
+
+
+def test_model_error_low_pass_is_scipys_lfilter_bit_for_bit():
+    from scipy.signal import lfilter
+
+    from contactbench.data.sim.kernels import first_order_lowpass
+
+    x = np.random.default_rng(0).normal(size=(5000, 7))
+    x[:3, 1] = 0.0
+    for pole in (0.0, 0.5, np.exp(-2 * np.pi * 25.0 / 1000.0)):
+        out = np.empty_like(x)
+        first_order_lowpass(x, 1.0 - pole, pole, out)
+        assert out.tobytes() == lfilter([1.0 - pole], [1.0, -pole], x, axis=0).tobytes()

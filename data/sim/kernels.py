@@ -12,6 +12,7 @@ the recordings are bit for bit those of the numpy loop where numpy's float64 exp
 C library's and its (n, 3) matrix times vector sums in index order, as on an AVX2 x86-64
 (checked on an AMD EPYC); where numpy runs its own AVX-512 exp they may differ in the
 last bit (tests/test_simulate.py checks the loop against its numpy formulation).
+`first_order_lowpass` colours the plant's model error before the loop.
 """
 
 from __future__ import annotations
@@ -178,3 +179,20 @@ def grab_load(magnitude, axes, params, positions, jacobians, velocity, state, fo
         state[EXT, j] = state[EXT, j] + (t0[j] + t1[j] + t2[j])
     for b in range(3):
         force[b] += net[b]
+
+
+@njit(cache=True)
+def first_order_lowpass(x, gain, pole, out):
+    """y[k] = gain x[k] + pole y[k - 1] from rest along axis 0 of ``x`` (N, n), into ``out``.
+
+    The operations of scipy.signal.lfilter([gain], [1, -pole], x, axis=0) (transposed direct
+    form II: y = z + b0 x, then z = b1 x - a1 y with b1 = 0, a1 = -pole), so the result is its
+    bit for bit, without importing scipy.signal in every simulating process.
+    """
+    b1, a1 = 0.0, -pole
+    for i in range(x.shape[1]):
+        z = 0.0
+        for k in range(x.shape[0]):
+            y = z + gain * x[k, i]
+            z = x[k, i] * b1 - y * a1
+            out[k, i] = y

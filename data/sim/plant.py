@@ -128,11 +128,12 @@ class SimulationConfig:
 
 def _colored_noise(rng: np.random.Generator, n: int, joints: int, cutoff: float, fs: float) -> np.ndarray:
     """Unit-variance white noise through a first-order low-pass at ``cutoff`` Hz."""
-    from scipy.signal import lfilter
+    from contactbench.data.sim.kernels import first_order_lowpass
 
     a = math.exp(-2 * math.pi * cutoff / fs)
     white = rng.normal(size=(n, joints))
-    colored = lfilter([1.0 - a], [1.0, -a], white, axis=0)
+    colored = np.empty_like(white)
+    first_order_lowpass(white, 1.0 - a, a, colored)
     return colored / math.sqrt((1.0 - a) / (1.0 + a))
 
 
