@@ -227,7 +227,7 @@ def simulate(scenario: Scenario, robot: RobotSpec, nominal, plant, config: Simul
         # Franka torque interface: the user law excludes gravity; the robot adds its nominal gravity
         g_nom = gravity(model_n, nominal_data, q_m)
         feed_forward = rnea(model_n, nominal_data, q_m, dq_d_k, ddq_d_k) if moving else g_nom
-        model_torque = rnea(model_n, nominal_data, q_m, dq_m, ddq_d_k)
+        model_torque = rnea(model_n, nominal_data, q_m, dq_m, ddq_d_k)  # of tau_ext: measured signals only
         if active_touches:
             loads(k, active_touches)
         command(k, state, series, g_nom, feed_forward, moving, viscous)
@@ -289,10 +289,10 @@ class _TouchLoads:
                 contact = self.contacts[i] = _contact(touch, q, self.plant, data)
             placement = data.oMi[contact.joint]
             J = self._joint_jacobian(model, data, contact.joint, self._frame)
-            kernels.point_jacobians(contact.points @ placement.rotation.T, placement.translation, J,
+            kernels.point_jacobians(contact.points.dot(placement.rotation.T), placement.translation, J,
                                     contact.positions, contact.jacobians)
             if contact.grab:
-                velocity = contact.anchor_jacobian @ self._dq
+                velocity = contact.anchor_jacobian.dot(self._dq)  # ndarray.dot: the BLAS call of @, less overhead
                 kernels.grab_load(self.profiles[i][k], contact.axes, contact.params, contact.positions,
                                   contact.jacobians, velocity, self.state, self.true_force[k], contact.scratch)
             else:
