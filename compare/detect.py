@@ -76,30 +76,14 @@ def _atomic_table(frame, path: Path) -> Path:
     return path
 
 
-def _write_csv(frame, path: Path, rows: int = 2048) -> bool:
-    """The text of ``frame.to_csv(path, index=False)``, written ``rows`` rows at a time; False (nothing written)
-    for a frame this does not cover (NaN, text or other column types, names that need quoting).
+def _write_csv(frame, path: Path, rows: int = 4096) -> bool:
+    """The text of ``frame.to_csv(path, index=False)`` (`contactbench.data.csv_text`, compiled), written ``rows``
+    rows at a time; False (nothing written) for a frame it does not cover (text or other column types, names
+    that need quoting)."""
+    from contactbench.data.csv_text import write_csv
 
-    pandas formats float64 with numpy's shortest round-trip digits, the digits of Python's ``repr``
-    (tests/test_lab_workflow.py compares the files), which is several times faster per value.
-    """
-    from itertools import chain
-
-    import numpy as np
-
-    names = [str(name) for name in frame.columns]
-    arrays = [frame[name].to_numpy() for name in frame.columns]
-    if any(set(name) & set(',"\r\n') for name in names) or not all(
-        a.dtype.kind in "iub" or (a.dtype == np.float64 and not np.isnan(a).any()) for a in arrays
-    ):
-        return False
-    line = ",".join("%r" if a.dtype == np.float64 else "%s" for a in arrays) + "\n"
-    with open(path, "w", newline="") as stream:
-        stream.write(",".join(names) + "\n")
-        for lo in range(0, len(frame), rows):
-            columns = [a[lo : lo + rows].tolist() for a in arrays]
-            stream.write(line * len(columns[0]) % tuple(chain.from_iterable(zip(*columns))))
-    return True
+    return write_csv([str(name) for name in frame.columns], [frame[name].to_numpy() for name in frame.columns],
+                     path, rows=rows)
 
 
 def foxglove_layout(detectors: Iterable[str] | None = None, robot: str = DEFAULT_ROBOT) -> str:

@@ -148,12 +148,12 @@ def test_detection_tables_are_pandas_text(long_trial, decisions, tmp_path):
     frame = long_trial.to_pandas()
     table = decisions.to_pandas()
     frame = frame.join(table.rename(columns={c: f"momentum.{c}" for c in table.columns}))
-    frame["extremes"] = np.r_[5e-324, 1e16, -0.0, 1e-5, np.inf, np.zeros(len(frame) - 5)]
+    frame["extremes"] = np.r_[5e-324, 1e16, -0.0, 1e-5, np.inf, np.nan, np.zeros(len(frame) - 6)]
     assert _write_csv(frame, tmp_path / "ours.csv", rows=1000)
     frame.to_csv(tmp_path / "pandas.csv", index=False)
     assert (tmp_path / "ours.csv").read_bytes() == (tmp_path / "pandas.csv").read_bytes()
-    frame.loc[3, "extremes"] = np.nan  # pandas writes NaN as an empty field: left to pandas
-    assert not _write_csv(frame, tmp_path / "nan.csv")
+    frame["text"] = "x"  # a text column: left to pandas
+    assert not _write_csv(frame, tmp_path / "text.csv")
 
 
 @pytest.mark.parametrize("expected", [None, 100, 10**6])
