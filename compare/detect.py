@@ -15,6 +15,8 @@ import os
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
+import numpy as np
+
 from contactbench.compare.evaluate import conform_rate
 from contactbench.data.detector import Detector
 from contactbench.data.errors import ContactbenchError, OutputExistsError
@@ -57,33 +59,32 @@ def write_detections(
         stem = safe_name(recording.name)
         written.append(write_mcap(recording, out / f"{stem}.mcap", force=True, detections=decisions))
         if tables:
-            frame = recording.to_pandas()
+            columns = recording.table_columns()
             for name, result in decisions.items():
-                table = result.to_pandas()
-                frame = frame.join(table.rename(columns={c: f"{name}.{c}" for c in table.columns}))
-            written += [_atomic_table(frame, out / f"{stem}.parquet"), _atomic_table(frame, out / f"{stem}.csv")]
+                columns.update({f"{name}.{c}": values for c, values in result.table_columns().items()})
+            written += [_atomic_table(columns, out / f"{stem}.parquet"), _atomic_table(columns, out / f"{stem}.csv")]
     return written
 
 
-def _atomic_table(frame, path: Path) -> Path:
+def _atomic_table(columns: dict[str, np.ndarray], path: Path) -> Path:
+    """``pandas.DataFrame(columns)``'s ``to_parquet`` or ``to_csv`` (``index=False``) file, without the DataFrame:
+    the Parquet from Arrow arrays with the schema pandas gives, the CSV by `contactbench.data.csv_text`."""
     from contactbench.data.atomic import atomic_output
+    from contactbench.data.csv_text import write_csv
 
     with atomic_output(path, force=True) as tmp:
         if path.suffix == ".parquet":
-            frame.to_parquet(tmp, index=False)
-        elif not _write_csv(frame, tmp):
-            frame.to_csv(tmp, index=False)
+            import pandas as pd
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+
+            schema = pa.Schema.from_pandas(pd.DataFrame({k: v[:1] for k, v in columns.items()}), preserve_index=False)
+            pq.write_table(pa.Table.from_arrays([pa.array(v) for v in columns.values()], schema=schema), tmp)
+        elif not write_csv(list(columns), list(columns.values()), tmp):
+            import pandas as pd
+
+            pd.DataFrame(columns).to_csv(tmp, index=False)
     return path
-
-
-def _write_csv(frame, path: Path, rows: int = 4096) -> bool:
-    """The text of ``frame.to_csv(path, index=False)`` (`contactbench.data.csv_text`, compiled), written ``rows``
-    rows at a time; False (nothing written) for a frame it does not cover (text or other column types, names
-    that need quoting)."""
-    from contactbench.data.csv_text import write_csv
-
-    return write_csv([str(name) for name in frame.columns], [frame[name].to_numpy() for name in frame.columns],
-                     path, rows=rows)
 
 
 def foxglove_layout(detectors: Iterable[str] | None = None, robot: str = DEFAULT_ROBOT) -> str:

@@ -44,6 +44,7 @@ _U4 = np.uint64(4)
 _U5 = np.uint64(5)
 _U10 = np.uint64(10)
 _U100 = np.uint64(100)
+_U10000 = np.uint64(10000)
 
 
 @njit(cache=True)
@@ -150,6 +151,12 @@ def shortest(bits):
         output = vr + (_U1 if up else _U64_0)
     else:
         round_up = False
+        # digits go in blocks while the ends still differ: the same digits as one at a time, and round_up is
+        # the last digit removed either way
+        while vp // _U10000 > vm // _U10000:
+            round_up = vr % _U10000 >= np.uint64(5000)
+            vr, vp, vm = vr // _U10000, vp // _U10000, vm // _U10000
+            removed += 4
         if vp // _U100 > vm // _U100:
             round_up = vr % _U100 >= np.uint64(50)
             vr, vp, vm = vr // _U100, vp // _U100, vm // _U100
@@ -184,25 +191,30 @@ def _put_text(text, out, pos):
 
 @njit(cache=True)
 def _put_digits(value, n, dot_after, out, pos):
-    """The ``n`` decimal digits of ``value`` at ``out[pos:]``, a '.' after the first ``dot_after`` of them where
-    0 < dot_after < n; returns the position after them."""
-    end = pos + n + (1 if 0 < dot_after < n else 0)
-    where = end
-    for i in range(n - 1, -1, -1):
-        if i + 1 == dot_after and i + 1 < n:
-            where -= 1
-            out[where] = 46  # '.'
+    """The last ``n`` decimal digits of ``value`` (leading zeros where it has fewer) at ``out[pos:]``, a '.' after
+    the first ``dot_after`` of them where 0 < dot_after < n; returns the position after them."""
+    where = pos + n
+    while value >= _U100 and where - 2 >= pos:
+        pair = np.int64(value % _U100)
+        value = value // _U100
+        where -= 2
+        out[where], out[where + 1] = _PAIRS[2 * pair], _PAIRS[2 * pair + 1]
+    while where > pos:
         where -= 1
         out[where] = 48 + np.int64(value % _U10)
         value = value // _U10
-    return end
+    if 0 < dot_after < n:
+        for i in range(pos + n, pos + dot_after, -1):
+            out[i] = out[i - 1]
+        out[pos + dot_after] = 46  # '.'
+        return pos + n + 1
+    return pos + n
 
 
 @njit(cache=True)
 def _n_digits(value):
     n = 1
-    while value >= _U10:
-        value = value // _U10
+    while n < 20 and value >= _POW10[n]:
         n += 1
     return n
 
@@ -287,6 +299,8 @@ def _lines(values, kinds, out, quote_empty):
 
 
 _INF = np.frombuffer(b"inf", np.uint8).copy()
+_PAIRS = np.frombuffer("".join(f"{k:02d}" for k in range(100)).encode(), np.uint8).copy()
+_POW10 = np.array([10**k for k in range(20)], np.uint64)
 _ZERO = np.frombuffer(b"0.0", np.uint8).copy()
 _TRUE = np.frombuffer(b"True", np.uint8).copy()
 _FALSE = np.frombuffer(b"False", np.uint8).copy()

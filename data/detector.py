@@ -99,7 +99,11 @@ class Decisions:
         ``<name>_<k>``), one row per sample; with ``t`` (the recording's times, s) as the first column."""
         import pandas as pd
 
-        columns: dict[str, Any] = {} if t is None else {"t": np.asarray(t)}
+        return pd.DataFrame(self.table_columns(t))
+
+    def table_columns(self, t: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """The columns of `to_pandas` (name -> 1-D array, views where they can be)."""
+        columns: dict[str, np.ndarray] = {} if t is None else {"t": np.asarray(t)}
         columns.update(contact=self.contact, gesture=self.gesture, score=self.score)
         if self.isolates:
             columns["link"] = self.link
@@ -109,7 +113,7 @@ class Decisions:
                 columns[name] = values
             else:
                 columns.update({f"{name}_{k + 1}": values[:, k] for k in range(values.shape[1])})
-        return pd.DataFrame(columns)
+        return columns
 
     def equals(self, other: Decisions, *, atol: float = 0.0) -> bool:
         """Same contact and gesture everywhere and scores within ``atol``."""

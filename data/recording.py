@@ -472,7 +472,11 @@ class Recording:
         ``truth_tau_ext_<k>``, ``truth_link``, ``truth_force_x/y/z``. `from_pandas` reads it back."""
         import pandas as pd
 
-        columns: dict[str, Any] = {"t": self.t}
+        return pd.DataFrame(self.table_columns())
+
+    def table_columns(self) -> dict[str, np.ndarray]:
+        """The columns of `to_pandas` (name -> 1-D array, views of the recording's arrays where they can be)."""
+        columns: dict[str, np.ndarray] = {"t": self.t}
         start = int(self.meta.extra.get("start_time_ns", 0) or 0)
         columns["time_ns"] = np.round(self.t * 1e9).astype(np.int64) + start
         for name in JOINT_SIGNALS:
@@ -486,7 +490,7 @@ class Recording:
             columns.update({f"truth_tau_ext_{j + 1}": self.truth.tau_ext[:, j] for j in range(self.n_joints)})
             columns["truth_link"] = self.truth.link
             columns.update({f"truth_force_{axis}": self.truth.force[:, i] for i, axis in enumerate("xyz")})
-        return pd.DataFrame(columns)
+        return columns
 
     @classmethod
     def from_pandas(cls, frame, meta: RecordingMeta) -> Recording:

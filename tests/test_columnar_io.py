@@ -143,17 +143,17 @@ def test_sqlite_bags_and_damaged_chunks_take_the_other_path(real_trials, tmp_pat
 
 
 def test_detection_tables_are_pandas_text(long_trial, decisions, tmp_path):
-    from contactbench.compare.detect import _write_csv
+    from contactbench.data.csv_text import write_csv
 
     frame = long_trial.to_pandas()
     table = decisions.to_pandas()
     frame = frame.join(table.rename(columns={c: f"momentum.{c}" for c in table.columns}))
     frame["extremes"] = np.r_[5e-324, 1e16, -0.0, 1e-5, np.inf, np.nan, np.zeros(len(frame) - 6)]
-    assert _write_csv(frame, tmp_path / "ours.csv", rows=1000)
+    assert write_csv(list(frame.columns), [frame[c].to_numpy() for c in frame.columns], tmp_path / "ours.csv",
+                     rows=1000)
     frame.to_csv(tmp_path / "pandas.csv", index=False)
     assert (tmp_path / "ours.csv").read_bytes() == (tmp_path / "pandas.csv").read_bytes()
-    frame["text"] = "x"  # a text column: left to pandas
-    assert not _write_csv(frame, tmp_path / "text.csv")
+    assert not write_csv(["text"], [np.array(["x"] * 3, object)], tmp_path / "text.csv")  # left to pandas
 
 
 @pytest.mark.parametrize("expected", [None, 100, 10**6])
