@@ -29,6 +29,9 @@ SIGNAL_TOPICS = {
     "q (rad)": ("/franka_robot_state_broadcaster/measured_joint_states", "position"),
 }
 
+#: Rows per Parquet row group: pyarrow's default, so that the file is the one ``DataFrame.to_parquet`` writes
+PARQUET_GROUP = 1024 * 1024
+
 
 def write_detections(
     detectors: dict[str, Detector], recordings: list[Recording], out: str | os.PathLike, *, tables: bool = True,
@@ -79,7 +82,11 @@ def _atomic_table(columns: dict[str, np.ndarray], path: Path) -> Path:
             import pyarrow.parquet as pq
 
             schema = pa.Schema.from_pandas(pd.DataFrame({k: v[:1] for k, v in columns.items()}), preserve_index=False)
-            pq.write_table(pa.Table.from_arrays([pa.array(v) for v in columns.values()], schema=schema), tmp)
+            rows = len(next(iter(columns.values())))
+            with pq.ParquetWriter(tmp, schema) as writer:  # one row group at a time: Arrow copies one group
+                for lo in range(0, rows, PARQUET_GROUP):
+                    writer.write_table(pa.Table.from_arrays([pa.array(v[lo : lo + PARQUET_GROUP])
+                                                             for v in columns.values()], schema=schema))
         elif not write_csv(list(columns), list(columns.values()), tmp):
             import pandas as pd
 

@@ -156,6 +156,24 @@ def test_detection_tables_are_pandas_text(long_trial, decisions, tmp_path):
     assert not write_csv(["text"], [np.array(["x"] * 3, object)], tmp_path / "text.csv")  # left to pandas
 
 
+def test_detection_tables_read_back_to_the_arrays(long_trial, decisions, tmp_path, monkeypatch):
+    import pandas as pd
+
+    from contactbench.compare import detect
+
+    monkeypatch.setattr(detect, "PARQUET_GROUP", 1000)  # several row groups
+    columns = long_trial.table_columns()
+    columns.update({f"momentum.{c}": v for c, v in decisions.table_columns().items()})
+    parquet, csv = (detect._atomic_table(columns, tmp_path / f"table.{kind}") for kind in ("parquet", "csv"))
+    typed, text = pd.read_parquet(parquet), pd.read_csv(csv, float_precision="round_trip")
+    assert list(typed.columns) == list(text.columns) == list(columns)
+    for name, values in columns.items():
+        assert typed[name].dtype == values.dtype and typed[name].to_numpy().tobytes() == values.tobytes(), name
+        # CSV holds no types: integers come back as int64, bit for bit the same values
+        assert text[name].to_numpy().astype(values.dtype).tobytes() == values.tobytes(), name
+        assert (text[name].dtype == np.float64) == (values.dtype == np.float64), name
+
+
 @pytest.mark.parametrize("expected", [None, 100, 10**6])
 def test_columns_allocated_from_a_wrong_count_are_still_every_message(long_trial, tmp_path, expected):
     from contactbench.data.mcap_columns import TopicColumns, scan_mcap
