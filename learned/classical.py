@@ -105,6 +105,9 @@ class MiniRocketDetector(WindowedDetector):
 
     representation = "raw"
     _constraints = {"n_kernels": number(84, 10**5, integer=True)}  # MiniRocket's 84 kernels at least once
+    #: aeon checks and converts its input per call (about a sixth of hop-1 scoring at 256 windows per call);
+    #: every window is transformed on its own and classified by the ridge's argmax (tests: the same decisions)
+    _batch = 1024
 
     def __init__(self, *, hop: int = 1, vote: int = 3, contact_threshold: float | None = None,
                  binary: bool | None = None, label_mode: str = "paper",

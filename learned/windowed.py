@@ -156,6 +156,8 @@ class WindowedDetector(Detector):
     _tags = {"requires_fit": True, "classifies_gestures": True, "window": WINDOW, "hop": 1, "family": "learned",
              "score_atol": 1e-5, "sample_rate": 200.0}
     representation: str = "flat"
+    #: windows per `_predict_proba` call in `process` (`BATCH`; more where a library's fixed cost per call dominates)
+    _batch = BATCH
     # the parameters above, which every subclass's __init__ takes and stores
     hop: int
     vote: int
@@ -398,8 +400,8 @@ class WindowedDetector(Detector):
     def _window_probas(self, matrix: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Class probabilities (windows, classes) and named bodies (-1: none) of the windows ending at ``ends``."""
         probas, links = [], []
-        for begin in range(0, ends.size, BATCH):
-            represented = self._represent(windows(matrix, ends[begin:begin + BATCH]))
+        for begin in range(0, ends.size, self._batch):
+            represented = self._represent(windows(matrix, ends[begin:begin + self._batch]))
             probas.append(self._predict_proba(represented))
             links.append(self._links(represented) if self._isolating else np.full(len(represented), -1))
         return np.concatenate(probas), np.concatenate(links)

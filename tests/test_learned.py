@@ -302,6 +302,20 @@ def test_knn_and_minirocket_learn(small_sim):
         assert summary["gesture"]["pooled"]["gesture_acc_pct"] > 45, name
 
 
+def test_minirocket_decides_alike_in_batches_of_any_size(real_trials):
+    """`process` scores MiniRocket 1,024 windows per call: the decisions are those of 256 (and of 97) per call."""
+    detector = registry.make("minirocket", n_kernels=500).fit([real_trials[n] for n in ("a4", "b6", "c2")])
+    assert type(detector)._batch == 1024
+    for name in ("a5", "f3"):
+        big = detector.process(real_trials[name])
+        for batch in (256, 97):
+            detector._batch = batch
+            small = detector.process(real_trials[name])
+            del detector._batch
+            for field in ("contact", "gesture", "score", "link"):
+                assert getattr(big, field).tobytes() == getattr(small, field).tobytes(), (name, batch, field)
+
+
 def test_binary_mode_is_automatic_on_real_trials(real_trials):
     train = [real_trials[n] for n in ("a4", "b6", "c2")]
     detector = registry.make("lstm", hop=2, max_epochs=30).fit(train)
