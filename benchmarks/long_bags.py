@@ -5,10 +5,11 @@
 Writes a franka_ros2 bag (joint-state topics, MCAP storage, contact labels on ``/contact``) of one real
 static trial played ``k`` times in a row, then runs each command in a fresh process: ``compare import
 BAG``, then ``compare detect DETECTOR`` fitted on the 1x import, with and without the Parquet/CSV tables.
-Prints a Markdown table: samples, wall and CPU seconds (user + system of the process, robust to other
-processes on a shared machine), samples per CPU second, and peak resident memory (``ru_maxrss``); a last
-row gives the marginal cost between the shortest and the longest bag (samples per CPU second and bytes of
-peak memory per sample), which leaves out the fixed cost of starting Python and loading the libraries.
+Prints the CPU (model and vector units) and a Markdown table: samples, wall and CPU seconds (user +
+system of the process, robust to other processes on a shared machine), samples per CPU second, and peak
+resident memory (``ru_maxrss``); a last row gives the marginal cost between the shortest and the longest
+bag (samples per CPU second and bytes of peak memory per sample), which leaves out the fixed cost of
+starting Python and loading the libraries.
 Bags and datasets stay in ``--out`` (default build/long-bags; the bags are reused by later runs).
 """
 
@@ -71,6 +72,19 @@ def run(args: list[str]) -> tuple[float, float, float, str]:
     return wall, cpu, rss / 1024, output
 
 
+def cpu_name() -> str:
+    """The CPU's model name and its wide vector units (from /proc/cpuinfo; "unknown CPU" elsewhere)."""
+    try:
+        info = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return "unknown CPU"
+    name = next((line.split(":", 1)[1].strip() for line in info.splitlines() if line.startswith("model name")), "?")
+    flags = set(next((line.split(":", 1)[1].split() for line in info.splitlines() if line.startswith("flags")), []))
+    units = [unit for unit, flag in (("AVX2", "avx2"), ("FMA", "fma"), ("AVX-512", "avx512f"), ("AMX", "amx_tile"))
+             if flag in flags]
+    return f"{name} ({', '.join(units) or 'no AVX2'})"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", default="1,10,100", help="comma-separated multiples of the trial")
@@ -100,7 +114,8 @@ def main() -> None:
                                      "--out", str(out), tables])
             rows.setdefault(f"detect {args.detector} {tables}", []).append((samples, wall, cpu, rss))
     times = ", ".join(map(str, repeats))
-    print(f"Trial {args.trial} ({trial.n_samples} samples at {trial.fs:g} Hz) repeated {times}x; {os.cpu_count()} CPUs")
+    print(f"Trial {args.trial} ({trial.n_samples} samples at {trial.fs:g} Hz) repeated {times}x; "
+          f"{os.cpu_count()} CPUs: {cpu_name()}")
     print("\n| command | samples | wall s | CPU s | samples/CPU s | peak RSS MB |")
     print("|---|---|---|---|---|---|")
     for command, results in rows.items():

@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from contactbench.data.errors import FormatError, RecordingError, UnknownRobotError
-from contactbench.data.recording import Recording, RecordingMeta
+from contactbench.data.recording import Recording, RecordingMeta, adopting
 from contactbench.data.robots import DEFAULT_ROBOT, ROBOTS, RobotSpec, robot_for_joint_names, robot_spec, spec_for_urdf
 
 ROBOT_STATE = "franka_robot_state_broadcaster/robot_state"
@@ -579,11 +579,12 @@ def _assemble(path: Path, layout: str, namespace: str, stamps: np.ndarray, missi
             hand=spec.hand if options.hand is None else options.hand, payload_kg=float(options.payload_kg),
             pose=options.pose, source=path.name, trial=options.trial or base, fs=round(1.0 / step, 6), extra=extra,
         )
-        recordings.append(Recording(
-            t=(stamps[part] - stamps[lo]) / 1e9, meta=meta,
-            contact=None if contact is None else contact[part], gesture=None if gesture is None else gesture[part],
-            **{name: None if values is None else values[part] for name, values in signals.items()},
-        ))
+        with adopting():  # the decoded arrays are this function's own
+            recordings.append(Recording(
+                t=(stamps[part] - stamps[lo]) / 1e9, meta=meta,
+                contact=None if contact is None else contact[part], gesture=None if gesture is None else gesture[part],
+                **{name: None if values is None else values[part] for name, values in signals.items()},
+            ))
     if not recordings:
         raise FormatError(f"{path}: every segment between gaps longer than {options.max_gap} s is a single sample")
     return recordings

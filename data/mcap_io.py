@@ -31,7 +31,7 @@ import numpy as np
 
 from contactbench.data.atomic import atomic_output
 from contactbench.data.errors import ContactbenchError, FormatError, RecordingError
-from contactbench.data.recording import GESTURES, Recording, RecordingMeta, Truth
+from contactbench.data.recording import GESTURES, Recording, RecordingMeta, Truth, adopting
 from contactbench.data.robots import ROBOTS
 
 MEASURED_TOPIC = "/franka_robot_state_broadcaster/measured_joint_states"
@@ -481,7 +481,8 @@ def read_mcap(path: str | os.PathLike, *, cache: bool = True) -> Recording:
             force=_stack(path, TRUTH_TOPIC, "force", truth["force"]),
         )
     try:
-        return Recording(t=t, meta=meta, **signals)
+        with adopting():  # the decoded arrays are this function's own
+            return Recording(t=t, meta=meta, **signals)
     except ContactbenchError as exc:  # inconsistent arrays, an unknown robot: name the file
         raise FormatError(f"{path}: {exc}") from None
 

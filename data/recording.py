@@ -18,6 +18,8 @@ from __future__ import annotations
 import dataclasses
 import json
 from collections.abc import Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -209,8 +211,27 @@ def quantize_time(t: np.ndarray) -> np.ndarray:
     return np.round(np.asarray(t, dtype=np.float64) * 1e9) / 1e9
 
 
+#: Set while a reader builds recordings from arrays it decoded and keeps no other use of (`adopting`).
+_ADOPTING: ContextVar[bool] = ContextVar("adopting", default=False)
+
+
+@contextmanager
+def adopting() -> Iterator[None]:
+    """Recordings constructed inside keep C-ordered arrays of the right type as read-only views instead of
+    copies: for readers that decoded the arrays themselves and drop them afterwards (a long bag's arrays
+    are then in memory once, not twice). Nothing else may write to the arrays afterwards."""
+    token = _ADOPTING.set(True)
+    try:
+        yield
+    finally:
+        _ADOPTING.reset(token)
+
+
 def _frozen(values: Any, dtype: Any) -> np.ndarray:
-    array = np.array(values, dtype=dtype, copy=True, order="C")
+    if _ADOPTING.get() and isinstance(values, np.ndarray) and values.dtype == dtype and values.flags.c_contiguous:
+        array = values.view()
+    else:
+        array = np.array(values, dtype=dtype, copy=True, order="C")
     array.setflags(write=False)
     return array
 

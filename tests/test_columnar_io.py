@@ -184,3 +184,16 @@ def test_columns_allocated_from_a_wrong_count_are_still_every_message(long_trial
     assert len(decoder) == long_trial.n_samples
     assert decoder.column("position").tobytes() == long_trial.q.tobytes()
     assert decoder.column("effort").tobytes() == long_trial.tau_J.tobytes()
+
+
+def test_readers_adopt_their_decoded_arrays_and_nothing_else(long_trial):
+    from contactbench.data.recording import adopting
+
+    q = np.array(long_trial.q)
+    strided = np.asfortranarray(long_trial.dq)
+    with adopting():
+        adopted = long_trial.replace(q=q, dq=strided)
+    assert np.shares_memory(adopted.q, q) and not adopted.q.flags.writeable
+    assert not np.shares_memory(adopted.dq, strided)  # not C-ordered: copied
+    assert np.array_equal(adopted.dq, long_trial.dq)
+    assert not np.shares_memory(long_trial.replace(q=q).q, q)  # outside `adopting`: a copy, as always
