@@ -21,6 +21,8 @@ EXTREMES = [0.0, -0.0, math.inf, -math.inf, math.nan, 5e-324, -5e-324, 2.2250738
             1e-4, 1e-5, 0.00012, 1e22, 1e23, 2.0**63, 0.1, 0.3, 1 / 3, 5e-5, 123.0, -1.5e-7, 4.35]
 FLOATS = st.floats(allow_nan=True, allow_infinity=True, allow_subnormal=True, width=64)
 CHECK = settings(max_examples=300, deadline=None, derandomize=True)
+#: a file written and read twice per example
+FILES = settings(CHECK, max_examples=100)
 
 
 def bits(values: np.ndarray) -> np.ndarray:
@@ -43,7 +45,7 @@ def test_digits_are_repr(values):
     assert float_text(np.array(values)) == ["" if math.isnan(v) else repr(v) for v in values]
 
 
-@CHECK
+@FILES
 @given(hnp.arrays(np.float64, st.tuples(st.integers(1, 40), st.integers(1, 4)), elements=FLOATS),
        st.integers(1, 17))
 def test_csv_reads_back_to_the_very_arrays(tmp_path_factory, values, rows):
