@@ -15,6 +15,8 @@ import os
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
+import numpy as np
+
 from contactbench.compare.evaluate import conform_rate
 from contactbench.data.detector import Detector
 from contactbench.data.errors import ContactbenchError, OutputExistsError
@@ -26,6 +28,9 @@ SIGNAL_TOPICS = {
     "tau_ext, robot's estimate (Nm)": ("/franka_robot_state_broadcaster/external_joint_torques", "effort"),
     "q (rad)": ("/franka_robot_state_broadcaster/measured_joint_states", "position"),
 }
+
+#: Rows per Parquet row group: pyarrow's default, so that the file is the one ``DataFrame.to_parquet`` writes
+PARQUET_GROUP = 1024 * 1024
 
 
 def write_detections(
@@ -57,49 +62,36 @@ def write_detections(
         stem = safe_name(recording.name)
         written.append(write_mcap(recording, out / f"{stem}.mcap", force=True, detections=decisions))
         if tables:
-            frame = recording.to_pandas()
+            columns = recording.table_columns()
             for name, result in decisions.items():
-                table = result.to_pandas()
-                frame = frame.join(table.rename(columns={c: f"{name}.{c}" for c in table.columns}))
-            written += [_atomic_table(frame, out / f"{stem}.parquet"), _atomic_table(frame, out / f"{stem}.csv")]
+                columns.update({f"{name}.{c}": values for c, values in result.table_columns().items()})
+            written += [_atomic_table(columns, out / f"{stem}.parquet"), _atomic_table(columns, out / f"{stem}.csv")]
     return written
 
 
-def _atomic_table(frame, path: Path) -> Path:
+def _atomic_table(columns: dict[str, np.ndarray], path: Path) -> Path:
+    """``pandas.DataFrame(columns)``'s ``to_parquet`` or ``to_csv`` (``index=False``) file, without the DataFrame:
+    the Parquet from Arrow arrays with the schema pandas gives, the CSV by `contactbench.data.csv_text`."""
     from contactbench.data.atomic import atomic_output
+    from contactbench.data.csv_text import write_csv
 
     with atomic_output(path, force=True) as tmp:
         if path.suffix == ".parquet":
-            frame.to_parquet(tmp, index=False)
-        elif not _write_csv(frame, tmp):
-            frame.to_csv(tmp, index=False)
+            import pandas as pd
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+
+            schema = pa.Schema.from_pandas(pd.DataFrame({k: v[:1] for k, v in columns.items()}), preserve_index=False)
+            rows = len(next(iter(columns.values())))
+            with pq.ParquetWriter(tmp, schema) as writer:  # one row group at a time: Arrow copies one group
+                for lo in range(0, rows, PARQUET_GROUP):
+                    writer.write_table(pa.Table.from_arrays([pa.array(v[lo : lo + PARQUET_GROUP])
+                                                             for v in columns.values()], schema=schema))
+        elif not write_csv(list(columns), list(columns.values()), tmp):
+            import pandas as pd
+
+            pd.DataFrame(columns).to_csv(tmp, index=False)
     return path
-
-
-def _write_csv(frame, path: Path, rows: int = 2048) -> bool:
-    """The text of ``frame.to_csv(path, index=False)``, written ``rows`` rows at a time; False (nothing written)
-    for a frame this does not cover (NaN, text or other column types, names that need quoting).
-
-    pandas formats float64 with numpy's shortest round-trip digits, the digits of Python's ``repr``
-    (tests/test_lab_workflow.py compares the files), which is several times faster per value.
-    """
-    from itertools import chain
-
-    import numpy as np
-
-    names = [str(name) for name in frame.columns]
-    arrays = [frame[name].to_numpy() for name in frame.columns]
-    if any(set(name) & set(',"\r\n') for name in names) or not all(
-        a.dtype.kind in "iub" or (a.dtype == np.float64 and not np.isnan(a).any()) for a in arrays
-    ):
-        return False
-    line = ",".join("%r" if a.dtype == np.float64 else "%s" for a in arrays) + "\n"
-    with open(path, "w", newline="") as stream:
-        stream.write(",".join(names) + "\n")
-        for lo in range(0, len(frame), rows):
-            columns = [a[lo : lo + rows].tolist() for a in arrays]
-            stream.write(line * len(columns[0]) % tuple(chain.from_iterable(zip(*columns))))
-    return True
 
 
 def foxglove_layout(detectors: Iterable[str] | None = None, robot: str = DEFAULT_ROBOT) -> str:

@@ -18,6 +18,8 @@ from __future__ import annotations
 import dataclasses
 import json
 from collections.abc import Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -209,8 +211,27 @@ def quantize_time(t: np.ndarray) -> np.ndarray:
     return np.round(np.asarray(t, dtype=np.float64) * 1e9) / 1e9
 
 
+#: Set while a reader builds recordings from arrays it decoded and keeps no other use of (`adopting`).
+_ADOPTING: ContextVar[bool] = ContextVar("adopting", default=False)
+
+
+@contextmanager
+def adopting() -> Iterator[None]:
+    """Recordings constructed inside keep C-ordered arrays of the right type as read-only views instead of
+    copies: for readers that decoded the arrays themselves and drop them afterwards (a long bag's arrays
+    are then in memory once, not twice). Nothing else may write to the arrays afterwards."""
+    token = _ADOPTING.set(True)
+    try:
+        yield
+    finally:
+        _ADOPTING.reset(token)
+
+
 def _frozen(values: Any, dtype: Any) -> np.ndarray:
-    array = np.array(values, dtype=dtype, copy=True, order="C")
+    if _ADOPTING.get() and isinstance(values, np.ndarray) and values.dtype == dtype and values.flags.c_contiguous:
+        array = values.view()
+    else:
+        array = np.array(values, dtype=dtype, copy=True, order="C")
     array.setflags(write=False)
     return array
 
@@ -472,7 +493,11 @@ class Recording:
         ``truth_tau_ext_<k>``, ``truth_link``, ``truth_force_x/y/z``. `from_pandas` reads it back."""
         import pandas as pd
 
-        columns: dict[str, Any] = {"t": self.t}
+        return pd.DataFrame(self.table_columns())
+
+    def table_columns(self) -> dict[str, np.ndarray]:
+        """The columns of `to_pandas` (name -> 1-D array, views of the recording's arrays where they can be)."""
+        columns: dict[str, np.ndarray] = {"t": self.t}
         start = int(self.meta.extra.get("start_time_ns", 0) or 0)
         columns["time_ns"] = np.round(self.t * 1e9).astype(np.int64) + start
         for name in JOINT_SIGNALS:
@@ -486,7 +511,7 @@ class Recording:
             columns.update({f"truth_tau_ext_{j + 1}": self.truth.tau_ext[:, j] for j in range(self.n_joints)})
             columns["truth_link"] = self.truth.link
             columns.update({f"truth_force_{axis}": self.truth.force[:, i] for i, axis in enumerate("xyz")})
-        return pd.DataFrame(columns)
+        return columns
 
     @classmethod
     def from_pandas(cls, frame, meta: RecordingMeta) -> Recording:

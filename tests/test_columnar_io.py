@@ -143,17 +143,35 @@ def test_sqlite_bags_and_damaged_chunks_take_the_other_path(real_trials, tmp_pat
 
 
 def test_detection_tables_are_pandas_text(long_trial, decisions, tmp_path):
-    from contactbench.compare.detect import _write_csv
+    from contactbench.data.csv_text import write_csv
 
     frame = long_trial.to_pandas()
     table = decisions.to_pandas()
     frame = frame.join(table.rename(columns={c: f"momentum.{c}" for c in table.columns}))
-    frame["extremes"] = np.r_[5e-324, 1e16, -0.0, 1e-5, np.inf, np.zeros(len(frame) - 5)]
-    assert _write_csv(frame, tmp_path / "ours.csv", rows=1000)
+    frame["extremes"] = np.r_[5e-324, 1e16, -0.0, 1e-5, np.inf, np.nan, np.zeros(len(frame) - 6)]
+    assert write_csv(list(frame.columns), [frame[c].to_numpy() for c in frame.columns], tmp_path / "ours.csv",
+                     rows=1000)
     frame.to_csv(tmp_path / "pandas.csv", index=False)
     assert (tmp_path / "ours.csv").read_bytes() == (tmp_path / "pandas.csv").read_bytes()
-    frame.loc[3, "extremes"] = np.nan  # pandas writes NaN as an empty field: left to pandas
-    assert not _write_csv(frame, tmp_path / "nan.csv")
+    assert not write_csv(["text"], [np.array(["x"] * 3, object)], tmp_path / "text.csv")  # left to pandas
+
+
+def test_detection_tables_read_back_to_the_arrays(long_trial, decisions, tmp_path, monkeypatch):
+    import pandas as pd
+
+    from contactbench.compare import detect
+
+    monkeypatch.setattr(detect, "PARQUET_GROUP", 1000)  # several row groups
+    columns = long_trial.table_columns()
+    columns.update({f"momentum.{c}": v for c, v in decisions.table_columns().items()})
+    parquet, csv = (detect._atomic_table(columns, tmp_path / f"table.{kind}") for kind in ("parquet", "csv"))
+    typed, text = pd.read_parquet(parquet), pd.read_csv(csv, float_precision="round_trip")
+    assert list(typed.columns) == list(text.columns) == list(columns)
+    for name, values in columns.items():
+        assert typed[name].dtype == values.dtype and typed[name].to_numpy().tobytes() == values.tobytes(), name
+        # CSV holds no types: integers come back as int64, bit for bit the same values
+        assert text[name].to_numpy().astype(values.dtype).tobytes() == values.tobytes(), name
+        assert (text[name].dtype == np.float64) == (values.dtype == np.float64), name
 
 
 @pytest.mark.parametrize("expected", [None, 100, 10**6])
@@ -166,3 +184,16 @@ def test_columns_allocated_from_a_wrong_count_are_still_every_message(long_trial
     assert len(decoder) == long_trial.n_samples
     assert decoder.column("position").tobytes() == long_trial.q.tobytes()
     assert decoder.column("effort").tobytes() == long_trial.tau_J.tobytes()
+
+
+def test_readers_adopt_their_decoded_arrays_and_nothing_else(long_trial):
+    from contactbench.data.recording import adopting
+
+    q = np.array(long_trial.q)
+    strided = np.asfortranarray(long_trial.dq)
+    with adopting():
+        adopted = long_trial.replace(q=q, dq=strided)
+    assert np.shares_memory(adopted.q, q) and not adopted.q.flags.writeable
+    assert not np.shares_memory(adopted.dq, strided)  # not C-ordered: copied
+    assert np.array_equal(adopted.dq, long_trial.dq)
+    assert not np.shares_memory(long_trial.replace(q=q).q, q)  # outside `adopting`: a copy, as always
