@@ -54,7 +54,7 @@ def check_fitted(obj: Any, path: Path) -> None:
     from contactbench.observers.franka_threshold import FrankaThreshold
     from contactbench.observers.gestures import FEATURES, GestureRuleDetector
     from contactbench.observers.isolation import IsolatingDetector
-    from contactbench.observers.thresholds import DecisionRule, VelocityRule
+    from contactbench.observers.thresholds import DecisionRule, EnvelopeRule, VelocityRule
 
     name = type(obj).__name__
     state = {k: v for k, v in vars(obj).items() if k.endswith("_") and not k.startswith("_")}
@@ -66,6 +66,9 @@ def check_fitted(obj: Any, path: Path) -> None:
         arrays = {"noise_std_": (MIN_NOISE_STD, False), "thresholds_": (0.0, True)}
         if isinstance(obj, VelocityRule):
             arrays.update(rest_std_=(MIN_NOISE_STD, False), slope_=(0.0, False))
+        if isinstance(obj, EnvelopeRule):
+            _check_envelope(path, name, state)
+            state = {k: v for k, v in state.items() if k not in ENVELOPE_FIELDS}
     elif isinstance(obj, FrankaThreshold):
         arrays = {} if obj.thresholds is not None else {"noise_std_": (0.0, False), "thresholds_": (0.0, True)}
     elif isinstance(obj, ObserverDetector):
@@ -100,6 +103,29 @@ def check_fitted(obj: Any, path: Path) -> None:
             raise _bad(path, f"{name}.rule_", f"has {size} channels, its estimator gives {wanted}")
     if isinstance(obj, GestureRuleDetector) and state["tree_"].n_features_in_ != len(FEATURES):
         raise _bad(path, f"{name}.tree_", f"must take the {len(FEATURES)} gesture features")
+
+
+#: `observers.thresholds.EnvelopeRule`'s fitted fields beyond a rule's arrays.
+ENVELOPE_FIELDS = ("knots_", "levels_", "motion_samples_")
+
+
+def _check_envelope(path: Path, name: str, state: dict[str, Any]) -> None:
+    """An envelope rule's corners: increasing finite speeds (rad/s) and non-negative levels (Nm), one row each."""
+    knots, levels, count = (state.get(k) for k in ENVELOPE_FIELDS)
+    if not isinstance(knots, np.ndarray) or knots.dtype.kind != "f" or knots.ndim != 1 or not 2 <= knots.size <= 101:
+        raise _bad(path, f"{name}.knots_", "must be a 1-D array of 2 to 101 floats")
+    if not np.all(np.isfinite(knots)) or knots[0] <= 0 or knots[-1] > MAX_RESIDUAL or np.any(np.diff(knots) <= 0):
+        raise _bad(path, f"{name}.knots_", f"must be increasing speeds in (0, {MAX_RESIDUAL:g}] rad/s")
+    if (not isinstance(levels, np.ndarray) or levels.dtype.kind != "f" or levels.ndim != 2
+            or levels.shape[0] != knots.size or not 1 <= levels.shape[1] <= MAX_CHANNELS):
+        raise _bad(path, f"{name}.levels_", "must be a 2-D array of floats, one row per knot")
+    if not np.all(np.isfinite(levels)) or np.any(levels < 0) or np.any(levels > MAX_RESIDUAL):
+        raise _bad(path, f"{name}.levels_", f"must lie in [0, {MAX_RESIDUAL:g}]")
+    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 0:
+        raise _bad(path, f"{name}.motion_samples_", "must be a whole number >= 0")
+    thresholds = state.get("thresholds_")
+    if isinstance(thresholds, np.ndarray) and thresholds.ndim == 1 and thresholds.size != levels.shape[1]:
+        raise _bad(path, f"{name}.levels_", f"has {levels.shape[1]} channels, thresholds_ {thresholds.size}")
 
 
 def _tree_class() -> type:

@@ -208,6 +208,8 @@ register("momentum2", _observer("SecondOrderMomentumObserver"),
          "second-order (PI) momentum observer (w = 25 rad/s) + k-sigma thresholds")
 register("momentum-velocity", _observer("MomentumObserver", "VelocityRule"),
          "momentum observer + thresholds that grow with |dq|")
+register("momentum-envelope", _observer("MomentumObserver", "EnvelopeRule"),
+         "momentum observer + thresholds that rise in motion to the residual's envelope on contact-free motion")
 register("momentum-band", _observer("MomentumObserver", "BandRule"),
          "momentum observer + band rule around a slow tracker (high-pass)")
 register("momentum-cusum", _observer("MomentumObserver", "CusumRule"), "momentum observer + two-sided CUSUM")

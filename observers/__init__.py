@@ -13,7 +13,7 @@ _NAMES = {
     "KalmanObserver": "residuals", "SlidingModeObserver": "residuals", "EnergyObserver": "residuals",
     "DirectResidual": "residuals",
     "DecisionRule": "thresholds", "KSigma": "thresholds", "VelocityRule": "thresholds", "BandRule": "thresholds",
-    "CusumRule": "thresholds", "Hysteresis": "thresholds",
+    "EnvelopeRule": "thresholds", "CusumRule": "thresholds", "Hysteresis": "thresholds",
     "ObserverDetector": "detector", "GestureRuleDetector": "gestures", "FrankaThreshold": "franka_threshold",
     "ContactIsolator": "isolation", "IsolatingDetector": "isolation",
 }

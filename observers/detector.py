@@ -148,14 +148,16 @@ class ObserverDetector(Detector):
 
     def _fit(self, recordings: list[Recording]) -> None:
         self._check()
-        residuals, velocities = [], []
+        residuals, velocities, contact_free = [], [], []
         for recording in recordings:
             residual, stop = self._unbiased(recording, self.estimate(recording))
             free = np.ones(recording.n_samples, bool) if recording.contact is None else recording.contact == 0
             free[:stop] = False
             residuals.append(residual[free])
             velocities.append(recording.dq[free])
-        self.rule_ = self._make_rule().fit(residuals, velocities)
+            contact_free.append(recording.contact is None or not recording.contact.any())
+        self.rule_ = self._make_rule().fit(residuals, velocities, contact_free=contact_free,
+                                           periods=[_nominal_dt(r.meta) for r in recordings])
 
     # --------------------------------------------------------------- streaming
     def _fresh_rule(self, dt: float, scale: float | None = None, channels: int | None = None) -> DecisionRule:

@@ -221,6 +221,20 @@ def cusum_scores(x, drift, level, up, down, out):
 
 
 @njit(cache=True)
+def held_speed(dq, decay, held, out):
+    """`thresholds.EnvelopeRule`'s motion measure over consecutive samples: the fastest joint's speed
+    max_j |dq_j| (rad/s), held at its peak and decaying by ``decay`` a sample; ``held[0]`` carries on in place."""
+    h = held[0]
+    for k in range(dq.shape[0]):
+        speed = 0.0
+        for i in range(dq.shape[1]):
+            speed = max(speed, abs(dq[k, i]))
+        h = max(speed, decay * h)
+        out[k] = h
+    held[0] = h
+
+
+@njit(cache=True)
 def hysteresis_step(active, run, score, release, dwell):
     """`thresholds.Hysteresis`'s state machine, one score: contact starts after ``dwell`` scores above 1
     in a row and ends at a score below ``release``; returns the new (active, run)."""

@@ -12,6 +12,8 @@ Rules (docs/observers.md §3):
 - `KSigma`: |r_j| > theta_j, theta given (Nm) or k x the no-contact std.
 - `VelocityRule`: theta_j grows with |dq_j| (Sotoudehnejad et al., ICRA 2012):
   theta_j = k (sigma_j + b_j |dq_j|), b_j fitted on the no-contact |r_j| vs |dq_j|.
+- `EnvelopeRule`: KSigma at rest; in motion theta_j rises to the envelope of |r_j| against
+  the held speed, learned on contact-free motion recordings only.
 - `BandRule`: a slow tracker follows the residual (first-order low-pass at
   ``cutoff`` Hz, frozen while in contact) and the rule thresholds r minus the
   tracker: a high-pass that removes slow bias and drift (mc_energy_residual's
@@ -31,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from contactbench.data.errors import DetectorError
-from contactbench.data.params import MAX_K, MAX_THRESHOLD, Params, number, positive
+from contactbench.data.params import BOOLEAN, MAX_K, MAX_THRESHOLD, Params, number, positive
 
 
 def k_sigma_thresholds(noise_std: np.ndarray, *, k: float, floor: float = 0.0) -> np.ndarray:
@@ -77,8 +79,14 @@ class DecisionRule(Params, ABC):
         self.floor = floor
         self.thresholds = thresholds
 
-    def fit(self, residuals: Sequence[np.ndarray], velocities: Sequence[np.ndarray]) -> DecisionRule:
-        """Learn noise statistics; given ``thresholds`` are kept as they are."""
+    def fit(self, residuals: Sequence[np.ndarray], velocities: Sequence[np.ndarray], *,
+            contact_free: Sequence[bool] | None = None, periods: Sequence[float] | None = None) -> DecisionRule:
+        """Learn noise statistics; given ``thresholds`` are kept as they are.
+
+        ``contact_free`` (one flag per recording: the whole recording is free of contact) and
+        ``periods`` (each recording's nominal sample period, s) are used by the rules that
+        learn from contact-free motion (`EnvelopeRule`); the others ignore them.
+        """
         self.check_params()
         pooled = np.concatenate(residuals, axis=0)
         self.noise_std_ = np.maximum(pooled.std(axis=0), 1e-9)
@@ -150,6 +158,135 @@ class VelocityRule(DecisionRule):
     def scores(self, residual, dq) -> np.ndarray:
         speed = np.abs(dq) if residual.shape == dq.shape else np.abs(dq).max(axis=-1, keepdims=True)
         theta = self.scale * np.maximum(self.k * (self.rest_std_ + self.slope_ * speed), self.floor)
+        return np.max(np.abs(residual) / theta, axis=-1)
+
+
+class EnvelopeRule(DecisionRule):
+    """Thresholds that rise in motion to the residual's envelope learned on contact-free motion.
+
+    At rest (the held speed below ``rest_speed``) the rule is `KSigma` with its statistics taken
+    from the slow samples only; in motion each joint's threshold is the larger of that and
+    ``margin`` times an envelope e_j(s) of |r_j|:
+
+        theta_j = max(scale k sigma_j (or the given thresholds, at least floor), margin e_j(s)),
+
+    where s is the fastest joint's speed max_i |dq_i| held at its peak and decaying with time
+    constant ``hold`` (causal: the model's error outlasts a stop and does not vanish while one
+    joint reverses). e_j is piecewise linear in s: zero at ``rest_speed``, then the ``quantile``
+    of |r_j| in each of ``bins`` equal-count speed bins (at the bin's median speed), made
+    non-decreasing, constant beyond the last bin. It is fitted only on recordings that hold no
+    contact at all (``contact_free``), never on the contact-free parts of recordings with touches;
+    without such a recording e_j is zero and the rule is `KSigma`. A residual's error that a
+    model cannot predict (identification's remainder, 0.3-0.5 Nm RMS on the Gaz et al. log) does
+    not grow with any joint's own speed or acceleration, but is there whenever the arm moves.
+    The threshold ``scale`` (`compare tune`) scales the at-rest thresholds only: the envelope's
+    false alarms are set by ``quantile`` and ``margin`` on the motion it was learned from, and a
+    scale tuned on static trials (often below 1) would otherwise shrink it
+    (``scale_envelope=True`` scales both).
+
+    Parameters
+    ----------
+    quantile : float
+        Quantile of |r_j| per speed bin that sets the envelope, in [0.5, 1].
+    margin : float
+        The envelope's multiple in the threshold.
+    rest_speed : float
+        Held speed below which the arm is at rest, rad/s.
+    hold : float
+        Decay time constant of the held speed, s (0: no hold).
+    bins : int
+        Equal-count speed bins of the envelope.
+    scale_envelope : bool
+        Multiply the envelope by the threshold scale too.
+
+    Attributes
+    ----------
+    knots_ : ndarray, (bins + 1,)
+        Held speeds of the envelope's corners, rad/s (the first is ``rest_speed``).
+    levels_ : ndarray, (bins + 1, channels)
+        The envelope e_j at those speeds, Nm (the first row zero).
+    """
+
+    _constraints = {"quantile": number(0.5, 1.0), "margin": positive(high=MAX_K), "rest_speed": positive(high=10.0),
+                    "hold": number(0.0, 60.0), "bins": number(1, 100, integer=True), "scale_envelope": BOOLEAN}
+
+    def __init__(self, *, k: float = 5.0, floor: float = 0.02, thresholds: Any = None, quantile: float = 0.999,
+                 margin: float = 1.0, rest_speed: float = 0.05, hold: float = 0.2, bins: int = 4,
+                 scale_envelope: bool = False):
+        super().__init__(k=k, floor=floor, thresholds=thresholds)
+        self.quantile = quantile
+        self.margin = margin
+        self.rest_speed = rest_speed
+        self.hold = hold
+        self.bins = bins
+        self.scale_envelope = scale_envelope
+
+    def _decay(self, dt: float) -> float:
+        return float(np.exp(-dt / self.hold)) if self.hold > 0 else 0.0
+
+    def held(self, dq: np.ndarray, dt: float) -> np.ndarray:
+        """The held speed s (rad/s) of one recording's consecutive velocities (N, n), from rest."""
+        from contactbench.observers.kernels import held_speed
+
+        out = np.empty(len(dq))
+        held_speed(np.ascontiguousarray(dq, dtype=np.float64), self._decay(dt), np.zeros(1), out)
+        return out
+
+    def fit(self, residuals, velocities, *, contact_free=None, periods=None) -> EnvelopeRule:
+        """KSigma statistics on the slow samples, the envelope on the contact-free recordings' motion."""
+        self.check_params()
+        if periods is None or len(periods) != len(residuals):
+            raise DetectorError("EnvelopeRule.fit needs each recording's sample period (periods=...)")
+        free = [True] * len(residuals) if contact_free is None else [bool(f) for f in contact_free]
+        if len(free) != len(residuals):
+            raise DetectorError(f"contact_free holds {len(free)} flags for {len(residuals)} recordings")
+        speeds = [self.held(v, float(dt)) for v, dt in zip(velocities, periods)]
+        slow = [s <= self.rest_speed for s in speeds]
+        if sum(int(m.sum()) for m in slow) > 10:
+            super().fit([r[m] for r, m in zip(residuals, slow)], [v[m] for v, m in zip(velocities, slow)])
+        else:  # no rest at all: the pooled statistics
+            super().fit(residuals, velocities)
+        moving = [(np.abs(r[~m]), s[~m]) for r, s, m, f in zip(residuals, speeds, slow, free) if f]
+        size = sum(len(s) for _, s in moving)
+        self.motion_samples_ = size
+        channels = self.thresholds_.size
+        if size < self.bins:
+            self.knots_ = np.array([self.rest_speed, self.rest_speed + 1.0])
+            self.levels_ = np.zeros((2, channels))
+            return self
+        r = np.concatenate([a for a, _ in moving], axis=0)
+        s = np.concatenate([b for _, b in moving])
+        order = np.argsort(s, kind="stable")
+        parts = np.array_split(order, self.bins)
+        centres = np.array([np.median(s[p]) for p in parts])
+        levels = np.maximum.accumulate(np.array([np.quantile(r[p], self.quantile, axis=0) for p in parts]), axis=0)
+        keep = np.concatenate([[True], np.diff(centres) > 0]) & (centres > self.rest_speed)
+        centres, levels = centres[keep], levels[keep]
+        if centres.size == 0:
+            centres, levels = np.array([self.rest_speed + 1.0]), np.zeros((1, channels))
+        self.knots_ = np.concatenate([[self.rest_speed], centres])
+        self.levels_ = np.vstack([np.zeros((1, channels)), levels])
+        return self
+
+    def envelope(self, speed: np.ndarray) -> np.ndarray:
+        """e_j at held speeds (N,), (N, channels), Nm."""
+        return np.stack([np.interp(speed, self.knots_, self.levels_[:, j]) for j in range(self.levels_.shape[1])],
+                        axis=-1)
+
+    def reset(self, dt: float, *, scale: float = 1.0) -> None:
+        super().reset(dt, scale=scale)
+        self.speed = np.zeros(1)
+
+    def step(self, residual, dq) -> float:
+        return float(self.scores(np.asarray(residual, dtype=np.float64)[None], np.asarray(dq)[None])[0])
+
+    def scores(self, residual, dq) -> np.ndarray:
+        from contactbench.observers.kernels import held_speed
+
+        speed = np.empty(len(residual))
+        held_speed(np.ascontiguousarray(dq, dtype=np.float64), self._decay(self.dt), self.speed, speed)
+        envelope = (self.scale if self.scale_envelope else 1.0) * self.margin * self.envelope(speed)
+        theta = np.maximum(self.scale * self.thresholds_, envelope)
         return np.max(np.abs(residual) / theta, axis=-1)
 
 
