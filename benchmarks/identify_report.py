@@ -11,7 +11,9 @@
     measured against predicted torque per joint.
 (c) Detection: model-based detectors fitted and threshold-tuned (FAR 1 %) on the static real trials
     a4 b6 c2 d3 f2, nominal vs identified: false alarms per minute on the held-back 30 % of the Gaz
-    log and DFR on the static test trials a5 b8 c3 c12 f3.
+    log and DFR on the static test trials a5 b8 c3 c12 f3; then the motion-aware rules fitted with the
+    contact-free first 70 % of the log added (`MOTION_RULES`: the velocity rule tuned on both, the envelope
+    rule tuned on the static trials, its threshold at rest).
 
 Writes report.md, identify.json, the identified model panda-gaz2019.json and figures/.
 """
@@ -194,9 +196,14 @@ def _static_trials():
             [read_paper_csv(STATIC / f"{n}_labeled_data.csv.gz") for n in TEST])
 
 
-def detection_part(out: Path, *, motion_names=("momentum-velocity",)) -> dict:
-    """Static-tuned detectors (every model-based one), then the velocity rule fitted and tuned with the
-    contact-free first 70 % of the Gaz log added to the static training trials (`motion_names`)."""
+#: Motion-aware rules fitted with the contact-free first 70 % of the Gaz log added to the static training trials,
+#: and whether their threshold scale is tuned on those too (the velocity rule's grows with the scale; the envelope
+#: rule's scale acts at rest only, so it is tuned on the static trials: its static-tuned threshold).
+MOTION_RULES = (("momentum-velocity", True), ("momentum-envelope", False))
+
+
+def detection_part(out: Path, *, motion_rules=MOTION_RULES) -> dict:
+    """Static-tuned detectors (every model-based one), then the motion-aware rules (`MOTION_RULES`)."""
     from contactbench.compare import registry
     from contactbench.compare.evaluate import evaluate, summarize
     from contactbench.compare.metrics import contact_metrics
@@ -207,12 +214,13 @@ def detection_part(out: Path, *, motion_names=("momentum-velocity",)) -> dict:
     held_back = log.slice(cut, None)
     free = np.zeros(held_back.n_samples, np.int8)
     rows = []
-    plans = [(name, "static", static_train) for name in DETECTORS]
-    plans += [(name, "static + Gaz first 70 %", static_train + [log.slice(0, cut)]) for name in motion_names]
-    for name, trained_on, train in plans:
+    plans = [(name, "static", static_train, static_train) for name in DETECTORS]
+    plans += [(name, "static + Gaz first 70 %", static_train + [log.slice(0, cut)],
+               static_train + [log.slice(0, cut)] if on_motion else static_train) for name, on_motion in motion_rules]
+    for name, trained_on, train, tune_on in plans:
         for label, dynamics in (("nominal", None), ("identified", str(out / "panda-gaz2019.json"))):
             detector = registry.make(name, **({"dynamics": dynamics} if dynamics else {}))
-            tuned = tune(name, detector, train, target_far=1.0)
+            tuned = tune(name, detector, tune_on, target_far=1.0)
             detector.set_params(**{threshold_path(detector): tuned.chosen.scale})
             summary = summarize(evaluate(detector, test, train=train))["contact"]["macro"]
             fitted = detector.clone().fit(train)
@@ -224,6 +232,7 @@ def detection_part(out: Path, *, motion_names=("momentum-velocity",)) -> dict:
             residual_rms = np.sqrt(np.mean((raw - raw[start:stop].mean(axis=0)) ** 2, axis=0))
             thresholds = getattr(fitted.rule_, "thresholds_", None)
             row = {"detector": name, "model": label, "trained_on": trained_on, "threshold_scale": tuned.chosen.scale,
+                   "tuned_on": "static" if tune_on is static_train else trained_on,
                    "threshold_nm": None if thresholds is None else (tuned.chosen.scale * thresholds).tolist(),
                    "heldback_residual_rms_nm": residual_rms.tolist(),
                    "gaz_heldback_false_alarms_per_min": counts.false_alarms_per_min,
@@ -345,11 +354,12 @@ def write_report(out: Path, results: dict) -> None:
         lines += ["## Detection: fitted and tuned (FAR 1 %) on the real trials a4 b6 c2 d3 f2", "",
                   "Scored on the held-back 30 % of the Gaz log (false alarms) and the static test trials "
                   f"a5 b8 c3 c12 f3 (DFR, FAR, DD).{length}",
-                  "", "| detector | trained on | model | scale | Gaz held-back FA/min | on % | static DFR % "
-                  "| static FAR % "
-                  "| DD ms |", "|---|---|---|---|---|---|---|---|---|"]
+                  "", "| detector | trained on | scale tuned on | model | scale | Gaz held-back FA/min | on % "
+                  "| static DFR % | static FAR % "
+                  "| DD ms |", "|---|---|---|---|---|---|---|---|---|---|"]
         for row in results["detection"]["rows"]:
-            lines.append(f"| {row['detector']} | {row['trained_on']} | {row['model']} | {row['threshold_scale']:g} | "
+            lines.append(f"| {row['detector']} | {row['trained_on']} | {row.get('tuned_on', row['trained_on'])} | "
+                         f"{row['model']} | {row['threshold_scale']:g} | "
                          f"{row['gaz_heldback_false_alarms_per_min']:.1f} | {row['gaz_heldback_on_pct']:.1f} | "
                          f"{row['static_dfr_pct']:.2f} | {row['static_far_pct']:.2f} | {row['static_dd_ms']:.0f} |")
         lines.append("")
@@ -408,13 +418,18 @@ def targets(results: dict) -> list[str]:
                          "static FAR "
                          f"{nominal['static_far_pct']:.2f} % -> {identified['static_far_pct']:.2f} %).")
             for (name, model, trained_on), row in rows.items():
-                if model != "identified" or trained_on == "static":
+                if trained_on == "static":
                     continue
-                after = row["gaz_heldback_false_alarms_per_min"]
-                lines.append(f"- Motion-aware rule {name}, fitted and tuned on {trained_on}, on identified dynamics: "
-                             f"{after:.1f} false alarms per minute ({before / max(after, 1e-9):.0f}x fewer than "
-                             f"static-tuned momentum on the nominal model), static DFR {row['static_dfr_pct']:.2f} % "
-                             f"(nominal momentum {nominal['static_dfr_pct']:.2f} %).")
+                same = rows[("momentum", model, "static")]
+                after, reference = row["gaz_heldback_false_alarms_per_min"], same["gaz_heldback_false_alarms_per_min"]
+                delta = row["static_dfr_pct"] - same["static_dfr_pct"]
+                tuned_on = row.get("tuned_on", trained_on)
+                lines.append(f"- Motion-aware rule {name} on {model} dynamics, fitted on {trained_on}, scale tuned on "
+                             f"{tuned_on}: {after:.1f} false alarms per minute against {reference:.0f} for "
+                             f"static-tuned momentum on the same model ({reference / max(after, 1e-9):.1f}x fewer; "
+                             f"10x {'reached' if reference >= 10 * after else 'not reached'}); static DFR "
+                             f"{row['static_dfr_pct']:.2f} % against {same['static_dfr_pct']:.2f} % "
+                             f"({'within' if abs(delta) <= 0.2 else 'not within'} 0.2 points).")
     if "sim" in results:
         b = results["sim"]["base"]["identifiable"]["feasible"]
         under = round(b["share_under_a_third"] * b["count"])
