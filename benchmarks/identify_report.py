@@ -244,7 +244,7 @@ def detection_part(out: Path, *, motion_rules=MOTION_RULES) -> dict:
     return {"rows": rows, "heldback_s": float(held_back.t[-1] - held_back.t[0])}
 
 
-SIM_DETECTORS = ("momentum", "momentum-velocity", "sliding-mode")
+SIM_DETECTORS = ("momentum", "momentum-velocity", "momentum-envelope", "sliding-mode")
 
 
 def sim_detection_part(out: Path) -> dict:
