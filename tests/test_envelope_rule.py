@@ -128,3 +128,17 @@ def test_a_kept_envelope_rule_round_trips_and_bad_corners_are_refused(real_trial
         edited.write_text(json.dumps(content))
         with pytest.raises(FormatError, match=f"{field}.*{message}"):
             load_model(edited)
+
+
+def test_the_detector_learns_no_envelope_from_a_recording_with_a_touch(free_motion, real_trials):
+    """The same motion, once labelled free and once with one labelled touch: only the first shapes the envelope."""
+    motion = free_motion.slice(0, 4000)
+    contact = np.zeros(motion.n_samples, np.int8)
+    contact[3000:3100] = 1
+    touched = motion.replace(contact=contact, gesture=contact.copy())
+    static = real_trials["a4"]
+    learned = registry.make("momentum-envelope").fit([static, motion])
+    refused = registry.make("momentum-envelope").fit([static, touched])
+    assert learned.rule_.motion_samples_ > 3000 and np.all(learned.rule_.levels_[-1] > learned.rule_.thresholds_ / 5)
+    assert refused.rule_.motion_samples_ == 0 and np.all(refused.rule_.levels_ == 0)
+    np.testing.assert_array_equal(learned.rule_.thresholds_, refused.rule_.thresholds_)
