@@ -15,6 +15,9 @@
     contact-free first 70 % of the log added (`MOTION_RULES`: the velocity rule tuned on both, the envelope
     rule tuned on the static trials, its threshold at rest).
 
+(d) The whole Gaz log with detectors trained on the simulator, nominal vs identified
+    (`benchmarks/free_motion_false_alarms.py`).
+
 Writes report.md, identify.json, the identified model panda-gaz2019.json and figures/.
 """
 
@@ -287,6 +290,22 @@ def sim_detection_part(out: Path) -> dict:
     return {"rows": rows, "train": len(train), "test": len(test)}
 
 
+def free_motion_part(out: Path) -> dict:
+    """`benchmarks/free_motion_false_alarms.py` twice: on dynamics identified from the simulator's training free
+    motion (its default) and on the model identified from the Gaz log's first 70 % (`real_part`'s file)."""
+    import subprocess
+
+    script = Path(__file__).resolve().parent / "free_motion_false_alarms.py"
+    runs = {}
+    for label, extra in (("simulator free motion", []), ("Gaz log first 70 %", ["--dynamics",
+                                                                              str(out / "panda-gaz2019.json")])):
+        target = out / f"free_motion_{'gaz' if extra else 'sim'}.json"
+        subprocess.run([sys.executable, str(script), *extra, "--json", str(target)], check=True,
+                       stdout=subprocess.DEVNULL)
+        runs[label] = json.loads(target.read_text())["rows"]
+    return runs
+
+
 def write_report(out: Path, results: dict) -> None:
     lines = ["# Dynamics identification", "",
              f"Written by `benchmarks/identify_report.py` ({time.strftime('%Y-%m-%d')}).", ""]
@@ -377,6 +396,19 @@ def write_report(out: Path, results: dict) -> None:
                          f"{st['far_pct']:.2f} | {st['false_alarms_per_min']:.1f} | {mv['dfr_pct']:.2f} | "
                          f"{mv['far_pct']:.2f} | {mv['false_alarms_per_min']:.1f} |")
         lines.append("")
+    if "free_motion" in results:
+        lines += ["## The whole Gaz log, detectors trained on the simulator (benchmarks/free_motion_false_alarms.py)",
+                  "", "Fitted on the built-in dataset's exp2 or motion training side; the log has no contact. "
+                  "Identified on the simulator's training free motion, or on the log's first 70 % (the whole "
+                  "log is then 70 % in-sample).", "",
+                  "| identified on | detector | trained on | FA/min nominal | FA/min identified | FAR % nominal "
+                  "| FAR % identified |", "|---|---|---|---|---|---|---|"]
+        for source, rows in results["free_motion"].items():
+            for row in rows:
+                n, i = row["nominal"], row["identified"]
+                lines.append(f"| {source} | {row['detector']} | {row['trained_on']} | {n['false_alarms_per_min']:.1f} "
+                             f"| {i['false_alarms_per_min']:.1f} | {n['far_pct']:.2f} | {i['far_pct']:.2f} |")
+        lines.append("")
     lines += targets(results)
     (out / "report.md").write_text("\n".join(lines) + "\n")
 
@@ -445,7 +477,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=ROOT / "reports" / "identify")
     parser.add_argument("--skip-sim", action="store_true")
     parser.add_argument("--skip-detection", action="store_true")
-    parser.add_argument("--only", choices=("real", "detection", "sim", "sim_detection"),
+    parser.add_argument("--only", choices=("real", "detection", "sim", "sim_detection", "free_motion"),
                         help="rerun one part, keep the others' figures")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
@@ -454,7 +486,8 @@ def main() -> None:
         results = json.loads(kept.read_text()) if kept.is_file() else {}
         results[args.only] = {"real": lambda: real_part(args.out), "detection": lambda: detection_part(args.out),
                               "sim": lambda: sim_part(args.out),
-                              "sim_detection": lambda: sim_detection_part(args.out)}[args.only]()
+                              "sim_detection": lambda: sim_detection_part(args.out),
+                              "free_motion": lambda: free_motion_part(args.out)}[args.only]()
         kept.write_text(json.dumps(results, indent=1, default=float))
         write_report(args.out, results)
         print(f"wrote {args.out / 'report.md'}")
@@ -467,6 +500,7 @@ def main() -> None:
         results["sim"] = sim_part(args.out)
         if not args.skip_detection:
             results["sim_detection"] = sim_detection_part(args.out)
+            results["free_motion"] = free_motion_part(args.out)
     (args.out / "identify.json").write_text(json.dumps(results, indent=1, default=float))
     write_report(args.out, results)
     print(f"wrote {args.out / 'report.md'}")
