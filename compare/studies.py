@@ -49,8 +49,8 @@ QUESTIONS = {
     "robots": "Do the detectors carry over to another robot?",
 }
 #: A cross-section of both schools and the vendor baseline; `--detectors` takes any.
-STUDY_DETECTORS = ("franka-threshold", "momentum", "momentum-velocity", "sliding-mode", "momentum-isolation",
-                   "stft2dcnn", "lstm")
+STUDY_DETECTORS = ("franka-threshold", "momentum", "momentum-velocity", "momentum-envelope", "sliding-mode",
+                   "momentum-isolation", "stft2dcnn", "lstm")
 STUDY_EPOCHS = 30  # the studies' training cap (the paper trains up to 150 with early stopping)
 SCHOOLS = ("model-based", "learned")
 REALDATA = Path(__file__).resolve().parents[2] / "shared" / "realdata"
