@@ -221,6 +221,35 @@ def cusum_scores(x, drift, level, up, down, out):
 
 
 @njit(cache=True)
+def envelope_scores(residual, dq, decay, knots, levels, thresholds, rest_scale, envelope_scale, held, out):
+    """`thresholds.EnvelopeRule.step` over consecutive samples: the held speed (as `held_speed`), the envelope
+    e_j at it (piecewise linear through ``knots``/``levels``, constant outside), and the score
+    max_j |r_j| / max(rest_scale theta_j, envelope_scale e_j); ``held[0]`` carries on in place."""
+    h = held[0]
+    last = knots.shape[0] - 1
+    for k in range(residual.shape[0]):
+        speed = 0.0
+        for i in range(dq.shape[1]):
+            speed = max(speed, abs(dq[k, i]))
+        h = max(speed, decay * h)
+        segment = 0
+        while segment < last - 1 and h >= knots[segment + 1]:
+            segment += 1
+        if h <= knots[0]:
+            weight = 0.0
+        elif h >= knots[last]:
+            segment, weight = last - 1, 1.0
+        else:
+            weight = (h - knots[segment]) / (knots[segment + 1] - knots[segment])
+        score = 0.0
+        for j in range(residual.shape[1]):
+            envelope = levels[segment, j] + weight * (levels[segment + 1, j] - levels[segment, j])
+            score = max(score, abs(residual[k, j]) / max(rest_scale * thresholds[j], envelope_scale * envelope))
+        out[k] = score
+    held[0] = h
+
+
+@njit(cache=True)
 def held_speed(dq, decay, held, out):
     """`thresholds.EnvelopeRule`'s motion measure over consecutive samples: the fastest joint's speed
     max_j |dq_j| (rad/s), held at its peak and decaying by ``decay`` a sample; ``held[0]`` carries on in place."""

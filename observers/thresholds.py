@@ -281,13 +281,15 @@ class EnvelopeRule(DecisionRule):
         return float(self.scores(np.asarray(residual, dtype=np.float64)[None], np.asarray(dq)[None])[0])
 
     def scores(self, residual, dq) -> np.ndarray:
-        from contactbench.observers.kernels import held_speed
+        from contactbench.observers.kernels import envelope_scores
 
-        speed = np.empty(len(residual))
-        held_speed(np.ascontiguousarray(dq, dtype=np.float64), self._decay(self.dt), self.speed, speed)
-        envelope = (self.scale if self.scale_envelope else 1.0) * self.margin * self.envelope(speed)
-        theta = np.maximum(self.scale * self.thresholds_, envelope)
-        return np.max(np.abs(residual) / theta, axis=-1)
+        out = np.empty(len(residual))
+        envelope_scores(np.ascontiguousarray(residual, dtype=np.float64), np.ascontiguousarray(dq, dtype=np.float64),
+                        self._decay(self.dt), np.ascontiguousarray(self.knots_, dtype=np.float64),
+                        np.ascontiguousarray(self.levels_, dtype=np.float64),
+                        np.ascontiguousarray(self.thresholds_, dtype=np.float64), float(self.scale),
+                        float((self.scale if self.scale_envelope else 1.0) * self.margin), self.speed, out)
+        return out
 
 
 class BandRule(DecisionRule):

@@ -142,3 +142,23 @@ def test_the_detector_learns_no_envelope_from_a_recording_with_a_touch(free_moti
     assert learned.rule_.motion_samples_ > 3000 and np.all(learned.rule_.levels_[-1] > learned.rule_.thresholds_ / 5)
     assert refused.rule_.motion_samples_ == 0 and np.all(refused.rule_.levels_ == 0)
     np.testing.assert_array_equal(learned.rule_.thresholds_, refused.rule_.thresholds_)
+
+
+def test_compiled_scores_equal_the_envelope_written_out():
+    """The compiled score loop against np.interp of the envelope at the held speed, in one and in many calls."""
+    rng = np.random.default_rng(4)
+    rest_r, rest_v = rng.normal(0, 0.01, (3000, 3)), np.zeros((3000, 3))
+    motion_r, motion_v = _moving(rng)
+    rule = EnvelopeRule(margin=1.3).fit([rest_r, motion_r], [rest_v, motion_v], contact_free=[False, True],
+                                        periods=[0.001, 0.001])
+    dq = np.repeat(rng.uniform(-1.5, 1.5, (40, 3)), 50, axis=0) * (rng.uniform(size=(2000, 1)) > 0.3)
+    dq[800:1800] = 0.0  # a second at rest: the held speed decays below rest_speed
+    residual = rng.normal(0, 0.4, (2000, 3))
+    speed = rule.held(dq, 0.001)
+    theta = np.maximum(0.7 * rule.thresholds_, 1.3 * rule.envelope(speed))
+    expected = np.max(np.abs(residual) / theta, axis=1)
+    rule.reset(0.001, scale=0.7)
+    np.testing.assert_allclose(rule.scores(residual, dq), expected, rtol=1e-12)
+    rule.reset(0.001, scale=0.7)
+    np.testing.assert_allclose([rule.step(r, v) for r, v in zip(residual, dq)], expected, rtol=1e-12)
+    assert speed.min() < rule.knots_[0] and speed.max() > rule.knots_[-1]  # both clamped ends are exercised
