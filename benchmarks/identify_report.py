@@ -290,6 +290,44 @@ def sim_detection_part(out: Path) -> dict:
     return {"rows": rows, "train": len(train), "test": len(test)}
 
 
+#: Envelope margins compared on a slice of the training side's own motion.
+MARGINS = (1.0, 1.25, 1.5, 2.0)
+
+
+def margin_part(out: Path) -> dict:
+    """The envelope rule's margin chosen on the training side: identified on the Gaz log's first 50 %, the
+    envelope fitted on it (plus the static trials), false alarms on 50-70 %; the smallest margin quiet there is
+    then used as the rule fitted on the first 70 % is scored on the held-back 30 % (every margin shown)."""
+    from contactbench.compare import registry
+    from contactbench.compare.metrics import contact_metrics
+    from contactbench.compare.tuning import threshold_path, tune
+
+    static_train, _ = _static_trials()
+    log = read_gaz_log(GAZ)
+    half, cut = int(round(log.n_samples * 0.5)), int(round(log.n_samples * 0.7))
+    inner_path = identify([log.slice(0, cut)], validate=2 / 7).dynamics.save(out / "panda-gaz2019-first50.json",
+                                                                              force=True)
+
+    def false_alarms(dynamics: Path | None, margin: float, fit_on, scored) -> float:
+        detector = registry.make("momentum-envelope", rule__margin=margin,
+                                 **({"dynamics": str(dynamics)} if dynamics else {}))
+        tuned = tune("momentum-envelope", detector, static_train, target_far=1.0)
+        detector.set_params(**{threshold_path(detector): tuned.chosen.scale})
+        decisions = detector.fit(static_train + [fit_on]).process(scored)
+        return contact_metrics(np.zeros(scored.n_samples, np.int8), decisions.contact, scored.t).false_alarms_per_min
+
+    rows = []
+    for label, inner, full in (("nominal", None, None), ("identified", inner_path, out / "panda-gaz2019.json")):
+        for margin in MARGINS:
+            rows.append({"model": label, "margin": margin,
+                         "validation_false_alarms_per_min": false_alarms(inner, margin, log.slice(0, half),
+                                                                         log.slice(half, cut)),
+                         "heldback_false_alarms_per_min": false_alarms(full, margin, log.slice(0, cut),
+                                                                       log.slice(cut, None))})
+            print(json.dumps(rows[-1]), flush=True)
+    return {"rows": rows}
+
+
 def free_motion_part(out: Path) -> dict:
     """`benchmarks/free_motion_false_alarms.py` twice: on dynamics identified from the simulator's training free
     motion (its default) and on the model identified from the Gaz log's first 70 % (`real_part`'s file)."""
@@ -396,6 +434,21 @@ def write_report(out: Path, results: dict) -> None:
                          f"{st['far_pct']:.2f} | {st['false_alarms_per_min']:.1f} | {mv['dfr_pct']:.2f} | "
                          f"{mv['far_pct']:.2f} | {mv['false_alarms_per_min']:.1f} |")
         lines.append("")
+    if "margin" in results:
+        lines += ["## The envelope rule's margin, chosen on the training side", "",
+                  "Identified on the Gaz log's first 50 %, the envelope fitted on it and the static trials, false "
+                  "alarms on 50-70 % (the training side's validation); then fitted on the first 70 % and scored on "
+                  "the held-back 30 %. The rest thresholds (and so static DFR) do not depend on the margin.", "",
+                  "| model | margin | validation FA/min (50-70 %) | held-back FA/min | chosen |",
+                  "|---|---|---|---|---|"]
+        for model in ("nominal", "identified"):
+            rows = [r for r in results["margin"]["rows"] if r["model"] == model]
+            quiet = [r["margin"] for r in rows if r["validation_false_alarms_per_min"] == 0]
+            chosen = min(quiet) if quiet else max(r["margin"] for r in rows)
+            for r in rows:
+                lines.append(f"| {model} | {r['margin']:g} | {r['validation_false_alarms_per_min']:.1f} | "
+                             f"{r['heldback_false_alarms_per_min']:.1f} | {'yes' if r['margin'] == chosen else ''} |")
+        lines.append("")
     if "free_motion" in results:
         lines += ["## The whole Gaz log, detectors trained on the simulator (benchmarks/free_motion_false_alarms.py)",
                   "", "Fitted on the built-in dataset's exp2 or motion training side; the log has no contact. "
@@ -477,7 +530,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=ROOT / "reports" / "identify")
     parser.add_argument("--skip-sim", action="store_true")
     parser.add_argument("--skip-detection", action="store_true")
-    parser.add_argument("--only", choices=("real", "detection", "sim", "sim_detection", "free_motion"),
+    parser.add_argument("--only", choices=("real", "detection", "margin", "sim", "sim_detection", "free_motion"),
                         help="rerun one part, keep the others' figures")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
@@ -487,7 +540,8 @@ def main() -> None:
         results[args.only] = {"real": lambda: real_part(args.out), "detection": lambda: detection_part(args.out),
                               "sim": lambda: sim_part(args.out),
                               "sim_detection": lambda: sim_detection_part(args.out),
-                              "free_motion": lambda: free_motion_part(args.out)}[args.only]()
+                              "free_motion": lambda: free_motion_part(args.out),
+                              "margin": lambda: margin_part(args.out)}[args.only]()
         kept.write_text(json.dumps(results, indent=1, default=float))
         write_report(args.out, results)
         print(f"wrote {args.out / 'report.md'}")
@@ -496,6 +550,7 @@ def main() -> None:
     print(json.dumps(results["real"]["table"]), flush=True)
     if not args.skip_detection:
         results["detection"] = detection_part(args.out)
+        results["margin"] = margin_part(args.out)
     if not args.skip_sim:
         results["sim"] = sim_part(args.out)
         if not args.skip_detection:
