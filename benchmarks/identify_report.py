@@ -11,7 +11,12 @@
     measured against predicted torque per joint.
 (c) Detection: model-based detectors fitted and threshold-tuned (FAR 1 %) on the static real trials
     a4 b6 c2 d3 f2, nominal vs identified: false alarms per minute on the held-back 30 % of the Gaz
-    log and DFR on the static test trials a5 b8 c3 c12 f3.
+    log and DFR on the static test trials a5 b8 c3 c12 f3; then the motion-aware rules fitted with the
+    contact-free first 70 % of the log added (`MOTION_RULES`: the velocity rule tuned on both, the envelope
+    rule tuned on the static trials, its threshold at rest).
+
+(d) The whole Gaz log with detectors trained on the simulator, nominal vs identified
+    (`benchmarks/free_motion_false_alarms.py`).
 
 Writes report.md, identify.json, the identified model panda-gaz2019.json and figures/.
 """
@@ -194,9 +199,14 @@ def _static_trials():
             [read_paper_csv(STATIC / f"{n}_labeled_data.csv.gz") for n in TEST])
 
 
-def detection_part(out: Path, *, motion_names=("momentum-velocity",)) -> dict:
-    """Static-tuned detectors (every model-based one), then the velocity rule fitted and tuned with the
-    contact-free first 70 % of the Gaz log added to the static training trials (`motion_names`)."""
+#: Motion-aware rules fitted with the contact-free first 70 % of the Gaz log added to the static training trials,
+#: and whether their threshold scale is tuned on those too (the velocity rule's grows with the scale; the envelope
+#: rule's scale acts at rest only, so it is tuned on the static trials: its static-tuned threshold).
+MOTION_RULES = (("momentum-velocity", True), ("momentum-envelope", False))
+
+
+def detection_part(out: Path, *, motion_rules=MOTION_RULES) -> dict:
+    """Static-tuned detectors (every model-based one), then the motion-aware rules (`MOTION_RULES`)."""
     from contactbench.compare import registry
     from contactbench.compare.evaluate import evaluate, summarise
     from contactbench.compare.metrics import contact_metrics
@@ -207,12 +217,13 @@ def detection_part(out: Path, *, motion_names=("momentum-velocity",)) -> dict:
     held_back = log.slice(cut, None)
     free = np.zeros(held_back.n_samples, np.int8)
     rows = []
-    plans = [(name, "static", static_train) for name in DETECTORS]
-    plans += [(name, "static + Gaz first 70 %", static_train + [log.slice(0, cut)]) for name in motion_names]
-    for name, trained_on, train in plans:
+    plans = [(name, "static", static_train, static_train) for name in DETECTORS]
+    plans += [(name, "static + Gaz first 70 %", static_train + [log.slice(0, cut)],
+               static_train + [log.slice(0, cut)] if on_motion else static_train) for name, on_motion in motion_rules]
+    for name, trained_on, train, tune_on in plans:
         for label, dynamics in (("nominal", None), ("identified", str(out / "panda-gaz2019.json"))):
             detector = registry.make(name, **({"dynamics": dynamics} if dynamics else {}))
-            tuned = tune(name, detector, train, target_far=1.0)
+            tuned = tune(name, detector, tune_on, target_far=1.0)
             detector.set_params(**{threshold_path(detector): tuned.chosen.scale})
             summary = summarise(evaluate(detector, test, train=train))["contact"]["macro"]
             fitted = detector.clone().fit(train)
@@ -224,6 +235,7 @@ def detection_part(out: Path, *, motion_names=("momentum-velocity",)) -> dict:
             residual_rms = np.sqrt(np.mean((raw - raw[start:stop].mean(axis=0)) ** 2, axis=0))
             thresholds = getattr(fitted.rule_, "thresholds_", None)
             row = {"detector": name, "model": label, "trained_on": trained_on, "threshold_scale": tuned.chosen.scale,
+                   "tuned_on": "static" if tune_on is static_train else trained_on,
                    "threshold_nm": None if thresholds is None else (tuned.chosen.scale * thresholds).tolist(),
                    "heldback_residual_rms_nm": residual_rms.tolist(),
                    "gaz_heldback_false_alarms_per_min": counts.false_alarms_per_min,
@@ -235,7 +247,7 @@ def detection_part(out: Path, *, motion_names=("momentum-velocity",)) -> dict:
     return {"rows": rows, "heldback_s": float(held_back.t[-1] - held_back.t[0])}
 
 
-SIM_DETECTORS = ("momentum", "momentum-velocity", "sliding-mode")
+SIM_DETECTORS = ("momentum", "momentum-velocity", "momentum-envelope", "sliding-mode")
 
 
 def sim_detection_part(out: Path) -> dict:
@@ -276,6 +288,60 @@ def sim_detection_part(out: Path) -> dict:
             rows.append(row)
             print(json.dumps(row), flush=True)
     return {"rows": rows, "train": len(train), "test": len(test)}
+
+
+#: Envelope margins compared on a slice of the training side's own motion.
+MARGINS = (1.0, 1.25, 1.5, 2.0)
+
+
+def margin_part(out: Path) -> dict:
+    """The envelope rule's margin chosen on the training side: identified on the Gaz log's first 50 %, the
+    envelope fitted on it (plus the static trials), false alarms on 50-70 %; the smallest margin quiet there is
+    then used as the rule fitted on the first 70 % is scored on the held-back 30 % (every margin shown)."""
+    from contactbench.compare import registry
+    from contactbench.compare.metrics import contact_metrics
+    from contactbench.compare.tuning import threshold_path, tune
+
+    static_train, _ = _static_trials()
+    log = read_gaz_log(GAZ)
+    half, cut = int(round(log.n_samples * 0.5)), int(round(log.n_samples * 0.7))
+    inner_path = identify([log.slice(0, cut)], validate=2 / 7).dynamics.save(out / "panda-gaz2019-first50.json",
+                                                                              force=True)
+
+    def false_alarms(dynamics: Path | None, margin: float, fit_on, scored) -> float:
+        detector = registry.make("momentum-envelope", rule__margin=margin,
+                                 **({"dynamics": str(dynamics)} if dynamics else {}))
+        tuned = tune("momentum-envelope", detector, static_train, target_far=1.0)
+        detector.set_params(**{threshold_path(detector): tuned.chosen.scale})
+        decisions = detector.fit(static_train + [fit_on]).process(scored)
+        return contact_metrics(np.zeros(scored.n_samples, np.int8), decisions.contact, scored.t).false_alarms_per_min
+
+    rows = []
+    for label, inner, full in (("nominal", None, None), ("identified", inner_path, out / "panda-gaz2019.json")):
+        for margin in MARGINS:
+            rows.append({"model": label, "margin": margin,
+                         "validation_false_alarms_per_min": false_alarms(inner, margin, log.slice(0, half),
+                                                                         log.slice(half, cut)),
+                         "heldback_false_alarms_per_min": false_alarms(full, margin, log.slice(0, cut),
+                                                                       log.slice(cut, None))})
+            print(json.dumps(rows[-1]), flush=True)
+    return {"rows": rows}
+
+
+def free_motion_part(out: Path) -> dict:
+    """`benchmarks/free_motion_false_alarms.py` twice: on dynamics identified from the simulator's training free
+    motion (its default) and on the model identified from the Gaz log's first 70 % (`real_part`'s file)."""
+    import subprocess
+
+    script = Path(__file__).resolve().parent / "free_motion_false_alarms.py"
+    runs = {}
+    for label, extra in (("simulator free motion", []), ("Gaz log first 70 %", ["--dynamics",
+                                                                              str(out / "panda-gaz2019.json")])):
+        target = out / f"free_motion_{'gaz' if extra else 'sim'}.json"
+        subprocess.run([sys.executable, str(script), *extra, "--json", str(target)], check=True,
+                       stdout=subprocess.DEVNULL)
+        runs[label] = json.loads(target.read_text())["rows"]
+    return runs
 
 
 def write_report(out: Path, results: dict) -> None:
@@ -345,11 +411,12 @@ def write_report(out: Path, results: dict) -> None:
         lines += ["## Detection: fitted and tuned (FAR 1 %) on the real trials a4 b6 c2 d3 f2", "",
                   "Scored on the held-back 30 % of the Gaz log (false alarms) and the static test trials "
                   f"a5 b8 c3 c12 f3 (DFR, FAR, DD).{length}",
-                  "", "| detector | trained on | model | scale | Gaz held-back FA/min | on % | static DFR % "
-                  "| static FAR % "
-                  "| DD ms |", "|---|---|---|---|---|---|---|---|---|"]
+                  "", "| detector | trained on | scale tuned on | model | scale | Gaz held-back FA/min | on % "
+                  "| static DFR % | static FAR % "
+                  "| DD ms |", "|---|---|---|---|---|---|---|---|---|---|"]
         for row in results["detection"]["rows"]:
-            lines.append(f"| {row['detector']} | {row['trained_on']} | {row['model']} | {row['threshold_scale']:g} | "
+            lines.append(f"| {row['detector']} | {row['trained_on']} | {row.get('tuned_on', row['trained_on'])} | "
+                         f"{row['model']} | {row['threshold_scale']:g} | "
                          f"{row['gaz_heldback_false_alarms_per_min']:.1f} | {row['gaz_heldback_on_pct']:.1f} | "
                          f"{row['static_dfr_pct']:.2f} | {row['static_far_pct']:.2f} | {row['static_dd_ms']:.0f} |")
         lines.append("")
@@ -366,6 +433,34 @@ def write_report(out: Path, results: dict) -> None:
             lines.append(f"| {row['detector']} | {row['model']} | {row['threshold_scale']:g} | {st['dfr_pct']:.2f} | "
                          f"{st['far_pct']:.2f} | {st['false_alarms_per_min']:.1f} | {mv['dfr_pct']:.2f} | "
                          f"{mv['far_pct']:.2f} | {mv['false_alarms_per_min']:.1f} |")
+        lines.append("")
+    if "margin" in results:
+        lines += ["## The envelope rule's margin, chosen on the training side", "",
+                  "Identified on the Gaz log's first 50 %, the envelope fitted on it and the static trials, false "
+                  "alarms on 50-70 % (the training side's validation); then fitted on the first 70 % and scored on "
+                  "the held-back 30 %. The rest thresholds (and so static DFR) do not depend on the margin.", "",
+                  "| model | margin | validation FA/min (50-70 %) | held-back FA/min | chosen |",
+                  "|---|---|---|---|---|"]
+        for model in ("nominal", "identified"):
+            rows = [r for r in results["margin"]["rows"] if r["model"] == model]
+            quiet = [r["margin"] for r in rows if r["validation_false_alarms_per_min"] == 0]
+            chosen = min(quiet) if quiet else max(r["margin"] for r in rows)
+            for r in rows:
+                lines.append(f"| {model} | {r['margin']:g} | {r['validation_false_alarms_per_min']:.1f} | "
+                             f"{r['heldback_false_alarms_per_min']:.1f} | {'yes' if r['margin'] == chosen else ''} |")
+        lines.append("")
+    if "free_motion" in results:
+        lines += ["## The whole Gaz log, detectors trained on the simulator (benchmarks/free_motion_false_alarms.py)",
+                  "", "Fitted on the built-in dataset's exp2 or motion training side; the log has no contact. "
+                  "Identified on the simulator's training free motion, or on the log's first 70 % (the whole "
+                  "log is then 70 % in-sample).", "",
+                  "| identified on | detector | trained on | FA/min nominal | FA/min identified | FAR % nominal "
+                  "| FAR % identified |", "|---|---|---|---|---|---|---|"]
+        for source, rows in results["free_motion"].items():
+            for row in rows:
+                n, i = row["nominal"], row["identified"]
+                lines.append(f"| {source} | {row['detector']} | {row['trained_on']} | {n['false_alarms_per_min']:.1f} "
+                             f"| {i['false_alarms_per_min']:.1f} | {n['far_pct']:.2f} | {i['far_pct']:.2f} |")
         lines.append("")
     lines += targets(results)
     (out / "report.md").write_text("\n".join(lines) + "\n")
@@ -408,13 +503,18 @@ def targets(results: dict) -> list[str]:
                          "static FAR "
                          f"{nominal['static_far_pct']:.2f} % -> {identified['static_far_pct']:.2f} %).")
             for (name, model, trained_on), row in rows.items():
-                if model != "identified" or trained_on == "static":
+                if trained_on == "static":
                     continue
-                after = row["gaz_heldback_false_alarms_per_min"]
-                lines.append(f"- Motion-aware rule {name}, fitted and tuned on {trained_on}, on identified dynamics: "
-                             f"{after:.1f} false alarms per minute ({before / max(after, 1e-9):.0f}x fewer than "
-                             f"static-tuned momentum on the nominal model), static DFR {row['static_dfr_pct']:.2f} % "
-                             f"(nominal momentum {nominal['static_dfr_pct']:.2f} %).")
+                same = rows[("momentum", model, "static")]
+                after, reference = row["gaz_heldback_false_alarms_per_min"], same["gaz_heldback_false_alarms_per_min"]
+                delta = row["static_dfr_pct"] - same["static_dfr_pct"]
+                tuned_on = row.get("tuned_on", trained_on)
+                lines.append(f"- Motion-aware rule {name} on {model} dynamics, fitted on {trained_on}, scale tuned on "
+                             f"{tuned_on}: {after:.1f} false alarms per minute against {reference:.0f} for "
+                             f"static-tuned momentum on the same model ({reference / max(after, 1e-9):.1f}x fewer; "
+                             f"10x {'reached' if reference >= 10 * after else 'not reached'}); static DFR "
+                             f"{row['static_dfr_pct']:.2f} % against {same['static_dfr_pct']:.2f} % "
+                             f"({'within' if abs(delta) <= 0.2 else 'not within'} 0.2 points).")
     if "sim" in results:
         b = results["sim"]["base"]["identifiable"]["feasible"]
         under = round(b["share_under_a_third"] * b["count"])
@@ -430,7 +530,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=ROOT / "reports" / "identify")
     parser.add_argument("--skip-sim", action="store_true")
     parser.add_argument("--skip-detection", action="store_true")
-    parser.add_argument("--only", choices=("real", "detection", "sim", "sim_detection"),
+    parser.add_argument("--only", choices=("real", "detection", "margin", "sim", "sim_detection", "free_motion"),
                         help="rerun one part, keep the others' figures")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
@@ -439,7 +539,9 @@ def main() -> None:
         results = json.loads(kept.read_text()) if kept.is_file() else {}
         results[args.only] = {"real": lambda: real_part(args.out), "detection": lambda: detection_part(args.out),
                               "sim": lambda: sim_part(args.out),
-                              "sim_detection": lambda: sim_detection_part(args.out)}[args.only]()
+                              "sim_detection": lambda: sim_detection_part(args.out),
+                              "free_motion": lambda: free_motion_part(args.out),
+                              "margin": lambda: margin_part(args.out)}[args.only]()
         kept.write_text(json.dumps(results, indent=1, default=float))
         write_report(args.out, results)
         print(f"wrote {args.out / 'report.md'}")
@@ -448,10 +550,12 @@ def main() -> None:
     print(json.dumps(results["real"]["table"]), flush=True)
     if not args.skip_detection:
         results["detection"] = detection_part(args.out)
+        results["margin"] = margin_part(args.out)
     if not args.skip_sim:
         results["sim"] = sim_part(args.out)
         if not args.skip_detection:
             results["sim_detection"] = sim_detection_part(args.out)
+            results["free_motion"] = free_motion_part(args.out)
     (args.out / "identify.json").write_text(json.dumps(results, indent=1, default=float))
     write_report(args.out, results)
     print(f"wrote {args.out / 'report.md'}")
