@@ -278,9 +278,9 @@ class EnvelopeRule(DecisionRule):
         self.speed = np.zeros(1)
 
     def step(self, residual, dq) -> float:
-        return float(self.scores(np.asarray(residual, dtype=np.float64)[None], np.asarray(dq)[None])[0])
+        return float(self.run(np.asarray(residual, dtype=np.float64)[None], np.asarray(dq)[None])[0])
 
-    def scores(self, residual, dq) -> np.ndarray:
+    def run(self, residual, dq) -> np.ndarray:
         from contactbench.observers.kernels import envelope_scores
 
         out = np.empty(len(residual))

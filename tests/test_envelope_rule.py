@@ -54,18 +54,18 @@ def test_envelope_raises_thresholds_in_motion_and_holds_them_through_a_reversal(
     rule.reset(0.001)
     assert rule.step(push, np.zeros(3)) > 1.0  # at rest: fires
     rule.reset(0.001)
-    rule.scores(np.zeros((500, 3)), np.tile([1.0, 0.0, 0.0], (500, 1)))
+    rule.run(np.zeros((500, 3)), np.tile([1.0, 0.0, 0.0], (500, 1)))
     assert rule.step(push, np.zeros(3)) < 1.0  # the joint just reversed: the held speed keeps the envelope
-    rule.scores(np.zeros((3000, 3)), np.zeros((3000, 3)))  # 3 s at rest: the hold has decayed
+    rule.run(np.zeros((3000, 3)), np.zeros((3000, 3)))  # 3 s at rest: the hold has decayed
     assert rule.step(push, np.zeros(3)) > 1.0
     # the threshold scale acts on the rest thresholds, on the envelope only when asked
     rule.reset(0.001, scale=0.5)
-    moving = rule.scores(np.tile(push, (200, 1)), np.tile([1.0, 0.0, 0.0], (200, 1)))[-1]
+    moving = rule.run(np.tile(push, (200, 1)), np.tile([1.0, 0.0, 0.0], (200, 1)))[-1]
     rule.reset(0.001, scale=1.0)
-    assert rule.scores(np.tile(push, (200, 1)), np.tile([1.0, 0.0, 0.0], (200, 1)))[-1] == moving
+    assert rule.run(np.tile(push, (200, 1)), np.tile([1.0, 0.0, 0.0], (200, 1)))[-1] == moving
     rule.scale_envelope = True
     rule.reset(0.001, scale=0.5)
-    assert rule.scores(np.tile(push, (200, 1)), np.tile([1.0, 0.0, 0.0], (200, 1)))[-1] == pytest.approx(2 * moving)
+    assert rule.run(np.tile(push, (200, 1)), np.tile([1.0, 0.0, 0.0], (200, 1)))[-1] == pytest.approx(2 * moving)
 
 
 def test_stream_equals_batch_and_real_motion_is_quiet(real_trials, free_motion):
@@ -158,7 +158,7 @@ def test_compiled_scores_equal_the_envelope_written_out():
     theta = np.maximum(0.7 * rule.thresholds_, 1.3 * rule.envelope(speed))
     expected = np.max(np.abs(residual) / theta, axis=1)
     rule.reset(0.001, scale=0.7)
-    np.testing.assert_allclose(rule.scores(residual, dq), expected, rtol=1e-12)
+    np.testing.assert_allclose(rule.run(residual, dq), expected, rtol=1e-12)
     rule.reset(0.001, scale=0.7)
     np.testing.assert_allclose([rule.step(r, v) for r, v in zip(residual, dq)], expected, rtol=1e-12)
     assert speed.min() < rule.knots_[0] and speed.max() > rule.knots_[-1]  # both clamped ends are exercised
