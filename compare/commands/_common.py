@@ -25,6 +25,7 @@ from contactbench.data.errors import ContactbenchError
 DYNAMICS_HELP = "model-based detectors: an identified-dynamics file (compare identify)"
 PARAM_HELP = "detector parameter NAME=VALUE (JSON value)"
 CONFIG_HELP = "TOML file with [params] for the detector"
+DELAY_HELP = "allowable delay A of the metrics, s (the paper's 150 ms)"
 
 
 def one_line(text: object) -> str:

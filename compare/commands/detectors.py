@@ -13,6 +13,7 @@ import typer
 
 from contactbench.compare.commands._common import (
     CONFIG_HELP,
+    DELAY_HELP,
     DYNAMICS_HELP,
     PARAM_HELP,
     check_output_file,
@@ -67,7 +68,7 @@ def score(
     test_poses: Annotated[Optional[str], typer.Option(help="split --data by pose: score these poses")] = None,
     param: Annotated[Optional[list[str]], typer.Option("--param", "-p", help=PARAM_HELP)] = None,
     config: Annotated[Optional[Path], typer.Option("--config", help=CONFIG_HELP)] = None,
-    allowable_delay: Annotated[float, typer.Option("--allowable-delay", help="A in seconds")] = 0.150,
+    allowable_delay: Annotated[float, typer.Option("--allowable-delay", help=DELAY_HELP)] = 0.150,
     binary: Annotated[bool, typer.Option(
         "--binary", help="learned detectors: train a 2-class contact detector")] = False,
     resample: Annotated[bool, typer.Option(
@@ -191,7 +192,7 @@ def tune(
     param: Annotated[Optional[list[str]], typer.Option("--param", "-p", help=PARAM_HELP)] = None,
     config: Annotated[Optional[Path], typer.Option("--config", help="TOML file with [params] to start from")] = None,
     plot: Annotated[Optional[Path], typer.Option(help="PNG of the sweep (default: next to --out)")] = None,
-    allowable_delay: Annotated[float, typer.Option("--allowable-delay", help="A in seconds")] = 0.150,
+    allowable_delay: Annotated[float, typer.Option("--allowable-delay", help=DELAY_HELP)] = 0.150,
     dynamics: Annotated[Optional[Path], typer.Option("--dynamics", help=DYNAMICS_HELP)] = None,
     force: Annotated[bool, typer.Option("--force", help="overwrite --out and --plot")] = False,
 ) -> None:

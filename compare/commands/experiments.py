@@ -63,8 +63,8 @@ def run(
     save_models: Annotated[bool, typer.Option(
         "--save-models", help="keep every job's fitted detector under <out>/models/")] = False,
     dynamics: Annotated[Optional[Path], typer.Option("--dynamics", help=DYNAMICS_HELP)] = None,
-    force: Annotated[bool, typer.Option(
-        "--force", help="write into --out even if it holds files of other origin")] = False,
+    force: Annotated[bool, typer.Option("--force", help=(
+        "write into --out even if it holds other files or a run of another protocol, data or detector set"))] = False,
 ) -> None:
     """Fit and score detectors under a protocol (or --train/--test folders) and write the report (cached, resumable)."""
     from contactbench.compare import registry

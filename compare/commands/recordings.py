@@ -72,7 +72,7 @@ def simulate(
     free_motion: Annotated[int, typer.Option(help="free-motion recordings per pose")] = 1,
     links: Annotated[Optional[str], typer.Option(
         help="touched bodies, comma-separated: 1..n links, n + 1 the hand (Panda: 7, 8 by default)")] = None,
-    fs: Annotated[float, typer.Option(help="recording rate in Hz: 200 (default) or 1000")] = 200.0,
+    fs: Annotated[float, typer.Option(help="recording rate in Hz: 200 or 1000")] = 200.0,
     jobs: Annotated[int, typer.Option("--jobs", "-j", help="parallel processes")] = 2,
     force: Annotated[bool, typer.Option("--force", help="replace an existing dataset folder")] = False,
 ) -> None:
@@ -144,7 +144,8 @@ def identify(
     validate: Annotated[float, typer.Option(help="held-back fraction at the end of every recording")] = 0.3,
     max_samples: Annotated[int, typer.Option(help="samples the fit uses (subsampled evenly)")] = 6000,
     cutoff: Annotated[Optional[float], typer.Option(
-        help="zero-phase low-pass of velocity and torque, Hz (default 10: the fit; validation always at 20)")] = None,
+        help=("zero-phase low-pass of velocity and torque for the fit, Hz (default 10; the validation figures "
+              "always at 20)"))] = None,
     json_out: Annotated[Optional[Path], typer.Option("--json", help="also write the figures to this JSON file")] = None,
     force: Annotated[bool, typer.Option("--force", help="overwrite --out and --json")] = False,
 ) -> None:
