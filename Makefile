@@ -19,7 +19,7 @@ REALDATA ?= ../shared/realdata
 # The paper's budget (150 epochs, early stopping); `make demo DEMO_EPOCHS=10` is the quick version
 DEMO_EPOCHS ?= 150
 # The two 4+7 networks train in mixed precision where the CPU runs bfloat16 natively (about 2x per
-# step there, float32 elsewhere; README "The main job"); DEMO_PRECISION=float32 trains all as the paper
+# step there, float32 elsewhere; README "The two commands"); DEMO_PRECISION=float32 trains all as the paper
 DEMO_PRECISION ?= auto
 DEMO_PARAMS := --param stft3dcnn-4+7.precision=$(DEMO_PRECISION) --param stt3dcnn.precision=$(DEMO_PRECISION)
 
