@@ -20,10 +20,23 @@ def _moving(rng, n=4000, speed=1.0):
     return rng.normal(0, 0.3, (n, 3)), dq
 
 
-def test_envelope_is_learned_from_contact_free_recordings_only():
-    rng = np.random.default_rng(0)
+def _rest_and_motion(rng):
+    """Residuals (Nm) and velocities (rad/s) of 3 s at rest (1 kHz, 10 mNm noise), then of `_moving`."""
     rest_r, rest_v = rng.normal(0, 0.01, (3000, 3)), np.zeros((3000, 3))
     motion_r, motion_v = _moving(rng)
+    return rest_r, rest_v, motion_r, motion_v
+
+
+def _fitted(rng, **params):
+    """An `EnvelopeRule` fitted on `_rest_and_motion`, only the motion flagged contact-free."""
+    rest_r, rest_v, motion_r, motion_v = _rest_and_motion(rng)
+    return EnvelopeRule(**params).fit([rest_r, motion_r], [rest_v, motion_v], contact_free=[False, True],
+                                      periods=[0.001, 0.001])
+
+
+def test_envelope_is_learned_from_contact_free_recordings_only():
+    rng = np.random.default_rng(0)
+    rest_r, rest_v, motion_r, motion_v = _rest_and_motion(rng)
     # the same motion inside a recording with touches: its free part must not shape the envelope
     touched_r, touched_v = 10 * motion_r, motion_v
     alone = EnvelopeRule().fit([rest_r, motion_r], [rest_v, motion_v], contact_free=[False, True],
@@ -45,11 +58,7 @@ def test_envelope_is_learned_from_contact_free_recordings_only():
 
 
 def test_envelope_raises_thresholds_in_motion_and_holds_them_through_a_reversal():
-    rng = np.random.default_rng(1)
-    rest_r, rest_v = rng.normal(0, 0.01, (3000, 3)), np.zeros((3000, 3))
-    motion_r, motion_v = _moving(rng)
-    rule = EnvelopeRule(hold=0.2).fit([rest_r, motion_r], [rest_v, motion_v], contact_free=[False, True],
-                                      periods=[0.001, 0.001])
+    rule = _fitted(np.random.default_rng(1), hold=0.2)
     push = np.array([0.0, 0.5, 0.0])  # 50 sigma of rest, under the motion envelope
     rule.reset(0.001)
     assert rule.step(push, np.zeros(3)) > 1.0  # at rest: fires
@@ -147,10 +156,7 @@ def test_the_detector_learns_no_envelope_from_a_recording_with_a_touch(free_moti
 def test_compiled_scores_equal_the_envelope_written_out():
     """The compiled score loop against np.interp of the envelope at the held speed, in one and in many calls."""
     rng = np.random.default_rng(4)
-    rest_r, rest_v = rng.normal(0, 0.01, (3000, 3)), np.zeros((3000, 3))
-    motion_r, motion_v = _moving(rng)
-    rule = EnvelopeRule(margin=1.3).fit([rest_r, motion_r], [rest_v, motion_v], contact_free=[False, True],
-                                        periods=[0.001, 0.001])
+    rule = _fitted(rng, margin=1.3)
     dq = np.repeat(rng.uniform(-1.5, 1.5, (40, 3)), 50, axis=0) * (rng.uniform(size=(2000, 1)) > 0.3)
     dq[800:1800] = 0.0  # a second at rest: the held speed decays below rest_speed
     residual = rng.normal(0, 0.4, (2000, 3))
