@@ -25,6 +25,9 @@ from contactbench.data.errors import ContactbenchError
 DYNAMICS_HELP = "model-based detectors: an identified-dynamics file (compare identify)"
 PARAM_HELP = "detector parameter NAME=VALUE (JSON value)"
 CONFIG_HELP = "TOML file with [params] for the detector"
+DETECTOR_HELP = "registered detector name (see `compare list`)"
+BINARY_HELP = "learned detectors: train a 2-class contact detector"
+RESAMPLE_HELP = "convert recordings whose rate differs from a detector's"
 DELAY_HELP = "allowable delay A of the metrics, s (the paper's 150 ms)"
 
 

@@ -12,10 +12,13 @@ from typing import Annotated, Optional
 import typer
 
 from contactbench.compare.commands._common import (
+    BINARY_HELP,
     CONFIG_HELP,
     DELAY_HELP,
+    DETECTOR_HELP,
     DYNAMICS_HELP,
     PARAM_HELP,
+    RESAMPLE_HELP,
     check_output_file,
     command,
     csv,
@@ -55,7 +58,7 @@ def list_(
 
 @command
 def score(
-    detector: Annotated[str, typer.Argument(help="registered detector name (see `compare list`)")],
+    detector: Annotated[str, typer.Argument(help=DETECTOR_HELP)],
     data: Annotated[Optional[list[Path]], typer.Option(
         "--data", "-d", help="test recordings: dataset folder(s) or .mcap files (default: the built-in "
         "dataset)")] = None,
@@ -69,10 +72,8 @@ def score(
     param: Annotated[Optional[list[str]], typer.Option("--param", "-p", help=PARAM_HELP)] = None,
     config: Annotated[Optional[Path], typer.Option("--config", help=CONFIG_HELP)] = None,
     allowable_delay: Annotated[float, typer.Option("--allowable-delay", help=DELAY_HELP)] = 0.150,
-    binary: Annotated[bool, typer.Option(
-        "--binary", help="learned detectors: train a 2-class contact detector")] = False,
-    resample: Annotated[bool, typer.Option(
-        "--resample", help="convert recordings whose rate differs from the detector's")] = False,
+    binary: Annotated[bool, typer.Option("--binary", help=BINARY_HELP)] = False,
+    resample: Annotated[bool, typer.Option("--resample", help=RESAMPLE_HELP)] = False,
     json_out: Annotated[Optional[Path], typer.Option("--json", help="also write the figures to this JSON file")] = None,
     dynamics: Annotated[Optional[Path], typer.Option("--dynamics", help=DYNAMICS_HELP)] = None,
     force: Annotated[bool, typer.Option("--force", help="overwrite --json if it exists")] = False,
@@ -234,7 +235,7 @@ def tune(
 
 @command
 def fit(
-    detector: Annotated[str, typer.Argument(help="registered detector name (see `compare list`)")],
+    detector: Annotated[str, typer.Argument(help=DETECTOR_HELP)],
     train: Annotated[list[Path], typer.Option(
         "--train", "-t", help="training recordings: dataset folder(s) or .mcap files")],
     out: Annotated[Path, typer.Option(
@@ -242,10 +243,8 @@ def fit(
         "MODEL.json otherwise")],
     param: Annotated[Optional[list[str]], typer.Option("--param", "-p", help=PARAM_HELP)] = None,
     config: Annotated[Optional[Path], typer.Option("--config", help=CONFIG_HELP)] = None,
-    binary: Annotated[bool, typer.Option(
-        "--binary", help="learned detectors: train a 2-class contact detector")] = False,
-    resample: Annotated[bool, typer.Option(
-        "--resample", help="convert recordings whose rate differs from the detector's")] = False,
+    binary: Annotated[bool, typer.Option("--binary", help=BINARY_HELP)] = False,
+    resample: Annotated[bool, typer.Option("--resample", help=RESAMPLE_HELP)] = False,
     dynamics: Annotated[Optional[Path], typer.Option("--dynamics", help=DYNAMICS_HELP)] = None,
     force: Annotated[bool, typer.Option("--force", help="overwrite --out if it exists")] = False,
 ) -> None:
@@ -284,8 +283,7 @@ def detect(
     param: Annotated[Optional[list[str]], typer.Option(
         "--param", "-p", help="DETECTOR.NAME=VALUE for a named detector; learned.NAME=VALUE sets it on every "
         "learned one")] = None,
-    resample: Annotated[bool, typer.Option(
-        "--resample", help="convert recordings whose rate differs from a detector's")] = False,
+    resample: Annotated[bool, typer.Option("--resample", help=RESAMPLE_HELP)] = False,
     tables: Annotated[bool, typer.Option(
         "--tables/--no-tables", help="also write <name>.parquet and <name>.csv")] = True,
     dynamics: Annotated[Optional[Path], typer.Option("--dynamics", help=DYNAMICS_HELP)] = None,

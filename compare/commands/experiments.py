@@ -13,6 +13,7 @@ import typer
 
 from contactbench.compare.commands._common import (
     DYNAMICS_HELP,
+    RESAMPLE_HELP,
     command,
     csv,
     one_line,
@@ -58,8 +59,7 @@ def run(
     train: Annotated[Optional[list[Path]], typer.Option(
         "--train", "-t", help="a split of your own: these dataset folders train (with --test)")] = None,
     test: Annotated[Optional[list[Path]], typer.Option("--test", help="... and these dataset folders test")] = None,
-    resample: Annotated[bool, typer.Option(
-        "--resample", help="convert recordings whose rate differs from a detector's")] = False,
+    resample: Annotated[bool, typer.Option("--resample", help=RESAMPLE_HELP)] = False,
     save_models: Annotated[bool, typer.Option(
         "--save-models", help="keep every job's fitted detector under <out>/models/")] = False,
     dynamics: Annotated[Optional[Path], typer.Option("--dynamics", help=DYNAMICS_HELP)] = None,
