@@ -28,6 +28,7 @@ import hashlib
 import html
 import json
 import math
+import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
@@ -58,7 +59,6 @@ QUESTIONS = {
 STUDY_DETECTORS = ("franka-threshold", "momentum", "momentum-velocity", "momentum-envelope", "sliding-mode",
                    "momentum-isolation", "stft2dcnn", "lstm")
 STUDY_EPOCHS = 30  # the studies' training cap (the paper trains up to 150 with early stopping)
-REALDATA = Path(__file__).resolve().parents[2] / "shared" / "realdata"
 REAL_TRIALS = "tactileGestureDetection_configuration1"
 GAZ_LOG = "gaz2019_exciting_trajectory"
 POSE_BINS = (0.0, 0.6, 1.2, 1.8, math.inf)  # rad, joint-space distance to the nearest training pose
@@ -89,7 +89,8 @@ class StudySettings:
     size : str
         ``"full"`` or ``"small"`` (a few recordings per part: a quick check of the whole path).
     realdata : str
-        Folder holding the real recordings (the trials and the Gaz log); missing parts are skipped.
+        Folder holding the real recordings (the trials and the Gaz log); missing parts are skipped. Default:
+        ``$REALDATA`` (as the Makefile and the README name it), else ``realdata`` in the working folder.
     """
 
     out: str = "reports/studies"
@@ -98,7 +99,7 @@ class StudySettings:
     jobs: int = 2
     seed: int = 0
     size: str = "full"
-    realdata: str = str(REALDATA)
+    realdata: str = field(default_factory=lambda: os.environ.get("REALDATA", "realdata"))
 
     _constraints: ClassVar[dict[str, Constraint]] = {
         "size": STUDY_SIZE, "max_epochs": EPOCHS, "jobs": JOBS, "seed": SEED, "detectors": _detector_names}

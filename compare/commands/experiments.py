@@ -160,7 +160,7 @@ def study(
         help="seeds the data, the random poses and every detector (0 to 2**32 - 1)")] = 0,
     size: Annotated[str, typer.Option(help="full, or small (a few recordings per part: a quick check)")] = "full",
     realdata: Annotated[Optional[Path], typer.Option(
-        help="folder of the real recordings (default: the Makefile's REALDATA folder)")] = None,
+        help="folder of the real recordings (default: $REALDATA, else ./realdata)")] = None,
 ) -> None:
     """Run generalisation studies (cached, resumable) and write <out>/index.html with a computed answer per question."""
     from contactbench.compare import registry
