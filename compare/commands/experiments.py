@@ -13,6 +13,7 @@ import typer
 
 from contactbench.compare.commands._common import (
     DYNAMICS_HELP,
+    RESAMPLE_HELP,
     command,
     csv,
     one_line,
@@ -58,13 +59,12 @@ def run(
     train: Annotated[Optional[list[Path]], typer.Option(
         "--train", "-t", help="a split of your own: these dataset folders train (with --test)")] = None,
     test: Annotated[Optional[list[Path]], typer.Option("--test", help="... and these dataset folders test")] = None,
-    resample: Annotated[bool, typer.Option(
-        "--resample", help="convert recordings whose rate differs from a detector's")] = False,
+    resample: Annotated[bool, typer.Option("--resample", help=RESAMPLE_HELP)] = False,
     save_models: Annotated[bool, typer.Option(
         "--save-models", help="keep every job's fitted detector under <out>/models/")] = False,
     dynamics: Annotated[Optional[Path], typer.Option("--dynamics", help=DYNAMICS_HELP)] = None,
-    force: Annotated[bool, typer.Option(
-        "--force", help="write into --out even if it holds files of other origin")] = False,
+    force: Annotated[bool, typer.Option("--force", help=(
+        "write into --out even if it holds other files or a run of another protocol, data or detector set"))] = False,
 ) -> None:
     """Fit and score detectors under a protocol (or --train/--test folders) and write the report (cached, resumable)."""
     from contactbench.compare import registry
@@ -160,7 +160,7 @@ def study(
         help="seeds the data, the random poses and every detector (0 to 2**32 - 1)")] = 0,
     size: Annotated[str, typer.Option(help="full, or small (a few recordings per part: a quick check)")] = "full",
     realdata: Annotated[Optional[Path], typer.Option(
-        help="folder of the real recordings (default: the Makefile's REALDATA folder)")] = None,
+        help="folder of the real recordings (default: $REALDATA, else ./realdata)")] = None,
 ) -> None:
     """Run generalisation studies (cached, resumable) and write <out>/index.html with a computed answer per question."""
     from contactbench.compare import registry
