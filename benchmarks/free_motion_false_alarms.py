@@ -26,6 +26,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from realdata import GAZ_LOG  # noqa: E402
+
 from contactbench.compare import registry  # noqa: E402
 from contactbench.compare.metrics import contact_metrics  # noqa: E402
 from contactbench.compare.protocols import load_protocol  # noqa: E402
@@ -33,7 +35,6 @@ from contactbench.data.errors import ContactbenchError  # noqa: E402
 from contactbench.data.importers import read_gaz_log  # noqa: E402
 from contactbench.data.sim.builtin import default_dataset  # noqa: E402
 
-GAZ = ROOT.parent / "shared" / "realdata" / "gaz2019_exciting_trajectory"
 DEFAULT = ("momentum", "momentum-velocity", "momentum-envelope", "momentum-band", "sliding-mode", "kalman")
 
 
@@ -75,7 +76,7 @@ def main() -> None:
             raise SystemExit(str(exc)) from None
     names = model_based(args.names)
     dataset = default_dataset()
-    log = read_gaz_log(GAZ)
+    log = read_gaz_log(GAZ_LOG)
     dynamics = args.dynamics or training_dynamics(dataset, ROOT / "build" / "free-motion-training-dynamics.json")
     try:
         models = {"nominal": {}, "identified": {n: dynamics_params(n, dynamics) for n in names}}

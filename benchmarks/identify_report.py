@@ -34,6 +34,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from realdata import GAZ_LOG, STATIC_TRIALS  # noqa: E402
+
 from contactbench.data.identified import IdentifiedDynamics  # noqa: E402
 from contactbench.data.importers import read_gaz_log  # noqa: E402
 from contactbench.data.robot import RobotModel  # noqa: E402
@@ -46,9 +48,6 @@ from contactbench.observers.identification import (  # noqa: E402
     recording_parts,
 )
 
-SHARED = ROOT.parent / "shared" / "realdata"
-GAZ = SHARED / "gaz2019_exciting_trajectory"
-STATIC = SHARED / "tactileGestureDetection_configuration1" / "labeled_data"
 TRAIN, TEST = ("a4", "b6", "c2", "d3", "f2"), ("a5", "b8", "c3", "c12", "f3")
 DETECTORS = ("momentum", "momentum-velocity", "momentum-band", "sliding-mode", "kalman")
 ROWS = ("nominal", "friction-only", "identified")
@@ -63,7 +62,7 @@ def _fmt(values) -> str:
 
 
 def real_part(out: Path) -> dict:
-    log = read_gaz_log(GAZ)
+    log = read_gaz_log(GAZ_LOG)
     started = time.perf_counter()
     result = identify([log], validate=0.3)
     wall = time.perf_counter() - started
@@ -195,8 +194,8 @@ def sim_part(out: Path | None = None) -> dict:
 def _static_trials():
     from contactbench.data.importers import read_paper_csv
 
-    return ([read_paper_csv(STATIC / f"{n}_labeled_data.csv.gz") for n in TRAIN],
-            [read_paper_csv(STATIC / f"{n}_labeled_data.csv.gz") for n in TEST])
+    return ([read_paper_csv(STATIC_TRIALS / f"{n}_labeled_data.csv.gz") for n in TRAIN],
+            [read_paper_csv(STATIC_TRIALS / f"{n}_labeled_data.csv.gz") for n in TEST])
 
 
 #: Motion-aware rules fitted with the contact-free first 70 % of the Gaz log added to the static training trials,
@@ -212,7 +211,7 @@ def detection_part(out: Path, *, motion_rules=MOTION_RULES) -> dict:
     from contactbench.compare.metrics import contact_metrics
     from contactbench.compare.tuning import threshold_path, tune
     static_train, test = _static_trials()
-    log = read_gaz_log(GAZ)
+    log = read_gaz_log(GAZ_LOG)
     cut = int(round(log.n_samples * 0.7))
     held_back = log.slice(cut, None)
     free = np.zeros(held_back.n_samples, np.int8)
@@ -303,7 +302,7 @@ def margin_part(out: Path) -> dict:
     from contactbench.compare.tuning import threshold_path, tune
 
     static_train, _ = _static_trials()
-    log = read_gaz_log(GAZ)
+    log = read_gaz_log(GAZ_LOG)
     half, cut = int(round(log.n_samples * 0.5)), int(round(log.n_samples * 0.7))
     inner_path = identify([log.slice(0, cut)], validate=2 / 7).dynamics.save(out / "panda-gaz2019-first50.json",
                                                                               force=True)

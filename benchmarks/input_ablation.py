@@ -24,6 +24,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from realdata import STATIC_TRIALS  # noqa: E402
+
 from contactbench.observers import MomentumObserver  # noqa: E402
 
 OPTIONS = {
@@ -36,7 +38,6 @@ OPTIONS = {
     "start+balanced": {"static_level": "start", "class_weight": "balanced"},
 }
 SPLITS = ("exp1", "exp2", "lopo", "real")
-REAL = ROOT.parent / "shared" / "realdata" / "tactileGestureDetection_configuration1"
 
 
 def _datasets(real_folder: Path):
@@ -163,8 +164,8 @@ def main() -> None:
     if not (args.real / "dataset.json").is_file():
         import subprocess
 
-        subprocess.run([str(Path(sys.executable).with_name("compare")), "import", str(REAL), "--out", str(args.real)],
-                       check=True)
+        compare = str(Path(sys.executable).with_name("compare"))
+        subprocess.run([compare, "import", str(STATIC_TRIALS.parent), "--out", str(args.real)], check=True)
     _datasets(args.real)  # generate the built-in dataset once, before the workers
     cells = args.out / "cells"
     cells.mkdir(parents=True, exist_ok=True)

@@ -22,6 +22,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from realdata import STATIC_TRIALS  # noqa: E402
+
 from contactbench.compare import registry  # noqa: E402
 from contactbench.compare.evaluate import evaluate, score_recording, summarise  # noqa: E402
 from contactbench.compare.harness import cap_epochs  # noqa: E402
@@ -29,7 +31,6 @@ from contactbench.data.importers import read_paper_csv  # noqa: E402
 from contactbench.data.sim.builtin import default_dataset  # noqa: E402
 from contactbench.representations.windows import window_ends, windows  # noqa: E402
 
-REAL = ROOT.parent / "shared" / "realdata" / "tactileGestureDetection_configuration1" / "labeled_data"
 LEARNED = [n for n in registry.names() if registry.entry(n).load().get_tag("family") == "learned"]
 
 
@@ -57,8 +58,8 @@ def main() -> None:
     dataset = default_dataset()
     train = [dataset.load(e) for e in dataset.entries if e.pose in ("1", "2", "3")]
     test = [dataset.load(e) for e in dataset.entries if e.pose == "4"]
-    real_train = [read_paper_csv(REAL / f"{n}_labeled_data.csv.gz") for n in ("a4", "b6", "c2", "d3", "f2")]
-    real_test = [read_paper_csv(REAL / f"{n}_labeled_data.csv.gz") for n in ("a5", "b8", "c3", "c12", "f3")]
+    real_train = [read_paper_csv(STATIC_TRIALS / f"{n}_labeled_data.csv.gz") for n in ("a4", "b6", "c2", "d3", "f2")]
+    real_test = [read_paper_csv(STATIC_TRIALS / f"{n}_labeled_data.csv.gz") for n in ("a5", "b8", "c3", "c12", "f3")]
     rows = {}
     for name in args.names:
         extra = cap_epochs([name], {}, args.max_epochs).get(name, {})

@@ -16,12 +16,13 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from realdata import GAZ_LOG, STATIC_TRIALS  # noqa: E402
+
 from contactbench.compare import registry  # noqa: E402
 from contactbench.compare.evaluate import evaluate, summarise  # noqa: E402
 from contactbench.compare.tuning import tune  # noqa: E402
 from contactbench.data.importers import read_gaz_log, read_paper_csv  # noqa: E402
 
-REAL = Path(__file__).resolve().parents[2] / "shared" / "realdata"
 TRAIN = ("a4", "b6", "c2", "d3", "f2")
 TEST = ("a5", "b8", "c3", "c12", "f3")
 
@@ -30,10 +31,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--target-far", type=float, default=1.0)
     args = parser.parse_args()
-    static = REAL / "tactileGestureDetection_configuration1" / "labeled_data"
+    static = STATIC_TRIALS
     train = [read_paper_csv(static / f"{n}_labeled_data.csv.gz") for n in TRAIN]
     test = [read_paper_csv(static / f"{n}_labeled_data.csv.gz") for n in TEST]
-    free = read_gaz_log(REAL / "gaz2019_exciting_trajectory")
+    free = read_gaz_log(GAZ_LOG)
     print("| detector | tuned scale | train FAR % | ACC % | DFR % | FAR % | DD ms | RD ms | missed | "
           "free motion: FA/min | free motion: FAR % |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
