@@ -341,9 +341,22 @@ def _dispatch(jobs: list[Job], config: RunConfig) -> Iterable[JobResult]:
     if config.jobs > 1:
         from joblib import Parallel, delayed
 
-        return Parallel(n_jobs=config.jobs, return_as="generator_unordered")(delayed(_run_job_in_worker)(job)
-                                                                            for job in jobs)
+        results = Parallel(n_jobs=config.jobs, return_as="generator_unordered")(delayed(_run_job_in_worker)(job)
+                                                                               for job in jobs)
+        return _without_restart_warnings(results)
     return (run_job(job) for job in jobs)  # in one process: detectors of one representation share its tensors
+
+
+def _without_restart_warnings(results: Iterable[JobResult]) -> Iterable[JobResult]:
+    """The results, without loky's warning that "a worker stopped while some jobs were given to the executor":
+    loky ends a worker whose memory grew past its leak guard after its job and hands the worker's queued jobs
+    to a fresh one, so nothing is lost, but it warns each time (a traceback-like line a user cannot act on)."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="A worker stopped while some jobs were given to the executor",
+                                category=UserWarning)
+        yield from results
 
 
 def _run_job_in_worker(job: Job) -> JobResult:
