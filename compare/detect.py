@@ -49,7 +49,12 @@ def write_detections(
                                 "run them in separate calls")
     suffixes = (".mcap", ".parquet", ".csv") if tables else (".mcap",)
     # a recording's name comes from its file: it names an output only as one safe path component
-    targets = [out / f"{safe_name(r.name)}{s}" for r in recordings for s in suffixes]
+    stems = [safe_name(r.name) for r in recordings]
+    twice = sorted({stem for stem in stems if stems.count(stem) > 1})
+    if twice:
+        raise ContactbenchError(f"two recordings would write {out / twice[0]}.* (recordings of the same name in "
+                                "different folders); detect them in separate calls with different --out folders")
+    targets = [out / f"{stem}{s}" for stem in stems for s in suffixes]
     clash = [p for p in targets if p.exists()]
     if clash and not force:
         raise OutputExistsError(f"{clash[0]}: already exists (use --force to overwrite)")

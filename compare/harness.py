@@ -15,13 +15,15 @@ Dask cluster (``scheduler="tcp://..."``); results do not depend on which.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
 import re
 import sys
 import time
-from collections.abc import Callable, Iterable, Sequence
+import warnings
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -327,9 +329,10 @@ def execute(
 
     # learned jobs first: the long ones start early and the short ones fill in (a shorter tail)
     todo.sort(key=lambda job: registry.entry(job.detector).load().get_tag("family") != "learned")
-    finished = _dispatch(todo, config)
-    for result in (progress(finished, len(todo)) if progress else finished):
-        keep(result)
+    with _without_restart_warnings():
+        finished = _dispatch(todo, config)
+        for result in (progress(finished, len(todo)) if progress else finished):
+            keep(result)
     return [results[job.key()] for job in jobs]
 
 
@@ -341,22 +344,20 @@ def _dispatch(jobs: list[Job], config: RunConfig) -> Iterable[JobResult]:
     if config.jobs > 1:
         from joblib import Parallel, delayed
 
-        results = Parallel(n_jobs=config.jobs, return_as="generator_unordered")(delayed(_run_job_in_worker)(job)
-                                                                               for job in jobs)
-        return _without_restart_warnings(results)
+        return Parallel(n_jobs=config.jobs, return_as="generator_unordered")(delayed(_run_job_in_worker)(job)
+                                                                            for job in jobs)
     return (run_job(job) for job in jobs)  # in one process: detectors of one representation share its tensors
 
 
-def _without_restart_warnings(results: Iterable[JobResult]) -> Iterable[JobResult]:
-    """The results, without loky's warning that "a worker stopped while some jobs were given to the executor":
-    loky ends a worker whose memory grew past its leak guard after its job and hands the worker's queued jobs
-    to a fresh one, so nothing is lost, but it warns each time (a traceback-like line a user cannot act on)."""
-    import warnings
-
+@contextlib.contextmanager
+def _without_restart_warnings() -> Iterator[None]:
+    """While the jobs run, no warning from loky that "a worker stopped while some jobs were given to the
+    executor": loky ends a worker whose memory grew past its leak guard after its job and hands the worker's
+    queued jobs to a fresh one, so nothing is lost, but it warns each time (a line a user cannot act on)."""
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="A worker stopped while some jobs were given to the executor",
                                 category=UserWarning)
-        yield from results
+        yield
 
 
 def _run_job_in_worker(job: Job) -> JobResult:

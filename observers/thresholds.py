@@ -176,7 +176,9 @@ class EnvelopeRule(DecisionRule):
     of |r_j| in each of ``bins`` equal-count speed bins (at the bin's median speed), made
     non-decreasing, constant beyond the last bin. It is fitted only on recordings that hold no
     contact at all (``contact_free``), never on the contact-free parts of recordings with touches;
-    without such a recording e_j is zero and the rule is `KSigma`. A residual's error that a
+    an unlabelled recording counts as contact-free (a free-motion log such as Gaz et al.'s), so fit
+    on unlabelled recordings only those that hold no touch. Without such a recording e_j is zero
+    and the rule is `KSigma`. A residual's error that a
     model cannot predict (identification's remainder, 0.3-0.5 Nm RMS on the Gaz et al. log) does
     not grow with any joint's own speed or acceleration, but is there whenever the arm moves.
     The threshold ``scale`` (`compare tune`) scales the at-rest thresholds only: the envelope's

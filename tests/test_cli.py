@@ -176,3 +176,12 @@ def test_numeric_options_refuse_a_bad_value_in_one_line_naming_the_option(tmp_pa
 
     check()
     assert list(tmp_path.iterdir()) == []
+
+
+def test_bench_keeps_an_existing_json_file_before_any_work(tmp_path):
+    kept = tmp_path / "bench.json"
+    kept.write_text("[]")
+    result = runner.invoke(app, ["bench", "-d", "momentum", "--json", str(kept)])
+    assert result.exit_code == 2
+    assert "bench.json: already exists (use --force to overwrite)" in result.output
+    assert len(result.output.strip().splitlines()) == 1 and kept.read_text() == "[]"

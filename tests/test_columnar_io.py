@@ -197,3 +197,13 @@ def test_readers_adopt_their_decoded_arrays_and_nothing_else(long_trial):
     assert not np.shares_memory(adopted.dq, strided)  # not C-ordered: copied
     assert np.array_equal(adopted.dq, long_trial.dq)
     assert not np.shares_memory(long_trial.replace(q=q).q, q)  # outside `adopting`: a copy, as always
+
+
+def test_two_recordings_of_one_name_are_refused_before_any_file(real_trials, tmp_path):
+    from contactbench.compare.detect import write_detections
+    from contactbench.data.errors import ContactbenchError
+
+    trial = real_trials["a4"]
+    with pytest.raises(ContactbenchError, match="two recordings would write .*a4"):
+        write_detections({}, [trial, trial.replace(tau_J=trial.tau_J + 0.0)], tmp_path / "out")
+    assert not (tmp_path / "out").exists()

@@ -14,6 +14,7 @@ import typer
 from contactbench.compare.commands._common import (
     DYNAMICS_HELP,
     RESAMPLE_HELP,
+    check_output_file,
     command,
     csv,
     one_line,
@@ -186,8 +187,10 @@ def bench(
     detectors: Annotated[list[str], typer.Option("--detectors", "-d", help="detector names or 'all'")] = ["all"],
     data: Annotated[Optional[Path], typer.Option(help="dataset folder (default: the built-in dataset)")] = None,
     json_out: Annotated[Optional[Path], typer.Option("--json", help="also write the figures to this JSON file")] = None,
+    force: Annotated[bool, typer.Option("--force", help="overwrite --json if it exists")] = False,
 ) -> None:
     """Streaming latency (median, p99) and batch throughput of each detector on this machine."""
+    check_output_file("--json", json_out, force)
     from rich.console import Console
     from rich.table import Table
 
