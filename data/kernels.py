@@ -27,3 +27,13 @@ def gaz_friction(dq, p1, p2, p3, offset, out):
     """Gaz et al. 2019 link-side friction p1 / (1 + exp(-p2 (dq + p3))) - offset per joint, Nm (zeros for p1 = 0)."""
     for i in range(dq.shape[0]):
         out[i] = p1[i] / (1.0 + math.exp(-p2[i] * (dq[i] + p3[i]))) - offset[i]
+
+
+@njit(cache=True)
+def link_friction(dq, friction, viscous, out):
+    """A friction law's torque from its `contactbench.data.robot.RobotModel.friction_arrays` (rows p1, p2, p3,
+    offset, viscous), Nm: `gaz_friction`, then ``+ viscous dq`` when ``viscous`` (as `data.robot.sample_terms`)."""
+    gaz_friction(dq, friction[0], friction[1], friction[2], friction[3], out)
+    if viscous:
+        for i in range(dq.shape[0]):
+            out[i] = out[i] + friction[4, i] * dq[i]

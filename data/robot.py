@@ -48,8 +48,8 @@ class GazFriction:
     A friction law is one class with this interface: ``__call__(dq)`` (the torque, Nm),
     ``scaled(factors)`` (a plant with more or less friction), ``digest()`` (bytes for
     `RobotModel.key`) and ``kernel_arrays()``, the per-joint parameters in the form the
-    compiled kernels evaluate (`FRICTION_ROWS`; `contactbench.data.kernels.gaz_friction`
-    plus ``viscous dq``). `contactbench.data.identified.FrictionLaw` is the other one.
+    compiled kernels evaluate (`FRICTION_ROWS`; `contactbench.data.kernels.link_friction`:
+    Gaz's sigmoid plus ``viscous dq``). `contactbench.data.identified.FrictionLaw` is the other one.
     """
 
     p1: tuple[float, ...] = GAZ_PANDA_FRICTION[0]
@@ -443,9 +443,9 @@ def _term_calls():
     """Pinocchio's crba, Coriolis matrix and gravity and the compiled helpers (imported once)."""
     import pinocchio as pin
 
-    from contactbench.data.kernels import gaz_friction, matrix_product
+    from contactbench.data.kernels import link_friction, matrix_product
 
-    return pin.crba, pin.computeCoriolisMatrix, pin.computeGeneralizedGravity, gaz_friction, matrix_product
+    return pin.crba, pin.computeCoriolisMatrix, pin.computeGeneralizedGravity, link_friction, matrix_product
 
 
 def sample_terms(model: RobotModel, q: np.ndarray, dq: np.ndarray, data) -> tuple[np.ndarray, ...]:
@@ -454,16 +454,14 @@ def sample_terms(model: RobotModel, q: np.ndarray, dq: np.ndarray, data) -> tupl
     The one computation behind both `dynamics_terms` and a streaming estimator step, so batch
     and streaming agree bit for bit.
     """
-    crba, coriolis, gravity, gaz_friction, matrix_product = _term_calls()
+    crba, coriolis, gravity, link_friction, matrix_product = _term_calls()
     dq = np.ascontiguousarray(dq, dtype=np.float64)
     ctdq, tau_f = np.empty(len(dq)), np.empty(len(dq))
     M = crba(model.model, data, q)
     matrix_product(coriolis(model.model, data, q, dq).T, dq, ctdq)
     g = gravity(model.model, data, q)
-    p1, p2, p3, offset, viscous = model.friction_arrays  # any law, by its arrays (`GazFriction.kernel_arrays`)
-    gaz_friction(dq, p1, p2, p3, offset, tau_f)
-    if model.friction_viscous is not None:
-        tau_f += viscous * dq
+    # any law, by its arrays (`GazFriction.kernel_arrays`)
+    link_friction(dq, model.friction_arrays, model.friction_viscous is not None, tau_f)
     return M, ctdq, g, tau_f
 
 

@@ -15,7 +15,7 @@ import math
 import numpy as np
 from numba import njit
 
-from contactbench.data.kernels import gaz_friction, matrix_product
+from contactbench.data.kernels import link_friction, matrix_product
 
 #: Rows of the observer's state array: the integral I, the previous momentum p, the residual r
 #: (De Luca sign), then two scratch rows (C^T dq and tau_f of the current sample).
@@ -42,16 +42,6 @@ def momentum_step(M, ctdq, g, tau_f, dq, tau_J, use_friction, dt, gain, exact, s
         state[PREVIOUS, i] = p
         state[RESIDUAL, i] = r
         out[i] = -r
-
-
-@njit(cache=True)
-def link_friction(dq, friction, viscous, out):
-    """A friction law's torque from its `contactbench.data.robot.RobotModel.friction_arrays` (rows p1, p2, p3,
-    offset, viscous), Nm: `gaz_friction`, then ``+ viscous dq`` when ``viscous`` (as `data.robot.sample_terms`)."""
-    gaz_friction(dq, friction[0], friction[1], friction[2], friction[3], out)
-    if viscous:
-        for i in range(dq.shape[0]):
-            out[i] = out[i] + friction[4, i] * dq[i]
 
 
 @njit(cache=True)

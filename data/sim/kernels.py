@@ -17,18 +17,18 @@ last bit (tests/test_simulate.py checks the loop against its numpy formulation).
 
 from __future__ import annotations
 
-import math
-
 from numba import njit
+
+from contactbench.data.kernels import link_friction
 
 #: Rows of the state array: the true q and dq, the measured q_m and dq_m of the current step, the user
 #: torque (tau_J_d), the motor torque, the external torque of the touches, the Franka-like filtered
 #: tau_ext, then the constant rows: impedance stiffness and damping, rotor inertia, the plant's
-#: friction law (`contactbench.data.robot.FRICTION_ROWS`) and a scratch row.
+#: friction law (`contactbench.data.robot.FRICTION_ROWS`) and two scratch rows.
 STATE_ROWS = ("q", "dq", "q_m", "dq_m", "tau_user", "tau_motor", "ext", "tau_ext", "stiffness", "damping",
-              "rotor", "p1", "p2", "p3", "offset", "viscous", "tau_in")
+              "rotor", "p1", "p2", "p3", "offset", "viscous", "tau_in", "friction")
 (Q, DQ, QM, DQM, TAU_USER, TAU_MOTOR, EXT, TAU_EXT, KP, KD, ROTOR, P1, P2, P3, OFFSET, VISCOUS,
- TAU_IN) = range(len(STATE_ROWS))
+ TAU_IN, FRICTION) = range(len(STATE_ROWS))
 #: Per-step inputs, (len(SERIES), N, n): sensor noise, the desired trajectory, the unmeasured model
 #: error, the torque sensor's noise and offset walk.
 SERIES = ("q_noise", "dq_noise", "q_d", "dq_d", "ddq_d", "model_error", "tau_noise", "tau_offset")
@@ -54,22 +54,19 @@ def command(k, state, series, g, feed_forward, moving, viscous):
     The user law Kp (q_d - q_m) + Kd (dq_d - dq_m) (+ the nominal inverse dynamics
     ``feed_forward`` less gravity ``g`` when ``moving``) into the tau_user row, plus ``g``
     into tau_motor (Franka adds its nominal gravity), and the drive's input tau_motor +
-    model error - friction(dq) + the touches' torque into tau_in; the friction law is
-    Gaz et al.'s sigmoid, then ``+ viscous dq`` when ``viscous``.
+    model error - friction(dq) + the touches' torque into tau_in; the friction law is the
+    observers' `contactbench.data.kernels.link_friction` of the plant's rows p1 .. viscous.
     """
+    link_friction(state[DQ], state[P1:VISCOUS + 1], viscous, state[FRICTION])
     for i in range(state.shape[1]):
         tau_user = state[KP, i] * (series[Q_D, k, i] - state[QM, i]) + state[KD, i] * (
             series[DQ_D, k, i] - state[DQM, i])
         if moving:
             tau_user = tau_user + (feed_forward[i] - g[i])
         tau_motor = tau_user + g[i]
-        dq = state[DQ, i]
-        friction = state[P1, i] / (1.0 + math.exp(-state[P2, i] * (dq + state[P3, i]))) - state[OFFSET, i]
-        if viscous:
-            friction = friction + state[VISCOUS, i] * dq
         state[TAU_USER, i] = tau_user
         state[TAU_MOTOR, i] = tau_motor
-        state[TAU_IN, i] = tau_motor + series[MODEL_ERROR, k, i] - friction + state[EXT, i]
+        state[TAU_IN, i] = tau_motor + series[MODEL_ERROR, k, i] - state[FRICTION, i] + state[EXT, i]
 
 
 @njit(cache=True)
