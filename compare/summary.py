@@ -223,28 +223,26 @@ def timeline_inputs(results: Sequence[JobResult],
     return dataset.load(name), dict(shown)
 
 
+def _per_detector(results: Sequence[JobResult], part: str) -> dict[str, list[Any]]:
+    """Each detector's test-recording scores of one ``part`` (``isolation`` or ``localisation``), for the
+    detectors that have any, in first-seen order."""
+    out: dict[str, list[Any]] = {job.detector: [] for job in results}
+    for job in results:
+        out[job.detector] += [getattr(rec, part) for rec in job.recordings if getattr(rec, part) is not None]
+    return {name: scores for name, scores in out.items() if scores}
+
+
 def localisation_figures(results: Sequence[JobResult]) -> dict[str, dict[str, Any]]:
     """Contact-point and force-direction error figures per detector that localises, pooled over its test
     recordings (simulated test touches only); detectors in first-seen order."""
-    out = {}
-    for name in dict.fromkeys(r.detector for r in results):
-        errors = [rec.localisation for job in results if job.detector == name for rec in job.recordings
-                  if rec.localisation is not None]
-        if errors:
-            out[name] = sum(errors[1:], errors[0]).summary()
-    return out
+    return {name: sum(errors[1:], errors[0]).summary() for name, errors in _per_detector(results,
+                                                                                        "localisation").items()}
 
 
 def isolation_figures(results: Sequence[JobResult]) -> dict[str, IsolationCounts]:
     """Pooled isolation counts (body per touch) per detector that isolates, over every test recording that names
     touched bodies (real trials and the simulator); detectors in first-seen order."""
-    out = {}
-    for name in dict.fromkeys(r.detector for r in results):
-        isolated = [rec.isolation for job in results if job.detector == name for rec in job.recordings
-                    if rec.isolation is not None]
-        if isolated:
-            out[name] = pool(isolated)
-    return out
+    return {name: pool(counts) for name, counts in _per_detector(results, "isolation").items()}
 
 
 def training_mean(points: Sequence[dict[str, Any]], key: str) -> float:
