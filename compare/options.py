@@ -149,6 +149,9 @@ def run_params(names: list[str], pairs: list[str] | None,
     params: dict[str, dict[str, Any]] = {}
     for path in config or []:
         named, tuned = read_config(path)
+        if named is None:
+            raise ContactbenchError(f"{path}: no top-level `detector = \"NAME\"` line; a run's --config must "
+                                    "name the detector it configures")
         if named not in names:
             raise ContactbenchError(f"{path}: configures {named!r}, which this run does not include")
         params.setdefault(named, {}).update(tuned)

@@ -25,22 +25,38 @@ def atomic_output(path: str | os.PathLike, *, force: bool = True) -> Iterator[Pa
     force : bool
         Replace an existing file; when False an existing file raises `OutputExistsError`.
     """
-    path = Path(path)
-    if path.exists() and not force:
-        raise OutputExistsError(f"{path}: already exists (use --force to overwrite)")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    tmp = Path(name)
+    with atomic_outputs([path], force=force) as (tmp,):
+        yield tmp
+
+
+@contextmanager
+def atomic_outputs(paths: list[str | os.PathLike], *, force: bool = True) -> Iterator[list[Path]]:
+    """Yield one temporary path beside each of ``paths``; rename them all only if the block succeeds.
+
+    Files written together (a configuration and its figure) are then replaced together: a failure while
+    writing either leaves every existing file as it was.
+    """
+    finals = [Path(path) for path in paths]
+    for path in finals:
+        if path.exists() and not force:
+            raise OutputExistsError(f"{path}: already exists (use --force to overwrite)")
     umask = os.umask(0)
     os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
+    temps: list[Path] = []
     try:
-        yield tmp
-        os.replace(tmp, path)
+        for path in finals:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+            os.close(fd)
+            temps.append(Path(name))
+            os.chmod(name, 0o666 & ~umask)
+        yield list(temps)
+        for tmp, path in zip(temps, finals):
+            os.replace(tmp, path)
     finally:
-        if tmp.exists():
-            tmp.unlink()
+        for tmp in temps:
+            if tmp.exists():
+                tmp.unlink()
 
 
 @contextmanager

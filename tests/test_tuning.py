@@ -74,6 +74,33 @@ def test_tune_and_score_from_the_command_line(tmp_path):
         app, ["score", "momentum", "--train", str(data), "--data", str(held_out), "--config", str(out)]
     )
     assert wrong.exit_code == 2 and "configures detector 'direct'" in wrong.output
+    same = runner.invoke(app, ["tune", "direct", "--data", str(data), "--out", str(out), "--plot", str(out),
+                               "--force"])
+    assert same.exit_code == 2 and "the same file as --out" in same.output
+    unnamed = tmp_path / "unnamed.toml"
+    unnamed.write_text("[params]\nthreshold_scale = 2.0\n")
+    run = runner.invoke(app, ["run", "--detectors", "direct", "--train", str(data), "--test", str(held_out),
+                              "--config", str(unnamed),
+                              "--out", str(tmp_path / "run")])
+    assert run.exit_code == 2 and "no top-level `detector" in run.output and "None" not in run.output
+
+
+def test_files_written_together_are_replaced_together(tmp_path):
+    """`atomic_outputs`: a failure while writing the second file leaves the first one's old content."""
+    from contactbench.data.atomic import atomic_outputs
+
+    first, second = tmp_path / "a.toml", tmp_path / "a.png"
+    first.write_text("old config")
+    second.write_text("old figure")
+    with pytest.raises(RuntimeError), atomic_outputs([first, second], force=True) as (tmp_a, tmp_b):
+        tmp_a.write_text("new config")
+        raise RuntimeError("the figure could not be written")
+    assert first.read_text() == "old config" and second.read_text() == "old figure"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.png", "a.toml"]  # no temporary left
+    with atomic_outputs([first, second], force=True) as (tmp_a, tmp_b):
+        tmp_a.write_text("new config")
+        tmp_b.write_text("new figure")
+    assert first.read_text() == "new config" and second.read_text() == "new figure"
 
 
 def test_detectors_without_a_scale_cannot_be_tuned(real_trials):

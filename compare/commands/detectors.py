@@ -202,9 +202,12 @@ def tune(
     from contactbench.compare.options import detector_params
     from contactbench.compare.tuning import plot_sweep, write_config
     from contactbench.compare.tuning import tune as run_tune
+    from contactbench.data.atomic import atomic_outputs
     from contactbench.data.dataset import load_recordings
 
     plot = plot or out.with_suffix(".png")
+    if plot.resolve() == out.resolve():
+        raise ContactbenchError(f"--plot {plot}: the same file as --out; give the figure another name")
     for option, target in (("--out", out), ("--plot", plot)):
         check_output_file(option, target, force)
     model = registry.make(detector, **detector_params(detector, param, config, dynamics))
@@ -216,15 +219,9 @@ def tune(
             raise ContactbenchError(f"--train-poses {train_poses}: no such recordings")
     result = run_tune(detector, model, recordings, target_far=None if maximize else target_far, maximize=maximize,
                       allowable_delay=allowable_delay)
-    existed = {target: target.exists() for target in (out, plot)}
-    try:  # both outputs or neither
-        plot_sweep(result, plot, force=force)
-        write_config(result, out, force=force, allowable_delay=allowable_delay)
-    except BaseException:
-        for target, was in existed.items():
-            if not was:
-                target.unlink(missing_ok=True)
-        raise
+    with atomic_outputs([out, plot], force=force) as (out_tmp, plot_tmp):  # both files replaced, or neither
+        plot_sweep(result, plot_tmp, force=True)
+        write_config(result, out_tmp, force=True, allowable_delay=allowable_delay)
     chosen = result.chosen
     typer.echo(
         f"{detector}: threshold_scale {chosen.scale:g} ({result.criterion}) on {len(recordings)} training recordings: "
