@@ -76,6 +76,16 @@ def gesture_contract_data(gesture_recordings):
     return contract_recordings(dataset=gesture_recordings)
 
 
+def static_sim(seed: int):
+    """Pose 1: 3 simulated recordings of 6 touches per gesture, no motion; (training side, the -03 test side)."""
+    from contactbench.data.sim.builtin import DatasetSpec, simulate_job
+
+    spec = DatasetSpec(moving_recordings_per_gesture=0, seed=seed, poses=("1",), recordings_per_gesture=3,
+                       touches_per_recording=6, free_motion_recordings=0)
+    recordings = [simulate_job(spec, job) for job in spec.jobs()]
+    return [r for r in recordings if not r.name.endswith("-03")], [r for r in recordings if r.name.endswith("-03")]
+
+
 def make_recording(n=50, joints=7, fs=100.0, **overrides):
     """A small synthetic recording for validation and format tests."""
     from contactbench.data.recording import Recording, RecordingMeta

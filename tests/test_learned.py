@@ -6,6 +6,7 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
+from conftest import static_sim
 
 from contactbench.compare import registry
 from contactbench.compare.evaluate import evaluate, summarise
@@ -20,18 +21,7 @@ from contactbench.representations.spectral import REPRESENTATIONS, shapes
 @pytest.fixture(scope="module")
 def small_sim():
     """Pose 1, seed 3: 3 recordings of 6 touches per gesture; the -03 ones are the test side."""
-    from contactbench.data.sim.builtin import DatasetSpec, simulate_job
-
-    spec = DatasetSpec(
-        moving_recordings_per_gesture=0,
-        seed=3,
-        poses=("1",),
-        recordings_per_gesture=3,
-        touches_per_recording=6,
-        free_motion_recordings=0,
-    )
-    recordings = [simulate_job(spec, job) for job in spec.jobs()]
-    return [r for r in recordings if not r.name.endswith("-03")], [r for r in recordings if r.name.endswith("-03")]
+    return static_sim(3)
 
 
 @pytest.mark.parametrize("name", list(ARCHITECTURES))

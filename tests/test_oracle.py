@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import static_sim
 
 from contactbench.compare.oracle import oracle_accuracy, oracle_since_onset, touch_features
 from contactbench.data.errors import DetectorError
@@ -10,18 +11,7 @@ from contactbench.data.errors import DetectorError
 @pytest.fixture(scope="module")
 def sim():
     """Pose 1, seed 5: 3 recordings of 6 touches per gesture; the -03 ones test."""
-    from contactbench.data.sim.builtin import DatasetSpec, simulate_job
-
-    spec = DatasetSpec(
-        moving_recordings_per_gesture=0,
-        seed=5,
-        poses=("1",),
-        recordings_per_gesture=3,
-        touches_per_recording=6,
-        free_motion_recordings=0,
-    )
-    recordings = [simulate_job(spec, job) for job in spec.jobs()]
-    return [r for r in recordings if not r.name.endswith("-03")], [r for r in recordings if r.name.endswith("-03")]
+    return static_sim(5)
 
 
 def test_one_feature_row_per_touch_and_its_gesture(sim):
