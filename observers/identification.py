@@ -181,6 +181,23 @@ def base_parameters(model: RobotModel, *, samples: int = 60, tolerance: float = 
     return BaseParameters(base=P[:rank], dependent=P[rank:], K=K)
 
 
+def base_spread(model: RobotModel, structure: BaseParameters, *, mass: float = 0.05, com: float = 0.005,
+                inertia: float = 0.10, draws: int = 50, seed: int = 1000) -> np.ndarray:
+    """RMS change of each base parameter over ``draws`` plants perturbed from ``model`` (`RobotModel.perturbed`
+    with these spreads): how far a plant's base parameters lie from the nominal ones, without knowing the plant."""
+    B = structure.matrix(10 * model.n_joints)
+    nominal = B @ link_parameters(model).reshape(-1)
+    values = np.array([B @ link_parameters(model.perturbed(np.random.default_rng([seed, i]), mass=mass, com=com,
+                                                            inertia=inertia)).reshape(-1) for i in range(draws)])
+    return np.sqrt(np.mean((values - nominal) ** 2, axis=0))
+
+
+def identifiable(standard_errors: np.ndarray, spread: np.ndarray, *, share: float = 1.0 / 6.0) -> np.ndarray:
+    """Which base parameters a fit pins down: standard error under ``share`` of the plant's spread (a sixth: two
+    standard errors fit within a third of it), decided without the truth."""
+    return (spread > 1e-3 * np.max(spread)) & (np.asarray(standard_errors) < share * spread)
+
+
 # ------------------------------------------------------------------ friction
 def _sigmoid(x: np.ndarray) -> np.ndarray:
     return 1.0 / (1.0 + np.exp(np.clip(-x, -700.0, 700.0)))

@@ -30,11 +30,16 @@ from contactbench.data.atomic import atomic_folder
 from contactbench.data.cache import cache_root
 from contactbench.data.dataset import Dataset, DatasetEntry
 from contactbench.data.errors import ContactbenchError
-from contactbench.data.params import SEED, check_values
+from contactbench.data.params import SEED, check_values, number
 from contactbench.data.recording import safe_name
 from contactbench.data.robots import ROBOTS, RobotSpec
 from contactbench.data.sim.plant import SimulationConfig, simulate
-from contactbench.data.sim.scenarios import free_motion_scenario, gesture_scenario, moving_gesture_scenario
+from contactbench.data.sim.scenarios import (
+    exciting_scenario,
+    free_motion_scenario,
+    gesture_scenario,
+    moving_gesture_scenario,
+)
 from contactbench.data.sim.sensors import SIMULATOR_VERSION
 from contactbench.data.sim.touches import DIRECTIONS, GestureRanges, touch_sites
 
@@ -79,6 +84,10 @@ class DatasetSpec:
     extra_poses : tuple of (str, tuple of float)
         Poses beside the robot table's, by name and joint angles (rad); name them in
         ``poses`` to simulate them (e.g. `workspace_poses`).
+    exciting_recordings : int
+        Contact-free recordings of an optimised exciting trajectory (`contactbench.observers.excitation`,
+        default settings), ``pose<p>-exciting-<k>``, each starting from the poses in turn (the identification's
+        data; none in the built-in dataset).
     """
 
     seed: int = 0
@@ -94,9 +103,13 @@ class DatasetSpec:
     ranges: GestureRanges = field(default_factory=GestureRanges)
     prefix: str = ""
     extra_poses: tuple[tuple[str, tuple[float, ...]], ...] = ()
+    exciting_recordings: int = 0
 
     def __post_init__(self) -> None:
         check_values({"seed": self.seed}, {"seed": SEED}, error=ContactbenchError)
+        check_values({"exciting_recordings": self.exciting_recordings},
+                     {"exciting_recordings": number(0, MAX_RECORDINGS_PER_GESTURE, integer=True)},
+                     error=ContactbenchError)
         if self.robot not in ROBOTS or ROBOTS[self.robot].sim is None:
             known = [name for name, spec in ROBOTS.items() if spec.sim is not None]
             raise ContactbenchError(f"robot {self.robot!r}: the simulator knows {', '.join(known)}")
@@ -138,7 +151,8 @@ class DatasetSpec:
     def key(self) -> str:
         """A short hash of everything that shapes the data (spec and simulator version)."""
         spec = asdict(self)
-        for name in ("prefix", "extra_poses"):  # later fields enter only when set: older caches stay valid
+        # later fields enter only when set: older caches stay valid
+        for name in ("prefix", "extra_poses", "exciting_recordings"):
             if not spec[name]:
                 del spec[name]
         text = json.dumps({"spec": spec, "version": SIMULATOR_VERSION}, sort_keys=True)
@@ -174,6 +188,13 @@ class DatasetSpec:
                     "name": f"{self.prefix}pose{pose}-free-{r + 1:02d}", "pose": pose, "kind": "free",
                     "seed": [self.seed, p_index, 99, r, 3],
                 })
+        for r in range(self.exciting_recordings):
+            pose = self.poses[r % len(self.poses)]
+            jobs.append({
+                "name": f"{self.prefix}pose{pose}-exciting-{r + 1:02d}", "pose": pose, "kind": "exciting",
+                "seed": [self.seed, 98, r, 6],
+                "trajectory_seed": int(np.random.SeedSequence([self.seed, 98, r]).generate_state(1)[0]),
+            })
         return jobs
 
 
@@ -252,6 +273,12 @@ def simulate_job(spec: DatasetSpec, job: dict[str, Any], models=None):
     robot = spec.robot_spec
     if job["kind"] == "free":
         scenario = free_motion_scenario(job["name"], robot, job["pose"], rng)
+    elif job["kind"] == "exciting":
+        from contactbench.observers.excitation import excitation_bounds, optimise_trajectory
+
+        excitation = optimise_trajectory(nominal, robot.poses[job["pose"]], excitation_bounds(spec.robot),
+                                         seed=job["trajectory_seed"])
+        scenario = exciting_scenario(job["name"], robot, job["pose"], excitation.trajectory)
     elif job["kind"] == "moving":
         scenario = moving_gesture_scenario(job["name"], robot, job["pose"], rng, job["plan"], spec.ranges,
                                            style=job["style"])
@@ -295,8 +322,11 @@ def generate_dataset(
         entries = [DatasetEntry(**entry) for entry in (progress(results) if progress else results)]
         dataset = Dataset(root=staging, entries=entries)
         dataset.save_index()
+        written = asdict(spec)
+        if not written["exciting_recordings"]:  # as in `DatasetSpec.key`: older datasets' files stay the same
+            del written["exciting_recordings"]
         (staging / "simulation.json").write_text(json.dumps({
-            "spec": asdict(spec), "key": spec.key(), "simulator_version": SIMULATOR_VERSION,
+            "spec": written, "key": spec.key(), "simulator_version": SIMULATOR_VERSION,
         }, indent=2) + "\n")
     return Dataset.open(out)
 

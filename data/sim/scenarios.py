@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -30,8 +31,11 @@ class Scenario:
     sines : list of (amplitude (n,) rad, frequency Hz, phase (n,) rad)
         Continuous motion added to the moves: sums of sines about the home pose, faded in
         and out (quintic smoothsteps over `SINE_FADE` s) inside ``sine_span`` (start, stop).
+    exciting : FourierTrajectory, optional
+        An exciting trajectory (`contactbench.observers.excitation`) run from ``move_start`` s, at rest at its
+        start (``q_home``) before and after.
     motion : str
-        ``"static"``, ``"free"``, ``"rest-to-rest"`` or ``"continuous"`` (recording metadata).
+        ``"static"``, ``"free"``, ``"rest-to-rest"``, ``"continuous"`` or ``"exciting"`` (recording metadata).
     robot : str
         Robot table name (metadata of the recording).
     """
@@ -47,6 +51,7 @@ class Scenario:
     move_start: float = 0.0
     sines: list[tuple[np.ndarray, float, np.ndarray]] = field(default_factory=list)
     sine_span: tuple[float, float] = (0.0, 0.0)
+    exciting: Any = None
     motion: str = "static"
     trial: str | None = None
     seed: int | None = None
@@ -129,7 +134,10 @@ def sine_motion(sines: Sequence[tuple[np.ndarray, float, np.ndarray]], span: tup
 
 
 def desired_trajectory(scenario: Scenario, t: np.ndarray) -> Trajectory:
-    """The scenario's desired joint trajectory on the time grid ``t``: its moves plus its sines."""
+    """The scenario's desired joint trajectory on the time grid ``t``: its exciting trajectory, or its moves
+    plus its sines."""
+    if scenario.exciting is not None:
+        return Trajectory(*scenario.exciting.evaluate(t - scenario.move_start))
     moves = quintic_moves(scenario.q_home, scenario.waypoints, scenario.move_durations, scenario.move_rests, t,
                           scenario.move_start)
     if not scenario.sines:
@@ -232,3 +240,11 @@ def moving_gesture_scenario(
         sines.append((amplitude, frequency, rng.uniform(0, 2 * np.pi, home.size)))
     return Scenario(name=name, pose=pose, q_home=home, duration=static.duration + 1.0, touches=static.touches,
                     sines=sines, sine_span=(0.5, static.duration + 0.7), motion="continuous", robot=robot.name)
+
+
+def exciting_scenario(name: str, robot: RobotSpec, pose: str, trajectory, *, lead: float = 0.5) -> Scenario:
+    """The arm running an exciting trajectory (`contactbench.observers.excitation.FourierTrajectory`) from rest at
+    its start, no contact: ``lead`` s at rest before and after its whole periods."""
+    return Scenario(name=name, pose=pose, q_home=np.asarray(trajectory.start, dtype=np.float64),
+                    duration=2 * lead + trajectory.duration, move_start=lead, exciting=trajectory,
+                    robot=robot.name, motion="exciting")

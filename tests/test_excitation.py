@@ -1,0 +1,130 @@
+"""Exciting trajectories (observers.excitation) and the simulator's recordings of them."""
+
+import numpy as np
+import pytest
+
+from contactbench.data.robot import RobotModel
+from contactbench.data.robots import ROBOTS
+from contactbench.observers.excitation import (
+    ExcitationError,
+    excitation_bounds,
+    limit_violations,
+    optimise_trajectory,
+    random_trajectory,
+    trajectory_condition,
+)
+
+POSE1 = np.array(ROBOTS["panda"].poses["1"])
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return RobotModel.for_robot("panda", hand=True)
+
+
+@pytest.fixture(scope="module")
+def bounds():
+    return excitation_bounds("panda")
+
+
+@pytest.fixture(scope="module")
+def optimised(panda, bounds):
+    return optimise_trajectory(panda, POSE1, bounds, harmonics=4, periods=1, seed=3)
+
+
+def test_the_optimised_trajectory_keeps_every_bound_and_rests_at_its_start(optimised, bounds, panda):
+    trajectory = optimised.trajectory
+    assert limit_violations(trajectory, bounds, panda) == []
+    q, dq, ddq = trajectory.evaluate(np.array([0.0, trajectory.duration]))
+    np.testing.assert_allclose(q, np.tile(POSE1, (2, 1)), atol=1e-9)
+    np.testing.assert_allclose(dq, 0.0, atol=1e-9)
+    np.testing.assert_allclose(ddq, 0.0, atol=1e-9)
+    # it does move: some joint reaches at least half its speed bound
+    t = np.arange(0.0, trajectory.duration, 0.01)
+    assert np.max(np.abs(trajectory.evaluate(t)[1]) / bounds.velocity) > 0.5
+    # the torque the nominal model needs stays within the robot's limits
+    tau = np.array([panda.inverse_dynamics(*state) for state in zip(*trajectory.evaluate(t[::10]))])
+    assert np.all(np.abs(tau) < np.asarray(ROBOTS["panda"].torque_limit))
+
+
+def test_the_optimised_trajectory_is_better_conditioned_than_its_random_start(optimised, panda, bounds):
+    start = random_trajectory(panda, POSE1, bounds, harmonics=4, periods=1, seed=3)
+    assert limit_violations(start, bounds, panda) == []
+    t = np.arange(0.0, 10.0, 0.05)
+    before, after = (trajectory_condition(panda, *x.evaluate(t)) for x in (start, optimised.trajectory))
+    assert after < 0.5 * before, (before, after)
+    assert optimised.condition < optimised.start_condition
+    # another seed starts from another series
+    other = random_trajectory(panda, POSE1, bounds, harmonics=4, periods=1, seed=4)
+    assert not np.allclose(other.a, start.a)
+
+
+@pytest.mark.parametrize("change, match", [
+    ({"velocity_share": 0.0}, "velocity_share must be in"),
+    ({"acceleration": float("nan")}, "acceleration must be in"),
+    ({"margin": 0.6}, "margin must be in"),
+    ({"harmonics": 1}, "harmonics must be a whole number"),
+    ({"base_frequency": 5.0}, "base frequency must be in"),
+    ({"periods": 0}, "periods must be a whole number"),
+    ({"start": np.zeros(7)}, "start joint 4 at 0.000 rad lies outside"),
+    ({"start": np.zeros(6)}, "needs 7 finite joint angles"),
+    ({"seed": -1}, "seed"),
+])
+def test_bad_settings_are_one_clear_error(panda, change, match):
+    settings = {k: change.pop(k) for k in ("velocity_share", "acceleration", "margin") if k in change}
+    with pytest.raises(ExcitationError, match=match) as error:
+        optimise_trajectory(panda, change.pop("start", POSE1), excitation_bounds("panda", **settings),
+                            max_iterations=1, **change)
+    assert "\n" not in str(error.value)
+
+
+def test_identification_from_an_exciting_recording_recovers_the_simulated_plant(optimised, panda):
+    """A small case: a 12 s simulated recording of the optimised trajectory, the plant's links perturbed as the
+    built-in dataset's, its friction a Coulomb + viscous law (the fit's own basis) and its sensors ideal (at the
+    default sensors and Gaz friction the identifiable set needs a minute of motion and the sigmoid's shape,
+    `benchmarks/identify_report.py`): every base parameter the fit calls identifiable (decided without the truth)
+    lies within a third of the plant's perturbation of the nominal one."""
+    from contactbench.data.identified import FrictionLaw, IdentifiedDynamics
+    from contactbench.data.sim.builtin import DatasetSpec, _models
+    from contactbench.data.sim.plant import SimulationConfig, simulate
+    from contactbench.data.sim.scenarios import exciting_scenario
+    from contactbench.observers.identification import (
+        base_parameters,
+        base_spread,
+        identifiable,
+        identify,
+        link_parameters,
+    )
+
+    spec = DatasetSpec()
+    nominal, perturbed = _models(spec)
+    friction = FrictionLaw.coulomb_viscous(np.linspace(0.6, 0.2, 7), np.linspace(0.2, 0.05, 7), np.zeros(7))
+    plant = nominal.with_dynamics(IdentifiedDynamics("panda", True, link_parameters(perturbed), friction))
+    robot = spec.robot_spec
+    scenario = exciting_scenario("exciting", robot, "1", optimised.trajectory, lead=1.0)
+    assert scenario.motion == "exciting" and scenario.duration == pytest.approx(12.0)
+    recording = simulate(scenario, robot, nominal, plant, SimulationConfig.ideal(), np.random.default_rng(5))
+    assert not np.any(recording.contact)
+    result = identify([recording], validate=0.0, max_samples=3000, nominal=nominal)
+    structure = base_parameters(nominal)
+    B = structure.matrix(70)
+    beta_true, beta_nominal = (B @ link_parameters(m).reshape(-1) for m in (plant, nominal))
+    beta = B @ result.dynamics.inertias.reshape(-1)
+    config = spec.config
+    chosen = identifiable(result.figures["base_standard_errors"],
+                          base_spread(nominal, structure, mass=config.mass_spread, com=config.com_spread,
+                                      inertia=config.inertia_spread, draws=20))
+    assert chosen.sum() >= 8, chosen.sum()
+    ratio = np.abs(beta - beta_true)[chosen] / np.abs(beta_nominal - beta_true)[chosen]
+    assert np.all(ratio < 1.0 / 3.0), ratio
+
+
+def test_the_built_in_dataset_has_no_exciting_recordings_and_its_key_is_unchanged():
+    from contactbench.data.sim.builtin import DatasetSpec
+
+    spec = DatasetSpec()
+    assert not [job for job in spec.jobs() if job["kind"] == "exciting"]
+    assert spec.key() == DatasetSpec(exciting_recordings=0).key() != DatasetSpec(exciting_recordings=1).key()
+    jobs = [job for job in DatasetSpec(exciting_recordings=2, poses=("1", "3")).jobs() if job["kind"] == "exciting"]
+    assert [(job["name"], job["pose"]) for job in jobs] == [("pose1-exciting-01", "1"), ("pose3-exciting-02", "3")]
+    assert jobs[0]["trajectory_seed"] != jobs[1]["trajectory_seed"]
