@@ -4,8 +4,10 @@
         [--skip-detection]
 
 (a) Simulator: the built-in dataset's plant (perturbed from nominal: masses 5 %, CoMs 5 mm, inertias
-    10 %, friction 30 %, `data.sim.builtin._models`); identify from the free-motion recordings of
-    poses 1-3, predict pose 4's (unseen motion); recovery error per parameter group against the plant.
+    10 %, friction 30 %, `data.sim.builtin._models`); identify from one optimised exciting trajectory
+    (`observers.excitation`, two 10 s periods) starting at each of poses 1-3, predict pose 4's free
+    motion (unseen); recovery error per parameter group against the plant; beside it the same from the
+    built-in dataset's ordinary free motion of poses 1-3 (the fit before exciting trajectories).
 (b) Real: identify on the first 70 % of the Gaz log, predict the last 30 %: RMS per joint for the
     nominal URDF + friction table, the friction-only fit and the full identification; one figure of
     measured against predicted torque per joint.
@@ -41,7 +43,9 @@ from contactbench.data.importers import read_gaz_log  # noqa: E402
 from contactbench.data.robot import RobotModel  # noqa: E402
 from contactbench.observers.identification import (  # noqa: E402
     base_parameters,
+    base_spread,
     filtered_signals,
+    identifiable,
     identify,
     link_parameters,
     predict,
@@ -97,15 +101,31 @@ def _relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.linalg.norm(a - b, axis=1) / np.linalg.norm(b, axis=1)
 
 
-def sim_part(out: Path | None = None) -> dict:
+#: The simulator's fitting motion: exciting trajectories from poses 1-3 (`observers.excitation`, one each, 63 s), or
+#: the built-in dataset's ordinary free motion of poses 1-3 (57 s; the baseline before exciting trajectories).
+SIM_MOTIONS = ("exciting", "free")
+
+
+def sim_fit_recordings(motion: str, spec=None, models=None) -> list:
+    """The simulator's contact-free fitting recordings of poses 1-3 of one `SIM_MOTIONS` kind."""
+    from contactbench.data.sim.builtin import DatasetSpec, simulate_job
+
+    spec = spec or DatasetSpec(exciting_recordings=3)
+    kind = {"exciting": "exciting", "free": "free"}[motion]
+    return [simulate_job(spec, job, models) for job in spec.jobs() if job["kind"] == kind and job["pose"] != "4"]
+
+
+def sim_part(out: Path | None = None, *, motion: str = "exciting", sweep: bool = True, fit: list | None = None,
+             baseline: bool = True) -> dict:
+    """Identify on the simulator's `SIM_MOTIONS` motion of poses 1-3, validate on pose 4's free motion; the
+    ordinary free motion's figures beside it (``"baseline"``) when ``motion`` is the exciting one."""
     from contactbench.data.sim.builtin import DatasetSpec, _models, simulate_job
 
-    spec = DatasetSpec()
+    spec = DatasetSpec(exciting_recordings=3)
     nominal, plant = _models(spec)
-    jobs = [job for job in spec.jobs() if job["kind"] == "free"]
-    recordings = [simulate_job(spec, job, (nominal, plant)) for job in jobs]
-    fit = [r for r in recordings if r.meta.pose != "4"]
-    unseen = [r for r in recordings if r.meta.pose == "4"]
+    fit = fit or sim_fit_recordings(motion, spec, (nominal, plant))
+    unseen = [simulate_job(spec, job, (nominal, plant)) for job in spec.jobs()
+              if job["kind"] == "free" and job["pose"] == "4"]
     started = time.perf_counter()
     result = identify(fit, validate=SIM_VALIDATE, max_samples=SIM_SAMPLES, nominal=nominal)
     wall = time.perf_counter() - started
@@ -135,12 +155,10 @@ def sim_part(out: Path | None = None) -> dict:
     # under a sixth of the perturbation the plant's spreads give that base parameter (RMS over 50 draws), so
     # that two standard errors fit within a third of it
     config = spec.config
-    draws = np.array([B @ link_parameters(nominal.perturbed(
-        np.random.default_rng([1000, i]), mass=config.mass_spread, com=config.com_spread,
-        inertia=config.inertia_spread, friction=config.friction_spread)).reshape(-1) for i in range(50)])
-    expected = np.sqrt(np.mean((draws - beta_nominal) ** 2, axis=0))
+    expected = base_spread(nominal, structure, mass=config.mass_spread, com=config.com_spread,
+                           inertia=config.inertia_spread)
     standard_error = np.array(result.figures["base_standard_errors"])
-    identifiable = relevant & (standard_error < expected / 6.0)
+    chosen_identifiable = relevant & identifiable(standard_error, expected)
     beta_ls = np.array(result.figures["base_parameters"])
     error_ls = np.abs(beta_ls - beta_true)
 
@@ -166,29 +184,38 @@ def sim_part(out: Path | None = None) -> dict:
     friction_error = {name: np.sqrt(np.mean((law(rows[name]) - law(truth)) ** 2, axis=0)).tolist()
                       for name in ("nominal", "identified")}
     # the filter's cut-off against the ground truth (the default's reason)
-    sweep = []
-    for cutoff in CUTOFFS:
+    cutoff_sweep = []
+    for cutoff in CUTOFFS if sweep else ():
         other = identify(fit, validate=SIM_VALIDATE, max_samples=SIM_SAMPLES, nominal=nominal, cutoff=cutoff)
         found = B @ other.dynamics.inertias.reshape(-1)
-        chosen = relevant & (np.array(other.figures["base_standard_errors"]) < expected / 6.0)
+        chosen = relevant & identifiable(other.figures["base_standard_errors"], expected)
         unseen_error = np.concatenate([predict(nominal.with_dynamics(other.dynamics), s) - s.tau for s in (
             filtered_signals(r.t, r.q, r.dq, r.tau_J) for r in unseen)])
-        sweep.append({"cutoff_hz": cutoff, "identifiable": recovery(np.abs(found - beta_true), chosen),
+        cutoff_sweep.append({"cutoff_hz": cutoff, "identifiable": recovery(np.abs(found - beta_true), chosen),
                       "all": recovery(np.abs(found - beta_true), relevant),
                       "unseen_rms_nm": np.sqrt(np.mean(unseen_error ** 2, axis=0)).tolist()})
-    return {
-        "cutoff_sweep": sweep, "cutoff_hz": result.figures["cutoff_hz"],
+    answer = {
+        "motion": motion, "cutoff_sweep": cutoff_sweep, "cutoff_hz": result.figures["cutoff_hz"],
         "fit": [r.name for r in fit], "unseen": [r.name for r in unseen], "wall_s": wall,
         "validation_rms_nm": result.table, "unseen_rms_nm": unseen_rms, "figures": result.figures,
         "base": {"rank": structure.rank, "perturbed_base_parameters": int(relevant.sum()),
                  "median_error_over_perturbation": float(np.median(error[relevant] / perturbation[relevant])),
                  "share_under_a_third": float(np.mean(error[relevant] < perturbation[relevant] / 3)),
-                 "identifiable": {"feasible": recovery(error, identifiable), "least_squares": recovery(error_ls,
-                                                                                                        identifiable)},
+                 "identifiable": {"feasible": recovery(error, chosen_identifiable),
+                                  "least_squares": recovery(error_ls, chosen_identifiable)},
                  "all": {"feasible": recovery(error, relevant), "least_squares": recovery(error_ls, relevant)}},
         "groups": {name: {"identified": a.tolist(), "nominal": b.tolist()} for name, (a, b) in groups.items()},
         "friction_curve_rms_nm": friction_error,
+        "fit_seconds": float(sum(r.t[-1] - r.t[0] for r in fit)),
+        # per perturbed base parameter: standard error over the perturbation spread (identifiable: under 1/6)
+        "standard_error_over_spread": (standard_error[relevant] / expected[relevant]).tolist(),
+        "error_over_perturbation": (error[relevant] / perturbation[relevant]).tolist(),
+        "perturbed_columns": structure.base[relevant].tolist(),
+        "least_squares_error_over_perturbation": (error_ls[relevant] / perturbation[relevant]).tolist(),
     }
+    if motion == "exciting" and baseline:
+        answer["baseline"] = sim_part(None, motion="free", sweep=False)
+    return answer
 
 
 def _static_trials():
@@ -367,12 +394,30 @@ def write_report(out: Path, results: dict) -> None:
                   "![measured vs predicted](figures/gaz_heldback_torque.png)", ""]
     if "sim" in results:
         sim = results["sim"]
-        lines += ["## Simulator: identify on free motion of poses 1-3, predict pose 4 (ground truth known)", "",
-                  f"Fit on {', '.join(sim['fit'])}; unseen {', '.join(sim['unseen'])}; {sim['wall_s']:.1f} s wall.", "",
+        motion = {"exciting": "exciting trajectories (observers/excitation.py, one per pose)",
+                  "free": "the built-in dataset's free motion"}[sim.get("motion", "free")]
+        lines += [f"## Simulator: identify on {motion} of poses 1-3, predict pose 4's free motion (ground truth "
+                  "known)", "",
+                  f"Fit on {', '.join(sim['fit'])} ({sim.get('fit_seconds', float('nan')):.0f} s); unseen "
+                  f"{', '.join(sim['unseen'])}; {sim['wall_s']:.1f} s wall; regressor condition number "
+                  f"{sim['figures']['condition_number']:.1f} (columns scaled).", "",
                   "RMS torque error on the unseen recording (Nm):", "",
                   "| model | j1 | j2 | j3 | j4 | j5 | j6 | j7 |", "|---|---|---|---|---|---|---|---|"]
         for row, values in sim["unseen_rms_nm"].items():
             lines.append(f"| {row} | {_fmt(values)} |")
+        if "baseline" in sim:
+            lines += ["", "Exciting trajectories against the built-in dataset's free motion of the same poses (the "
+                      "fit before exciting trajectories):", "",
+                      "| fitting motion | seconds | condition number | identifiable | under a third (feasible) "
+                      "| under a third (least squares) | unseen RMS j1..j7 Nm (identified) |",
+                      "|---|---|---|---|---|---|---|"]
+            for label, part in (("exciting", sim), ("free motion", sim["baseline"])):
+                i = part["base"]["identifiable"]
+                lines.append(f"| {label} | {part.get('fit_seconds', float('nan')):.0f} | "
+                             f"{part['figures']['condition_number']:.1f} | {i['feasible']['count']} | "
+                             f"{round(i['feasible']['share_under_a_third'] * i['feasible']['count'])} | "
+                             f"{round(i['least_squares']['share_under_a_third'] * i['least_squares']['count'])} | "
+                             f"{', '.join(f'{v:.3f}' for v in part['unseen_rms_nm']['identified'])} |")
         b = sim["base"]
         lines += ["", f"Base parameters ({b['rank']}): recovery error |beta - beta_plant| over the plant's "
                   "perturbation |beta_nominal - beta_plant|. Identifiable: the fit's standard error (per-joint, "
