@@ -2,7 +2,7 @@
 
 One module per command group, each readable top to bottom:
 
-- `compare.commands.recordings`: ``import``, ``inspect``, ``simulate``, ``label``, ``identify``;
+- `compare.commands.recordings`: ``import``, ``inspect``, ``simulate``, ``label``, ``excite``, ``identify``;
 - `compare.commands.detectors`: ``list``, ``score``, ``tune``, ``fit``, ``detect``, ``foxglove-layout``;
 - `compare.commands.experiments`: ``run``, ``report``, ``study``, ``bench``;
 - `compare.commands._common`: the `command` wrapper every command has (options checked against
@@ -39,7 +39,8 @@ COMMANDS = (
     ("list", detectors.list_), ("score", detectors.score), ("tune", detectors.tune),
     ("run", experiments.run), ("report", experiments.report), ("study", experiments.study),
     ("bench", experiments.bench), ("fit", detectors.fit), ("detect", detectors.detect),
-    ("label", recordings.label), ("foxglove-layout", detectors.foxglove_layout), ("identify", recordings.identify),
+    ("label", recordings.label), ("foxglove-layout", detectors.foxglove_layout), ("excite", recordings.excite),
+    ("identify", recordings.identify),
 )
 for _name, _command in COMMANDS:
     app.command(_name)(_command)

@@ -226,6 +226,12 @@ def option_constraints() -> dict[str, Constraint]:
         "--recordings-per-gesture": number(1, MAX_RECORDINGS_PER_GESTURE, integer=True),
         "--touches-per-recording": number(1, MAX_TOUCHES_PER_RECORDING, integer=True),
         "--free-motion": number(0, MAX_RECORDINGS_PER_GESTURE, integer=True),
+        "--exciting": number(0, MAX_RECORDINGS_PER_GESTURE, integer=True),
+        # excite (the same ranges `observers.excitation` holds)
+        "--harmonics": number(2, 10, integer=True), "--base-frequency": number(0.02, 1.0),
+        "--periods": number(1, 100, integer=True), "--velocity-share": number(0.0, 1.0, open_low=True),
+        "--acceleration": number(0.0, 50.0, open_low=True), "--margin": number(0.0, 0.45, open_low=True),
+        "--floor": number(0.0, 1.0),
         # identify (a cut-off at most the Nyquist frequency of any rate read)
         "--validate": number(0.0, 0.9), "--cutoff": number(0.0, RATE_BOUNDS[1] / 2, open_low=True),
         "--max-samples": number(100, None, integer=True),

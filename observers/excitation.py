@@ -130,8 +130,8 @@ def excitation_bounds(robot: str = "panda", *, velocity_share: float = VELOCITY_
     for name, (value, low, high) in settings.items():
         if not (isinstance(value, (int, float)) and math.isfinite(value) and low < value <= high):
             raise ExcitationError(f"exciting trajectory: {name} must be in ({low:g}, {high:g}], got {value!r}")
-    if floor is not None and not (math.isfinite(floor) and -2.0 <= floor <= 1.0):
-        raise ExcitationError(f"exciting trajectory: floor must be in [-2, 1] m, got {floor!r}")
+    if floor is not None and not (isinstance(floor, (int, float)) and math.isfinite(floor) and 0.0 <= floor <= 1.0):
+        raise ExcitationError(f"exciting trajectory: floor must be in [0, 1] m, got {floor!r}")
     lower, upper = np.asarray(table.lower, dtype=np.float64), np.asarray(table.upper, dtype=np.float64)
     span = upper - lower
     return ExcitationBounds(lower=lower + margin * span, upper=upper - margin * span,

@@ -128,3 +128,33 @@ def test_the_built_in_dataset_has_no_exciting_recordings_and_its_key_is_unchange
     jobs = [job for job in DatasetSpec(exciting_recordings=2, poses=("1", "3")).jobs() if job["kind"] == "exciting"]
     assert [(job["name"], job["pose"]) for job in jobs] == [("pose1-exciting-01", "1"), ("pose3-exciting-02", "3")]
     assert jobs[0]["trajectory_seed"] != jobs[1]["trajectory_seed"]
+
+
+def test_compare_excite_writes_a_trajectory_within_its_bounds_and_refuses_bad_values(tmp_path):
+    import json
+
+    from typer.testing import CliRunner
+
+    from contactbench.compare.cli import app
+
+    runner = CliRunner()
+    out, figures = tmp_path / "exciting.csv", tmp_path / "exciting.json"
+    result = runner.invoke(app, ["excite", "--out", str(out), "--json", str(figures), "--start", "2",
+                                 "--harmonics", "3", "--periods", "1", "--rate", "100", "--acceleration", "2"])
+    assert result.exit_code == 0, result.output
+    assert "condition number" in result.output
+    table = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert table.shape == (1001, 22) and out.read_text().startswith("t_s,q1,")
+    np.testing.assert_allclose(table[0, 1:8], ROBOTS["panda"].poses["2"], atol=1e-9)
+    bounds = excitation_bounds("panda", acceleration=2.0)
+    assert np.all(np.abs(table[:, 15:]) <= 2.0 + 1e-9)
+    assert np.all(table[:, 1:8] >= bounds.lower - 1e-9) and np.all(table[:, 1:8] <= bounds.upper + 1e-9)
+    kept = json.loads(figures.read_text())
+    assert kept["condition_number"] < kept["random_start_condition_number"]
+    for args, message in ((["--harmonics", "1"], "--harmonics must be >= 2"),
+                          (["--start", "1,2"], "needs 7 finite joint angles"),
+                          (["--start", "home"], "--start 'home': neither a pose of panda"),
+                          (["--base-frequency", "2"], "--base-frequency must be <= 1")):
+        refused = runner.invoke(app, ["excite", "--out", str(tmp_path / "other.csv"), *args])
+        assert refused.exit_code == 2 and message in refused.output, refused.output
+        assert refused.output.count("\n") == 1 and not (tmp_path / "other.csv").exists()

@@ -1,4 +1,5 @@
-"""Commands that make, read and label recordings: ``import``, ``inspect``, ``simulate``, ``label``, ``identify``.
+"""Commands that make, read and label recordings: ``import``, ``inspect``, ``simulate``, ``label``, ``excite``,
+``identify``.
 
 Their numeric options are held by `compare.options.option_constraints`, checked before a command runs.
 """
@@ -70,6 +71,9 @@ def simulate(
     recordings_per_gesture: Annotated[int, typer.Option(help="recordings per gesture and pose")] = 5,
     touches_per_recording: Annotated[int, typer.Option(help="touches in each recording")] = 10,
     free_motion: Annotated[int, typer.Option(help="free-motion recordings per pose")] = 1,
+    exciting: Annotated[int, typer.Option(
+        help="contact-free recordings of an optimised exciting trajectory (compare excite's defaults), from the "
+        "poses in turn: the data for compare identify")] = 0,
     links: Annotated[Optional[str], typer.Option(
         help="touched bodies, comma-separated: 1..n links, n + 1 the hand (Panda: 7, 8 by default)")] = None,
     fs: Annotated[float, typer.Option(help="recording rate in Hz: 200 or 1000")] = 200.0,
@@ -83,7 +87,7 @@ def simulate(
     spec_args: dict[str, Any] = dict(
         seed=seed, robot=robot, recordings_per_gesture=recordings_per_gesture,
         touches_per_recording=touches_per_recording, free_motion_recordings=free_motion,
-        config=SimulationConfig(fs_record=fs),
+        exciting_recordings=exciting, config=SimulationConfig(fs_record=fs),
     )
     if poses:
         spec_args["poses"] = csv(poses)
@@ -134,6 +138,77 @@ def label(
     write_mcap(labelled, target, force=True)
     events = labelled.label_summary()
     typer.echo(f"{target}: {events['contact_events']} contact events, {events['contact_samples']} samples in contact")
+
+
+@command
+def excite(
+    out: Annotated[Path, typer.Option("--out", "-o", help="CSV to write: t_s, then q, dq, ddq of every joint")],
+    robot: Annotated[str, typer.Option(help="robot of the table: panda, fr3, kinova-jaco2")] = "panda",
+    start: Annotated[Optional[str], typer.Option(
+        help="rest configuration: a pose id of the robot table or comma-separated angles in rad (default: its "
+        "first pose)")] = None,
+    seed: Annotated[int, typer.Option(help="seeds the random start of the optimisation (0 to 2**32 - 1)")] = 0,
+    harmonics: Annotated[int, typer.Option(help="harmonics per joint")] = 5,
+    base_frequency: Annotated[float, typer.Option(help="base frequency, Hz (the period is its inverse)")] = 0.1,
+    periods: Annotated[int, typer.Option(help="whole periods to write")] = 2,
+    velocity_share: Annotated[float, typer.Option(help="share of each joint's velocity limit allowed")] = 0.5,
+    acceleration: Annotated[float, typer.Option(help="acceleration bound of every joint, rad/s^2")] = 3.0,
+    margin: Annotated[float, typer.Option(help="share of each joint's range kept clear of its limits")] = 0.1,
+    floor: Annotated[float, typer.Option(
+        help="height above the base plane every joint origin from the third on keeps, m")] = 0.15,
+    rate: Annotated[float, typer.Option(help="samples per second of the CSV")] = 1000.0,
+    json_out: Annotated[Optional[Path], typer.Option(
+        "--json", help="also write the Fourier coefficients and figures to this JSON file")] = None,
+    force: Annotated[bool, typer.Option("--force", help="overwrite --out and --json")] = False,
+) -> None:
+    """Optimise an exciting trajectory for compare identify: a Fourier series per joint, minimum regressor
+    condition number within the joint limits and the velocity and acceleration bounds, at rest at its start."""
+    import numpy as np
+
+    from contactbench.data.atomic import atomic_output, write_json
+    from contactbench.data.robot import RobotModel
+    from contactbench.data.robots import robot_spec
+    from contactbench.observers.excitation import excitation_bounds, optimise_trajectory
+
+    check_output_file("--out", out, force)
+    check_output_file("--json", json_out, force)
+    table = robot_spec(robot)
+    if start is None or start in table.poses:
+        q0 = np.asarray(table.poses[start] if start else next(iter(table.poses.values())), dtype=float)
+    else:
+        try:
+            q0 = np.array([float(v) for v in csv(start) or ()])
+        except ValueError:
+            raise ContactbenchError(f"--start {start[:40]!r}: neither a pose of {robot} ({', '.join(table.poses)}) "
+                                    "nor comma-separated angles in rad") from None
+    model = RobotModel.for_robot(robot, hand=table.hand)
+    bounds = excitation_bounds(robot, velocity_share=velocity_share, acceleration=acceleration, margin=margin,
+                               floor=floor)
+    result = optimise_trajectory(model, q0, bounds, base_frequency=base_frequency, harmonics=harmonics,
+                                 periods=periods, seed=seed)
+    trajectory = result.trajectory
+    t = np.arange(0.0, trajectory.duration + 0.5 / rate, 1.0 / rate)
+    q, dq, ddq = trajectory.evaluate(t)
+    names = [f"{kind}{j + 1}" for kind in ("q", "dq", "ddq") for j in range(model.n_joints)]
+    with atomic_output(out, force=force) as staging:
+        np.savetxt(staging, np.column_stack([t, q, dq, ddq]), delimiter=",", fmt="%.9g",
+                   header=",".join(["t_s", *names]), comments="")
+    peak = {"speed_rad_s": np.abs(dq).max(axis=0).tolist(), "acceleration_rad_s2": np.abs(ddq).max(axis=0).tolist(),
+            "q_min_rad": q.min(axis=0).tolist(), "q_max_rad": q.max(axis=0).tolist()}
+    typer.echo(f"exciting trajectory for {robot}: {trajectory.duration:.0f} s ({periods} x "
+               f"{1 / base_frequency:.0f} s), regressor condition number {result.start_condition:.1f} (random "
+               f"start) -> {result.condition:.1f} in {result.seconds:.1f} s ({result.iterations} iterations)")
+    typer.echo("peak speed rad/s " + " ".join(f"{v:.2f}" for v in peak["speed_rad_s"]) + "; peak acceleration "
+               "rad/s^2 " + " ".join(f"{v:.2f}" for v in peak["acceleration_rad_s2"]))
+    if json_out is not None:
+        write_json(json_out, {"robot": robot, "seed": seed, "condition_number": result.condition,
+                              "random_start_condition_number": result.start_condition, **trajectory.as_dict(),
+                              "bounds": {"lower_rad": bounds.lower.tolist(), "upper_rad": bounds.upper.tolist(),
+                                         "velocity_rad_s": bounds.velocity.tolist(),
+                                         "acceleration_rad_s2": bounds.acceleration.tolist(), "floor_m": floor},
+                              "peaks": peak}, force=force)
+    typer.echo(f"wrote {out}: start at rest at q(0), run it whole, record q, dq, tau_J and give the recording to "
+               "compare identify")
 
 
 @command
