@@ -278,8 +278,8 @@ SIM_DETECTORS = ("momentum", "momentum-velocity", "momentum-envelope", "sliding-
 
 def sim_detection_part(out: Path) -> dict:
     """The motion protocol (train static + moving poses 1-3, test pose 4 static and moving) on the built-in
-    dataset, nominal vs the model identified from the free motion of poses 1-3 (`sim_part`'s file) vs the
-    plant's own parameters."""
+    dataset, nominal vs the model identified from the exciting trajectories of poses 1-3 (`sim_part`'s file) vs
+    the plant's own parameters."""
     from contactbench.compare import registry
     from contactbench.compare.evaluate import evaluate, summarise
     from contactbench.compare.protocols import load_protocol

@@ -10,8 +10,10 @@ answers its question from the figures. `write_index` links every study from one 
 - ``motion``: touches while the arm moves (built-in dataset, ``motion`` protocol): static
   against moving test recordings, and false alarms per minute on the real free-motion log
   (Gaz et al. 2019) of the model-based detectors fitted on static only and on static + moving;
-  the model-based detectors also on dynamics identified from the training side's free motion
-  (and, on the log's held-back 30 %, on dynamics identified from its first 70 %).
+  the model-based detectors also on dynamics identified from an exciting trajectory recorded at each of the
+  training side's poses (simulated beside the dataset, as a lab records one before it trusts a residual; the
+  training side's free motion where the data is not simulated) and, on the log's held-back 30 %, on dynamics
+  identified from its first 70 %.
 - ``poses``: trained on the 4 built-in poses, tested on seeded random poses (half near the
   built-in ones, half anywhere in the workspace), against the joint-space distance to the
   nearest training pose.
@@ -257,7 +259,7 @@ def study_motion(settings: StudySettings, progress=None) -> StudyResult:
     data = _simulated(spec, settings, progress)
     results, folder = _run(settings, "motion", "motion", "motion", data, progress)
     folders = [str(folder)]
-    dynamics = identify_training_side(settings, data)
+    dynamics = identify_training_side(settings, data, spec)
     if dynamics is not None and any(job.family == "model-based" for job in results):
         identified, identified_folder = _run(settings, "motion", "motion-identified", "motion", data, progress,
                                              dynamics=str(dynamics))
@@ -291,7 +293,8 @@ def study_motion(settings: StudySettings, progress=None) -> StudyResult:
         if school == "model-based" and best + IDENTIFIED in groups:
             sentences.append(_identified_sentence(best, groups[best], groups[best + IDENTIFIED]))
     tables = [("Static against moving test recordings (trained on static + moving poses 1-3; "
-               f"'{IDENTIFIED.strip()}': on dynamics identified from the training side's free motion)", table)]
+               f"'{IDENTIFIED.strip()}': on dynamics identified from exciting trajectories at the training poses)",
+               table)]
     if gaz:
         tables.append(("False alarms on the real free-motion log (Gaz et al. 2019, no contact)", markdown_table(
             ["detector", "trained on", "scored on", "false alarms / min", "on % of the time"],
@@ -329,21 +332,37 @@ def _identified_sentence(name: str, nominal: dict, identified: dict) -> str:
         return (f"{format_rounded(figure_of(nominal.get('moving'), key), unit)} -> "
                 f"{format_rounded(figure_of(identified.get('moving'), key), unit)}")
 
-    return (f"on dynamics identified from the training side's free motion, {name}'s moving DFR goes "
+    return (f"on dynamics identified from exciting trajectories at the training poses, {name}'s moving DFR goes "
             f"{pair('dfr_pct')}, FAR {pair('far_pct')}, false alarms per minute {pair('false_alarms_per_min', '')}"
             f" (static DFR {format_rounded(figure_of(nominal.get('static'), 'dfr_pct'))} -> "
             f"{format_rounded(figure_of(identified.get('static'), 'dfr_pct'))})")
 
 
-def identify_training_side(settings: StudySettings, data) -> Path | None:
-    """Dynamics identified from the contact-free recordings with motion of the motion fold's training side,
-    kept as ``<out>/motion/dynamics-<sha>.json``; None when the training side has none."""
+def identify_training_side(settings: StudySettings, data, spec=None) -> Path | None:
+    """Dynamics identified for the motion fold's training side, kept as ``<out>/motion/dynamics-<sha>.json``.
+
+    With the dataset's simulation ``spec``: from one exciting trajectory (`observers.excitation`) simulated on
+    the same plant at each pose of the training side, contact-free and outside the dataset (identification's own
+    recording, not the detectors' training data); without it, from the training side's contact-free recordings
+    with motion. None when there is nothing to identify from.
+    """
+    import dataclasses
+
     from contactbench.compare.protocols import load_protocol
     from contactbench.observers.identification import IdentificationError, identify
 
     [fold] = load_protocol("motion").folds_for(data)
-    free = [r for r in (data.load(name) for name in fold.train)
-            if (r.contact is None or not r.contact.any()) and float(np.max(np.abs(r.dq))) > 0.05]
+    train = [data.load(name) for name in fold.train]
+    if spec is not None:
+        from contactbench.data.sim.builtin import _models, simulate_job
+
+        poses = sorted({r.meta.pose for r in train if r.meta.pose in spec.poses}, key=spec.poses.index)
+        exciting = dataclasses.replace(spec, exciting_recordings=len(spec.poses))
+        models = _models(exciting)
+        free = [simulate_job(exciting, job, models) for job in exciting.jobs()
+                if job["kind"] == "exciting" and job["pose"] in poses]
+    else:
+        free = [r for r in train if (r.contact is None or not r.contact.any()) and float(np.max(np.abs(r.dq))) > 0.05]
     if not free:
         return None
     try:

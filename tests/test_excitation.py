@@ -158,3 +158,16 @@ def test_compare_excite_writes_a_trajectory_within_its_bounds_and_refuses_bad_va
         refused = runner.invoke(app, ["excite", "--out", str(tmp_path / "other.csv"), *args])
         assert refused.exit_code == 2 and message in refused.output, refused.output
         assert refused.output.count("\n") == 1 and not (tmp_path / "other.csv").exists()
+
+
+def test_the_motion_study_identifies_from_exciting_trajectories_at_the_training_poses_only(tmp_path):
+    from contactbench.compare.studies import StudySettings, identify_training_side
+    from contactbench.data.identified import IdentifiedDynamics
+    from contactbench.data.sim.builtin import DatasetSpec, generate_dataset
+
+    spec = DatasetSpec(poses=("1", "4"), gestures=("ST",), recordings_per_gesture=1, touches_per_recording=1,
+                       free_motion_recordings=0, moving_recordings_per_gesture=1)
+    data = generate_dataset(tmp_path / "data", spec)
+    assert not [e for e in data.entries if "exciting" in e.name]
+    path = identify_training_side(StudySettings(out=str(tmp_path / "out"), detectors=("momentum",)), data, spec)
+    assert IdentifiedDynamics.load(path).sources == ("pose1-exciting-01",)  # pose 4 is the motion fold's test side
