@@ -19,6 +19,8 @@
 
 (d) The whole Gaz log with detectors trained on the simulator, nominal vs identified
     (`benchmarks/free_motion_false_alarms.py`).
+(e) ``--only sim_gaz``: Gaz et al.'s exciting trajectory replayed on the simulator against one from `compare excite`
+    (`sim_gaz_part`).
 
 Writes report.md, identify.json, the identified model panda-gaz2019.json and figures/.
 """
@@ -216,6 +218,57 @@ def sim_part(out: Path | None = None, *, motion: str = "exciting", sweep: bool =
     if motion == "exciting" and baseline:
         answer["baseline"] = sim_part(None, motion="free", sweep=False)
     return answer
+
+
+class ReplayedTrajectory:
+    """A measured trajectory (filtered q, dq, ddq) as the simulator's desired one, held at its ends (the
+    `observers.excitation.FourierTrajectory` interface the simulator's exciting scenarios take)."""
+
+    def __init__(self, recording, cutoff: float = 5.0):
+        s = filtered_signals(recording.t, recording.q, recording.dq, recording.tau_J, cutoff=cutoff)
+        self.t, self.q, self.dq, self.ddq = s.t - s.t[0], s.q, s.dq, s.ddq
+        self.start, self.duration = self.q[0], float(self.t[-1])
+
+    def evaluate(self, t: np.ndarray):
+        inside = ((t >= 0.0) & (t <= self.duration))[:, None]
+        values = [np.column_stack([np.interp(t, self.t, x[:, j]) for j in range(x.shape[1])])
+                  for x in (self.q, self.dq, self.ddq)]
+        return values[0], np.where(inside, values[1], 0.0), np.where(inside, values[2], 0.0)
+
+
+#: Bounds of the optimised trajectory set against Gaz et al.'s (which peaks at 1.2-1.8 rad/s and 2.5-5 rad/s^2).
+GAZ_LIKE = {"velocity_share": 0.8, "acceleration": 5.0}
+
+
+def sim_gaz_part() -> dict:
+    """What a lab gains from `compare excite` over the trajectory Gaz et al. identified the Panda from: each
+    replayed three times on the simulator's plant from its own start (three noise draws, 63 s), against an
+    optimised trajectory of the same length and similar bounds (`GAZ_LIKE`) from pose 2; identified as in
+    `sim_part` and validated on pose 4's free motion. Also the condition number of the real log itself."""
+    from contactbench.data.sim.builtin import DatasetSpec, _models
+    from contactbench.data.sim.plant import simulate
+    from contactbench.data.sim.scenarios import exciting_scenario
+    from contactbench.observers.excitation import excitation_bounds, optimise_trajectory, trajectory_condition
+
+    log = read_gaz_log(GAZ_LOG)
+    real = filtered_signals(log.t, log.q, log.dq, log.tau_J, cutoff=10.0).subsample(10)
+    spec = DatasetSpec()
+    nominal, plant = _models(spec)
+    robot = spec.robot_spec
+    optimised = optimise_trajectory(nominal, robot.poses["2"], excitation_bounds("panda", **GAZ_LIKE), seed=0)
+    rows = {}
+    for label, trajectory in (("Gaz et al. 2019", ReplayedTrajectory(log)), ("compare excite", optimised.trajectory)):
+        fit = []
+        for i in range(3):
+            scenario = exciting_scenario(f"exciting-{i + 1:02d}", robot, "2", trajectory)
+            scenario.trial, scenario.seed = scenario.name, spec.seed
+            rng = np.random.default_rng([spec.seed, 97, i])
+            fit.append(simulate(scenario, robot, nominal, plant, spec.config, rng))
+        result = sim_part(None, motion="exciting", sweep=False, fit=fit, baseline=False)
+        rows[label] = {key: result[key] for key in ("figures", "base", "unseen_rms_nm", "fit_seconds")}
+        print(label, json.dumps(result["base"]["identifiable"]), flush=True)
+    return {"rows": rows, "real_log_condition_number": trajectory_condition(
+        RobotModel.for_recording(log.meta), real.q, real.dq, real.ddq), "bounds": GAZ_LIKE}
 
 
 def _static_trials():
@@ -448,6 +501,21 @@ def write_report(out: Path, results: dict) -> None:
         fe = sim["friction_curve_rms_nm"]
         lines += ["", f"Friction curve error over |dq| <= 1.5 rad/s (RMS, Nm): identified {_fmt(fe['identified'])}; "
                   f"nominal {_fmt(fe['nominal'])}.", ""]
+    if "sim_gaz" in results:
+        g = results["sim_gaz"]
+        lines += ["## Gaz et al.'s trajectory against an optimised one, on the simulator", "",
+                  "Each run three times on the simulator's plant (63 s), identified as above, validated on pose 4's "
+                  f"free motion; the optimised one from pose 2 within {g['bounds']['velocity_share']:g} of the "
+                  f"velocity limits and {g['bounds']['acceleration']:g} rad/s^2. The real log's own regressor "
+                  f"condition number (no hand): {g['real_log_condition_number']:.1f}.", "",
+                  "| trajectory | condition number | identifiable | under a third (feasible) "
+                  "| unseen RMS j1..j7 Nm (identified) |", "|---|---|---|---|---|"]
+        for label, row in g["rows"].items():
+            i = row["base"]["identifiable"]["feasible"]
+            lines.append(f"| {label} | {row['figures']['condition_number']:.1f} | {i['count']} | "
+                         f"{round(i['share_under_a_third'] * i['count'])} | "
+                         f"{', '.join(f'{v:.3f}' for v in row['unseen_rms_nm']['identified'])} |")
+        lines.append("")
     if "detection" in results:
         seconds = results["detection"].get("heldback_s")
         length = (f" The held-back part lasts {seconds:.1f} s: one false alarm there is {60 / seconds:.1f} per "
@@ -574,7 +642,8 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=ROOT / "reports" / "identify")
     parser.add_argument("--skip-sim", action="store_true")
     parser.add_argument("--skip-detection", action="store_true")
-    parser.add_argument("--only", choices=("real", "detection", "margin", "sim", "sim_detection", "free_motion"),
+    parser.add_argument("--only", choices=("real", "detection", "margin", "sim", "sim_gaz", "sim_detection",
+                                           "free_motion"),
                         help="rerun one part, keep the others' figures")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
@@ -582,7 +651,7 @@ def main() -> None:
     if args.only:
         results = json.loads(kept.read_text()) if kept.is_file() else {}
         results[args.only] = {"real": lambda: real_part(args.out), "detection": lambda: detection_part(args.out),
-                              "sim": lambda: sim_part(args.out),
+                              "sim": lambda: sim_part(args.out), "sim_gaz": sim_gaz_part,
                               "sim_detection": lambda: sim_detection_part(args.out),
                               "free_motion": lambda: free_motion_part(args.out),
                               "margin": lambda: margin_part(args.out)}[args.only]()
