@@ -666,6 +666,7 @@ def main() -> None:
         results["margin"] = margin_part(args.out)
     if not args.skip_sim:
         results["sim"] = sim_part(args.out)
+        results["sim_gaz"] = sim_gaz_part()
         if not args.skip_detection:
             results["sim_detection"] = sim_detection_part(args.out)
             results["free_motion"] = free_motion_part(args.out)
