@@ -197,7 +197,7 @@ class _Problem:
         import pinocchio as pin
 
         q = self.start + self.floor_basis @ z.reshape(self.n, -1).T
-        out = []
+        out: list[float] = []
         for qk in q:
             pin.forwardKinematics(self.model.model, self.data, qk)
             out.extend(self.data.oMi[j].translation[2] for j in range(3, self.model.model.njoints))
