@@ -4,8 +4,9 @@
 
 Simulated pushes and taps on links 2-8 at poses 1 and 4 (training recordings of another seed
 choose the surface localiser's nearer-body margin and train the learned head), scored for
-``momentum-isolation`` with the surface localiser (``method=surface``: its point refined by the
-line-of-action search, and with the earlier neighbour mean, ``localiser__refine=neighbours``),
+``momentum-isolation`` with the surface localiser (``method=surface``: its body chosen on one line of
+action per event, and with the earlier per-sample margin, ``localiser__choice=margin``; its point
+refined by the line-of-action search, and with the earlier neighbour mean, ``localiser__refine=neighbours``),
 the earlier ring isolator (``method=rings``) and a learned link head (``rt2dcnn``,
 ``isolate=True``, ``class_weight="balanced"``, ``--epochs`` epochs; its accuracy on the bodies its
 training side touched and the count of touches on others apart): body accuracy per touch, the
@@ -63,6 +64,7 @@ def main() -> None:
             f"rank {v['rank']:.0f}, cond {v['condition']:.2g}, confused with {v['confused_with']})"
             for b, v in bound[pose].items()))
     methods = {"surface": ("momentum-isolation", {}),
+               "surface, margin per sample": ("momentum-isolation", {"localiser__choice": "margin"}),
                "surface, neighbour mean": ("momentum-isolation", {"localiser__refine": "neighbours"}),
                "rings": ("momentum-isolation", {"method": "rings"}),
                f"learned rt2dcnn, {args.epochs} epochs": ("rt2dcnn", {"isolate": True, "class_weight": "balanced",

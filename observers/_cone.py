@@ -298,3 +298,90 @@ def plane_search(linear, angular, weight, scatter, total, offsets, inward, expla
         pushes = x[0] * inward[0] + x[1] * inward[1] + x[2] * inward[2] > 0.0
         explained[p] = numerator / denominator if pushes else -np.inf
         directions[p, 0], directions[p, 1], directions[p, 2] = x[0], x[1], x[2]
+
+
+@njit(cache=True)
+def _top_eigen(a00, a01, a02, a11, a12, a22):
+    """The largest eigenvalue of a symmetric 3 x 3 matrix and a unit eigenvector (Smith's closed form, 1961)."""
+    off = a01 * a01 + a02 * a02 + a12 * a12
+    mean = (a00 + a11 + a22) / 3.0
+    spread = (a00 - mean) ** 2 + (a11 - mean) ** 2 + (a22 - mean) ** 2 + 2.0 * off
+    if spread <= 1e-300:
+        return mean, 1.0, 0.0, 0.0
+    p = np.sqrt(spread / 6.0)
+    b00, b11, b22, b01, b02, b12 = (a00 - mean) / p, (a11 - mean) / p, (a22 - mean) / p, a01 / p, a02 / p, a12 / p
+    r = 0.5 * (b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02) + b02 * (b01 * b12 - b11 * b02))
+    lam = mean + 2.0 * p * np.cos(np.arccos(min(1.0, max(-1.0, r))) / 3.0)
+    r00, r11, r22 = a00 - lam, a11 - lam, a22 - lam
+    # the eigenvector: the largest cross product of two rows of A - lam I (scalars: no allocation per candidate)
+    x0, x1, x2 = a01 * a12 - a02 * r11, a02 * a01 - r00 * a12, r00 * r11 - a01 * a01  # rows 0 x 1
+    y0, y1, y2 = a01 * r22 - a02 * a12, a02 * a02 - r00 * r22, r00 * a12 - a01 * a02  # rows 0 x 2
+    z0, z1, z2 = r11 * r22 - a12 * a12, a12 * a02 - a01 * r22, a01 * a12 - r11 * a02  # rows 1 x 2
+    nx, ny, nz = x0 * x0 + x1 * x1 + x2 * x2, y0 * y0 + y1 * y1 + y2 * y2, z0 * z0 + z1 * z1 + z2 * z2
+    if ny > nx and ny >= nz:
+        x0, x1, x2, nx = y0, y1, y2, ny
+    elif nz > nx:
+        x0, x1, x2, nx = z0, z1, z2, nz
+    if nx == 0.0:
+        return lam, 1.0, 0.0, 0.0
+    norm = np.sqrt(nx)
+    return lam, x0 / norm, x1 / norm, x2 / norm
+
+
+@njit(cache=True)
+def line_fit(MT, whiten, unwhiten, normal, cos_cone, b, scatter, total, energy, starts, best, best_index):
+    """One line of action per event: every candidate's least error over the samples so far, and the running sums.
+
+    The event's residuals b_t = a_t M d + noise (M = J_c^T / sigma, one push direction d, a magnitude
+    a_t >= 0 per sample) leave the error E - lambda with E = sum_t |b_t|^2 and lambda the top
+    eigenvalue of sum_t w_t w_t^T, w_t = R^-T M^T b_t (M^T M = R^T R): the generalised eigenproblem
+    of the explained scatter, 3 x 3 per candidate. Its direction d = R^-1 e (signed to push along
+    the summed residual) must lie inside the friction cone (d . n >= |d| ``cos_cone``), else the
+    candidate explains nothing.
+
+    Parameters
+    ----------
+    MT : (K, 3, n) M^T per candidate; whiten, unwhiten : (K, 3, 3) R^-T and R^-1
+    normal : (K, 3) inward normals (the frame of ``MT``); cos_cone : cosine of the cone's half-angle
+    b : (n,) weighted residual; scatter : (K, 6) running sum of w w^T (upper triangle), updated
+    total : (K, 3) running sum of w, updated; energy : E including b
+    starts : (B,) first candidate of each body; best, best_index : (B,) out: each body's least error
+    """
+    K, _, n = MT.shape
+    u = np.empty(3)
+    B = starts.shape[0]
+    for body in range(B):
+        best[body] = np.inf
+    body = 0
+    for k in range(K):
+        while body + 1 < B and k >= starts[body + 1]:
+            body += 1
+        for i in range(3):
+            t = 0.0
+            for r in range(n):
+                t += MT[k, i, r] * b[r]
+            u[i] = t
+        w0 = whiten[k, 0, 0] * u[0] + whiten[k, 0, 1] * u[1] + whiten[k, 0, 2] * u[2]
+        w1 = whiten[k, 1, 0] * u[0] + whiten[k, 1, 1] * u[1] + whiten[k, 1, 2] * u[2]
+        w2 = whiten[k, 2, 0] * u[0] + whiten[k, 2, 1] * u[1] + whiten[k, 2, 2] * u[2]
+        s = scatter[k]
+        s[0] += w0 * w0
+        s[1] += w0 * w1
+        s[2] += w0 * w2
+        s[3] += w1 * w1
+        s[4] += w1 * w2
+        s[5] += w2 * w2
+        total[k, 0] += w0
+        total[k, 1] += w1
+        total[k, 2] += w2
+        lam, e0, e1, e2 = _top_eigen(s[0], s[1], s[2], s[3], s[4], s[5])
+        if e0 * total[k, 0] + e1 * total[k, 1] + e2 * total[k, 2] < 0.0:
+            e0, e1, e2 = -e0, -e1, -e2
+        d0 = unwhiten[k, 0, 0] * e0 + unwhiten[k, 0, 1] * e1 + unwhiten[k, 0, 2] * e2
+        d1 = unwhiten[k, 1, 0] * e0 + unwhiten[k, 1, 1] * e1 + unwhiten[k, 1, 2] * e2
+        d2 = unwhiten[k, 2, 0] * e0 + unwhiten[k, 2, 1] * e1 + unwhiten[k, 2, 2] * e2
+        along = d0 * normal[k, 0] + d1 * normal[k, 1] + d2 * normal[k, 2]
+        length = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        error = energy if length == 0.0 or along <= cos_cone * length else max(energy - lam, 0.0)
+        if error < best[body]:
+            best[body], best_index[body] = error, k

@@ -190,14 +190,15 @@ class IsolatingDetector(Detector):
                     link = tracker.step(bool(contact.contact[k]), recording.q[k], residual[k])
                     if link >= 0:
                         errors.append(tracker.localiser.errors_.copy())
-                        count.append(tracker.localiser._count)
+                        count.append(tracker.localiser.margin_scale())
                 tracker.step(False, recording.q[e - 1], None)
                 if errors:
                     body = int(np.argmax(np.bincount(truth[s:e])))
                     tracks.append((np.array(errors), np.array(count, float), body, -1 if hand is None else hand))
         if not tracks:
             return 0.0
-        return fit_margin(tracks, tracker.localiser._joints, tracker.localiser.bodies_, MARGINS)
+        localiser = tracker.localiser
+        return fit_margin(tracks, localiser._joints, localiser.bodies_, MARGINS[localiser.choice])
 
     def _tracker(self, meta: RecordingMeta, margin: float | None = None):
         model, robot, sigma = self.contact_.model_for(meta), _table_robot(meta.robot), self.contact_.rule_.noise_std_

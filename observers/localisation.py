@@ -10,11 +10,17 @@ noise-weighted error ||(r - J_c^T D g) / sigma||^2 (`observers._cone`: an exact 
 stacked residual, one force per sample), and names the body whose best candidate leaves the
 least error (Manuelli and Tedrake, "Localizing external contact using proprioceptive
 sensors", IROS 2016, score surface candidates so; Han and Kim 2023 precompute them from the
-mesh). The point is then refined off the candidate grid by a continuous local search: the
-point on the best candidate's tangent plane and the one force direction that explain the
-event's residuals best (closed form from their scatter matrix, `SurfaceLocaliser._line_point`),
-and where that line of action enters the body's surface (the torques fix the line, not the
-point on it). The confidence is the runner-up body's error over the named body's.
+mesh). By default (``choice="line"``) the body is chosen on a stricter hypothesis: one point
+and one push direction for the whole event, a magnitude per sample (`observers._cone.line_fit`).
+A farther body can mimic a nearer one by pushing through the joints between; with a force free
+per sample it also fits every sample's noise on its extra joints (about one noise variance per
+sample and joint, so the nearer-body margin had to grow with the event's length), with one
+direction per event only a pattern that persists, so the margin is a fixed number of variances.
+The point is then refined off the candidate grid by a continuous local search: the point on
+the best candidate's tangent plane and the one force direction that explain the event's
+residuals best (closed form from their scatter matrix, `SurfaceLocaliser._line_point`), and
+where that line of action enters the body's surface (the torques fix the line, not the point
+on it). The confidence is the runner-up body's error over the named body's.
 
 The robot is static within an event here: the Jacobians and the cone fits' inverse Gram
 matrices are computed once per pose (again when q moves by more than ``requery`` rad), so a
@@ -27,8 +33,10 @@ import numpy as np
 
 from contactbench.data.params import Params, number, one_of
 
-#: Margins (per-sample noise variances) a detector chooses from on its training side.
-MARGINS = (0.0, 0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0)
+#: Margins a detector chooses from on its training side, per ``choice``: noise variances summed over the
+#: event (``"line"``), per-sample noise variances (``"margin"``).
+MARGINS = {"line": (0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0, 256.0),
+           "margin": (0.0, 0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0)}
 
 
 class SurfaceLocaliser(Params):
@@ -43,11 +51,18 @@ class SurfaceLocaliser(Params):
         Edges of the pyramid that approximates the cone (inscribed).
     spacing : float, optional
         Distance between candidate points, m (default the robot table's ``surface_spacing``).
+    choice : {"line", "margin"}
+        How the body is named. ``"line"``: on each candidate's error under one line of action for the
+        whole event (one point, one push direction inside the cone, a magnitude per sample), the
+        nearest body to the base whose error lies within ``margin`` noise variances of the least;
+        ``"margin"``: the same rule on the errors with a force free per sample, the margin per sample
+        (the earlier choice, kept for comparison). The point and force come from the per-sample fits
+        either way.
     margin : float, optional
         A body farther from the base is named only if its error beats every nearer body's by more
-        than this, in per-sample noise variances (0: the least error wins; a farther body can
-        mimic a nearer one by pushing through the joints between). None: `IsolatingDetector`
-        chooses it on its training recordings where they name the touched body (`MARGINS`), else 0.
+        than this, in noise variances summed over the event (``choice="line"``) or per sample
+        (``"margin"``); 0: the least error wins. None: `IsolatingDetector` chooses it on its
+        training recordings where they name the touched body (`MARGINS`), else 0.
     radius : float
         How far from the best candidate the point refinement may move, m (0.08: the least median
         point error on simulated training touches of links 2-8, seed 101, among 0.05, 0.08 and 0.12;
@@ -74,19 +89,21 @@ class SurfaceLocaliser(Params):
     confidence_ : float
         Runner-up body's summed error over the named body's (>= 1; larger is surer).
     errors_ : ndarray (bodies,)
-        Summed weighted error of each body's best candidate over the event so far.
+        Weighted error of each body's best candidate over the event so far (under ``choice``).
     """
 
     _constraints = {
         "mu": number(0.0, open_low=True), "generators": number(3, 12, integer=True),
         "spacing": number(0.005, none=True), "margin": number(0.0, none=True), "radius": number(0.0),
         "ridge": number(0.0), "requery": number(0.0, open_low=True), "refine": one_of("line", "neighbours"),
+        "choice": one_of("line", "margin"),
     }
 
     def __init__(self, *, mu: float = 0.7, generators: int = 4, spacing: float | None = None,
                  margin: float | None = None, radius: float = 0.08, ridge: float = 1e-6, requery: float = 0.01,
-                 refine: str = "line"):
+                 refine: str = "line", choice: str = "line"):
         self.refine = refine
+        self.choice = choice
         self.mu = mu
         self.generators = generators
         self.spacing = spacing
@@ -156,6 +173,11 @@ class SurfaceLocaliser(Params):
         self._best, self._best_index = np.empty(len(self._starts)), np.empty(len(self._starts), np.int64)
         self._pose, self._sigma = np.array(q, dtype=np.float64), np.array(sigma, dtype=np.float64)
         self._frames = frames
+        upper = np.linalg.cholesky(gram + ridge[:, None, None] * np.eye(3)).transpose(0, 2, 1)  # M^T M = R^T R
+        self._unwhiten = np.ascontiguousarray(np.linalg.inv(upper))
+        self._whiten = np.ascontiguousarray(self._unwhiten.transpose(0, 2, 1))
+        self._cos_cone = 1.0 / np.sqrt(1.0 + self.mu**2)
+        self._line_best = np.empty(len(self._starts))
 
     def _frame(self, joint: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(rotation, origin, linear (3, n), angular (3, n) Jacobian) of a joint, after `point_jacobians` at q."""
@@ -170,6 +192,8 @@ class SurfaceLocaliser(Params):
         """Forget the event: the next `update` begins a new one."""
         self._total = np.zeros(len(self.surface_))
         self._count = 0
+        self._line_scatter, self._line_sum = np.zeros((len(self.surface_), 6)), np.zeros((len(self.surface_), 3))
+        self._energy = 0.0
         n = self._model.n_joints
         self._scatter, self._sum = np.zeros((n, n)), np.zeros(n)  # of the weighted residuals: the line refinement
         self._refined: tuple[int, int, np.ndarray] | None = None
@@ -179,7 +203,7 @@ class SurfaceLocaliser(Params):
     # --------------------------------------------------------------- updating
     def update(self, q: np.ndarray, residual: np.ndarray, sigma: np.ndarray) -> int:
         """Add one sample of the event (residual in Nm, De Luca sign; noise ``sigma`` Nm); the named body."""
-        from contactbench.observers._cone import pyramid_fit
+        from contactbench.observers._cone import line_fit, pyramid_fit
 
         if (self._pose is None or np.max(np.abs(q - self._pose)) > self.requery
                 or not np.array_equal(sigma, self._sigma)):
@@ -190,16 +214,25 @@ class SurfaceLocaliser(Params):
         self._scatter += np.outer(b, b)
         self._sum += b
         self._count += 1
-        best = self._best
+        best, index = self._best, self._best_index
+        if self.choice == "line":
+            self._energy += float(b @ b)
+            best, index = self._line_best, np.empty(len(self._starts), np.int64)
+            line_fit(self._MT, self._whiten, self._unwhiten, self._normal, self._cos_cone, b, self._line_scatter,
+                     self._line_sum, self._energy, self._starts, best, index)
         self.errors_ = best
         margin = 0.0 if self.margin is None else self.margin
-        chosen = _choose_one(best, self._count, self._joints, margin)
-        k = int(self._best_index[chosen])
+        chosen = _choose_one(best, self.margin_scale(), self._joints, margin)
+        k = int(index[chosen])
         runner_up = min((best[i] for i in range(len(best)) if i != chosen), default=np.inf)
         self.confidence_ = float(runner_up / max(best[chosen], 1e-12))
         self.body_, self.candidate_, self._chosen = int(self.bodies_[chosen]), k, chosen
         self.force_ = self._force[k].copy()
         return self.body_
+
+    def margin_scale(self) -> int:
+        """What ``margin`` is multiplied by for the event so far: its samples (``choice="margin"``) or 1."""
+        return self._count if self.choice == "margin" else 1
 
     @property
     def point_(self) -> np.ndarray:
@@ -305,7 +338,7 @@ class SurfaceLocaliser(Params):
         return self._fine[body]
 
 
-def _choose_one(best: np.ndarray, count: int, joints: np.ndarray, margin: float) -> int:
+def _choose_one(best: np.ndarray, count: float, joints: np.ndarray, margin: float) -> int:
     """`choose` for one row, without array overhead (a streaming step)."""
     limit = best.min() + margin * count
     nearest = next(int(joints[i]) for i in range(len(best)) if best[i] <= limit)
@@ -314,10 +347,11 @@ def _choose_one(best: np.ndarray, count: int, joints: np.ndarray, margin: float)
 
 
 def choose(errors: np.ndarray, count: np.ndarray, joints: np.ndarray, margin: float) -> np.ndarray:
-    """Index of the named body per row of summed body errors (N, B) after ``count`` (N,) samples.
+    """Index of the named body per row of body errors (N, B), the margin scaled by ``count`` (N,).
 
-    The nearest joint (to the base) whose bodies fit within ``margin`` per-sample noise variances of
-    the least error; between the bodies on that joint (link n and the hand) the better fit.
+    The nearest joint (to the base) whose bodies fit within ``margin`` times ``count`` noise variances
+    of the least error (``count``: the samples so far for a per-sample margin, else 1); between the
+    bodies on that joint (link n and the hand) the better fit.
     """
     within = errors <= errors.min(axis=1, keepdims=True) + margin * count[:, None]
     nearest = joints[np.argmax(within, axis=1)]
@@ -332,9 +366,9 @@ def fit_margin(tracks: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]], joi
     the simpler explanation (fewer joints loaded), and a training side with touches on far bodies
     only (links 6-7) says nothing against preferring it.
 
-    ``tracks`` holds one entry per touch: summed body errors (N, B), sample counts (N,), and the
-    true body (the hand's id already folded into link n where labels do not tell them apart),
-    with ``hand`` the id to fold named hands into (or -1).
+    ``tracks`` holds one entry per touch: body errors (N, B), what the margin is scaled by (N,:
+    `SurfaceLocaliser.margin_scale`), and the true body (the hand's id already folded into link n
+    where labels do not tell them apart), with ``hand`` the id to fold named hands into (or -1).
     """
     scores = []
     for margin in grid:

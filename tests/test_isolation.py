@@ -147,3 +147,18 @@ def test_balanced_class_weights_reach_the_link_head(real_trials):
     assert first[0] != first[1]
     again = registry.make("rt2dcnn", hop=2, max_epochs=1, isolate=True).fit(train)
     assert again.link_training_report_.train_loss[0] == first[0]  # unweighted: the same loss again
+
+
+@pytest.mark.parametrize("choice", ["line", "margin"])
+def test_the_surface_localiser_names_the_same_bodies_streaming_and_in_batch(real_trials, choice):
+    from contactbench.data.detector import stream
+
+    detector = registry.make("momentum-isolation", localiser__choice=choice)
+    detector.fit([real_trials[n] for n in ("a4", "c2", "d3")])
+    assert detector.margin_ is not None
+    test = real_trials["c3"]
+    decisions = detector.process(test)
+    detector.reset(test.meta)
+    streamed = stream(detector, test)
+    assert np.array_equal(streamed.contact, decisions.contact)
+    assert np.array_equal(streamed.link, decisions.link) and (decisions.link > 0).any()

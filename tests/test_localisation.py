@@ -9,7 +9,7 @@ from scipy.optimize import nnls
 from contactbench.data.robot import RobotModel
 from contactbench.data.robots import PANDA
 from contactbench.data.surface import robot_surface
-from contactbench.observers._cone import misfit, prepare, pyramid_fit, subsets
+from contactbench.observers._cone import line_fit, misfit, prepare, pyramid_fit, subsets
 from contactbench.observers.localisation import SurfaceLocaliser, surface_identifiability
 
 
@@ -137,8 +137,8 @@ def test_the_pyramid_fit_equals_the_fit_over_every_subset_of_edges():
 
 
 @settings(max_examples=15, deadline=None)
-@given(name=st.sampled_from(["mu", "generators", "spacing", "margin", "radius", "refine"]),
-       value=st.sampled_from([-1.0, 0.0, 1.5, 2, 100, "x", None, "line"]))
+@given(name=st.sampled_from(["mu", "generators", "spacing", "margin", "radius", "refine", "choice"]),
+       value=st.sampled_from([-1.0, 0.0, 1.5, 2, 100, "x", None, "line", "margin"]))
 def test_bad_localiser_settings_are_refused_at_the_boundary(name, value):
     from contactbench.compare import registry
     from contactbench.data.errors import DetectorError
@@ -152,3 +152,58 @@ def test_bad_localiser_settings_are_refused_at_the_boundary(name, value):
             registry.make("momentum-isolation", **{f"localiser__{name}": value})
     with pytest.raises(DetectorError, match="method"):
         registry.make("momentum-isolation", method="mesh")
+
+
+def test_the_line_fit_is_the_best_single_push_direction_inside_the_cone():
+    model = RobotModel.for_robot("panda")
+    sigma = np.array(PANDA.sim.tau_noise)
+    localiser = SurfaceLocaliser(spacing=0.05).reset(model, PANDA)
+    localiser.prepare(np.array(PANDA.poses["4"]), sigma)
+    K = len(localiser.surface_)
+    rng = np.random.default_rng(5)
+    samples = rng.normal(size=(12, 7)) * 20
+    scatter, total = np.zeros((K, 6)), np.zeros((K, 3))
+    best, index = np.empty(len(localiser._starts)), np.empty(len(localiser._starts), np.int64)
+    for t, b in enumerate(samples):
+        line_fit(localiser._MT, localiser._whiten, localiser._unwhiten, localiser._normal, localiser._cos_cone,
+                 np.ascontiguousarray(b), scatter, total, float(np.sum(samples[:t + 1] ** 2)), localiser._starts, best,
+                 index)
+    # the same from the stacked residuals: the top generalised eigenpair of (M^T S M, M^T M) per candidate
+    energy, S = float(np.sum(samples**2)), samples.T @ samples
+    expected = np.full(K, energy)
+    for k in range(K):
+        M = localiser._MT[k].T
+        gram = np.linalg.inv(localiser._gram_inverse[k])  # M^T M with the fits' ridge
+        values, vectors = np.linalg.eig(np.linalg.solve(gram, M.T @ S @ M))
+        top = int(np.argmax(values.real))
+        d = vectors[:, top].real
+        d *= np.sign(d @ (M.T @ samples.sum(axis=0)))  # a push along the summed residual
+        if d @ localiser._normal[k] > localiser._cos_cone * np.linalg.norm(d):
+            expected[k] = energy - values.real[top]
+    starts = np.r_[localiser._starts, K]
+    for body in range(len(best)):
+        assert best[body] == pytest.approx(expected[starts[body]:starts[body + 1]].min(), rel=1e-9, abs=1e-6)
+    assert np.all(expected[index] == pytest.approx(best, rel=1e-9, abs=1e-6))
+
+
+def test_one_push_direction_per_event_names_link_3_where_a_force_per_sample_fits_the_noise():
+    # a push on link 3 at pose 1 loads joints 1-3; with a free force per sample, link 4-7 also fit each
+    # sample's noise on joints 4-7 and win at margin 0; one direction for the event has little to gain there
+    model = RobotModel.for_robot("panda")
+    q = np.array(PANDA.poses["1"])
+    sigma = np.array(PANDA.sim.tau_noise)
+    right = {}
+    for choice in ("line", "margin"):
+        localiser = SurfaceLocaliser(margin=0.0, choice=choice).reset(model, PANDA)
+        surface = localiser.surface_
+        rows = np.flatnonzero(surface.body == 3)
+        right[choice] = 0
+        for c in rows[::len(rows) // 8][:8]:
+            localiser.start()
+            _, J = model.point_jacobian(q, int(surface.joint[c]), surface.points[c])
+            force = 10.0 * model._data.oMi[int(surface.joint[c])].rotation @ surface.normals[c]
+            rng = np.random.default_rng(int(c))
+            for level in np.r_[np.linspace(0.2, 1.0, 30), np.ones(70)]:
+                named = localiser.update(q, J.T @ (level * force) + rng.normal(0.0, sigma), sigma)
+            right[choice] += int(named == 3)
+    assert right["line"] >= right["margin"] + 2, right
