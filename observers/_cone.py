@@ -374,6 +374,8 @@ def line_fit(MT, whiten, unwhiten, normal, cos_cone, b, scatter, total, energy, 
         total[k, 0] += w0
         total[k, 1] += w1
         total[k, 2] += w2
+        if energy - (s[0] + s[3] + s[5]) >= best[body]:
+            continue  # lambda <= the trace: this candidate cannot beat its body's best
         lam, e0, e1, e2 = _top_eigen(s[0], s[1], s[2], s[3], s[4], s[5])
         if e0 * total[k, 0] + e1 * total[k, 1] + e2 * total[k, 2] < 0.0:
             e0, e1, e2 = -e0, -e1, -e2

@@ -177,7 +177,8 @@ class SurfaceLocaliser(Params):
         self._unwhiten = np.ascontiguousarray(np.linalg.inv(upper))
         self._whiten = np.ascontiguousarray(self._unwhiten.transpose(0, 2, 1))
         self._cos_cone = 1.0 / np.sqrt(1.0 + self.mu**2)
-        self._line_best = np.empty(len(self._starts))
+        self._line_best, self._line_index = np.empty(len(self._starts)), np.empty(len(self._starts), np.int64)
+        self._first = np.zeros(1, np.int64)
 
     def _frame(self, joint: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(rotation, origin, linear (3, n), angular (3, n) Jacobian) of a joint, after `point_jacobians` at q."""
@@ -209,15 +210,17 @@ class SurfaceLocaliser(Params):
                 or not np.array_equal(sigma, self._sigma)):
             self.prepare(q, sigma)
         b = np.ascontiguousarray(residual / sigma)
-        pyramid_fit(self._MT, self._gram_inverse, self._edges, self._faces, self._single, self._pair,
-                    b, self._error, self._force, self._total, self._starts, self._best, self._best_index)
+        every = self.choice == "margin" or self.refine == "neighbours"  # the per-sample fits at every candidate
+        if every:
+            pyramid_fit(self._MT, self._gram_inverse, self._edges, self._faces, self._single, self._pair,
+                        b, self._error, self._force, self._total, self._starts, self._best, self._best_index)
         self._scatter += np.outer(b, b)
         self._sum += b
         self._count += 1
         best, index = self._best, self._best_index
         if self.choice == "line":
             self._energy += float(b @ b)
-            best, index = self._line_best, np.empty(len(self._starts), np.int64)
+            best, index = self._line_best, self._line_index
             line_fit(self._MT, self._whiten, self._unwhiten, self._normal, self._cos_cone, b, self._line_scatter,
                      self._line_sum, self._energy, self._starts, best, index)
         self.errors_ = best
@@ -227,6 +230,11 @@ class SurfaceLocaliser(Params):
         runner_up = min((best[i] for i in range(len(best)) if i != chosen), default=np.inf)
         self.confidence_ = float(runner_up / max(best[chosen], 1e-12))
         self.body_, self.candidate_, self._chosen = int(self.bodies_[chosen]), k, chosen
+        if not every:  # this sample's cone fit at the named candidate only
+            one = slice(k, k + 1)
+            pyramid_fit(self._MT[one], self._gram_inverse[one], self._edges[one], self._faces[one], self._single[one],
+                        self._pair[one], b, self._error[one], self._force[one], np.zeros(1), self._first,
+                        self._best[:1], self._best_index[:1])
         self.force_ = self._force[k].copy()
         return self.body_
 
