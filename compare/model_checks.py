@@ -77,6 +77,10 @@ def check_fitted(obj: Any, path: Path) -> None:
         parts = {"contact_": type(obj._contact_detector()), "tree_": _tree_class()}
     elif isinstance(obj, IsolatingDetector):
         parts = {"contact_": ObserverDetector if obj.contact is None else type(obj.contact)}
+        margin = state.pop("margin_", None)  # the surface localiser's margin fitted on the training side, or None
+        if margin is not None and (isinstance(margin, bool) or not isinstance(margin, (int, float))
+                                   or not np.isfinite(margin) or margin < 0):
+            raise _bad(path, f"{name}.margin_", "must be a finite number >= 0 or null")
     else:  # a plugin's detector: its arrays at least are numbers
         for key, value in state.items():
             if isinstance(value, np.ndarray) and (value.dtype.kind not in "biuf" or not np.all(np.isfinite(value))):

@@ -37,6 +37,9 @@ MOVED = {
 }
 #: Parameters of models kept before they were renamed: (class in the file, old name) -> the name now.
 RENAMED = {("contactbench.observers.gestures:GestureRuleDetector", "random_state"): "seed"}
+#: Parameters that came after some models were kept: (class, name) -> the value that keeps such a file's meaning
+#: (an isolating detector's margin was fitted per sample before the body was chosen on one line of action).
+ADDED = {("contactbench.observers.isolation:IsolatingDetector", "localiser__choice"): "margin"}
 #: Types a .skops model may hold beyond the ones skops trusts by default (scikit-learn, numpy).
 TRUSTED_TYPES = (
     "aeon.classification.convolution_based._minirocket.MiniRocketClassifier",
@@ -130,6 +133,9 @@ def _preset(path: Path, content: Any) -> tuple[str, Detector, dict[str, Any]]:
     if not isinstance(name, str) or not isinstance(params, dict) or not isinstance(state, dict):
         raise FormatError(f"{path}: model fields 'detector', 'params' and 'state' are malformed")
     params = {RENAMED.get((content.get("class"), key), key): value for key, value in params.items()}
+    for (kept, key), value in ADDED.items():
+        if content.get("class") == kept and params:
+            params.setdefault(key, value)
     try:
         detector = registry.make(name, **params)
     except DetectorError as exc:

@@ -162,3 +162,26 @@ def test_the_surface_localiser_names_the_same_bodies_streaming_and_in_batch(real
     streamed = stream(detector, test)
     assert np.array_equal(streamed.contact, decisions.contact)
     assert np.array_equal(streamed.link, decisions.link) and (decisions.link > 0).any()
+
+
+def test_a_model_kept_before_the_line_choice_keeps_its_per_sample_margin(real_trials, tmp_path):
+    from contactbench.compare.models import load_model, save_model
+
+    detector = registry.make("momentum-isolation").fit([real_trials["a4"], real_trials["d3"]])
+    path = save_model("momentum-isolation", detector, tmp_path / "now.json")
+    assert load_model(path)[1].leaf_params()["localiser__choice"] == "line"
+    content = json.loads(path.read_text())
+    del content["params"]["localiser__choice"]  # as written before the parameter existed
+    (tmp_path / "before.json").write_text(json.dumps(content))
+    _, before = load_model(tmp_path / "before.json")
+    assert before.leaf_params()["localiser__choice"] == "margin" and before.margin_ == detector.margin_
+    # a resealed file whose margin is not a number >= 0 is refused in one line naming it
+    import hashlib
+
+    from contactbench.data.errors import FormatError
+
+    content["state"]["margin_"] = -1.0
+    content["state_sha256"] = hashlib.sha256(json.dumps(content["state"], sort_keys=True).encode()).hexdigest()
+    (tmp_path / "bad.json").write_text(json.dumps(content))
+    with pytest.raises(FormatError, match="margin_ must be a finite number"):
+        load_model(tmp_path / "bad.json")
