@@ -5,7 +5,8 @@
 Simulated pushes and taps on links 2-8 at poses 1 and 4 (training recordings of another seed
 choose the surface localiser's nearer-body margin and train the learned head), scored for
 ``momentum-isolation`` with the surface localiser (``method=surface``: its body chosen on one line of
-action per event, and with the earlier per-sample margin, ``localiser__choice=margin``; its point
+action per event, and with the earlier per-sample margin, ``localiser__choice=margin``; its candidates
+at the default resolution and at the other, ``localiser__resolution=uniform|noise``; its point
 refined by the line-of-action search, and with the earlier neighbour mean, ``localiser__refine=neighbours``),
 the earlier ring isolator (``method=rings``) and a learned link head (``rt2dcnn``,
 ``isolate=True``, ``class_weight="balanced"``, ``--epochs`` epochs; its accuracy on the bodies its
@@ -53,7 +54,7 @@ def main() -> None:
     print(f"simulated {len(train)} + {len(test)} recordings in {time.process_time() - t0:.0f} s CPU")
     from contactbench.data.robot import RobotModel
     from contactbench.data.robots import PANDA
-    from contactbench.observers.localisation import surface_identifiability
+    from contactbench.observers.localisation import SurfaceLocaliser, surface_identifiability
 
     model = RobotModel.for_robot("panda")
     bound = {}
@@ -63,7 +64,9 @@ def main() -> None:
             f"body {b} identifiable {v['identifiable_pct']:.0f} % (nearest-first {v['nearest_pct']:.0f} %, "
             f"rank {v['rank']:.0f}, cond {v['condition']:.2g}, confused with {v['confused_with']})"
             for b, v in bound[pose].items()))
+    other = "uniform" if SurfaceLocaliser().resolution == "noise" else "noise"
     methods = {"surface": ("momentum-isolation", {}),
+               f"surface, resolution {other}": ("momentum-isolation", {"localiser__resolution": other}),
                "surface, margin per sample": ("momentum-isolation", {"localiser__choice": "margin"}),
                "surface, neighbour mean": ("momentum-isolation", {"localiser__refine": "neighbours"}),
                "rings": ("momentum-isolation", {"method": "rings"}),

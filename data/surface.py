@@ -5,7 +5,8 @@ residual (Manuelli and Tedrake, "Localizing external contact using proprioceptiv
 IROS 2016; Han and Kim, 2023, precompute the same candidates from the meshes). The points come
 from each body's collision geometry as the URDF states it, loaded through Pinocchio's geometry
 model (coal meshes and boxes; example-robot-data ships the Panda's collision meshes), sampled
-evenly over the area at the robot table's spacing (`RobotSpec.surface_spacing`). A robot whose
+evenly over the area at the robot table's spacing (`RobotSpec.surface_spacing`) or at a spacing per
+body (`noise_spacing`: as fine as the joint-torque noise can resolve, within a point budget). A robot whose
 meshes cannot be loaded falls back to the table's own primitive: a cylinder around each body's
 joint axis over its touch-site heights and radius (`RobotSpec.sites`).
 
@@ -16,6 +17,7 @@ normal points *into* the body: the direction a human finger can push.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -61,30 +63,104 @@ class Surface:
         return int(self.body.size)
 
 
-def robot_surface(robot: RobotSpec, *, spacing: float | None = None, hand: bool | None = None) -> Surface:
+def robot_surface(robot: RobotSpec, *, spacing: float | Mapping[int, float] | None = None,
+                  hand: bool | None = None) -> Surface:
     """The candidate surface of a table robot (cached per robot, spacing and hand).
 
     Parameters
     ----------
     robot : RobotSpec
-    spacing : float, optional
-        Distance between neighbouring candidates, m (default the table's ``surface_spacing``).
+    spacing : float or mapping {body: float}, optional
+        Distance between neighbouring candidates, m: one for every body, or one per body (a body
+        left out gets the table's); default the table's ``surface_spacing``.
     hand : bool, optional
         Include the hand (default: the table's ``hand``).
     """
-    spacing = float(robot.surface_spacing if spacing is None else spacing)
-    if not spacing > 0:
-        raise ValueError(f"surface spacing must be > 0 m, got {spacing}")
+    default = float(robot.surface_spacing)
+    if spacing is None or not isinstance(spacing, Mapping):
+        default = default if spacing is None else float(spacing)
+        spacing = {}
+    per_body = tuple(sorted((int(b), float(s)) for b, s in spacing.items()))
+    for value in (default, *(s for _, s in per_body)):
+        if not value > 0:
+            raise ValueError(f"surface spacing must be > 0 m, got {value}")
     key = (robot.name, robot.urdf, robot.joints)
     _SPECS[key] = robot
-    return _surface(key, spacing, robot.hand if hand is None else bool(hand))
+    return _surface(key, default, per_body, robot.hand if hand is None else bool(hand))
+
+
+def noise_spacing(robot: RobotSpec, sigma, *, push: float = 10.0, coarsest: float | None = None,
+                  finest: float = 0.005, max_points: int = 3000, hand: bool | None = None) -> dict[int, float]:
+    """Per body, the candidate spacing the joint-torque noise can resolve (m), within a point budget.
+
+    A force F at point p shows on joint i as tau_i = (p - o_i) . (F x z_i), so moving the point by
+    dp changes it by (F x z_i) . dp, at most |F| |dp| whatever the lever arm. A candidate stands
+    for the points within half a spacing of it; for that offset to change no joint the body drives
+    (joints 1..j, j the joint carrying it) by more than about one noise sigma under a nominal
+    ``push``, the spacing is 2 min_{i <= j} sigma_i / |F|: the quietest driven joint sets it, so
+    the wrist bodies (behind joints 6-7 with 0.01-0.02 Nm noise) need millimetres and link 1
+    (0.1-0.4 Nm) is fine at the table's spacing.
+
+    The spacing is then kept between ``finest`` and ``coarsest``, and where the whole surface
+    would exceed ``max_points`` candidates (the streaming update's cost grows with them) the
+    finest spacing is raised until it fits: the bodies that want the finest grid are coarsened
+    first, the others keep theirs.
+
+    Parameters
+    ----------
+    robot : RobotSpec
+    sigma : array_like (n,)
+        Joint-torque noise per joint, Nm (a residual's, fitted on contact-free recordings, or the
+        table's sensor noise).
+    push : float
+        Nominal push, N (10 N: the middle of the simulator's sustained pushes, 4-16 N, and of its
+        taps' peaks, 4-15 N, bounded by the real trials' peak torques; a harder push resolves more).
+    coarsest : float, optional
+        Largest spacing, m (default the table's ``surface_spacing``).
+    finest : float
+        Smallest spacing, m (5 mm: the collision meshes are convex hulls a few mm off the visual
+        surface; finer points resolve nothing real).
+    max_points : int
+        Budget of candidates over the whole surface.
+    hand : bool, optional
+        Include the hand (default: the table's ``hand``).
+
+    Returns
+    -------
+    dict
+        {body: spacing in m}, every body of the surface.
+    """
+    sigma = np.asarray(sigma, dtype=np.float64).reshape(-1)
+    coarsest = float(robot.surface_spacing if coarsest is None else coarsest)
+    if sigma.size != robot.n_joints or not np.all(np.isfinite(sigma)) or np.any(sigma <= 0):
+        raise ValueError(f"noise sigma must be {robot.n_joints} finite numbers > 0 Nm, got {sigma.tolist()}")
+    if not (push > 0 and 0 < finest <= coarsest and max_points >= 1):
+        raise ValueError(f"noise spacing needs push > 0 N, 0 < finest <= coarsest m and max_points >= 1, got "
+                         f"push={push}, finest={finest}, coarsest={coarsest}, max_points={max_points}")
+    reference = robot_surface(robot, spacing=coarsest, hand=hand)
+    bodies, first = np.unique(reference.body, return_index=True)
+    counts = np.bincount(reference.body)[bodies].astype(np.float64)
+    quietest = np.minimum.accumulate(sigma)[reference.joint[first] - 1]
+    wanted = np.clip(2.0 * quietest / push, finest, coarsest)
+
+    def points(floor: float) -> float:  # candidates at a spacing s: about the reference count times (coarsest / s)^2
+        return float(np.sum(counts * (coarsest / np.maximum(wanted, floor)) ** 2))
+
+    floor = finest
+    if points(floor) > max_points:
+        low, high = finest, coarsest
+        for _ in range(40):
+            floor = 0.5 * (low + high)
+            low, high = (floor, high) if points(floor) > max_points else (low, floor)
+        floor = high
+    return {int(b): float(max(w, floor)) for b, w in zip(bodies, wanted)}
 
 
 _SPECS: dict[tuple, RobotSpec] = {}  # the robot behind a cache key (a RobotSpec holds dicts: not hashable)
 
 
-@lru_cache(maxsize=8)
-def _surface(key: tuple, spacing: float, hand: bool) -> Surface:
+@lru_cache(maxsize=16)
+def _surface(key: tuple, default: float, per_body: tuple[tuple[int, float], ...], hand: bool) -> Surface:
     robot = _SPECS[key]
     try:
         patches = _mesh_patches(robot, hand)
@@ -95,8 +171,9 @@ def _surface(key: tuple, spacing: float, hand: bool) -> Surface:
         patches, source = _primitive_patches(robot, hand), "primitive"
     rng = np.random.default_rng(_SEED)
     body, joint, points, normals = [], [], [], []
+    spacing = dict(per_body)
     for b, j, triangles, outward in patches:
-        p, nrm = _sample(triangles, outward, spacing, rng)
+        p, nrm = _sample(triangles, outward, spacing.get(b, default), rng)
         body.append(np.full(len(p), b))
         joint.append(np.full(len(p), j))
         points.append(p)

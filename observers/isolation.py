@@ -207,7 +207,7 @@ class IsolatingDetector(Detector):
             margin = getattr(self, "margin_", None) if margin is None else margin
             if margin is not None:
                 localiser.set_params(margin=margin)
-            return _EventSurface(localiser.reset(model, robot), sigma)
+            return _EventSurface(localiser.reset(model, robot, sigma), sigma)
         isolator = ContactIsolator() if self.isolator is None else self.isolator.clone()
         isolator.reset(model, robot)
         return _EventBody(isolator, sigma)

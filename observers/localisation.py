@@ -50,7 +50,18 @@ class SurfaceLocaliser(Params):
     generators : int
         Edges of the pyramid that approximates the cone (inscribed).
     spacing : float, optional
-        Distance between candidate points, m (default the robot table's ``surface_spacing``).
+        Distance between candidate points, m (default the robot table's ``surface_spacing``); with
+        ``resolution="noise"`` the coarsest a body gets.
+    resolution : {"uniform", "noise"}
+        ``"uniform"``: every body at ``spacing``; ``"noise"``: each body as fine as its joints' noise
+        resolves under a nominal ``push`` (`data.surface.noise_spacing`: moving the point by half a
+        spacing changes no joint the body drives by more than about one sigma), within ``max_points``.
+    push : float
+        Nominal push the ``"noise"`` resolution is derived for, N.
+    max_points : int
+        Candidates over the whole surface at most, with ``resolution="noise"`` (3,000: the update's
+        CPU-time p99 on a synthetic wrist push, 2-core AMD EPYC, rises from 0.32 ms at the table's
+        1,473 candidates to 0.50 ms, half the 1 kHz budget, leaving the rest to the observer).
     choice : {"line", "margin"}
         How the body is named. ``"line"``: on each candidate's error under one line of action for the
         whole event (one point, one push direction inside the cone, a magnitude per sample), the
@@ -80,6 +91,8 @@ class SurfaceLocaliser(Params):
     Attributes
     ----------
     surface_ : data.surface.Surface
+    spacing_ : float, dict or None
+        The candidates' spacing, m: one for all bodies (None: the table's) or {body: spacing}.
     body_ : int
         The named body of the last update (-1 before any).
     point_ : ndarray (3,)
@@ -96,13 +109,18 @@ class SurfaceLocaliser(Params):
         "mu": number(0.0, open_low=True), "generators": number(3, 12, integer=True),
         "spacing": number(0.005, none=True), "margin": number(0.0, none=True), "radius": number(0.0),
         "ridge": number(0.0), "requery": number(0.0, open_low=True), "refine": one_of("line", "neighbours"),
-        "choice": one_of("line", "margin"),
+        "choice": one_of("line", "margin"), "resolution": one_of("uniform", "noise"),
+        "push": number(0.0, open_low=True), "max_points": number(100, integer=True),
     }
 
     def __init__(self, *, mu: float = 0.7, generators: int = 4, spacing: float | None = None,
                  margin: float | None = None, radius: float = 0.08, ridge: float = 1e-6, requery: float = 0.01,
-                 refine: str = "line", choice: str = "line"):
+                 refine: str = "line", choice: str = "line", resolution: str = "uniform", push: float = 10.0,
+                 max_points: int = 3000):
         self.refine = refine
+        self.resolution = resolution
+        self.push = push
+        self.max_points = max_points
         self.choice = choice
         self.mu = mu
         self.generators = generators
@@ -113,13 +131,25 @@ class SurfaceLocaliser(Params):
         self.requery = requery
 
     # ------------------------------------------------------------------ setup
-    def reset(self, model, robot) -> SurfaceLocaliser:
-        """Candidates of ``robot`` (a table `RobotSpec`) on ``model`` (a `RobotModel`); forgets any event."""
-        from contactbench.data.surface import robot_surface
+    def reset(self, model, robot, sigma: np.ndarray | None = None) -> SurfaceLocaliser:
+        """Candidates of ``robot`` (a table `RobotSpec`) on ``model`` (a `RobotModel`); forgets any event.
+
+        ``sigma`` (Nm per joint): the residual's noise the ``"noise"`` resolution is derived from
+        (default the table's sensor noise); the candidates stay fixed until the next reset.
+        """
+        from contactbench.data.surface import noise_spacing, robot_surface
         self.check_params()
         self._model, self._data = model, model.create_data()
         hand = not model.name.endswith("-nohand") and "-nohand" not in model.name
-        self.surface_ = robot_surface(robot, spacing=self.spacing, hand=hand and robot.hand)
+        spacing = self.spacing
+        if self.resolution == "noise":
+            if sigma is None and robot.sim is None:
+                raise ValueError(f"resolution='noise' needs the residual's noise: robot {robot.name!r} states none")
+            spacing = noise_spacing(robot, robot.sim.tau_noise if sigma is None else sigma, push=self.push,
+                                    coarsest=self.spacing, finest=0.005, max_points=self.max_points,
+                                    hand=hand and robot.hand)
+        self.spacing_ = spacing
+        self.surface_ = robot_surface(robot, spacing=spacing, hand=hand and robot.hand)
         self._robot, self._hand = robot, hand and robot.hand
         self._fine: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._grid_cache: tuple[np.ndarray, float, int, np.ndarray] | None = None
@@ -430,7 +460,7 @@ def surface_identifiability(model, robot, q: np.ndarray, sigma: np.ndarray, *, f
         ``condition`` (median ratio of its largest to smallest singular value),
         ``confused_with`` (the other-joint body that most often fits within the threshold, or 0).
     """
-    localiser = (SurfaceLocaliser(margin=0.0) if localiser is None else localiser.clone()).reset(model, robot)
+    localiser = (SurfaceLocaliser(margin=0.0) if localiser is None else localiser.clone()).reset(model, robot, sigma)
     localiser.prepare(np.asarray(q, dtype=np.float64), np.asarray(sigma, dtype=np.float64))
     from contactbench.observers._cone import pyramid_fit
 
