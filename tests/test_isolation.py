@@ -149,11 +149,11 @@ def test_balanced_class_weights_reach_the_link_head(real_trials):
     assert again.link_training_report_.train_loss[0] == first[0]  # unweighted: the same loss again
 
 
-@pytest.mark.parametrize("choice", ["line", "margin"])
-def test_the_surface_localiser_names_the_same_bodies_streaming_and_in_batch(real_trials, choice):
+@pytest.mark.parametrize("choice, resolution", [("line", "uniform"), ("margin", "uniform"), ("line", "noise")])
+def test_the_surface_localiser_names_the_same_bodies_streaming_and_in_batch(real_trials, choice, resolution):
     from contactbench.data.detector import stream
 
-    detector = registry.make("momentum-isolation", localiser__choice=choice)
+    detector = registry.make("momentum-isolation", localiser__choice=choice, localiser__resolution=resolution)
     detector.fit([real_trials[n] for n in ("a4", "c2", "d3")])
     assert detector.margin_ is not None
     test = real_trials["c3"]

@@ -8,7 +8,7 @@ from scipy.optimize import nnls
 
 from contactbench.data.robot import RobotModel
 from contactbench.data.robots import PANDA
-from contactbench.data.surface import robot_surface
+from contactbench.data.surface import noise_spacing, robot_surface
 from contactbench.observers._cone import line_fit, misfit, prepare, pyramid_fit, subsets
 from contactbench.observers.localisation import SurfaceLocaliser, surface_identifiability
 
@@ -25,6 +25,45 @@ def test_the_panda_surface_comes_from_its_collision_meshes():
         assert np.mean(np.sum(towards * surface.normals[rows], axis=1) > 0) > 0.8, body
     coarse = robot_surface(PANDA, spacing=0.05)
     assert len(coarse) < len(surface)
+
+
+def test_the_noise_spacing_is_finer_where_the_driven_joints_are_quieter():
+    sigma = np.array([0.4, 0.09, 0.34, 0.12, 0.29, 0.010, 0.013])
+    spacing = noise_spacing(PANDA, sigma, push=10.0, max_points=10**6)
+    # half a spacing under 10 N moves the quietest driven joint's torque by one sigma (at most |F| |dp|)
+    expected = {1: 0.025, 2: 0.018, 3: 0.018, 4: 0.018, 5: 0.018, 6: 0.005, 7: 0.005, 8: 0.005}
+    assert spacing == pytest.approx(expected)  # link 1: 8 cm capped at the table's 2.5; 6-8: 2 mm raised to 5
+    quieter = noise_spacing(PANDA, sigma * np.r_[1, 1, 1, 0.5, 1, 1, 1], push=10.0, max_points=10**6)
+    assert quieter[4] == pytest.approx(0.012) and quieter[3] == spacing[3] and quieter[1] == spacing[1]
+    assert noise_spacing(PANDA, sigma, push=20.0, max_points=10**6)[2] == pytest.approx(0.009)
+    # a point budget coarsens the bodies that wanted the finest grid first, and is kept
+    budget = noise_spacing(PANDA, sigma, push=10.0, max_points=3000)
+    assert budget[6] == budget[7] == budget[8] > 0.005 and all(budget[b] == spacing[b] for b in range(1, 6))
+    assert len(robot_surface(PANDA, spacing=budget)) <= 3000 * 1.02
+    surface = robot_surface(PANDA, spacing={7: 0.01})  # one body finer, the others at the table's spacing
+    plain = robot_surface(PANDA)
+    assert np.sum(surface.body == 7) > 3 * np.sum(plain.body == 7)
+    assert abs(np.sum(surface.body == 2) - np.sum(plain.body == 2)) <= 0.1 * np.sum(plain.body == 2)
+
+
+@pytest.mark.parametrize("bad", [dict(sigma=[0.1] * 6), dict(sigma=[0.1, 0.1, 0.1, 0.0, 0.1, 0.1, 0.1]),
+                                 dict(push=0.0), dict(finest=0.05), dict(max_points=0)])
+def test_bad_noise_spacing_inputs_are_refused_in_one_line(bad):
+    kwargs = {"sigma": [0.1] * 7, **bad}
+    with pytest.raises(ValueError) as caught:
+        noise_spacing(PANDA, **kwargs)
+    assert "\n" not in str(caught.value) and any(name in str(caught.value) for name in kwargs)
+
+
+def test_the_localiser_takes_its_candidates_from_the_noise_it_is_reset_with():
+    model = RobotModel.for_robot("panda")
+    loud = SurfaceLocaliser(resolution="noise").reset(model, PANDA, np.full(7, 0.2))
+    quiet = SurfaceLocaliser(resolution="noise").reset(model, PANDA, np.array(PANDA.sim.tau_noise))
+    table = SurfaceLocaliser(resolution="noise").reset(model, PANDA)  # the table's sensor noise
+    assert all(v == pytest.approx(0.025) for v in loud.spacing_.values())  # 4 cm wanted, capped at the table's
+    assert quiet.spacing_ == table.spacing_ and quiet.spacing_[8] < quiet.spacing_[2] < 0.025
+    assert len(loud.surface_) == len(robot_surface(PANDA)) < len(quiet.surface_) <= 3000 * 1.02
+    assert SurfaceLocaliser().reset(model, PANDA, np.full(7, 0.001)).spacing_ is None  # uniform: noise unused
 
 
 @settings(max_examples=30, deadline=None)
@@ -137,8 +176,9 @@ def test_the_pyramid_fit_equals_the_fit_over_every_subset_of_edges():
 
 
 @settings(max_examples=15, deadline=None)
-@given(name=st.sampled_from(["mu", "generators", "spacing", "margin", "radius", "refine", "choice"]),
-       value=st.sampled_from([-1.0, 0.0, 1.5, 2, 100, "x", None, "line", "margin"]))
+@given(name=st.sampled_from(["mu", "generators", "spacing", "margin", "radius", "refine", "choice", "resolution",
+                             "push", "max_points"]),
+       value=st.sampled_from([-1.0, 0.0, 1.5, 2, 100, 3000, "x", None, "line", "margin", "noise", "uniform"]))
 def test_bad_localiser_settings_are_refused_at_the_boundary(name, value):
     from contactbench.compare import registry
     from contactbench.data.errors import DetectorError
