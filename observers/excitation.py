@@ -13,10 +13,10 @@ limits, a velocity and an acceleration bound, and with every joint origin from t
 floor plane. Two linear conditions per joint, ``sum_l a_jl = 0`` and ``sum_l l b_jl = 0``, make it start
 and end every period at rest at ``q0`` (velocity and acceleration zero), so a robot can be brought to
 ``q0``, run whole periods and stop there. The limits are linear in the coefficients and checked on a grid
-of `LIMIT_SAMPLES` points per period (then the trajectory is shrunk, if need be, to hold them on a 1 kHz
-grid); the condition number is taken on `OBJECTIVE_SAMPLES` points per period and minimised by SLSQP
-(`scipy.optimize.minimize`) from a seeded random series scaled to its bounds, which `random_trajectory`
-returns as the baseline of the same seed.
+of `LIMIT_SAMPLES` points per period, the floor on half of them (then the trajectory is shrunk, if need be,
+to hold both on a 1 kHz grid); the condition number is taken on `OBJECTIVE_SAMPLES` points per period and
+minimised by SLSQP (`scipy.optimize.minimize`) from a seeded random series scaled to its bounds, which
+`random_trajectory` returns as the baseline of the same seed.
 """
 
 from __future__ import annotations
@@ -194,14 +194,7 @@ class _Problem:
 
     def heights(self, z: np.ndarray) -> np.ndarray:
         """Height above the base plane of every joint origin from the third on at the floor grid's points, m."""
-        import pinocchio as pin
-
-        q = self.start + self.floor_basis @ z.reshape(self.n, -1).T
-        out: list[float] = []
-        for qk in q:
-            pin.forwardKinematics(self.model.model, self.data, qk)
-            out.extend(self.data.oMi[j].translation[2] for j in range(3, self.model.model.njoints))
-        return np.asarray(out)
+        return _origin_heights(self.model, self.data, self.start + self.floor_basis @ z.reshape(self.n, -1).T).ravel()
 
     def scale_into_bounds(self, z: np.ndarray, fill: bool) -> np.ndarray:
         """``z`` scaled per joint to its tightest bound on the limit grid (``fill``: up as well as down), then
@@ -227,6 +220,34 @@ class _Problem:
             else:
                 raise ExcitationError("exciting trajectory: no motion about this start stays above the floor")
         return z
+
+
+def _origin_heights(model, data, q: np.ndarray) -> np.ndarray:
+    """Height above the base plane (m) of every joint origin from the third on, (N, joints) at configurations q
+    (N, n)."""
+    import pinocchio as pin
+
+    out = np.empty((len(q), model.model.njoints - 3))
+    for i, qk in enumerate(q):
+        pin.forwardKinematics(model.model, data, qk)
+        out[i] = [data.oMi[j].translation[2] for j in range(3, model.model.njoints)]
+    return out
+
+
+def _hold_floor(trajectory: FourierTrajectory, model, floor: float | None) -> FourierTrajectory:
+    """``trajectory`` shrunk about its start until the floor holds on a 1 kHz grid (the optimiser imposes it on
+    ``LIMIT_SAMPLES / 2`` points per period only, and the motion between them can dip under it)."""
+    if floor is None:
+        return trajectory
+    t = np.arange(0.0, 1.0 / trajectory.base_frequency, 1e-3)
+    offset = trajectory.evaluate(t)[0] - trajectory.start  # linear in the coefficients: scaled with them
+    data, scale = model.create_data(), 1.0
+    for _ in range(60):
+        if _origin_heights(model, data, trajectory.start + scale * offset).min() >= floor:
+            return FourierTrajectory(trajectory.start, scale * trajectory.a, scale * trajectory.b,
+                                     trajectory.base_frequency, trajectory.periods)
+        scale *= 0.95
+    raise ExcitationError("exciting trajectory: no motion about this start stays above the floor")
 
 
 def _check_start(model, start, bounds: ExcitationBounds) -> np.ndarray:
@@ -261,7 +282,7 @@ def random_trajectory(model, start, bounds: ExcitationBounds, *, base_frequency:
                       harmonics: int = HARMONICS, periods: int = PERIODS, seed: int = 0) -> FourierTrajectory:
     """The optimiser's seeded random start (`optimise_trajectory`): a Fourier series scaled to its bounds."""
     problem, z0 = _problem(model, start, bounds, base_frequency, harmonics, seed)
-    return _shrink_to_bounds(problem.trajectory(z0, periods), bounds)
+    return _hold_floor(_shrink_to_bounds(problem.trajectory(z0, periods), bounds), model, bounds.floor)
 
 
 @dataclass(frozen=True)
@@ -320,8 +341,8 @@ def optimise_trajectory(model, start, bounds: ExcitationBounds, *, base_frequenc
     z = result.x if np.all(np.isfinite(result.x)) and problem.condition(result.x) < first else z0
     z = problem.scale_into_bounds(z, fill=False)
     trajectory = problem.trajectory(z, periods)
-    # the bounds were imposed on a grid: shrink whatever overshoots between its points on a 1 kHz grid
-    trajectory = _shrink_to_bounds(trajectory, bounds)
+    # the bounds and the floor were imposed on a grid: shrink whatever overshoots between its points on a 1 kHz grid
+    trajectory = _hold_floor(_shrink_to_bounds(trajectory, bounds), model, bounds.floor)
     condition = problem.condition(np.hstack([trajectory.a, trajectory.b]) @ problem.N)
     return Excitation(trajectory, condition, first, int(result.nit), time.perf_counter() - started)
 
@@ -366,13 +387,7 @@ def limit_violations(trajectory: FourierTrajectory, bounds: ExcitationBounds, mo
             problems.append(f"joint {j + 1} acceleration {np.abs(ddq[:, j]).max():.3f} > "
                             f"{bounds.acceleration[j]:.3f} rad/s^2")
     if model is not None and bounds.floor is not None:
-        import pinocchio as pin
-
-        data = model.create_data()
-        lowest = np.inf
-        for qk in q[::50]:
-            pin.forwardKinematics(model.model, data, qk)
-            lowest = min(lowest, min(data.oMi[j].translation[2] for j in range(3, model.model.njoints)))
+        lowest = float(_origin_heights(model, model.create_data(), q).min())
         if lowest < bounds.floor - 1e-3:
             problems.append(f"a joint origin comes down to {lowest:.3f} m, below the floor {bounds.floor:.3f} m")
     return problems

@@ -59,6 +59,13 @@ def test_the_optimised_trajectory_is_better_conditioned_than_its_random_start(op
     assert not np.allclose(other.a, start.a)
 
 
+def test_the_floor_holds_between_the_points_it_is_imposed_on(panda, bounds):
+    # from pose 4 with seed 1 the optimum dips under the floor between the points SLSQP imposes it on
+    pose4 = np.array(ROBOTS["panda"].poses["4"])
+    trajectory = optimise_trajectory(panda, pose4, bounds, harmonics=4, periods=1, seed=1).trajectory
+    assert limit_violations(trajectory, bounds, panda) == []
+
+
 @pytest.mark.parametrize("change, match", [
     ({"velocity_share": 0.0}, "velocity_share must be in"),
     ({"acceleration": float("nan")}, "acceleration must be in"),
