@@ -178,3 +178,19 @@ def test_the_motion_study_identifies_from_exciting_trajectories_at_the_training_
     assert not [e for e in data.entries if "exciting" in e.name]
     path = identify_training_side(StudySettings(out=str(tmp_path / "out"), detectors=("momentum",)), data, spec)
     assert IdentifiedDynamics.load(path).sources == ("pose1-exciting-01",)  # pose 4 is the motion fold's test side
+
+
+def test_compare_excite_writes_its_two_files_together_or_neither(tmp_path):
+    from typer.testing import CliRunner
+
+    from contactbench.compare.cli import app
+
+    runner = CliRunner()
+    out = tmp_path / "exciting.csv"
+    same = runner.invoke(app, ["excite", "--out", str(out), "--json", str(out)])
+    assert same.exit_code == 2 and "the same file as --out" in same.output, same.output
+    (tmp_path / "file").write_text("")
+    blocked = runner.invoke(app, ["excite", "--out", str(out), "--json", str(tmp_path / "file" / "x.json"),
+                                  "--harmonics", "2", "--periods", "1", "--rate", "10"])
+    assert blocked.exit_code == 2 and blocked.output.count("\n") == 1, blocked.output
+    assert not out.exists()  # the JSON could not be written: no CSV either

@@ -142,6 +142,19 @@ def check_output_file(option: str, path: Path | None, force: bool) -> None:
         raise ContactbenchError(f"{option} {path}: folder {parent} is not writable")
 
 
+def check_output_files(outputs: dict[str, Path | None], force: bool) -> None:
+    """Files one command writes together (option -> path, None: not asked for): each as `check_output_file`, and
+    no two of them the same file."""
+    seen: dict[Path, str] = {}
+    for option, path in outputs.items():
+        check_output_file(option, path, force)
+        if path is None:
+            continue
+        if path.resolve() in seen:
+            raise ContactbenchError(f"{option} {path}: the same file as {seen[path.resolve()]}; give it another name")
+        seen[path.resolve()] = option
+
+
 def csv(value: str | None) -> tuple[str, ...] | None:
     """A comma-separated option as its stripped, non-empty items (None when not given)."""
     return None if value is None else tuple(v.strip() for v in value.split(",") if v.strip())

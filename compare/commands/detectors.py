@@ -20,6 +20,7 @@ from contactbench.compare.commands._common import (
     PARAM_HELP,
     RESAMPLE_HELP,
     check_output_file,
+    check_output_files,
     command,
     csv,
     fmt,
@@ -206,10 +207,7 @@ def tune(
     from contactbench.data.dataset import load_recordings
 
     plot = plot or out.with_suffix(".png")
-    if plot.resolve() == out.resolve():
-        raise ContactbenchError(f"--plot {plot}: the same file as --out; give the figure another name")
-    for option, target in (("--out", out), ("--plot", plot)):
-        check_output_file(option, target, force)
+    check_output_files({"--out": out, "--plot": plot}, force)
     model = registry.make(detector, **detector_params(detector, param, config, dynamics))
     recordings = load_recordings(resolve_data(data))
     if train_poses:

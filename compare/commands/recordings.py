@@ -12,7 +12,14 @@ from typing import Annotated, Any, Optional
 
 import typer
 
-from contactbench.compare.commands._common import check_output_file, command, csv, progress, progress_n
+from contactbench.compare.commands._common import (
+    check_output_file,
+    check_output_files,
+    command,
+    csv,
+    progress,
+    progress_n,
+)
 from contactbench.data.errors import ContactbenchError
 
 
@@ -165,13 +172,12 @@ def excite(
     condition number within the joint limits and the velocity and acceleration bounds, at rest at its start."""
     import numpy as np
 
-    from contactbench.data.atomic import atomic_output, write_json
+    from contactbench.data.atomic import atomic_outputs, write_json
     from contactbench.data.robot import RobotModel
     from contactbench.data.robots import robot_spec
     from contactbench.observers.excitation import excitation_bounds, optimise_trajectory
 
-    check_output_file("--out", out, force)
-    check_output_file("--json", json_out, force)
+    check_output_files({"--out": out, "--json": json_out}, force)
     table = robot_spec(robot)
     if start is None or start in table.poses:
         q0 = np.asarray(table.poses[start] if start else next(iter(table.poses.values())), dtype=float)
@@ -190,23 +196,23 @@ def excite(
     t = np.arange(0.0, trajectory.duration + 0.5 / rate, 1.0 / rate)
     q, dq, ddq = trajectory.evaluate(t)
     names = [f"{kind}{j + 1}" for kind in ("q", "dq", "ddq") for j in range(model.n_joints)]
-    with atomic_output(out, force=force) as staging:
-        np.savetxt(staging, np.column_stack([t, q, dq, ddq]), delimiter=",", fmt="%.9g",
-                   header=",".join(["t_s", *names]), comments="")
     peak = {"speed_rad_s": np.abs(dq).max(axis=0).tolist(), "acceleration_rad_s2": np.abs(ddq).max(axis=0).tolist(),
             "q_min_rad": q.min(axis=0).tolist(), "q_max_rad": q.max(axis=0).tolist()}
+    with atomic_outputs([out] if json_out is None else [out, json_out], force=force) as staged:  # both or neither
+        np.savetxt(staged[0], np.column_stack([t, q, dq, ddq]), delimiter=",", fmt="%.9g",
+                   header=",".join(["t_s", *names]), comments="")
+        if json_out is not None:
+            write_json(staged[1], {"robot": robot, "seed": seed, "condition_number": result.condition,
+                                   "random_start_condition_number": result.start_condition, **trajectory.as_dict(),
+                                   "bounds": {"lower_rad": bounds.lower.tolist(), "upper_rad": bounds.upper.tolist(),
+                                              "velocity_rad_s": bounds.velocity.tolist(),
+                                              "acceleration_rad_s2": bounds.acceleration.tolist(), "floor_m": floor},
+                                   "peaks": peak})
     typer.echo(f"exciting trajectory for {robot}: {trajectory.duration:.0f} s ({periods} x "
                f"{1 / base_frequency:.0f} s), regressor condition number {result.start_condition:.1f} (random "
                f"start) -> {result.condition:.1f} in {result.seconds:.1f} s ({result.iterations} iterations)")
     typer.echo("peak speed rad/s " + " ".join(f"{v:.2f}" for v in peak["speed_rad_s"]) + "; peak acceleration "
                "rad/s^2 " + " ".join(f"{v:.2f}" for v in peak["acceleration_rad_s2"]))
-    if json_out is not None:
-        write_json(json_out, {"robot": robot, "seed": seed, "condition_number": result.condition,
-                              "random_start_condition_number": result.start_condition, **trajectory.as_dict(),
-                              "bounds": {"lower_rad": bounds.lower.tolist(), "upper_rad": bounds.upper.tolist(),
-                                         "velocity_rad_s": bounds.velocity.tolist(),
-                                         "acceleration_rad_s2": bounds.acceleration.tolist(), "floor_m": floor},
-                              "peaks": peak}, force=force)
     typer.echo(f"wrote {out}: start at rest at q(0), run it whole, record q, dq, tau_J and give the recording to "
                "compare identify")
 
