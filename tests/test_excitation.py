@@ -159,7 +159,8 @@ def test_compare_excite_writes_a_trajectory_within_its_bounds_and_refuses_bad_va
     kept = json.loads(figures.read_text())
     assert kept["condition_number"] < kept["random_start_condition_number"]
     for args, message in ((["--harmonics", "1"], "--harmonics must be >= 2"),
-                          (["--start", "1,2"], "needs 7 finite joint angles"),
+                          (["--start", "1,2"], "--start '1,2': neither a pose of panda (1, 2, 3, 4) nor 7 comma"),
+                          (["--start", "5"], "--start '5': neither a pose of panda"),
                           (["--start", "home"], "--start 'home': neither a pose of panda"),
                           (["--base-frequency", "2"], "--base-frequency must be <= 1")):
         refused = runner.invoke(app, ["excite", "--out", str(tmp_path / "other.csv"), *args])

@@ -185,8 +185,10 @@ def excite(
         try:
             q0 = np.array([float(v) for v in csv(start) or ()])
         except ValueError:
+            q0 = np.empty(0)
+        if q0.size != table.n_joints:
             raise ContactbenchError(f"--start {start[:40]!r}: neither a pose of {robot} ({', '.join(table.poses)}) "
-                                    "nor comma-separated angles in rad") from None
+                                    f"nor {table.n_joints} comma-separated angles in rad")
     model = RobotModel.for_robot(robot, hand=table.hand)
     bounds = excitation_bounds(robot, velocity_share=velocity_share, acceleration=acceleration, margin=margin,
                                floor=floor)
