@@ -195,3 +195,6 @@ def test_compare_excite_writes_its_two_files_together_or_neither(tmp_path):
                                   "--harmonics", "2", "--periods", "1", "--rate", "10"])
     assert blocked.exit_code == 2 and blocked.output.count("\n") == 1, blocked.output
     assert not out.exists()  # the JSON could not be written: no CSV either
+    short = runner.invoke(app, ["excite", "--out", str(out), "--base-frequency", "0.3", "--harmonics", "2",
+                                "--rate", "10"])
+    assert short.exit_code == 0 and "6.67 s (2 x 3.33 s)" in short.output, short.output

@@ -210,8 +210,8 @@ def excite(
                                               "velocity_rad_s": bounds.velocity.tolist(),
                                               "acceleration_rad_s2": bounds.acceleration.tolist(), "floor_m": floor},
                                    "peaks": peak})
-    typer.echo(f"exciting trajectory for {robot}: {trajectory.duration:.0f} s ({periods} x "
-               f"{1 / base_frequency:.0f} s), regressor condition number {result.start_condition:.1f} (random "
+    typer.echo(f"exciting trajectory for {robot}: {trajectory.duration:.3g} s ({periods} x "
+               f"{1 / base_frequency:.3g} s), regressor condition number {result.start_condition:.1f} (random "
                f"start) -> {result.condition:.1f} in {result.seconds:.1f} s ({result.iterations} iterations)")
     typer.echo("peak speed rad/s " + " ".join(f"{v:.2f}" for v in peak["speed_rad_s"]) + "; peak acceleration "
                "rad/s^2 " + " ".join(f"{v:.2f}" for v in peak["acceleration_rad_s2"]))
