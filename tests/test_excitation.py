@@ -59,6 +59,13 @@ def test_the_optimised_trajectory_is_better_conditioned_than_its_random_start(op
     assert not np.allclose(other.a, start.a)
 
 
+def test_the_floor_holds_between_the_points_it_is_imposed_on(panda, bounds):
+    # from pose 4 with seed 1 the optimum dips under the floor between the points SLSQP imposes it on
+    pose4 = np.array(ROBOTS["panda"].poses["4"])
+    trajectory = optimise_trajectory(panda, pose4, bounds, harmonics=4, periods=1, seed=1).trajectory
+    assert limit_violations(trajectory, bounds, panda) == []
+
+
 @pytest.mark.parametrize("change, match", [
     ({"velocity_share": 0.0}, "velocity_share must be in"),
     ({"acceleration": float("nan")}, "acceleration must be in"),
@@ -152,7 +159,8 @@ def test_compare_excite_writes_a_trajectory_within_its_bounds_and_refuses_bad_va
     kept = json.loads(figures.read_text())
     assert kept["condition_number"] < kept["random_start_condition_number"]
     for args, message in ((["--harmonics", "1"], "--harmonics must be >= 2"),
-                          (["--start", "1,2"], "needs 7 finite joint angles"),
+                          (["--start", "1,2"], "--start '1,2': neither a pose of panda (1, 2, 3, 4) nor 7 comma"),
+                          (["--start", "5"], "--start '5': neither a pose of panda"),
                           (["--start", "home"], "--start 'home': neither a pose of panda"),
                           (["--base-frequency", "2"], "--base-frequency must be <= 1")):
         refused = runner.invoke(app, ["excite", "--out", str(tmp_path / "other.csv"), *args])
@@ -171,3 +179,22 @@ def test_the_motion_study_identifies_from_exciting_trajectories_at_the_training_
     assert not [e for e in data.entries if "exciting" in e.name]
     path = identify_training_side(StudySettings(out=str(tmp_path / "out"), detectors=("momentum",)), data, spec)
     assert IdentifiedDynamics.load(path).sources == ("pose1-exciting-01",)  # pose 4 is the motion fold's test side
+
+
+def test_compare_excite_writes_its_two_files_together_or_neither(tmp_path):
+    from typer.testing import CliRunner
+
+    from contactbench.compare.cli import app
+
+    runner = CliRunner()
+    out = tmp_path / "exciting.csv"
+    same = runner.invoke(app, ["excite", "--out", str(out), "--json", str(out)])
+    assert same.exit_code == 2 and "the same file as --out" in same.output, same.output
+    (tmp_path / "file").write_text("")
+    blocked = runner.invoke(app, ["excite", "--out", str(out), "--json", str(tmp_path / "file" / "x.json"),
+                                  "--harmonics", "2", "--periods", "1", "--rate", "10"])
+    assert blocked.exit_code == 2 and blocked.output.count("\n") == 1, blocked.output
+    assert not out.exists()  # the JSON could not be written: no CSV either
+    short = runner.invoke(app, ["excite", "--out", str(out), "--base-frequency", "0.3", "--harmonics", "2",
+                                "--rate", "10"])
+    assert short.exit_code == 0 and "6.67 s (2 x 3.33 s)" in short.output, short.output
