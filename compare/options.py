@@ -216,6 +216,7 @@ def option_constraints() -> dict[str, Constraint]:
     from contactbench.data.params import MAX_PAYLOAD_KG
     from contactbench.data.resample import RATE_BOUNDS
     from contactbench.data.sim.builtin import MAX_RECORDINGS_PER_GESTURE, MAX_TOUCHES_PER_RECORDING
+    from contactbench.observers.excitation import setting_constraints
 
     return {
         "--jobs": JOBS, "--seed": SEED, "--max-epochs": EPOCHS, "--size": STUDY_SIZE,
@@ -230,11 +231,8 @@ def option_constraints() -> dict[str, Constraint]:
         "--touches-per-recording": number(1, MAX_TOUCHES_PER_RECORDING, integer=True),
         "--free-motion": number(0, MAX_RECORDINGS_PER_GESTURE, integer=True),
         "--exciting": number(0, MAX_RECORDINGS_PER_GESTURE, integer=True),
-        # excite (the same ranges `observers.excitation` holds)
-        "--harmonics": number(2, 10, integer=True), "--base-frequency": number(0.02, 1.0),
-        "--periods": number(1, 100, integer=True), "--velocity-share": number(0.0, 1.0, open_low=True),
-        "--acceleration": number(0.0, 50.0, open_low=True), "--margin": number(0.0, 0.45, open_low=True),
-        "--floor": number(0.0, 1.0),
+        # excite: the ranges `observers.excitation` checks its settings against
+        **{f"--{name.replace('_', '-')}": check for name, check in setting_constraints().items() if name != "seed"},
         # identify (a cut-off at most the Nyquist frequency of any rate read)
         "--validate": number(0.0, 0.9), "--cutoff": number(0.0, RATE_BOUNDS[1] / 2, open_low=True),
         "--max-samples": number(100, None, integer=True),

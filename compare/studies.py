@@ -354,11 +354,11 @@ def identify_training_side(settings: StudySettings, data, spec=None) -> Path | N
     [fold] = load_protocol("motion").folds_for(data)
     train = [data.load(name) for name in fold.train]
     if spec is not None:
-        from contactbench.data.sim.builtin import _models, simulate_job
+        from contactbench.data.sim.builtin import dataset_models, simulate_job
 
         poses = sorted({r.meta.pose for r in train if r.meta.pose in spec.poses}, key=spec.poses.index)
         exciting = dataclasses.replace(spec, exciting_recordings=len(spec.poses))
-        models = _models(exciting)
+        models = dataset_models(exciting)
         free = [simulate_job(exciting, job, models) for job in exciting.jobs()
                 if job["kind"] == "exciting" and job["pose"] in poses]
     else:

@@ -42,6 +42,30 @@ class ExcitationError(ContactbenchError, ValueError):
     """Exciting-trajectory settings that cannot be met (one line naming the setting)."""
 
 
+#: The most samples `compare excite` writes (t, q, dq, ddq of 7 joints: 22 numbers each, ~180 B as text).
+MAX_SAMPLES = 5_000_000
+
+
+def setting_constraints() -> dict:
+    """The allowed range of every setting of an exciting trajectory (`contactbench.data.params` constraints):
+    the one table that the functions here and `compare excite`'s options are checked against."""
+    from contactbench.data.params import SEED, number
+
+    return {"seed": SEED, "harmonics": number(2, 10, integer=True), "base_frequency": number(0.02, 1.0),
+            "periods": number(1, 100, integer=True), "velocity_share": number(0.0, 1.0, open_low=True),
+            "acceleration": number(0.0, 50.0, open_low=True), "margin": number(0.0, 0.45, open_low=True),
+            "floor": number(0.0, 1.0, none=True)}
+
+
+def check_settings(values: dict) -> None:
+    """Refuse the first setting outside `setting_constraints`, in one line naming it."""
+    from contactbench.data.params import check_values
+
+    constraints = setting_constraints()
+    check_values({f"exciting trajectory: {name}": value for name, value in values.items()},
+                 {f"exciting trajectory: {name}": constraints[name] for name in values}, error=ExcitationError)
+
+
 @dataclass(frozen=True)
 class ExcitationBounds:
     """Where an exciting trajectory may go, per joint: position limits (rad), |dq| (rad/s) and |ddq| (rad/s^2)."""
@@ -125,13 +149,7 @@ def excitation_bounds(robot: str = "panda", *, velocity_share: float = VELOCITY_
     from contactbench.data.robots import robot_spec
 
     table = robot_spec(robot)
-    settings = {"velocity_share": (velocity_share, 0.0, 1.0), "acceleration": (acceleration, 0.0, 50.0),
-                "margin": (margin, 0.0, 0.45)}
-    for name, (value, low, high) in settings.items():
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and low < value <= high):
-            raise ExcitationError(f"exciting trajectory: {name} must be in ({low:g}, {high:g}], got {value!r}")
-    if floor is not None and not (isinstance(floor, (int, float)) and math.isfinite(floor) and 0.0 <= floor <= 1.0):
-        raise ExcitationError(f"exciting trajectory: floor must be in [0, 1] m, got {floor!r}")
+    check_settings({"velocity_share": velocity_share, "acceleration": acceleration, "margin": margin, "floor": floor})
     lower, upper = np.asarray(table.lower, dtype=np.float64), np.asarray(table.upper, dtype=np.float64)
     span = upper - lower
     return ExcitationBounds(lower=lower + margin * span, upper=upper - margin * span,
@@ -262,13 +280,7 @@ def _check_start(model, start, bounds: ExcitationBounds) -> np.ndarray:
 
 
 def _problem(model, start, bounds, base_frequency, harmonics, seed):
-    from contactbench.data.params import SEED, check_values
-
-    check_values({"seed": seed}, {"seed": SEED}, error=ExcitationError)
-    if not (isinstance(harmonics, int) and 2 <= harmonics <= 10):
-        raise ExcitationError(f"exciting trajectory: harmonics must be a whole number from 2 to 10, got {harmonics!r}")
-    if not (isinstance(base_frequency, (int, float)) and 0.02 <= base_frequency <= 1.0):
-        raise ExcitationError(f"exciting trajectory: base frequency must be in [0.02, 1] Hz, got {base_frequency!r}")
+    check_settings({"seed": seed, "harmonics": harmonics, "base_frequency": base_frequency})
     problem = _Problem(model, _check_start(model, start, bounds), bounds, float(base_frequency), harmonics)
     rng = np.random.default_rng([seed, 21])
     # a random series whose harmonics fall off as 1 / l (smooth motion), scaled to fill its bounds
@@ -324,8 +336,7 @@ def optimise_trajectory(model, start, bounds: ExcitationBounds, *, base_frequenc
 
     from scipy.optimize import LinearConstraint, NonlinearConstraint, minimize
 
-    if not (isinstance(periods, int) and 1 <= periods <= 100):
-        raise ExcitationError(f"exciting trajectory: periods must be a whole number from 1 to 100, got {periods!r}")
+    check_settings({"periods": periods})
     started = time.perf_counter()
     problem, z0 = _problem(model, start, bounds, base_frequency, harmonics, seed)
     G, h = problem.linear_constraints()

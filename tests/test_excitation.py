@@ -67,12 +67,13 @@ def test_the_floor_holds_between_the_points_it_is_imposed_on(panda, bounds):
 
 
 @pytest.mark.parametrize("change, match", [
-    ({"velocity_share": 0.0}, "velocity_share must be in"),
-    ({"acceleration": float("nan")}, "acceleration must be in"),
-    ({"margin": 0.6}, "margin must be in"),
-    ({"harmonics": 1}, "harmonics must be a whole number"),
-    ({"base_frequency": 5.0}, "base frequency must be in"),
-    ({"periods": 0}, "periods must be a whole number"),
+    ({"velocity_share": 0.0}, "exciting trajectory: velocity_share must be > 0, got 0"),
+    ({"acceleration": float("nan")}, "acceleration must be finite"),
+    ({"margin": 0.6}, "margin must be <= 0.45"),
+    ({"harmonics": 1}, "harmonics must be >= 2"),
+    ({"harmonics": 2.5}, "harmonics must be a whole number"),
+    ({"base_frequency": 5.0}, "base_frequency must be <= 1"),
+    ({"periods": 0}, "periods must be >= 1"),
     ({"start": np.zeros(7)}, "start joint 4 at 0.000 rad lies outside"),
     ({"start": np.zeros(6)}, "needs 7 finite joint angles"),
     ({"seed": -1}, "seed"),
@@ -92,7 +93,7 @@ def test_identification_from_an_exciting_recording_recovers_the_simulated_plant(
     `benchmarks/identify_report.py`): every base parameter the fit calls identifiable (decided without the truth)
     lies within a third of the plant's perturbation of the nominal one."""
     from contactbench.data.identified import FrictionLaw, IdentifiedDynamics
-    from contactbench.data.sim.builtin import DatasetSpec, _models
+    from contactbench.data.sim.builtin import DatasetSpec, dataset_models
     from contactbench.data.sim.plant import SimulationConfig, simulate
     from contactbench.data.sim.scenarios import exciting_scenario
     from contactbench.observers.identification import (
@@ -104,7 +105,7 @@ def test_identification_from_an_exciting_recording_recovers_the_simulated_plant(
     )
 
     spec = DatasetSpec()
-    nominal, perturbed = _models(spec)
+    nominal, perturbed = dataset_models(spec)
     friction = FrictionLaw.coulomb_viscous(np.linspace(0.6, 0.2, 7), np.linspace(0.2, 0.05, 7), np.zeros(7))
     plant = nominal.with_dynamics(IdentifiedDynamics("panda", True, link_parameters(perturbed), friction))
     robot = spec.robot_spec
@@ -162,7 +163,9 @@ def test_compare_excite_writes_a_trajectory_within_its_bounds_and_refuses_bad_va
                           (["--start", "1,2"], "--start '1,2': neither a pose of panda (1, 2, 3, 4) nor 7 comma"),
                           (["--start", "5"], "--start '5': neither a pose of panda"),
                           (["--start", "home"], "--start 'home': neither a pose of panda"),
-                          (["--base-frequency", "2"], "--base-frequency must be <= 1")):
+                          (["--base-frequency", "2"], "--base-frequency must be <= 1"),
+                          (["--periods", "100", "--base-frequency", "0.02", "--rate", "10000"],
+                           "50,000,001 samples, more than the 5,000,000")):
         refused = runner.invoke(app, ["excite", "--out", str(tmp_path / "other.csv"), *args])
         assert refused.exit_code == 2 and message in refused.output, refused.output
         assert refused.output.count("\n") == 1 and not (tmp_path / "other.csv").exists()

@@ -314,12 +314,12 @@ class NumpyPlantSteps:
 def test_compiled_plant_loop_matches_its_numpy_formulation(monkeypatch):
     """Pushes, taps and grabs while the arm moves, through the compiled kernels and through plain numpy."""
     from contactbench.data.sim import kernels
-    from contactbench.data.sim.builtin import _models
+    from contactbench.data.sim.builtin import dataset_models
 
     spec = DatasetSpec(poses=("1",), gestures=("ST", "P", "G"), touches_per_recording=2, recordings_per_gesture=1,
                        moving_recordings_per_gesture=1, free_motion_recordings=0)
     jobs = [j for j in spec.jobs() if j["kind"] == "moving"]
-    models = _models(spec)
+    models = dataset_models(spec)
     compiled = [simulate_job(spec, job, models) for job in jobs]
     steps = NumpyPlantSteps(kernels)
     for name in ("sense", "command", "advance", "point_jacobians", "push_load", "grab_load"):

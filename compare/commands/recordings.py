@@ -175,9 +175,14 @@ def excite(
     from contactbench.data.atomic import atomic_outputs, write_json
     from contactbench.data.robot import RobotModel
     from contactbench.data.robots import robot_spec
-    from contactbench.observers.excitation import excitation_bounds, optimise_trajectory
+    from contactbench.observers.excitation import MAX_SAMPLES, excitation_bounds, optimise_trajectory
 
     check_output_files({"--out": out, "--json": json_out}, force)
+    samples = int(periods / base_frequency * rate) + 1
+    if samples > MAX_SAMPLES:
+        raise ContactbenchError(f"--periods {periods} of 1/--base-frequency {base_frequency:g} s at --rate {rate:g} "
+                                f"Hz: {samples:,} samples, more than the {MAX_SAMPLES:,} one CSV may hold; fewer "
+                                "periods or a lower rate")
     table = robot_spec(robot)
     if start is None or start in table.poses:
         q0 = np.asarray(table.poses[start] if start else next(iter(table.poses.values())), dtype=float)

@@ -251,7 +251,7 @@ def workspace_poses(
     raise ContactbenchError(f"workspace poses: found {len(poses)} of {count} clear poses of {robot}")
 
 
-def _models(spec: DatasetSpec):
+def dataset_models(spec: DatasetSpec):
     """Nominal model (the robot's own) and the dataset's true plant."""
     from contactbench.data.robot import RobotModel
 
@@ -268,7 +268,7 @@ def _models(spec: DatasetSpec):
 
 def simulate_job(spec: DatasetSpec, job: dict[str, Any], models=None):
     """Simulate one recording of a dataset spec."""
-    nominal, plant = models or _models(spec)
+    nominal, plant = models or dataset_models(spec)
     rng = np.random.default_rng(job["seed"])
     robot = spec.robot_spec
     if job["kind"] == "free":
