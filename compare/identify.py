@@ -40,12 +40,16 @@ def read_motion(paths: list[Path]):
 
 
 def run_identify(paths: list[Path], out: Path, *, validate: float = 0.3, max_samples: int = 6000,
-                 cutoff: float | None = None, force: bool = False) -> tuple[Any, float]:
+                 cutoff: float | None = None, friction_basis: str = "auto", force: bool = False) -> tuple[Any, float]:
     """Identify from recordings and write the file; returns the `Identification` and the wall time (s).
-    ``cutoff`` (Hz) defaults to `contactbench.observers.identification.DEFAULT_CUTOFF`."""
+    ``cutoff`` (Hz) defaults to `contactbench.observers.identification.DEFAULT_CUTOFF`; ``friction_basis`` is one of
+    `contactbench.observers.identification.FRICTION_BASIS_CHOICES`."""
     from contactbench.data.errors import OutputExistsError
-    from contactbench.observers.identification import DEFAULT_CUTOFF, identify
+    from contactbench.observers.identification import DEFAULT_CUTOFF, FRICTION_BASIS_CHOICES, identify
 
+    if friction_basis not in FRICTION_BASIS_CHOICES:
+        raise ContactbenchError(f"--friction-basis: {friction_basis!r} is not one of "
+                                f"{', '.join(FRICTION_BASIS_CHOICES)}")
     if out.exists() and not force:
         raise OutputExistsError(f"{out}: already exists (use --force to overwrite)")
     started = time.perf_counter()
@@ -54,7 +58,7 @@ def run_identify(paths: list[Path], out: Path, *, validate: float = 0.3, max_sam
     if not moving:
         raise ContactbenchError("no contact-free recordings among the data (identify needs free motion)")
     result = identify(moving, validate=validate, max_samples=max_samples,
-                      cutoff=DEFAULT_CUTOFF if cutoff is None else cutoff)
+                      cutoff=DEFAULT_CUTOFF if cutoff is None else cutoff, friction_basis=friction_basis)
     elapsed = time.perf_counter() - started
     result.dynamics.save(out, force=force)
     return result, elapsed

@@ -11,8 +11,10 @@ exciting trajectory of their public log; Gautier and Khalil's base parameters): 
 2. **regressor**: Pinocchio's ``computeJointTorqueRegressor`` stacked over samples, (N n, 10 n);
 3. **base parameters**: the columns a QR decomposition with column pivoting of a regressor at
    random states keeps (rank from a relative tolerance), beta = pi_b + K pi_d, fitted by least
-   squares together with a Coulomb + viscous + offset friction, with a weak ridge towards the
-   nominal model; the excitation's condition number is that of the data's base regressor;
+   squares together with each joint's friction in a linear basis (`FRICTION_BASES`: Coulomb +
+   viscous + offset, or that with the nominal friction's sigmoid shape as one more column; by
+   default chosen per joint by the error on the last fifth of the fitting part), with a weak ridge
+   towards the nominal model; the excitation's condition number is that of the data's base regressor;
 4. **feasible link parameters**: per body ``m = exp(a)``, CoM inside a box around the nominal one
    (``tanh``), rotational inertia about the CoM ``tr(S) I - S`` with ``S = L L^T`` positive definite
    (the second-moment parametrisation: positive definite and satisfying the triangle inequality by
@@ -208,6 +210,49 @@ def _coulomb_basis(dq: np.ndarray) -> np.ndarray:
     return np.column_stack([np.tanh(dq * COULOMB_SLOPE / 2.0), dq, np.ones_like(dq)])
 
 
+#: Per-joint friction bases of the joint base-parameter fit: ``"coulomb-viscous"`` (`_coulomb_basis`) and
+#: ``"sigmoid"``, the same with the nominal friction's sigmoid ``1 / (1 + exp(-p2 (dq + p3)))`` as a fourth column.
+#: A plant with Gaz's sigmoid friction (the simulator's, the real Panda's) is not a Coulomb + viscous law: fitted
+#: with one, the misfit leaks into the inertial parameters that correlate with velocity (a bias more excitation
+#: does not remove); the sigmoid's amplitude is linear, its shape (p2, p3) is the robot table's.
+FRICTION_BASES = ("coulomb-viscous", "sigmoid")
+#: `identify`'s ``friction_basis`` choices: one basis for every joint, or ``"auto"``: per joint the one with the
+#: lower error on the last fifth of the fitting part (fitted on the rest), as the friction law is chosen.
+FRICTION_BASIS_CHOICES = ("auto",) + FRICTION_BASES
+
+
+def friction_columns(dq: np.ndarray, basis: str, shape: tuple[float, float] | None = None) -> np.ndarray:
+    """One joint's friction regressor columns, (N, 3) Coulomb + viscous + offset or (N, 4) with the sigmoid.
+
+    Parameters
+    ----------
+    dq : ndarray (N,)
+        Joint velocity, rad/s.
+    basis : str
+        One of `FRICTION_BASES`.
+    shape : (p2, p3), optional
+        The sigmoid's slope (s/rad) and shift (rad/s); needed for ``"sigmoid"``.
+    """
+    columns = _coulomb_basis(dq)
+    if basis == "coulomb-viscous":
+        return columns
+    if basis != "sigmoid" or shape is None:
+        raise IdentificationError(f"friction basis {basis!r} needs one of {FRICTION_BASES} (a sigmoid needs a shape)")
+    return np.column_stack([columns, _sigmoid(shape[0] * (dq + shape[1]))])
+
+
+def sigmoid_shapes(model: RobotModel) -> list[tuple[float, float] | None]:
+    """Each joint's nominal sigmoid shape (p2 s/rad, p3 rad/s) from a model's friction law, or None where it has
+    none (no friction table, or a Coulomb law whose sigmoid is the Coulomb column itself)."""
+    friction = model.friction
+    if friction is None:
+        return [None] * model.n_joints
+    p2, p3 = np.asarray(friction.p2, dtype=np.float64), np.asarray(friction.p3, dtype=np.float64)
+    p1 = np.asarray(friction.p1, dtype=np.float64)
+    return [None if p1[j] <= 0.0 or (p2[j] == COULOMB_SLOPE and p3[j] == 0.0) else (float(p2[j]), float(p3[j]))
+            for j in range(model.n_joints)]
+
+
 def fit_coulomb_viscous(dq: np.ndarray, residual: np.ndarray) -> np.ndarray:
     """Least-squares (f_c, f_v, f_o) of ``f_c tanh(dq / 0.02) + f_v dq + f_o`` for one joint, with
     ``f_c, f_v >= 0`` (friction opposes motion; an unconstrained fit can take a negative slope from noise)."""
@@ -371,6 +416,80 @@ def base_standard_errors(A: np.ndarray, rows: int, residual: np.ndarray, n: int)
     return np.sqrt(np.maximum(np.diag(inverse @ middle @ inverse), 0.0))
 
 
+@dataclass(frozen=True)
+class JointFit:
+    """The joint least-squares fit of base parameters and friction: the solution (the base parameters' change from
+    the nominal ones, then the friction coefficients), the friction block ``F`` of the regressor, the scaled system
+    ``A`` (data rows, then the ridge), the column scale and the data rows' residual (scaled system)."""
+
+    solution: np.ndarray
+    F: np.ndarray
+    A: np.ndarray
+    column_scale: np.ndarray
+    residual: np.ndarray
+
+
+def joint_fit(W_b: np.ndarray, dq: np.ndarray, y: np.ndarray, beta_nominal: np.ndarray, bases, shapes, *,
+              ridge: float) -> JointFit:
+    """Least squares of ``y = W_b beta + F c`` (rows sample-major) with joint j's friction columns
+    (`friction_columns` of ``bases[j]``, ``shapes[j]``) and a pull of ``beta`` towards ``beta_nominal`` of weight
+    ``ridge`` (relative to the mean squared torque; columns scaled to unit RMS)."""
+    rows, rank = W_b.shape
+    F = joint_fit_columns(dq, bases, shapes)
+    column_scale = np.maximum(np.linalg.norm(np.hstack([W_b, F]), axis=0) / math.sqrt(rows), 1e-9)
+    A = np.vstack([np.hstack([W_b, F]) / column_scale,
+                   math.sqrt(ridge * rows) * np.eye(rank + F.shape[1])[:rank]])
+    target = np.concatenate([y - W_b @ beta_nominal, np.zeros(rank)])
+    scaled = np.linalg.lstsq(A, target, rcond=None)[0]
+    return JointFit(solution=scaled / column_scale, F=F, A=A, column_scale=column_scale,
+                    residual=target[:rows] - A[:rows] @ scaled)
+
+
+def choose_friction_bases(option: str, W_b: np.ndarray, dq: np.ndarray, y: np.ndarray, beta_nominal: np.ndarray,
+                          shapes, *, ridge: float, select: float = 0.2) -> tuple[tuple[str, ...], dict]:
+    """Each joint's friction basis for `joint_fit`, and the selection RMS per joint of each basis (Nm; empty unless
+    chosen).
+
+    ``"auto"``: every joint with a sigmoid shape fitted once with each basis on all but the last ``select`` of the
+    samples; per joint the basis whose torque prediction errs less on that last part (never the validation part).
+    """
+    n = dq.shape[1]
+    if option == "coulomb-viscous":
+        return ("coulomb-viscous",) * n, {}
+    missing = [j + 1 for j in range(n) if shapes[j] is None]
+    if option == "sigmoid":
+        if missing:
+            raise IdentificationError(f"friction basis sigmoid: the nominal model has no friction sigmoid for joints "
+                                      f"{missing} (use auto or coulomb-viscous)")
+        return ("sigmoid",) * n, {}
+    if len(missing) == n:
+        return ("coulomb-viscous",) * n, {}
+    cut = int(dq.shape[0] * (1.0 - select))
+    rank = W_b.shape[1]
+    errors = {}
+    for basis in FRICTION_BASES:
+        trial = tuple(basis if shapes[j] is not None else "coulomb-viscous" for j in range(n))
+        fitted = joint_fit(W_b[:cut * n], dq[:cut], y[:cut * n], beta_nominal, trial, shapes, ridge=ridge)
+        F = joint_fit_columns(dq[cut:], trial, shapes)
+        predicted = W_b[cut * n:] @ (beta_nominal + fitted.solution[:rank]) + F @ fitted.solution[rank:]
+        errors[basis] = _rms((predicted - y[cut * n:]).reshape(-1, n), axis=0).tolist()
+    chosen = tuple("sigmoid" if shapes[j] is not None and errors["sigmoid"][j] < errors["coulomb-viscous"][j]
+                   else "coulomb-viscous" for j in range(n))
+    return chosen, errors
+
+
+def joint_fit_columns(dq: np.ndarray, bases, shapes) -> np.ndarray:
+    """The friction block of `joint_fit`'s regressor for samples ``dq`` (N, n): rows sample-major."""
+    n = dq.shape[1]
+    blocks = [friction_columns(dq[:, j], bases[j], shapes[j]) for j in range(n)]
+    F = np.zeros((dq.shape[0] * n, sum(b.shape[1] for b in blocks)))
+    start = 0
+    for j, block in enumerate(blocks):
+        F[j::n, start:start + block.shape[1]] = block
+        start += block.shape[1]
+    return F
+
+
 @dataclass
 class Identification:
     """The outcome of `identify`: the model to keep, the friction-only fit and the figures."""
@@ -391,7 +510,7 @@ def predict(model: RobotModel, signals: Signals) -> np.ndarray:
 def identify(recordings: list[Recording], *, validate: float = 0.3, max_samples: int = 6000,
              cutoff: float = DEFAULT_CUTOFF,
              ridge: float = 1e-6, prior: float = 1e-4, com_bound: float = 0.05, nominal: RobotModel | None = None,
-             seed: int = 0) -> Identification:
+             friction_basis: str = "auto", seed: int = 0) -> Identification:
     """Identify a robot's dynamics from contact-free recordings with motion.
 
     Parameters
@@ -411,12 +530,18 @@ def identify(recordings: list[Recording], *, validate: float = 0.3, max_samples:
         `feasible_parameters`.
     nominal : RobotModel, optional
         The nominal model (default: the first recording's, with the table's friction).
+    friction_basis : str
+        The joint fit's friction basis, one of `FRICTION_BASIS_CHOICES` (``"sigmoid"`` needs a nominal friction
+        sigmoid; ``"auto"`` falls back to Coulomb + viscous on joints without one).
     """
     started = time.process_time()
     if not recordings:
         raise IdentificationError("no recordings to identify from")
     if not 0.0 <= validate <= 0.9:
         raise IdentificationError(f"validate must be in [0, 0.9], got {validate}")
+    if friction_basis not in FRICTION_BASIS_CHOICES:
+        raise IdentificationError(
+            f"friction basis {friction_basis!r} is not one of {', '.join(FRICTION_BASIS_CHOICES)}")
     metas = {(r.meta.robot, r.meta.urdf, r.meta.hand, float(r.meta.payload_kg)) for r in recordings}
     if len(metas) > 1:
         raise IdentificationError(f"recordings of different robots or hands: {sorted(map(str, metas))}")
@@ -439,26 +564,20 @@ def identify(recordings: list[Recording], *, validate: float = 0.3, max_samples:
     rows = W_b.shape[0]
     y = fit.tau.reshape(-1)
 
-    # base parameters with a Coulomb + viscous + offset friction, a weak ridge towards the nominal model
-    F = np.zeros((rows, 3 * n))
-    for j in range(n):
-        F[j::n, 3 * j:3 * j + 3] = _coulomb_basis(fit.dq[:, j])
+    # base parameters with each joint's friction basis, a weak ridge towards the nominal model
     beta_nominal = B @ nominal_parameters.reshape(-1)
-    column_scale = np.maximum(np.linalg.norm(np.hstack([W_b, F]), axis=0) / math.sqrt(rows), 1e-9)
-    A = np.vstack([np.hstack([W_b, F]) / column_scale,
-                   math.sqrt(ridge * rows) * np.eye(structure.rank + 3 * n)[:structure.rank]])
-    target = np.concatenate([y - W_b @ beta_nominal, np.zeros(structure.rank)])
-    scaled = np.linalg.lstsq(A, target, rcond=None)[0]
-    solution = scaled / column_scale
-    beta = beta_nominal + solution[:structure.rank]
-    errors = base_standard_errors(A, rows, target[:rows] - A[:rows] @ scaled, n)[:structure.rank]
-    errors = errors / column_scale[:structure.rank]
+    shapes = sigmoid_shapes(nominal)
+    bases, basis_selection = choose_friction_bases(friction_basis, W_b, fit.dq, y, beta_nominal, shapes, ridge=ridge)
+    joint = joint_fit(W_b, fit.dq, y, beta_nominal, bases, shapes, ridge=ridge)
+    beta = beta_nominal + joint.solution[:structure.rank]
+    errors = base_standard_errors(joint.A, rows, joint.residual, n)[:structure.rank]
+    errors = errors / joint.column_scale[:structure.rank]
     condition = float(np.linalg.cond(W_b / np.maximum(np.linalg.norm(W_b, axis=0), 1e-12)))
 
     # feasible link parameters in the base regressor's metric
     from scipy.linalg import qr
 
-    friction_cv = (F @ solution[structure.rank:]).reshape(-1, n)
+    joint_friction = (joint.F @ joint.solution[structure.rank:]).reshape(-1, n)
     R = qr(W_b, mode="r")[0][:structure.rank]
     feasible = feasible_parameters(nominal_parameters, B, beta, R / math.sqrt(rows), com_bound=com_bound, prior=prior)
     rigid_torque = (W @ feasible.reshape(-1)).reshape(-1, n)
@@ -483,12 +602,14 @@ def identify(recordings: list[Recording], *, validate: float = 0.3, max_samples:
         for name, model in models.items():
             table[name] = _rms(predict(model, held_back) - held_back.tau, axis=0).tolist()
     fit_rms = {name: _rms(predict(model, fit) - fit.tau, axis=0).tolist() for name, model in models.items()}
-    base_fit = (W_b @ beta).reshape(-1, n) + friction_cv
+    base_fit = (W_b @ beta).reshape(-1, n) + joint_friction
     figures = {
         "condition_number": condition, "rank": structure.rank, "n_parameters": 10 * n,
         "fit_samples": fit.n_samples, "subsample_step": step, "cutoff_hz": cutoff,
         "validation_cutoff_hz": VALIDATION_CUTOFF, "validate": validate,
         "validation_rms_nm": table, "fit_rms_nm": fit_rms, "base_fit_rms_nm": _rms(base_fit - fit.tau, axis=0).tolist(),
+        "friction_basis": list(bases), "friction_basis_option": friction_basis,
+        "friction_basis_selection_rms_nm": basis_selection,
         "friction_selection_rms_nm": selection, "friction_only_selection_rms_nm": selection_only,
         "validation_samples": int(sum(p.n_samples for p in validation_parts)),
         "base_parameters": beta.tolist(), "base_standard_errors": errors.tolist(),

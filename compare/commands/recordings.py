@@ -221,6 +221,9 @@ def identify(
     cutoff: Annotated[Optional[float], typer.Option(
         help=("zero-phase low-pass of velocity and torque for the fit, Hz (default 10; the validation figures "
               "always at 20)"))] = None,
+    friction_basis: Annotated[str, typer.Option(
+        help=("friction columns per joint in the base-parameter fit: coulomb-viscous, sigmoid (plus the friction "
+              "table's sigmoid shape) or auto (per joint the lower error on the fitting part's last fifth)"))] = "auto",
     json_out: Annotated[Optional[Path], typer.Option("--json", help="also write the figures to this JSON file")] = None,
     force: Annotated[bool, typer.Option("--force", help="overwrite --out and --json")] = False,
 ) -> None:
@@ -229,11 +232,13 @@ def identify(
     from contactbench.data.atomic import write_json
 
     check_output_file("--json", json_out, force)
-    result, elapsed = run_identify(data, out, validate=validate, max_samples=max_samples, cutoff=cutoff, force=force)
+    result, elapsed = run_identify(data, out, validate=validate, max_samples=max_samples, cutoff=cutoff,
+                                   friction_basis=friction_basis, force=force)
     figures = result.figures
     typer.echo(f"identified {', '.join(result.dynamics.sources)}: base parameters {figures['rank']} of "
                f"{figures['n_parameters']}, regressor condition number {figures['condition_number']:.1f}, "
-               f"{figures['fit_samples']} samples, friction {', '.join(result.dynamics.friction.kinds)}")
+               f"{figures['fit_samples']} samples, friction {', '.join(result.dynamics.friction.kinds)}; "
+               f"fit's friction basis {', '.join(figures['friction_basis'])}")
     payload = result.dynamics.payload
     typer.echo(f"payload on the last link over the nominal: {payload['kg']:+.3f} kg")
     for line in table_lines(result):
