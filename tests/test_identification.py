@@ -14,7 +14,15 @@ from contactbench.data.identified import (
 )
 from contactbench.data.recording import Recording, RecordingMeta
 from contactbench.data.robot import RobotModel
-from contactbench.observers.identification import identify, link_parameters, regressor
+from contactbench.observers.identification import (
+    IdentificationError,
+    base_parameters,
+    base_spread,
+    identifiable,
+    identify,
+    link_parameters,
+    regressor,
+)
 
 POSE1 = np.array([0.062, 0.688, -0.079, -1.621, 0.028, 2.288, 0.847])
 
@@ -70,6 +78,64 @@ def test_identification_recovers_a_perturbed_plant(identified):
 
 
 
+@pytest.fixture(scope="module")
+def by_basis(panda):
+    """A plant with Gaz sigmoid friction (the table's shape, perturbed levels), fitted with each friction basis."""
+    plant = panda.perturbed(np.random.default_rng(3))
+    recording = synthetic(plant)
+    return plant, {basis: identify([recording], validate=0.0, max_samples=800, friction_basis=basis)
+                   for basis in ("coulomb-viscous", "sigmoid")}
+
+
+def test_a_sigmoid_friction_plant_is_recovered_only_with_the_sigmoid_basis(panda, by_basis):
+    """Coulomb + viscous cannot take a sigmoid: its misfit biases the base parameters; the sigmoid basis does not."""
+    plant, results = by_basis
+    structure = base_parameters(panda)
+    B = structure.matrix(70)
+    truth, nominal = B @ link_parameters(plant).reshape(-1), B @ link_parameters(panda).reshape(-1)
+    perturbation = np.abs(nominal - truth)
+    # identifiable as the benchmark decides it, without the truth: the sigmoid fit's standard errors
+    chosen = (perturbation > 1e-3 * perturbation.max()) & identifiable(
+        results["sigmoid"].figures["base_standard_errors"], base_spread(panda, structure))
+    assert chosen.sum() >= 8
+    within = {basis: np.mean(np.abs(np.array(r.figures["base_parameters"]) - truth)[chosen]
+                             < perturbation[chosen] / 3.0) for basis, r in results.items()}
+    assert within["sigmoid"] >= 0.75 and within["coulomb-viscous"] <= 0.5, within
+    assert results["sigmoid"].figures["friction_basis"] == ["sigmoid"] * 7
+
+
+def test_the_friction_basis_follows_the_fitting_parts_selection_error(panda):
+    """auto picks per joint the basis of lower error on the fitting part's last fifth; the held-back part (here
+    made nonsense) does not move the choice."""
+    plant = panda.perturbed(np.random.default_rng(5))
+    recording = synthetic(plant, seed=1)
+    result = identify([recording], validate=0.3, max_samples=800)
+    selection = result.figures["friction_basis_selection_rms_nm"]
+    expected = ["sigmoid" if s < c else "coulomb-viscous"
+                for s, c in zip(selection["sigmoid"], selection["coulomb-viscous"])]
+    assert result.figures["friction_basis"] == expected and "sigmoid" in expected
+    tau = recording.tau_J.copy()
+    cut = int(round(len(tau) * 0.7))
+    tau[cut:] = np.random.default_rng(0).normal(0.0, 5.0, tau[cut:].shape)
+    spoiled = identify([Recording(t=recording.t, q=recording.q, dq=recording.dq, tau_J=tau,
+                                  contact=recording.contact, meta=recording.meta)], validate=0.3, max_samples=800)
+    assert spoiled.figures["friction_basis"] == expected
+    np.testing.assert_allclose(spoiled.figures["friction_basis_selection_rms_nm"]["sigmoid"], selection["sigmoid"])
+    assert np.all(np.array(spoiled.table["identified"]) > 2.0 * np.array(result.table["identified"]))
+
+
+def test_friction_basis_choices_are_checked(panda):
+    recording = synthetic(panda)
+    with pytest.raises(IdentificationError, match="friction basis 'tanh' is not one of auto, coulomb-viscous"):
+        identify([recording], friction_basis="tanh")
+    bare = panda.without_friction()
+    with pytest.raises(IdentificationError, match=r"no friction sigmoid for joints \[1, 2, 3, 4, 5, 6, 7\]"):
+        identify([recording], nominal=bare, friction_basis="sigmoid", max_samples=300)
+    fallback = identify([recording], nominal=bare, max_samples=300)
+    assert fallback.figures["friction_basis"] == ["coulomb-viscous"] * 7
+    assert fallback.figures["friction_basis_selection_rms_nm"] == {}
+
+
 def test_identified_parameters_are_feasible(identified):
     _, result = identified
     for body in result.dynamics.inertias:
@@ -86,6 +152,8 @@ def test_file_round_trips_and_refuses_tampering(identified, tmp_path, panda):
     assert loaded.sha256 == result.dynamics.sha256 and loaded.sources == ("synthetic-0",)
     model = panda.with_dynamics(loaded)
     np.testing.assert_allclose(link_parameters(model), loaded.inertias, atol=1e-12)
+    assert loaded.validation["friction_basis"] == result.figures["friction_basis"]
+    assert loaded.validation["friction_basis_selection_rms_nm"] == result.figures["friction_basis_selection_rms_nm"]
 
     content = json.loads(path.read_text())
     content["inertias"][2][0] *= 1.01
@@ -109,6 +177,20 @@ def test_file_round_trips_and_refuses_tampering(identified, tmp_path, panda):
     (tmp_path / "short.json").write_text(json.dumps(short))
     with pytest.raises(DynamicsFileError, match="shape"):
         IdentifiedDynamics.load(tmp_path / "short.json")
+
+
+def test_a_file_from_before_the_friction_basis_still_loads(identified, tmp_path, panda):
+    """Files written before the fit's friction basis was kept (no friction_basis figures) load and predict alike."""
+    _, result = identified
+    content = json.loads(result.dynamics.save(tmp_path / "panda.json").read_text())
+    old = {key: value for key, value in content["validation"].items() if not key.startswith("friction_basis")}
+    assert len(old) == len(content["validation"]) - 3
+    (tmp_path / "old.json").write_text(_resealed(dict(content, validation=old)))
+    loaded = IdentifiedDynamics.load(tmp_path / "old.json")
+    assert "friction_basis" not in loaded.validation
+    dq = np.linspace(-1.0, 1.0, 21)[:, None] * np.ones(7)
+    np.testing.assert_array_equal(panda.with_dynamics(loaded).friction_torque(dq),
+                                  panda.with_dynamics(result.dynamics).friction_torque(dq))
 
 
 def test_viscous_friction_streams_as_batch(panda, real_trials):
@@ -160,6 +242,10 @@ def test_compare_identify_on_a_slice_of_the_gaz_log(free_motion, real_trials, tm
     assert json.loads(figures.read_text())["rank"] == loaded.validation["rank"]
     again = runner.invoke(app, ["identify", str(log), "--out", str(out)])
     assert again.exit_code == 2 and "already exists" in again.output
+    bogus = runner.invoke(app, ["identify", str(log), "--out", str(out), "--force", "--friction-basis", "tanh"])
+    assert bogus.exit_code == 2 and len(bogus.output.strip().splitlines()) == 1, bogus.output
+    assert "--friction-basis: 'tanh' is not one of auto, coulomb-viscous, sigmoid" in bogus.output
+    assert "fit's friction basis" in result.output and len(loaded.validation["friction_basis"]) == 7
 
     train = tmp_path / "a4.mcap"
     write_mcap(real_trials["a4"].slice(0, 900), train)
