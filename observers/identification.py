@@ -109,7 +109,7 @@ def recording_parts(recording: Recording, validate: float, *, cutoff: float = VA
     ``cutoff`` and ``validation_cutoff`` (default: the same) Hz."""
     n = recording.n_samples
     cut = int(round(n * (1.0 - validate)))
-    parts = []
+    parts: list[Signals | None] = []
     for start, stop, hz in ((0, cut, cutoff), (cut, n, cutoff if validation_cutoff is None else validation_cutoff)):
         if stop - start == 0:
             parts.append(None)
@@ -285,7 +285,8 @@ def fit_friction(dq: np.ndarray, residual: np.ndarray, *, gaz_start: FrictionLaw
     n_samples, n = dq.shape
     cut = int(n_samples * (1.0 - select))
     columns: dict[str, list[float]] = {k: [] for k in ("p1", "p2", "p3", "offset", "viscous")}
-    kinds, errors = [], {"gaz": [], "coulomb-viscous": []}
+    kinds: list[str] = []
+    errors: dict[str, list[float]] = {"gaz": [], "coulomb-viscous": []}
     for j in range(n):
         x, r = dq[:, j], residual[:, j]
         start = None if gaz_start is None else (gaz_start.p1[j], gaz_start.p2[j], gaz_start.p3[j])
@@ -293,8 +294,8 @@ def fit_friction(dq: np.ndarray, residual: np.ndarray, *, gaz_start: FrictionLaw
         cv = fit_coulomb_viscous(x[:cut], r[:cut])
         e_gaz = _rms(gaz[0] * _sigmoid(gaz[1] * (x[cut:] + gaz[2])) - gaz[3] - r[cut:])
         e_cv = _rms(_coulomb_basis(x[cut:]) @ cv - r[cut:])
-        errors["gaz"].append(e_gaz)
-        errors["coulomb-viscous"].append(e_cv)
+        errors["gaz"].append(float(e_gaz))
+        errors["coulomb-viscous"].append(float(e_cv))
         if e_gaz <= e_cv:
             p1, p2, p3, offset = fit_gaz(x, r, tuple(gaz[:3]))
             values, kind = (p1, p2, p3, offset, 0.0), "gaz"
