@@ -44,6 +44,7 @@ from contactbench.data.identified import IdentifiedDynamics  # noqa: E402
 from contactbench.data.importers import read_gaz_log  # noqa: E402
 from contactbench.data.robot import RobotModel  # noqa: E402
 from contactbench.observers.identification import (  # noqa: E402
+    FRICTION_BASES,
     base_parameters,
     base_spread,
     filtered_signals,
@@ -73,6 +74,8 @@ def real_part(out: Path) -> dict:
     result = identify([log], validate=0.3)
     wall = time.perf_counter() - started
     path = result.dynamics.save(out / "panda-gaz2019.json", force=True)
+    basis_sweep = {basis: identify([log], validate=0.3, friction_basis=basis).table["identified"]
+                   for basis in FRICTION_BASES}
     _, held_back = recording_parts(log, 0.3)
     nominal = RobotModel.for_recording(log.meta)
     identified = nominal.with_dynamics(IdentifiedDynamics.load(path))
@@ -96,7 +99,8 @@ def real_part(out: Path) -> dict:
     fig.savefig(out / "figures" / "gaz_heldback_torque.png", dpi=90)
     plt.close(fig)
     return {"table": result.table, "figures": result.figures, "wall_s": wall, "file": path.name,
-            "payload": result.dynamics.payload, "friction_kinds": list(result.dynamics.friction.kinds)}
+            "payload": result.dynamics.payload, "friction_kinds": list(result.dynamics.friction.kinds),
+            "basis_sweep_identified_rms_nm": basis_sweep}
 
 
 def _relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -186,18 +190,23 @@ def sim_part(out: Path | None = None, *, motion: str = "exciting", sweep: bool =
     friction_error = {name: np.sqrt(np.mean((law(rows[name]) - law(truth)) ** 2, axis=0)).tolist()
                       for name in ("nominal", "identified")}
     # the filter's cut-off against the ground truth (the default's reason)
-    cutoff_sweep = []
-    for cutoff in CUTOFFS if sweep else ():
-        other = identify(fit, validate=SIM_VALIDATE, max_samples=SIM_SAMPLES, nominal=nominal, cutoff=cutoff)
+    def summary(**options) -> dict:
+        other = identify(fit, validate=SIM_VALIDATE, max_samples=SIM_SAMPLES, nominal=nominal, **options)
         found = B @ other.dynamics.inertias.reshape(-1)
         chosen = relevant & identifiable(other.figures["base_standard_errors"], expected)
         unseen_error = np.concatenate([predict(nominal.with_dynamics(other.dynamics), s) - s.tau for s in (
             filtered_signals(r.t, r.q, r.dq, r.tau_J) for r in unseen)])
-        cutoff_sweep.append({"cutoff_hz": cutoff, "identifiable": recovery(np.abs(found - beta_true), chosen),
-                      "all": recovery(np.abs(found - beta_true), relevant),
-                      "unseen_rms_nm": np.sqrt(np.mean(unseen_error ** 2, axis=0)).tolist()})
+        return {**options, "identifiable": recovery(np.abs(found - beta_true), chosen),
+                "all": recovery(np.abs(found - beta_true), relevant),
+                "unseen_rms_nm": np.sqrt(np.mean(unseen_error ** 2, axis=0)).tolist(),
+                "friction_basis": other.figures["friction_basis"]}
+
+    cutoff_sweep = [{"cutoff_hz": cutoff, **summary(cutoff=cutoff)} for cutoff in (CUTOFFS if sweep else ())]
+    # the joint fit's friction basis: each one for every joint against the default's choice per joint
+    basis_sweep = [summary(friction_basis=basis) for basis in (FRICTION_BASES if sweep else ())]
     answer = {
-        "motion": motion, "cutoff_sweep": cutoff_sweep, "cutoff_hz": result.figures["cutoff_hz"],
+        "motion": motion, "cutoff_sweep": cutoff_sweep, "basis_sweep": basis_sweep,
+        "cutoff_hz": result.figures["cutoff_hz"],
         "fit": [r.name for r in fit], "unseen": [r.name for r in unseen], "wall_s": wall,
         "validation_rms_nm": result.table, "unseen_rms_nm": unseen_rms, "figures": result.figures,
         "base": {"rank": structure.rank, "perturbed_base_parameters": int(relevant.sum()),
@@ -423,6 +432,28 @@ def free_motion_part(out: Path) -> dict:
     return runs
 
 
+def _recovery_cells(row: dict) -> str:
+    i, a = row["identifiable"], row["all"]
+    return (f"{i['count']} | {i['median_error_over_perturbation']:.2f} | {100 * i['share_under_a_third']:.0f} % | "
+            f"{a['median_error_over_perturbation']:.2f} | {', '.join(f'{v:.3f}' for v in row['unseen_rms_nm'])}")
+
+
+def _basis_lines(figures: dict, held_back: dict) -> list[str]:
+    """The joint fit's friction basis per joint, the selection RMS that chose it and (``held_back``: basis -> RMS
+    per joint) the held-back RMS of each basis."""
+    if "friction_basis" not in figures:
+        return []
+    lines = ["Friction basis of the base-parameter fit per joint (chosen on the fitting part's last fifth): "
+             f"{', '.join(figures['friction_basis'])}.", ""]
+    selection = figures.get("friction_basis_selection_rms_nm") or {}
+    if not selection and not held_back:
+        return lines
+    lines += ["| basis | RMS on | j1 | j2 | j3 | j4 | j5 | j6 | j7 |", "|---|---|---|---|---|---|---|---|---|"]
+    lines += [f"| {basis} | fitting part's last fifth (selection) | {_fmt(v)} |" for basis, v in selection.items()]
+    lines += [f"| {basis} | held-back part (full identification) | {_fmt(v)} |" for basis, v in held_back.items()]
+    return lines + [""]
+
+
 def write_report(out: Path, results: dict) -> None:
     lines = ["# Dynamics identification", "",
              f"Written by `benchmarks/identify_report.py` ({time.strftime('%Y-%m-%d')}).", ""]
@@ -443,8 +474,9 @@ def write_report(out: Path, results: dict) -> None:
         for row in ROWS:
             lines.append(f"| {row} | {_fmt(real['table'][row])} |")
         ratio = np.array(real["table"]["nominal"]) / np.array(real["table"]["identified"])
-        lines += [f"| nominal / identified | {' | '.join(f'{r:.2f}' for r in ratio)} |", "",
-                  "![measured vs predicted](figures/gaz_heldback_torque.png)", ""]
+        lines += [f"| nominal / identified | {' | '.join(f'{r:.2f}' for r in ratio)} |", ""]
+        lines += _basis_lines(f, real.get("basis_sweep_identified_rms_nm", {}))
+        lines += ["![measured vs predicted](figures/gaz_heldback_torque.png)", ""]
     if "sim" in results:
         sim = results["sim"]
         motion = {"exciting": "exciting trajectories (observers/excitation.py, one per pose)",
@@ -488,10 +520,15 @@ def write_report(out: Path, results: dict) -> None:
                   "| cut-off Hz | identifiable | median error / perturbation | share under a third "
                   "| all perturbed: median | unseen RMS j1..j7 Nm |", "|---|---|---|---|---|---|"]
         for row in sim.get("cutoff_sweep", []):
-            i, a = row["identifiable"], row["all"]
-            lines.append(f"| {row['cutoff_hz']:g} | {i['count']} | {i['median_error_over_perturbation']:.2f} | "
-                         f"{100 * i['share_under_a_third']:.0f} % | {a['median_error_over_perturbation']:.2f} | "
-                         f"{', '.join(f'{v:.3f}' for v in row['unseen_rms_nm'])} |")
+            lines.append(f"| {row['cutoff_hz']:g} | {_recovery_cells(row)} |")
+        lines += [""] + _basis_lines(sim["figures"], {})
+        if sim.get("basis_sweep"):
+            lines += ["Friction basis of the joint fit against the ground truth (every joint the same basis; "
+                      "the file above: the choice per joint):", "",
+                      "| basis | identifiable | median error / perturbation | share under a third "
+                      "| all perturbed: median | unseen RMS j1..j7 Nm |", "|---|---|---|---|---|---|"]
+            for row in sim["basis_sweep"]:
+                lines.append(f"| {row['friction_basis'][0]} | {_recovery_cells(row)} |")
         lines += ["",
                   "Per link (identified / nominal, against the plant):", "",
                   "| group | " + " | ".join(f"link {j}" for j in range(1, 8)) + " |", "|---|" + "---|" * 7]
