@@ -45,11 +45,8 @@ def run_identify(paths: list[Path], out: Path, *, validate: float = 0.3, max_sam
     ``cutoff`` (Hz) defaults to `contactbench.observers.identification.DEFAULT_CUTOFF`; ``friction_basis`` is one of
     `contactbench.observers.identification.FRICTION_BASIS_CHOICES`."""
     from contactbench.data.errors import OutputExistsError
-    from contactbench.observers.identification import DEFAULT_CUTOFF, FRICTION_BASIS_CHOICES, identify
+    from contactbench.observers.identification import DEFAULT_CUTOFF, identify
 
-    if friction_basis not in FRICTION_BASIS_CHOICES:
-        raise ContactbenchError(f"--friction-basis: {friction_basis!r} is not one of "
-                                f"{', '.join(FRICTION_BASIS_CHOICES)}")
     if out.exists() and not force:
         raise OutputExistsError(f"{out}: already exists (use --force to overwrite)")
     started = time.perf_counter()

@@ -213,6 +213,7 @@ def option_constraints() -> dict[str, Constraint]:
     from contactbench.data.params import MAX_PAYLOAD_KG
     from contactbench.data.resample import RATE_BOUNDS
     from contactbench.data.sim.builtin import MAX_RECORDINGS_PER_GESTURE, MAX_TOUCHES_PER_RECORDING
+    from contactbench.observers.identification import FRICTION_BASIS_CHOICES
 
     return {
         "--jobs": JOBS, "--seed": SEED, "--max-epochs": EPOCHS, "--size": STUDY_SIZE,
@@ -234,7 +235,7 @@ def option_constraints() -> dict[str, Constraint]:
         "--floor": number(0.0, 1.0),
         # identify (a cut-off at most the Nyquist frequency of any rate read)
         "--validate": number(0.0, 0.9), "--cutoff": number(0.0, RATE_BOUNDS[1] / 2, open_low=True),
-        "--max-samples": number(100, None, integer=True),
+        "--max-samples": number(100, None, integer=True), "--friction-basis": one_of(*FRICTION_BASIS_CHOICES),
     }
 
 

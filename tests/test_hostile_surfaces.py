@@ -400,7 +400,8 @@ def test_worker_counts_are_bounded(tmp_path, command):
 @pytest.mark.parametrize("option, value, match", [("--cutoff", "1e308", "must be <= 5000"),
                                                   ("--cutoff", "nan", "must be finite"),
                                                   ("--validate", "1", "must be <= 0.9"),
-                                                  ("--max-samples", "10", "--max-samples must be >= 100, got 10")])
+                                                  ("--max-samples", "10", "--max-samples must be >= 100, got 10"),
+                                                  ("--friction-basis", "tanh", "must be one of 'auto'")])
 def test_identify_options_are_bounded(tmp_path, option, value, match):
     """A cut-off of 1e308 Hz was accepted (and silently clamped to the recording's Nyquist rate)."""
     line = refused(["identify", str(tmp_path / "missing"), "--out", str(tmp_path / "i.json"), option, value], match)

@@ -244,7 +244,7 @@ def test_compare_identify_on_a_slice_of_the_gaz_log(free_motion, real_trials, tm
     assert again.exit_code == 2 and "already exists" in again.output
     bogus = runner.invoke(app, ["identify", str(log), "--out", str(out), "--force", "--friction-basis", "tanh"])
     assert bogus.exit_code == 2 and len(bogus.output.strip().splitlines()) == 1, bogus.output
-    assert "--friction-basis: 'tanh' is not one of auto, coulomb-viscous, sigmoid" in bogus.output
+    assert "--friction-basis must be one of 'auto', 'coulomb-viscous', 'sigmoid'" in bogus.output
     assert "fit's friction basis" in result.output and len(loaded.validation["friction_basis"]) == 7
 
     train = tmp_path / "a4.mcap"
