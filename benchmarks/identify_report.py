@@ -5,7 +5,7 @@
 
 (a) Simulator: the built-in dataset's plant (perturbed from nominal: masses 5 %, CoMs 5 mm, inertias
     10 %, friction 30 %, `data.sim.builtin.dataset_models`); identify from one optimised exciting trajectory
-    (`observers.excitation`, two 10 s periods) starting at each of poses 1-3, predict pose 4's free
+    (`data.excitation`, two 10 s periods) starting at each of poses 1-3, predict pose 4's free
     motion (unseen); recovery error per parameter group against the plant; beside it the same from the
     built-in dataset's ordinary free motion of poses 1-3 (the fit before exciting trajectories).
 (b) Real: identify on the first 70 % of the Gaz log, predict the last 30 %: RMS per joint for the
@@ -42,15 +42,14 @@ from realdata import GAZ_LOG, STATIC_TRIALS  # noqa: E402
 
 from contactbench.data.identified import IdentifiedDynamics  # noqa: E402
 from contactbench.data.importers import read_gaz_log  # noqa: E402
+from contactbench.data.regressor import base_parameters, link_parameters  # noqa: E402
 from contactbench.data.robot import RobotModel  # noqa: E402
 from contactbench.observers.identification import (  # noqa: E402
     FRICTION_BASES,
-    base_parameters,
     base_spread,
     filtered_signals,
     identifiable,
     identify,
-    link_parameters,
     predict,
     recording_parts,
 )
@@ -107,7 +106,7 @@ def _relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.linalg.norm(a - b, axis=1) / np.linalg.norm(b, axis=1)
 
 
-#: The simulator's fitting motion: exciting trajectories from poses 1-3 (`observers.excitation`, one each, 63 s), or
+#: The simulator's fitting motion: exciting trajectories from poses 1-3 (`data.excitation`, one each, 63 s), or
 #: the built-in dataset's ordinary free motion of poses 1-3 (57 s; the baseline before exciting trajectories).
 SIM_MOTIONS = ("exciting", "free")
 
@@ -231,7 +230,7 @@ def sim_part(out: Path | None = None, *, motion: str = "exciting", sweep: bool =
 
 class ReplayedTrajectory:
     """A measured trajectory (filtered q, dq, ddq) as the simulator's desired one, held at its ends (the
-    `observers.excitation.FourierTrajectory` interface the simulator's exciting scenarios take)."""
+    `data.excitation.FourierTrajectory` interface the simulator's exciting scenarios take)."""
 
     def __init__(self, recording, cutoff: float = 5.0):
         s = filtered_signals(recording.t, recording.q, recording.dq, recording.tau_J, cutoff=cutoff)
@@ -254,10 +253,10 @@ def sim_gaz_part() -> dict:
     replayed three times on the simulator's plant from its own start (three noise draws, 63 s), against an
     optimised trajectory of the same length and similar bounds (`GAZ_LIKE`) from pose 2; identified as in
     `sim_part` and validated on pose 4's free motion. Also the condition number of the real log itself."""
+    from contactbench.data.excitation import excitation_bounds, optimise_trajectory, trajectory_condition
     from contactbench.data.sim.builtin import DatasetSpec, dataset_models
     from contactbench.data.sim.plant import simulate
     from contactbench.data.sim.scenarios import exciting_scenario
-    from contactbench.observers.excitation import excitation_bounds, optimise_trajectory, trajectory_condition
 
     log = read_gaz_log(GAZ_LOG)
     real = filtered_signals(log.t, log.q, log.dq, log.tau_J, cutoff=10.0).subsample(10)
@@ -479,7 +478,7 @@ def write_report(out: Path, results: dict) -> None:
         lines += ["![measured vs predicted](figures/gaz_heldback_torque.png)", ""]
     if "sim" in results:
         sim = results["sim"]
-        motion = {"exciting": "exciting trajectories (observers/excitation.py, one per pose)",
+        motion = {"exciting": "exciting trajectories (data/excitation.py, one per pose)",
                   "free": "the built-in dataset's free motion"}[sim.get("motion", "free")]
         lines += [f"## Simulator: identify on {motion} of poses 1-3, predict pose 4's free motion (ground truth "
                   "known)", "",

@@ -213,10 +213,10 @@ def option_constraints() -> dict[str, Constraint]:
     """The constraint of every numeric or choice option of the CLI, by the option's name (the same in every
     command that has it)."""
     from contactbench.compare.statistics import CRITERIA
+    from contactbench.data.excitation import setting_constraints
     from contactbench.data.params import MAX_PAYLOAD_KG
     from contactbench.data.resample import RATE_BOUNDS
     from contactbench.data.sim.builtin import MAX_RECORDINGS_PER_GESTURE, MAX_TOUCHES_PER_RECORDING
-    from contactbench.observers.excitation import setting_constraints
     from contactbench.observers.identification import FRICTION_BASIS_CHOICES
 
     return {
@@ -232,7 +232,7 @@ def option_constraints() -> dict[str, Constraint]:
         "--touches-per-recording": number(1, MAX_TOUCHES_PER_RECORDING, integer=True),
         "--free-motion": number(0, MAX_RECORDINGS_PER_GESTURE, integer=True),
         "--exciting": number(0, MAX_RECORDINGS_PER_GESTURE, integer=True),
-        # excite: the ranges `observers.excitation` checks its settings against
+        # excite: the ranges `data.excitation` checks its settings against
         **{f"--{name.replace('_', '-')}": check for name, check in setting_constraints().items() if name != "seed"},
         # identify (a cut-off at most the Nyquist frequency of any rate read)
         "--validate": number(0.0, 0.9), "--cutoff": number(0.0, RATE_BOUNDS[1] / 2, open_low=True),

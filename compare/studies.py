@@ -341,7 +341,7 @@ def _identified_sentence(name: str, nominal: dict, identified: dict) -> str:
 def identify_training_side(settings: StudySettings, data, spec=None) -> Path | None:
     """Dynamics identified for the motion fold's training side, kept as ``<out>/motion/dynamics-<sha>.json``.
 
-    With the dataset's simulation ``spec``: from one exciting trajectory (`observers.excitation`) simulated on
+    With the dataset's simulation ``spec``: from one exciting trajectory (`data.excitation`) simulated on
     the same plant at each pose of the training side, contact-free and outside the dataset (identification's own
     recording, not the detectors' training data); without it, from the training side's contact-free recordings
     with motion. None when there is nothing to identify from.

@@ -40,6 +40,7 @@ import numpy as np
 from contactbench.data.errors import ContactbenchError
 from contactbench.data.identified import COULOMB_SLOPE, MIN_INERTIA, FrictionLaw, IdentifiedDynamics
 from contactbench.data.recording import Recording
+from contactbench.data.regressor import BaseParameters, base_parameters, link_parameters, regressor
 from contactbench.data.robot import RobotModel
 
 #: Zero-phase cut-off of the fitted signals, Hz. On the simulator's 200 Hz recordings (stale samples, coloured
@@ -119,68 +120,6 @@ def recording_parts(recording: Recording, validate: float, *, cutoff: float = VA
     if parts[0] is None:
         raise IdentificationError(f"recording {recording.name!r}: nothing left to fit on with --validate {validate}")
     return parts[0], parts[1]
-
-
-# ------------------------------------------------------------------ regressor
-def regressor(model: RobotModel, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
-    """Pinocchio's joint torque regressor stacked over samples, (N n, 10 n): rows sample-major."""
-    import pinocchio as pin
-
-    data = model.create_data()
-    n = model.n_joints
-    out = np.empty((len(q) * n, 10 * n))
-    for k in range(len(q)):
-        out[k * n:(k + 1) * n] = pin.computeJointTorqueRegressor(model.model, data, q[k], dq[k], ddq[k])
-    return out
-
-
-def link_parameters(model: RobotModel) -> np.ndarray:
-    """The model's dynamic parameters of bodies 1..n, (n, 10) (Pinocchio's order)."""
-    return np.array([model.model.inertias[j].toDynamicParameters() for j in range(1, model.model.njoints)])
-
-
-@dataclass(frozen=True)
-class BaseParameters:
-    """Base parameters: ``beta = pi[base] + K pi[dependent]`` (indices into the 10 n stacked parameters)."""
-
-    base: np.ndarray
-    dependent: np.ndarray
-    K: np.ndarray
-
-    @property
-    def rank(self) -> int:
-        return len(self.base)
-
-    def matrix(self, n_parameters: int) -> np.ndarray:
-        """The (rank, 10 n) map from the stacked link parameters to the base parameters."""
-        B = np.zeros((self.rank, n_parameters))
-        B[np.arange(self.rank), self.base] = 1.0
-        B[:, self.dependent] = self.K
-        return B
-
-
-def base_parameters(model: RobotModel, *, samples: int = 60, tolerance: float = 1e-8, seed: int = 0) -> BaseParameters:
-    """The base parameters of a model: QR with column pivoting of its regressor at random states.
-
-    The structure (which combinations of link parameters affect the torques) does not depend on
-    the data, so it is taken at ``samples`` random positions within the joint limits, velocities
-    and accelerations; a column is independent when its pivot exceeds ``tolerance`` times the largest.
-    """
-    from scipy.linalg import qr, solve_triangular
-
-    rng = np.random.default_rng(seed)
-    lower, upper = model.model.lowerPositionLimit, model.model.upperPositionLimit
-    lower = np.where(np.isfinite(lower), lower, -math.pi)
-    upper = np.where(np.isfinite(upper), upper, math.pi)
-    n = model.n_joints
-    q = rng.uniform(lower, upper, (samples, n))
-    W = regressor(model, q, rng.normal(0, 1.5, (samples, n)), rng.normal(0, 5.0, (samples, n)))
-    _, R, P = qr(W, mode="economic", pivoting=True)
-    d = np.abs(np.diag(R))
-    rank = int(np.sum(d > tolerance * d[0]))
-    K = solve_triangular(R[:rank, :rank], R[:rank, rank:])
-    K[np.abs(K) < 1e-10] = 0.0
-    return BaseParameters(base=P[:rank], dependent=P[rank:], K=K)
 
 
 def base_spread(model: RobotModel, structure: BaseParameters, *, mass: float = 0.05, com: float = 0.005,

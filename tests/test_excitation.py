@@ -1,11 +1,9 @@
-"""Exciting trajectories (observers.excitation) and the simulator's recordings of them."""
+"""Exciting trajectories (data.excitation) and the simulator's recordings of them."""
 
 import numpy as np
 import pytest
 
-from contactbench.data.robot import RobotModel
-from contactbench.data.robots import ROBOTS
-from contactbench.observers.excitation import (
+from contactbench.data.excitation import (
     ExcitationError,
     excitation_bounds,
     limit_violations,
@@ -13,6 +11,8 @@ from contactbench.observers.excitation import (
     random_trajectory,
     trajectory_condition,
 )
+from contactbench.data.robot import RobotModel
+from contactbench.data.robots import ROBOTS
 
 POSE1 = np.array(ROBOTS["panda"].poses["1"])
 
@@ -93,15 +93,14 @@ def test_identification_from_an_exciting_recording_recovers_the_simulated_plant(
     `benchmarks/identify_report.py`): every base parameter the fit calls identifiable (decided without the truth)
     lies within a third of the plant's perturbation of the nominal one."""
     from contactbench.data.identified import FrictionLaw, IdentifiedDynamics
+    from contactbench.data.regressor import base_parameters, link_parameters
     from contactbench.data.sim.builtin import DatasetSpec, dataset_models
     from contactbench.data.sim.plant import SimulationConfig, simulate
     from contactbench.data.sim.scenarios import exciting_scenario
     from contactbench.observers.identification import (
-        base_parameters,
         base_spread,
         identifiable,
         identify,
-        link_parameters,
     )
 
     spec = DatasetSpec()

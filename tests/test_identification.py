@@ -13,15 +13,13 @@ from contactbench.data.identified import (
     feasibility_problem,
 )
 from contactbench.data.recording import Recording, RecordingMeta
+from contactbench.data.regressor import base_parameters, link_parameters, regressor
 from contactbench.data.robot import RobotModel
 from contactbench.observers.identification import (
     IdentificationError,
-    base_parameters,
     base_spread,
     identifiable,
     identify,
-    link_parameters,
-    regressor,
 )
 
 POSE1 = np.array([0.062, 0.688, -0.079, -1.621, 0.028, 2.288, 0.847])

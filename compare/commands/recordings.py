@@ -173,9 +173,9 @@ def excite(
     import numpy as np
 
     from contactbench.data.atomic import atomic_outputs, write_json
+    from contactbench.data.excitation import MAX_SAMPLES, excitation_bounds, optimise_trajectory
     from contactbench.data.robot import RobotModel
     from contactbench.data.robots import robot_spec
-    from contactbench.observers.excitation import MAX_SAMPLES, excitation_bounds, optimise_trajectory
 
     check_output_files({"--out": out, "--json": json_out}, force)
     samples = int(periods / base_frequency * rate) + 1

@@ -85,7 +85,7 @@ class DatasetSpec:
         Poses beside the robot table's, by name and joint angles (rad); name them in
         ``poses`` to simulate them (e.g. `workspace_poses`).
     exciting_recordings : int
-        Contact-free recordings of an optimised exciting trajectory (`contactbench.observers.excitation`,
+        Contact-free recordings of an optimised exciting trajectory (`contactbench.data.excitation`,
         default settings), ``pose<p>-exciting-<k>``, each starting from the poses in turn (the identification's
         data; none in the built-in dataset).
     """
@@ -274,7 +274,7 @@ def simulate_job(spec: DatasetSpec, job: dict[str, Any], models=None):
     if job["kind"] == "free":
         scenario = free_motion_scenario(job["name"], robot, job["pose"], rng)
     elif job["kind"] == "exciting":
-        from contactbench.observers.excitation import excitation_bounds, optimise_trajectory
+        from contactbench.data.excitation import excitation_bounds, optimise_trajectory
 
         excitation = optimise_trajectory(nominal, robot.poses[job["pose"]], excitation_bounds(spec.robot),
                                          seed=job["trajectory_seed"])

@@ -32,7 +32,7 @@ class Scenario:
         Continuous motion added to the moves: sums of sines about the home pose, faded in
         and out (quintic smoothsteps over `SINE_FADE` s) inside ``sine_span`` (start, stop).
     exciting : FourierTrajectory, optional
-        An exciting trajectory (`contactbench.observers.excitation`) run from ``move_start`` s, at rest at its
+        An exciting trajectory (`contactbench.data.excitation`) run from ``move_start`` s, at rest at its
         start (``q_home``) before and after.
     motion : str
         ``"static"``, ``"free"``, ``"rest-to-rest"``, ``"continuous"`` or ``"exciting"`` (recording metadata).
@@ -243,7 +243,7 @@ def moving_gesture_scenario(
 
 
 def exciting_scenario(name: str, robot: RobotSpec, pose: str, trajectory, *, lead: float = 0.5) -> Scenario:
-    """The arm running an exciting trajectory (`contactbench.observers.excitation.FourierTrajectory`) from rest at
+    """The arm running an exciting trajectory (`contactbench.data.excitation.FourierTrajectory`) from rest at
     its start, no contact: ``lead`` s at rest before and after its whole periods."""
     return Scenario(name=name, pose=pose, q_home=np.asarray(trajectory.start, dtype=np.float64),
                     duration=2 * lead + trajectory.duration, move_start=lead, exciting=trajectory,

@@ -161,7 +161,7 @@ class _Problem:
     """The optimisation of one robot's exciting trajectory: variables z (n, 2L - 2) in the rest null space."""
 
     def __init__(self, model, start: np.ndarray, bounds: ExcitationBounds, frequency: float, harmonics: int):
-        from contactbench.observers.identification import base_parameters
+        from contactbench.data.regressor import base_parameters
 
         self.model, self.start, self.bounds = model, start, bounds
         self.frequency, self.harmonics, self.n = frequency, harmonics, model.n_joints
@@ -185,7 +185,7 @@ class _Problem:
 
     def condition(self, z: np.ndarray) -> float:
         """The condition number of the column-normalised base regressor on the objective grid."""
-        from contactbench.observers.identification import regressor
+        from contactbench.data.regressor import regressor
 
         Z = z.reshape(self.n, -1)
         Q, V, A = (B @ Z.T for B in self.objective_bases)
@@ -375,7 +375,7 @@ def _shrink_to_bounds(trajectory: FourierTrajectory, bounds: ExcitationBounds) -
 
 def trajectory_condition(model, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> float:
     """Condition number of the column-normalised base regressor at the given states (as `identify` reports it)."""
-    from contactbench.observers.identification import base_parameters, regressor
+    from contactbench.data.regressor import base_parameters, regressor
 
     W = regressor(model, q, dq, ddq)[:, base_parameters(model).base]
     return float(np.linalg.cond(W / np.maximum(np.linalg.norm(W, axis=0), 1e-12)))
