@@ -243,6 +243,10 @@ def test_compare_identify_on_a_slice_of_the_gaz_log(free_motion, real_trials, tm
     bogus = runner.invoke(app, ["identify", str(log), "--out", str(out), "--force", "--friction-basis", "tanh"])
     assert bogus.exit_code == 2 and len(bogus.output.strip().splitlines()) == 1, bogus.output
     assert "--friction-basis must be one of 'auto', 'coulomb-viscous', 'sigmoid'" in bogus.output
+    before = out.read_bytes()
+    same = runner.invoke(app, ["identify", str(log), "--out", str(out), "--json", str(out), "--force"])
+    assert same.exit_code == 2 and "--json" in same.output and "the same file as --out" in same.output
+    assert out.read_bytes() == before  # refused before the fit, the kept file untouched
     assert "fit's friction basis" in result.output and len(loaded.validation["friction_basis"]) == 7
 
     train = tmp_path / "a4.mcap"

@@ -13,7 +13,6 @@ from typing import Annotated, Any, Optional
 import typer
 
 from contactbench.compare.commands._common import (
-    check_output_file,
     check_output_files,
     command,
     csv,
@@ -244,7 +243,7 @@ def identify(
     from contactbench.compare.identify import run_identify, table_lines
     from contactbench.data.atomic import write_json
 
-    check_output_file("--json", json_out, force)
+    check_output_files({"--out": out, "--json": json_out}, force)
     result, elapsed = run_identify(data, out, validate=validate, max_samples=max_samples, cutoff=cutoff,
                                    friction_basis=friction_basis, force=force)
     figures = result.figures
