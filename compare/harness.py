@@ -132,6 +132,7 @@ def run_job(job: Job) -> JobResult:
     import random
 
     from contactbench.compare.evaluate import conform_rate
+    from contactbench.learned.windowed import windows_kept
 
     random.seed(job.seed)
     np.random.seed(job.seed)
@@ -160,18 +161,19 @@ def run_job(job: Job) -> JobResult:
         _keep_model(job, detector)
     recordings, samples, seconds, duration = [], 0, 0.0, 0.0
     timeline = None
-    for recording in test:
-        start = time.perf_counter()
-        decisions = detector.process(recording)
-        seconds += time.perf_counter() - start
-        samples += recording.n_samples
-        duration += recording.duration
-        recordings.append(score_recording(recording, decisions, trained_on=job.fold.train,
-                                          nameable=nameable_bodies(detector)))
-        if timeline is None:
-            timeline = Timeline(recording.name, tuple(decisions.contact.astype(int).tolist()),
-                                tuple(decisions.gesture.astype(int).tolist()))
-    curve = operating_curve(detector, test, train=train)  # the test-side curve: figures at every FAR, oracle points
+    with windows_kept(detector):  # the curve below sweeps the windows `process` classified
+        for recording in test:
+            start = time.perf_counter()
+            decisions = detector.process(recording)
+            seconds += time.perf_counter() - start
+            samples += recording.n_samples
+            duration += recording.duration
+            recordings.append(score_recording(recording, decisions, trained_on=job.fold.train,
+                                              nameable=nameable_bodies(detector)))
+            if timeline is None:
+                timeline = Timeline(recording.name, tuple(decisions.contact.astype(int).tolist()),
+                                    tuple(decisions.gesture.astype(int).tolist()))
+        curve = operating_curve(detector, test, train=train)  # the test-side curve: figures at every FAR, oracle points
     latencies, cpu = _stream_latency(detector, test[0])
     return JobResult(
         key=job.key(), detector=job.detector, family=detector.get_tag("family"),

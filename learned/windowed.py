@@ -30,7 +30,9 @@ no training recording carries gesture labels (e.g. the real Franka trials).
 
 from __future__ import annotations
 
+import contextlib
 from collections import deque
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -297,10 +299,8 @@ class WindowedDetector(Detector):
     def window_probabilities(self, recording: Recording) -> tuple[np.ndarray, np.ndarray]:
         """The window ends (sample indices) of a recording at ``hop`` and their class probabilities."""
         self.reset(recording.meta)
-        ends = window_ends(recording.n_samples, self.hop)
-        if ends.size == 0:
-            return ends, np.zeros((0, len(self.classes_)))
-        return ends, self._window_probas(self._channels(recording), ends)[0]
+        ends, proba, _ = self._recording_windows(recording)
+        return ends, proba
 
     def contact_at_thresholds(self, recording: Recording, thresholds,
                               windows: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -404,6 +404,27 @@ class WindowedDetector(Detector):
             links.append(self._links(represented) if self._isolating else np.full(len(represented), -1))
         return np.concatenate(probas), np.concatenate(links)
 
+    def _recording_windows(self, recording: Recording) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A recording's window ends at ``hop``, their class probabilities and named bodies (-1: none).
+
+        Inside `windows_kept` each recording object's windows are classified once and handed
+        to every later call (`process`, then the operating curve's `window_probabilities`).
+        """
+        memo = getattr(self, "_window_memo", None)
+        key = (id(recording), self.hop, self._batch)
+        if memo is not None and key in memo and memo[key][0] is recording:
+            return memo[key][1]
+        ends = window_ends(recording.n_samples, self.hop)
+        if ends.size == 0:
+            result = ends, np.zeros((0, len(self.classes_))), np.zeros(0, np.int64)
+        else:
+            result = ends, *self._window_probas(self._channels(recording), ends)
+        if memo is not None:
+            for array in result:
+                array.flags.writeable = False
+            memo[key] = (recording, result)  # the recording held: its id cannot name another one meanwhile
+        return result
+
     def _window(self) -> np.ndarray:
         """The latest window of the stream, represented: (1, ...)."""
         return self._represent(np.array(self._buffer).T[None])
@@ -415,11 +436,9 @@ class WindowedDetector(Detector):
     # --------------------------------------------------------------- batch
     def _process(self, recording: Recording) -> Decisions:
         out = Decisions.empty(recording.n_samples)
-        ends = window_ends(recording.n_samples, self.hop)
+        ends, proba, link_of = self._recording_windows(recording)
         if ends.size == 0:
             return out
-        matrix = self._channels(recording)
-        proba, link_of = self._window_probas(matrix, ends)
         voted = vote_labels(self._labels(proba), self.vote)
         touch = voted != 0
         holder, held = _holding(ends, recording.n_samples)
@@ -428,6 +447,25 @@ class WindowedDetector(Detector):
         out.score[held] = self._contact_score(proba)[holder]
         out.link[held] = np.where(touch, link_of, -1)[holder]
         return out
+
+
+@contextlib.contextmanager
+def windows_kept(detector: Detector) -> Iterator[Detector]:
+    """While inside, a fitted `WindowedDetector` classifies each recording's windows once.
+
+    `compare run` scores every test recording with ``process`` and then sweeps the same
+    windows for its operating curve; the class probabilities are the same numbers both
+    times, so the second pass reuses the first (the memo ends with the block). Any other
+    detector passes through unchanged. The recordings must not be modified inside the block.
+    """
+    if not isinstance(detector, WindowedDetector):
+        yield detector
+        return
+    detector._window_memo = {}
+    try:
+        yield detector
+    finally:
+        del detector._window_memo
 
 
 def _holding(ends: np.ndarray, n_samples: int) -> tuple[np.ndarray, np.ndarray]:

@@ -316,6 +316,27 @@ def test_minirocket_decides_alike_in_batches_of_any_size(real_trials):
                 assert getattr(big, field).tobytes() == getattr(small, field).tobytes(), (name, batch, field)
 
 
+def test_windows_kept_classifies_each_recording_once(real_trials):
+    """Inside `windows_kept`, `process` and `window_probabilities` share one classification of a recording's
+    windows (the same array), equal to a fresh one bit for bit; outside it nothing is kept."""
+    from contactbench.learned.windowed import windows_kept
+
+    detector = registry.make("minirocket", n_kernels=200).fit([real_trials[n] for n in ("a4", "b6")])
+    recording = real_trials["a5"]
+    fresh_ends, fresh = detector.window_probabilities(recording)
+    assert detector.window_probabilities(recording)[1] is not fresh
+    with windows_kept(detector):
+        decisions = detector.process(recording)
+        ends, kept = detector.window_probabilities(recording)
+        assert detector.window_probabilities(recording)[1] is kept and not kept.flags.writeable
+        assert detector.window_probabilities(real_trials["f3"])[1] is not kept
+    assert not hasattr(detector, "_window_memo")
+    assert kept.tobytes() == fresh.tobytes() and ends.tobytes() == fresh_ends.tobytes()
+    assert decisions.score.tobytes() == detector.process(recording).score.tobytes()
+    with windows_kept(registry.make("momentum")) as passed:
+        assert not hasattr(passed, "_window_memo")
+
+
 def test_binary_mode_is_automatic_on_real_trials(real_trials):
     train = [real_trials[n] for n in ("a4", "b6", "c2")]
     detector = registry.make("lstm", hop=2, max_epochs=30).fit(train)
