@@ -22,6 +22,9 @@ class KNNDetector(WindowedDetector):
     representation = "flat"
     _tags = {"model_format": "skops"}  # the fitted scikit-learn / aeon estimator, kept with skops
     _constraints = {"max_k": number(1, 1000, integer=True)}
+    #: scikit-learn computes the training windows' norms and splits the work anew per call; every query's
+    #: neighbours are its own, so a bigger batch decides alike (tests: within 1e-12 of the float32-held model)
+    _batch = 4096
 
     def __init__(self, *, hop: int = 1, vote: int = 3, contact_threshold: float | None = None,
                  binary: bool | None = None, label_mode: str = "paper",
@@ -45,7 +48,7 @@ class KNNDetector(WindowedDetector):
     def _train(self, X, y, groups) -> None:
         from sklearn.model_selection import GroupKFold
         from sklearn.neighbors import KNeighborsClassifier
-        from sklearn.pipeline import make_pipeline
+        from sklearn.pipeline import Pipeline
         from sklearn.preprocessing import StandardScaler
 
         folds = min(5, len(np.unique(groups)))
@@ -64,7 +67,11 @@ class KNNDetector(WindowedDetector):
                                                              len(knn.classes_))]
                     scores[c] += np.mean(predicted == y[test]) / folds
             best = dict(zip(("n_neighbors", "weights"), candidates[int(np.argmax(scores))]))
-        self.model_ = make_pipeline(StandardScaler(), KNeighborsClassifier(**best)).fit(X, y)
+        # the standardised windows as float32 (the training tensors' precision), held as float64 so the float64
+        # queries take scikit-learn's chunked distance kernel instead of a conversion of every window per call
+        scaler = StandardScaler().fit(X)
+        knn = KNeighborsClassifier(**best).fit(scaler.transform(X).astype(np.float64), y)
+        self.model_ = Pipeline([("standardscaler", scaler), ("kneighborsclassifier", knn)])
         self.best_params_ = best
 
     def _predict_proba(self, X: np.ndarray) -> np.ndarray:

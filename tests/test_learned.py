@@ -15,6 +15,7 @@ from contactbench.learned.models import ARCHITECTURES, PAPER_PARAMETERS, build_n
 from contactbench.learned.training import split_by_recording, split_random_windows
 from contactbench.learned.windowed import vote
 from contactbench.representations.spectral import REPRESENTATIONS, shapes
+from contactbench.representations.windows import windows
 
 
 @pytest.fixture(scope="module")
@@ -314,6 +315,38 @@ def test_minirocket_decides_alike_in_batches_of_any_size(real_trials):
             del detector._batch
             for field in ("contact", "gesture", "score", "link"):
                 assert getattr(big, field).tobytes() == getattr(small, field).tobytes(), (name, batch, field)
+
+
+def test_knn_scores_as_with_float32_held_windows(real_trials):
+    """The fitted KNN holds its float32 standardised windows as float64 (scikit-learn's chunked float64 kernel
+    for the float64 queries): neighbours, distances and probabilities agree with the float32-held model, which
+    converted every training window per call, within 1e-12 relative; every contact decision is the same."""
+    from sklearn.neighbors import KNeighborsClassifier
+    from sklearn.pipeline import Pipeline
+
+    from contactbench.learned.windowed import windows_kept
+
+    detector = registry.make("knn", max_k=6).fit([real_trials[n] for n in ("a4", "b6", "c2")])
+    scaler, knn = detector.model_[0], detector.model_[-1]
+    assert knn._fit_X.dtype == np.float64
+    held32 = KNeighborsClassifier(**detector.best_params_).fit(knn._fit_X.astype(np.float32), knn._y)
+    np.testing.assert_array_equal(held32._fit_X.astype(np.float64), knn._fit_X)  # the same windows, widened
+    old = copy.deepcopy(detector)
+    old._batch = 256  # the former windows per call
+    old.model_ = Pipeline([("standardscaler", scaler), ("kneighborsclassifier", held32)])
+    for name in ("a5", "f3"):
+        recording = real_trials[name]
+        ends, proba = detector.window_probabilities(recording)
+        queries = scaler.transform(detector._represent(
+            windows(detector._channels(recording), ends)).astype(np.float64))
+        distances, neighbours = knn.kneighbors(queries, n_neighbors=6)
+        old_distances, old_neighbours = held32.kneighbors(queries, n_neighbors=6)
+        np.testing.assert_allclose(distances, old_distances, rtol=1e-12, atol=0)
+        assert (neighbours == old_neighbours).mean() > 0.999  # only exact ties may swap
+        np.testing.assert_allclose(proba, old.window_probabilities(recording)[1], rtol=1e-12, atol=1e-15)
+        with windows_kept(detector):
+            new_decisions = detector.process(recording)
+        assert new_decisions.contact.tobytes() == old.process(recording).contact.tobytes(), name
 
 
 def test_windows_kept_classifies_each_recording_once(real_trials):
