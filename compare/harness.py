@@ -329,13 +329,20 @@ def execute(
         results[result.key] = result
         return result
 
-    # learned jobs first: the long ones start early and the short ones fill in (a shorter tail)
-    todo.sort(key=lambda job: registry.entry(job.detector).load().get_tag("family") != "learned")
     with _without_restart_warnings():
-        finished = _dispatch(todo, config)
+        finished = _dispatch(start_order(todo), config)
         for result in (progress(finished, len(todo)) if progress else finished):
             keep(result)
     return [results[job.key()] for job in jobs]
+
+
+def start_order(jobs: Sequence[Job]) -> list[Job]:
+    """The jobs dearest first (`Detector.expected_cost`), equally dear ones in plan order.
+
+    With two workers the longest job starting first and the short ones filling in after it
+    gives the shortest tail; the order changes no result (each job is seeded and alone).
+    """
+    return sorted(jobs, key=lambda job: -registry.make(job.detector, **job.params).expected_cost())
 
 
 def _dispatch(jobs: list[Job], config: RunConfig) -> Iterable[JobResult]:

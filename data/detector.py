@@ -167,6 +167,10 @@ class Detector(Params, ABC):
         How `contactbench.compare.models.save_model` keeps the fitted detector: ``"json"``
         (parameters and fitted arrays), ``"torch"`` (a weights-only checkpoint of a
         network detector) or ``"skops"`` (a fitted scikit-learn / aeon estimator).
+    ``cost``
+        Rough CPU seconds of one `compare run` job (fit and scoring on the built-in dataset);
+        `expected_cost` may refine it from the parameters. Only the order in which a run
+        starts its jobs depends on it (dearest first), never a result.
     """
 
     _tags: ClassVar[dict[str, Any]] = {
@@ -182,6 +186,7 @@ class Detector(Params, ABC):
         "reusable_estimate": False,
         "sweeps_contact_threshold": False,
         "model_format": "json",
+        "cost": 1.0,
     }
 
     _ready: bool = False
@@ -212,6 +217,10 @@ class Detector(Params, ABC):
         for klass in reversed(cls.__mro__):
             merged.update(klass.__dict__.get("_tags", {}))
         return merged
+
+    def expected_cost(self) -> float:
+        """Rough CPU seconds of one `compare run` job of this detector (the ``cost`` tag), for scheduling only."""
+        return float(self.get_tag("cost"))
 
     @classmethod
     def _test_params(cls) -> dict[str, Any]:

@@ -20,7 +20,7 @@ class KNNDetector(WindowedDetector):
     """
 
     representation = "flat"
-    _tags = {"model_format": "skops"}  # the fitted scikit-learn / aeon estimator, kept with skops
+    _tags = {"model_format": "skops", "cost": 60.0}  # the fitted scikit-learn estimator, kept with skops
     _constraints = {"max_k": number(1, 1000, integer=True)}
     #: scikit-learn computes the training windows' norms and splits the work anew per call; every query's
     #: neighbours are its own, so a bigger batch decides alike (tests: within 1e-12 of the float32-held model)
@@ -112,7 +112,7 @@ class MiniRocketDetector(WindowedDetector):
     """
 
     representation = "raw"
-    _tags = {"model_format": "skops"}  # the fitted scikit-learn / aeon estimator, kept with skops
+    _tags = {"model_format": "skops", "cost": 100.0}  # the fitted aeon estimator, kept with skops
     _constraints = {"n_kernels": number(84, 10**5, integer=True)}  # MiniRocket's 84 kernels at least once
     #: aeon checks and converts its input per call (about a sixth of hop-1 scoring at 256 windows per call);
     #: every window is transformed on its own and classified by the ridge's argmax (tests: the same decisions)

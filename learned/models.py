@@ -64,6 +64,13 @@ ARCHITECTURES: dict[str, Architecture] = {
     "lstm": Architecture("lstm", hidden=50),
 }
 
+#: CPU seconds of one exp2 job at 10 epochs (fit and scoring, built-in dataset, 2-core AVX2 machine, float32):
+#: only which job `compare run` starts first depends on them (`NetworkDetector.expected_cost`)
+TEN_EPOCH_SECONDS = {
+    "stft2dcnn": 18.0, "stft3dcnn": 121.0, "stft3dcnn-4+7": 348.0, "stt2dcnn": 9.0, "stt3dcnn": 86.0,
+    "stt3dcnn-7+1": 40.0, "rt2dcnn": 5.0, "rt3dcnn": 28.5, "lstm": 9.0,
+}
+
 #: Trainable parameters of the 4-class networks, by hand from the paper's code (docs/paper_notes.md §3);
 #: the 7+1 networks by the same arithmetic: 16 (7 9 + 1) + 32 (16 9 + 1) + 4 (32 + 1).
 PAPER_PARAMETERS = {

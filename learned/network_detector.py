@@ -114,6 +114,12 @@ class NetworkDetector(WindowedDetector):
     def _test_params(cls) -> dict[str, Any]:
         return {"max_epochs": 4, "hop": 2}
 
+    def expected_cost(self) -> float:
+        """The architecture's ten-epoch job seconds (`models.TEN_EPOCH_SECONDS`) scaled to ``max_epochs``."""
+        from contactbench.learned.models import TEN_EPOCH_SECONDS
+
+        return TEN_EPOCH_SECONDS.get(self.network, 10.0) * self.max_epochs / 10
+
     @property
     def representation(self) -> str:  # type: ignore[override]
         if self.network not in ARCHITECTURES:

@@ -156,7 +156,7 @@ class WindowedDetector(Detector):
 
     # Song et al. 2025 record at 200 Hz: a 28-sample window is 140 ms, the STFT assumes fs = 200
     _tags = {"requires_fit": True, "classifies_gestures": True, "window": WINDOW, "hop": 1, "family": "learned",
-             "score_atol": 1e-5, "sample_rate": 200.0, "sweeps_contact_threshold": True}
+             "score_atol": 1e-5, "sample_rate": 200.0, "sweeps_contact_threshold": True, "cost": 10.0}
     representation: str = "flat"
     #: windows per `_predict_proba` call in `process` (`BATCH`; more where a library's fixed cost per call dominates)
     _batch = BATCH

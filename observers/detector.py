@@ -72,7 +72,8 @@ class ObserverDetector(Detector):
         The latest bias-free residual (Nm, Franka sign) while streaming.
     """
 
-    _tags = {"requires_fit": True, "needs_model": True, "family": "model-based", "reusable_estimate": True}
+    _tags = {"requires_fit": True, "needs_model": True, "family": "model-based", "reusable_estimate": True,
+             "cost": 3.0}
     _constraints = {
         "estimator": instance(ResidualEstimator), "rule": instance(DecisionRule), "hand": OPTIONAL_BOOLEAN,
         "payload_kg": number(0.0, MAX_PAYLOAD_KG, none=True), "bias_window": positive(high=MAX_BIAS_WINDOW),

@@ -96,7 +96,7 @@ class GestureRuleDetector(Detector):
     """
 
     _tags = {"requires_fit": True, "classifies_gestures": True, "needs_model": True, "needs_gesture_labels": True,
-             "family": "model-based"}
+             "family": "model-based", "cost": 5.0}
     _constraints = {"contact": instance(ObserverDetector), "max_depth": number(1, 64, integer=True),
                     "min_samples_leaf": number(1, 10**6, integer=True),
                     "seed": SEED}

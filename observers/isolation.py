@@ -149,7 +149,7 @@ class IsolatingDetector(Detector):
         The surface fit, ``localiser__...``.
     """
 
-    _tags = {"requires_fit": True, "needs_model": True, "family": "model-based", "isolates": True}
+    _tags = {"requires_fit": True, "needs_model": True, "family": "model-based", "isolates": True, "cost": 30.0}
     _constraints = {"contact": instance(ObserverDetector), "isolator": instance(ContactIsolator),
                     "localiser": instance(SurfaceLocaliser), "method": one_of("surface", "rings")}
 

@@ -438,3 +438,23 @@ def test_seeds_run_seeded_detectors_once_per_seed_and_report_the_spread(tiny, tm
             f"[{acc['acc_pct_min']:.2f}, {acc['acc_pct_max']:.2f}] |") in spread
     assert "| momentum |" not in spread.split("\n\n")[1]  # the seeds table holds seeded detectors only
     assert "knn (train123-test4, seed 1)" in report[report.index("## Settings"):]
+
+
+def test_jobs_start_dearest_first_in_plan_order_among_equals(tiny, tmp_path):
+    """Two workers finish soonest when the longest job starts first: the 4+7 network at any epoch budget,
+    then the others by their expected cost; equally dear jobs keep the plan's order."""
+    from contactbench.compare import registry
+    from contactbench.compare.harness import cap_epochs, plan, start_order
+
+    names = expand_detectors(["all"], "exp2")
+    for epochs in (10, 150):
+        jobs = plan(config(tiny, tmp_path / "out", detectors=names, params=cap_epochs(names, {}, epochs)))
+        ordered = start_order(jobs)
+        assert sorted(ordered, key=jobs.index) == jobs  # the same jobs
+        costs = [registry.make(job.detector, **job.params).expected_cost() for job in ordered]
+        assert costs == sorted(costs, reverse=True) and ordered[0].detector == "stft3dcnn-4+7"
+        assert costs[0] == pytest.approx(34.8 * epochs)
+        for cost in set(costs):  # ties in plan order
+            tied = [job for job, c in zip(ordered, costs) if c == cost]
+            assert tied == [job for job in jobs if job in tied]
+    assert registry.make("momentum").expected_cost() < registry.make("knn").expected_cost()
