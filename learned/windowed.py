@@ -172,6 +172,8 @@ class WindowedDetector(Detector):
     seed: int
     #: Also name the touched body (a parameter of the network detector; the classical baselines cannot).
     isolate: bool = False
+    #: Inside `windows_kept`: each recording's windows, classified (recording id, hop, batch) -> (recording, result)
+    _window_memo: dict[tuple[int, int, int], tuple[Recording, tuple[np.ndarray, np.ndarray, np.ndarray]]] | None = None
     _constraints = {
         "hop": number(1, 1000, integer=True), "vote": number(1, 1000, integer=True), "binary": OPTIONAL_BOOLEAN,
         "contact_threshold": number(0.0, 1.0, open_low=True, none=True),
@@ -410,7 +412,7 @@ class WindowedDetector(Detector):
         Inside `windows_kept` each recording object's windows are classified once and handed
         to every later call (`process`, then the operating curve's `window_probabilities`).
         """
-        memo = getattr(self, "_window_memo", None)
+        memo = self._window_memo
         key = (id(recording), self.hop, self._batch)
         if memo is not None and key in memo and memo[key][0] is recording:
             return memo[key][1]
@@ -465,7 +467,7 @@ def windows_kept(detector: Detector) -> Iterator[Detector]:
     try:
         yield detector
     finally:
-        del detector._window_memo
+        detector._window_memo = None
 
 
 def _holding(ends: np.ndarray, n_samples: int) -> tuple[np.ndarray, np.ndarray]:

@@ -363,7 +363,7 @@ def test_windows_kept_classifies_each_recording_once(real_trials):
         ends, kept = detector.window_probabilities(recording)
         assert detector.window_probabilities(recording)[1] is kept and not kept.flags.writeable
         assert detector.window_probabilities(real_trials["f3"])[1] is not kept
-    assert not hasattr(detector, "_window_memo")
+    assert detector._window_memo is None
     assert kept.tobytes() == fresh.tobytes() and ends.tobytes() == fresh_ends.tobytes()
     assert decisions.score.tobytes() == detector.process(recording).score.tobytes()
     with windows_kept(registry.make("momentum")) as passed:
