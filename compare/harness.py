@@ -132,6 +132,7 @@ def run_job(job: Job) -> JobResult:
     import random
 
     from contactbench.compare.evaluate import conform_rate
+    from contactbench.learned.windowed import windows_kept
 
     random.seed(job.seed)
     np.random.seed(job.seed)
@@ -160,18 +161,19 @@ def run_job(job: Job) -> JobResult:
         _keep_model(job, detector)
     recordings, samples, seconds, duration = [], 0, 0.0, 0.0
     timeline = None
-    for recording in test:
-        start = time.perf_counter()
-        decisions = detector.process(recording)
-        seconds += time.perf_counter() - start
-        samples += recording.n_samples
-        duration += recording.duration
-        recordings.append(score_recording(recording, decisions, trained_on=job.fold.train,
-                                          nameable=nameable_bodies(detector)))
-        if timeline is None:
-            timeline = Timeline(recording.name, tuple(decisions.contact.astype(int).tolist()),
-                                tuple(decisions.gesture.astype(int).tolist()))
-    curve = operating_curve(detector, test, train=train)  # the test-side curve: figures at every FAR, oracle points
+    with windows_kept(detector):  # the curve below sweeps the windows `process` classified
+        for recording in test:
+            start = time.perf_counter()
+            decisions = detector.process(recording)
+            seconds += time.perf_counter() - start
+            samples += recording.n_samples
+            duration += recording.duration
+            recordings.append(score_recording(recording, decisions, trained_on=job.fold.train,
+                                              nameable=nameable_bodies(detector)))
+            if timeline is None:
+                timeline = Timeline(recording.name, tuple(decisions.contact.astype(int).tolist()),
+                                    tuple(decisions.gesture.astype(int).tolist()))
+        curve = operating_curve(detector, test, train=train)  # the test-side curve: figures at every FAR, oracle points
     latencies, cpu = _stream_latency(detector, test[0])
     return JobResult(
         key=job.key(), detector=job.detector, family=detector.get_tag("family"),
@@ -327,13 +329,20 @@ def execute(
         results[result.key] = result
         return result
 
-    # learned jobs first: the long ones start early and the short ones fill in (a shorter tail)
-    todo.sort(key=lambda job: registry.entry(job.detector).load().get_tag("family") != "learned")
     with _without_restart_warnings():
-        finished = _dispatch(todo, config)
+        finished = _dispatch(start_order(todo), config)
         for result in (progress(finished, len(todo)) if progress else finished):
             keep(result)
     return [results[job.key()] for job in jobs]
+
+
+def start_order(jobs: Sequence[Job]) -> list[Job]:
+    """The jobs dearest first (`Detector.expected_cost`), equally dear ones in plan order.
+
+    With two workers the longest job starting first and the short ones filling in after it
+    gives the shortest tail; the order changes no result (each job is seeded and alone).
+    """
+    return sorted(jobs, key=lambda job: -registry.make(job.detector, **job.params).expected_cost())
 
 
 def _dispatch(jobs: list[Job], config: RunConfig) -> Iterable[JobResult]:
