@@ -195,15 +195,20 @@ class _Problem:
         eigenvalues = np.linalg.eigvalsh(W.T @ W)
         return float(math.sqrt(eigenvalues[-1] / max(eigenvalues[0], 1e-300)))
 
+    def _joint_bounds(self, j: int) -> tuple[tuple[np.ndarray, float, float], ...]:
+        """Joint ``j``'s (basis on the limit grid, upper bound, lower bound as a positive number) for its position
+        offset from the start, velocity and acceleration."""
+        b = self.bounds
+        return ((self.Q, b.upper[j] - self.start[j], self.start[j] - b.lower[j]),
+                (self.V, b.velocity[j], b.velocity[j]),
+                (self.A, b.acceleration[j], b.acceleration[j]))
+
     def linear_constraints(self) -> tuple[np.ndarray, np.ndarray]:
         """G z <= h for the position, velocity and acceleration bounds on the limit grid."""
         rows, limits = [], []
         k = self.N.shape[1]
-        b = self.bounds
         for j in range(self.n):
-            for basis, high, low in ((self.Q, b.upper[j] - self.start[j], self.start[j] - b.lower[j]),
-                                     (self.V, b.velocity[j], b.velocity[j]),
-                                     (self.A, b.acceleration[j], b.acceleration[j])):
+            for basis, high, low in self._joint_bounds(j):
                 block = np.zeros((len(basis), self.n * k))
                 block[:, j * k:(j + 1) * k] = basis
                 rows += [block, -block]
@@ -221,9 +226,7 @@ class _Problem:
         b = self.bounds
         for j in range(self.n):
             factors = []
-            for basis, high, low in ((self.Q, b.upper[j] - self.start[j], self.start[j] - b.lower[j]),
-                                     (self.V, b.velocity[j], b.velocity[j]),
-                                     (self.A, b.acceleration[j], b.acceleration[j])):
+            for basis, high, low in self._joint_bounds(j):
                 y = basis @ Z[j]
                 top, bottom = float(np.max(y)), float(-np.min(y))
                 factors += [high / top if top > 0 else np.inf, low / bottom if bottom > 0 else np.inf]
