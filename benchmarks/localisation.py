@@ -1,8 +1,10 @@
 """Contact localisation on the robot's surface (issue 23): body accuracy, point and direction errors, the bound.
 
     .venv/bin/python benchmarks/localisation.py [--touches 14] [--seed 1] [--epochs 30]
+        [--touch-surface mesh|primitive] [--methods "surface;rings;..."]
 
-Simulated pushes and taps on links 2-8 at poses 1 and 4 (training recordings of another seed
+Simulated pushes and taps on links 2-8 at poses 1 and 4, on the collision meshes (``--touch-surface
+primitive``: on the robot table's cylinders, as the built-in dataset; training recordings of another seed
 choose the surface localiser's nearer-body margin and train the learned head), scored for
 ``momentum-isolation`` with the surface localiser (``method=surface``: its body chosen on one line of
 action per event, and with the earlier per-sample margin, ``localiser__choice=margin``; its candidates
@@ -36,10 +38,12 @@ from contactbench.compare.metrics import IsolationCounts, isolation_metrics  # n
 from contactbench.data.sim.builtin import DatasetSpec, simulate_job  # noqa: E402
 
 
-def dataset(seed: int, touches: int, gestures=("ST", "P")) -> list:
+def dataset(seed: int, touches: int, gestures=("ST", "P"), surface: str = "mesh") -> list:
+    from contactbench.data.sim.plant import SimulationConfig
+
     spec = DatasetSpec(seed=seed, poses=("1", "4"), gestures=gestures, recordings_per_gesture=1,
                        touches_per_recording=touches, free_motion_recordings=0, moving_recordings_per_gesture=0,
-                       links=(2, 3, 4, 5, 6, 7, 8))
+                       links=(2, 3, 4, 5, 6, 7, 8), config=SimulationConfig(touch_surface=surface))
     return [simulate_job(spec, job) for job in spec.jobs()]
 
 
@@ -48,9 +52,13 @@ def main() -> None:
     parser.add_argument("--touches", type=int, default=14)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--epochs", type=int, default=30, help="training epochs of the learned link head")
+    parser.add_argument("--touch-surface", choices=("mesh", "primitive"), default="mesh",
+                        help="where the simulated touches land: the collision meshes or the table's cylinders")
+    parser.add_argument("--methods", default=None,
+                        help="methods to run, separated by ';' (default all): surface, rings, learned, or a full name")
     args = parser.parse_args()
     t0 = time.process_time()
-    train, test = dataset(args.seed + 100, args.touches), dataset(args.seed, args.touches)
+    train, test = (dataset(seed, args.touches, surface=args.touch_surface) for seed in (args.seed + 100, args.seed))
     print(f"simulated {len(train)} + {len(test)} recordings in {time.process_time() - t0:.0f} s CPU")
     from contactbench.data.robot import RobotModel
     from contactbench.data.robots import PANDA
@@ -72,7 +80,11 @@ def main() -> None:
                "rings": ("momentum-isolation", {"method": "rings"}),
                f"learned rt2dcnn, {args.epochs} epochs": ("rt2dcnn", {"isolate": True, "class_weight": "balanced",
                                                                        "hop": 2, "max_epochs": args.epochs})}
+    wanted = None if args.methods is None else set(args.methods.split(";"))
+    surface = None
     for method, (name, params) in methods.items():
+        if wanted is not None and not any(method == w or method.startswith(w + " ") for w in wanted):
+            continue
         t0 = time.process_time()
         detector = registry.make(name, **params).fit(train)
         nameable = nameable_bodies(detector)
@@ -100,7 +112,8 @@ def main() -> None:
         print("  confusion rows true:", {b: conf[b, :9].tolist() for b in range(10) if conf[b].sum()})
         if method == "surface":
             surface = detector
-    latency(surface, test[0])
+    if surface is not None:
+        latency(surface, test[0])
 
 
 def latency(detector, recording) -> None:

@@ -217,6 +217,7 @@ def option_constraints() -> dict[str, Constraint]:
     from contactbench.data.params import MAX_PAYLOAD_KG
     from contactbench.data.resample import RATE_BOUNDS
     from contactbench.data.sim.builtin import MAX_RECORDINGS_PER_GESTURE, MAX_TOUCHES_PER_RECORDING
+    from contactbench.data.sim.plant import TOUCH_SURFACES
     from contactbench.observers.identification import FRICTION_BASIS_CHOICES
 
     return {
@@ -231,7 +232,7 @@ def option_constraints() -> dict[str, Constraint]:
         "--recordings-per-gesture": number(1, MAX_RECORDINGS_PER_GESTURE, integer=True),
         "--touches-per-recording": number(1, MAX_TOUCHES_PER_RECORDING, integer=True),
         "--free-motion": number(0, MAX_RECORDINGS_PER_GESTURE, integer=True),
-        "--exciting": number(0, MAX_RECORDINGS_PER_GESTURE, integer=True),
+        "--exciting": number(0, MAX_RECORDINGS_PER_GESTURE, integer=True), "--touch-surface": one_of(*TOUCH_SURFACES),
         # excite: the ranges `data.excitation` checks its settings against
         **{f"--{name.replace('_', '-')}": check for name, check in setting_constraints().items() if name != "seed"},
         # identify (a cut-off at most the Nyquist frequency of any rate read)

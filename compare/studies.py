@@ -499,11 +499,18 @@ def _bin_label(k: int) -> str:
 
 
 def study_locations(settings: StudySettings, progress=None) -> StudyResult:
-    """Trained on link 7 and the hand; tested per link 2-6 (simulated) and on the real trials c-f."""
+    """Trained on link 7 and the hand; tested per link 2-6 (simulated) and on the real trials c-f.
+
+    The test touches land on the collision meshes (`SimulationConfig.touch_surface`), so the point and
+    direction errors are against a point on the robot's surface; the training part is the built-in
+    dataset's (the table's cylinders), as a lab's earlier recordings would be."""
+    from contactbench.data.sim.plant import SimulationConfig
+
     links = (2, 3, 4, 5, 6)
     base = _base_spec(settings)
     parts = [_base_spec(settings, links=(link,), prefix=f"link{link}-", poses=("1", "4"),
-                        recordings_per_gesture=1 if settings.size == "small" else 2, free_motion_recordings=0)
+                        recordings_per_gesture=1 if settings.size == "small" else 2, free_motion_recordings=0,
+                        config=SimulationConfig(touch_surface="mesh"))
              for link in links]
     data = _combined("locations", [base, *parts], settings, progress)
     results, folder = _run(settings, "locations", "simulated", "locations", data, progress)

@@ -159,16 +159,70 @@ def noise_spacing(robot: RobotSpec, sigma, *, push: float = 10.0, coarsest: floa
 _SPECS: dict[tuple, RobotSpec] = {}  # the robot behind a cache key (a RobotSpec holds dicts: not hashable)
 
 
-@lru_cache(maxsize=16)
-def _surface(key: tuple, default: float, per_body: tuple[tuple[int, float], ...], hand: bool) -> Surface:
+def surface_hit(robot: RobotSpec, body: int, origin, direction, *,
+                hand: bool | None = None) -> tuple[np.ndarray, np.ndarray] | None:
+    """Where a ray first enters a body's collision surface (the geometry `robot_surface` samples).
+
+    Parameters
+    ----------
+    robot : RobotSpec
+    body : int
+        1..n a link, n + 1 the hand.
+    origin, direction : array_like (3,)
+        The ray's start (outside the body) and direction, in the frame of the joint that carries the body, m.
+    hand : bool, optional
+        Include the hand (default: the table's ``hand``).
+
+    Returns
+    -------
+    (point, normal) or None
+        The first point along the ray where it enters a face of the body (m, joint frame) and that face's
+        unit inward normal; None when the ray misses the body.
+    """
+    key = (robot.name, robot.urdf, robot.joints)
+    _SPECS[key] = robot
+    patches, _ = _patches(key, robot.hand if hand is None else bool(hand))
+    faces = [(triangles, outward) for b, _, triangles, outward in patches if b == body]
+    if not faces:
+        raise ValueError(f"no body {body} on {robot.name}'s surface")
+    triangles = np.concatenate([t for t, _ in faces])
+    outward = np.concatenate([n for _, n in faces])
+    o = np.asarray(origin, dtype=np.float64)
+    d = np.asarray(direction, dtype=np.float64)
+    d = d / np.linalg.norm(d)
+    # Moller and Trumbore, "Fast, minimum storage ray-triangle intersection", 1997
+    e1, e2 = triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0]
+    p = np.cross(d, e2)
+    det = np.sum(e1 * p, axis=1)
+    inverse = 1.0 / np.where(np.abs(det) > 1e-15, det, np.inf)
+    s = o - triangles[:, 0]
+    u = np.sum(s * p, axis=1) * inverse
+    q = np.cross(s, e1)
+    v = (q @ d) * inverse
+    t = np.sum(e2 * q, axis=1) * inverse
+    entering = (det != 0) & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0) & (outward @ d < 0)
+    if not entering.any():
+        return None
+    first = int(np.argmin(np.where(entering, t, np.inf)))
+    return o + t[first] * d, -outward[first]
+
+
+@lru_cache(maxsize=8)
+def _patches(key: tuple, hand: bool) -> tuple[list[tuple[int, int, np.ndarray, np.ndarray]], str]:
+    """The collision geometry of a robot (cache key as `_surface`'s): (patches, source)."""
     robot = _SPECS[key]
     try:
         patches = _mesh_patches(robot, hand)
-        source = "mesh"
     except (OSError, RuntimeError, ValueError, ImportError):
         patches = None
-    if not patches:
-        patches, source = _primitive_patches(robot, hand), "primitive"
+    if patches:
+        return patches, "mesh"
+    return _primitive_patches(robot, hand), "primitive"
+
+
+@lru_cache(maxsize=16)
+def _surface(key: tuple, default: float, per_body: tuple[tuple[int, float], ...], hand: bool) -> Surface:
+    patches, source = _patches(key, hand)
     rng = np.random.default_rng(_SEED)
     body, joint, points, normals = [], [], [], []
     spacing = dict(per_body)

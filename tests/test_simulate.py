@@ -347,3 +347,83 @@ def test_model_error_low_pass_is_scipys_lfilter_bit_for_bit():
         out = np.empty_like(x)
         first_order_lowpass(x, 1.0 - pole, pole, out)
         assert out.tobytes() == lfilter([1.0 - pole], [1.0, -pole], x, axis=0).tobytes()
+
+
+def test_a_ray_enters_a_body_where_its_collision_surface_is():
+    from contactbench.data.surface import robot_surface, surface_hit
+
+    surface = robot_surface(PANDA, spacing=0.03)
+    for body in (3, 7, 8):
+        rows = np.flatnonzero(surface.body == body)[::5]
+        landed = 0
+        for k in rows:
+            point, inward = surface.points[k], surface.normals[k]
+            hit = surface_hit(PANDA, body, point - 0.5 * inward, inward)
+            assert hit is not None
+            depth = np.dot(hit[0] - (point - 0.5 * inward), inward)
+            assert depth <= 0.5 + 1e-9 and np.isclose(np.linalg.norm(hit[1]), 1.0)  # the first entry, not past it
+            landed += bool(np.linalg.norm(hit[0] - point) < 1e-9)
+        assert landed >= 0.7 * len(rows), (body, landed, len(rows))  # elsewhere another of its shapes lies in front
+        k = rows[0]
+        assert surface_hit(PANDA, body, surface.points[k] - 0.5 * surface.normals[k], -surface.normals[k]) is None
+    with pytest.raises(ValueError, match="body 12"):
+        surface_hit(PANDA, 12, np.zeros(3), np.ones(3))
+
+
+@pytest.mark.parametrize("gesture", ["ST", "P", "G"])
+def test_touches_land_on_the_collision_mesh_with_a_force_a_fingertip_can_push(gesture):
+    from contactbench.data.sim.plant import FINGER_FRICTION
+    from contactbench.data.surface import robot_surface
+
+    spec = DatasetSpec(seed=3, poses=("1", "4"), gestures=(gesture,), recordings_per_gesture=1, touches_per_recording=8,
+                       free_motion_recordings=0, moving_recordings_per_gesture=0, links=(3, 5, 7, 8),
+                       config=SimulationConfig(touch_surface="mesh"))
+    plain = DatasetSpec(**{**spec.__dict__, "config": SimulationConfig()})
+    assert spec.key() != plain.key() == DatasetSpec(**{**spec.__dict__, "config": SimulationConfig(
+        touch_surface="primitive")}).key()
+    fine = robot_surface(PANDA, spacing=0.005)
+    model = RobotModel.for_robot("panda", hand=True)
+    cosines = []
+    for job in spec.jobs():
+        rec, cylinder = simulate_job(spec, job), simulate_job(plain, job)
+        for touch, old in zip(rec.meta.extra["touches"], cylinder.meta.extra["touches"]):
+            rows = fine.body == touch["link"]
+            gaps = np.linalg.norm(fine.points[rows] - touch["point"], axis=1)
+            assert gaps.min() < 0.006, touch  # on the body's surface, within the samples' spacing
+            assert np.linalg.norm(np.subtract(touch["point"], old["point"])) > 1e-4  # not the table's cylinder
+            inside = (rec.truth.link == touch["link"]) & (np.linalg.norm(rec.truth.force, axis=1) > 1.0)
+            inside &= (rec.t >= touch["start"]) & (rec.t < touch["start"] + 0.4)
+            if gesture == "G" or not inside.any():
+                continue
+            force = rec.truth.force[inside][0]
+            model.point_jacobian(rec.q[inside][0], min(touch["link"], 7), np.asarray(touch["point"]))
+            normal = model._data.oMi[min(touch["link"], 7)].rotation @ fine.normals[rows][np.argmin(gaps)]
+            cosines.append(force @ normal / np.linalg.norm(force))
+    if gesture != "G":
+        # inside the fingertip's cone about the nearest sample's normal (at an edge that is the next face's)
+        assert len(cosines) >= 8 and np.mean(np.array(cosines) >= np.cos(np.arctan(FINGER_FRICTION)) - 0.02) >= 0.75
+
+
+def test_a_push_outside_the_fingertips_cone_slides_onto_it():
+    from contactbench.data.sim.plant import _inside_cone
+
+    inward = np.array([0.0, 0.0, 1.0])
+    steep = np.array([0.0, 0.6, 0.8])  # 37 degrees off the normal: inside a cone of mu 0.8 (38.7 degrees)
+    assert np.array_equal(_inside_cone(steep, inward, 0.8), steep)
+    oblique = np.array([1.0, 0.0, 0.2]) / np.linalg.norm([1.0, 0.0, 0.2])
+    slid = _inside_cone(oblique, inward, 0.8)
+    assert np.isclose(np.linalg.norm(slid), 1.0) and np.isclose(slid @ inward, np.cos(np.arctan(0.8)))
+    assert slid[1] == 0.0 and slid[0] > 0  # in the plane of the push and the normal, on the push's side
+    assert np.allclose(_inside_cone(-inward, inward, 0.8), inward)  # a pull straight out: along the normal
+
+
+def test_a_bad_touch_surface_is_refused_in_one_line(tmp_path):
+    from typer.testing import CliRunner
+
+    from contactbench.compare.cli import app
+
+    with pytest.raises(ValueError, match="touch_surface"):
+        SimulationConfig(touch_surface="cylinder")
+    result = CliRunner().invoke(app, ["simulate", "--out", str(tmp_path / "d"), "--touch-surface", "cylinder"])
+    assert result.exit_code != 0 and "--touch-surface" in result.output and "Traceback" not in result.output
+    assert not (tmp_path / "d").exists()

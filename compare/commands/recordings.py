@@ -83,6 +83,10 @@ def simulate(
     links: Annotated[Optional[str], typer.Option(
         help="touched bodies, comma-separated: 1..n links, n + 1 the hand (Panda: 7, 8 by default)")] = None,
     fs: Annotated[float, typer.Option(help="recording rate in Hz: 200 or 1000")] = 200.0,
+    touch_surface: Annotated[str, typer.Option(
+        help="where touches land: primitive (the robot table's cylinder around each body's axis, as the built-in "
+        "dataset) or mesh (the collision mesh, where the push's line enters it: for scoring localisation)")
+    ] = "primitive",
     jobs: Annotated[int, typer.Option("--jobs", "-j", help="parallel processes")] = 2,
     force: Annotated[bool, typer.Option("--force", help="replace an existing dataset folder")] = False,
 ) -> None:
@@ -93,7 +97,7 @@ def simulate(
     spec_args: dict[str, Any] = dict(
         seed=seed, robot=robot, recordings_per_gesture=recordings_per_gesture,
         touches_per_recording=touches_per_recording, free_motion_recordings=free_motion,
-        exciting_recordings=exciting, config=SimulationConfig(fs_record=fs),
+        exciting_recordings=exciting, config=SimulationConfig(fs_record=fs, touch_surface=touch_surface),
     )
     if poses:
         spec_args["poses"] = csv(poses)

@@ -150,11 +150,7 @@ class DatasetSpec:
 
     def key(self) -> str:
         """A short hash of everything that shapes the data (spec and simulator version)."""
-        spec = asdict(self)
-        # later fields enter only when set: older caches stay valid
-        for name in ("prefix", "extra_poses", "exciting_recordings"):
-            if not spec[name]:
-                del spec[name]
+        spec = _without_defaults(asdict(self), ("prefix", "extra_poses", "exciting_recordings"))
         text = json.dumps({"spec": spec, "version": SIMULATOR_VERSION}, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:12]
 
@@ -196,6 +192,17 @@ class DatasetSpec:
                 "trajectory_seed": int(np.random.SeedSequence([self.seed, 98, r]).generate_state(1)[0]),
             })
         return jobs
+
+
+def _without_defaults(spec: dict[str, Any], later: tuple[str, ...]) -> dict[str, Any]:
+    """A spec's fields less those added later and left at their default (the ``later`` top-level fields when
+    empty, the config's touch surface when ``"primitive"``): older datasets keep their key and files."""
+    for name in later:
+        if not spec[name]:
+            del spec[name]
+    if spec["config"].get("touch_surface") == "primitive":
+        del spec["config"]["touch_surface"]
+    return spec
 
 
 WORKSPACE_MARGIN = 0.1  # of each joint's range kept clear of its limits
@@ -322,9 +329,7 @@ def generate_dataset(
         entries = [DatasetEntry(**entry) for entry in (progress(results) if progress else results)]
         dataset = Dataset(root=staging, entries=entries)
         dataset.save_index()
-        written = asdict(spec)
-        if not written["exciting_recordings"]:  # as in `DatasetSpec.key`: older datasets' files stay the same
-            del written["exciting_recordings"]
+        written = _without_defaults(asdict(spec), ("exciting_recordings",))
         (staging / "simulation.json").write_text(json.dumps({
             "spec": written, "key": spec.key(), "simulator_version": SIMULATOR_VERSION,
         }, indent=2) + "\n")

@@ -33,6 +33,9 @@ stale samples                 55 %: 60 % of consecutive tau_J samples are equal 
 tau_ext low-pass              6 Hz: the real tau_ext lags tau_J by 30 ms (6 samples) at gain 0.9
 gesture ranges                docs/gesture_physics.md: every range with its source (`GestureRanges`)
 glove threshold               1 N (the glove sends frames while a finger pressure exceeds its threshold)
+touch surface                 the table's cylinder around each body's axis (``touch_surface="primitive"``, the
+                              built-in dataset's), or the collision mesh where the finger's push line meets it
+                              (``"mesh"``), the force then kept in a fingertip's friction cone (`FINGER_FRICTION`)
 ===========================  =========================================================
 """
 
@@ -49,6 +52,13 @@ from contactbench.data.robots import RobotSpec
 from contactbench.data.sim.scenarios import Scenario, desired_trajectory
 from contactbench.data.sim.sensors import PlantTrace, record
 from contactbench.data.sim.touches import DIRECTIONS, Touch, force_profile
+
+#: Where simulated touches land (`SimulationConfig.touch_surface`).
+TOUCH_SURFACES = ("primitive", "mesh")
+#: Friction coefficient of a fingertip on the robot's painted metal and plastic shells: a push whose line
+#: meets the surface more obliquely than atan(mu) slides until its force lies on the cone (dry fingertip on
+#: steel and polymers 0.5-1; Derler and Gerhardt, "Tribology of skin", Tribology Letters 45, 2012).
+FINGER_FRICTION = 0.8
 
 
 @dataclass(frozen=True)
@@ -87,6 +97,13 @@ class SimulationConfig:
     drop_probability: float = 0.003
     stamp_jitter: float = 2e-6  # s
     glove_threshold: float = 1.0  # N
+    # where a touch lands: on the robot table's cylinder around the body's axis ("primitive") or on the
+    # collision mesh where the finger's push line enters it ("mesh", `_contact_points`)
+    touch_surface: str = "primitive"
+
+    def __post_init__(self) -> None:
+        if self.touch_surface not in TOUCH_SURFACES:
+            raise ValueError(f"touch_surface must be one of {', '.join(TOUCH_SURFACES)}, got {self.touch_surface!r}")
 
     def per_joint(self, name: str, robot: RobotSpec) -> np.ndarray:
         """A per-joint field as an (n,) array, the robot table's default where it is None."""
@@ -211,7 +228,7 @@ def simulate(scenario: Scenario, robot: RobotSpec, nominal, plant, config: Simul
     state[kernels.P1:kernels.VISCOUS + 1] = friction
     series = np.stack([q_noise, dq_noise, q_d, dq_d, ddq_d, model_error, tau_noise, offset])
     outputs = np.empty((len(kernels.OUTPUTS), n, joints))
-    loads = _TouchLoads(scenario.touches, profiles, plant, state, n)
+    loads = _TouchLoads(scenario.touches, profiles, plant, state, n, robot, config.touch_surface)
     # the touches active at each step (indices into scenario.touches), None where none is
     touching: list[tuple[int, ...] | None] = [None] * n
     for i, (lo, hi) in enumerate(spans):
@@ -265,13 +282,15 @@ class _TouchLoads:
     touched link of the step; each touch's contact is fixed at its first active step.
     """
 
-    def __init__(self, touches: list[Touch], profiles: list[np.ndarray], plant, state: np.ndarray, n: int):
+    def __init__(self, touches: list[Touch], profiles: list[np.ndarray], plant, state: np.ndarray, n: int,
+                 robot: RobotSpec, surface: str = "primitive"):
         import pinocchio as pin
 
         from contactbench.data.sim import kernels
 
         self.kernels = kernels
         self.touches, self.profiles, self.plant, self.state = touches, profiles, plant, state
+        self.robot, self.surface = robot, surface
         self.data = plant.create_data()
         self.contacts: dict[int, _Contact] = {}
         self.true_force, self.true_link = np.zeros((n, 3)), np.zeros(n, np.int16)
@@ -286,7 +305,7 @@ class _TouchLoads:
             touch = self.touches[i]
             contact = self.contacts.get(i)
             if contact is None:
-                contact = self.contacts[i] = _contact(touch, q, self.plant, data)
+                contact = self.contacts[i] = _contact(touch, q, self.plant, data, self.robot, self.surface)
             placement = data.oMi[contact.joint]
             J = self._joint_jacobian(model, data, contact.joint, self._frame)
             kernels.point_jacobians(contact.points.dot(placement.rotation.T), placement.translation, J,
@@ -301,9 +320,9 @@ class _TouchLoads:
             self.true_link[k] = touch.site.link
 
 
-def _contact(touch: Touch, q, plant, data) -> _Contact:
+def _contact(touch: Touch, q, plant, data, robot: RobotSpec, surface: str) -> _Contact:
     """A touch's `_Contact` from its `_contact_points`."""
-    entry = _contact_points(touch, q, plant, data)
+    entry = _contact_points(touch, q, plant, data, robot, surface)
     points = entry["points"]
     axes = np.zeros((4, 3))
     axes[0] = entry["direction"]
@@ -318,11 +337,14 @@ def _contact(touch: Touch, q, plant, data) -> _Contact:
                     grab=touch.gesture == "G", anchor_jacobian=jacobians[-1])
 
 
-def _contact_points(touch: Touch, q, plant, data) -> dict[str, Any]:
+def _contact_points(touch: Touch, q, plant, data, robot: RobotSpec, surface: str = "primitive") -> dict[str, Any]:
     """Fix a touch's contact point(s) in the body frame at first contact.
 
     The point lies on the side the human comes from, ``radius`` from the body's z
     axis, shifted tangentially; a grab adds the opposite point and the hand's anchor.
+    With ``surface="mesh"`` each point is instead where the finger, moving along the push through
+    that tangential line, enters the body's collision mesh (`_mesh_point`), and a push's force is
+    kept inside the fingertip's friction cone there.
     """
     import pinocchio as pin
 
@@ -337,9 +359,57 @@ def _contact_points(touch: Touch, q, plant, data) -> dict[str, Any]:
     tangent = _unit(np.cross(axis, side)) * touch.params["tangent"]
     points = [center + site.radius * side + tangent]
     entry: dict[str, Any] = {"direction": direction}
+    if surface == "mesh":
+        points[0], inward = _mesh_point(robot, site.link, placement, center + tangent, direction)
+        if touch.gesture != "G":  # a grab holds the body from both sides: its pull is not one fingertip's
+            entry["direction"] = _inside_cone(direction, inward, FINGER_FRICTION)
     if touch.gesture == "G":
-        points += [center - site.radius * side + tangent, center]
+        far = center - site.radius * side + tangent
+        if surface == "mesh":
+            far = _mesh_point(robot, site.link, placement, center + tangent, -direction)[0]
+        points += [far, center]
         # the couple's direction, fixed with the contact (computed here once, not per 1 kHz step)
         entry.update(squeeze_axis=side, axis=axis.copy(), rest=center.copy(), twist_axis=np.cross(axis, side))
     entry["points"] = np.array([placement.actInv(p) for p in points])
     return entry
+
+
+def _mesh_point(robot: RobotSpec, body: int, placement, through: np.ndarray,
+                direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Where a finger moving along ``direction`` (world) on the line through ``through`` (world, m) meets the body.
+
+    The first entry of that line into the body's collision surface (`data.surface.surface_hit`); where the line
+    misses the body, the surface point facing the push nearest the line. Returns the point and the inward
+    normal, world frame.
+    """
+    from contactbench.data.surface import robot_surface, surface_hit
+
+    rotation = placement.rotation
+    start = placement.actInv(through - 2.0 * direction)  # 2 m back: outside any body of an arm
+    along = rotation.T @ direction
+    hit = surface_hit(robot, body, start, along)
+    if hit is None:
+        samples = robot_surface(robot, spacing=0.005)
+        rows = (samples.body == body) & (samples.normals @ along > 0)
+        relative = samples.points[rows] - placement.actInv(through)
+        apart = np.linalg.norm(relative - np.outer(relative @ along, along), axis=1)
+        nearest = int(np.argmin(apart))
+        hit = samples.points[rows][nearest], samples.normals[rows][nearest]
+    return placement.act(hit[0]), rotation @ hit[1]
+
+
+def _inside_cone(direction: np.ndarray, inward: np.ndarray, mu: float) -> np.ndarray:
+    """The push ``direction`` (unit) where it lies inside the friction cone about ``inward``, else on the cone.
+
+    A finger pushing more obliquely slides until friction holds: the force then lies on the cone's edge,
+    in the plane of the push and the normal.
+    """
+    half_angle = math.atan(mu)
+    along = float(direction @ inward)
+    if along >= math.cos(half_angle):
+        return direction
+    tangent = direction - along * inward
+    length = float(np.linalg.norm(tangent))
+    if length < 1e-12:
+        return inward.copy()
+    return math.cos(half_angle) * inward + math.sin(half_angle) * tangent / length
