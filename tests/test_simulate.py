@@ -427,3 +427,17 @@ def test_a_bad_touch_surface_is_refused_in_one_line(tmp_path):
     result = CliRunner().invoke(app, ["simulate", "--out", str(tmp_path / "d"), "--touch-surface", "cylinder"])
     assert result.exit_code != 0 and "--touch-surface" in result.output and "Traceback" not in result.output
     assert not (tmp_path / "d").exists()
+
+
+def test_a_robot_without_meshes_takes_its_touches_on_the_tables_cylinders():
+    from contactbench.data.robots import ROBOTS
+    from contactbench.data.sim.touches import OTHER_LINK_SITES
+
+    robot = ROBOTS["fr3"]  # its meshes do not load here: the table's primitive surface stands in
+    spec = DatasetSpec(robot="fr3", seed=2, gestures=("P",), recordings_per_gesture=1, touches_per_recording=10,
+                       free_motion_recordings=0, moving_recordings_per_gesture=0, links=(2, 4, 7, 8),
+                       config=SimulationConfig(touch_surface="mesh"))
+    for job in spec.jobs()[:2]:
+        for touch in simulate_job(spec, job).meta.extra["touches"]:
+            radius = robot.sites.get(touch["link"], OTHER_LINK_SITES).radius
+            assert abs(np.hypot(*touch["point"][:2]) - radius) < 0.01 * radius + 1e-3, touch  # on the cylinder

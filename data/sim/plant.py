@@ -391,6 +391,8 @@ def _mesh_point(robot: RobotSpec, body: int, placement, through: np.ndarray,
     if hit is None:
         samples = robot_surface(robot, spacing=0.005)
         rows = (samples.body == body) & (samples.normals @ along > 0)
+        if not rows.any():  # no face turns towards the push (a cylinder pushed along its axis): the nearest point
+            rows = samples.body == body
         relative = samples.points[rows] - placement.actInv(through)
         apart = np.linalg.norm(relative - np.outer(relative @ along, along), axis=1)
         nearest = int(np.argmin(apart))
