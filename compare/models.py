@@ -38,8 +38,10 @@ MOVED = {
 #: Parameters of models kept before they were renamed: (class in the file, old name) -> the name now.
 RENAMED = {("contactbench.observers.gestures:GestureRuleDetector", "random_state"): "seed"}
 #: Parameters that came after some models were kept: (class, name) -> the value that keeps such a file's meaning
-#: (an isolating detector's margin was fitted per sample before the body was chosen on one line of action).
-ADDED = {("contactbench.observers.isolation:IsolatingDetector", "localiser__choice"): "margin"}
+#: (an isolating detector's margin was fitted per sample before the body was chosen on one line of action, and
+#: on the training noise before the fits weighed the joints by the recording's own).
+ADDED = {("contactbench.observers.isolation:IsolatingDetector", "localiser__choice"): "margin",
+         ("contactbench.observers.isolation:IsolatingDetector", "localiser__noise"): "training"}
 #: Types a .skops model may hold beyond the ones skops trusts by default (scikit-learn, numpy).
 TRUSTED_TYPES = (
     "aeon.classification.convolution_based._minirocket.MiniRocketClassifier",

@@ -32,8 +32,8 @@ import numpy as np
 from contactbench.data.detector import Decision, Decisions, Detector
 from contactbench.data.params import Params, instance, number, one_of
 from contactbench.data.recording import Recording, RecordingMeta, Sample
-from contactbench.observers.detector import ObserverDetector
-from contactbench.observers.localisation import SurfaceLocaliser, _EventSurface
+from contactbench.observers.detector import ObserverDetector, _nominal_dt
+from contactbench.observers.localisation import RunningNoise, SurfaceLocaliser, _EventSurface
 
 
 class ContactIsolator(Params):
@@ -122,9 +122,13 @@ class _EventBody:
         self.isolator, self.sigma = isolator, sigma
         self.peak, self.link = 0.0, -1
 
+    def rest(self, residuals: np.ndarray | None) -> None:
+        """Contact-free samples: the event ends."""
+        self.peak, self.link = 0.0, -1
+
     def step(self, contact: bool, q: np.ndarray, residual: np.ndarray | None) -> int:
         if not contact or residual is None:
-            self.peak, self.link = 0.0, -1
+            self.rest(None)
             return -1
         magnitude = float(np.max(np.abs(residual) / self.sigma))
         if self.link < 0 or magnitude > self.peak:
@@ -183,18 +187,16 @@ class IsolatingDetector(Detector):
             truth, hand = labels
             contact = self.contact_.process(recording)
             tracker = self._tracker(recording.meta, margin=0.0)
-            residual = contact.diagnostics["residual"]
+            errors = np.full((recording.n_samples, len(tracker.localiser.bodies_)), np.nan)
+            count = np.zeros(recording.n_samples)
+            for k, link in self._walk(tracker, recording, contact):
+                if link >= 0:
+                    errors[k], count[k] = tracker.localiser.errors_, tracker.localiser.margin_scale()
             for s, e in label_runs(np.asarray(recording.contact).astype(np.int8), value=1):
-                errors, count = [], []
-                for k in range(s, e):
-                    link = tracker.step(bool(contact.contact[k]), recording.q[k], residual[k])
-                    if link >= 0:
-                        errors.append(tracker.localiser.errors_.copy())
-                        count.append(tracker.localiser.margin_scale())
-                tracker.step(False, recording.q[e - 1], None)
-                if errors:
+                named = np.flatnonzero(~np.isnan(errors[s:e, 0])) + s
+                if named.size:
                     body = int(np.argmax(np.bincount(truth[s:e])))
-                    tracks.append((np.array(errors), np.array(count, float), body, -1 if hand is None else hand))
+                    tracks.append((errors[named], count[named], body, -1 if hand is None else hand))
         if not tracks:
             return 0.0
         localiser = tracker.localiser
@@ -207,7 +209,8 @@ class IsolatingDetector(Detector):
             margin = getattr(self, "margin_", None) if margin is None else margin
             if margin is not None:
                 localiser.set_params(margin=margin)
-            return _EventSurface(localiser.reset(model, robot, sigma), sigma)
+            noise = RunningNoise(sigma, 1.0 / _nominal_dt(meta)) if localiser.noise == "running" else None
+            return _EventSurface(localiser.reset(model, robot, sigma), sigma, noise)
         isolator = ContactIsolator() if self.isolator is None else self.isolator.clone()
         isolator.reset(model, robot)
         return _EventBody(isolator, sigma)
@@ -224,18 +227,31 @@ class IsolatingDetector(Detector):
         return Decision(t=sample.t, contact=decision.contact, gesture=decision.gesture, score=decision.score, link=link)
 
     # ------------------------------------------------------------------- batch
+    def _walk(self, tracker, recording: Recording, contact: Decisions):
+        """Feed a recording to a tracker as a stream would: its rests in blocks (none before the contact
+        detector's bias is known, as in a stream), each contact sample on its own; yields (sample, named body)."""
+        flags = np.asarray(contact.contact, bool)
+        residual = contact.diagnostics["residual"]
+        ready = self.contact_.bias_slices(recording.t)[1]
+        bounds = np.r_[0, np.flatnonzero(np.diff(flags.astype(np.int8))) + 1, flags.size]
+        for a, b in zip(bounds[:-1], bounds[1:]):
+            if flags[a]:
+                for k in range(a, b):
+                    yield k, tracker.step(True, recording.q[k], residual[k])
+            else:
+                tracker.rest(residual[max(a, ready):b] if max(a, ready) < b else None)
+
     def _process(self, recording: Recording) -> Decisions:
         contact = self.contact_.process(recording)
         body = self._tracker(recording.meta)
-        residual = contact.diagnostics["residual"]
         link = np.full(recording.n_samples, -1, np.int8)
         surface = isinstance(body, _EventSurface)
         if surface:  # where on the body and how hard: NaN outside contact
             point, force = np.full((recording.n_samples, 3), np.nan), np.full((recording.n_samples, 3), np.nan)
             confidence = np.full(recording.n_samples, np.nan)
-        for k in np.flatnonzero(contact.contact | np.r_[False, contact.contact[:-1]]):
-            link[k] = body.step(bool(contact.contact[k]), recording.q[k], residual[k])
-            if surface and link[k] >= 0:
+        for k, named in self._walk(body, recording, contact):
+            link[k] = named
+            if surface and named >= 0:
                 point[k], force[k], confidence[k] = body.localiser.point_, body.localiser.force_, \
                     body.localiser.confidence_
         diagnostics = dict(contact.diagnostics)

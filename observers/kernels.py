@@ -276,3 +276,22 @@ def hysteresis_steps(scores, release, dwell, active, run, out):
         active, run = hysteresis_step(active, run, scores[k], release, dwell)
         out[k] = active
     return active, run
+
+
+@njit(cache=True)
+def running_noise(residuals, decay, state):
+    """Exponentially weighted count, mean and scatter of residual samples, one sample after another.
+
+    ``state`` rows (3, n): the weight sum N, the mean m and the scatter S per channel; each sample
+    x updates N = decay N + 1, m += (x - m) / N and S = decay S + (x - m_old)(x - m_new) (West,
+    "Updating mean and variance estimates", CACM 1979, with decaying weights), so S / N is the
+    weighted variance. A stream (one row per call) and a batch (a block per call) agree bit for bit.
+    """
+    for k in range(residuals.shape[0]):
+        for i in range(residuals.shape[1]):
+            x = residuals[k, i]
+            count = decay * state[0, i] + 1.0
+            old = state[1, i]
+            new = old + (x - old) / count
+            state[2, i] = decay * state[2, i] + (x - old) * (x - new)
+            state[0, i], state[1, i] = count, new

@@ -29,6 +29,8 @@ streaming sample costs one pass over the candidates.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from contactbench.data.params import Params, number, one_of
@@ -37,6 +39,11 @@ from contactbench.data.params import Params, number, one_of
 #: event (``"line"``), per-sample noise variances (``"margin"``).
 MARGINS = {"line": (0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0, 256.0),
            "margin": (0.0, 0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0)}
+#: `RunningNoise`: the rests remembered (s), the training noise's weight (s of rest), and the ratio between
+#: the noise levels the fits are weighed at (`_EventSurface`). 10 s holds most rests of a real trial (15
+#: touches in 16 s) and follows a session's drift; the training noise counts as one second of rest; weights
+#: are recomputed (4 ms at 1,500 candidates) at rest, when a joint's noise has moved by a tenth.
+NOISE_MEMORY, NOISE_PRIOR, NOISE_STEP = 10.0, 0.05, 1.1
 
 
 class SurfaceLocaliser(Params):
@@ -78,6 +85,10 @@ class SurfaceLocaliser(Params):
         How far from the best candidate the point refinement may move, m (0.08: the least median
         point error on simulated training touches of links 2-8, seed 101, among 0.05, 0.08 and 0.12;
         the benchmark tests on seed 1).
+    noise : {"running", "training"}
+        The residual noise every fit weighs the joints by: ``"running"`` the recording's own, from its
+        contact-free samples so far (`RunningNoise`, causal, the training noise as its prior);
+        ``"training"`` the noise the detector fits on its contact-free training recordings (pooled).
     refine : {"line", "neighbours"}
         ``"line"``: a continuous search on the best candidate's tangent plane for the point and force
         direction that explain every sample of the event so far, then the point where that line of
@@ -110,17 +121,19 @@ class SurfaceLocaliser(Params):
         "spacing": number(0.005, none=True), "margin": number(0.0, none=True), "radius": number(0.0),
         "ridge": number(0.0), "requery": number(0.0, open_low=True), "refine": one_of("line", "neighbours"),
         "choice": one_of("line", "margin"), "resolution": one_of("uniform", "noise"),
+        "noise": one_of("running", "training"),
         "push": number(0.0, open_low=True), "max_points": number(100, integer=True),
     }
 
     def __init__(self, *, mu: float = 0.7, generators: int = 4, spacing: float | None = None,
                  margin: float | None = None, radius: float = 0.08, ridge: float = 1e-6, requery: float = 0.01,
                  refine: str = "line", choice: str = "line", resolution: str = "uniform", push: float = 10.0,
-                 max_points: int = 3000):
+                 max_points: int = 3000, noise: str = "running"):
         self.refine = refine
         self.resolution = resolution
         self.push = push
         self.max_points = max_points
+        self.noise = noise
         self.choice = choice
         self.mu = mu
         self.generators = generators
@@ -167,8 +180,14 @@ class SurfaceLocaliser(Params):
 
     def prepare(self, q: np.ndarray, sigma: np.ndarray) -> None:
         """Jacobians, cone edges and the small inverse Gram matrices of every candidate at configuration ``q``."""
+        if self._pose is None or not np.array_equal(q, self._pose):
+            self._at_pose(q)
+        self._weigh(sigma)
+
+    def _at_pose(self, q: np.ndarray) -> None:
+        """What the configuration alone fixes: the candidates' J_c^T, inward normals and cone edges, base frame."""
         s = self.surface_
-        K, n, G = len(s), self._model.n_joints, self.generators
+        K, n = len(s), self._model.n_joints
         jt = np.empty((K, n, 3))
         normal = np.empty((K, 3))
         frames: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
@@ -184,25 +203,30 @@ class SurfaceLocaliser(Params):
         t2 = np.cross(normal, t1)
         edges = normal[:, :, None] + self.mu * (t1[:, :, None] * self._ring[:, 0] + t2[:, :, None] * self._ring[:, 1])
         edges /= np.linalg.norm(edges, axis=1, keepdims=True)  # (K, 3, G), in cyclic order around the normal
-        M = jt / sigma[None, :, None]  # (K, n, 3): J_c^T weighted by the noise
+        faces = np.cross(edges.transpose(0, 2, 1), np.roll(edges, -1, axis=2).transpose(0, 2, 1))  # (K, G, 3)
+        faces *= np.sign(np.sum(faces * normal[:, None, :], axis=2, keepdims=True))
+        self._jt, self._normal = jt, normal
+        self._edges, self._faces = np.ascontiguousarray(edges), np.ascontiguousarray(faces)
+        self._pose, self._frames = np.array(q, dtype=np.float64), frames
+
+    def _weigh(self, sigma: np.ndarray) -> None:
+        """What the noise fixes at the current pose: M = J_c^T / sigma, the cone fits' and the line fit's matrices."""
+        K, G, edges = len(self.surface_), self.generators, self._edges
+        M = self._jt / sigma[None, :, None]  # (K, n, 3): J_c^T weighted by the noise
         gram = np.transpose(M, (0, 2, 1)) @ M
         ridge = self.ridge * np.trace(gram, axis1=1, axis2=2) / 3.0 + 1e-300
         self._MT = np.ascontiguousarray(np.transpose(M, (0, 2, 1)))
         self._gram_inverse = np.linalg.inv(gram + ridge[:, None, None] * np.eye(3))
-        faces = np.cross(edges.transpose(0, 2, 1), np.roll(edges, -1, axis=2).transpose(0, 2, 1))  # (K, G, 3)
-        faces *= np.sign(np.sum(faces * normal[:, None, :], axis=2, keepdims=True))
         edge_gram = edges.transpose(0, 2, 1) @ gram @ edges  # (K, G, G)
         diagonal = np.diagonal(edge_gram, axis1=1, axis2=2) + ridge[:, None]
         following = np.take_along_axis(edge_gram, (np.arange(G)[None, :, None] + 1) % G, axis=2)[..., 0]
         nxt = np.roll(diagonal, -1, axis=1)
         det = diagonal * nxt - following**2
-        self._edges, self._faces, self._normal = np.ascontiguousarray(edges), np.ascontiguousarray(faces), normal
         self._single = 1.0 / diagonal
         self._pair = np.ascontiguousarray(np.stack([nxt / det, -following / det, diagonal / det], axis=2))
         self._error, self._force = np.empty(K), np.empty((K, 3))
         self._best, self._best_index = np.empty(len(self._starts)), np.empty(len(self._starts), np.int64)
-        self._pose, self._sigma = np.array(q, dtype=np.float64), np.array(sigma, dtype=np.float64)
-        self._frames = frames
+        self._sigma = np.array(sigma, dtype=np.float64)
         upper = np.linalg.cholesky(gram + ridge[:, None, None] * np.eye(3)).transpose(0, 2, 1)  # M^T M = R^T R
         self._unwhiten = np.ascontiguousarray(np.linalg.inv(upper))
         self._whiten = np.ascontiguousarray(self._unwhiten.transpose(0, 2, 1))
@@ -236,9 +260,10 @@ class SurfaceLocaliser(Params):
         """Add one sample of the event (residual in Nm, De Luca sign; noise ``sigma`` Nm); the named body."""
         from contactbench.observers._cone import line_fit, pyramid_fit
 
-        if (self._pose is None or np.max(np.abs(q - self._pose)) > self.requery
-                or not np.array_equal(sigma, self._sigma)):
+        if self._pose is None or np.max(np.abs(q - self._pose)) > self.requery:
             self.prepare(q, sigma)
+        elif not np.array_equal(sigma, self._sigma):
+            self._weigh(sigma)
         b = np.ascontiguousarray(residual / sigma)
         every = self.choice == "margin" or self.refine == "neighbours"  # the per-sample fits at every candidate
         if every:
@@ -420,18 +445,92 @@ def fit_margin(tracks: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]], joi
     return float(grid[len(scores) - 1 - int(np.argmax(scores[::-1]))])
 
 
-class _EventSurface:
-    """The running event's localisation, one per run: every contact sample joins the event; -1 outside."""
+class RunningNoise:
+    """The residual's noise on the recording at hand, from its contact-free samples so far (causal).
 
-    def __init__(self, localiser: SurfaceLocaliser, sigma: np.ndarray):
-        self.localiser, self.sigma = localiser, sigma
+    A detector fits one noise on all its training recordings, but a joint's noise at rest differs
+    between recordings far more than within one (the real trials' joint 5: 0.003 to 0.27 Nm), and a
+    pooled sigma weighs a joint that is quiet on this recording as a noisy one, so its evidence is
+    lost. The estimate is the exponentially weighted standard deviation of the rests seen (`memory`
+    seconds, `observers.kernels.running_noise`) pooled with the training noise (worth ``prior``
+    seconds of rest) on the log scale, by their weights: a noise 40 times under the prior takes over
+    within seconds of rest, where a mean of variances would need minutes.
+
+    Parameters
+    ----------
+    prior : array_like (n,)
+        The training noise, Nm.
+    rate : float
+        Samples per second, Hz.
+    memory, prior_seconds : float
+        Seconds of rest remembered, and the prior's weight in seconds of rest.
+
+    Attributes
+    ----------
+    sigma_ : ndarray (n,)
+        The noise now, Nm.
+    rests_ : float
+        The rest samples' weight so far (at most ``memory`` x ``rate``).
+    """
+
+    def __init__(self, prior, rate: float, *, memory: float = NOISE_MEMORY, prior_seconds: float = NOISE_PRIOR):
+        self.prior = np.asarray(prior, dtype=np.float64)
+        self.decay, self.weight = math.exp(-1.0 / (memory * rate)), prior_seconds * rate
+        self._state = np.zeros((3, self.prior.size))
+
+    def update(self, residuals: np.ndarray) -> RunningNoise:
+        """Learn contact-free residual samples, (m, n) or (n,), Nm."""
+        from contactbench.observers.kernels import running_noise
+
+        running_noise(np.ascontiguousarray(np.atleast_2d(residuals), dtype=np.float64), self.decay, self._state)
+        return self
+
+    @property
+    def rests_(self) -> float:
+        return float(self._state[0, 0])
+
+    @property
+    def sigma_(self) -> np.ndarray:
+        count, scatter = self._state[0], self._state[2]
+        own = np.sqrt(np.maximum(scatter, 0.0) / np.maximum(count, 1e-300))
+        own = np.where((count > 1.0) & (own > 0.0), own, self.prior)
+        return np.exp((self.weight * np.log(self.prior) + count * np.log(own)) / (self.weight + count))
+
+
+def _noise_level(sigma: np.ndarray) -> np.ndarray:
+    """``sigma`` rounded to the nearest power of `NOISE_STEP` per joint: the levels the fits are weighed at."""
+    return NOISE_STEP ** np.round(np.log(sigma) / math.log(NOISE_STEP))
+
+
+class _EventSurface:
+    """The running event's localisation, one per run: every contact sample joins the event; -1 outside.
+
+    With a `RunningNoise`, the contact-free samples in between teach it the recording's noise; the
+    localiser is re-weighed at rest whenever that noise reaches another level (`_noise_level`), and an
+    event keeps the level it started with.
+    """
+
+    def __init__(self, localiser: SurfaceLocaliser, sigma: np.ndarray, noise: RunningNoise | None = None):
+        self.localiser, self.noise = localiser, noise
+        self.sigma = sigma if noise is None else _noise_level(noise.sigma_)
         self.active = False
+
+    def rest(self, residuals: np.ndarray | None) -> None:
+        """Contact-free samples (m, n), or None where there is no residual yet: any event ends, the noise learns."""
+        if self.active:
+            self.localiser.start()
+        self.active = False
+        if self.noise is None or residuals is None or not len(residuals):
+            return
+        sigma = _noise_level(self.noise.update(residuals).sigma_)
+        if not np.array_equal(sigma, self.sigma):
+            self.sigma = sigma
+            if self.localiser._pose is not None:
+                self.localiser._weigh(sigma)  # now, so that the next contact sample costs what any other does
 
     def step(self, contact: bool, q: np.ndarray, residual: np.ndarray | None) -> int:
         if not contact or residual is None:
-            if self.active:
-                self.localiser.start()
-            self.active = False
+            self.rest(None if residual is None else residual[None])
             return -1
         self.active = True
         # the observer's residual has the Franka sign (-tau_ext, the torque the robot exerts: against the

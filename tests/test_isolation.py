@@ -149,11 +149,13 @@ def test_balanced_class_weights_reach_the_link_head(real_trials):
     assert again.link_training_report_.train_loss[0] == first[0]  # unweighted: the same loss again
 
 
-@pytest.mark.parametrize("choice, resolution", [("line", "uniform"), ("margin", "uniform"), ("line", "noise")])
-def test_the_surface_localiser_names_the_same_bodies_streaming_and_in_batch(real_trials, choice, resolution):
+@pytest.mark.parametrize("choice, resolution, noise", [("line", "uniform", "running"), ("margin", "uniform", "running"),
+                                                       ("line", "noise", "running"), ("line", "uniform", "training")])
+def test_the_surface_localiser_names_the_same_bodies_streaming_and_in_batch(real_trials, choice, resolution, noise):
     from contactbench.data.detector import stream
 
-    detector = registry.make("momentum-isolation", localiser__choice=choice, localiser__resolution=resolution)
+    detector = registry.make("momentum-isolation", localiser__choice=choice, localiser__resolution=resolution,
+                             localiser__noise=noise)
     detector.fit([real_trials[n] for n in ("a4", "c2", "d3")])
     assert detector.margin_ is not None
     test = real_trials["c3"]
@@ -171,10 +173,12 @@ def test_a_model_kept_before_the_line_choice_keeps_its_per_sample_margin(real_tr
     path = save_model("momentum-isolation", detector, tmp_path / "now.json")
     assert load_model(path)[1].leaf_params()["localiser__choice"] == "line"
     content = json.loads(path.read_text())
-    del content["params"]["localiser__choice"]  # as written before the parameter existed
+    del content["params"]["localiser__choice"]  # as written before the parameters existed
+    del content["params"]["localiser__noise"]
     (tmp_path / "before.json").write_text(json.dumps(content))
     _, before = load_model(tmp_path / "before.json")
     assert before.leaf_params()["localiser__choice"] == "margin" and before.margin_ == detector.margin_
+    assert before.leaf_params()["localiser__noise"] == "training"
     # a resealed file whose margin is not a number >= 0 is refused in one line naming it
     import hashlib
 
@@ -185,3 +189,47 @@ def test_a_model_kept_before_the_line_choice_keeps_its_per_sample_margin(real_tr
     (tmp_path / "bad.json").write_text(json.dumps(content))
     with pytest.raises(FormatError, match="margin_ must be a finite number"):
         load_model(tmp_path / "bad.json")
+
+
+def test_the_fits_weigh_the_joints_by_the_recordings_own_rest_noise(real_trials):
+    # joint 5's rest noise is 0.25 Nm pooled over these training trials but 0.006 Nm on c12: the running noise
+    # follows the recording, and an event keeps the level it started at
+    detector = registry.make("momentum-isolation").fit([real_trials[n] for n in ("a4", "b6", "c2", "d3")])
+    test = real_trials["c12"]
+    contact = detector.contact_.process(test)
+    tracker = detector._tracker(test.meta)
+    pooled = detector.contact_.rule_.noise_std_
+    levels = []
+    for k, link in detector._walk(tracker, test, contact):
+        if link >= 0:
+            assert np.array_equal(tracker.localiser._sigma, tracker.sigma)  # weighed at rest, not mid-event
+            if not levels or k - levels[-1][0] > 1:
+                levels.append((k, tracker.sigma.copy()))
+            else:
+                assert np.array_equal(levels[-1][1], tracker.sigma)
+                levels[-1] = (k, tracker.sigma.copy())
+    free = ~np.asarray(contact.contact, bool)
+    free[:detector.contact_.bias_slices(test.t)[1]] = False
+    own = contact.diagnostics["residual"][free].std(axis=0)
+    last = levels[-1][1]
+    assert pooled[4] > 10 * own[4] and last[4] < 2 * own[4] and last[4] > own[4] / 2
+    assert np.all(np.abs(np.log(last / own)) < np.log(2.0))
+    assert levels[0][1][4] < pooled[4] / 5  # the first touch comes after about a second of rest: enough
+
+
+def test_the_running_noise_learns_a_block_as_sample_by_sample():
+    from contactbench.observers.localisation import RunningNoise
+
+    rng = np.random.default_rng(3)
+    prior = np.array([0.2, 0.02])
+    rests = rng.normal(0.0, [0.01, 0.05], size=(4000, 2))
+    blocks, samples = RunningNoise(prior, 200.0), RunningNoise(prior, 200.0)
+    assert np.array_equal(blocks.sigma_, prior) and blocks.rests_ == 0.0
+    blocks.update(rests[:1500]).update(rests[1500:])
+    for row in rests:
+        samples.update(row)
+    assert np.array_equal(blocks.sigma_, samples.sigma_)
+    assert blocks.rests_ == pytest.approx(2000.0, rel=0.01)  # 10 s at 200 Hz remembered
+    assert np.allclose(blocks.sigma_, [0.01, 0.05], rtol=0.1)  # the rests' own noise, both below and above prior
+    early = RunningNoise(prior, 200.0).update(rests[:5]).sigma_  # a few samples: still near the prior on log scale
+    assert np.all(np.abs(np.log(early / prior)) < np.abs(np.log(blocks.sigma_ / prior)))

@@ -177,8 +177,9 @@ def test_the_pyramid_fit_equals_the_fit_over_every_subset_of_edges():
 
 @settings(max_examples=15, deadline=None)
 @given(name=st.sampled_from(["mu", "generators", "spacing", "margin", "radius", "refine", "choice", "resolution",
-                             "push", "max_points"]),
-       value=st.sampled_from([-1.0, 0.0, 1.5, 2, 100, 3000, "x", None, "line", "margin", "noise", "uniform"]))
+                             "push", "max_points", "noise"]),
+       value=st.sampled_from([-1.0, 0.0, 1.5, 2, 100, 3000, "x", None, "line", "margin", "noise", "uniform",
+                              "running", "training"]))
 def test_bad_localiser_settings_are_refused_at_the_boundary(name, value):
     from contactbench.compare import registry
     from contactbench.data.errors import DetectorError
