@@ -345,13 +345,16 @@ def line_fit(MT, whiten, unwhiten, normal, cos_cone, b, scatter, total, energy, 
     normal : (K, 3) inward normals (the frame of ``MT``); cos_cone : cosine of the cone's half-angle
     b : (n,) weighted residual; scatter : (K, 6) running sum of w w^T (upper triangle), updated
     total : (K, 3) running sum of w, updated; energy : E including b
-    starts : (B,) first candidate of each body; best, best_index : (B,) out: each body's least error
+    starts : (B,) first candidate of each body
+    best, best_index : (B, m) out: each body's m least errors, ascending, and their candidates (-1 where a
+        body has fewer than m)
     """
     K, _, n = MT.shape
     u = np.empty(3)
-    B = starts.shape[0]
+    B, m = best.shape
     for body in range(B):
-        best[body] = np.inf
+        for i in range(m):
+            best[body, i], best_index[body, i] = np.inf, -1
     body = 0
     for k in range(K):
         while body + 1 < B and k >= starts[body + 1]:
@@ -374,16 +377,103 @@ def line_fit(MT, whiten, unwhiten, normal, cos_cone, b, scatter, total, energy, 
         total[k, 0] += w0
         total[k, 1] += w1
         total[k, 2] += w2
-        if energy - (s[0] + s[3] + s[5]) >= best[body]:
-            continue  # lambda <= the trace: this candidate cannot beat its body's best
-        lam, e0, e1, e2 = _top_eigen(s[0], s[1], s[2], s[3], s[4], s[5])
-        if e0 * total[k, 0] + e1 * total[k, 1] + e2 * total[k, 2] < 0.0:
-            e0, e1, e2 = -e0, -e1, -e2
-        d0 = unwhiten[k, 0, 0] * e0 + unwhiten[k, 0, 1] * e1 + unwhiten[k, 0, 2] * e2
-        d1 = unwhiten[k, 1, 0] * e0 + unwhiten[k, 1, 1] * e1 + unwhiten[k, 1, 2] * e2
-        d2 = unwhiten[k, 2, 0] * e0 + unwhiten[k, 2, 1] * e1 + unwhiten[k, 2, 2] * e2
-        along = d0 * normal[k, 0] + d1 * normal[k, 1] + d2 * normal[k, 2]
-        length = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-        error = energy if length == 0.0 or along <= cos_cone * length else max(energy - lam, 0.0)
-        if error < best[body]:
-            best[body], best_index[body] = error, k
+        if energy - (s[0] + s[3] + s[5]) >= best[body, m - 1]:
+            continue  # lambda <= the trace: this candidate cannot beat its body's m-th best
+        error = _line_error(s[0], s[1], s[2], s[3], s[4], s[5], total[k, 0], total[k, 1], total[k, 2], unwhiten[k],
+                            normal[k], cos_cone, energy)
+        if error < best[body, m - 1]:
+            _insert(best[body], best_index[body], error, k)
+
+
+@njit(cache=True)
+def _line_error(s00, s01, s02, s11, s12, s22, t0, t1, t2, unwhiten, normal, cos_cone, energy):
+    """E - lambda for one candidate from its whitened scatter (upper triangle) and summed w (``t``); E where the
+    top direction, signed to push along the summed residual, leaves the friction cone."""
+    lam, e0, e1, e2 = _top_eigen(s00, s01, s02, s11, s12, s22)
+    if e0 * t0 + e1 * t1 + e2 * t2 < 0.0:
+        e0, e1, e2 = -e0, -e1, -e2
+    d0 = unwhiten[0, 0] * e0 + unwhiten[0, 1] * e1 + unwhiten[0, 2] * e2
+    d1 = unwhiten[1, 0] * e0 + unwhiten[1, 1] * e1 + unwhiten[1, 2] * e2
+    d2 = unwhiten[2, 0] * e0 + unwhiten[2, 1] * e1 + unwhiten[2, 2] * e2
+    along = d0 * normal[0] + d1 * normal[1] + d2 * normal[2]
+    length = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    return energy if length == 0.0 or along <= cos_cone * length else max(energy - lam, 0.0)
+
+
+@njit(cache=True)
+def _insert(best, index, error, k):
+    """Put ``error`` (candidate ``k``) into the ascending ``best`` (m,), dropping the last."""
+    i = best.shape[0] - 1
+    while i > 0 and best[i - 1] > error:
+        best[i], index[i] = best[i - 1], index[i - 1]
+        i -= 1
+    best[i], index[i] = error, k
+
+
+@njit(cache=True)
+def line_refine(MT, whiten, unwhiten, normal, cos_cone, scatter, total, energy, seeds, start, neighbours, stamp, tick,
+                best, best_index):
+    """`line_fit`'s error at the fine points near each body's best coarse candidates, from the event's scatter.
+
+    The whitened scatter of a point is R^-T M^T S M R^-1 with S = sum_t b_t b_t^T over the event (the
+    same as `line_fit`'s running sum of w_t w_t^T, which a point that joins the search late has not
+    kept), so a point costs O(n^2) whenever it is evaluated, not one pass per sample.
+
+    Parameters
+    ----------
+    MT, whiten, unwhiten, normal : the fine points' terms, as in `line_fit` ((F, 3, n), (F, 3, 3) twice, (F, 3))
+    scatter : (n, n) S; total : (n,) sum_t b_t; energy : E = tr S
+    seeds : (B, m) each body's coarse candidates to refine around (-1: none)
+    start : (K + 1,), neighbours : the fine points near coarse candidate k are neighbours[start[k]:start[k + 1]]
+    stamp : (F,) scratch of the last ``tick`` a point was evaluated at (a point near several seeds is done once)
+    best : (B,) in: each body's coarse error; out: lowered where a fine point does better
+    best_index : (B,) out: the fine point that did, or -1
+    """
+    B, m = seeds.shape
+    n = scatter.shape[0]
+    SM, A, W, u = np.empty((3, n)), np.empty((3, 3)), np.empty((3, 3)), np.empty(3)
+    for body in range(B):
+        best_index[body] = -1
+        for i in range(m):
+            seed = seeds[body, i]
+            if seed < 0:
+                continue
+            for p in range(start[seed], start[seed + 1]):
+                j = neighbours[p]
+                if stamp[j] == tick:
+                    continue
+                stamp[j] = tick
+                for a in range(3):
+                    for r in range(n):
+                        t = 0.0
+                        for c in range(n):
+                            t += scatter[r, c] * MT[j, a, c]
+                        SM[a, r] = t
+                for a in range(3):
+                    for c in range(a, 3):
+                        t = 0.0
+                        for r in range(n):
+                            t += MT[j, a, r] * SM[c, r]
+                        A[a, c], A[c, a] = t, t
+                # whiten A whiten^T
+                for a in range(3):
+                    for c in range(3):
+                        t = 0.0
+                        for x in range(3):
+                            for y in range(3):
+                                t += whiten[j, a, x] * A[x, y] * whiten[j, c, y]
+                        W[a, c] = t
+                for a in range(3):
+                    t = 0.0
+                    for r in range(n):
+                        t += MT[j, a, r] * total[r]
+                    u[a] = t
+                w0 = whiten[j, 0, 0] * u[0] + whiten[j, 0, 1] * u[1] + whiten[j, 0, 2] * u[2]
+                w1 = whiten[j, 1, 0] * u[0] + whiten[j, 1, 1] * u[1] + whiten[j, 1, 2] * u[2]
+                w2 = whiten[j, 2, 0] * u[0] + whiten[j, 2, 1] * u[1] + whiten[j, 2, 2] * u[2]
+                if energy - (W[0, 0] + W[1, 1] + W[2, 2]) >= best[body]:
+                    continue
+                error = _line_error(W[0, 0], W[0, 1], W[0, 2], W[1, 1], W[1, 2], W[2, 2], w0, w1, w2, unwhiten[j],
+                                    normal[j], cos_cone, energy)
+                if error < best[body]:
+                    best[body], best_index[body] = error, j

@@ -198,7 +198,7 @@ class IsolatingDetector(Detector):
         if not tracks:
             return 0.0
         localiser = tracker.localiser
-        return fit_margin(tracks, localiser._joints, localiser.bodies_, MARGINS[localiser.choice])
+        return fit_margin(tracks, localiser._joints, localiser.bodies_, MARGINS[localiser.choice], localiser.rule)
 
     def _tracker(self, meta: RecordingMeta, margin: float | None = None):
         model, robot, sigma = self.contact_.model_for(meta), _table_robot(meta.robot), self.contact_.rule_.noise_std_

@@ -37,6 +37,7 @@ from contactbench.data.params import Params, number, one_of
 #: event (``"line"``), per-sample noise variances (``"margin"``).
 MARGINS = {"line": (0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0, 256.0),
            "margin": (0.0, 0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0)}
+MARGINS["refined"] = MARGINS["line"]
 
 
 class SurfaceLocaliser(Params):
@@ -62,18 +63,28 @@ class SurfaceLocaliser(Params):
         Candidates over the whole surface at most, with ``resolution="noise"`` (3,000: the update's
         CPU-time p99 on a synthetic wrist push, 2-core AMD EPYC, rises from 0.32 ms at the table's
         1,473 candidates to 0.50 ms, half the 1 kHz budget, leaving the rest to the observer).
-    choice : {"line", "margin"}
+    choice : {"line", "margin", "refined"}
         How the body is named. ``"line"``: on each candidate's error under one line of action for the
         whole event (one point, one push direction inside the cone, a magnitude per sample), the
         nearest body to the base whose error lies within ``margin`` noise variances of the least;
         ``"margin"``: the same rule on the errors with a force free per sample, the margin per sample
-        (the earlier choice, kept for comparison). The point and force come from the per-sample fits
-        either way.
+        (the earlier choice, kept for comparison); ``"refined"``: the ``"line"`` errors with every
+        body's ``seeds`` best candidates refined over its surface at ``spacing / 2.5`` within one
+        spacing of them (`observers._cone.line_refine`), so that a body whose error changes fast
+        along its surface (the wrist: quiet joints, short lever arms) is not judged by a grid point
+        a centimetre off its best. The point and force come from the per-sample fits either way.
+    seeds : int
+        With ``choice="refined"``: how many of each body's best candidates are refined around.
     margin : float, optional
         A body farther from the base is named only if its error beats every nearer body's by more
         than this, in noise variances summed over the event (``choice="line"``) or per sample
         (``"margin"``); 0: the least error wins. None: `IsolatingDetector` chooses it on its
         training recordings where they name the touched body (`MARGINS`), else 0.
+    rule : {"nearest", "joints"}
+        How ``margin`` applies. ``"nearest"``: the nearest body to the base within ``margin`` of the
+        least error; ``"joints"``: the least error plus ``margin`` per joint a body loads (its joint's
+        index), so a body must beat one k joints nearer the base by k margins (a farther body fits the
+        noise on each extra joint it loads; with one line of action per event about alike per joint).
     radius : float
         How far from the best candidate the point refinement may move, m (0.08: the least median
         point error on simulated training touches of links 2-8, seed 101, among 0.05, 0.08 and 0.12;
@@ -109,15 +120,18 @@ class SurfaceLocaliser(Params):
         "mu": number(0.0, open_low=True), "generators": number(3, 12, integer=True),
         "spacing": number(0.005, none=True), "margin": number(0.0, none=True), "radius": number(0.0),
         "ridge": number(0.0), "requery": number(0.0, open_low=True), "refine": one_of("line", "neighbours"),
-        "choice": one_of("line", "margin"), "resolution": one_of("uniform", "noise"),
+        "choice": one_of("line", "margin", "refined"), "resolution": one_of("uniform", "noise"),
         "push": number(0.0, open_low=True), "max_points": number(100, integer=True),
+        "seeds": number(1, 64, integer=True), "rule": one_of("nearest", "joints"),
     }
 
     def __init__(self, *, mu: float = 0.7, generators: int = 4, spacing: float | None = None,
                  margin: float | None = None, radius: float = 0.08, ridge: float = 1e-6, requery: float = 0.01,
                  refine: str = "line", choice: str = "line", resolution: str = "uniform", push: float = 10.0,
-                 max_points: int = 3000):
+                 max_points: int = 3000, seeds: int = 3, rule: str = "nearest"):
         self.refine = refine
+        self.rule = rule
+        self.seeds = seeds
         self.resolution = resolution
         self.push = push
         self.max_points = max_points
@@ -151,6 +165,11 @@ class SurfaceLocaliser(Params):
         self.spacing_ = spacing
         self.surface_ = robot_surface(robot, spacing=spacing, hand=hand and robot.hand)
         self._robot, self._hand = robot, hand and robot.hand
+        if self.choice == "refined":  # each body's fine points at a 2.5th of its spacing, one spacing around
+            bodies = [int(b) for b in np.unique(self.surface_.body)]
+            coarse = {b: _body_spacing(spacing, robot, b) for b in bodies}
+            fine = robot_surface(robot, spacing={b: coarse[b] / 2.5 for b in bodies}, hand=self._hand)
+            self._near = _FinePoints(self.surface_, fine, coarse)
         self._fine: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._grid_cache: tuple[np.ndarray, float, int, np.ndarray] | None = None
         self._fine_spacing = float(robot.surface_spacing if self.spacing is None else self.spacing) / 2.5
@@ -168,25 +187,15 @@ class SurfaceLocaliser(Params):
     def prepare(self, q: np.ndarray, sigma: np.ndarray) -> None:
         """Jacobians, cone edges and the small inverse Gram matrices of every candidate at configuration ``q``."""
         s = self.surface_
-        K, n, G = len(s), self._model.n_joints, self.generators
-        jt = np.empty((K, n, 3))
-        normal = np.empty((K, 3))
-        frames: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
-        for joint in np.unique(s.joint):
-            rows = np.flatnonzero(s.joint == joint)
-            _, jacobians = self._model.point_jacobians(q, int(joint), s.points[rows], self._data)
-            jt[rows] = np.transpose(jacobians, (0, 2, 1))
-            frames[int(joint)] = self._frame(int(joint))
-            normal[rows] = s.normals[rows] @ self._data.oMi[int(joint)].rotation.T
+        K, G = len(s), self.generators
+        M, normal, frames = self._weighted(s, q, sigma)  # M: (K, n, 3) J_c^T weighted by the noise
         helper = np.where(np.abs(normal[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
         t1 = np.cross(normal, helper)
         t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
         t2 = np.cross(normal, t1)
         edges = normal[:, :, None] + self.mu * (t1[:, :, None] * self._ring[:, 0] + t2[:, :, None] * self._ring[:, 1])
         edges /= np.linalg.norm(edges, axis=1, keepdims=True)  # (K, 3, G), in cyclic order around the normal
-        M = jt / sigma[None, :, None]  # (K, n, 3): J_c^T weighted by the noise
-        gram = np.transpose(M, (0, 2, 1)) @ M
-        ridge = self.ridge * np.trace(gram, axis1=1, axis2=2) / 3.0 + 1e-300
+        gram, ridge = self._gram(M)
         self._MT = np.ascontiguousarray(np.transpose(M, (0, 2, 1)))
         self._gram_inverse = np.linalg.inv(gram + ridge[:, None, None] * np.eye(3))
         faces = np.cross(edges.transpose(0, 2, 1), np.roll(edges, -1, axis=2).transpose(0, 2, 1))  # (K, G, 3)
@@ -203,12 +212,37 @@ class SurfaceLocaliser(Params):
         self._best, self._best_index = np.empty(len(self._starts)), np.empty(len(self._starts), np.int64)
         self._pose, self._sigma = np.array(q, dtype=np.float64), np.array(sigma, dtype=np.float64)
         self._frames = frames
-        upper = np.linalg.cholesky(gram + ridge[:, None, None] * np.eye(3)).transpose(0, 2, 1)  # M^T M = R^T R
-        self._unwhiten = np.ascontiguousarray(np.linalg.inv(upper))
-        self._whiten = np.ascontiguousarray(self._unwhiten.transpose(0, 2, 1))
+        self._whiten, self._unwhiten = _whitening(gram, ridge)
         self._cos_cone = 1.0 / np.sqrt(1.0 + self.mu**2)
-        self._line_best, self._line_index = np.empty(len(self._starts)), np.empty(len(self._starts), np.int64)
+        seeds = self.seeds if self.choice == "refined" else 1
+        self._line_best = np.empty((len(self._starts), seeds))
+        self._line_index = np.empty((len(self._starts), seeds), np.int64)
         self._first = np.zeros(1, np.int64)
+        if self.choice == "refined":
+            M, fine_normal, _ = self._weighted(self._near.surface, q, sigma)
+            gram, ridge = self._gram(M)
+            self._near.prepare(np.ascontiguousarray(np.transpose(M, (0, 2, 1))), *_whitening(gram, ridge), fine_normal,
+                               len(self._starts))
+
+    def _weighted(self, surface, q: np.ndarray,
+                  sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[int, tuple[np.ndarray, ...]]]:
+        """Per point of ``surface`` at ``q``: J_c^T / sigma (K, n, 3, 1/N with sigma in Nm), the inward normal
+        (K, 3, base frame), and each joint's `_frame`."""
+        jt = np.empty((len(surface), self._model.n_joints, 3))
+        normal = np.empty((len(surface), 3))
+        frames: dict[int, tuple[np.ndarray, ...]] = {}
+        for joint in np.unique(surface.joint):
+            rows = np.flatnonzero(surface.joint == joint)
+            _, jacobians = self._model.point_jacobians(q, int(joint), surface.points[rows], self._data)
+            jt[rows] = np.transpose(jacobians, (0, 2, 1))
+            frames[int(joint)] = self._frame(int(joint))
+            normal[rows] = surface.normals[rows] @ self._data.oMi[int(joint)].rotation.T
+        return jt / sigma[None, :, None], normal, frames
+
+    def _gram(self, M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """M^T M per point (K, 3, 3) and its relative Tikhonov term (K,)."""
+        gram = np.transpose(M, (0, 2, 1)) @ M
+        return gram, self.ridge * np.trace(gram, axis1=1, axis2=2) / 3.0 + 1e-300
 
     def _frame(self, joint: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(rotation, origin, linear (3, n), angular (3, n) Jacobian) of a joint, after `point_jacobians` at q."""
@@ -248,14 +282,17 @@ class SurfaceLocaliser(Params):
         self._sum += b
         self._count += 1
         best, index = self._best, self._best_index
-        if self.choice == "line":
+        if self.choice != "margin":
             self._energy += float(b @ b)
-            best, index = self._line_best, self._line_index
             line_fit(self._MT, self._whiten, self._unwhiten, self._normal, self._cos_cone, b, self._line_scatter,
-                     self._line_sum, self._energy, self._starts, best, index)
+                     self._line_sum, self._energy, self._starts, self._line_best, self._line_index)
+            best, index = self._line_best[:, 0], self._line_index[:, 0]
+            if self.choice == "refined":
+                best = best.copy()
+                self._near.refine(self._line_index, best, self._scatter, self._sum, self._energy, self._cos_cone)
         self.errors_ = best
         margin = 0.0 if self.margin is None else self.margin
-        chosen = _choose_one(best, self.margin_scale(), self._joints, margin)
+        chosen = _choose_one(best, self.margin_scale(), self._joints, margin, self.rule)
         k = int(index[chosen])
         runner_up = min((best[i] for i in range(len(best)) if i != chosen), default=np.inf)
         self.confidence_ = float(runner_up / max(best[chosen], 1e-12))
@@ -376,28 +413,92 @@ class SurfaceLocaliser(Params):
         return self._fine[body]
 
 
-def _choose_one(best: np.ndarray, count: float, joints: np.ndarray, margin: float) -> int:
+def _whitening(gram: np.ndarray, ridge: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """R^-T and R^-1 per point (K, 3, 3), M^T M + ridge I = R^T R (Cholesky)."""
+    upper = np.linalg.cholesky(gram + ridge[:, None, None] * np.eye(3)).transpose(0, 2, 1)
+    unwhiten = np.ascontiguousarray(np.linalg.inv(upper))
+    return np.ascontiguousarray(unwhiten.transpose(0, 2, 1)), unwhiten
+
+
+class _FinePoints:
+    """The on-surface points each coarse candidate's neighbourhood is refined over (``choice="refined"``).
+
+    Parameters
+    ----------
+    coarse, fine : data.surface.Surface
+        The candidates and a finer sampling of the same surface (grouped by body, one joint frame per body).
+    radius : dict
+        Per body, how far from a coarse candidate its fine points reach, m.
+    """
+
+    def __init__(self, coarse, fine, radius: dict[int, float]):
+        from scipy.spatial import cKDTree
+
+        self.surface = fine
+        lists: list[np.ndarray] = []
+        for body in np.unique(coarse.body):  # in candidate order: the candidates are grouped by ascending body
+            rows, fine_rows = np.flatnonzero(coarse.body == body), np.flatnonzero(fine.body == body)
+            if fine_rows.size == 0:
+                lists.extend(np.zeros(0, np.int64) for _ in rows)
+                continue
+            hits = cKDTree(fine.points[fine_rows]).query_ball_point(coarse.points[rows], radius[int(body)])
+            lists.extend(fine_rows[np.asarray(sorted(h), dtype=np.int64)] for h in hits)
+        self.start = np.r_[0, np.cumsum([len(h) for h in lists])].astype(np.int64)
+        self.neighbours = np.concatenate(lists).astype(np.int64) if lists else np.zeros(0, np.int64)
+        self.stamp, self.tick = np.zeros(len(fine), np.int64), 0
+
+    def prepare(self, MT: np.ndarray, whiten: np.ndarray, unwhiten: np.ndarray, normal: np.ndarray,
+                bodies: int) -> None:
+        """The fine points' line-fit terms at a pose (as `SurfaceLocaliser.prepare` keeps for the candidates)."""
+        self.MT, self.whiten, self.unwhiten, self.normal = MT, whiten, unwhiten, np.ascontiguousarray(normal)
+        self.index = np.full(bodies, -1, np.int64)
+
+    def refine(self, seeds: np.ndarray, best: np.ndarray, scatter: np.ndarray, total: np.ndarray, energy: float,
+               cos_cone: float) -> None:
+        """Lower each body's error ``best`` (B,) to the least over the fine points near its ``seeds`` (B, m)."""
+        from contactbench.observers._cone import line_refine
+
+        self.tick += 1
+        line_refine(self.MT, self.whiten, self.unwhiten, self.normal, cos_cone, scatter, total, energy, seeds,
+                    self.start, self.neighbours, self.stamp, self.tick, best, self.index)
+
+
+def _body_spacing(spacing, robot, body: int) -> float:
+    """The candidates' spacing on one body, m (``spacing``: None, one for all, or {body: spacing})."""
+    if isinstance(spacing, dict):
+        return float(spacing.get(body, robot.surface_spacing))
+    return float(robot.surface_spacing if spacing is None else spacing)
+
+
+def _choose_one(best: np.ndarray, count: float, joints: np.ndarray, margin: float, rule: str = "nearest") -> int:
     """`choose` for one row, without array overhead (a streaming step)."""
+    if rule == "joints":
+        return int(np.argmin(best + margin * count * joints))
     limit = best.min() + margin * count
     nearest = next(int(joints[i]) for i in range(len(best)) if best[i] <= limit)
     candidates = [i for i in range(len(best)) if joints[i] == nearest]
     return min(candidates, key=lambda i: best[i])
 
 
-def choose(errors: np.ndarray, count: np.ndarray, joints: np.ndarray, margin: float) -> np.ndarray:
+def choose(errors: np.ndarray, count: np.ndarray, joints: np.ndarray, margin: float,
+           rule: str = "nearest") -> np.ndarray:
     """Index of the named body per row of body errors (N, B), the margin scaled by ``count`` (N,).
 
-    The nearest joint (to the base) whose bodies fit within ``margin`` times ``count`` noise variances
-    of the least error (``count``: the samples so far for a per-sample margin, else 1); between the
-    bodies on that joint (link n and the hand) the better fit.
+    ``rule="nearest"``: the nearest joint (to the base) whose bodies fit within ``margin`` times
+    ``count`` noise variances of the least error (``count``: the samples so far for a per-sample
+    margin, else 1); between the bodies on that joint (link n and the hand) the better fit.
+    ``rule="joints"``: the least error plus ``margin`` times ``count`` per joint the body loads (its
+    joint's index), so a body must beat one k joints nearer the base by k margins.
     """
+    if rule == "joints":
+        return np.argmin(errors + (margin * count)[:, None] * joints[None, :], axis=1)
     within = errors <= errors.min(axis=1, keepdims=True) + margin * count[:, None]
     nearest = joints[np.argmax(within, axis=1)]
     return np.argmin(np.where(joints[None] == nearest[:, None], errors, np.inf), axis=1)
 
 
 def fit_margin(tracks: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]], joints: np.ndarray, bodies: np.ndarray,
-               grid: tuple[float, ...]) -> float:
+               grid: tuple[float, ...], rule: str = "nearest") -> float:
     """The margin of ``grid`` that names the most training touches right (ties: the largest).
 
     Between margins the training side cannot tell apart, the largest is kept: the nearer body is
@@ -412,7 +513,7 @@ def fit_margin(tracks: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]], joi
     for margin in grid:
         right = 0
         for errors, count, truth, hand in tracks:
-            named = bodies[choose(errors, count, joints, margin)]
+            named = bodies[choose(errors, count, joints, margin, rule)]
             if hand >= 0:
                 named = np.where(named == hand, hand - 1, named)
             right += int(np.argmax(np.bincount(named, minlength=bodies.max() + 1)) == truth)

@@ -10,7 +10,7 @@ from contactbench.data.robot import RobotModel
 from contactbench.data.robots import PANDA
 from contactbench.data.surface import noise_spacing, robot_surface
 from contactbench.observers._cone import line_fit, misfit, prepare, pyramid_fit, subsets
-from contactbench.observers.localisation import SurfaceLocaliser, surface_identifiability
+from contactbench.observers.localisation import SurfaceLocaliser, _choose_one, choose, surface_identifiability
 
 
 def test_the_panda_surface_comes_from_its_collision_meshes():
@@ -177,8 +177,9 @@ def test_the_pyramid_fit_equals_the_fit_over_every_subset_of_edges():
 
 @settings(max_examples=15, deadline=None)
 @given(name=st.sampled_from(["mu", "generators", "spacing", "margin", "radius", "refine", "choice", "resolution",
-                             "push", "max_points"]),
-       value=st.sampled_from([-1.0, 0.0, 1.5, 2, 100, 3000, "x", None, "line", "margin", "noise", "uniform"]))
+                             "push", "max_points", "seeds", "rule"]),
+       value=st.sampled_from([-1.0, 0.0, 1.5, 2, 100, 3000, "x", None, "line", "margin", "noise", "uniform",
+                              "refined", "joints"]))
 def test_bad_localiser_settings_are_refused_at_the_boundary(name, value):
     from contactbench.compare import registry
     from contactbench.data.errors import DetectorError
@@ -203,7 +204,7 @@ def test_the_line_fit_is_the_best_single_push_direction_inside_the_cone():
     rng = np.random.default_rng(5)
     samples = rng.normal(size=(12, 7)) * 20
     scatter, total = np.zeros((K, 6)), np.zeros((K, 3))
-    best, index = np.empty(len(localiser._starts)), np.empty(len(localiser._starts), np.int64)
+    best, index = np.empty((len(localiser._starts), 3)), np.empty((len(localiser._starts), 3), np.int64)
     for t, b in enumerate(samples):
         line_fit(localiser._MT, localiser._whiten, localiser._unwhiten, localiser._normal, localiser._cos_cone,
                  np.ascontiguousarray(b), scatter, total, float(np.sum(samples[:t + 1] ** 2)), localiser._starts, best,
@@ -221,8 +222,8 @@ def test_the_line_fit_is_the_best_single_push_direction_inside_the_cone():
         if d @ localiser._normal[k] > localiser._cos_cone * np.linalg.norm(d):
             expected[k] = energy - values.real[top]
     starts = np.r_[localiser._starts, K]
-    for body in range(len(best)):
-        assert best[body] == pytest.approx(expected[starts[body]:starts[body + 1]].min(), rel=1e-9, abs=1e-6)
+    for body in range(len(best)):  # each body's three least errors, ascending
+        assert best[body] == pytest.approx(np.sort(expected[starts[body]:starts[body + 1]])[:3], rel=1e-9, abs=1e-6)
     assert np.all(expected[index] == pytest.approx(best, rel=1e-9, abs=1e-6))
 
 
@@ -247,3 +248,77 @@ def test_one_push_direction_per_event_names_link_3_where_a_force_per_sample_fits
                 named = localiser.update(q, J.T @ (level * force) + rng.normal(0.0, sigma), sigma)
             right[choice] += int(named == 3)
     assert right["line"] >= right["margin"] + 2, right
+
+
+def _push(model, localiser, surface, k, q, force):
+    """The torque (Nm, De Luca sign) of a push of ``force`` N along the inward normal at point k of ``surface``."""
+    _, J = model.point_jacobians(q, int(surface.joint[k]), surface.points[k:k + 1], localiser._data)
+    normal = surface.normals[k] @ localiser._data.oMi[int(surface.joint[k])].rotation.T
+    return J[0].T @ (force * normal)
+
+
+def test_the_refined_errors_are_the_line_errors_at_the_best_fine_points_near_each_bodys_seeds():
+    model = RobotModel.for_robot("panda")
+    sigma = np.array(PANDA.sim.tau_noise)
+    q = np.array(PANDA.poses["4"])
+    localiser = SurfaceLocaliser(choice="refined", spacing=0.05, margin=0.0, seeds=2).reset(model, PANDA)
+    near = localiser._near
+    assert np.all(near.surface.body[near.neighbours] == np.repeat(localiser.surface_.body, np.diff(near.start)))
+    rng = np.random.default_rng(4)
+    tau = _push(model, localiser, near.surface, int(np.flatnonzero(near.surface.body == 6)[17]), q, 8.0)
+    samples = [tau * rng.uniform(0.5, 1.0) + rng.normal(size=7) * sigma for _ in range(8)]
+    for b in samples:
+        localiser.update(q, b, sigma)
+    coarse = localiser._line_best[:, 0]
+    B = np.array(samples) / sigma
+    S, total, energy = B.T @ B, B.sum(axis=0), float(np.sum(B**2))
+    for body in range(len(coarse)):
+        expected = coarse[body]
+        for seed in localiser._line_index[body]:
+            for j in near.neighbours[near.start[seed]:near.start[seed + 1]]:
+                M = near.MT[j].T
+                gram = np.linalg.inv(near.unwhiten[j] @ near.whiten[j])  # M^T M with the fits' ridge
+                values, vectors = np.linalg.eig(np.linalg.solve(gram, M.T @ S @ M))
+                top = int(np.argmax(values.real))
+                d = vectors[:, top].real * np.sign(vectors[:, top].real @ (M.T @ total))
+                if d @ near.normal[j] > localiser._cos_cone * np.linalg.norm(d):
+                    expected = min(expected, energy - values.real[top])
+        assert localiser.errors_[body] == pytest.approx(expected, rel=1e-9, abs=1e-6)
+        assert localiser.errors_[body] <= coarse[body]
+
+
+def test_refining_each_bodys_best_candidates_names_more_wrist_pushes_between_the_grid_points():
+    model = RobotModel.for_robot("panda")
+    sigma = np.array(PANDA.sim.tau_noise)
+    q = np.array(PANDA.poses["4"])
+    fine = robot_surface(PANDA, spacing=0.01)  # pushes off the 5 cm candidate grid
+    right = {}
+    for choice in ("line", "refined"):
+        localiser = SurfaceLocaliser(choice=choice, spacing=0.05, margin=0.0).reset(model, PANDA)
+        rng = np.random.default_rng(2)
+        right[choice] = 0
+        for body in (5, 6, 7, 8):
+            rows = np.flatnonzero(fine.body == body)
+            for k in rows[::len(rows) // 12][:12]:
+                localiser.start()
+                tau = _push(model, localiser, fine, int(k), q, 8.0)
+                for _ in range(20):
+                    named = localiser.update(q, tau + rng.normal(size=7) * sigma, sigma)
+                right[choice] += named == body or {named, body} == {7, 8}
+    assert right["refined"] >= right["line"] + 4 and right["refined"] >= 40, right
+
+
+def test_the_joints_rule_asks_a_farther_body_to_beat_one_k_joints_nearer_by_k_margins():
+    joints = np.array([1, 2, 3, 4, 5, 6, 7, 7])
+    # link 4 beats link 2 by 30, link 3 ties link 2: at a margin of 40 both rules keep link 2; at 10 both name
+    # link 4 (30 > 10, 30 > 2 x 10); at 20 the nearest rule names link 4 (30 > 20), the joints rule link 2
+    # (30 < 2 x 20), and link 2 over link 3 (a tie, one joint nearer)
+    errors = np.array([[900.0, 100.0, 100.0, 70.0, 400.0, 400.0, 400.0, 400.0]])
+    for margin, nearest, per_joint in ((40.0, 1, 1), (10.0, 3, 3), (20.0, 3, 1)):
+        assert choose(errors, np.ones(1), joints, margin)[0] == nearest
+        assert choose(errors, np.ones(1), joints, margin, "joints")[0] == per_joint
+        assert _choose_one(errors[0], 1, joints, margin, "joints") == per_joint
+    # link 7 and the hand share joint 7: the better fit of the two, at any margin
+    both = np.array([[900.0, 800.0, 700.0, 600.0, 500.0, 400.0, 60.0, 50.0]])
+    assert choose(both, np.ones(1), joints, 1000.0, "joints")[0] == 0
+    assert choose(both, np.ones(1), joints, 10.0, "joints")[0] == 7
