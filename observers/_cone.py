@@ -411,17 +411,18 @@ def _insert(best, index, error, k):
 
 
 @njit(cache=True)
-def line_refine(MT, whiten, unwhiten, normal, cos_cone, scatter, total, energy, seeds, start, neighbours, stamp, tick,
+def line_refine(whitened, unwhiten, normal, cos_cone, scatter, total, energy, seeds, start, neighbours, stamp, tick,
                 best, best_index):
     """`line_fit`'s error at the fine points near each body's best coarse candidates, from the event's scatter.
 
-    The whitened scatter of a point is R^-T M^T S M R^-1 with S = sum_t b_t b_t^T over the event (the
-    same as `line_fit`'s running sum of w_t w_t^T, which a point that joins the search late has not
-    kept), so a point costs O(n^2) whenever it is evaluated, not one pass per sample.
+    The whitened scatter of a point is P S P^T with P = R^-T M^T and S = sum_t b_t b_t^T over the event
+    (the same as `line_fit`'s running sum of w_t w_t^T, which a point that joins the search late has
+    not kept), so a point costs O(n^2) whenever it is evaluated, not one pass per sample.
 
     Parameters
     ----------
-    MT, whiten, unwhiten, normal : the fine points' terms, as in `line_fit` ((F, 3, n), (F, 3, 3) twice, (F, 3))
+    whitened : (F, 3, n) P per fine point; unwhiten : (F, 3, 3) R^-1; normal : (F, 3) inward normals
+    cos_cone : cosine of the cone's half-angle
     scatter : (n, n) S; total : (n,) sum_t b_t; energy : E = tr S
     seeds : (B, m) each body's coarse candidates to refine around (-1: none)
     start : (K + 1,), neighbours : the fine points near coarse candidate k are neighbours[start[k]:start[k + 1]]
@@ -431,7 +432,7 @@ def line_refine(MT, whiten, unwhiten, normal, cos_cone, scatter, total, energy, 
     """
     B, m = seeds.shape
     n = scatter.shape[0]
-    SM, A, W, u = np.empty((3, n)), np.empty((3, 3)), np.empty((3, 3)), np.empty(3)
+    SP = np.empty((3, n))
     for body in range(B):
         best_index[body] = -1
         for i in range(m):
@@ -447,33 +448,23 @@ def line_refine(MT, whiten, unwhiten, normal, cos_cone, scatter, total, energy, 
                     for r in range(n):
                         t = 0.0
                         for c in range(n):
-                            t += scatter[r, c] * MT[j, a, c]
-                        SM[a, r] = t
-                for a in range(3):
-                    for c in range(a, 3):
-                        t = 0.0
-                        for r in range(n):
-                            t += MT[j, a, r] * SM[c, r]
-                        A[a, c], A[c, a] = t, t
-                # whiten A whiten^T
-                for a in range(3):
-                    for c in range(3):
-                        t = 0.0
-                        for x in range(3):
-                            for y in range(3):
-                                t += whiten[j, a, x] * A[x, y] * whiten[j, c, y]
-                        W[a, c] = t
-                for a in range(3):
-                    t = 0.0
-                    for r in range(n):
-                        t += MT[j, a, r] * total[r]
-                    u[a] = t
-                w0 = whiten[j, 0, 0] * u[0] + whiten[j, 0, 1] * u[1] + whiten[j, 0, 2] * u[2]
-                w1 = whiten[j, 1, 0] * u[0] + whiten[j, 1, 1] * u[1] + whiten[j, 1, 2] * u[2]
-                w2 = whiten[j, 2, 0] * u[0] + whiten[j, 2, 1] * u[1] + whiten[j, 2, 2] * u[2]
-                if energy - (W[0, 0] + W[1, 1] + W[2, 2]) >= best[body]:
-                    continue
-                error = _line_error(W[0, 0], W[0, 1], W[0, 2], W[1, 1], W[1, 2], W[2, 2], w0, w1, w2, unwhiten[j],
-                                    normal[j], cos_cone, energy)
+                            t += scatter[r, c] * whitened[j, a, c]
+                        SP[a, r] = t
+                w00, w01, w02, w11, w12, w22 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+                u0, u1, u2 = 0.0, 0.0, 0.0
+                for r in range(n):
+                    p0, p1, p2 = whitened[j, 0, r], whitened[j, 1, r], whitened[j, 2, r]
+                    w00 += p0 * SP[0, r]
+                    w01 += p0 * SP[1, r]
+                    w02 += p0 * SP[2, r]
+                    w11 += p1 * SP[1, r]
+                    w12 += p1 * SP[2, r]
+                    w22 += p2 * SP[2, r]
+                    u0 += p0 * total[r]
+                    u1 += p1 * total[r]
+                    u2 += p2 * total[r]
+                if energy - (w00 + w11 + w22) >= best[body]:
+                    continue  # lambda <= the trace
+                error = _line_error(w00, w01, w02, w11, w12, w22, u0, u1, u2, unwhiten[j], normal[j], cos_cone, energy)
                 if error < best[body]:
                     best[body], best_index[body] = error, j

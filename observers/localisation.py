@@ -451,6 +451,7 @@ class _FinePoints:
                 bodies: int) -> None:
         """The fine points' line-fit terms at a pose (as `SurfaceLocaliser.prepare` keeps for the candidates)."""
         self.MT, self.whiten, self.unwhiten, self.normal = MT, whiten, unwhiten, np.ascontiguousarray(normal)
+        self.whitened = np.ascontiguousarray(whiten @ MT)  # R^-T M^T (F, 3, n)
         self.index = np.full(bodies, -1, np.int64)
 
     def refine(self, seeds: np.ndarray, best: np.ndarray, scatter: np.ndarray, total: np.ndarray, energy: float,
@@ -459,8 +460,8 @@ class _FinePoints:
         from contactbench.observers._cone import line_refine
 
         self.tick += 1
-        line_refine(self.MT, self.whiten, self.unwhiten, self.normal, cos_cone, scatter, total, energy, seeds,
-                    self.start, self.neighbours, self.stamp, self.tick, best, self.index)
+        line_refine(self.whitened, self.unwhiten, self.normal, cos_cone, scatter, total, energy, seeds, self.start,
+                    self.neighbours, self.stamp, self.tick, best, self.index)
 
 
 def _body_spacing(spacing, robot, body: int) -> float:
