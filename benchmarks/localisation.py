@@ -6,8 +6,9 @@
 Simulated pushes and taps on links 2-8 at poses 1 and 4, on the collision meshes (``--touch-surface
 primitive``: on the robot table's cylinders, as the built-in dataset; training recordings of another seed
 choose the surface localiser's nearer-body margin and train the learned head), scored for
-``momentum-isolation`` with the surface localiser (``method=surface``: its body chosen on one line of
-action per event, and with the earlier per-sample margin, ``localiser__choice=margin``; its candidates
+``momentum-isolation`` with the surface localiser (``method=surface``: by default each body's line-of-action
+error refined over its surface, a margin per extra joint and the recording's own rest noise; then each of
+those three undone alone, all three (the last default), and the earlier per-sample margin; its candidates
 at the default resolution and at the other, ``localiser__resolution=uniform|noise``; its point
 refined by the line-of-action search, and with the earlier neighbour mean, ``localiser__refine=neighbours``),
 the earlier ring isolator (``method=rings``) and a learned link head (``rt2dcnn``,
@@ -75,7 +76,15 @@ def main() -> None:
     other = "uniform" if SurfaceLocaliser().resolution == "noise" else "noise"
     methods = {"surface": ("momentum-isolation", {}),
                f"surface, resolution {other}": ("momentum-isolation", {"localiser__resolution": other}),
-               "surface, margin per sample": ("momentum-isolation", {"localiser__choice": "margin"}),
+               "surface, grid errors": ("momentum-isolation", {"localiser__choice": "line"}),
+               "surface, nearest-body margin": ("momentum-isolation", {"localiser__rule": "nearest"}),
+               "surface, training noise": ("momentum-isolation", {"localiser__noise": "training"}),
+               "surface, last default (line, nearest, training noise)": (
+                   "momentum-isolation", {"localiser__choice": "line", "localiser__rule": "nearest",
+                                          "localiser__noise": "training"}),
+               "surface, margin per sample": ("momentum-isolation", {"localiser__choice": "margin",
+                                                                      "localiser__rule": "nearest",
+                                                                      "localiser__noise": "training"}),
                "surface, neighbour mean": ("momentum-isolation", {"localiser__refine": "neighbours"}),
                "rings": ("momentum-isolation", {"method": "rings"}),
                f"learned rt2dcnn, {args.epochs} epochs": ("rt2dcnn", {"isolate": True, "class_weight": "balanced",

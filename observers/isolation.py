@@ -200,7 +200,7 @@ class IsolatingDetector(Detector):
         if not tracks:
             return 0.0
         localiser = tracker.localiser
-        return fit_margin(tracks, localiser._joints, localiser.bodies_, MARGINS[localiser.choice])
+        return fit_margin(tracks, localiser._joints, localiser.bodies_, MARGINS[localiser.choice], localiser.rule)
 
     def _tracker(self, meta: RecordingMeta, margin: float | None = None):
         model, robot, sigma = self.contact_.model_for(meta), _table_robot(meta.robot), self.contact_.rule_.noise_std_
@@ -209,8 +209,9 @@ class IsolatingDetector(Detector):
             margin = getattr(self, "margin_", None) if margin is None else margin
             if margin is not None:
                 localiser.set_params(margin=margin)
-            noise = RunningNoise(sigma, 1.0 / _nominal_dt(meta)) if localiser.noise == "running" else None
-            return _EventSurface(localiser.reset(model, robot, sigma), sigma, noise)
+            rate = 1.0 / _nominal_dt(meta)
+            noise = RunningNoise(sigma, rate) if localiser.noise == "running" else None
+            return _EventSurface(localiser.reset(model, robot, sigma), sigma, noise, rate)
         isolator = ContactIsolator() if self.isolator is None else self.isolator.clone()
         isolator.reset(model, robot)
         return _EventBody(isolator, sigma)

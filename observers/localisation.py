@@ -10,20 +10,23 @@ noise-weighted error ||(r - J_c^T D g) / sigma||^2 (`observers._cone`: an exact 
 stacked residual, one force per sample), and names the body whose best candidate leaves the
 least error (Manuelli and Tedrake, "Localizing external contact using proprioceptive
 sensors", IROS 2016, score surface candidates so; Han and Kim 2023 precompute them from the
-mesh). By default (``choice="line"``) the body is chosen on a stricter hypothesis: one point
-and one push direction for the whole event, a magnitude per sample (`observers._cone.line_fit`).
-A farther body can mimic a nearer one by pushing through the joints between; with a force free
-per sample it also fits every sample's noise on its extra joints (about one noise variance per
-sample and joint, so the nearer-body margin had to grow with the event's length), with one
-direction per event only a pattern that persists, so the margin is a fixed number of variances.
+mesh). The body is chosen on a stricter hypothesis: one point and one push direction for the
+whole event, a magnitude per sample (`observers._cone.line_fit`). A farther body can mimic a
+nearer one by pushing through the joints between; with a force free per sample it also fits
+every sample's noise on its extra joints (about one noise variance per sample and joint, so the
+nearer-body margin had to grow with the event's length), with one direction per event only a
+pattern that persists, so the margin is a fixed number of variances. By default
+(``choice="refined"``) each body's best candidates are refined over its surface before the bodies
+are compared, a farther body pays the margin once per extra joint it loads (``rule="joints"``), and
+the joints are weighed by the recording's own rest noise (``noise="running"``, `RunningNoise`).
 The point is then refined off the candidate grid by a continuous local search: the point on
 the best candidate's tangent plane and the one force direction that explain the event's
 residuals best (closed form from their scatter matrix, `SurfaceLocaliser._line_point`), and
 where that line of action enters the body's surface (the torques fix the line, not the point
 on it). The confidence is the runner-up body's error over the named body's.
 
-The robot is static within an event here: the Jacobians and the cone fits' inverse Gram
-matrices are computed once per pose (again when q moves by more than ``requery`` rad), so a
+The robot is static within an event here: the Jacobians are computed once per pose (again when q
+moves by more than ``requery`` rad) and the cone fits' matrices once per pose and noise, so a
 streaming sample costs one pass over the candidates.
 """
 
@@ -39,11 +42,14 @@ from contactbench.data.params import Params, number, one_of
 #: event (``"line"``), per-sample noise variances (``"margin"``).
 MARGINS = {"line": (0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0, 256.0),
            "margin": (0.0, 0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0)}
-#: `RunningNoise`: the rests remembered (s), the training noise's weight (s of rest), and the ratio between
-#: the noise levels the fits are weighed at (`_EventSurface`). 10 s holds most rests of a real trial (15
-#: touches in 16 s) and follows a session's drift; the training noise counts as one second of rest; weights
-#: are recomputed (4 ms at 1,500 candidates) at rest, when a joint's noise has moved by a tenth.
-NOISE_MEMORY, NOISE_PRIOR, NOISE_STEP = 10.0, 0.05, 1.1
+MARGINS["refined"] = MARGINS["line"]
+#: `RunningNoise`: the rests remembered (s) and the training noise's weight (s of rest); `_EventSurface`: how
+#: often at rest the noise is looked at (s) and by what ratio a joint's must have moved for the fits to be
+#: weighed anew. 10 s holds most rests of a real trial (15 touches in 16 s) and follows a session's drift; the
+#: training noise weighs as a twentieth of a second of rest, a weak prior: sessions differ far more than a
+#: second of rest leaves uncertain (the shared trials' joint 5 rests at 0.003-0.27 Nm); reweighing costs 4-11
+#: ms, so it happens at rest, at most every quarter second, and only for a tenth's change.
+NOISE_MEMORY, NOISE_PRIOR, NOISE_CHECK, NOISE_STEP = 10.0, 0.05, 0.25, 1.1
 
 
 class SurfaceLocaliser(Params):
@@ -69,18 +75,29 @@ class SurfaceLocaliser(Params):
         Candidates over the whole surface at most, with ``resolution="noise"`` (3,000: the update's
         CPU-time p99 on a synthetic wrist push, 2-core AMD EPYC, rises from 0.32 ms at the table's
         1,473 candidates to 0.50 ms, half the 1 kHz budget, leaving the rest to the observer).
-    choice : {"line", "margin"}
+    choice : {"line", "margin", "refined"}
         How the body is named. ``"line"``: on each candidate's error under one line of action for the
         whole event (one point, one push direction inside the cone, a magnitude per sample), the
-        nearest body to the base whose error lies within ``margin`` noise variances of the least;
-        ``"margin"``: the same rule on the errors with a force free per sample, the margin per sample
-        (the earlier choice, kept for comparison). The point and force come from the per-sample fits
-        either way.
+        nearest body to the base whose error lies within ``margin`` noise variances of the least
+        (under ``rule``); ``"margin"``: the same rule on the errors with a force free per sample, the
+        margin per sample (the earlier choice, kept for comparison); ``"refined"`` (the default): the
+        ``"line"`` errors with every
+        body's ``seeds`` best candidates refined over its surface at ``spacing / 2.5`` within one
+        spacing of them (`observers._cone.line_refine`), so that a body whose error changes fast
+        along its surface (the wrist: quiet joints, short lever arms) is not judged by a grid point
+        a centimetre off its best. The point and force come from the per-sample fits either way.
+    seeds : int
+        With ``choice="refined"``: how many of each body's best candidates are refined around.
     margin : float, optional
         A body farther from the base is named only if its error beats every nearer body's by more
         than this, in noise variances summed over the event (``choice="line"``) or per sample
         (``"margin"``); 0: the least error wins. None: `IsolatingDetector` chooses it on its
         training recordings where they name the touched body (`MARGINS`), else 0.
+    rule : {"nearest", "joints"}
+        How ``margin`` applies. ``"nearest"``: the nearest body to the base within ``margin`` of the
+        least error; ``"joints"``: the least error plus ``margin`` per joint a body loads (its joint's
+        index), so a body must beat one k joints nearer the base by k margins (a farther body fits the
+        noise on each extra joint it loads; with one line of action per event about alike per joint).
     radius : float
         How far from the best candidate the point refinement may move, m (0.08: the least median
         point error on simulated training touches of links 2-8, seed 101, among 0.05, 0.08 and 0.12;
@@ -120,16 +137,19 @@ class SurfaceLocaliser(Params):
         "mu": number(0.0, open_low=True), "generators": number(3, 12, integer=True),
         "spacing": number(0.005, none=True), "margin": number(0.0, none=True), "radius": number(0.0),
         "ridge": number(0.0), "requery": number(0.0, open_low=True), "refine": one_of("line", "neighbours"),
-        "choice": one_of("line", "margin"), "resolution": one_of("uniform", "noise"),
+        "choice": one_of("line", "margin", "refined"), "resolution": one_of("uniform", "noise"),
         "noise": one_of("running", "training"),
         "push": number(0.0, open_low=True), "max_points": number(100, integer=True),
+        "seeds": number(1, 64, integer=True), "rule": one_of("nearest", "joints"),
     }
 
     def __init__(self, *, mu: float = 0.7, generators: int = 4, spacing: float | None = None,
                  margin: float | None = None, radius: float = 0.08, ridge: float = 1e-6, requery: float = 0.01,
-                 refine: str = "line", choice: str = "line", resolution: str = "uniform", push: float = 10.0,
-                 max_points: int = 3000, noise: str = "running"):
+                 refine: str = "line", choice: str = "refined", resolution: str = "uniform", push: float = 10.0,
+                 max_points: int = 3000, seeds: int = 3, rule: str = "joints", noise: str = "running"):
         self.refine = refine
+        self.rule = rule
+        self.seeds = seeds
         self.resolution = resolution
         self.push = push
         self.max_points = max_points
@@ -164,6 +184,11 @@ class SurfaceLocaliser(Params):
         self.spacing_ = spacing
         self.surface_ = robot_surface(robot, spacing=spacing, hand=hand and robot.hand)
         self._robot, self._hand = robot, hand and robot.hand
+        if self.choice == "refined":  # each body's fine points at a 2.5th of its spacing, one spacing around
+            bodies = [int(b) for b in np.unique(self.surface_.body)]
+            coarse = {b: _body_spacing(spacing, robot, b) for b in bodies}
+            fine = robot_surface(robot, spacing={b: coarse[b] / 2.5 for b in bodies}, hand=self._hand)
+            self._near = _FinePoints(self.surface_, fine, coarse)
         self._fine: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._grid_cache: tuple[np.ndarray, float, int, np.ndarray] | None = None
         self._fine_spacing = float(robot.surface_spacing if self.spacing is None else self.spacing) / 2.5
@@ -187,16 +212,7 @@ class SurfaceLocaliser(Params):
     def _at_pose(self, q: np.ndarray) -> None:
         """What the configuration alone fixes: the candidates' J_c^T, inward normals and cone edges, base frame."""
         s = self.surface_
-        K, n = len(s), self._model.n_joints
-        jt = np.empty((K, n, 3))
-        normal = np.empty((K, 3))
-        frames: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
-        for joint in np.unique(s.joint):
-            rows = np.flatnonzero(s.joint == joint)
-            _, jacobians = self._model.point_jacobians(q, int(joint), s.points[rows], self._data)
-            jt[rows] = np.transpose(jacobians, (0, 2, 1))
-            frames[int(joint)] = self._frame(int(joint))
-            normal[rows] = s.normals[rows] @ self._data.oMi[int(joint)].rotation.T
+        jt, normal, frames = self._jacobians(s, q)
         helper = np.where(np.abs(normal[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
         t1 = np.cross(normal, helper)
         t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
@@ -208,13 +224,14 @@ class SurfaceLocaliser(Params):
         self._jt, self._normal = jt, normal
         self._edges, self._faces = np.ascontiguousarray(edges), np.ascontiguousarray(faces)
         self._pose, self._frames = np.array(q, dtype=np.float64), frames
+        if self.choice == "refined":
+            self._fine_jt, self._fine_normal, _ = self._jacobians(self._near.surface, q)
 
     def _weigh(self, sigma: np.ndarray) -> None:
         """What the noise fixes at the current pose: M = J_c^T / sigma, the cone fits' and the line fit's matrices."""
         K, G, edges = len(self.surface_), self.generators, self._edges
         M = self._jt / sigma[None, :, None]  # (K, n, 3): J_c^T weighted by the noise
-        gram = np.transpose(M, (0, 2, 1)) @ M
-        ridge = self.ridge * np.trace(gram, axis1=1, axis2=2) / 3.0 + 1e-300
+        gram, ridge = self._gram(M)
         self._MT = np.ascontiguousarray(np.transpose(M, (0, 2, 1)))
         self._gram_inverse = np.linalg.inv(gram + ridge[:, None, None] * np.eye(3))
         edge_gram = edges.transpose(0, 2, 1) @ gram @ edges  # (K, G, G)
@@ -227,12 +244,36 @@ class SurfaceLocaliser(Params):
         self._error, self._force = np.empty(K), np.empty((K, 3))
         self._best, self._best_index = np.empty(len(self._starts)), np.empty(len(self._starts), np.int64)
         self._sigma = np.array(sigma, dtype=np.float64)
-        upper = np.linalg.cholesky(gram + ridge[:, None, None] * np.eye(3)).transpose(0, 2, 1)  # M^T M = R^T R
-        self._unwhiten = np.ascontiguousarray(np.linalg.inv(upper))
-        self._whiten = np.ascontiguousarray(self._unwhiten.transpose(0, 2, 1))
+        self._whiten, self._unwhiten = _whitening(gram, ridge)
         self._cos_cone = 1.0 / np.sqrt(1.0 + self.mu**2)
-        self._line_best, self._line_index = np.empty(len(self._starts)), np.empty(len(self._starts), np.int64)
+        seeds = self.seeds if self.choice == "refined" else 1
+        self._line_best = np.empty((len(self._starts), seeds))
+        self._line_index = np.empty((len(self._starts), seeds), np.int64)
         self._first = np.zeros(1, np.int64)
+        if self.choice == "refined":
+            M = self._fine_jt / sigma[None, :, None]
+            gram, ridge = self._gram(M)
+            self._near.prepare(np.ascontiguousarray(np.transpose(M, (0, 2, 1))), *_whitening(gram, ridge),
+                               self._fine_normal, len(self._starts))
+
+    def _jacobians(self, surface, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[int, tuple[np.ndarray, ...]]]:
+        """Per point of ``surface`` at ``q``: J_c^T (K, n, 3), the inward normal (K, 3, base frame), and each
+        joint's `_frame`."""
+        jt = np.empty((len(surface), self._model.n_joints, 3))
+        normal = np.empty((len(surface), 3))
+        frames: dict[int, tuple[np.ndarray, ...]] = {}
+        for joint in np.unique(surface.joint):
+            rows = np.flatnonzero(surface.joint == joint)
+            _, jacobians = self._model.point_jacobians(q, int(joint), surface.points[rows], self._data)
+            jt[rows] = np.transpose(jacobians, (0, 2, 1))
+            frames[int(joint)] = self._frame(int(joint))
+            normal[rows] = surface.normals[rows] @ self._data.oMi[int(joint)].rotation.T
+        return jt, normal, frames
+
+    def _gram(self, M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """M^T M per point (K, 3, 3) and its relative Tikhonov term (K,)."""
+        gram = np.transpose(M, (0, 2, 1)) @ M
+        return gram, self.ridge * np.trace(gram, axis1=1, axis2=2) / 3.0 + 1e-300
 
     def _frame(self, joint: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(rotation, origin, linear (3, n), angular (3, n) Jacobian) of a joint, after `point_jacobians` at q."""
@@ -273,14 +314,17 @@ class SurfaceLocaliser(Params):
         self._sum += b
         self._count += 1
         best, index = self._best, self._best_index
-        if self.choice == "line":
+        if self.choice != "margin":
             self._energy += float(b @ b)
-            best, index = self._line_best, self._line_index
             line_fit(self._MT, self._whiten, self._unwhiten, self._normal, self._cos_cone, b, self._line_scatter,
-                     self._line_sum, self._energy, self._starts, best, index)
+                     self._line_sum, self._energy, self._starts, self._line_best, self._line_index)
+            best, index = self._line_best[:, 0], self._line_index[:, 0]
+            if self.choice == "refined":
+                best = best.copy()
+                self._near.refine(self._line_index, best, self._scatter, self._sum, self._energy, self._cos_cone)
         self.errors_ = best
         margin = 0.0 if self.margin is None else self.margin
-        chosen = _choose_one(best, self.margin_scale(), self._joints, margin)
+        chosen = _choose_one(best, self.margin_scale(), self._joints, margin, self.rule)
         k = int(index[chosen])
         runner_up = min((best[i] for i in range(len(best)) if i != chosen), default=np.inf)
         self.confidence_ = float(runner_up / max(best[chosen], 1e-12))
@@ -401,28 +445,93 @@ class SurfaceLocaliser(Params):
         return self._fine[body]
 
 
-def _choose_one(best: np.ndarray, count: float, joints: np.ndarray, margin: float) -> int:
+def _whitening(gram: np.ndarray, ridge: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """R^-T and R^-1 per point (K, 3, 3), M^T M + ridge I = R^T R (Cholesky)."""
+    upper = np.linalg.cholesky(gram + ridge[:, None, None] * np.eye(3)).transpose(0, 2, 1)
+    unwhiten = np.ascontiguousarray(np.linalg.inv(upper))
+    return np.ascontiguousarray(unwhiten.transpose(0, 2, 1)), unwhiten
+
+
+class _FinePoints:
+    """The on-surface points each coarse candidate's neighbourhood is refined over (``choice="refined"``).
+
+    Parameters
+    ----------
+    coarse, fine : data.surface.Surface
+        The candidates and a finer sampling of the same surface (grouped by body, one joint frame per body).
+    radius : dict
+        Per body, how far from a coarse candidate its fine points reach, m.
+    """
+
+    def __init__(self, coarse, fine, radius: dict[int, float]):
+        from scipy.spatial import cKDTree
+
+        self.surface = fine
+        lists: list[np.ndarray] = []
+        for body in np.unique(coarse.body):  # in candidate order: the candidates are grouped by ascending body
+            rows, fine_rows = np.flatnonzero(coarse.body == body), np.flatnonzero(fine.body == body)
+            if fine_rows.size == 0:
+                lists.extend(np.zeros(0, np.int64) for _ in rows)
+                continue
+            hits = cKDTree(fine.points[fine_rows]).query_ball_point(coarse.points[rows], radius[int(body)])
+            lists.extend(fine_rows[np.asarray(sorted(h), dtype=np.int64)] for h in hits)
+        self.start = np.r_[0, np.cumsum([len(h) for h in lists])].astype(np.int64)
+        self.neighbours = np.concatenate(lists).astype(np.int64) if lists else np.zeros(0, np.int64)
+        self.stamp, self.tick = np.zeros(len(fine), np.int64), 0
+
+    def prepare(self, MT: np.ndarray, whiten: np.ndarray, unwhiten: np.ndarray, normal: np.ndarray,
+                bodies: int) -> None:
+        """The fine points' line-fit terms at a pose (as `SurfaceLocaliser.prepare` keeps for the candidates)."""
+        self.MT, self.whiten, self.unwhiten, self.normal = MT, whiten, unwhiten, np.ascontiguousarray(normal)
+        self.whitened = np.ascontiguousarray(whiten @ MT)  # R^-T M^T (F, 3, n)
+        self.index = np.full(bodies, -1, np.int64)
+
+    def refine(self, seeds: np.ndarray, best: np.ndarray, scatter: np.ndarray, total: np.ndarray, energy: float,
+               cos_cone: float) -> None:
+        """Lower each body's error ``best`` (B,) to the least over the fine points near its ``seeds`` (B, m)."""
+        from contactbench.observers._cone import line_refine
+
+        self.tick += 1
+        line_refine(self.whitened, self.unwhiten, self.normal, cos_cone, scatter, total, energy, seeds, self.start,
+                    self.neighbours, self.stamp, self.tick, best, self.index)
+
+
+def _body_spacing(spacing, robot, body: int) -> float:
+    """The candidates' spacing on one body, m (``spacing``: None, one for all, or {body: spacing})."""
+    if isinstance(spacing, dict):
+        return float(spacing.get(body, robot.surface_spacing))
+    return float(robot.surface_spacing if spacing is None else spacing)
+
+
+def _choose_one(best: np.ndarray, count: float, joints: np.ndarray, margin: float, rule: str = "nearest") -> int:
     """`choose` for one row, without array overhead (a streaming step)."""
+    if rule == "joints":
+        return int(np.argmin(best + margin * count * joints))
     limit = best.min() + margin * count
     nearest = next(int(joints[i]) for i in range(len(best)) if best[i] <= limit)
     candidates = [i for i in range(len(best)) if joints[i] == nearest]
     return min(candidates, key=lambda i: best[i])
 
 
-def choose(errors: np.ndarray, count: np.ndarray, joints: np.ndarray, margin: float) -> np.ndarray:
+def choose(errors: np.ndarray, count: np.ndarray, joints: np.ndarray, margin: float,
+           rule: str = "nearest") -> np.ndarray:
     """Index of the named body per row of body errors (N, B), the margin scaled by ``count`` (N,).
 
-    The nearest joint (to the base) whose bodies fit within ``margin`` times ``count`` noise variances
-    of the least error (``count``: the samples so far for a per-sample margin, else 1); between the
-    bodies on that joint (link n and the hand) the better fit.
+    ``rule="nearest"``: the nearest joint (to the base) whose bodies fit within ``margin`` times
+    ``count`` noise variances of the least error (``count``: the samples so far for a per-sample
+    margin, else 1); between the bodies on that joint (link n and the hand) the better fit.
+    ``rule="joints"``: the least error plus ``margin`` times ``count`` per joint the body loads (its
+    joint's index), so a body must beat one k joints nearer the base by k margins.
     """
+    if rule == "joints":
+        return np.argmin(errors + (margin * count)[:, None] * joints[None, :], axis=1)
     within = errors <= errors.min(axis=1, keepdims=True) + margin * count[:, None]
     nearest = joints[np.argmax(within, axis=1)]
     return np.argmin(np.where(joints[None] == nearest[:, None], errors, np.inf), axis=1)
 
 
 def fit_margin(tracks: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]], joints: np.ndarray, bodies: np.ndarray,
-               grid: tuple[float, ...]) -> float:
+               grid: tuple[float, ...], rule: str = "nearest") -> float:
     """The margin of ``grid`` that names the most training touches right (ties: the largest).
 
     Between margins the training side cannot tell apart, the largest is kept: the nearer body is
@@ -437,7 +546,7 @@ def fit_margin(tracks: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]], joi
     for margin in grid:
         right = 0
         for errors, count, truth, hand in tracks:
-            named = bodies[choose(errors, count, joints, margin)]
+            named = bodies[choose(errors, count, joints, margin, rule)]
             if hand >= 0:
                 named = np.where(named == hand, hand - 1, named)
             right += int(np.argmax(np.bincount(named, minlength=bodies.max() + 1)) == truth)
@@ -492,41 +601,48 @@ class RunningNoise:
     @property
     def sigma_(self) -> np.ndarray:
         count, scatter = self._state[0], self._state[2]
+        if not np.any(count):
+            return self.prior.copy()
         own = np.sqrt(np.maximum(scatter, 0.0) / np.maximum(count, 1e-300))
         own = np.where((count > 1.0) & (own > 0.0), own, self.prior)
         return np.exp((self.weight * np.log(self.prior) + count * np.log(own)) / (self.weight + count))
 
 
-def _noise_level(sigma: np.ndarray) -> np.ndarray:
-    """``sigma`` rounded to the nearest power of `NOISE_STEP` per joint: the levels the fits are weighed at."""
-    return NOISE_STEP ** np.round(np.log(sigma) / math.log(NOISE_STEP))
-
-
 class _EventSurface:
     """The running event's localisation, one per run: every contact sample joins the event; -1 outside.
 
-    With a `RunningNoise`, the contact-free samples in between teach it the recording's noise; the
-    localiser is re-weighed at rest whenever that noise reaches another level (`_noise_level`), and an
-    event keeps the level it started with.
+    With a `RunningNoise`, the contact-free samples in between teach it the recording's noise; every
+    `NOISE_CHECK` seconds of rest, the localiser is weighed anew if a joint's noise has moved by more
+    than `NOISE_STEP` since it last was (counted in rest samples, so a stream and a batch of rests
+    reweigh at the same samples), and an event keeps the noise it started with.
     """
 
-    def __init__(self, localiser: SurfaceLocaliser, sigma: np.ndarray, noise: RunningNoise | None = None):
-        self.localiser, self.noise = localiser, noise
-        self.sigma = sigma if noise is None else _noise_level(noise.sigma_)
+    def __init__(self, localiser: SurfaceLocaliser, sigma: np.ndarray, noise: RunningNoise | None = None,
+                 rate: float = 200.0):
+        self.localiser, self.noise, self.sigma = localiser, noise, sigma if noise is None else noise.sigma_
         self.active = False
+        self._check, self._since = max(1, int(round(NOISE_CHECK * rate))), 0
 
     def rest(self, residuals: np.ndarray | None) -> None:
         """Contact-free samples (m, n), or None where there is no residual yet: any event ends, the noise learns."""
         if self.active:
             self.localiser.start()
         self.active = False
-        if self.noise is None or residuals is None or not len(residuals):
+        if self.noise is None or residuals is None:
             return
-        sigma = _noise_level(self.noise.update(residuals).sigma_)
-        if not np.array_equal(sigma, self.sigma):
-            self.sigma = sigma
-            if self.localiser._pose is not None:
-                self.localiser._weigh(sigma)  # now, so that the next contact sample costs what any other does
+        while len(residuals):
+            take = self._check - self._since
+            self.noise.update(residuals[:take])
+            self._since += min(take, len(residuals))
+            residuals = residuals[take:]
+            if self._since < self._check:
+                break
+            self._since = 0
+            sigma = self.noise.sigma_
+            if np.max(np.abs(np.log(sigma / self.sigma))) > math.log(NOISE_STEP):
+                self.sigma = sigma
+                if self.localiser._pose is not None:
+                    self.localiser._weigh(sigma)  # now, so that the next contact sample costs what any other does
 
     def step(self, contact: bool, q: np.ndarray, residual: np.ndarray | None) -> int:
         if not contact or residual is None:

@@ -149,7 +149,7 @@ def test_balanced_class_weights_reach_the_link_head(real_trials):
     assert again.link_training_report_.train_loss[0] == first[0]  # unweighted: the same loss again
 
 
-@pytest.mark.parametrize("choice, resolution, noise", [("line", "uniform", "running"), ("margin", "uniform", "running"),
+@pytest.mark.parametrize("choice, resolution, noise", [("refined", "uniform", "running"), ("margin", "uniform", "running"),
                                                        ("line", "noise", "running"), ("line", "uniform", "training")])
 def test_the_surface_localiser_names_the_same_bodies_streaming_and_in_batch(real_trials, choice, resolution, noise):
     from contactbench.data.detector import stream
@@ -171,14 +171,15 @@ def test_a_model_kept_before_the_line_choice_keeps_its_per_sample_margin(real_tr
 
     detector = registry.make("momentum-isolation").fit([real_trials["a4"], real_trials["d3"]])
     path = save_model("momentum-isolation", detector, tmp_path / "now.json")
-    assert load_model(path)[1].leaf_params()["localiser__choice"] == "line"
+    assert load_model(path)[1].leaf_params()["localiser__choice"] == "refined"
     content = json.loads(path.read_text())
-    del content["params"]["localiser__choice"]  # as written before the parameters existed
-    del content["params"]["localiser__noise"]
+    for name in ("choice", "rule", "seeds", "noise"):  # as written before the parameters existed
+        del content["params"][f"localiser__{name}"]
     (tmp_path / "before.json").write_text(json.dumps(content))
     _, before = load_model(tmp_path / "before.json")
     assert before.leaf_params()["localiser__choice"] == "margin" and before.margin_ == detector.margin_
     assert before.leaf_params()["localiser__noise"] == "training"
+    assert before.leaf_params()["localiser__rule"] == "nearest"
     # a resealed file whose margin is not a number >= 0 is refused in one line naming it
     import hashlib
 
@@ -229,7 +230,7 @@ def test_the_running_noise_learns_a_block_as_sample_by_sample():
     for row in rests:
         samples.update(row)
     assert np.array_equal(blocks.sigma_, samples.sigma_)
-    assert blocks.rests_ == pytest.approx(2000.0, rel=0.01)  # 10 s at 200 Hz remembered
+    assert blocks.rests_ == pytest.approx(2000.0 * (1.0 - np.exp(-2.0)), rel=1e-3)  # 10 s at 200 Hz remembered
     assert np.allclose(blocks.sigma_, [0.01, 0.05], rtol=0.1)  # the rests' own noise, both below and above prior
     early = RunningNoise(prior, 200.0).update(rests[:5]).sigma_  # a few samples: still near the prior on log scale
     assert np.all(np.abs(np.log(early / prior)) < np.abs(np.log(blocks.sigma_ / prior)))
