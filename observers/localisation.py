@@ -360,7 +360,8 @@ class SurfaceLocaliser(Params):
         hi = self._starts[chosen + 1] if chosen + 1 < len(self._starts) else len(self._total)
         points = self.surface_.points[lo:hi]
         near = np.linalg.norm(points - points[k - lo], axis=1) <= self.radius
-        weight = np.exp(-0.5 * (self._total[lo:hi][near] - self._total[k]) / self._count)
+        total = self._total[lo:hi][near]
+        weight = np.exp(-0.5 * (total - total.min()) / self._count)  # the named candidate need not fit best
         return weight @ points[near] / weight.sum()
 
     def _line_point(self) -> np.ndarray:

@@ -322,3 +322,20 @@ def test_the_joints_rule_asks_a_farther_body_to_beat_one_k_joints_nearer_by_k_ma
     both = np.array([[900.0, 800.0, 700.0, 600.0, 500.0, 400.0, 60.0, 50.0]])
     assert choose(both, np.ones(1), joints, 1000.0, "joints")[0] == 0
     assert choose(both, np.ones(1), joints, 10.0, "joints")[0] == 7
+
+
+def test_the_neighbour_mean_stays_finite_when_the_named_candidate_is_not_the_best_per_sample_fit():
+    # the refined choice names a body by its one-line error; the per-sample fits' best candidate may be another
+    model = RobotModel.for_robot("panda")
+    q = np.array(PANDA.poses["1"])
+    sigma = np.array(PANDA.sim.tau_noise)
+    localiser = SurfaceLocaliser(margin=0.0, refine="neighbours").reset(model, PANDA)
+    surface = localiser.surface_
+    rng = np.random.default_rng(2)
+    for c in np.flatnonzero(surface.body == 6)[::40][:4]:
+        localiser.start()
+        _, J = model.point_jacobian(q, int(surface.joint[c]), surface.points[c])
+        force = 10.0 * model._data.oMi[int(surface.joint[c])].rotation @ surface.normals[c]
+        for _ in range(60):
+            localiser.update(q, J.T @ force + rng.normal(0.0, sigma), sigma)
+        assert np.all(np.isfinite(localiser.point_))
