@@ -149,8 +149,9 @@ def test_balanced_class_weights_reach_the_link_head(real_trials):
     assert again.link_training_report_.train_loss[0] == first[0]  # unweighted: the same loss again
 
 
-@pytest.mark.parametrize("choice, resolution, noise", [("refined", "uniform", "running"), ("margin", "uniform", "running"),
-                                                       ("line", "noise", "running"), ("line", "uniform", "training")])
+@pytest.mark.parametrize("choice, resolution, noise", [("refined", "uniform", "running"),
+                                                       ("margin", "uniform", "running"), ("line", "noise", "running"),
+                                                       ("line", "uniform", "training")])
 def test_the_surface_localiser_names_the_same_bodies_streaming_and_in_batch(real_trials, choice, resolution, noise):
     from contactbench.data.detector import stream
 
