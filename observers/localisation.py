@@ -47,9 +47,10 @@ MARGINS["refined"] = MARGINS["line"]
 #: often at rest the noise is looked at (s) and by what ratio a joint's must have moved for the fits to be
 #: weighed anew. 10 s holds most rests of a real trial (15 touches in 16 s) and follows a session's drift; the
 #: training noise weighs as a twentieth of a second of rest, a weak prior: sessions differ far more than a
-#: second of rest leaves uncertain (the shared trials' joint 5 rests at 0.003-0.27 Nm); reweighing costs 4-11
-#: ms, so it happens at rest, at most every quarter second, and only for a tenth's change.
-NOISE_MEMORY, NOISE_PRIOR, NOISE_CHECK, NOISE_STEP = 10.0, 0.05, 0.25, 1.1
+#: second of rest leaves uncertain (the shared trials' joint 5 rests at 0.003-0.27 Nm); reweighing costs 4-20
+#: ms, so it happens at rest, only for a tenth's change, and at most once a second: under 1 % of the samples at
+#: any rate from 100 Hz, so the update's p99 stays that of a plain sample.
+NOISE_MEMORY, NOISE_PRIOR, NOISE_CHECK, NOISE_STEP = 10.0, 0.05, 1.0, 1.1
 
 
 class SurfaceLocaliser(Params):
