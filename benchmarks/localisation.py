@@ -58,21 +58,8 @@ def main() -> None:
     parser.add_argument("--methods", default=None,
                         help="methods to run, separated by ';' (default all): surface, rings, learned, or a full name")
     args = parser.parse_args()
-    t0 = time.process_time()
-    train, test = (dataset(seed, args.touches, surface=args.touch_surface) for seed in (args.seed + 100, args.seed))
-    print(f"simulated {len(train)} + {len(test)} recordings in {time.process_time() - t0:.0f} s CPU")
-    from contactbench.data.robot import RobotModel
-    from contactbench.data.robots import PANDA
-    from contactbench.observers.localisation import SurfaceLocaliser, surface_identifiability
+    from contactbench.observers.localisation import SurfaceLocaliser
 
-    model = RobotModel.for_robot("panda")
-    bound = {}
-    for pose in ("1", "4"):
-        bound[pose] = surface_identifiability(model, PANDA, np.array(PANDA.poses[pose]), np.array(PANDA.sim.tau_noise))
-        print(f"bound pose {pose}: " + "; ".join(
-            f"body {b} identifiable {v['identifiable_pct']:.0f} % (nearest-first {v['nearest_pct']:.0f} %, "
-            f"rank {v['rank']:.0f}, cond {v['condition']:.2g}, confused with {v['confused_with']})"
-            for b, v in bound[pose].items()))
     other = "uniform" if SurfaceLocaliser().resolution == "noise" else "noise"
     methods = {"surface": ("momentum-isolation", {}),
                f"surface, resolution {other}": ("momentum-isolation", {"localiser__resolution": other}),
@@ -90,6 +77,24 @@ def main() -> None:
                f"learned rt2dcnn, {args.epochs} epochs": ("rt2dcnn", {"isolate": True, "class_weight": "balanced",
                                                                        "hop": 2, "max_epochs": args.epochs})}
     wanted = None if args.methods is None else set(args.methods.split(";"))
+    unknown = sorted(w for w in wanted or () if not any(m == w or m.startswith(w + " ") for m in methods))
+    if unknown:
+        parser.error(f"--methods: no method {', '.join(map(repr, unknown))}; known: {'; '.join(methods)}")
+    t0 = time.process_time()
+    train, test = (dataset(seed, args.touches, surface=args.touch_surface) for seed in (args.seed + 100, args.seed))
+    print(f"simulated {len(train)} + {len(test)} recordings in {time.process_time() - t0:.0f} s CPU")
+    from contactbench.data.robot import RobotModel
+    from contactbench.data.robots import PANDA
+    from contactbench.observers.localisation import surface_identifiability
+
+    model = RobotModel.for_robot("panda")
+    bound = {}
+    for pose in ("1", "4"):
+        bound[pose] = surface_identifiability(model, PANDA, np.array(PANDA.poses[pose]), np.array(PANDA.sim.tau_noise))
+        print(f"bound pose {pose}: " + "; ".join(
+            f"body {b} identifiable {v['identifiable_pct']:.0f} % (nearest-first {v['nearest_pct']:.0f} %, "
+            f"rank {v['rank']:.0f}, cond {v['condition']:.2g}, confused with {v['confused_with']})"
+            for b, v in bound[pose].items()))
     surface = None
     for method, (name, params) in methods.items():
         if wanted is not None and not any(method == w or method.startswith(w + " ") for w in wanted):

@@ -339,3 +339,15 @@ def test_the_neighbour_mean_stays_finite_when_the_named_candidate_is_not_the_bes
         for _ in range(60):
             localiser.update(q, J.T @ force + rng.normal(0.0, sigma), sigma)
         assert np.all(np.isfinite(localiser.point_))
+
+
+def test_the_localisation_benchmark_refuses_an_unknown_method_before_it_simulates():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "localisation.py"
+    result = subprocess.run([sys.executable, str(script), "--methods", "surfac;rings"], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 2 and "--methods: no method 'surfac'" in result.stderr
+    assert "simulated" not in result.stdout and "Traceback" not in result.stderr
