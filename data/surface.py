@@ -189,6 +189,9 @@ def surface_hit(robot: RobotSpec, body: int, origin, direction, *,
     outward = np.concatenate([n for _, n in faces])
     o = np.asarray(origin, dtype=np.float64)
     d = np.asarray(direction, dtype=np.float64)
+    if o.shape != (3,) or d.shape != (3,) or not (np.all(np.isfinite(o)) and np.all(np.isfinite(d))) or not d.any():
+        raise ValueError(f"a ray needs a finite origin and a finite nonzero direction, 3 numbers each, got "
+                         f"{o.tolist()} and {d.tolist()}")
     d = d / np.linalg.norm(d)
     # Moller and Trumbore, "Fast, minimum storage ray-triangle intersection", 1997
     e1, e2 = triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0]

@@ -368,6 +368,9 @@ def test_a_ray_enters_a_body_where_its_collision_surface_is():
         assert surface_hit(PANDA, body, surface.points[k] - 0.5 * surface.normals[k], -surface.normals[k]) is None
     with pytest.raises(ValueError, match="body 12"):
         surface_hit(PANDA, 12, np.zeros(3), np.ones(3))
+    for origin, direction in ((np.zeros(3), np.zeros(3)), ([np.nan, 0.0, 0.0], np.ones(3)), (np.zeros(2), np.ones(3))):
+        with pytest.raises(ValueError, match="finite nonzero direction"):  # not a silent miss
+            surface_hit(PANDA, 3, origin, direction)
 
 
 @pytest.mark.parametrize("gesture", ["ST", "P", "G"])
