@@ -129,7 +129,8 @@ class SurfaceLocaliser(Params):
     force_ : ndarray (3,)
         Fitted force at the named body's best candidate, N, base frame (pointing into the body).
     confidence_ : float
-        Runner-up body's summed error over the named body's (>= 1; larger is surer).
+        The least error among the other bodies over the named body's (larger is surer; below 1 where the
+        margin named a body nearer the base than the best-fitting one).
     errors_ : ndarray (bodies,)
         Weighted error of each body's best candidate over the event so far (under ``choice``).
     """
@@ -542,7 +543,8 @@ def fit_margin(tracks: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]], joi
 
     ``tracks`` holds one entry per touch: body errors (N, B), what the margin is scaled by (N,:
     `SurfaceLocaliser.margin_scale`), and the true body (the hand's id already folded into link n
-    where labels do not tell them apart), with ``hand`` the id to fold named hands into (or -1).
+    where labels do not tell them apart), with ``hand`` the id to fold named hands into (or -1); ``rule``:
+    how the margin applies (`choose`).
     """
     scores = []
     for margin in grid:
@@ -621,6 +623,8 @@ class _EventSurface:
 
     def __init__(self, localiser: SurfaceLocaliser, sigma: np.ndarray, noise: RunningNoise | None = None,
                  rate: float = 200.0):
+        """``sigma``: the training noise (Nm); ``noise``: the running estimate, if any; ``rate``: samples per
+        second (Hz), which turns `NOISE_CHECK` into rest samples."""
         self.localiser, self.noise, self.sigma = localiser, noise, sigma if noise is None else noise.sigma_
         self.active = False
         self._check, self._since = max(1, int(round(NOISE_CHECK * rate))), 0
