@@ -152,12 +152,16 @@ def test_the_bound_says_a_push_on_link_1_does_not_show():
     assert bound[7]["rank"] == 3 and bound[7]["nearest_pct"] > 80
 
 
-def test_the_pyramid_fit_equals_the_fit_over_every_subset_of_edges():
+@pytest.mark.parametrize("mu, bodies", [(0.7, range(1, 9)), (1.0, range(4, 9))])
+def test_the_pyramid_fit_equals_the_fit_over_every_subset_of_edges(mu, bodies):
+    # at mu 1 the unconstrained force of links 1-3 (J_c^T near rank 2 at pose 4) often lies inside the cone,
+    # where the fits' relative ridge biases it by up to 5 %: the exact fit is checked on the rank-3 bodies there
     model = RobotModel.for_robot("panda")
     sigma = np.array(PANDA.sim.tau_noise)
-    localiser = SurfaceLocaliser(spacing=0.05, generators=5).reset(model, PANDA)
+    localiser = SurfaceLocaliser(spacing=0.05, generators=5, mu=mu).reset(model, PANDA)
     localiser.prepare(np.array(PANDA.poses["4"]), sigma)
     rows = np.arange(0, len(localiser.surface_), 7)
+    rows = rows[np.isin(localiser.surface_.body[rows], list(bodies))]
     A = np.ascontiguousarray(np.transpose(localiser._MT[rows], (0, 2, 1)) @ localiser._edges[rows])  # (k, n, G)
     index, sizes = subsets(5)
     inverse = np.zeros((len(rows), len(sizes), 3, 3))
