@@ -7,8 +7,9 @@ Simulated pushes and taps on links 2-8 at poses 1 and 4, on the collision meshes
 primitive``: on the robot table's cylinders, as the built-in dataset; training recordings of another seed
 choose the surface localiser's nearer-body margin and train the learned head), scored for
 ``momentum-isolation`` with the surface localiser (``method=surface``: by default each body's line-of-action
-error refined over its surface, a margin per extra joint and the recording's own rest noise; then each of
-those three undone alone, all three (the last default), and the earlier per-sample margin; its candidates
+error refined over its surface, a margin per extra joint, the recording's own rest noise and a cone of mu
+1.0; then each of those four undone alone, all four (the last default), and the earlier per-sample margin; its
+candidates
 at the default resolution and at the other, ``localiser__resolution=uniform|noise``; its point
 refined by the line-of-action search, and with the earlier neighbour mean, ``localiser__refine=neighbours``),
 the earlier ring isolator (``method=rings``) and a learned link head (``rt2dcnn``,
@@ -37,11 +38,10 @@ from contactbench.compare import registry  # noqa: E402
 from contactbench.compare.localisation import LocalisationErrors, localisation_errors, nameable_bodies  # noqa: E402
 from contactbench.compare.metrics import IsolationCounts, isolation_metrics  # noqa: E402
 from contactbench.data.sim.builtin import DatasetSpec, simulate_job  # noqa: E402
+from contactbench.data.sim.plant import TOUCH_SURFACES, SimulationConfig  # noqa: E402
 
 
 def dataset(seed: int, touches: int, gestures=("ST", "P"), surface: str = "mesh") -> list:
-    from contactbench.data.sim.plant import SimulationConfig
-
     spec = DatasetSpec(seed=seed, poses=("1", "4"), gestures=gestures, recordings_per_gesture=1,
                        touches_per_recording=touches, free_motion_recordings=0, moving_recordings_per_gesture=0,
                        links=(2, 3, 4, 5, 6, 7, 8), config=SimulationConfig(touch_surface=surface))
@@ -53,7 +53,7 @@ def main() -> None:
     parser.add_argument("--touches", type=int, default=14)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--epochs", type=int, default=30, help="training epochs of the learned link head")
-    parser.add_argument("--touch-surface", choices=("mesh", "primitive"), default="mesh",
+    parser.add_argument("--touch-surface", choices=TOUCH_SURFACES, default="mesh",
                         help="where the simulated touches land: the collision meshes or the table's cylinders")
     parser.add_argument("--methods", default=None,
                         help="methods to run, separated by ';' (default all): surface, rings, learned, or a full name")
@@ -61,23 +61,22 @@ def main() -> None:
     from contactbench.observers.localisation import SurfaceLocaliser
 
     other = "uniform" if SurfaceLocaliser().resolution == "noise" else "noise"
+    last = {"localiser__choice": "line", "localiser__rule": "nearest", "localiser__noise": "training",
+            "localiser__mu": 0.7}
     methods = {"surface": ("momentum-isolation", {}),
                f"surface, resolution {other}": ("momentum-isolation", {"localiser__resolution": other}),
                "surface, grid errors": ("momentum-isolation", {"localiser__choice": "line"}),
                "surface, nearest-body margin": ("momentum-isolation", {"localiser__rule": "nearest"}),
                "surface, training noise": ("momentum-isolation", {"localiser__noise": "training"}),
-               "surface, last default (line, nearest, training noise)": (
-                   "momentum-isolation", {"localiser__choice": "line", "localiser__rule": "nearest",
-                                          "localiser__noise": "training"}),
-               "surface, margin per sample": ("momentum-isolation", {"localiser__choice": "margin",
-                                                                      "localiser__rule": "nearest",
-                                                                      "localiser__noise": "training"}),
+               "surface, cone mu 0.7": ("momentum-isolation", {"localiser__mu": 0.7}),
+               "surface, last default (line, nearest, training noise, mu 0.7)": ("momentum-isolation", last),
+               "surface, margin per sample": ("momentum-isolation", {**last, "localiser__choice": "margin"}),
                "surface, neighbour mean": ("momentum-isolation", {"localiser__refine": "neighbours"}),
                "rings": ("momentum-isolation", {"method": "rings"}),
                f"learned rt2dcnn, {args.epochs} epochs": ("rt2dcnn", {"isolate": True, "class_weight": "balanced",
                                                                        "hop": 2, "max_epochs": args.epochs})}
     wanted = None if args.methods is None else set(args.methods.split(";"))
-    unknown = sorted(w for w in wanted or () if not any(m == w or m.startswith(w + " ") for m in methods))
+    unknown = sorted(w for w in wanted or () if not any(_named(m, {w}) for m in methods))
     if unknown:
         parser.error(f"--methods: no method {', '.join(map(repr, unknown))}; known: {'; '.join(methods)}")
     t0 = time.process_time()
@@ -97,7 +96,7 @@ def main() -> None:
             for b, v in bound[pose].items()))
     surface = None
     for method, (name, params) in methods.items():
-        if wanted is not None and not any(method == w or method.startswith(w + " ") for w in wanted):
+        if wanted is not None and not _named(method, wanted):
             continue
         t0 = time.process_time()
         detector = registry.make(name, **params).fit(train)
@@ -128,6 +127,11 @@ def main() -> None:
             surface = detector
     if surface is not None:
         latency(surface, test[0])
+
+
+def _named(method: str, wanted: set[str]) -> bool:
+    """Whether ``--methods`` asks for ``method``: its full name, or its first word ("learned")."""
+    return any(method == w or method.startswith(w + " ") for w in wanted)
 
 
 def latency(detector, recording) -> None:

@@ -283,7 +283,7 @@ class _TouchLoads:
     """
 
     def __init__(self, touches: list[Touch], profiles: list[np.ndarray], plant, state: np.ndarray, n: int,
-                 robot: RobotSpec, surface: str = "primitive"):
+                 robot: RobotSpec, surface: str):
         import pinocchio as pin
 
         from contactbench.data.sim import kernels
@@ -337,7 +337,7 @@ def _contact(touch: Touch, q, plant, data, robot: RobotSpec, surface: str) -> _C
                     grab=touch.gesture == "G", anchor_jacobian=jacobians[-1])
 
 
-def _contact_points(touch: Touch, q, plant, data, robot: RobotSpec, surface: str = "primitive") -> dict[str, Any]:
+def _contact_points(touch: Touch, q, plant, data, robot: RobotSpec, surface: str) -> dict[str, Any]:
     """Fix a touch's contact point(s) in the body frame at first contact.
 
     The point lies on the side the human comes from, ``radius`` from the body's z
