@@ -17,7 +17,10 @@ the earlier ring isolator (``method=rings``) and a learned link head (``rt2dcnn`
 training side touched and the count of touches on others apart): body accuracy per touch, the
 same over the touches the identifiability bound calls identifiable at their pose
 (`observers.localisation.surface_identifiability`, 'nearest' count), point and force-direction
-errors. Then the surface localiser's streaming cost per contact sample on one test recording:
+errors. Then what the residual allows, touch by touch (`signal_limits`: whether the simulator's true
+point explains the event better than every other body's best fit, and the share named right on the touches
+where it does and where it does not), and the surface localiser's streaming cost per contact sample on one
+test recording:
 the update alone and the update with the refined point read (p50, p99, us). Prints one block
 per method and the bound per body and pose.
 """
@@ -126,12 +129,60 @@ def main() -> None:
         if method == "surface":
             surface = detector
     if surface is not None:
+        signal_limits(surface, test)
         latency(surface, test[0])
 
 
 def _named(method: str, wanted: set[str]) -> bool:
     """Whether ``--methods`` asks for ``method``: its full name, or its first word ("learned")."""
     return any(method == w or method.startswith(w + " ") for w in wanted)
+
+
+def signal_limits(detector, recordings) -> None:
+    """What the residual itself allows, touch by touch: does the true contact explain it best?
+
+    Each test recording is walked as `IsolatingDetector` processes it; at the end of each of the
+    detector's events the error the true point leaves (`SurfaceLocaliser.line_error`: one line of
+    action through the simulator's point, its best push there) is set against every body's best
+    (``errors_``). A touch (scored on its longest event) is *allowed* where the true point beats every
+    other body's best fit: no search over the surface can name the true body where another body
+    explains the residual better than the true contact does. A *search miss* is a touch whose body's
+    best error exceeds the true point's (the search did not reach the true point's fit, or the true
+    push lies outside the localiser's cone, which the true point's error does not ask).
+    """
+    allowed = {True: [0, 0], False: [0, 0]}  # allowed -> [named right, touches]
+    misses = 0
+    for rec in recordings:
+        contact = detector.contact_.process(rec)
+        tracker, events, start = detector._tracker(rec.meta), [], None
+        localiser, t = tracker.localiser, rec.t - rec.t[0]
+        touches = [x for x in rec.meta.extra.get("touches", []) if "point" in x]
+        for k, named in detector._walk(tracker, rec, contact):
+            start = k if start is None else start
+            if k + 1 < rec.n_samples and contact.contact[k + 1]:
+                continue
+            body = int(np.bincount(rec.truth.link[start:k + 1]).argmax())
+            began = [x for x in touches if x["link"] == body and x["start"] <= t[start] + 0.05]
+            if named >= 0 and body > 0 and began:
+                truth = localiser.line_error(np.asarray(max(began, key=lambda x: x["start"])["point"]), body)
+                events.append((start, k + 1, named, body, truth, localiser.errors_.copy()))
+            start = None
+        bodies = list(tracker.localiser.bodies_)
+        for s, e in _runs(rec.contact):
+            overlap = [(min(e, b) - max(s, a), event) for a, b, *event in events if min(e, b) > max(s, a)]
+            if not overlap:
+                continue
+            named, body, truth, errors = max(overlap, key=lambda o: o[0])[1]
+            own = errors[bodies.index(body)]
+            key = bool(truth < np.delete(errors, bodies.index(body)).min())
+            allowed[key][0] += int(named == body)
+            allowed[key][1] += 1
+            misses += int(own > truth * (1 + 1e-9))
+    (yes, n_yes), (no, n_no) = allowed[True], allowed[False]
+    print(f"signal limits: on {n_yes} of {n_yes + n_no} touches the true point explains the residual better than "
+          f"every other body's best fit, {100 * yes / max(n_yes, 1):.1f} % of them named right (longest event); on "
+          f"the other {n_no}, {100 * no / max(n_no, 1):.1f} %; search misses (the touched body's best worse than "
+          f"its true point): {misses}")
 
 
 def latency(detector, recording) -> None:

@@ -256,6 +256,7 @@ class SurfaceLocaliser(Params):
         self._line_best = np.empty((len(self._starts), seeds))
         self._line_index = np.empty((len(self._starts), seeds), np.int64)
         self._first = np.zeros(1, np.int64)
+        self._wrench: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}  # per joint, on first use
         if self.choice == "refined":
             M = self._fine_jt / sigma[None, :, None]
             gram, ridge = self._gram(M)
@@ -359,6 +360,32 @@ class SurfaceLocaliser(Params):
             self._refined = (*key, self._line_point())
         return self._refined[2].copy()
 
+    def line_error(self, point: np.ndarray, body: int) -> float:
+        """The event's error under one line of action through ``point`` on ``body``, in noise variances summed.
+
+        ``point`` is in the body's joint frame (m), anywhere on or near its surface; the force direction is the
+        one that explains the event so far best there, signed along the summed residual, with no friction
+        cone and no check against the surface's normal (a simulated point can lie a few mm inside a thin
+        shell, where the nearest candidate faces the other way). It is the error the body choice compares
+        (``errors_``) at a point off the candidates: given the true point of a simulated touch, what the true
+        contact leaves of the residual (NaN before any sample).
+        """
+        rows = np.flatnonzero(self.surface_.body == body)
+        if rows.size == 0:
+            raise ValueError(f"body {body} has no candidates (bodies: {', '.join(map(str, self.bodies_))})")
+        point = np.asarray(point, dtype=np.float64)
+        if point.shape != (3,) or not np.all(np.isfinite(point)):
+            raise ValueError(f"point must be 3 finite coordinates (m), got {point!r}")
+        if self._count == 0:
+            return math.nan
+        nearest = rows[int(np.argmin(np.linalg.norm(self.surface_.points[rows] - point, axis=1)))]
+        rotation, _, linear, angular = self._frames[int(self.surface_.joint[nearest])]
+        inward = rotation @ self.surface_.normals[nearest]
+        explained = max(float(self._explained((rotation @ point)[None], linear, angular, side * inward)[0][0])
+                        for side in (1.0, -1.0))  # the direction is signed along the residual: one side takes it
+        energy = float(np.trace(self._scatter))
+        return max(energy - explained, 0.0) if np.isfinite(explained) else energy
+
     def _neighbours_point(self) -> np.ndarray:
         """The likelihood-weighted mean of the named body's candidates within ``radius`` of its best one."""
         chosen, k = self._chosen, self.candidate_
@@ -383,10 +410,18 @@ class SurfaceLocaliser(Params):
         axis). Moving c along d changes nothing (the torques fix the line of action, not where on
         it the force acts), so the point returned is where that line enters the body's surface
         (candidates at ``spacing / 2.5``: the first along d whose inward normal faces d), or the
-        plane's point where the line misses the surface.
+        plane's point where the line misses the surface. On a body driven by more than six joints (the
+        Panda's link 7 and hand) the torques fix the whole wrench with noise to spare, and with it the
+        line, so it is taken from there first (`_wrench_point`), the search only where that line misses
+        the body or leaves the cone.
         """
         k, s = self.candidate_, self.surface_
-        rotation, _, linear, angular = self._frames[int(s.joint[k])]
+        joint = int(s.joint[k])
+        if joint > 6:  # more torques than a wrench has coordinates: they fix it, and with it the line
+            point = self._wrench_point(joint, int(s.body[k]))
+            if point is not None:
+                return point
+        rotation, _, linear, angular = self._frames[joint]
         p0, n0 = s.points[k], s.normals[k]
         t1 = np.array([0.0, n0[2], -n0[1]]) if abs(n0[0]) < 0.9 else np.array([-n0[2], 0.0, n0[0]])  # n0 x e_x|e_y
         t1 /= np.linalg.norm(t1)
@@ -412,14 +447,61 @@ class SurfaceLocaliser(Params):
         c = p0 + plane @ offset
         _, direction = self._explained((rotation @ c)[None], linear, angular, rotation @ n0)
         along_line = rotation.T @ (directions[g] if not np.all(np.isfinite(direction)) else direction[0])
-        points, normals = self._fine_points(int(s.body[k]))
-        relative = points - c
-        along = relative @ along_line
-        apart = np.linalg.norm(relative - along[:, None] * along_line, axis=1)
-        entry = (normals @ along_line > 0) & (apart <= self._fine_spacing)
-        if not entry.any():
-            return c
-        return points[int(np.argmin(np.where(entry, along, np.inf)))].copy()
+        entry = self._entry(int(s.body[k]), c, along_line)
+        return c if entry is None else self._fine_points(int(s.body[k]))[0][entry].copy()
+
+    def _entry(self, body: int, through: np.ndarray, along: np.ndarray) -> int | None:
+        """Where a push along ``along`` (unit) on the line through ``through`` (joint frame, m) enters ``body``: the
+        index of its first point at ``spacing / 2.5`` (`_fine_points`) within that spacing of the line whose inward
+        normal faces the push, or None where the line misses the body."""
+        points, normals = self._fine_points(body)
+        relative = points - through
+        at = relative @ along
+        apart = np.linalg.norm(relative - at[:, None] * along, axis=1)
+        entry = (normals @ along > 0) & (apart <= self._fine_spacing)
+        return int(np.argmin(np.where(entry, at, np.inf))) if entry.any() else None
+
+    def _wrench_point(self, joint: int, body: int) -> np.ndarray | None:
+        """Where the event's line of action enters ``body`` (joint frame, m), from the whole wrench at its joint
+        ``joint`` (more than six joints: the torques fix the wrench); None where the line misses the body or
+        its best push there leaves the friction cone.
+
+        With one push direction over the event the wrench at the joint (force f, moment m about its origin,
+        base frame) is a_t w: w is the top generalised eigenvector of (Mw^T S Mw, Mw^T Mw), Mw = J_joint^T /
+        sigma (n, 6), S the event's scatter, as the point fits'. A force at c has m = c x f: the line runs
+        through f x m / |f|^2 along f (the least-squares line where w is not a pure force). The point is the
+        line's nearest to its entry into the body (`_entry`). On synthetic 10 N pushes on link 7 and the
+        hand (80 samples, white noise) the median point error falls from 6-8 mm with the tangent-plane
+        search (its grid, a centimetre apart, straddles the line) to under 1 mm. With exactly six joints
+        (link 6) the wrench takes all the noise: the line's tail is worse than the search's (p90 2.0
+        against 1.6 cm), so link 6 keeps the search.
+        """
+        if joint not in self._wrench:
+            _, _, linear, angular = self._frames[joint]
+            Mw = np.vstack([linear, angular]).T / self._sigma[:, None]  # (n, 6): the torques of a wrench at the joint
+            gram = Mw.T @ Mw
+            lower = np.linalg.cholesky(gram + (self.ridge * np.trace(gram) / 6.0 + 1e-300) * np.eye(6))
+            whitened = np.linalg.solve(lower, Mw.T)  # L^-1 Mw^T (6, n)
+            self._wrench[joint] = (Mw, whitened, np.linalg.inv(lower).T)
+        Mw, whitened, back = self._wrench[joint]
+        w = back @ np.linalg.eigh(whitened @ self._scatter @ whitened.T)[1][:, -1]
+        if (Mw @ w) @ self._sum < 0:
+            w = -w
+        f, m = w[:3], w[3:]
+        size = float(f @ f)
+        if not size > 0.0:
+            return None
+        rotation, _, linear, angular = self._frames[joint]
+        along = rotation.T @ (f / math.sqrt(size))
+        through = rotation.T @ (np.cross(f, m) / size)
+        entry = self._entry(body, through, along)
+        if entry is None:
+            return None
+        points, normals = self._fine_points(body)
+        point = through + ((points[entry] - through) @ along) * along
+        inward = rotation @ normals[entry]
+        _, directions = self._explained((rotation @ point)[None], linear, angular, inward)
+        return point if directions[0] @ inward >= self._cos_cone else None
 
     def _grid(self) -> tuple[np.ndarray, float, int, np.ndarray]:
         """A square grid of tangent-plane offsets (G, 2), ``spacing / 2.5`` apart, row-major, m; the step, the

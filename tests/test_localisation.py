@@ -355,3 +355,73 @@ def test_the_localisation_benchmark_refuses_an_unknown_method_before_it_simulate
                             timeout=120)
     assert result.returncode == 2 and "--methods: no method 'surfac'" in result.stderr
     assert "simulated" not in result.stdout and "Traceback" not in result.stderr
+
+
+@pytest.mark.parametrize("body", [5, 7])
+def test_the_line_error_at_the_true_point_is_the_noise_and_grows_away_from_it(body):
+    model = RobotModel.for_robot("panda")
+    q = np.array(PANDA.poses["4"])
+    sigma = np.array(PANDA.sim.tau_noise)
+    localiser = SurfaceLocaliser(margin=0.0).reset(model, PANDA)
+    fine = robot_surface(PANDA, spacing=0.005)
+    rows = np.flatnonzero(fine.body == body)
+    c = rows[len(rows) // 2]
+    assert np.isnan(localiser.line_error(fine.points[c], body))  # no sample yet
+    torque = _push(model, localiser, fine, c, q, 10.0)
+    rng = np.random.default_rng(body)
+    samples = 80
+    for level in np.linspace(0.3, 1.0, samples):  # one push direction, its magnitude rising
+        localiser.update(q, level * torque + rng.normal(0.0, sigma), sigma)
+    at_truth = localiser.line_error(fine.points[c], body)
+    # the noise of n joints less the one magnitude fitted per sample: about (n - 1) variances a sample
+    assert 0.5 * (len(sigma) - 1) * samples < at_truth < 1.5 * (len(sigma) - 1) * samples
+    away = rows[np.linalg.norm(fine.points[rows] - fine.points[c], axis=1) > 0.05][::25]
+    assert np.median([localiser.line_error(fine.points[k], body) for k in away]) > 3 * at_truth
+
+
+@pytest.mark.parametrize(("point", "body", "message"), [(np.zeros(2), 5, "3 finite"), (np.full(3, np.nan), 5, "finite"),
+                                                        (np.zeros(3), 42, "no candidates")])
+def test_a_bad_line_error_query_is_refused_in_one_line(point, body, message):
+    localiser = SurfaceLocaliser().reset(RobotModel.for_robot("panda"), PANDA)
+    with pytest.raises(ValueError, match=message):
+        localiser.line_error(point, body)
+
+
+@pytest.mark.parametrize("body", [7, 8])
+def test_the_point_on_a_body_of_seven_joints_is_where_the_wrenchs_line_enters_it(body):
+    # seven torques fix the six-coordinate wrench, so the line of action too; a point search a centimetre apart
+    # straddles it (median 6-8 mm off on these pushes)
+    model = RobotModel.for_robot("panda")
+    q = np.array(PANDA.poses["1"])
+    sigma = np.array(PANDA.sim.tau_noise)
+    fine = robot_surface(PANDA, spacing=0.005)
+    rows = np.flatnonzero(fine.body == body)
+    misses = []
+    for c in rows[:: len(rows) // 6][:6]:
+        localiser = SurfaceLocaliser(margin=0.0).reset(model, PANDA)
+        torque = _push(model, localiser, fine, c, q, 10.0)
+        rng = np.random.default_rng(c)
+        for level in np.linspace(0.3, 1.0, 80):
+            localiser.update(q, level * torque + rng.normal(0.0, sigma), sigma)
+        if localiser.body_ == body:
+            misses.append(np.linalg.norm(localiser.point_ - fine.points[c]))
+    assert len(misses) >= 4 and np.median(misses) < 0.003, misses
+
+
+def test_the_signal_limits_name_right_every_touch_the_true_point_explains_best(capsys):
+    import importlib.util
+    from pathlib import Path
+
+    from contactbench.compare import registry
+
+    spec = importlib.util.spec_from_file_location("localisation_benchmark", Path(__file__).resolve().parents[1]
+                                                  / "benchmarks" / "localisation.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    train, test = bench.dataset(101, 3, gestures=("P",)), bench.dataset(1, 3, gestures=("P",))
+    detector = registry.make("momentum-isolation").fit(train)
+    bench.signal_limits(detector, test)
+    line = capsys.readouterr().out
+    allowed, total = (int(x) for x in line.split("on ")[1].split(" touches")[0].split(" of "))
+    assert 0 < allowed <= total <= sum(len(bench._runs(r.contact)) for r in test)
+    assert "100.0 % of them named right" in line  # where the true contact fits best, the localiser names it
