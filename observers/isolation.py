@@ -175,7 +175,8 @@ class IsolatingDetector(Detector):
             self.margin_ = self._fit_margin(recordings)
 
     def _fit_margin(self, recordings: list[Recording]) -> float:
-        """The surface localiser's nearer-body margin that names the most training touches right (0 with none)."""
+        """The surface localiser's nearer-body margin the training touches support (`fit_margin`; 0 with none), in
+        noise variances."""
         from contactbench.data.recording import label_runs, touched_bodies
         from contactbench.observers.localisation import MARGINS, fit_margin
 

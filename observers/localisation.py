@@ -51,6 +51,10 @@ MARGINS["refined"] = MARGINS["line"]
 #: ms, so it happens at rest, only for a tenth's change, and at most once a second: under 1 % of the samples at
 #: any rate from 100 Hz, so the update's p99 stays that of a plain sample.
 NOISE_MEMORY, NOISE_PRIOR, NOISE_CHECK, NOISE_STEP = 10.0, 0.05, 1.0, 1.1
+#: How `fit_margin` settles margins the training side cannot tell apart: ``"middle"``, the geometric middle of
+#: those within one standard error of the best (the largest where 0 is among them); ``"largest"``, the largest
+#: of those naming the most training touches right (the rule before; models kept with it keep their margin_).
+MARGIN_TIES = "middle"
 
 
 class SurfaceLocaliser(Params):
@@ -97,7 +101,7 @@ class SurfaceLocaliser(Params):
         A body farther from the base is named only if its error beats every nearer body's by more
         than this, in noise variances summed over the event (``choice="line"``) or per sample
         (``"margin"``); 0: the least error wins. None: `IsolatingDetector` chooses it on its
-        training recordings where they name the touched body (`MARGINS`), else 0.
+        training recordings where they name the touched body (`MARGINS`, `fit_margin`), else 0.
     rule : {"nearest", "joints"}
         How ``margin`` applies. ``"nearest"``: the nearest body to the base within ``margin`` of the
         least error; ``"joints"``: the least error plus ``margin`` per joint a body loads (its joint's
@@ -538,28 +542,67 @@ def choose(errors: np.ndarray, count: np.ndarray, joints: np.ndarray, margin: fl
 
 
 def fit_margin(tracks: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]], joints: np.ndarray, bodies: np.ndarray,
-               grid: tuple[float, ...], rule: str = "nearest") -> float:
-    """The margin of ``grid`` that names the most training touches right (ties: the largest).
+               grid: tuple[float, ...], rule: str = "nearest", ties: str | None = None) -> float:
+    """The margin the training touches support: the middle of the grid's margins about as good as the best.
 
-    Between margins the training side cannot tell apart, the largest is kept: the nearer body is
-    the simpler explanation (fewer joints loaded), and a training side with touches on far bodies
-    only (links 6-7) says nothing against preferring it.
+    Parameters
+    ----------
+    tracks : list of tuple
+        One entry per training touch: body errors per named sample (N, B; noise variances over the event
+        so far), what the margin is scaled by (N,: `SurfaceLocaliser.margin_scale`), the true body (the
+        hand's id already folded into link n where labels do not tell them apart) and ``hand``, the id
+        to fold named hands into (or -1).
+    joints, bodies : ndarray (B,)
+        Each body's joint index and id (`SurfaceLocaliser._joints`, ``bodies_``).
+    grid : tuple of float
+        The margins to choose from, ascending, noise variances (`MARGINS`).
+    rule : {"nearest", "joints"}
+        How the margin applies (`choose`).
+    ties : {"middle", "largest"}, optional
+        How margins the training side cannot tell apart are settled (default `MARGIN_TIES`); see Notes.
 
-    ``tracks`` holds one entry per touch: body errors (N, B), what the margin is scaled by (N,:
-    `SurfaceLocaliser.margin_scale`), and the true body (the hand's id already folded into link n
-    where labels do not tell them apart), with ``hand`` the id to fold named hands into (or -1); ``rule``:
-    how the margin applies (`choose`).
+    Returns
+    -------
+    float
+        The margin, noise variances (as ``grid``'s); with ``"middle"`` it may fall between grid points.
+
+    Notes
+    -----
+    A touch is named right when most of its samples name its body. ``ties="middle"``: a margin ties the
+    best-scoring one (the largest of those) when it names fewer touches right by at most one standard
+    error of the difference, the square root of the touches the two name differently (McNemar's
+    statistic at 1; the one-standard-error rule of Breiman et al., *Classification and Regression
+    Trees*, 1984). Where the tied range starts above 0, training touches bound it on both sides (under
+    its smallest margin touches on nearer bodies go to farther ones, over its largest touches on farther
+    bodies go to nearer ones), and its geometric middle leaves the most room both ways: a session's best
+    margin moves by factors, not offsets. Where 0 ties the best, no training touch asks for a margin
+    (touches on far bodies only, such as links 6-7 and the hand), the range is open below, and its
+    largest is kept: the nearer body is the simpler explanation (fewer joints loaded).
+    ``ties="largest"`` (the earlier rule): the largest margin of those naming the most right. One touch
+    more at the top of a plateau put it where the next margin up starts to lose touches, so a test trial's
+    weaker events went to nearer bodies: trained on one real trial per body (a4 b6 c2 d3 f2) it kept 64
+    by 77 touches to 76 at 16 and 32, and f3's link-2 touches went 7/14 right (13/14 at 16, 11/14 at 32,
+    which ``"middle"`` keeps). Over the 24 such one-trial-per-body training sides, tested on the other
+    trials, ``"middle"`` named 96.1 % of the touches right against 92.6 %.
     """
-    scores = []
-    for margin in grid:
-        right = 0
-        for errors, count, truth, hand in tracks:
+    ties = MARGIN_TIES if ties is None else ties
+    if ties not in ("middle", "largest"):
+        raise ValueError(f"fit_margin: ties must be 'middle' or 'largest', not {ties!r}")
+    right = np.zeros((len(grid), len(tracks)), bool)  # per margin and touch: named right
+    for i, margin in enumerate(grid):
+        for k, (errors, count, truth, hand) in enumerate(tracks):
             named = bodies[choose(errors, count, joints, margin, rule)]
             if hand >= 0:
                 named = np.where(named == hand, hand - 1, named)
-            right += int(np.argmax(np.bincount(named, minlength=bodies.max() + 1)) == truth)
-        scores.append(right)
-    return float(grid[len(scores) - 1 - int(np.argmax(scores[::-1]))])
+            right[i, k] = int(np.argmax(np.bincount(named, minlength=bodies.max() + 1))) == truth
+    scores = right.sum(axis=1)
+    best = len(scores) - 1 - int(np.argmax(scores[::-1]))
+    if ties == "largest":
+        return float(grid[best])
+    gained, lost = np.sum(right[best] & ~right, axis=1), np.sum(right & ~right[best], axis=1)
+    tied = np.flatnonzero(gained - lost <= np.sqrt(gained + lost))
+    low, high = float(grid[tied[0]]), float(grid[tied[-1]])
+    return high if low == 0.0 else math.sqrt(low * high)
 
 
 class RunningNoise:

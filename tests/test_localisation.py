@@ -10,7 +10,14 @@ from contactbench.data.robot import RobotModel
 from contactbench.data.robots import PANDA
 from contactbench.data.surface import noise_spacing, robot_surface
 from contactbench.observers._cone import line_fit, misfit, prepare, pyramid_fit, subsets
-from contactbench.observers.localisation import SurfaceLocaliser, _choose_one, choose, surface_identifiability
+from contactbench.observers.localisation import (
+    MARGIN_TIES,
+    SurfaceLocaliser,
+    _choose_one,
+    choose,
+    fit_margin,
+    surface_identifiability,
+)
 
 
 def test_the_panda_surface_comes_from_its_collision_meshes():
@@ -326,6 +333,34 @@ def test_the_joints_rule_asks_a_farther_body_to_beat_one_k_joints_nearer_by_k_ma
     both = np.array([[900.0, 800.0, 700.0, 600.0, 500.0, 400.0, 60.0, 50.0]])
     assert choose(both, np.ones(1), joints, 1000.0, "joints")[0] == 0
     assert choose(both, np.ones(1), joints, 10.0, "joints")[0] == 7
+
+
+def _touches(body: int, gap: float, count: int) -> list:
+    """``count`` synthetic training touches on link ``body`` of two (joints 1, 2), under the joints rule: link 1's
+    error over link 2's is ``gap`` noise variances at two of three samples (named link 2 where the margin is under
+    it) and -``gap`` at the third, the vote's minority."""
+    errors = np.array([[gap, 0.0], [gap, 0.0], [0.0, gap]])
+    return [(errors, np.ones(3), body, -1) for _ in range(count)]
+
+
+def test_the_margin_is_the_middle_of_those_within_one_standard_error_of_the_best():
+    joints = bodies = np.array([1, 2])
+    grid = (0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0)
+    # five link-1 touches need a margin of 1, one needs 16; five link-2 touches lose at 32. Right: 5 at 0, 10 at
+    # 1-8, 11 at 16, 5 at 32: 16 names one touch more than 1-8 (within one standard error, sqrt(1)), six more
+    # than 0 (over sqrt(6)), so the touches bound the range to 1-16 and its geometric middle is 4
+    tracks = _touches(1, 0.5, 5) + _touches(1, 12.0, 1) + _touches(2, 20.0, 5)
+    assert MARGIN_TIES == "middle"
+    assert fit_margin(tracks, joints, bodies, grid, "joints", ties="largest") == 16.0  # the top of the plateau
+    assert fit_margin(tracks, joints, bodies, grid, "joints") == pytest.approx(4.0)
+    # a second touch needing 16 makes 16 better than 1-8 by two, over sqrt(2): nothing ties, 16 is kept
+    assert fit_margin(tracks + _touches(1, 12.0, 1), joints, bodies, grid, "joints") == pytest.approx(16.0)
+    # link-2 touches only: margin 0 is among the best, nothing bounds the range below, the largest is kept
+    far = _touches(2, 20.0, 5)
+    assert fit_margin(far, joints, bodies, grid, "joints") == fit_margin(far, joints, bodies, grid, "joints",
+                                                                        ties="largest") == 16.0
+    with pytest.raises(ValueError, match="ties must be"):
+        fit_margin(far, joints, bodies, grid, "joints", ties="smallest")
 
 
 def test_the_neighbour_mean_stays_finite_when_the_named_candidate_is_not_the_best_per_sample_fit():
