@@ -175,12 +175,15 @@ class IsolatingDetector(Detector):
             self.margin_ = self._fit_margin(recordings)
 
     def _fit_margin(self, recordings: list[Recording]) -> float:
-        """The surface localiser's nearer-body margin the training touches support (`fit_margin`; 0 with none), in
-        noise variances."""
+        """The surface localiser's nearer-body margin that names the most training touches right (0 with none).
+
+        Recordings may differ in their bodies (with and without the hand): every track's errors are laid on
+        the union of their bodies, a body a recording lacks never the least (infinite error).
+        """
         from contactbench.data.recording import label_runs, touched_bodies
         from contactbench.observers.localisation import MARGINS, fit_margin
 
-        tracks, tracker = [], None
+        walked, joint_of, choice, rule = [], {}, None, None
         for recording in recordings:
             labels = touched_bodies(recording)
             if labels is None or _table_robot(recording.meta.robot) is None:
@@ -188,20 +191,29 @@ class IsolatingDetector(Detector):
             truth, hand = labels
             contact = self.contact_.process(recording)
             tracker = self._tracker(recording.meta, margin=0.0)
-            errors = np.full((recording.n_samples, len(tracker.localiser.bodies_)), np.nan)
+            localiser = tracker.localiser
+            choice, rule = localiser.choice, localiser.rule
+            joint_of.update(zip(localiser.bodies_.tolist(), localiser._joints.tolist()))
+            errors = np.full((recording.n_samples, len(localiser.bodies_)), np.nan)
             count = np.zeros(recording.n_samples)
             for k, link in self._walk(tracker, recording, contact):
                 if link >= 0:
-                    errors[k], count[k] = tracker.localiser.errors_, tracker.localiser.margin_scale()
+                    errors[k], count[k] = localiser.errors_, localiser.margin_scale()
             for s, e in label_runs(np.asarray(recording.contact).astype(np.int8), value=1):
                 named = np.flatnonzero(~np.isnan(errors[s:e, 0])) + s
                 if named.size:
                     body = int(np.argmax(np.bincount(truth[s:e])))
-                    tracks.append((errors[named], count[named], body, -1 if hand is None else hand))
-        if not tracks:
+                    walked.append((localiser.bodies_, errors[named], count[named], body, -1 if hand is None else hand))
+        if not walked:
             return 0.0
-        localiser = tracker.localiser
-        return fit_margin(tracks, localiser._joints, localiser.bodies_, MARGINS[localiser.choice], localiser.rule)
+        bodies = np.array(sorted(joint_of))
+        tracks = []
+        for own, errors, count, body, hand in walked:
+            aligned = np.full((len(errors), len(bodies)), np.inf)
+            aligned[:, np.searchsorted(bodies, own)] = errors
+            tracks.append((aligned, count, body, hand))
+        joints = np.array([joint_of[b] for b in bodies.tolist()])
+        return fit_margin(tracks, joints, bodies, MARGINS[choice], rule)
 
     def _tracker(self, meta: RecordingMeta, margin: float | None = None):
         model, robot, sigma = self.contact_.model_for(meta), _table_robot(meta.robot), self.contact_.rule_.noise_std_

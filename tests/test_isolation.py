@@ -235,3 +235,13 @@ def test_the_running_noise_learns_a_block_as_sample_by_sample():
     assert np.allclose(blocks.sigma_, [0.01, 0.05], rtol=0.1)  # the rests' own noise, both below and above prior
     early = RunningNoise(prior, 200.0).update(rests[:5]).sigma_  # a few samples: still near the prior on log scale
     assert np.all(np.abs(np.log(early / prior)) < np.abs(np.log(blocks.sigma_ / prior)))
+
+
+def test_the_margin_is_fitted_on_recordings_with_and_without_the_hand(real_trials):
+    import dataclasses
+
+    bare = real_trials["f2"]
+    bare = dataclasses.replace(bare, meta=dataclasses.replace(bare.meta, hand=False, name="f2-nohand"))
+    train = [real_trials["c2"], real_trials["d3"], bare]
+    margins = [registry.make("momentum-isolation").fit(order).margin_ for order in (train, train[::-1])]
+    assert np.isfinite(margins[0]) and margins[0] >= 0 and margins[0] == margins[1]  # the body columns aligned
