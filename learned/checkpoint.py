@@ -198,14 +198,19 @@ def _stored_params(detector) -> dict[str, Any]:
     return stored
 
 
+#: Parameters that came after some checkpoints were kept -> the value that keeps such a file's meaning (a link
+#: twin trained as the classifier, before it trained on levelled windows for the body).
+ADDED = {"link_training": "twin"}
+
+
 def _restored_params(params: dict[str, Any]) -> dict[str, Any]:
     """`_stored_params` read back: each part rebuilt as the residual estimator of `contactbench.observers` it
     names. Checkpoints written before the estimator was a part say ``tau_ext_source="momentum"``: the
-    hybrid's ``MomentumObserver(gain=25.0)``."""
+    hybrid's ``MomentumObserver(gain=25.0)``; a parameter they lack takes its `ADDED` value."""
     from contactbench import observers
     from contactbench.observers.residuals import MomentumObserver, ResidualEstimator
 
-    restored = dict(params)
+    restored = {**ADDED, **params}
     for name, value in params.items():
         if name == "tau_ext_source" and value == "momentum":
             restored[name] = MomentumObserver(gain=25.0)

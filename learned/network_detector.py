@@ -17,9 +17,29 @@ from contactbench.data.params import BOOLEAN, number, one_of
 from contactbench.data.recording import RecordingMeta
 from contactbench.learned.models import ARCHITECTURES
 from contactbench.learned.streaming import slides, sliding_probas, window_stream
-from contactbench.learned.training import SPLITS
+from contactbench.learned.training import MIN_RECORDINGS_FOR_VALIDATION, SPLITS
 from contactbench.learned.windowed import BATCH, WindowedDetector
 from contactbench.observers.residuals import ResidualEstimator
+
+#: How `NetworkDetector`'s link twin trains (``link_training``): for the body, or as the classifier.
+LINK_TRAININGS = ("body", "twin")
+
+
+def body_strata(y: np.ndarray, groups: np.ndarray) -> dict[str, int] | None:
+    """Each recording's most touched body (index into the link classes) for the link twin's validation split,
+    or None where some body is touched in fewer than `MIN_RECORDINGS_FOR_VALIDATION` recordings (none held out).
+
+    ``y`` are the touched windows' body indices, ``groups`` their recordings. With a body in few recordings,
+    holding any of them out leaves it few or no training touches, and the validation loss then rises from the
+    first epoch on (ten real trials: the only link-4 trial is held out in 8 of 10 leave-one-out folds).
+    """
+    names = np.unique(groups)
+    counts = np.zeros(int(y.max()) + 1, np.int64)
+    for name in names:
+        counts[np.unique(y[groups == name])] += 1
+    if counts.min() < MIN_RECORDINGS_FOR_VALIDATION:
+        return None
+    return {str(name): int(np.bincount(y[groups == name]).argmax()) for name in names}
 
 
 class NetworkDetector(WindowedDetector):
@@ -50,6 +70,16 @@ class NetworkDetector(WindowedDetector):
         Also name the touched body: a twin of the network (same architecture, one class
         per body seen in training) trained on the same windows of contact, labelled by
         the body touched at their newest sample (``link_network_``, ``link_classes_``).
+    link_training : {"body", "twin"}
+        How that twin trains. ``"body"`` (default): on its own windows, each recording's static
+        level removed (`WindowedDetector._link_level`), with balanced class weights, and early
+        stopping validated on whole recordings only where every body it names is touched in
+        `MIN_RECORDINGS_FOR_VALIDATION` training recordings or more (drawn per body, each
+        recording by its most touched body); otherwise it trains all ``max_epochs`` and keeps
+        the last weights, as a network with too few recordings to hold any out. ``"twin"``: as
+        the classifier, on its windows, with its ``class_weight`` and validation recordings
+        (models kept before this option), whose held-out recordings can take every touch of a
+        body out of training and then stop it at its first epoch.
     split : {"recording", "leaky-random-windows"}
         How the training windows are split. ``"recording"`` (default): whole recordings
         validate early stopping. ``"leaky-random-windows"``: the paper code's offline split
@@ -77,6 +107,7 @@ class NetworkDetector(WindowedDetector):
         "validation_fraction": number(0.0, 1.0, open_high=True), "validation": one_of("recordings", "stratified"),
         "class_weight": one_of(None, "balanced"), "threads": number(1, 1024, integer=True), "isolate": BOOLEAN,
         "precision": one_of("float32", "bfloat16", "auto"), "split": one_of(*SPLITS),
+        "link_training": one_of(*LINK_TRAININGS),
     }
 
     def __init__(
@@ -86,7 +117,7 @@ class NetworkDetector(WindowedDetector):
         standardize: bool = False, max_epochs: int = 150, patience: int = 10, batch_size: int = 64,
         learning_rate: float = 1e-3, validation_fraction: float = 0.2, validation: str = "recordings",
         class_weight: str | None = None, threads: int = 1, precision: str = "float32", isolate: bool = False,
-        split: str = "recording", seed: int = 0,
+        split: str = "recording", link_training: str = "body", seed: int = 0,
     ):
         self.network = network
         self.hop = hop
@@ -108,6 +139,7 @@ class NetworkDetector(WindowedDetector):
         self.precision = precision
         self.isolate = isolate
         self.split = split
+        self.link_training = link_training
         self.seed = seed
 
     @classmethod
@@ -169,8 +201,15 @@ class NetworkDetector(WindowedDetector):
         from contactbench.learned.training import balanced_weights, train_network
 
         self.link_network_, config = self._fresh_network(len(self.link_classes_), self.seed + 1)
-        weights = balanced_weights(y, len(self.link_classes_)) if self.class_weight == "balanced" else None
-        self.link_training_report_ = train_network(self.link_network_, X, y, groups, config, class_weights=weights)
+        if self.link_training == "twin":
+            weights = balanced_weights(y, len(self.link_classes_)) if self.class_weight == "balanced" else None
+            self.link_training_report_ = train_network(self.link_network_, X, y, groups, config,
+                                                       class_weights=weights)
+            return
+        strata = body_strata(y, groups)
+        self.link_training_report_ = train_network(
+            self.link_network_, X, y, groups, config, class_weights=balanced_weights(y, len(self.link_classes_)),
+            strata=strata, validate=strata is not None)
 
     @staticmethod
     def _softmax(network, X: np.ndarray, threads: int) -> np.ndarray:
@@ -187,11 +226,12 @@ class NetworkDetector(WindowedDetector):
         return self._softmax(self.link_network_, X, self.threads)
 
     # ----------------------------------------------------------- fast paths
-    def _window_probas(self, matrix: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _window_probas(self, matrix: np.ndarray, ends: np.ndarray,
+                       link_matrix: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """At hop 1 a network whose windows share their slices runs once over the recording's whole time
         axis (`learned.streaming.sliding_probas`) instead of once per window."""
         if self._isolating or not slides(self.network_, self.representation, self.hop):
-            return super()._window_probas(matrix, ends)
+            return super()._window_probas(matrix, ends, link_matrix)
         return (sliding_probas(self.network_, self._represent, self.representation, matrix, ends, self.threads),
                 np.full(ends.size, -1))
 

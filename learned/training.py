@@ -123,10 +123,11 @@ def split_random_windows(n_windows: int, validation_fraction: float, seed: int =
 
 def train_network(
     network, X: np.ndarray, y: np.ndarray, groups: np.ndarray, config: TrainingConfig = TrainingConfig(),
-    class_weights: np.ndarray | None = None, strata: dict[str, int] | None = None,
+    class_weights: np.ndarray | None = None, strata: dict[str, int] | None = None, validate: bool = True,
 ) -> TrainingReport:
     """Train ``network`` in place on windows ``X`` (float32) with labels ``y``; best weights restored.
 
+    ``validate=False`` holds nothing out: all ``config.max_epochs`` run and the last weights stay.
     ``strata`` (recording name -> gesture) stratifies the validation recordings (`split_by_recording`).
     With ``config.split == "leaky-random-windows"`` the windows are split as the paper's code splits
     them (`split_random_windows`, LEAKY): training and validation use 80 % of them, and the indices of
@@ -143,7 +144,9 @@ def train_network(
     torch.manual_seed(config.seed)
     generator = torch.Generator().manual_seed(config.seed)
     test_index = None
-    if config.split == "leaky-random-windows":
+    if not validate:
+        train_mask, val_mask = np.ones(len(X), bool), np.zeros(len(X), bool)
+    elif config.split == "leaky-random-windows":
         train_mask, val_mask, test_mask = split_random_windows(len(X), config.validation_fraction)
         test_index = np.flatnonzero(test_mask)
     elif config.split == "recording":

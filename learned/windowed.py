@@ -24,6 +24,13 @@ causally (`StaticLevel`: the mean of its contact-free start, or a slow tracker f
 during touches), ``standardize`` scales every channel by its mean and standard
 deviation on the training side (``channel_mean_``, ``channel_scale_``).
 
+Isolation (``isolate`` on the network detector): a twin network names the touched body of
+each window. With ``link_training="body"`` it reads its own windows, each recording's static
+level removed (``static_level``, or ``"start"`` where that is ``"none"``; never standardised),
+because a static level (the pose's gravity torque in tau_J, the sensor's offsets in tau_ext)
+differs between recordings by more than a touch's torque on the outer joints, and a network
+given it names the recording instead of the body (`_link_level`).
+
 Binary mode trains a 2-class contact detector; it is chosen automatically when
 no training recording carries gesture labels (e.g. the real Franka trials).
 """
@@ -172,6 +179,8 @@ class WindowedDetector(Detector):
     seed: int
     #: Also name the touched body (a parameter of the network detector; the classical baselines cannot).
     isolate: bool = False
+    #: How the link twin is trained (`LINK_TRAININGS`; a parameter of the network detector).
+    link_training: str = "twin"
     #: Inside `windows_kept`: each recording's windows, classified (recording id, hop, batch) -> (recording, result)
     _window_memo: dict[tuple[int, int, int], tuple[Recording, tuple[np.ndarray, np.ndarray, np.ndarray]]] | None = None
     _constraints = {
@@ -191,6 +200,11 @@ class WindowedDetector(Detector):
 
     def _raw_channels(self, recording: Recording) -> np.ndarray:
         """The joint-major channel matrix with the static level removed (not yet standardised)."""
+        matrix = self._unlevelled(recording)
+        return self._level(matrix.shape[1]).run(matrix)
+
+    def _unlevelled(self, recording: Recording) -> np.ndarray:
+        """The joint-major channel matrix (tau_ext from ``tau_ext_source``), static level kept."""
         fitted = getattr(self, "n_joints_", None)
         if fitted is not None and recording.n_joints != fitted:
             raise DetectorError(f"recording {recording.name!r}: {recording.n_joints} joints, "
@@ -203,7 +217,29 @@ class WindowedDetector(Detector):
 
             model = RobotModel.for_recording(recording.meta)
             matrix = channel_matrix(recording, tau_ext=estimator.run(model, recording))
-        return self._level(matrix.shape[1]).run(matrix)
+        return matrix
+
+    @property
+    def _link_level(self) -> str | None:
+        """The static level the link twin's own windows remove, or None where it reads the classifier's windows.
+
+        ``link_training="body"``: ``static_level``, or ``"start"`` (the mean of the recording's
+        contact-free first 0.3 s, as the observers' bias) where that is ``"none"``; the twin's
+        windows are never standardised. None (the classifier's windows) with ``"twin"``, or
+        where those windows are already levelled so and not standardised.
+        """
+        if self.link_training != "body":
+            return None
+        mode = "start" if self.static_level == "none" else self.static_level
+        return None if mode == self.static_level and not self.standardize else mode
+
+    def _link_channels(self, recording: Recording, unlevelled: np.ndarray | None = None) -> np.ndarray | None:
+        """The (N, 4 n) channels of the link twin's own windows (`_link_level`), or None where it has none."""
+        mode = self._link_level
+        if mode is None:
+            return None
+        matrix = self._unlevelled(recording) if unlevelled is None else unlevelled
+        return StaticLevel(mode, matrix.shape[1], 1.0 / self.get_tag("sample_rate")).run(matrix)
 
     def _standardized(self, matrix: np.ndarray) -> np.ndarray:
         if not self.standardize:
@@ -227,7 +263,8 @@ class WindowedDetector(Detector):
         self.n_joints_ = joints[0]
         binary = self.binary if self.binary is not None else not any(r.has_gestures for r in recordings)
         self.binary_ = bool(binary)
-        raw = {r.name: self._raw_channels(r) for r in recordings}
+        unlevelled = {r.name: self._unlevelled(r) for r in recordings}
+        raw = {name: self._level(m.shape[1]).run(m) for name, m in unlevelled.items()}
         if self.standardize:
             stacked = np.concatenate(list(raw.values()))
             self.channel_mean_ = stacked.mean(axis=0)
@@ -252,10 +289,15 @@ class WindowedDetector(Detector):
         self._train(X, index, groups)
         self.__dict__.pop("link_classes_", None)
         if self.isolate:
+            if self._link_level is not None:  # the twin's own windows, at the same ends as X's
+                X = np.concatenate([self._represent(windows(self._link_channels(r, unlevelled[r.name]), ends))
+                                    for r in recordings
+                                    if (ends := window_ends(r.n_samples, TRAIN_HOP)).size])
             self._fit_links(recordings, X, groups)
 
     def _fit_links(self, recordings: list[Recording], X: np.ndarray, groups: np.ndarray) -> None:
-        """The link classifier: the same windows, labelled by the touched body at their newest sample."""
+        """The link classifier: the training windows (``X``, the twin's own where `_link_level` says so),
+        labelled by the touched body at their newest sample; only those on a body train it."""
         links = []
         for recording in recordings:
             ends = window_ends(recording.n_samples, TRAIN_HOP)
@@ -264,6 +306,8 @@ class WindowedDetector(Detector):
             bodies = touched_bodies(recording)
             links.append(np.zeros(ends.size, np.int64) if bodies is None else bodies[0][ends].astype(np.int64))
         links = np.concatenate(links)
+        if links.size != len(X):
+            raise DetectorError(f"{type(self).__name__}: {len(X)} training windows, {links.size} link labels")
         touched = links > 0
         classes = np.unique(links[touched])
         if classes.size < 2:
@@ -358,6 +402,9 @@ class WindowedDetector(Detector):
         self._history: deque[int] = deque(maxlen=self.vote)
         self._seen = 0
         self._stream_level: StaticLevel | None = None
+        #: the link twin's own windows (`_link_level`): their buffer and level, None where it reads ``_buffer``
+        self._link_buffer: deque[np.ndarray] | None = None
+        self._stream_link_level: StaticLevel | None = None
         self._stream_estimator = self._residual_estimator()
         if self._stream_estimator is not None:
             if meta is None:
@@ -385,7 +432,13 @@ class WindowedDetector(Detector):
         row = np.stack([sample.q_d - sample.q, sample.dq_d - sample.dq, sample.tau_J, external], axis=1).ravel()
         if self._stream_level is None:
             self._stream_level = self._level(row.size)
+            mode = self._link_level if self._isolating else None
+            if mode is not None:
+                self._link_buffer = deque(maxlen=WINDOW)
+                self._stream_link_level = StaticLevel(mode, row.size, 1.0 / self.get_tag("sample_rate"))
         self._buffer.append(self._standardized(self._stream_level.update(row)))
+        if self._link_buffer is not None and self._stream_link_level is not None:
+            self._link_buffer.append(self._stream_link_level.update(row))
         self._seen += 1
         k = self._seen - 1
         if k < WINDOW - 1 or (k - (WINDOW - 1)) % self.hop:
@@ -394,16 +447,23 @@ class WindowedDetector(Detector):
         label = int(self._labels(proba)[0])
         self._history.append(label)
         voted = vote(list(self._history))
-        link = int(self._links(self._window())[0]) if self._isolating and voted != 0 else -1
+        link = int(self._links(self._window(self._link_buffer))[0]) if self._isolating and voted != 0 else -1
         return self._decision(sample.t, voted, float(self._contact_score(proba)[0]), link)
 
-    def _window_probas(self, matrix: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Class probabilities (windows, classes) and named bodies (-1: none) of the windows ending at ``ends``."""
+    def _window_probas(self, matrix: np.ndarray, ends: np.ndarray,
+                       link_matrix: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Class probabilities (windows, classes) and named bodies (-1: none) of the windows ending at ``ends``;
+        the link twin reads the windows of ``link_matrix`` where given (`_link_channels`), else ``matrix``'s."""
         probas, links = [], []
         for begin in range(0, ends.size, self._batch):
-            represented = self._represent(windows(matrix, ends[begin:begin + self._batch]))
+            batch = ends[begin:begin + self._batch]
+            represented = self._represent(windows(matrix, batch))
             probas.append(self._predict_proba(represented))
-            links.append(self._links(represented) if self._isolating else np.full(len(represented), -1))
+            if not self._isolating:
+                links.append(np.full(len(represented), -1))
+            else:
+                links.append(self._links(represented if link_matrix is None
+                                         else self._represent(windows(link_matrix, batch))))
         return np.concatenate(probas), np.concatenate(links)
 
     def _recording_windows(self, recording: Recording) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -420,16 +480,19 @@ class WindowedDetector(Detector):
         if ends.size == 0:
             result = ends, np.zeros((0, len(self.classes_))), np.zeros(0, np.int64)
         else:
-            result = ends, *self._window_probas(self._channels(recording), ends)
+            unlevelled = self._unlevelled(recording)
+            matrix = self._standardized(self._level(unlevelled.shape[1]).run(unlevelled))
+            link_matrix = self._link_channels(recording, unlevelled) if self._isolating else None
+            result = ends, *self._window_probas(matrix, ends, link_matrix)
         if memo is not None:
             for array in result:
                 array.flags.writeable = False
             memo[key] = (recording, result)  # the recording held: its id cannot name another one meanwhile
         return result
 
-    def _window(self) -> np.ndarray:
-        """The latest window of the stream, represented: (1, ...)."""
-        return self._represent(np.array(self._buffer).T[None])
+    def _window(self, buffer: deque[np.ndarray] | None = None) -> np.ndarray:
+        """The latest window of the stream (of ``buffer``, default the classifier's), represented: (1, ...)."""
+        return self._represent(np.array(self._buffer if buffer is None else buffer).T[None])
 
     def _window_proba(self) -> np.ndarray:
         """Class probabilities (1, classes) of the latest window of the stream."""

@@ -137,16 +137,66 @@ def test_an_isolating_checkpoint_keeps_its_link_network(real_trials, tmp_path):
     assert isolation["isolation_seen_acc_pct"] == pytest.approx(alone.acc, nan_ok=True)  # NaN: none detected
 
 
+def test_an_isolating_checkpoint_kept_before_link_training_keeps_its_twin(real_trials, tmp_path):
+    import torch
+
+    from contactbench.learned.checkpoint import load_checkpoint, save_checkpoint
+
+    train = [real_trials[n] for n in ("a4", "b6", "c2")]
+    detector = registry.make("rt2dcnn", hop=4, max_epochs=2, isolate=True, link_training="twin").fit(train)
+    path = save_checkpoint(detector, tmp_path / "kept.pt")
+    content = torch.load(path, weights_only=True)
+    del content["params"]["link_training"]  # as written before the option
+    torch.save(content, path)
+    restored = load_checkpoint(path)
+    assert restored.link_training == "twin"
+    assert restored.with_contact_threshold(1e-9).process(real_trials["b8"]).equals(
+        detector.with_contact_threshold(1e-9).process(real_trials["b8"]))
+
+
 def test_balanced_class_weights_reach_the_link_head(real_trials):
     # same seed and windows: the link head's first-epoch loss differs only if its classes are weighted
     train = [real_trials[n] for n in ("a4", "b6", "c2")]
-    plain, balanced = (registry.make("rt2dcnn", hop=2, max_epochs=1, isolate=True, class_weight=weights).fit(train)
-                       for weights in (None, "balanced"))
+    plain, balanced = (registry.make("rt2dcnn", hop=2, max_epochs=1, isolate=True, class_weight=weights,
+                                     link_training="twin").fit(train) for weights in (None, "balanced"))
     assert len(plain.link_classes_) >= 2
     first = [d.link_training_report_.train_loss[0] for d in (plain, balanced)]
     assert first[0] != first[1]
-    again = registry.make("rt2dcnn", hop=2, max_epochs=1, isolate=True).fit(train)
+    again = registry.make("rt2dcnn", hop=2, max_epochs=1, isolate=True, link_training="twin").fit(train)
     assert again.link_training_report_.train_loss[0] == first[0]  # unweighted: the same loss again
+    # trained for the body, the head weighs its classes whatever the classifier's class_weight
+    body = [registry.make("rt2dcnn", hop=2, max_epochs=1, isolate=True, class_weight=weights).fit(train)
+            for weights in (None, "balanced")]
+    assert body[0].link_training_report_.train_loss[0] == body[1].link_training_report_.train_loss[0]
+
+
+def test_the_link_head_keeps_every_body_it_names_in_training(real_trials):
+    # nine trials, link 4 touched in d3 alone: holding d3 out to validate (as the classifier's split does) left
+    # link 4 without a training touch and stopped the head at its first epoch, naming one or two bodies for all
+    train = [real_trials[n] for n in ("a5", "b6", "b8", "c12", "c2", "c3", "d3", "f2", "f3")]  # a4's fold
+    detector = registry.make("rt2dcnn", hop=4, max_epochs=3, isolate=True).fit(train)
+    assert list(detector.link_classes_) == [2, 4, 5, 6, 7]
+    report = detector.link_training_report_
+    assert report.validation_recordings == [] and report.epochs == report.best_epoch == 3
+    assert detector.validation_recordings  # the classifier still validates as the paper
+    twin = registry.make("rt2dcnn", hop=4, max_epochs=3, isolate=True, link_training="twin").fit(train)
+    assert "d3" in twin.link_training_report_.validation_recordings
+
+
+def test_a_static_offset_does_not_change_the_named_body(real_trials):
+    # a recording's static level (gravity in tau_J, sensor offsets in tau_ext) says which recording, not where
+    # it was touched: the head trained for the body reads each recording with its level removed
+    train = [real_trials[n] for n in ("a4", "b6", "c2", "d3", "f2")]
+    test = real_trials["b8"]
+    shift = np.linspace(-3.0, 3.0, test.n_joints)  # N m, per joint
+    shifted = test.replace(tau_J=test.tau_J + shift, tau_ext=test.tau_ext + shift)
+    for training, same in (("body", True), ("twin", False)):
+        detector = registry.make("rt2dcnn", hop=2, max_epochs=5, isolate=True, link_training=training).fit(train)
+        detector.with_contact_threshold(1e-9)  # every window a touch: the head names a body at every decision
+        named = [detector.process(r) for r in (test, shifted)]
+        both = named[0].contact & named[1].contact
+        assert both.sum() > test.n_samples / 2
+        assert np.array_equal(named[0].link[both], named[1].link[both]) == same, training
 
 
 @pytest.mark.parametrize("choice, resolution, noise", [("refined", "uniform", "running"),
