@@ -13,8 +13,9 @@ candidates
 at the default resolution and at the other, ``localiser__resolution=uniform|noise``; its point
 refined by the line-of-action search, and with the earlier neighbour mean, ``localiser__refine=neighbours``),
 the earlier ring isolator (``method=rings``) and a learned link head (``rt2dcnn``,
-``isolate=True``, ``class_weight="balanced"``, ``--epochs`` epochs; its accuracy on the bodies its
-training side touched and the count of touches on others apart): body accuracy per touch, the
+``isolate=True``, ``class_weight="balanced"``, ``--epochs`` epochs, trained for the body and as the
+classifier's twin, ``link_training="twin"``; its accuracy on the bodies its training side touched and
+the count of touches on others apart): body accuracy per touch, the
 same over the touches the identifiability bound calls identifiable at their pose
 (`observers.localisation.surface_identifiability`, 'nearest' count), point and force-direction
 errors. Then the surface localiser's streaming cost per contact sample on one test recording:
@@ -74,7 +75,10 @@ def main() -> None:
                "surface, neighbour mean": ("momentum-isolation", {"localiser__refine": "neighbours"}),
                "rings": ("momentum-isolation", {"method": "rings"}),
                f"learned rt2dcnn, {args.epochs} epochs": ("rt2dcnn", {"isolate": True, "class_weight": "balanced",
-                                                                       "hop": 2, "max_epochs": args.epochs})}
+                                                                       "hop": 2, "max_epochs": args.epochs}),
+               f"learned rt2dcnn twin, {args.epochs} epochs": ("rt2dcnn", {"isolate": True, "class_weight": "balanced",
+                                                                            "hop": 2, "max_epochs": args.epochs,
+                                                                            "link_training": "twin"})}
     wanted = None if args.methods is None else set(args.methods.split(";"))
     unknown = sorted(w for w in wanted or () if not any(_named(m, {w}) for m in methods))
     if unknown:
