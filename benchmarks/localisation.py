@@ -1,6 +1,6 @@
 """Contact localisation on the robot's surface (issue 23): body accuracy, point and direction errors, the bound.
 
-    .venv/bin/python benchmarks/localisation.py [--touches 14] [--seed 1] [--epochs 30]
+    .venv/bin/python benchmarks/localisation.py [--touches 14] [--train-touches N] [--seed 1] [--epochs 30]
         [--touch-surface mesh|primitive] [--methods "surface;rings;..."]
 
 Simulated pushes and taps on links 2-8 at poses 1 and 4, on the collision meshes (``--touch-surface
@@ -51,7 +51,10 @@ def dataset(seed: int, touches: int, gestures=("ST", "P"), surface: str = "mesh"
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--touches", type=int, default=14)
+    parser.add_argument("--touches", type=int, default=14, help="touches per recording (4 recordings a side)")
+    parser.add_argument("--train-touches", type=int, default=None,
+                        help="touches per training recording (default --touches): the learned head trains on them, "
+                             "the surface localiser chooses its margin on them")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--epochs", type=int, default=30, help="training epochs of the learned link head")
     parser.add_argument("--touch-surface", choices=TOUCH_SURFACES, default="mesh",
@@ -84,7 +87,10 @@ def main() -> None:
     if unknown:
         parser.error(f"--methods: no method {', '.join(map(repr, unknown))}; known: {'; '.join(methods)}")
     t0 = time.process_time()
-    train, test = (dataset(seed, args.touches, surface=args.touch_surface) for seed in (args.seed + 100, args.seed))
+    if min(args.touches, args.train_touches or args.touches) < 1:
+        parser.error("--touches and --train-touches must be 1 or more")
+    train, test = (dataset(seed, touches, surface=args.touch_surface) for seed, touches in (
+        (args.seed + 100, args.train_touches or args.touches), (args.seed, args.touches)))
     print(f"simulated {len(train)} + {len(test)} recordings in {time.process_time() - t0:.0f} s CPU")
     from contactbench.data.robot import RobotModel
     from contactbench.data.robots import PANDA
