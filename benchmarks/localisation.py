@@ -87,10 +87,11 @@ def main() -> None:
     if unknown:
         parser.error(f"--methods: no method {', '.join(map(repr, unknown))}; known: {'; '.join(methods)}")
     t0 = time.process_time()
-    if min(args.touches, args.train_touches or args.touches) < 1:
+    train_touches = args.touches if args.train_touches is None else args.train_touches
+    if min(args.touches, train_touches) < 1:
         parser.error("--touches and --train-touches must be 1 or more")
     train, test = (dataset(seed, touches, surface=args.touch_surface) for seed, touches in (
-        (args.seed + 100, args.train_touches or args.touches), (args.seed, args.touches)))
+        (args.seed + 100, train_touches), (args.seed, args.touches)))
     print(f"simulated {len(train)} + {len(test)} recordings in {time.process_time() - t0:.0f} s CPU")
     from contactbench.data.robot import RobotModel
     from contactbench.data.robots import PANDA

@@ -355,3 +355,7 @@ def test_the_localisation_benchmark_refuses_an_unknown_method_before_it_simulate
                             timeout=120)
     assert result.returncode == 2 and "--methods: no method 'surfac'" in result.stderr
     assert "simulated" not in result.stdout and "Traceback" not in result.stderr
+    result = subprocess.run([sys.executable, str(script), "--train-touches", "0"], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 2 and "--train-touches must be 1 or more" in result.stderr
+    assert "simulated" not in result.stdout and "Traceback" not in result.stderr
