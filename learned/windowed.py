@@ -238,7 +238,10 @@ class WindowedDetector(Detector):
         mode = self._link_level
         if mode is None:
             return None
-        matrix = self._unlevelled(recording) if unlevelled is None else unlevelled
+        return self._levelled(self._unlevelled(recording) if unlevelled is None else unlevelled, mode)
+
+    def _levelled(self, matrix: np.ndarray, mode: str) -> np.ndarray:
+        """An unlevelled channel matrix with the static level of ``mode`` (`StaticLevel`) removed."""
         return StaticLevel(mode, matrix.shape[1], 1.0 / self.get_tag("sample_rate")).run(matrix)
 
     def _standardized(self, matrix: np.ndarray) -> np.ndarray:
@@ -289,10 +292,10 @@ class WindowedDetector(Detector):
         self._train(X, index, groups)
         self.__dict__.pop("link_classes_", None)
         if self.isolate:
-            if self._link_level is not None:  # the twin's own windows, at the same ends as X's
-                X = np.concatenate([self._represent(windows(self._link_channels(r, unlevelled[r.name]), ends))
-                                    for r in recordings
-                                    if (ends := window_ends(r.n_samples, TRAIN_HOP)).size])
+            mode = self._link_level
+            if mode is not None:  # the twin's own windows, at the same ends as X's
+                X = np.concatenate([self._represent(windows(self._levelled(unlevelled[r.name], mode), ends))
+                                    for r in recordings if (ends := window_ends(r.n_samples, TRAIN_HOP)).size])
             self._fit_links(recordings, X, groups)
 
     def _fit_links(self, recordings: list[Recording], X: np.ndarray, groups: np.ndarray) -> None:
