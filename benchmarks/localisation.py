@@ -1,6 +1,6 @@
 """Contact localisation on the robot's surface (issue 23): body accuracy, point and direction errors, the bound.
 
-    .venv/bin/python benchmarks/localisation.py [--touches 14] [--seed 1] [--epochs 30]
+    .venv/bin/python benchmarks/localisation.py [--touches 14] [--train-touches N] [--seed 1] [--epochs 30]
         [--touch-surface mesh|primitive] [--methods "surface;rings;..."]
 
 Simulated pushes and taps on links 2-8 at poses 1 and 4, on the collision meshes (``--touch-surface
@@ -13,8 +13,9 @@ candidates
 at the default resolution and at the other, ``localiser__resolution=uniform|noise``; its point
 refined by the line-of-action search, and with the earlier neighbour mean, ``localiser__refine=neighbours``),
 the earlier ring isolator (``method=rings``) and a learned link head (``rt2dcnn``,
-``isolate=True``, ``class_weight="balanced"``, ``--epochs`` epochs; its accuracy on the bodies its
-training side touched and the count of touches on others apart): body accuracy per touch, the
+``isolate=True``, ``class_weight="balanced"``, ``--epochs`` epochs, trained for the body and as the
+classifier's twin, ``link_training="twin"``; its accuracy on the bodies its training side touched and
+the count of touches on others apart): body accuracy per touch, the
 same over the touches the identifiability bound calls identifiable at their pose
 (`observers.localisation.surface_identifiability`, 'nearest' count), point and force-direction
 errors. Then what the residual allows, touch by touch (`signal_limits`: whether the simulator's true
@@ -53,7 +54,10 @@ def dataset(seed: int, touches: int, gestures=("ST", "P"), surface: str = "mesh"
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--touches", type=int, default=14)
+    parser.add_argument("--touches", type=int, default=14, help="touches per recording (4 recordings a side)")
+    parser.add_argument("--train-touches", type=int, default=None,
+                        help="touches per training recording (default --touches): the learned head trains on them, "
+                             "the surface localiser chooses its margin on them")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--epochs", type=int, default=30, help="training epochs of the learned link head")
     parser.add_argument("--touch-surface", choices=TOUCH_SURFACES, default="mesh",
@@ -77,13 +81,20 @@ def main() -> None:
                "surface, neighbour mean": ("momentum-isolation", {"localiser__refine": "neighbours"}),
                "rings": ("momentum-isolation", {"method": "rings"}),
                f"learned rt2dcnn, {args.epochs} epochs": ("rt2dcnn", {"isolate": True, "class_weight": "balanced",
-                                                                       "hop": 2, "max_epochs": args.epochs})}
+                                                                       "hop": 2, "max_epochs": args.epochs}),
+               f"learned rt2dcnn twin, {args.epochs} epochs": ("rt2dcnn", {"isolate": True, "class_weight": "balanced",
+                                                                            "hop": 2, "max_epochs": args.epochs,
+                                                                            "link_training": "twin"})}
     wanted = None if args.methods is None else set(args.methods.split(";"))
     unknown = sorted(w for w in wanted or () if not any(_named(m, {w}) for m in methods))
     if unknown:
         parser.error(f"--methods: no method {', '.join(map(repr, unknown))}; known: {'; '.join(methods)}")
     t0 = time.process_time()
-    train, test = (dataset(seed, args.touches, surface=args.touch_surface) for seed in (args.seed + 100, args.seed))
+    train_touches = args.touches if args.train_touches is None else args.train_touches
+    if min(args.touches, train_touches) < 1:
+        parser.error("--touches and --train-touches must be 1 or more")
+    train, test = (dataset(seed, touches, surface=args.touch_surface) for seed, touches in (
+        (args.seed + 100, train_touches), (args.seed, args.touches)))
     print(f"simulated {len(train)} + {len(test)} recordings in {time.process_time() - t0:.0f} s CPU")
     from contactbench.data.robot import RobotModel
     from contactbench.data.robots import PANDA
