@@ -654,12 +654,13 @@ def fit_margin(tracks: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]], joi
     best-scoring one (the largest of those) when it names fewer touches right by at most one standard
     error of the difference, the square root of the touches the two name differently (McNemar's
     statistic at 1; the one-standard-error rule of Breiman et al., *Classification and Regression
-    Trees*, 1984). Where the tied range starts above 0, training touches bound it on both sides (under
-    its smallest margin touches on nearer bodies go to farther ones, over its largest touches on farther
-    bodies go to nearer ones), and its geometric middle leaves the most room both ways: a session's best
-    margin moves by factors, not offsets. Where 0 ties the best, no training touch asks for a margin
-    (touches on far bodies only, such as links 6-7 and the hand), the range is open below, and its
-    largest is kept: the nearer body is the simpler explanation (fewer joints loaded).
+    Trees*, 1984); the tied range is the run of adjacent tied margins that holds the best (a margin
+    beyond one that does not tie is left out, tie or not). Where the tied range starts above 0, training
+    touches bound it on both sides (under its smallest margin touches on nearer bodies go to farther ones,
+    over its largest touches on farther bodies go to nearer ones), and its geometric middle leaves the most
+    room both ways: a session's best margin moves by factors, not offsets. Where 0 ties the best, no
+    training touch asks for a margin (touches on far bodies only, such as links 6-7 and the hand), the
+    range is open below, and its largest is kept: the nearer body is the simpler explanation (fewer joints loaded).
     ``ties="largest"`` (the earlier rule): the largest margin of those naming the most right. One touch
     more at the top of a plateau put it where the next margin up starts to lose touches, so a test trial's
     weaker events went to nearer bodies: trained on one real trial per body (a4 b6 c2 d3 f2) it kept 64
@@ -670,6 +671,9 @@ def fit_margin(tracks: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]], joi
     ties = MARGIN_TIES if ties is None else ties
     if ties not in ("middle", "largest"):
         raise ValueError(f"fit_margin: ties must be 'middle' or 'largest', not {ties!r}")
+    steps = np.diff(np.asarray(grid, dtype=np.float64))
+    if len(grid) == 0 or not np.all(np.isfinite(grid)) or min(grid) < 0.0 or np.any(steps <= 0.0):
+        raise ValueError(f"fit_margin: grid must be finite margins >= 0 in ascending order, got {tuple(grid)!r}")
     right = np.zeros((len(grid), len(tracks)), bool)  # per margin and touch: named right
     for i, margin in enumerate(grid):
         for k, (errors, count, truth, hand) in enumerate(tracks):
@@ -682,8 +686,15 @@ def fit_margin(tracks: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]], joi
     if ties == "largest":
         return float(grid[best])
     gained, lost = np.sum(right[best] & ~right, axis=1), np.sum(right & ~right[best], axis=1)
-    tied = np.flatnonzero(gained - lost <= np.sqrt(gained + lost))
-    low, high = float(grid[tied[0]]), float(grid[tied[-1]])
+    tied = gained - lost <= np.sqrt(gained + lost)
+    # the run of tied margins around the best: a far margin that disagrees on many touches can tie while one
+    # between them does not, and the middle of such a set could land on a margin the rule calls worse
+    first, last = best, best
+    while first > 0 and tied[first - 1]:
+        first -= 1
+    while last + 1 < len(grid) and tied[last + 1]:
+        last += 1
+    low, high = float(grid[first]), float(grid[last])
     return high if low == 0.0 else math.sqrt(low * high)
 
 

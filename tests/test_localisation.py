@@ -363,6 +363,23 @@ def test_the_margin_is_the_middle_of_those_within_one_standard_error_of_the_best
         fit_margin(far, joints, bodies, grid, "joints", ties="smallest")
 
 
+def test_the_margin_middle_keeps_to_the_run_of_tied_margins_around_the_best():
+    joints = bodies = np.array([1, 2])
+    grid = (0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0)
+    # right: 4 at 0, 9 at 1-2, 10 at 4-8, 12 at 16, 9 at 32. Against 16, 4 names 3 fewer and 1 more (2 <= sqrt(4):
+    # ties), 8 two fewer, none more (2 > sqrt(2): does not), 32 three fewer (over sqrt(3)): the middle of 4 and
+    # 16 would be 8, a margin the rule calls worse than the best; the run around 16 is 16 alone
+    tracks = (_touches(1, 0.5, 5) + _touches(1, 3.0, 1) + _touches(1, 12.0, 2) + _touches(1, 6.0, 1)
+              + _touches(2, 5.0, 1) + _touches(2, 20.0, 3))
+    assert fit_margin(tracks, joints, bodies, grid, "joints") == 16.0
+    # one margin, or touches every margin names alike (no disagreement at all): that margin, the largest
+    assert fit_margin(tracks, joints, bodies, (4.0,), "joints") == 4.0
+    assert fit_margin(_touches(2, 1e9, 3), joints, bodies, grid, "joints") == 32.0
+    for bad in ((), (0.0, 4.0, 2.0), (-1.0, 4.0), (0.0, np.inf)):
+        with pytest.raises(ValueError, match="grid must be finite margins >= 0 in ascending order"):
+            fit_margin(tracks, joints, bodies, bad, "joints")
+
+
 def test_the_neighbour_mean_stays_finite_when_the_named_candidate_is_not_the_best_per_sample_fit():
     # the refined choice names a body by its one-line error; the per-sample fits' best candidate may be another
     model = RobotModel.for_robot("panda")
