@@ -142,37 +142,38 @@ def signal_limits(detector, recordings) -> None:
     """What the residual itself allows, touch by touch: does the true contact explain it best?
 
     Each test recording is walked as `IsolatingDetector` processes it; at the end of each of the
-    detector's events the error the true point leaves (`SurfaceLocaliser.line_error`: one line of
-    action through the simulator's point, its best push there) is set against every body's best
-    (``errors_``). A touch (scored on its longest event) is *allowed* where the true point beats every
-    other body's best fit: no search over the surface can name the true body where another body
-    explains the residual better than the true contact does. A *search miss* is a touch whose body's
-    best error exceeds the true point's (the search did not reach the true point's fit, or the true
-    push lies outside the localiser's cone, which the true point's error does not ask).
+    detector's events, for every touch it overlaps, the error the touch's true point leaves
+    (`SurfaceLocaliser.line_error`: one line of action through the simulator's point, its best push there)
+    is set against every body's best (``errors_``). A touch (its run of true contact, scored on its longest
+    event; its body the run's) is *allowed* where the true point beats every other body's best fit: no search
+    over the surface can name the true body where another body explains the residual better than the true
+    contact does. A *search miss* is a touch whose body's best error exceeds the true point's (the search did
+    not reach the true point's fit, or the true push lies outside the localiser's cone, which the true point's
+    error does not ask).
     """
     allowed = {True: [0, 0], False: [0, 0]}  # allowed -> [named right, touches]
     misses = 0
     for rec in recordings:
         contact = detector.contact_.process(rec)
-        tracker, events, start = detector._tracker(rec.meta), [], None
+        tracker, start = detector._tracker(rec.meta), None
         localiser, t = tracker.localiser, rec.t - rec.t[0]
         touches = [x for x in rec.meta.extra.get("touches", []) if "point" in x]
+        runs = [(a, b, int(np.bincount(rec.truth.link[a:b]).argmax())) for a, b in _runs(rec.contact)]
+        scored: dict[int, tuple] = {}  # touch run start -> (overlap, named, body, true point's error, body errors)
         for k, named in detector._walk(tracker, rec, contact):
             start = k if start is None else start
             if k + 1 < rec.n_samples and contact.contact[k + 1]:
                 continue
-            body = int(np.bincount(rec.truth.link[start:k + 1]).argmax())
-            began = [x for x in touches if x["link"] == body and x["start"] <= t[start] + 0.05]
-            if named >= 0 and body > 0 and began:
-                truth = localiser.line_error(np.asarray(max(began, key=lambda x: x["start"])["point"]), body)
-                events.append((start, k + 1, named, body, truth, localiser.errors_.copy()))
+            for a, b, body in runs:
+                overlap = min(k + 1, b) - max(start, a)
+                began = [x for x in touches if x["link"] == body and x["start"] <= t[a] + 0.05]  # contact follows
+                if named < 0 or body <= 0 or not began or overlap <= scored.get(a, (0,))[0]:
+                    continue
+                point = np.asarray(max(began, key=lambda x: x["start"])["point"])
+                scored[a] = (overlap, named, body, localiser.line_error(point, body), localiser.errors_.copy())
             start = None
-        bodies = list(tracker.localiser.bodies_)
-        for s, e in _runs(rec.contact):
-            overlap = [(min(e, b) - max(s, a), event) for a, b, *event in events if min(e, b) > max(s, a)]
-            if not overlap:
-                continue
-            named, body, truth, errors = max(overlap, key=lambda o: o[0])[1]
+        bodies = list(localiser.bodies_)
+        for _, named, body, truth, errors in scored.values():
             own = errors[bodies.index(body)]
             key = bool(truth < np.delete(errors, bodies.index(body)).min())
             allowed[key][0] += int(named == body)

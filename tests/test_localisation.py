@@ -460,7 +460,9 @@ def test_the_point_on_a_body_of_seven_joints_is_where_the_wrenchs_line_enters_it
     assert len(misses) >= 4 and np.median(misses) < 0.003, misses
 
 
-def test_the_signal_limits_name_right_every_touch_the_true_point_explains_best(capsys):
+@pytest.fixture(scope="module")
+def signal_bench():
+    """The localisation benchmark's module, a surface detector fitted on its seed-101 pushes and its seed-1 pushes."""
     import importlib.util
     from pathlib import Path
 
@@ -471,9 +473,41 @@ def test_the_signal_limits_name_right_every_touch_the_true_point_explains_best(c
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
     train, test = bench.dataset(101, 3, gestures=("P",)), bench.dataset(1, 3, gestures=("P",))
-    detector = registry.make("momentum-isolation").fit(train)
+    return bench, registry.make("momentum-isolation").fit(train), test
+
+
+def _limits_counts(line: str) -> tuple[int, int]:
+    """(allowed, total) from `signal_limits`' line."""
+    allowed, total = (int(x) for x in line.split("on ")[1].split(" touches")[0].split(" of "))
+    return allowed, total
+
+
+def test_the_signal_limits_name_right_every_touch_the_true_point_explains_best(signal_bench, capsys):
+    bench, detector, test = signal_bench
     bench.signal_limits(detector, test)
     line = capsys.readouterr().out
-    allowed, total = (int(x) for x in line.split("on ")[1].split(" touches")[0].split(" of "))
+    allowed, total = _limits_counts(line)
     assert 0 < allowed <= total <= sum(len(bench._runs(r.contact)) for r in test)
     assert "100.0 % of them named right" in line  # where the true contact fits best, the localiser names it
+
+
+def test_the_signal_limits_score_every_touch_an_event_overlaps_on_its_own_run(signal_bench, capsys):
+    import dataclasses
+
+    bench, detector, test = signal_bench
+    rec = test[0]
+    events = bench._runs(detector.contact_.process(rec).contact)  # the truth does not move them
+    # each true touch cut to end 3 samples into the detector's event: the event is then mostly rest (link 0)
+    contact, link, gesture = rec.contact.copy(), rec.truth.link.copy(), rec.gesture.copy()
+    for a, b in bench._runs(rec.contact):
+        for s, e in events:
+            if min(e, b) > max(s, a) and e - s > 10:
+                contact[s + 3:b], link[s + 3:b], gesture[s + 3:b] = 0, 0, 0
+    cut = dataclasses.replace(rec, contact=contact, gesture=gesture, truth=dataclasses.replace(rec.truth, link=link))
+    overlapped = sum(any(min(e, b) > max(s, a) for s, e in events) for a, b in bench._runs(contact))
+    bench.signal_limits(detector, [cut])
+    assert _limits_counts(capsys.readouterr().out)[1] == overlapped > 0
+    # a recording whose metadata holds no touches has no true points to score
+    bare = dataclasses.replace(rec, meta=dataclasses.replace(rec.meta, extra={}))
+    bench.signal_limits(detector, [bare])
+    assert _limits_counts(capsys.readouterr().out) == (0, 0)
