@@ -666,7 +666,7 @@ def fit_margin(tracks: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]], joi
     weaker events went to nearer bodies: trained on one real trial per body (a4 b6 c2 d3 f2) it kept 64
     by 77 touches to 76 at 16 and 32, and f3's link-2 touches went 7/14 right (13/14 at 16, 11/14 at 32,
     which ``"middle"`` keeps). Over the 24 such one-trial-per-body training sides, tested on the other
-    trials, ``"middle"`` named 96.1 % of the touches right against 92.6 %.
+    trials, ``"middle"`` named 96.2 % of the touches right against 92.6 %.
     """
     ties = MARGIN_TIES if ties is None else ties
     if ties not in ("middle", "largest"):
