@@ -477,8 +477,8 @@ class SurfaceLocaliser(Params):
         line's nearest to its entry into the body (`_entry`). On synthetic 10 N pushes on link 7 and the
         hand (80 samples, white noise) the median point error falls from 6-8 mm with the tangent-plane
         search (its grid, a centimetre apart, straddles the line) to under 1 mm. With exactly six joints
-        (link 6) the wrench takes all the noise: the line's tail is worse than the search's (p90 2.0
-        against 1.6 cm), so link 6 keeps the search.
+        (link 6) the wrench takes all the noise: its line's p90 error was worse than the search's at pose 4
+        (3.3 against 2.2 cm) and better at pose 1 (0.8 against 2.2 cm), so link 6 keeps the search.
         """
         if joint not in self._wrench:
             _, _, linear, angular = self._frames[joint]
