@@ -497,7 +497,8 @@ class SurfaceLocaliser(Params):
             return None
         rotation, _, linear, angular = self._frames[joint]
         along = rotation.T @ (f / math.sqrt(size))
-        through = rotation.T @ (np.cross(f, m) / size)
+        through = rotation.T @ (np.array([f[1] * m[2] - f[2] * m[1], f[2] * m[0] - f[0] * m[2],
+                                          f[0] * m[1] - f[1] * m[0]]) / size)  # f x m / |f|^2
         entry = self._entry(body, through, along)
         if entry is None:
             return None
