@@ -301,6 +301,24 @@ def plane_search(linear, angular, weight, scatter, total, offsets, inward, expla
 
 
 @njit(cache=True)
+def first_entry(points, normals, through, along, reach):
+    """Index of the first of ``points`` (P, 3) along a push ``along`` (unit) on the line through ``through``: the
+    least ``(p - through) . along`` among the points within ``reach`` of the line whose ``normals`` (inward)
+    face the push (positive dot product); -1 where none does (`SurfaceLocaliser._entry`)."""
+    best, index = np.inf, -1
+    reach2 = reach * reach
+    for p in range(points.shape[0]):
+        if normals[p, 0] * along[0] + normals[p, 1] * along[1] + normals[p, 2] * along[2] <= 0.0:
+            continue
+        r0, r1, r2 = points[p, 0] - through[0], points[p, 1] - through[1], points[p, 2] - through[2]
+        at = r0 * along[0] + r1 * along[1] + r2 * along[2]
+        a0, a1, a2 = r0 - at * along[0], r1 - at * along[1], r2 - at * along[2]
+        if a0 * a0 + a1 * a1 + a2 * a2 <= reach2 and at < best:
+            best, index = at, p
+    return index
+
+
+@njit(cache=True)
 def _top_eigen(a00, a01, a02, a11, a12, a22):
     """The largest eigenvalue of a symmetric 3 x 3 matrix and a unit eigenvector (Smith's closed form, 1961)."""
     off = a01 * a01 + a02 * a02 + a12 * a12

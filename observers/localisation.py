@@ -434,8 +434,9 @@ class SurfaceLocaliser(Params):
         if self._grid_cache is None:
             self._grid_cache = self._grid()
         grid, step, side, inside = self._grid_cache
-        explained, directions = self._explained((p0 + grid @ plane.T) @ rotation.T, linear, angular, rotation @ n0)
-        explained[~inside] = -np.inf
+        explained, directions = np.full(len(grid), -np.inf), np.full((len(grid), 3), np.nan)
+        explained[inside], directions[inside] = self._explained((p0 + grid[inside] @ plane.T) @ rotation.T, linear,
+                                                                angular, rotation @ n0)
         g = int(np.argmax(explained))
         if not np.isfinite(explained[g]):
             return p0.copy()
@@ -458,12 +459,12 @@ class SurfaceLocaliser(Params):
         """Where a push along ``along`` (unit) on the line through ``through`` (joint frame, m) enters ``body``: the
         index of its first point at ``spacing / 2.5`` (`_fine_points`) within that spacing of the line whose inward
         normal faces the push, or None where the line misses the body."""
+        from contactbench.observers._cone import first_entry
+
         points, normals = self._fine_points(body)
-        relative = points - through
-        at = relative @ along
-        apart = np.linalg.norm(relative - at[:, None] * along, axis=1)
-        entry = (normals @ along > 0) & (apart <= self._fine_spacing)
-        return int(np.argmin(np.where(entry, at, np.inf))) if entry.any() else None
+        entry = first_entry(points, normals, np.ascontiguousarray(through, dtype=np.float64),
+                            np.ascontiguousarray(along, dtype=np.float64), self._fine_spacing)
+        return None if entry < 0 else int(entry)
 
     def _wrench_point(self, joint: int, body: int) -> np.ndarray | None:
         """Where the event's line of action enters ``body`` (joint frame, m), from the whole wrench at its joint
