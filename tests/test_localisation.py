@@ -515,3 +515,20 @@ def test_the_signal_limits_score_every_touch_an_event_overlaps_on_its_own_run(si
     bare = dataclasses.replace(rec, meta=dataclasses.replace(rec.meta, extra={}))
     bench.signal_limits(detector, [bare])
     assert _limits_counts(capsys.readouterr().out) == (0, 0)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(0.002, 0.05))
+def test_the_compiled_entry_is_the_first_point_facing_the_push_near_its_line(seed, reach):
+    from contactbench.observers._cone import first_entry
+
+    rng = np.random.default_rng(seed)
+    points, normals = rng.normal(0.0, 0.05, (300, 3)), rng.normal(size=(300, 3))
+    through, along = rng.normal(0.0, 0.02, 3), rng.normal(size=3)
+    along /= np.linalg.norm(along)
+    relative = points - through
+    at = relative @ along
+    apart = np.linalg.norm(relative - at[:, None] * along, axis=1)
+    entry = (normals @ along > 0) & (apart <= reach)
+    expected = int(np.argmin(np.where(entry, at, np.inf))) if entry.any() else -1
+    assert first_entry(points, normals, through, along, reach) == expected
