@@ -282,9 +282,9 @@ class SurfaceLocaliser(Params):
         return jt, normal, frames
 
     def _gram(self, M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """M^T M per point (K, 3, 3) and its relative Tikhonov term (K,)."""
+        """M^T M per point (K, d, d; M is (K, n, d)) and its relative Tikhonov term (K,)."""
         gram = np.transpose(M, (0, 2, 1)) @ M
-        return gram, self.ridge * np.trace(gram, axis1=1, axis2=2) / 3.0 + 1e-300
+        return gram, self.ridge * np.trace(gram, axis1=1, axis2=2) / M.shape[2] + 1e-300
 
     def _frame(self, joint: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(rotation, origin, linear (3, n), angular (3, n) Jacobian) of a joint, after `point_jacobians` at q."""
@@ -484,10 +484,8 @@ class SurfaceLocaliser(Params):
         if joint not in self._wrench:
             _, _, linear, angular = self._frames[joint]
             Mw = np.vstack([linear, angular]).T / self._sigma[:, None]  # (n, 6): the torques of a wrench at the joint
-            gram = Mw.T @ Mw
-            lower = np.linalg.cholesky(gram + (self.ridge * np.trace(gram) / 6.0 + 1e-300) * np.eye(6))
-            whitened = np.linalg.solve(lower, Mw.T)  # L^-1 Mw^T (6, n)
-            self._wrench[joint] = (Mw, whitened, np.linalg.inv(lower).T)
+            whiten, unwhiten = _whitening(*self._gram(Mw[None]))
+            self._wrench[joint] = (Mw, whiten[0] @ Mw.T, unwhiten[0])  # R^-T Mw^T (6, n), R^-1
         Mw, whitened, back = self._wrench[joint]
         w = back @ np.linalg.eigh(whitened @ self._scatter @ whitened.T)[1][:, -1]
         if (Mw @ w) @ self._sum < 0:
@@ -541,8 +539,8 @@ class SurfaceLocaliser(Params):
 
 
 def _whitening(gram: np.ndarray, ridge: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """R^-T and R^-1 per point (K, 3, 3), M^T M + ridge I = R^T R (Cholesky)."""
-    upper = np.linalg.cholesky(gram + ridge[:, None, None] * np.eye(3)).transpose(0, 2, 1)
+    """R^-T and R^-1 per point (K, d, d), M^T M + ridge I = R^T R (Cholesky)."""
+    upper = np.linalg.cholesky(gram + ridge[:, None, None] * np.eye(gram.shape[-1])).transpose(0, 2, 1)
     unwhiten = np.ascontiguousarray(np.linalg.inv(upper))
     return np.ascontiguousarray(unwhiten.transpose(0, 2, 1)), unwhiten
 
