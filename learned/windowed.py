@@ -195,12 +195,14 @@ class WindowedDetector(Detector):
         """A fresh, unstarted copy of the ``tau_ext_source`` estimator; None for the robot's own tau_ext."""
         return self.tau_ext_source.clone() if isinstance(self.tau_ext_source, ResidualEstimator) else None
 
-    def _level(self, n_channels: int) -> StaticLevel:
-        return StaticLevel(self.static_level, n_channels, 1.0 / self.get_tag("sample_rate"))
+    def _level(self, n_channels: int, mode: str | None = None) -> StaticLevel:
+        """The static level of ``mode`` (default ``static_level``) over ``n_channels`` channels."""
+        return StaticLevel(self.static_level if mode is None else mode, n_channels, 1.0 / self.get_tag("sample_rate"))
 
-    def _raw_channels(self, recording: Recording) -> np.ndarray:
-        """The joint-major channel matrix with the static level removed (not yet standardised)."""
-        matrix = self._unlevelled(recording)
+    def _raw_channels(self, recording: Recording, unlevelled: np.ndarray | None = None) -> np.ndarray:
+        """The joint-major channel matrix with the static level removed (not yet standardised); ``unlevelled``:
+        the recording's `_unlevelled` matrix where already at hand."""
+        matrix = self._unlevelled(recording) if unlevelled is None else unlevelled
         return self._level(matrix.shape[1]).run(matrix)
 
     def _unlevelled(self, recording: Recording) -> np.ndarray:
@@ -238,20 +240,18 @@ class WindowedDetector(Detector):
         mode = self._link_level
         if mode is None:
             return None
-        return self._levelled(self._unlevelled(recording) if unlevelled is None else unlevelled, mode)
-
-    def _levelled(self, matrix: np.ndarray, mode: str) -> np.ndarray:
-        """An unlevelled channel matrix with the static level of ``mode`` (`StaticLevel`) removed."""
-        return StaticLevel(mode, matrix.shape[1], 1.0 / self.get_tag("sample_rate")).run(matrix)
+        matrix = self._unlevelled(recording) if unlevelled is None else unlevelled
+        return self._level(matrix.shape[1], mode).run(matrix)
 
     def _standardized(self, matrix: np.ndarray) -> np.ndarray:
         if not self.standardize:
             return matrix
         return (matrix - self.channel_mean_) / self.channel_scale_
 
-    def _channels(self, recording: Recording) -> np.ndarray:
-        """The conditioned (N, 4 n) channel matrix the representation is computed from."""
-        return self._standardized(self._raw_channels(recording))
+    def _channels(self, recording: Recording, unlevelled: np.ndarray | None = None) -> np.ndarray:
+        """The conditioned (N, 4 n) channel matrix the representation is computed from (``unlevelled`` as
+        `_raw_channels`')."""
+        return self._standardized(self._raw_channels(recording, unlevelled))
 
     def _represent(self, batch: np.ndarray) -> np.ndarray:
         return REPRESENTATIONS[self.representation](batch).astype(np.float32)
@@ -267,7 +267,7 @@ class WindowedDetector(Detector):
         binary = self.binary if self.binary is not None else not any(r.has_gestures for r in recordings)
         self.binary_ = bool(binary)
         unlevelled = {r.name: self._unlevelled(r) for r in recordings}
-        raw = {name: self._level(m.shape[1]).run(m) for name, m in unlevelled.items()}
+        raw = {r.name: self._raw_channels(r, unlevelled[r.name]) for r in recordings}
         if self.standardize:
             stacked = np.concatenate(list(raw.values()))
             self.channel_mean_ = stacked.mean(axis=0)
@@ -294,7 +294,8 @@ class WindowedDetector(Detector):
         if self.isolate:
             mode = self._link_level
             if mode is not None:  # the twin's own windows, at the same ends as X's
-                X = np.concatenate([self._represent(windows(self._levelled(unlevelled[r.name], mode), ends))
+                levelled = {name: self._level(m.shape[1], mode).run(m) for name, m in unlevelled.items()}
+                X = np.concatenate([self._represent(windows(levelled[r.name], ends))
                                     for r in recordings if (ends := window_ends(r.n_samples, TRAIN_HOP)).size])
             self._fit_links(recordings, X, groups)
 
@@ -438,7 +439,7 @@ class WindowedDetector(Detector):
             mode = self._link_level if self._isolating else None
             if mode is not None:
                 self._link_buffer = deque(maxlen=WINDOW)
-                self._stream_link_level = StaticLevel(mode, row.size, 1.0 / self.get_tag("sample_rate"))
+                self._stream_link_level = self._level(row.size, mode)
         self._buffer.append(self._standardized(self._stream_level.update(row)))
         if self._link_buffer is not None and self._stream_link_level is not None:
             self._link_buffer.append(self._stream_link_level.update(row))
@@ -484,7 +485,7 @@ class WindowedDetector(Detector):
             result = ends, np.zeros((0, len(self.classes_))), np.zeros(0, np.int64)
         else:
             unlevelled = self._unlevelled(recording)
-            matrix = self._standardized(self._level(unlevelled.shape[1]).run(unlevelled))
+            matrix = self._channels(recording, unlevelled)
             link_matrix = self._link_channels(recording, unlevelled) if self._isolating else None
             result = ends, *self._window_probas(matrix, ends, link_matrix)
         if memo is not None:
